@@ -1,0 +1,39 @@
+"""fuzzyhinf: design, verification and simulation of the OH∞IAZTSFC.
+
+The observer-based H∞ indirect adaptive zero-order Takagi–Sugeno fuzzy
+controller of Hassani & Akbarzadeh-T (Int. J. Fuzzy Syst. 25, 1400–1413,
+2023) for plants whose dynamics contain the m-th input derivative.
+
+Main entry points
+-----------------
+load_design, save_design, parse_design
+    Design files (JSON, format ``fuzzyhinf.design/1``).
+check_design
+    Hurwitz, exact SPR proof, KYP certificate, linearised error loop (spec §7).
+feedback_gain, observer_gain, spr_observer_poles
+    Pole placement with python-control.
+simulate
+    The closed loop in CasADi, integrated with fixed-step RK4 (spec §8–§9).
+"""
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from .design import Design, DesignError, load_design, parse_design, save_design  # noqa: E402
+
+__all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design",
+           "check_design", "feedback_gain", "observer_gain", "spr_observer_poles", "simulate"]
+
+
+def __getattr__(name):
+    # Lazy imports keep `import fuzzyhinf` cheap (sympy/cvxpy/casadi load on use).
+    if name == "check_design":
+        from .checks import check_design
+        return check_design
+    if name in ("feedback_gain", "observer_gain", "spr_observer_poles"):
+        from . import placement
+        return getattr(placement, name)
+    if name == "simulate":
+        from .simulation import simulate
+        return simulate
+    raise AttributeError(f"module 'fuzzyhinf' has no attribute {name!r}")

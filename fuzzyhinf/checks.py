@@ -1,0 +1,244 @@
+"""Design checks of spec §7: Hurwitz, exact SPR proof, KYP certificate, error loop.
+
+:func:`check_design` runs every check on a :class:`~fuzzyhinf.design.Design`
+and returns a :class:`DesignCheck`.  The SPR verdict is an exact proof
+(:func:`fuzzyhinf.spr.spr_proof`, sympy on the gains' decimal text); the
+frequency sweep and the KYP certificate are numerical cross-checks reported
+beside it.  The linear objects are python-control systems so that a user can
+go on with python-control (``bode``, ``pzmap``, ``step_response`` ...).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+import sympy
+
+from . import linear, spr
+from .design import Design, DesignError, to_json_number
+
+__all__ = ["DesignCheck", "check_design", "hurwitz_exact"]
+
+
+def hurwitz_exact(coefficients) -> bool:
+    """Exact Hurwitz test of a monic polynomial (Routh–Hurwitz on rationals).
+
+    Parameters
+    ----------
+    coefficients : sequence
+        ``(a_1, ..., a_n)`` of ``s^n + a_1 s^(n-1) + ... + a_n`` (exact values).
+
+    Returns
+    -------
+    bool
+        True when every root has a strictly negative real part.
+    """
+    return spr.is_hurwitz_exact([1, *coefficients])
+
+
+@dataclass
+class DesignCheck:
+    """Result of :func:`check_design` (spec §7).
+
+    Attributes
+    ----------
+    design : Design
+        The design as checked (after any convention override).
+    convention : {"paper", "realizable"}
+        How the written K0 was read.
+    K0_written, K0_realizable : tuple of Rational
+        Observer gain as written and the realisable gain used for ``A2``.
+    A1, A2 : control.StateSpace
+        ``(A1, B, Cᵀ, 0)`` and ``(A2, B, Cᵀ, 0)`` with ``A1 = A0 - B Kᵀ``,
+        ``A2 = A0 - K0 Cᵀ``.
+    A1_eigenvalues, A2_eigenvalues : ndarray of complex, shape (n,)
+    A1_hurwitz, A2_hurwitz : bool
+        Exact (Routh–Hurwitz on the rational characteristic polynomials).
+    paper_A2_eigenvalues : ndarray or None
+        Eigenvalues of the printed ``A1 - K0 Cᵀ`` (paper convention only).
+    paper_A2_hurwitz : bool or None
+    HL : control.TransferFunction
+        ``H(s)L(s) = L(s)/det(sI - A2)``.
+    proof : spr.SPRProof
+        Exact SPR proof (``proof.spr`` is the verdict).
+    sweep : spr.SPRSweep
+        Numeric frequency sweep of ``Re H(jω)L(jω)``.
+    kyp : spr.KYPCertificate or None
+        ``P > 0``, ``A2ᵀP + PA2 < 0``, ``P B_c = C``; None when not found.
+    P0 : ndarray, shape (n, n)
+        Solution of ``A1ᵀP0 + P0A1 = -Q0`` (None when A1 is not Hurwitz).
+    error_loop_form : {"error", "model"}
+    error_loop_eigenvalues : dict of str to ndarray
+        Eigenvalues of the linearised error loop for both observer forms.
+    error_loop_stable : bool
+        For the design's own form.
+    """
+
+    design: Design
+    convention: str
+    K0_written: tuple
+    K0_realizable: tuple
+    A1: control.StateSpace
+    A2: control.StateSpace
+    A1_eigenvalues: np.ndarray
+    A2_eigenvalues: np.ndarray
+    A1_hurwitz: bool
+    A2_hurwitz: bool
+    paper_A2_eigenvalues: np.ndarray | None
+    paper_A2_hurwitz: bool | None
+    HL: control.TransferFunction
+    proof: Any
+    sweep: Any
+    kyp: Any
+    P0: np.ndarray | None
+    error_loop_form: str
+    error_loop_eigenvalues: dict = field(default_factory=dict)
+    error_loop_stable: bool = False
+
+    @property
+    def spr(self) -> bool:
+        """The exact SPR verdict for ``H(s)L(s)``."""
+        return bool(self.proof.spr)
+
+    @property
+    def sweep_agrees(self) -> bool | None:
+        """Whether the numeric sweep agrees with the proof (None: sweep inconclusive)."""
+        if self.sweep.verdict is None:
+            return None
+        return bool(self.sweep.verdict) == self.spr
+
+    @property
+    def passed(self) -> bool:
+        """True when SPR holds, A1 and A2 are Hurwitz and the error loop is stable."""
+        return self.spr and self.A1_hurwitz and self.A2_hurwitz and self.error_loop_stable
+
+    def failures(self) -> list[str]:
+        """Human-readable list of the checks that failed (empty when :attr:`passed`)."""
+        out = []
+        if not self.A1_hurwitz:
+            out.append("A1 = A0 - B K^T is not Hurwitz")
+        if not self.A2_hurwitz:
+            out.append("A2 = A0 - K0 C^T is not Hurwitz")
+        if not self.spr:
+            out.append("H(s)L(s) is not SPR: " + "; ".join(self.proof.reasons))
+        if not self.error_loop_stable:
+            out.append(f"the linearised {self.error_loop_form}-form error loop is unstable")
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (keys of ``fuzzyhinf check-spr --json``)."""
+        def cplx(values):
+            return [[float(np.real(z)), float(np.imag(z))] for z in values]
+
+        d = self.design
+        proof = self.proof.to_dict()
+        out = {
+            "design": d.name,
+            "convention": self.convention,
+            "passed": self.passed,
+            "spr": self.spr,
+            "A1_hurwitz": self.A1_hurwitz,
+            "A2_hurwitz": self.A2_hurwitz,
+            "error_loop_stable": self.error_loop_stable,
+            "observer_form": self.error_loop_form,
+            "K": [to_json_number(k) for k in d.K],
+            "K0_written": [to_json_number(k) for k in self.K0_written],
+            "K0_realizable": [to_json_number(k) for k in self.K0_realizable],
+            "alpha": to_json_number(d.alpha),
+            "lambda": to_json_number(d.lam),
+            "A1_eigenvalues": cplx(self.A1_eigenvalues),
+            "A2_eigenvalues": cplx(self.A2_eigenvalues),
+            "paper_A2_hurwitz": self.paper_A2_hurwitz,
+            "paper_A2_eigenvalues": None if self.paper_A2_eigenvalues is None else cplx(self.paper_A2_eigenvalues),
+            "HL_numerator": proof.get("numerator"),
+            "HL_denominator": proof.get("denominator"),
+            "re_numerator": proof.get("re_numerator"),
+            "re_numerator_expr": proof.get("re_numerator_expr"),
+            "re_numerator_variable": "w = omega^2",
+            "value_at_zero": proof.get("value_at_zero"),
+            "high_frequency_limit": proof.get("high_frequency_limit"),
+            "witnesses": proof.get("witnesses"),
+            "witness_omegas": proof.get("witness_omegas"),
+            "reasons": list(self.proof.reasons),
+            "sweep": {
+                "verdict": self.sweep.verdict,
+                "agrees": self.sweep_agrees,
+                "min_re_g": float(self.sweep.min_re_g),
+                "omega_at_min": float(self.sweep.omega_at_min),
+                "points": int(np.size(self.sweep.omega)),
+            },
+            "kyp": None if self.kyp is None else {
+                "P": np.asarray(self.kyp.P).tolist(),
+                "min_eig_P": float(self.kyp.min_eig_P),
+                "max_eig_lyap": float(self.kyp.max_eig_lyap),
+                "residual": float(self.kyp.residual),
+            },
+            "P0": None if self.P0 is None else np.asarray(self.P0).tolist(),
+            "error_loop_eigenvalues": {k: cplx(v) for k, v in self.error_loop_eigenvalues.items()},
+            "failures": self.failures(),
+        }
+        return out
+
+
+def check_design(design: Design, convention: str | None = None, *, kyp: bool = True) -> DesignCheck:
+    """Run every design check of spec §7.
+
+    Parameters
+    ----------
+    design : Design
+    convention : {"paper", "realizable"}, optional
+        Read the written K0 in this convention instead of the design's own
+        (``"realizable"`` on the paper's trolley uses ``K0 = (1, 2)`` as the
+        observer gain itself).
+    kyp : bool, default True
+        Search a KYP certificate with cvxpy when the proof says SPR.
+
+    Returns
+    -------
+    DesignCheck
+    """
+    if convention is not None and convention not in ("paper", "realizable"):
+        raise DesignError("convention", convention, "'paper' or 'realizable'")
+    if convention is not None and convention != design.observer_convention:
+        design = design.with_changes({"controller": {"observer_convention": convention}})
+    n = design.n
+    K, K0 = design.K, design.observer_gain
+
+    A1 = linear.state_feedback_matrix(K)
+    A2 = linear.observer_matrix(K0)
+    A1_hurwitz = hurwitz_exact(_charpoly_feedback(K))
+    A2_hurwitz = hurwitz_exact(K0)
+    paper_eigs = paper_ok = None
+    if design.observer_convention == "paper":
+        Ap = linear.paper_observer_matrix(K, design.K0_written)
+        paper_eigs = np.linalg.eigvals(Ap)
+        paper_ok = A2_hurwitz  # same characteristic polynomial by construction (spec §5)
+
+    proof = spr.spr_proof(K0, design.alpha)
+    sweep = spr.spr_frequency_sweep(K0, design.alpha)
+    cert = spr.kyp_certificate_for(K0, design.alpha) if (kyp and proof.spr) else None
+
+    P0 = linear.compensation_matrix(A1, design.Q0) if A1_hurwitz else None
+    loops = {}
+    if P0 is not None:
+        for form in ("error", "model"):
+            M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, float(design.lam), form,
+                                         compensation=design.compensation)
+            loops[form] = np.linalg.eigvals(M)
+    stable = bool(P0 is not None and np.all(loops[design.observer_form].real < 0))
+
+    return DesignCheck(
+        design=design, convention=design.observer_convention, K0_written=design.K0_written,
+        K0_realizable=tuple(K0), A1=linear.closed_loop_system(K), A2=linear.observer_error_system(K0),
+        A1_eigenvalues=np.linalg.eigvals(A1), A2_eigenvalues=np.linalg.eigvals(A2),
+        A1_hurwitz=A1_hurwitz, A2_hurwitz=A2_hurwitz, paper_A2_eigenvalues=paper_eigs, paper_A2_hurwitz=paper_ok,
+        HL=spr.filtered_transfer_function(K0, design.alpha), proof=proof, sweep=sweep, kyp=cert, P0=P0,
+        error_loop_form=design.observer_form, error_loop_eigenvalues=loops, error_loop_stable=stable,
+    )
+
+
+def _charpoly_feedback(K) -> tuple:
+    """Coefficients ``(k_1, ..., k_n)`` of ``det(sI - A1)`` for ``K = (k_n, ..., k_1)``."""
+    return tuple(K[::-1])

@@ -1,0 +1,244 @@
+"""Linear objects of the controller (spec §1, §4, §5, §7).
+
+Everything the stability argument of the paper rests on is linear: the
+shift matrix ``A0``, the state-feedback matrix ``A1 = A0 - B Kᵀ``, the
+observer matrix ``A2 = A0 - K0 Cᵀ``, the compensation matrix ``P0`` and the
+linearised error loop.  This module builds them from the gains, both in
+floating point (plain NumPy arrays and python-control objects) and, where a
+proof needs it, exactly (sympy Rationals).
+
+Conventions (spec notation)
+---------------------------
+* ``n`` plant order; ``A0`` the n×n shift matrix (ones on the superdiagonal),
+  ``B = e_n`` and ``C = e_1`` as (n, 1) columns.
+* ``K = (k_n, ..., k_1)`` so that ``A1 = A0 - B Kᵀ`` has the characteristic
+  polynomial ``s^n + k_1 s^(n-1) + ... + k_n`` (``K[0]`` multiplies ê1).
+* ``K0`` (the *realisable* observer gain, paper symbol K0) gives
+  ``A2 = A0 - K0 Cᵀ`` with ``det(sI - A2) = s^n + K0[0] s^(n-1) + ... + K0[n-1]``.
+* A gain printed in the paper's convention (``A2 = A1 - K0 Cᵀ``) is converted
+  by :func:`paper_to_realizable_gain`.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import control
+import numpy as np
+import scipy.linalg
+import sympy
+
+from .spr import as_rational, filter_polynomial_coefficients
+
+__all__ = [
+    "shift_matrix",
+    "input_vector",
+    "output_vector",
+    "state_feedback_matrix",
+    "observer_matrix",
+    "paper_observer_matrix",
+    "paper_to_realizable_gain",
+    "filter_vector",
+    "compensation_matrix",
+    "error_loop_matrix",
+    "closed_loop_system",
+    "observer_error_system",
+    "is_hurwitz",
+]
+
+
+def shift_matrix(n: int) -> np.ndarray:
+    """Shift matrix ``A0`` (n×n, ones on the superdiagonal)."""
+    return np.eye(n, k=1)
+
+
+def input_vector(n: int) -> np.ndarray:
+    """Input column ``B = e_n``, shape (n, 1)."""
+    b = np.zeros((n, 1))
+    b[-1, 0] = 1.0
+    return b
+
+
+def output_vector(n: int) -> np.ndarray:
+    """Output column ``C = e_1``, shape (n, 1) (the output is ``Cᵀ x = x1``)."""
+    c = np.zeros((n, 1))
+    c[0, 0] = 1.0
+    return c
+
+
+def _as_float_vector(values: Sequence, name: str) -> np.ndarray:
+    v = np.array([float(as_rational(x, name)) for x in values], dtype=float)
+    return v
+
+
+def state_feedback_matrix(K: Sequence) -> np.ndarray:
+    """State-feedback matrix ``A1 = A0 - B Kᵀ`` (paper eq. 3).
+
+    Parameters
+    ----------
+    K : sequence of n numbers
+        Feedback gain ``K = (k_n, ..., k_1)``.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    k = _as_float_vector(K, "K")
+    n = k.size
+    return shift_matrix(n) - input_vector(n) @ k.reshape(1, n)
+
+
+def observer_matrix(K0: Sequence) -> np.ndarray:
+    """Observer-error matrix ``A2 = A0 - K0 Cᵀ`` for a realisable gain (spec §5).
+
+    Parameters
+    ----------
+    K0 : sequence of n numbers
+        Realisable observer gain.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        Observer canonical form: first column ``-K0``, ones on the superdiagonal.
+    """
+    k0 = _as_float_vector(K0, "K0")
+    n = k0.size
+    return shift_matrix(n) - k0.reshape(n, 1) @ output_vector(n).T
+
+
+def paper_observer_matrix(K: Sequence, K0_printed: Sequence) -> np.ndarray:
+    """The matrix printed in the paper, ``A1 - K0 Cᵀ`` (not realisable, spec §5)."""
+    k0 = _as_float_vector(K0_printed, "K0")
+    n = k0.size
+    return state_feedback_matrix(K) - k0.reshape(n, 1) @ output_vector(n).T
+
+
+def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
+    """Convert a paper-convention observer gain to the realisable one (spec §5).
+
+    The paper prints ``A2 = A1 - K0 Cᵀ``.  Since ``H(s) = 1/det(sI - A2)``
+    depends only on the characteristic polynomial, the realisable gain with
+    the same ``H(s)`` is ``K0' = coefficients of det(sI - A1 + K0 Cᵀ)``
+    (without the leading 1).  The conversion is exact.
+
+    Parameters
+    ----------
+    K : sequence of n numbers or decimal strings
+        Feedback gain ``(k_n, ..., k_1)``.
+    K0_printed : sequence of n numbers or decimal strings
+        Observer gain as printed in the paper's convention.
+
+    Returns
+    -------
+    tuple of sympy.Rational, length n
+        ``K0'`` such that ``det(sI - (A0 - K0' Cᵀ)) = det(sI - (A1 - K0 Cᵀ))``.
+
+    Examples
+    --------
+    >>> paper_to_realizable_gain([1000, 60], [1, 2])
+    (61, 1062)
+    """
+    k = [as_rational(x, "K") for x in K]
+    k0 = [as_rational(x, "K0") for x in K0_printed]
+    n = len(k)
+    if len(k0) != n:
+        raise ValueError(f"K0 has {len(k0)} entries, expected n = {n} like K")
+    A = sympy.zeros(n, n)
+    for i in range(n - 1):
+        A[i, i + 1] = 1
+    for j in range(n):
+        A[n - 1, j] -= k[j]
+        A[j, 0] -= k0[j]
+    s = sympy.Symbol("s")
+    coeffs = sympy.Poly(A.charpoly(s).as_expr(), s).all_coeffs()
+    return tuple(sympy.Rational(c) for c in coeffs[1:])
+
+
+def filter_vector(alpha, n: int) -> np.ndarray:
+    """``B_c`` of spec §6: coefficients of ``L(s) = (s + α)^(n-1)``, shape (n, 1)."""
+    return np.array([float(c) for c in filter_polynomial_coefficients(alpha, n)]).reshape(n, 1)
+
+
+def compensation_matrix(A1: np.ndarray, Q0: np.ndarray | None = None) -> np.ndarray:
+    """``P0`` solving ``A1ᵀ P0 + P0 A1 = -Q0`` (paper eq. 4).
+
+    Parameters
+    ----------
+    A1 : ndarray, shape (n, n)
+        Hurwitz state-feedback matrix.
+    Q0 : ndarray, shape (n, n), optional
+        Symmetric positive definite weight; identity when omitted.
+
+    Returns
+    -------
+    ndarray, shape (n, n), symmetric
+    """
+    A1 = np.asarray(A1, dtype=float)
+    n = A1.shape[0]
+    Q0 = np.eye(n) if Q0 is None else np.asarray(Q0, dtype=float)
+    P0 = scipy.linalg.solve_continuous_lyapunov(A1.T, -Q0)
+    return 0.5 * (P0 + P0.T)
+
+
+def error_loop_matrix(A1, A2, K0, P0, lam, form: str, compensation: bool = True) -> np.ndarray:
+    """Linearised error loop of spec §7 for the state ``(ê, ẽ)``, shape (2n, 2n).
+
+    With exact fuzzy approximation and no disturbance (r = 0):
+
+    * ``"error"`` form: ``[[A1, K0 Cᵀ], [-B (P0 K0)ᵀ, A2 - B Cᵀ/λ]]``
+    * ``"model"`` form: ``[[A1 - B (P0 K0)ᵀ, K0 Cᵀ - B Cᵀ/λ], [0, A2]]``
+
+    Parameters
+    ----------
+    A1, A2 : ndarray, shape (n, n)
+    K0 : sequence of n floats
+        Realisable observer gain.
+    P0 : ndarray, shape (n, n)
+    lam : float
+        H∞ attenuation parameter λ > 0.
+    form : {"error", "model"}
+        Observer form of the design.
+    compensation : bool
+        Whether the compensation term ``u_s`` is applied (off: P0 K0 → 0).
+    """
+    A1 = np.asarray(A1, float)
+    A2 = np.asarray(A2, float)
+    n = A1.shape[0]
+    k0 = np.asarray([float(x) for x in K0]).reshape(n, 1)
+    b, c = input_vector(n), output_vector(n)
+    ks = (np.asarray(P0, float) @ k0) if compensation else np.zeros((n, 1))
+    lam = float(lam)
+    if form == "error":
+        top = np.hstack([A1, k0 @ c.T])
+        bottom = np.hstack([-b @ ks.T, A2 - b @ c.T / lam])
+    elif form == "model":
+        top = np.hstack([A1 - b @ ks.T, k0 @ c.T - b @ c.T / lam])
+        bottom = np.hstack([np.zeros((n, n)), A2])
+    else:
+        raise ValueError(f"observer form {form!r}: expected 'error' or 'model'")
+    return np.vstack([top, bottom])
+
+
+def closed_loop_system(K: Sequence) -> control.StateSpace:
+    """Ideal tracking-error dynamics ``e' = A1 e`` as a python-control system.
+
+    Returns ``StateSpace(A1, B, Cᵀ, 0)``; its poles are the roots of
+    ``s^n + k_1 s^(n-1) + ... + k_n``.
+    """
+    A1 = state_feedback_matrix(K)
+    n = A1.shape[0]
+    return control.ss(A1, input_vector(n), output_vector(n).T, 0)
+
+
+def observer_error_system(K0: Sequence) -> control.StateSpace:
+    """Observer-error dynamics ``ẽ' = A2 ẽ + B r`` as ``StateSpace(A2, B, Cᵀ, 0)``.
+
+    Its transfer function is ``H(s) = Cᵀ (sI - A2)⁻¹ B = 1/det(sI - A2)``.
+    """
+    A2 = observer_matrix(K0)
+    n = A2.shape[0]
+    return control.ss(A2, input_vector(n), output_vector(n).T, 0)
+
+
+def is_hurwitz(A: np.ndarray) -> bool:
+    """True when every eigenvalue of ``A`` has a strictly negative real part."""
+    return bool(np.all(np.linalg.eigvals(np.asarray(A, float)).real < 0))

@@ -1,0 +1,147 @@
+"""Pole placement for K and K0 with python-control (spec §4, §5).
+
+``K`` places the eigenvalues of ``A1 = A0 - B Kᵀ`` (the ideal tracking-error
+dynamics), ``K0`` those of the observer-error matrix ``A2 = A0 - K0 Cᵀ``.
+Both are computed with :func:`control.place` (distinct poles) or
+:func:`control.acker` (repeated poles, which ``place`` rejects for a single
+input) and then checked: the placed eigenvalues must match the requested
+ones.
+
+:func:`spr_observer_poles` gives observer poles that make ``H(s)L(s)``
+strictly positive real by construction.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import control
+import numpy as np
+
+from .linear import input_vector, output_vector, shift_matrix
+
+__all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles"]
+
+
+def parse_poles(values: Sequence, name: str = "poles") -> np.ndarray:
+    """Poles from numbers or strings such as ``"-3"``, ``"-2+4j"`` (complex pairs must be conjugate).
+
+    Raises
+    ------
+    ValueError
+        Naming ``name`` and the offending value.
+    """
+    out = []
+    for v in values:
+        try:
+            p = complex(str(v).replace(" ", "")) if isinstance(v, str) else complex(v)
+        except ValueError:
+            raise ValueError(f"{name}: {v!r} is not a number (expected e.g. -5 or -2+3j)") from None
+        if not np.isfinite(p.real) or not np.isfinite(p.imag):
+            raise ValueError(f"{name}: {v!r} is not finite")
+        out.append(p)
+    poles = np.array(out, dtype=complex)
+    if poles.size == 0:
+        raise ValueError(f"{name}: at least one pole is needed")
+    if not np.allclose(np.sort_complex(poles), np.sort_complex(poles.conj()), rtol=1e-12, atol=1e-12):
+        raise ValueError(f"{name}: complex poles must come in conjugate pairs, got {list(values)}")
+    if np.any(poles.real >= 0):
+        raise ValueError(f"{name}: every pole needs a negative real part (Hurwitz), got {list(values)}")
+    return poles if np.any(poles.imag != 0) else poles.real
+
+
+def _place(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    distinct = len(np.unique(np.round(poles, 12))) == len(poles)
+    gain = control.place(A, B, poles) if distinct else control.acker(A, B, poles)
+    return np.real_if_close(np.asarray(gain, dtype=complex)).astype(float).ravel()
+
+
+def _clean(gain: np.ndarray, digits: int | None) -> np.ndarray:
+    if digits is None:
+        return gain
+    out = np.array([float(f"{g:.{digits}g}") for g in gain])
+    return out
+
+
+def _verify(A: np.ndarray, poles: np.ndarray, what: str) -> None:
+    got = np.sort_complex(np.linalg.eigvals(A))
+    want = np.sort_complex(np.asarray(poles, dtype=complex))
+    scale = max(1.0, float(np.abs(want).max()))
+    # repeated poles are sensitive (an m-fold pole moves like eps^(1/m)): compare polynomials
+    if not np.allclose(np.poly(got), np.poly(want), rtol=1e-8, atol=1e-8 * scale ** len(want)):
+        raise ArithmeticError(f"{what}: placed eigenvalues {got} do not match the requested {want}")
+
+
+def feedback_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
+    """State-feedback gain ``K = (k_n, ..., k_1)`` placing the eigenvalues of ``A1 = A0 - B Kᵀ``.
+
+    Parameters
+    ----------
+    poles : sequence of n numbers (complex in conjugate pairs)
+        Desired eigenvalues of A1 (roots of ``s^n + k_1 s^(n-1) + ... + k_n``), 1/s.
+    digits : int or None, default 12
+        Significant digits kept (``None``: the raw floats); rounding removes
+        the last-bit noise of the placement so that e.g. poles (-20, -50)
+        give exactly ``K = (1000, 70)``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    p = parse_poles(poles, "poles")
+    n = p.size
+    K = _clean(_place(shift_matrix(n), input_vector(n), p), digits)
+    _verify(shift_matrix(n) - input_vector(n) @ K.reshape(1, n), p, "feedback gain K")
+    return K
+
+
+def observer_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
+    """Realisable observer gain ``K0`` placing the eigenvalues of ``A2 = A0 - K0 Cᵀ``.
+
+    Placed by duality on ``(A0ᵀ, C)``.  The result is in the *realisable*
+    convention (spec §5): ``det(sI - A2) = s^n + K0[0] s^(n-1) + ... + K0[n-1]``.
+
+    Parameters
+    ----------
+    poles : sequence of n numbers (complex in conjugate pairs)
+        Desired observer-error eigenvalues, 1/s.
+    digits : int or None, default 12
+        Significant digits kept, as in :func:`feedback_gain`.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    p = parse_poles(poles, "observer poles")
+    n = p.size
+    K0 = _clean(_place(shift_matrix(n).T, output_vector(n), p), digits)
+    _verify(shift_matrix(n) - K0.reshape(n, 1) @ output_vector(n).T, p, "observer gain K0")
+    return K0
+
+
+def spr_observer_poles(alpha: float, n: int, fast: float) -> np.ndarray:
+    """Observer poles that make ``H(s)L(s)`` SPR by construction.
+
+    With ``n - 1`` poles at ``-α`` and one real pole at ``-fast``,
+    ``det(sI - A2) = (s + α)^(n-1) (s + fast)``, so
+    ``H(s)L(s) = (s + α)^(n-1) / det(sI - A2) = 1/(s + fast)``, which is SPR
+    for every ``fast > 0``.
+
+    Parameters
+    ----------
+    alpha : float
+        ``α > 0`` of ``L(s) = (s + α)^(n-1)``, 1/s.
+    n : int
+        Plant order.
+    fast : float
+        The remaining pole is placed at ``-fast`` (``fast > 0``), 1/s.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    alpha, fast = float(alpha), float(fast)
+    if not alpha > 0 or not fast > 0:
+        raise ValueError(f"alpha and fast must be > 0, got alpha={alpha}, fast={fast}")
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    return np.array([-alpha] * (n - 1) + [-fast])

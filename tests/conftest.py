@@ -1,0 +1,30 @@
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = ROOT / "design"
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture
+def trolley_doc():
+    return json.loads((DESIGNS / "trolley.json").read_text())
+
+
+@pytest.fixture
+def third_doc():
+    return json.loads((DESIGNS / "third_order.json").read_text())
+
+
+@pytest.fixture
+def write_doc(tmp_path):
+    """Write a document (dict or raw text) to a temporary file and return its path."""
+    def _write(doc, name="design.json"):
+        p = tmp_path / name
+        p.write_text(doc if isinstance(doc, str) else json.dumps(doc))
+        return p
+    return _write
