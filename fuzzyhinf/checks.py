@@ -35,7 +35,7 @@ def hurwitz_exact(coefficients) -> bool:
     bool
         True when every root has a strictly negative real part.
     """
-    return spr.is_hurwitz_exact([1, *coefficients])
+    return spr._routh_first_column([sympy.Integer(1), *(spr.as_rational(c, 'coefficient') for c in coefficients)])[0]
 
 
 @dataclass

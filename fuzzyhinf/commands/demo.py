@@ -1,0 +1,84 @@
+"""``fuzzyhinf demo [--out DIR] [--designs FILE ...]``: the README's main job.
+
+Runs ``check-spr`` and case A on each shipped design (``design/trolley.json``
+and ``design/third_order.json``), prints the verdicts and metrics and writes the run
+figures as PNG into a folder it names.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..design import DesignError, load_design
+
+
+def shipped_designs() -> list[Path]:
+    """The example designs ``trolley.json`` and ``third_order.json``.
+
+    Looked up in ``./design`` and then in the ``design/`` folder of the
+    checkout fuzzyhinf is installed from (editable install).
+    """
+    names = ("trolley.json", "third_order.json")
+    for folder in (Path.cwd() / "design", Path(__file__).resolve().parents[2] / "design"):
+        if all((folder / n).is_file() for n in names):
+            return [folder / n for n in names]
+    raise DesignError("--designs", None, "design files: the shipped examples were not found in ./design "
+                      "or next to the installed package; pass --designs FILE ...")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("demo", help="check and simulate the paper's two examples, write figures",
+                              description=__doc__.splitlines()[0].split(": ", 1)[1])
+    p.add_argument("--out", default="fuzzyhinf-demo", help="folder for the figures (default: ./fuzzyhinf-demo)")
+    p.add_argument("--designs", nargs="+", default=None, help="design files (default: the shipped examples)")
+    p.add_argument("--json", action="store_true", help="print one JSON object with every verdict and metric")
+    p.set_defaults(func=handler)
+
+
+def handler(args: argparse.Namespace) -> int:
+    from ..checks import check_design
+    from ..plotting import run_figures, save_figure
+    from ..simulation import SimulationDiverged, simulate
+
+    out = Path(args.out)
+    paths = [Path(p) for p in args.designs] if args.designs else shipped_designs()
+    designs = [load_design(p) for p in paths]
+    summary, ok = [], True
+    for d in designs:
+        check = check_design(d)
+        entry = {"design": d.name, "file": str(d.source), "check_spr": {
+            k: check.to_dict()[k] for k in ("passed", "spr", "A1_hurwitz", "A2_hurwitz", "error_loop_stable",
+                                            "convention", "K0_realizable")}}
+        if not args.json:
+            v = entry["check_spr"]
+            print(f"[{d.name}] check-spr: {'PASS' if check.passed else 'FAIL'} (SPR {v['spr']}, "
+                  f"A1 Hurwitz {v['A1_hurwitz']}, A2 Hurwitz {v['A2_hurwitz']}, "
+                  f"{d.observer_form}-form error loop stable {v['error_loop_stable']}; "
+                  f"K0' = {v['K0_realizable']})")
+        ok &= check.passed
+        try:
+            result = simulate(d, case="A")
+        except SimulationDiverged as exc:
+            entry["case_A"] = {"diverged": True, "message": str(exc)}
+            ok = False
+            if not args.json:
+                print(f"[{d.name}] case A: diverged: {exc}")
+        else:
+            s = result.summary()
+            entry["case_A"] = {k: s.get(k) for k in ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")}
+            files = []
+            for key, fig in run_figures(result).items():
+                files.append(str(save_figure(fig, out / f"{d.name}_caseA_{key}.png")))
+            entry["figures"] = files
+            if not args.json:
+                m = entry["case_A"]
+                ts = "not settled" if m["Ts"] is None else f"{m['Ts']:.4g} s"
+                print(f"[{d.name}] case A: MSE {m['MSE']:.4g}  MSEhat {m['MSEhat']:.4g}  "
+                      f"J1 {m['J1']:.4g}  J2 {m['J2']:.4g}  Ts {ts}")
+        summary.append(entry)
+    if args.json:
+        print(json.dumps({"out": str(out), "designs": summary}, indent=2))
+    else:
+        print(f"figures written to {out.resolve()}/")
+    return 0 if ok else 1
