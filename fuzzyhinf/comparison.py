@@ -1,0 +1,249 @@
+"""The paper's comparison: OH∞IAZTSFC against OIAFTSFC over cases A–G (Tables 1–2).
+
+:func:`competitor_of` turns a design into its OIAFTSFC twin (spec §11: same
+plant, observer form, gains, filters and adaptation; first-order TS
+approximators over x̂; no H∞ and no compensation term).  :func:`compare`
+runs both over the cases and returns a :class:`Comparison` whose table gives
+MSE, MSÊ, J1, J2 and Ts per controller and case, and the improvement of the
+proposed method, ``100·(competitor − proposed)/competitor`` (positive: the
+proposed controller is lower, as the paper states its results).  The
+paper's own claimed improvements (seed, Section 6) are kept in
+:data:`PAPER_CLAIMS` for reference; they are printed beside the measured
+values, never used to produce them.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Sequence
+
+from .design import Design
+
+__all__ = ["METRICS", "CASES", "PAPER_CLAIMS", "Run", "Comparison", "competitor_of", "compare",
+           "improvement", "format_table"]
+
+METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts")
+CASES = ("A", "B", "C", "D", "E", "F", "G")
+METRIC_LABELS = {"MSE": "MSE", "MSEhat": "MSÊ", "J1": "J1", "J2": "J2", "Ts": "Ts"}
+
+#: Improvements (%) of OH∞IAZTSFC over OIAFTSFC claimed in the paper's text
+#: (Section 6.1 for the trolley, 6.2 for the third-order system), in the
+#: order MSE, MSÊ, J1, J2, Ts.  The trolley's case F MSÊ is "no significant
+#: change (1.9 %)"; its sign is not stated.
+PAPER_CLAIMS = {
+    "trolley": {
+        "A": (60.3, 32.7, 2.9, 75.0, 48.6),
+        "B": (60.3, 32.7, 2.9, 74.9, 48.6),
+        "C": (60.3, 32.7, 2.8, 75.0, 48.1),
+        "D": (60.2, 32.7, 2.9, 79.3, 48.1),
+        "E": (98.2, 29.6, 62.7, 88.1, 29.0),
+        "F": (88.5, 1.9, 29.5, 86.3, 95.7),
+        "G": (59.7, 29.5, 13.4, 73.6, 97.2),
+    },
+    "third_order": {
+        "A": (36.6, 35.9, 70.0, 85.4, 36.3),
+        "B": (37.9, 37.0, 23.7, 68.4, 40.5),
+        "C": (36.4, 35.5, 79.4, 85.4, 53.1),
+        "D": (30.5, 30.1, 68.6, 53.3, 49.8),
+        "E": (33.3, 32.7, 42.8, 78.5, 48.3),
+        "F": (23.4, 23.1, 18.7, 36.0, 53.5),
+        "G": (35.2, 34.4, 69.5, 91.7, 48.9),
+    },
+}
+
+
+def competitor_of(design: Design) -> Design:
+    """The OIAFTSFC twin of a design (spec §11).
+
+    Same document with ``controller.kind = "oiaftsfc"`` and the fuzzy
+    partition restricted to the x̂ inputs (the first n entries of
+    ``fuzzy.inputs``), so the rule antecedents use the design's x̂
+    universes.  Scalar ``theta_f0``/``theta_g0`` carry over (θ_g(0) has
+    θ_g0 in each rule's constant-term entry and 0 in the affine entries);
+    per-rule lists cannot, and are replaced by their mean with a note in the
+    document.
+
+    Parameters
+    ----------
+    design : Design
+        A proposed-controller (``"ohinf"``) design.
+
+    Returns
+    -------
+    Design
+    """
+    if design.kind == "oiaftsfc":
+        return design
+    doc = design.to_document()
+    n = design.n
+    changes = {"name": design.name, "controller": {"kind": "oiaftsfc"},
+               "fuzzy": {"inputs": doc["fuzzy"]["inputs"][:n]}}
+    fz = doc["fuzzy"]
+    if "g_inputs" in fz:
+        changes["fuzzy"]["g_inputs"] = fz["g_inputs"][:n]
+    ad = doc["adaptation"]
+    for key in ("theta_f0", "theta_g0"):
+        if isinstance(ad[key], list):
+            changes.setdefault("adaptation", {})[key] = sum(float(v) for v in ad[key]) / len(ad[key])
+    new = design.with_changes(changes)
+    return new
+
+
+def improvement(proposed: float | None, competitor: float | None) -> float | None:
+    """``100·(competitor − proposed)/competitor``, %; None when undefined."""
+    if proposed is None or competitor is None or competitor == 0:
+        return None
+    if not (math.isfinite(proposed) and math.isfinite(competitor)):
+        return None
+    return 100.0 * (competitor - proposed) / competitor
+
+
+@dataclass
+class Run:
+    """Metrics of one run (or how it failed)."""
+
+    controller: str
+    case: str
+    metrics: dict = field(default_factory=dict)
+    diverged: bool = False
+    message: str = ""
+
+    def value(self, key: str):
+        return None if self.diverged else self.metrics.get(key)
+
+    def to_dict(self) -> dict:
+        return {"controller": self.controller, "case": self.case, "diverged": self.diverged,
+                "message": self.message, **{k: self.value(k) for k in (*METRICS, "MSEtilde")}}
+
+
+@dataclass
+class Comparison:
+    """Both controllers over a set of cases for one design."""
+
+    design: str
+    cases: tuple
+    seed: int
+    proposed: dict
+    competitor: dict
+
+    def rows(self) -> list[dict]:
+        """One dict per case with both controllers' metrics, the improvements and the paper's claims."""
+        claims = PAPER_CLAIMS.get(self.design, {})
+        out = []
+        for c in self.cases:
+            p, q = self.proposed[c], self.competitor[c]
+            claim = claims.get(c)
+            out.append({
+                "case": c,
+                "proposed": p.to_dict(),
+                "competitor": q.to_dict(),
+                "improvement": {k: improvement(p.value(k), q.value(k)) for k in METRICS},
+                "paper_claim": None if claim is None else dict(zip(METRICS, claim)),
+            })
+        return out
+
+    def to_dict(self) -> dict:
+        return {"design": self.design, "seed": self.seed, "cases": list(self.cases),
+                "improvement_definition": "100*(competitor - proposed)/competitor; positive = proposed lower",
+                "rows": self.rows()}
+
+
+def _progress(i: int, total: int, label: str, stream=None) -> None:
+    stream = stream or sys.stderr
+    width = 24
+    done = int(width * i / total)
+    bar = "#" * done + "-" * (width - done)
+    end = "\r" if stream.isatty() and i < total else "\n"
+    stream.write(f"[{bar}] {i}/{total} {label}".ljust(70) + end)
+    stream.flush()
+
+
+def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
+            progress: bool | Callable = False, **simulate_options) -> Comparison:
+    """Run the proposed controller and the competitor over ``cases``.
+
+    Parameters
+    ----------
+    design : Design
+        A proposed-controller design; its competitor is :func:`competitor_of`.
+    cases : iterable of str, default "A".."G"
+        Case letters (each may be a combination such as ``"D+F"``).
+    seed : int, default 0
+        Seed of every run (both controllers see the same noise and arrivals).
+    progress : bool or callable, default False
+        Print a progress bar on stderr (or call ``progress(i, total, label)``).
+    **simulate_options
+        Passed to :func:`fuzzyhinf.simulate` (``T``, ``compile`` ...).
+
+    Returns
+    -------
+    Comparison
+    """
+    from .simulation import SimulationDiverged, simulate
+
+    cases = tuple(cases)
+    rival = competitor_of(design)
+    total = 2 * len(cases)
+    report = progress if callable(progress) else (_progress if progress else None)
+    results = {"proposed": {}, "competitor": {}}
+    i = 0
+    for c in cases:
+        for role, d in (("proposed", design), ("competitor", rival)):
+            label = f"{design.name} {role} case {c}"
+            if report:
+                report(i, total, label)
+            try:
+                r = simulate(d, case=c, seed=seed, **simulate_options)
+            except SimulationDiverged as exc:
+                results[role][c] = Run(role, c, diverged=True, message=str(exc))
+            else:
+                results[role][c] = Run(role, c, metrics={k: getattr(r, k) for k in (*METRICS, "MSEtilde")})
+            i += 1
+    if report:
+        report(total, total, f"{design.name} done")
+    return Comparison(design.name, cases, seed, results["proposed"], results["competitor"])
+
+
+def _fmt(value, kind: str = "g") -> str:
+    if value is None:
+        return "—"
+    if kind == "pct":
+        return f"{value:+.1f}"
+    return f"{value:.4g}"
+
+
+def format_table(comparison: Comparison, markdown: bool = False) -> str:
+    """The paper's table form: per case, both controllers' metrics, the improvement and the claim.
+
+    ``Ts`` is "not settled" when the output never stays in the ±2 % band;
+    a diverged run is shown as "diverged".
+    """
+    head = ["case", "controller", *[METRIC_LABELS[m] for m in METRICS]]
+    lines = []
+    for row in comparison.rows():
+        for role, name in (("proposed", "OH∞IAZTSFC"), ("competitor", "OIAFTSFC")):
+            r = row[role]
+            if r["diverged"]:
+                cells = ["diverged"] + [""] * (len(METRICS) - 1)
+            else:
+                cells = [_fmt(r[m]) if not (m == "Ts" and r[m] is None) else "not settled" for m in METRICS]
+            lines.append([row["case"], name, *cells])
+        lines.append([row["case"], "improvement %", *[_fmt(row["improvement"][m], "pct") for m in METRICS]])
+        claim = row["paper_claim"]
+        lines.append([row["case"], "paper claims %",
+                      *([_fmt(claim[m], "pct") for m in METRICS] if claim else ["—"] * len(METRICS))])
+    if markdown:
+        out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        out += ["| " + " | ".join(r) + " |" for r in lines]
+        return "\n".join(out)
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *lines)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    out = [fmt.format(*head), fmt.format(*["-" * w for w in widths])]
+    prev = None
+    for r in lines:
+        if prev is not None and r[0] != prev:
+            out.append("")
+        out.append(fmt.format(*r))
+        prev = r[0]
+    return "\n".join(out)
