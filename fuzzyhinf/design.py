@@ -348,6 +348,12 @@ class Design:
         return int(np.prod([fi.sets for fi in self.fuzzy_inputs]))
 
     @property
+    def regressor_size(self) -> int:
+        """Length of θ_f (and of ξ_f): ``M`` for the proposed controller, ``M (n+m+1)``
+        for the first-order competitor (spec §11)."""
+        return self.rules * ((self.n + self.m + 1) if self.kind == "oiaftsfc" else 1)
+
+    @property
     def steps(self) -> int:
         """Number of RK4 steps ``N = round(T/dt)``."""
         return int(round(self.T / self.dt))

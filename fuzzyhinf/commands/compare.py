@@ -31,6 +31,8 @@ def register(subparsers) -> None:
                     "and the paper's claimed improvement beside it.")
     p.add_argument("design")
     p.add_argument("--cases", nargs="+", default=None, metavar="C", help="case letters (default: A B C D E F G)")
+    p.add_argument("--T", type=float, default=None, metavar="SECONDS",
+                   help="simulation horizon (default: the design's simulation.T)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random cases D and E (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
@@ -45,7 +47,8 @@ def handler(args: argparse.Namespace) -> int:
 
     design = load_design(args.design)
     cases = parse_cases(args.cases, design)
-    result = compare(design, cases, seed=args.seed, progress=not args.no_progress)
+    opts = {} if args.T is None else {"T": args.T}
+    result = compare(design, cases, seed=args.seed, progress=not args.no_progress, **opts)
     data = result.to_dict()
     text = format_table(result, markdown=args.markdown)
     if args.out:

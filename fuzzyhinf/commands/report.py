@@ -13,6 +13,8 @@ def register(subparsers) -> None:
                     "DIR/report.md and DIR/figures/*.png.")
     p.add_argument("design")
     p.add_argument("--cases", nargs="+", default=["A"], metavar="C", help="cases to simulate (default: A)")
+    p.add_argument("--T", type=float, default=None, metavar="SECONDS",
+                   help="simulation horizon (default: the design's simulation.T)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
     p.set_defaults(func=handler)
@@ -25,6 +27,7 @@ def handler(args: argparse.Namespace) -> int:
 
     design = load_design(args.design)
     cases = parse_cases(args.cases, design)
-    files = write_report(design, args.output, cases, seed=args.seed, progress=_progress)
+    opts = {} if args.T is None else {"T": args.T}
+    files = write_report(design, args.output, cases, seed=args.seed, progress=_progress, **opts)
     print(f"wrote {files.html} ({len(files.figures)} figures) and {files.markdown}")
     return 0
