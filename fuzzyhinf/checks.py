@@ -14,7 +14,6 @@ from typing import Any
 
 import control
 import numpy as np
-import sympy
 
 from . import linear, spr
 from .design import Design, DesignError, to_json_number
@@ -35,7 +34,7 @@ def hurwitz_exact(coefficients) -> bool:
     bool
         True when every root has a strictly negative real part.
     """
-    return spr._routh_first_column([sympy.Integer(1), *(spr.as_rational(c, 'coefficient') for c in coefficients)])[0]
+    return spr.is_hurwitz_exact([1, *coefficients])
 
 
 @dataclass
