@@ -173,7 +173,7 @@ def _exact(value: Any, field: str) -> sympy.Rational:
 def to_json_number(value: Any):
     """A JSON-ready number for an exact or float value.
 
-    Integers stay integers; a Rational with a finite decimal expansion becomes
+    Integers (and integer-valued floats) become integers; a Rational with a finite decimal expansion becomes
     a float whose shortest repr is that decimal; other ratios become a string
     ``"p/q"`` (which the schema accepts and reads back exactly).
     """
@@ -182,7 +182,7 @@ def to_json_number(value: Any):
     if isinstance(value, (int, np.integer)):
         return int(value)
     if isinstance(value, (float, np.floating)):
-        return float(value)
+        return int(value) if float(value).is_integer() and abs(value) < 2**53 else float(value)
     r = sympy.Rational(value) if not isinstance(value, Fraction) else sympy.Rational(value.numerator, value.denominator)
     if r.q == 1:
         return int(r.p)

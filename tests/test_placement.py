@@ -74,3 +74,16 @@ def test_cli_design_validate(capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["K0_written"] == [50, 300, 1500] and info["K0_realizable"] == [150, 5700, 52100]
     assert info["rules"] == 81
+
+
+def test_cli_design_place_complex_poles(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    assert main(["design", "place", str(DESIGNS / "third_order.json"), "--poles", "-2+1j", "-2-1j", "-96",
+                 "--observer-poles", "-7", "-7", "-40", "-o", str(a)]) == 0
+    assert main(["design", "place", str(DESIGNS / "third_order.json"), "--poles=-2+1j,-2-1j,-96",
+                 "--observer-poles", "-7,-7,-40", "-o", str(b)]) == 0
+    da, db = load_design(a), load_design(b)
+    # (s^2 + 4 s + 5)(s + 96) = s^3 + 100 s^2 + 389 s + 480;  (s + 7)^2 (s + 40) = s^3 + 54 s^2 + 609 s + 1960
+    assert da.K == db.K == (480, 389, 100)
+    assert da.observer_gain == db.observer_gain == (54, 609, 1960)
+    assert "poles of A1 -2+1j -2-1j -96" in da.document["description"]

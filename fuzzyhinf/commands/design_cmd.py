@@ -3,9 +3,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import re
 
 from ..design import DesignError, load_design, save_design, to_json_number
+
+
+_NUM = r"(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?"
+_ONE = rf"{_NUM}([+-]{_NUM}j)?"
+_POLE = re.compile(rf"^-{_ONE}(,[+-]?{_ONE})*,?$")
+
+
+def _poles(values) -> list[str]:
+    """Pole arguments, given as separate words or comma-separated."""
+    return [p for v in values for p in v.split(",") if p.strip()]
 
 
 def register(subparsers) -> None:
@@ -30,6 +40,8 @@ def register(subparsers) -> None:
     pl.add_argument("--alpha", type=str, default=None, help="alpha of L(s) = (s+alpha)^(n-1) (default: BASE's)")
     pl.add_argument("--name", default=None, help="design name (default: BASE's name + '-placed')")
     pl.add_argument("-o", "--output", required=True, help="design file to write (atomically)")
+    # let "-2+1j" and "-1e3" be values, not options (argparse only knows plain negative numbers)
+    pl._negative_number_matcher = _POLE
     pl.set_defaults(func=place_handler)
 
     va = sub.add_parser("validate", help="validate a design file and show how K0 is read",
@@ -46,6 +58,9 @@ def place_handler(args: argparse.Namespace) -> int:
 
     base = load_design(args.base)
     n = base.n
+    args.poles = _poles(args.poles)
+    if args.observer_poles is not None:
+        args.observer_poles = _poles(args.observer_poles)
     if len(args.poles) != n:
         raise DesignError("--poles", args.poles, f"{n} poles (the plant order n of {args.base})")
     alpha = base.alpha
@@ -67,8 +82,11 @@ def place_handler(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise DesignError("--poles" if "observer" not in str(exc) else "--observer-poles",
                           args.observer_poles if "observer" in str(exc) else args.poles, str(exc)) from None
+    obs = args.observer_poles if args.observer_poles is not None else f"n-1 at -alpha, one at -{args.spr_observer}"
     changes = {
         "name": args.name or f"{base.name}-placed",
+        "description": f"Placed by 'fuzzyhinf design place' from {args.base}: poles of A1 {' '.join(args.poles)}; "
+                       f"observer poles {' '.join(obs) if isinstance(obs, list) else obs}.",
         "controller": {"K": [to_json_number(k) for k in K], "K0": [to_json_number(k) for k in K0],
                        "observer_convention": "realizable", "alpha": to_json_number(alpha)},
     }
