@@ -1,0 +1,191 @@
+"""Benchmark: one 10 000-step trolley case-A run (T = 1 s, dt = 1e-4 s).
+
+Compares, in one process,
+
+1. fuzzyhinf (closed loop in CasADi SX, RK4 chunks compiled to C),
+2. a plain NumPy RK4 loop of the same equations written out below (the
+   baseline; the only NumPy copy of the closed loop in the project), and
+3. python-control: ``control.nlsys`` + ``control.input_output_response`` on
+   the same right-hand side (the CasADi ``rhs`` Function wrapped in a Python
+   callback), with SciPy's RK45 on the same output grid,
+
+and prints the median wall time of repeated runs after a warm-up, the ratios,
+the build + compile time (cold cache) and the peak memory.
+
+Run from the repository root::
+
+    PYTHONPATH=. /work/venv/bin/python benchmarks/bench_simulate.py [--repeat 5]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import resource
+import statistics
+import tempfile
+import time
+import tracemalloc
+
+import control
+import numpy as np
+
+from fuzzyhinf.closedloop import ClosedLoop
+from fuzzyhinf.design import load_design
+from fuzzyhinf.integrator import RK4Integrator
+from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
+from fuzzyhinf.simulation import clear_build_cache, simulate
+
+DESIGN = "design/trolley.json"
+
+
+def median_time(fun, repeat: int, warmup: int = 1):
+    for _ in range(warmup):
+        fun()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fun()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+# --- baseline: the trolley closed loop (error-form observer, case A) in NumPy -----------
+def numpy_rhs_factory(design):
+    K = design.K_array
+    K0 = design.observer_gain_array
+    lam = float(design.lam)
+    g1, g2 = float(design.gamma[0]), float(design.gamma[1])
+    Mf, Mg, eps = design.M_f, design.M_g, design.epsilon
+    PK = compensation_matrix(state_feedback_matrix(design.K), design.Q0) @ K0
+    centres = [np.linspace(fi.lo, fi.hi, fi.sets) for fi in design.fuzzy_inputs]
+    widths = [fi.width for fi in design.fuzzy_inputs]
+    fil = control.tf2ss(control.tf([1.0], [1.0, float(design.alpha)]))
+    Af, Bf, Cf = float(fil.A[0, 0]), float(fil.B[0, 0]), float(fil.C[0, 0])
+    kp, km, fr = 10.0, 1.0, 200.0  # trolley k, m, f
+    yd = float(design.reference.get("value", 1.0))
+    M = 27
+
+    def rhs(t, s):
+        x, xh, u = s[0:2], s[2:4], s[4]
+        thf, thg, zf = s[5:5 + M], s[5 + M:5 + 2 * M], s[5 + 2 * M:5 + 3 * M]
+        et1 = xh[0] - x[0]
+        ehat = np.array([yd, 0.0]) - xh
+        z = (xh[0], xh[1], u)
+        w = []
+        for j in range(3):
+            a = -((z[j] - centres[j]) / widths[j]) ** 2
+            e = np.exp(a - a.max())
+            w.append(e / e.sum())
+        xi = np.einsum("i,j,k->ijk", w[0], w[1], w[2]).ravel()
+        fhat, ghat = thf @ xi, thg @ xi
+        uh = -et1 / lam
+        us = -PK @ ehat
+        Ke = K @ ehat
+        v = (-fhat + 0.0 + Ke - uh - us) / ghat
+        dx = [x[1], -(kp / km) * x[0] - (fr / km) * x[1] + (kp / km) * u + (fr / km) * v]
+        dxh = [xh[1] - K0[0] * et1, 0.0 + Ke - K0[1] * et1]
+        xif = Cf * zf
+        dz = Af * zf + Bf * xi
+        dthf = -g1 * et1 * xif
+        if thf @ thf >= Mf ** 2 and et1 * (thf @ xif) < 0:
+            dthf = dthf + g1 * et1 * thf * (thf @ xif) / (thf @ thf)
+        dthg = -g2 * et1 * xif * v
+        if thg @ thg >= Mg ** 2 and et1 * (thg @ xif) * v < 0:
+            dthg = dthg + g2 * et1 * v * thg * (thg @ xif) / (thg @ thg)
+        dthg = np.where((thg <= eps) & (dthg < 0), 0.0, dthg)
+        return np.concatenate([dx, dxh, [v], dthf, dthg, dz])
+
+    return rhs
+
+
+def numpy_rk4(rhs, s0, dt, N):
+    out = np.empty((N + 1, s0.size))
+    s = s0.copy()
+    out[0] = s
+    for k in range(N):
+        t = k * dt
+        k1 = rhs(t, s)
+        k2 = rhs(t + dt / 2, s + dt / 2 * k1)
+        k3 = rhs(t + dt / 2, s + dt / 2 * k2)
+        k4 = rhs(t + dt, s + dt * k3)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[k + 1] = s
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5, help="timed repetitions of the fuzzyhinf run (median)")
+    ap.add_argument("--repeat-slow", type=int, default=3, help="timed repetitions of the baselines")
+    args = ap.parse_args()
+
+    design = load_design(DESIGN)
+    N, dt = design.steps, design.dt
+
+    # build + compile, cold cache
+    with tempfile.TemporaryDirectory() as cache:
+        t0 = time.perf_counter()
+        cl = ClosedLoop(design)
+        t1 = time.perf_counter()
+        integ = RK4Integrator(cl, dt, chunk=1000, compile=True, cache=cache)
+        t2 = time.perf_counter()
+        t3 = time.perf_counter()
+        RK4Integrator(cl, dt, chunk=1000, compile=True, cache=cache)  # warm cache: codegen + load only
+        t4 = time.perf_counter()
+    print(f"build SX closed loop: {t1 - t0:.3f} s; RK4 chunk codegen + gcc + load (cold cache): {t2 - t1:.3f} s; "
+          f"total {t2 - t0:.3f} s; warm-cache rebuild {t4 - t3:.3f} s")
+
+    clear_build_cache()
+    simulate(design, "A")  # warm-up (fills the process and disk caches)
+    t_fz, res = median_time(lambda: simulate(design, "A"), args.repeat)
+    tracemalloc.start()  # separately: tracemalloc slows Python down, so not during the timed runs
+    simulate(design, "A")
+    _, py_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss_fz = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    s0 = ClosedLoop(design).initial_state()
+    integ_c = RK4Integrator(cl, dt, compile=True)
+    t_int, _ = median_time(lambda: integ_c.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), design.x0[0]),
+                           args.repeat)
+    print(f"fuzzyhinf simulate (compiled, {res.backend}): median {t_fz * 1e3:.1f} ms "
+          f"(integrator alone {t_int * 1e3:.1f} ms, {t_int / N * 1e6:.2f} us/step)")
+    print(f"  peak memory: process RSS {rss_fz:.0f} MB (ru_maxrss after the fuzzyhinf runs); "
+          f"Python allocations (tracemalloc) {py_peak / 2 ** 20:.1f} MB")
+
+    rhs = numpy_rhs_factory(design)
+    t_np, traj_np = median_time(lambda: numpy_rk4(rhs, s0, dt, N), args.repeat_slow, warmup=0)
+    ref = np.column_stack([res.x, res.xhat, res.u, res.theta_f, res.theta_g, ClosedLoop(design).block(
+        integ_c.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), design.x0[0]).states, "zf")])
+    print(f"NumPy RK4 loop: median {t_np:.3f} s; max |difference| to fuzzyhinf over the trajectory "
+          f"{np.abs(traj_np - ref).max():.3e}")
+
+    rhs_cas = cl.rhs
+    p_meas = np.array([0.0, 1.0, 0.0])
+    counter = {"n": 0}
+
+    def updfcn(t, x, u, params):
+        counter["n"] += 1
+        return np.asarray(rhs_cas(t, x, p_meas)).ravel()
+
+    sys = control.nlsys(updfcn, None, states=cl.state_size, inputs=0, outputs=cl.state_size, name="trolley")
+    t_grid = dt * np.arange(N + 1)
+
+    def run_ct():
+        counter["n"] = 0
+        return control.input_output_response(sys, t_grid, 0, s0, solve_ivp_method="RK45",
+                                             solve_ivp_kwargs={"rtol": 1e-8, "atol": 1e-10})
+
+    t_ct, resp = median_time(run_ct, args.repeat_slow, warmup=0)
+    y_ct = np.asarray(resp.states)[0]
+    print(f"python-control nlsys + input_output_response (RK45, rtol 1e-8, atol 1e-10, {counter['n']} RHS calls): "
+          f"median {t_ct:.3f} s; max |y difference| {np.abs(y_ct - res.y).max():.3e}")
+
+    print()
+    print(f"speed-up vs NumPy loop:      {t_np / t_fz:7.1f}x  (integrator alone {t_np / t_int:.1f}x)")
+    print(f"speed-up vs python-control:  {t_ct / t_fz:7.1f}x  (integrator alone {t_ct / t_int:.1f}x)")
+    print(f"peak RSS of the whole benchmark process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+    assert math.isfinite(t_fz)
+
+
+if __name__ == "__main__":
+    main()

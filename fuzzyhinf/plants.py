@@ -1,0 +1,218 @@
+"""Plant models of the class of spec §1, as symbolic CasADi objects.
+
+A plant of order ``n`` whose dynamics contain the ``m``-th input derivative:
+
+    x_i' = x_{i+1}  (i = 1..n−1),   x_n' = f(x, ū) + g(x, ū) u^(m) + d(t),   y = x_1,
+
+with ``ū = (u, u', ..., u^(m−1))``.  A :class:`Plant` holds ``f`` and ``g`` as
+Python functions of CasADi SX symbols, so the closed loop
+(:mod:`fuzzyhinf.closedloop`) builds every signal from one expression.
+
+Registering a plant of your own
+-------------------------------
+Write a factory ``factory(params) -> Plant`` and register it under a name;
+a design then selects it with ``"plant": {"model": NAME, "params": {...}}``::
+
+    import casadi as ca
+    from fuzzyhinf.plants import Plant, register_plant
+
+    def pendulum(params):
+        p = {"a": 9.81, "b": 0.1, "c": 1.0}           # documented defaults
+        p.update(params)                               # unknown keys rejected by get_plant
+        return Plant(
+            name="pendulum", n=2, m=1, params=p,
+            f=lambda x, ubar: -p["a"] * ca.sin(x[0]) - p["b"] * x[1] + ubar[0],
+            g=lambda x, ubar: p["c"] + 0 * x[0],
+        )
+
+    register_plant("pendulum", pendulum, defaults={"a": 9.81, "b": 0.1, "c": 1.0})
+
+``f(x, ubar)`` and ``g(x, ubar)`` receive SX columns of length n and m and
+must return scalar SX expressions built from CasADi operations (``ca.sin``,
+``ca.cos``, ``ca.exp``, ``**``, ``ca.if_else``, ...); ``g`` must be positive on
+the operating set (spec §1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import casadi as ca
+
+from .design import DesignError
+
+__all__ = ["Plant", "register_plant", "get_plant", "known_plants", "plant_defaults",
+           "trolley", "third_order"]
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A plant of the class of spec §1.
+
+    Attributes
+    ----------
+    name : str
+        Registry name.
+    n : int
+        Plant order (number of states, ``y = x_1``).
+    m : int
+        Order of the highest input derivative (``v = u^(m)`` is the control).
+    f, g : callable
+        ``f(x, ubar) -> SX`` and ``g(x, ubar) -> SX`` with ``x`` an SX column of
+        length n and ``ubar = (u, ..., u^(m−1))`` an SX column of length m;
+        scalar results.
+    params : dict of str to float
+        The parameter values used (defaults merged with the design's).
+    """
+
+    name: str
+    n: int
+    m: int
+    f: Callable
+    g: Callable
+    params: dict = field(default_factory=dict)
+
+    def dynamics(self, x, ubar, v, d=0.0) -> ca.SX:
+        """Right-hand side ``x'`` of the plant, SX column of length n.
+
+        Parameters
+        ----------
+        x : SX (n, 1)
+            Plant state.
+        ubar : SX (m, 1)
+            ``(u, ..., u^(m−1))`` as seen by the plant.
+        v : SX scalar
+            ``u^(m)`` as seen by the plant.
+        d : SX scalar or float
+            Additive disturbance ``d(t)`` on ``x_n'``.
+        """
+        x = ca.SX(x)
+        rows = [x[i + 1] for i in range(self.n - 1)]
+        rows.append(self.f(x, ubar) + self.g(x, ubar) * v + d)
+        return ca.vertcat(*rows)
+
+    def functions(self):
+        """``(f, g)`` as ``casadi.Function`` objects ``(x, ubar) -> scalar`` for NumPy use."""
+        x = ca.SX.sym("x", self.n)
+        ub = ca.SX.sym("ubar", self.m)
+        return (ca.Function("f", [x, ub], [ca.SX(self.f(x, ub))], ["x", "ubar"], ["f"]),
+                ca.Function("g", [x, ub], [ca.SX(self.g(x, ub))], ["x", "ubar"], ["g"]))
+
+
+_REGISTRY: dict[str, tuple[Callable, dict]] = {}
+
+
+def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mapping | None = None,
+                   replace: bool = False) -> None:
+    """Register a plant model under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Value of the design field ``plant.model`` that selects it.
+    factory : callable
+        ``factory(params: dict) -> Plant``; receives the defaults updated with
+        the design's ``plant.params``.
+    defaults : mapping, optional
+        Parameter names and default values.  ``get_plant`` rejects a
+        parameter not listed here (a misspelt parameter must not be ignored).
+    replace : bool, default False
+        Allow replacing an existing entry.
+    """
+    if not replace and name in _REGISTRY:
+        raise ValueError(f"a plant named {name!r} is already registered (pass replace=True)")
+    _REGISTRY[name] = (factory, dict(defaults or {}))
+
+
+def known_plants() -> list[str]:
+    """Names of the registered plants, sorted."""
+    return sorted(_REGISTRY)
+
+
+def plant_defaults(name: str) -> dict:
+    """Default parameters of a registered plant."""
+    return dict(_lookup(name)[1])
+
+
+def _lookup(name: str):
+    if name not in _REGISTRY:
+        raise DesignError("plant.model", name,
+                          "a registered plant model: " + ", ".join(repr(k) for k in known_plants())
+                          + " (or register one with fuzzyhinf.plants.register_plant)")
+    return _REGISTRY[name]
+
+
+def get_plant(name: str, params: Mapping | None = None) -> Plant:
+    """Build a registered plant with the given parameters.
+
+    Parameters
+    ----------
+    name : str
+        Registered model name (``"trolley"``, ``"third_order"`` or your own).
+    params : mapping, optional
+        Overrides of the defaults (the design's ``plant.params``).
+
+    Raises
+    ------
+    DesignError
+        Field ``plant.model`` for an unknown model (the message lists the
+        known ones), ``plant.params.<key>`` for an unknown parameter.
+    """
+    factory, defaults = _lookup(name)
+    merged = dict(defaults)
+    for key, value in dict(params or {}).items():
+        if key not in defaults:
+            raise DesignError(f"plant.params.{key}", value,
+                              f"a parameter of plant {name!r}: " + (", ".join(sorted(defaults)) or "none"))
+        merged[key] = float(value)
+    return factory(merged)
+
+
+# --- the paper's examples (spec §10) ----------------------------------------
+
+TROLLEY_DEFAULTS = {"m": 1.0, "k": 10.0, "f": 200.0}
+
+
+def trolley(params: Mapping | None = None) -> Plant:
+    """Ogata's spring–mass–damper on a cart (spec §10), n = 2, m = 1.
+
+    ``x2' = −(k/m) x1 − (f/m) x2 + (k/m) u + (f/m) u' + d``, so
+    ``f(x, u) = −(k/m) x1 − (f/m) x2 + (k/m) u`` and ``g = f/m``.
+
+    Parameters (defaults): ``m`` = 1 kg mass, ``k`` = 10 N/m spring,
+    ``f`` = 200 N·s/m damper.
+    """
+    p = dict(TROLLEY_DEFAULTS)
+    p.update(params or {})
+    mass, k, fr = p["m"], p["k"], p["f"]
+    return Plant(
+        name="trolley", n=2, m=1, params=p,
+        f=lambda x, ub: -(k / mass) * x[0] - (fr / mass) * x[1] + (k / mass) * ub[0],
+        g=lambda x, ub: (fr / mass) + 0.0 * x[0],
+    )
+
+
+THIRD_ORDER_DEFAULTS = {"a1": 1.0, "a2": 2.0, "a3": 3.0, "s": 0.5, "c": 0.2, "h": 0.5}
+
+
+def third_order(params: Mapping | None = None) -> Plant:
+    """The project's third-order stand-in (spec §10), n = 3, m = 1.
+
+    ``x3' = −a1 x1 − a2 x2 − a3 x3 + s sin(x1 x2) + (1 + c cos x1) u
+    + (1 + h / (1 + x1² + u²)) u' + d``.
+
+    Parameters (defaults): ``a1 = 1``, ``a2 = 2``, ``a3 = 3``, ``s = 0.5``,
+    ``c = 0.2``, ``h = 0.5`` (dimensionless).
+    """
+    p = dict(THIRD_ORDER_DEFAULTS)
+    p.update(params or {})
+    return Plant(
+        name="third_order", n=3, m=1, params=p,
+        f=lambda x, ub: (-p["a1"] * x[0] - p["a2"] * x[1] - p["a3"] * x[2]
+                         + p["s"] * ca.sin(x[0] * x[1]) + (1 + p["c"] * ca.cos(x[0])) * ub[0]),
+        g=lambda x, ub: 1 + p["h"] / (1 + x[0] ** 2 + ub[0] ** 2),
+    )
+
+
+register_plant("trolley", trolley, TROLLEY_DEFAULTS)
+register_plant("third_order", third_order, THIRD_ORDER_DEFAULTS)

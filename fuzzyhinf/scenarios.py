@@ -1,0 +1,409 @@
+"""Uncertainty scenarios: the paper's cases A–G (spec §8) as composable objects.
+
+A :class:`Scenario` is a tuple of components, each one of
+
+* :class:`SineDisturbance` (case B) and :class:`PulseDisturbance` (case C):
+  an additive disturbance ``d(t)`` on ``x_n'``, an SX expression of t
+  evaluated at the RK4 stage times;
+* :class:`MeasurementNoise` (case D): white Gaussian ν with
+  ``σ² = P_s / 10^(SNR/10)``, ``P_s = mean(y_d²)`` over the time grid;
+* :class:`DataLoss` (case E): Bernoulli arrival of the measurement with
+  probability ``p``; a lost sample is replaced by the last arrived one
+  (``on_loss="hold"``) or by 0 (``"zero"``);
+* :class:`DeadZone` (case F): the asymmetric actuator dead-zone ``D(u)``;
+* :class:`Sensitivity` (case G): every gain of the design lowered by a
+  factor (``fuzzyhinf.design.sensitivity_variant``).
+
+Random inputs are drawn once per run from ``numpy.random.default_rng(seed)``
+(noise first, then arrivals, always both, so composing cases never shifts
+the random stream), one value per integration step and held over the step.
+
+Use :func:`build_scenario` to turn a case spec (``"A"``, ``"D+F"``,
+``["D", "F"]``) and a design into a scenario; ``scenario_a + scenario_b``
+composes two scenarios.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import casadi as ca
+import numpy as np
+
+from .design import Design, DesignError, sensitivity_variant
+
+__all__ = [
+    "CASE_LETTERS",
+    "SineDisturbance",
+    "PulseDisturbance",
+    "MeasurementNoise",
+    "DataLoss",
+    "DeadZone",
+    "Sensitivity",
+    "Scenario",
+    "parse_case",
+    "build_scenario",
+    "noise_standard_deviation",
+]
+
+#: Case letter -> (design ``cases`` section it reads, description).
+CASE_LETTERS = {
+    "A": (None, "ideal: no disturbance, noise, loss or dead-zone"),
+    "B": ("sine_disturbance", "sinusoidal disturbance d(t) = a sin(ω t)"),
+    "C": ("pulse_disturbance", "pulse disturbance d = a on [start, end]"),
+    "D": ("noise", "white Gaussian measurement noise at a given SNR"),
+    "E": ("data_loss", "lossy measurement link (Bernoulli arrivals)"),
+    "F": ("dead_zone", "asymmetric actuator dead-zone"),
+    "G": ("sensitivity", "all gains, α and λ lowered by a factor"),
+}
+
+
+@dataclass(frozen=True)
+class SineDisturbance:
+    """``d(t) = amplitude · sin(omega · t)`` (case B).
+
+    Attributes
+    ----------
+    amplitude : float
+        Same unit as ``x_n'``.
+    omega : float
+        Angular frequency, rad/s (the design field ``cases.sine_disturbance.frequency``
+        is read as rad/s: spec §8 writes ``3 sin(20 t)`` for ``frequency: 20``).
+    """
+
+    amplitude: float
+    omega: float
+
+    def expression(self, t) -> ca.SX:
+        return self.amplitude * ca.sin(self.omega * t)
+
+
+@dataclass(frozen=True)
+class PulseDisturbance:
+    """``d(t) = amplitude`` for ``start ≤ t ≤ end`` (closed interval), else 0 (case C). Times in s."""
+
+    amplitude: float
+    start: float
+    end: float
+
+    def expression(self, t) -> ca.SX:
+        return ca.if_else(ca.logic_and(t >= self.start, t <= self.end), self.amplitude, 0.0)
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """White Gaussian measurement noise at ``snr_db`` dB (case D)."""
+
+    snr_db: float
+
+
+@dataclass(frozen=True)
+class DataLoss:
+    """Lossy measurement link (case E).
+
+    Attributes
+    ----------
+    arrival_probability : float
+        Probability that a step's measurement arrives (the paper's α).
+    on_loss : {"hold", "zero"}
+        What the controller sees for a lost step: the value taken at the
+        start of the last step that arrived, or 0.
+    """
+
+    arrival_probability: float
+    on_loss: str = "hold"
+
+    def __post_init__(self):
+        if self.on_loss not in ("hold", "zero"):
+            raise DesignError("cases.data_loss.on_loss", self.on_loss, "'hold' or 'zero'")
+        if not 0.0 <= self.arrival_probability <= 1.0:
+            raise DesignError("cases.data_loss.arrival_probability", self.arrival_probability,
+                              "a probability in [0, 1]")
+
+
+@dataclass(frozen=True)
+class DeadZone:
+    """Asymmetric actuator dead-zone (case F).
+
+    ``D(u) = m_r (u − b_r)`` for ``u ≥ b_r``, ``0`` for ``b_l < u < b_r``,
+    ``m_l (u − b_l)`` for ``u ≤ b_l``; ``D'(u)`` takes the closed branch at a
+    breakpoint (``m_r`` at ``b_r``, ``m_l`` at ``b_l``).  The plant sees
+    ``D(u)`` in place of u in f and g and ``D'(u) u^(k)`` in place of the
+    input derivatives (k = 1..m, including ``v = u^(m)``).
+    """
+
+    m_r: float
+    m_l: float
+    b_r: float
+    b_l: float
+
+    def __post_init__(self):
+        if not self.b_l < self.b_r:
+            raise DesignError("cases.dead_zone.b_l", self.b_l, f"a left breakpoint b_l < b_r = {self.b_r}")
+
+    def output(self, u) -> ca.SX:
+        """``D(u)`` as an SX expression."""
+        return ca.if_else(u >= self.b_r, self.m_r * (u - self.b_r),
+                          ca.if_else(u <= self.b_l, self.m_l * (u - self.b_l), 0.0))
+
+    def slope(self, u) -> ca.SX:
+        """``D'(u)`` as an SX expression (closed branch at the breakpoints)."""
+        return ca.if_else(u >= self.b_r, self.m_r, ca.if_else(u <= self.b_l, self.m_l, 0.0))
+
+    def function(self) -> ca.Function:
+        """``casadi.Function`` ``u -> (D(u), D'(u))`` for NumPy use."""
+        u = ca.SX.sym("u")
+        return ca.Function("dead_zone", [u], [self.output(u), self.slope(u)], ["u"], ["D", "dD"])
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    """Case G: K, K0, γ, α and λ multiplied by ``factor`` (exactly, as written)."""
+
+    factor: str
+
+
+def noise_standard_deviation(snr_db: float, yd) -> float:
+    """Noise σ for a signal-to-noise ratio: ``σ² = P_s / 10^(SNR/10)``, ``P_s = mean(y_d²)``.
+
+    Parameters
+    ----------
+    snr_db : float
+        SNR in dB.
+    yd : array_like, shape (N+1,)
+        Reference on the time grid.
+    """
+    ps = float(np.mean(np.asarray(yd, float) ** 2))
+    return math.sqrt(ps / 10.0 ** (float(snr_db) / 10.0))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A composition of scenario components (spec §8).
+
+    Attributes
+    ----------
+    components : tuple
+        Any of the component classes of this module; at most one noise, one
+        data loss, one dead-zone and one sensitivity component.
+    letters : tuple of str
+        The case letters it was built from (informative).
+    """
+
+    components: tuple = ()
+    letters: tuple = ("A",)
+
+    def __post_init__(self):
+        for kind in (MeasurementNoise, DataLoss, DeadZone, Sensitivity):
+            if sum(isinstance(c, kind) for c in self.components) > 1:
+                raise DesignError("case", self.label, f"at most one {kind.__name__} component")
+
+    def __add__(self, other: "Scenario") -> "Scenario":
+        letters = tuple(dict.fromkeys(x for x in self.letters + other.letters if x != "A")) or ("A",)
+        return Scenario(self.components + other.components, letters)
+
+    @property
+    def label(self) -> str:
+        """Case label such as ``"D+F"``."""
+        return "+".join(self.letters)
+
+    def _find(self, kind):
+        for c in self.components:
+            if isinstance(c, kind):
+                return c
+        return None
+
+    @property
+    def noise(self) -> MeasurementNoise | None:
+        return self._find(MeasurementNoise)
+
+    @property
+    def data_loss(self) -> DataLoss | None:
+        return self._find(DataLoss)
+
+    @property
+    def dead_zone(self) -> DeadZone | None:
+        return self._find(DeadZone)
+
+    @property
+    def sensitivity(self) -> Sensitivity | None:
+        return self._find(Sensitivity)
+
+    @property
+    def on_loss(self) -> str:
+        """``"hold"`` or ``"zero"`` (``"hold"`` when there is no data loss)."""
+        dl = self.data_loss
+        return dl.on_loss if dl is not None else "hold"
+
+    def disturbance(self, t) -> ca.SX:
+        """``d(t)``: the sum of the disturbance components, SX expression of t."""
+        d = ca.SX(0.0)
+        for c in self.components:
+            if isinstance(c, (SineDisturbance, PulseDisturbance)):
+                d = d + c.expression(t)
+        return d
+
+    def actuator(self, ubar, v):
+        """What the plant sees of the controller's ``(ū, v)``.
+
+        Parameters
+        ----------
+        ubar : SX (m, 1)
+            ``(u, ..., u^(m−1))`` of the controller.
+        v : SX scalar
+            ``u^(m)``.
+
+        Returns
+        -------
+        ubar_plant : SX (m, 1)
+            ``(D(u), D'(u) u', ..., D'(u) u^(m−1))`` (``ubar`` without dead-zone).
+        v_plant : SX scalar
+            ``D'(u) v`` (``v`` without dead-zone).
+        """
+        dz = self.dead_zone
+        if dz is None:
+            return ubar, v
+        u = ubar[0]
+        slope = dz.slope(u)
+        rows = [dz.output(u)] + [slope * ubar[k] for k in range(1, ubar.numel())]
+        return ca.vertcat(*rows), slope * v
+
+    def apply_to_design(self, design: Design) -> Design:
+        """The design the run uses: the sensitivity variant for case G, else ``design``."""
+        s = self.sensitivity
+        if s is None:
+            return design
+        return sensitivity_variant(design, s.factor)
+
+    def sample(self, rng: np.random.Generator, steps: int, yd) -> tuple[np.ndarray, np.ndarray]:
+        """Pre-sample the per-step random inputs.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+        steps : int
+            N; N + 1 samples are drawn (the last one defines ``y_m`` at ``t_N``).
+        yd : array_like, shape (N+1,)
+            Reference on the grid (for the noise power).
+
+        Returns
+        -------
+        noise : ndarray, shape (N+1,)
+            ν_k, held over step k.
+        arrival : ndarray of float, shape (N+1,)
+            1.0 when step k's measurement arrives, 0.0 when it is lost.
+        """
+        standard = rng.standard_normal(steps + 1)
+        uniform = rng.random(steps + 1)
+        nz = self.noise
+        sigma = noise_standard_deviation(nz.snr_db, yd) if nz is not None else 0.0
+        noise = sigma * standard
+        dl = self.data_loss
+        if dl is None:
+            arrival = np.ones(steps + 1)
+        else:
+            arrival = (uniform < dl.arrival_probability).astype(float)
+        return noise, arrival
+
+    def key(self) -> tuple:
+        """Hashable description of what the compiled step depends on."""
+        return tuple(sorted((type(c).__name__, tuple(sorted(vars(c).items()))) for c in self.components
+                            if not isinstance(c, (MeasurementNoise, Sensitivity))))
+
+
+def parse_case(case: str | Iterable[str]) -> tuple:
+    """Case letters of a case spec: ``"A"``, ``"D+F"``, ``"DF"`` or ``["D", "F"]``.
+
+    Raises
+    ------
+    DesignError
+        Field ``case`` for an unknown letter or an empty spec.
+    """
+    if isinstance(case, str):
+        parts = [p for chunk in case.replace(",", "+").split("+") for p in chunk.strip()]
+    else:
+        try:
+            parts = [str(p).strip() for p in case]
+        except TypeError:
+            raise DesignError("case", case, "a case letter A..G or a combination such as 'D+F'") from None
+    letters = []
+    for p in parts:
+        u = p.upper()
+        if u not in CASE_LETTERS:
+            raise DesignError("case", case, "case letters A..G, alone or combined (e.g. 'D+F' or ['D', 'F'])")
+        if u not in letters:
+            letters.append(u)
+    if not letters:
+        raise DesignError("case", case, "case letters A..G, alone or combined (e.g. 'D+F' or ['D', 'F'])")
+    if len(letters) > 1 and "A" in letters:
+        letters.remove("A")
+    return tuple(sorted(letters))
+
+
+def _section(design: Design, name: str, letter: str) -> dict:
+    cases = design.cases or {}
+    if name not in cases:
+        raise DesignError(f"cases.{name}", None,
+                          f"a '{name}' section in the design's cases (needed by case {letter}: "
+                          f"{CASE_LETTERS[letter][1]})")
+    return cases[name]
+
+
+def _num(value, field: str) -> float:
+    try:
+        return float(getattr(value, "text", value)) if not isinstance(value, str) else float(_ratio(value))
+    except (TypeError, ValueError):
+        raise DesignError(field, value, "a number") from None
+
+
+def _ratio(text: str) -> float:
+    if "/" in text:
+        a, b = text.split("/", 1)
+        return float(a) / float(b)
+    return float(text)
+
+
+def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str | None = None) -> Scenario:
+    """The scenario of a case spec, with parameters from the design's ``cases`` section.
+
+    Parameters
+    ----------
+    design : Design
+    case : str or sequence of str, default "A"
+        Case letters A–G, alone or combined (``"D+F"``, ``["D", "F"]``).
+    on_loss : {"hold", "zero"}, optional
+        Overrides ``cases.data_loss.on_loss`` (default ``"hold"``).
+
+    Raises
+    ------
+    DesignError
+        ``case`` for a bad letter; ``cases.<section>`` when a case needs a
+        section the design lacks.
+    """
+    letters = parse_case(case)
+    if on_loss is not None and on_loss not in ("hold", "zero"):
+        raise DesignError("on_loss", on_loss, "'hold' or 'zero'")
+    comps = []
+    for letter in letters:
+        name = CASE_LETTERS[letter][0]
+        if name is None:
+            continue
+        sec = _section(design, name, letter)
+        f = lambda key: _num(sec[key], f"cases.{name}.{key}")  # noqa: E731
+        if letter == "B":
+            comps.append(SineDisturbance(f("amplitude"), f("frequency")))
+        elif letter == "C":
+            comps.append(PulseDisturbance(f("amplitude"), f("start"), f("end")))
+        elif letter == "D":
+            comps.append(MeasurementNoise(f("snr_db")))
+        elif letter == "E":
+            comps.append(DataLoss(f("arrival_probability"), on_loss or sec.get("on_loss", "hold")))
+        elif letter == "F":
+            comps.append(DeadZone(f("m_r"), f("m_l"), f("b_r"), f("b_l")))
+        elif letter == "G":
+            factor = sec["factor"]
+            comps.append(Sensitivity(getattr(factor, "text", str(factor))))
+    if on_loss is not None and not any(isinstance(c, DataLoss) for c in comps):
+        pass  # nothing is lost, the option has no effect
+    return Scenario(tuple(comps), letters)

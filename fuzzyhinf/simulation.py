@@ -1,0 +1,281 @@
+"""Closed-loop simulation of a design under a case of spec §8: :func:`simulate`.
+
+The run builds the symbolic closed loop (:mod:`fuzzyhinf.closedloop`),
+integrates it with the chunked, compiled RK4 of
+:mod:`fuzzyhinf.integrator`, and evaluates every output signal from the
+same SX expressions along the trajectory.  Built and compiled functions are
+kept in memory for the process (keyed by the design, the scenario and the
+options), and compiled libraries on disk (see
+:func:`fuzzyhinf.integrator.cache_dir`).
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+from .closedloop import ClosedLoop
+from .design import Design, DesignError, atomic_write_bytes, load_design
+from .integrator import RK4Integrator, SimulationDiverged
+from .scenarios import Scenario, build_scenario
+
+__all__ = ["simulate", "Result", "SimulationDiverged", "clear_build_cache"]
+
+_BUILD_CACHE: dict = {}
+
+
+def clear_build_cache() -> None:
+    """Forget the closed loops and integrators built in this process."""
+    _BUILD_CACHE.clear()
+
+
+def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> str:
+    doc = design.to_document()
+    doc.get("simulation", {}).pop("T", None)  # the horizon does not enter the step
+    doc.pop("description", None)
+    return json.dumps([doc, scenario.key(), scenario.on_loss, observer_form, int(chunk), compile,
+                       str(cache) if cache is not None else None], sort_keys=True, default=str)
+
+
+def _build(design, scenario, observer_form, chunk, compile, cache):
+    key = _build_key(design, scenario, observer_form, chunk, compile, cache)
+    hit = _BUILD_CACHE.get(key)
+    if hit is None:
+        cl = ClosedLoop(design, scenario, observer_form=observer_form)
+        integ = RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache)
+        hit = (cl, integ)
+        _BUILD_CACHE[key] = hit
+    return hit
+
+
+@dataclass
+class Result:
+    """One simulation run on the grid ``t_i = i·dt, i = 0..N``.
+
+    Every signal is taken at the start of its step; ``v`` at ``t_N`` is the
+    control law evaluated at the state at ``t_N``.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+        Time, s.
+    y : ndarray, shape (N+1,)
+        True output ``x1``.
+    y_m : ndarray, shape (N+1,)
+        Measurement the controller sees at the start of each step (noise,
+        data loss).
+    yd : ndarray, shape (N+1,)
+        Reference ``y_d``.
+    x, xhat : ndarray, shape (N+1, n)
+        Plant and observer states.
+    u : ndarray, shape (N+1, m)
+        Controller input chain ``ū = (u, ..., u^(m−1))`` (before the actuator).
+    v : ndarray, shape (N+1,)
+        Control ``v = u^(m)``.
+    fhat, ghat : ndarray, shape (N+1,)
+        Fuzzy estimates.
+    f, g : ndarray, shape (N+1,)
+        True ``f(x, ū)`` and ``g(x, ū)`` as the plant sees them (after the
+        dead-zone in case F).
+    theta_f, theta_g : ndarray, shape (N+1, M_f), (N+1, M_g)
+        Consequent parameters.
+    signals : dict of str to ndarray
+        Every output of :data:`fuzzyhinf.closedloop.SIGNALS` (``uh``, ``us``,
+        ``d``, ``u_plant`` ...) and the step inputs ``noise`` (ν_k),
+        ``arrival`` (1/0) and ``held`` (held measurement at the start of step k).
+    MSE, MSEhat, MSEtilde, J1, J2 : float
+        Metrics of spec §9.
+    Ts : float or None
+        2 % settling time, s; ``None`` when not settled.
+    design, case : str
+    seed : int
+    backend : str
+        ``"compiled"`` or ``"casadi-vm"``.
+    observer_form : str
+    dt : float
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    y_m: np.ndarray
+    yd: np.ndarray
+    x: np.ndarray
+    xhat: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    fhat: np.ndarray
+    ghat: np.ndarray
+    f: np.ndarray
+    g: np.ndarray
+    theta_f: np.ndarray
+    theta_g: np.ndarray
+    MSE: float
+    MSEhat: float
+    MSEtilde: float
+    J1: float
+    J2: float
+    Ts: float | None
+    design: str
+    case: str
+    seed: int
+    backend: str
+    observer_form: str
+    dt: float
+    signals: dict = field(default_factory=dict, repr=False)
+
+    ARRAYS = ("t", "y", "y_m", "yd", "x", "xhat", "u", "v", "fhat", "ghat", "f", "g",
+              "theta_f", "theta_g")
+
+    def metrics(self) -> dict:
+        """``{"MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts"}``."""
+        return {"MSE": self.MSE, "MSEhat": self.MSEhat, "MSEtilde": self.MSEtilde,
+                "J1": self.J1, "J2": self.J2, "Ts": self.Ts}
+
+    def summary(self) -> dict:
+        """JSON-ready dict: metrics, design, case, seed, backend, horizon."""
+        out = {"design": self.design, "case": self.case, "seed": int(self.seed), "diverged": False}
+        out.update(self.metrics())
+        out.update({"settled": self.Ts is not None, "backend": self.backend,
+                    "observer_form": self.observer_form, "dt": self.dt, "T": float(self.t[-1]),
+                    "steps": int(self.t.size - 1), "final_error": float(self.yd[-1] - self.y[-1])})
+        return out
+
+    def to_pandas(self):
+        """Time series as a ``pandas.DataFrame`` indexed by ``t``.
+
+        Columns: ``y, y_m, yd, v, fhat, ghat, f, g``, ``x1..xn``,
+        ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1).
+        """
+        import pandas as pd
+
+        cols = {k: getattr(self, k) for k in ("y", "y_m", "yd", "v", "fhat", "ghat", "f", "g")}
+        for i in range(self.x.shape[1]):
+            cols[f"x{i + 1}"] = self.x[:, i]
+            cols[f"xhat{i + 1}"] = self.xhat[:, i]
+        for k in range(self.u.shape[1]):
+            cols["u" if k == 0 else f"u{k}"] = self.u[:, k]
+        return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+
+    def save(self, path) -> os.PathLike:
+        """Write the run to an ``.npz`` file atomically.
+
+        Arrays under the attribute names above, the metrics as 0-d arrays
+        (``Ts`` NaN when not settled, plus ``settled``), and ``design``,
+        ``case``, ``seed``, ``backend``, ``observer_form`` as 0-d arrays.
+        """
+        data = {k: getattr(self, k) for k in self.ARRAYS}
+        for k, v in self.metrics().items():
+            data[k] = np.array(np.nan if v is None else v)
+        data["settled"] = np.array(self.Ts is not None)
+        for k in ("design", "case", "backend", "observer_form"):
+            data[k] = np.array(getattr(self, k))
+        data["seed"] = np.array(self.seed)
+        data["dt"] = np.array(self.dt)
+        bio = io.BytesIO()
+        np.savez(bio, **data)
+        return atomic_write_bytes(path, bio.getvalue())
+
+
+def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0, *,
+             T: float | None = None, dt: float | None = None, observer_form: str | None = None,
+             compensation: bool | None = None, on_loss: str | None = None,
+             divergence_bound: float | None = None, compile: bool | None = None,
+             chunk: int = 1000, cache=None) -> Result:
+    """Simulate a design under a case of spec §8 with fixed-step RK4.
+
+    Parameters
+    ----------
+    design : Design or path-like
+        A loaded design or a design file.
+    case : str or sequence of str, default "A"
+        Case letters A–G, alone or combined (``"D+F"``, ``["D", "F"]``).
+    seed : int, default 0
+        Seed of ``numpy.random.default_rng`` for the noise and the arrivals.
+    T, dt : float, optional
+        Horizon and RK4 step, s (default: the design's ``simulation``).
+    observer_form : {"error", "model"}, optional
+        Default: the design's ``controller.observer_form``.
+    compensation : bool, optional
+        Switch the compensation term ``u_s`` on or off (default: the design).
+    on_loss : {"hold", "zero"}, optional
+        What a lost measurement becomes in case E (default: the design's
+        ``cases.data_loss.on_loss``, else ``"hold"``).
+    divergence_bound : float, optional
+        Stop when any ``|state|`` exceeds it (default: the design's, 1e6).
+    compile : bool or None, default None
+        Compile the RK4 chunk to C (``None``: when a compiler is found).
+    chunk : int, default 1000
+        RK4 steps per call of the chunk function.
+    cache : path-like, optional
+        Folder of compiled libraries (default
+        :func:`fuzzyhinf.integrator.cache_dir`).
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    DesignError
+        Bad design, case letter or option (naming the field).
+    SimulationDiverged
+        A state became non-finite or left the divergence bound, or ĝ ≤ 0
+        was met; carries ``time``, ``state_name`` and ``value``.
+    """
+    if not isinstance(design, Design):
+        design = load_design(design)
+    try:
+        seed = int(seed)
+    except (TypeError, ValueError):
+        raise DesignError("seed", seed, "an integer") from None
+    changes: dict = {}
+    if T is not None:
+        changes.setdefault("simulation", {})["T"] = float(T)
+    if dt is not None:
+        changes.setdefault("simulation", {})["dt"] = float(dt)
+    if divergence_bound is not None:
+        changes.setdefault("simulation", {})["divergence_bound"] = float(divergence_bound)
+    if observer_form is not None:
+        if observer_form not in ("error", "model"):
+            raise DesignError("observer_form", observer_form, "'error' or 'model'")
+        changes.setdefault("controller", {})["observer_form"] = observer_form
+    if compensation is not None:
+        changes.setdefault("controller", {})["compensation"] = bool(compensation)
+    if changes:
+        design = design.with_changes(changes)
+    scenario = build_scenario(design, case, on_loss=on_loss)
+    run_design = scenario.apply_to_design(design)
+    cl, integ = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
+
+    N = run_design.steps
+    h = run_design.dt
+    t = h * np.arange(N + 1)
+    yd = integ.reference_grid(t)[0]
+    rng = np.random.default_rng(seed)
+    noise, arrival = scenario.sample(rng, N, yd)
+    held0 = float(run_design.x0[0])
+    traj = integ.run(cl.initial_state(), 0.0, N, noise, arrival, held0, bound=run_design.divergence_bound)
+
+    p = np.column_stack([noise, arrival, traj.held])
+    sig = integ.evaluate_signals(t, traj.states, p)
+    sig.update(noise=noise, arrival=arrival, held=traj.held)
+    states = traj.states
+    y = sig["y"]
+    xhat = cl.block(states, "xhat")
+    return Result(
+        t=t, y=y, y_m=sig["ym"], yd=sig["yd"], x=cl.block(states, "x"), xhat=xhat,
+        u=cl.block(states, "ubar"), v=sig["v"], fhat=sig["fhat"], ghat=sig["ghat"], f=sig["f"],
+        g=sig["g"], theta_f=cl.block(states, "theta_f"), theta_g=cl.block(states, "theta_g"),
+        MSE=metrics.mean_squared_error(sig["yd"], y),
+        MSEhat=metrics.mean_squared_error(sig["yd"], xhat[:, 0]),
+        MSEtilde=metrics.mean_squared_error(xhat[:, 0], y),
+        J1=metrics.control_energy(sig["u"], h), J2=metrics.control_energy(sig["v"], h),
+        Ts=metrics.settling_time(t, y, sig["yd"]),
+        design=run_design.name, case=scenario.label, seed=seed, backend=integ.backend,
+        observer_form=cl.observer_form, dt=h, signals=sig,
+    )

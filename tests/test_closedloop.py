@@ -1,0 +1,241 @@
+"""The closed loop of spec §1, §4–§6, §11 against hand-written formulas."""
+import itertools
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+
+from fuzzyhinf.closedloop import ClosedLoop, filter_realization
+from fuzzyhinf.design import load_design, parse_design
+from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
+from fuzzyhinf.plants import Plant, register_plant
+from fuzzyhinf.scenarios import build_scenario
+
+
+@pytest.fixture(scope="module")
+def trolley():
+    return load_design("design/trolley.json")
+
+
+def naive_xi(inputs, z):
+    lists = [np.linspace(fi.lo, fi.hi, fi.sets) for fi in inputs]
+    mu = np.array([np.prod([math.exp(-((z[j] - c[j]) / inputs[j].width) ** 2) for j in range(len(z))])
+                   for c in itertools.product(*lists)])
+    return mu / mu.sum()
+
+
+@pytest.mark.parametrize("alpha", [7.0, 20.0])
+def test_filter_step_response_is_analytic(alpha):
+    A, B, C, D = filter_realization(alpha, 3)
+    assert A.shape == (2, 2) and float(D[0, 0]) == 0.0
+    for t in [0.01, 0.1, 0.3, 1.0]:
+        y = (C @ np.linalg.solve(A, (scipy.linalg.expm(A * t) - np.eye(2)) @ B)).item()
+        assert y == pytest.approx((1 - math.exp(-alpha * t) * (1 + alpha * t)) / alpha ** 2, rel=1e-10)
+    A1, B1, C1, _ = filter_realization(alpha, 2)
+    for t in [0.01, 0.2]:
+        y = (C1 @ np.linalg.solve(A1, (scipy.linalg.expm(A1 * t) - np.eye(1)) @ B1)).item()
+        assert y == pytest.approx((1 - math.exp(-alpha * t)) / alpha, rel=1e-12)
+    assert filter_realization(alpha, 1) is None
+
+
+def random_state(cl, rng):
+    s = np.zeros(cl.state_size)
+    sl = cl.slices
+    s[sl["x"]] = rng.uniform(-1, 2, cl.n)
+    s[sl["xhat"]] = rng.uniform(-1, 2, cl.n)
+    s[sl["ubar"]] = rng.uniform(-1, 1, cl.m)
+    s[sl["theta_f"]] = rng.normal(size=cl.theta_f_size)
+    s[sl["theta_g"]] = rng.uniform(5, 10, cl.theta_g_size)
+    s[sl["zf"]] = rng.normal(size=sl["zf"].stop - sl["zf"].start) * 0.1
+    return s
+
+
+@pytest.mark.parametrize("form", ["error", "model"])
+def test_trolley_rhs_against_hand_formulas(trolley, form):
+    cl = ClosedLoop(trolley, observer_form=form)
+    rng = np.random.default_rng(0)
+    s = random_state(cl, rng)
+    nu = 0.01
+    ds = np.array(cl.rhs(0.3, s, [nu, 1, 0])).ravel()
+    sl = cl.slices
+    x, xh, ub = s[sl["x"]], s[sl["xhat"]], s[sl["ubar"]]
+    thf, thg, zf = s[sl["theta_f"]], s[sl["theta_g"]], s[sl["zf"]]
+    K, K0 = np.array([1000.0, 60.0]), np.array([61.0, 1062.0])
+    lam, g1, g2 = 0.01, 1.0, 2.0
+    ym = x[0] + nu
+    et1 = xh[0] - ym
+    ehat = np.array([1.0, 0.0]) - xh
+    xi = naive_xi(trolley.fuzzy_inputs, np.array([xh[0], xh[1], ub[0]]))
+    fhat, ghat = thf @ xi, thg @ xi
+    P0 = compensation_matrix(state_feedback_matrix([1000, 60]))
+    uh = -et1 / lam
+    us = -(P0 @ K0) @ ehat
+    v = (-fhat + K @ ehat - uh - us) / ghat
+    f_true = -10 * x[0] - 200 * x[1] + 10 * ub[0]
+    Af, Bf, Cf, _ = cl.filter
+    xif = (Cf @ zf.reshape(1, -1)).ravel()  # first-order filter: one state per component
+    if form == "error":
+        dxh = [xh[1] - K0[0] * et1, K @ ehat - K0[1] * et1]
+    else:
+        dxh = [xh[1] - K0[0] * et1, fhat + ghat * v - K0[1] * et1]
+    expected = np.concatenate([[x[1], f_true + 200 * v], dxh, [v], -g1 * et1 * xif, -g2 * et1 * xif * v,
+                               (Af @ zf.reshape(1, -1) + Bf @ xi.reshape(1, -1)).ravel()])
+    np.testing.assert_allclose(ds, expected, rtol=1e-11, atol=1e-9)
+    sig = dict(zip(["v", "fhat", "ghat", "uh", "us", "ym"],
+                   [float(cl.signals(0.3, s, [nu, 1, 0])[i]) for i in (8, 9, 10, 15, 16, 1)]))
+    assert sig["v"] == pytest.approx(v, rel=1e-12)
+    assert sig["uh"] == pytest.approx(uh, rel=1e-12) and sig["us"] == pytest.approx(us, rel=1e-12)
+    assert sig["ym"] == pytest.approx(ym, rel=1e-15)
+
+
+def test_compensation_off(trolley):
+    cl = ClosedLoop(trolley.with_changes({"controller": {"compensation": False}}))
+    s = cl.initial_state()
+    out = cl.signals(0, s, [0, 1, 0])
+    assert float(out[16]) == 0.0  # us
+
+
+def test_projection_theta_f_stops_outward_motion(trolley):
+    cl = ClosedLoop(trolley)
+    sl = cl.slices
+    s = cl.initial_state()
+    thf = np.full(cl.theta_f_size, 3000.0)  # |θ_f| = 15588 > M_f = 1e4
+    s[sl["theta_f"]] = thf
+    s[sl["zf"]] = 0.05  # ξ_f' > 0 componentwise
+    # ẽ1 θ_fᵀξ_f' < 0 needs ẽ1 < 0: x̂1 below the measurement -> outward; raw law would grow |θ_f|
+    s[sl["xhat"]] = [0.5, 0.0]
+    s[sl["x"]] = [1.0, 0.0]
+    d = np.array(cl.rhs(0, s, [0, 1, 0])).ravel()[sl["theta_f"]]
+    assert abs(thf @ d) <= 1e-9 * np.linalg.norm(thf) * np.linalg.norm(d)
+    # inward (ẽ1 > 0): the plain law applies
+    s[sl["xhat"]] = [1.5, 0.0]
+    d = np.array(cl.rhs(0, s, [0, 1, 0])).ravel()[sl["theta_f"]]
+    np.testing.assert_allclose(d, -1.0 * 0.5 * 0.05 * np.ones(cl.theta_f_size), rtol=1e-12)
+
+
+def test_projection_theta_g_epsilon_rule(trolley):
+    cl = ClosedLoop(trolley)
+    sl = cl.slices
+    s = cl.initial_state()
+    thg = np.full(cl.theta_g_size, 5.0)
+    thg[3] = 1.0  # at ε
+    thg[4] = 0.5  # below ε
+    s[sl["theta_g"]] = thg
+    s[sl["zf"]] = 0.05
+    s[sl["xhat"]] = [1.5, 0.0]
+    s[sl["x"]] = [1.0, 0.0]  # ẽ1 = 0.5
+    v = float(cl.signals(0, s, [0, 1, 0])[8])  # v does not depend on the filter states
+    z = 0.05 if v > 0 else -0.05  # choose ξ_g' so that the law decreases θ_g
+    s[sl["zf"]] = z
+    ds = np.array(cl.rhs(0, s, [0, 1, 0])).ravel()
+    raw = -2.0 * 0.5 * z * v
+    d = ds[sl["theta_g"]]
+    assert raw < 0  # the law decreases θ_g here
+    assert d[3] == 0.0 and d[4] == 0.0
+    np.testing.assert_allclose(np.delete(d, [3, 4]), raw, rtol=1e-12)
+
+
+def test_v_is_nan_and_guard_negative_when_ghat_nonpositive(trolley):
+    cl = ClosedLoop(trolley)
+    s = cl.initial_state()
+    s[cl.slices["theta_g"]] = -1.0
+    ds, guard = cl.stage(0, s, [0, 1, 0])
+    assert float(guard) < 0
+    assert np.isnan(float(cl.signals(0, s, [0, 1, 0])[8]))
+
+
+def test_measurement_hold_and_zero(trolley):
+    s = ClosedLoop(trolley).initial_state()
+    hold = ClosedLoop(trolley, build_scenario(trolley, "E"))
+    zero = ClosedLoop(trolley, build_scenario(trolley, "E", on_loss="zero"))
+    assert float(hold.signals(0, s, [0.1, 0, 0.7])[1]) == 0.7
+    assert float(zero.signals(0, s, [0.1, 0, 0.7])[1]) == 0.0
+    assert float(hold.signals(0, s, [0.1, 1, 0.7])[1]) == pytest.approx(2.1)
+    assert float(hold.held_update(s, [0.1, 1, 0.7])) == pytest.approx(2.1)
+    assert float(hold.held_update(s, [0.1, 0, 0.7])) == 0.7
+
+
+def test_sine_reference_derivatives(trolley):
+    d = trolley.with_changes({"simulation": {"reference": {"kind": "sine", "amplitude": 2, "frequency": 0.5,
+                                                           "offset": 0.3}}})
+    cl = ClosedLoop(d)
+    w = 2 * math.pi * 0.5
+    t = 0.37
+    Yd = np.array(cl.reference(t)).ravel()
+    np.testing.assert_allclose(Yd, [2 * math.sin(w * t) + 0.3, 2 * w * math.cos(w * t),
+                                    -2 * w ** 2 * math.sin(w * t)], rtol=1e-13)
+
+
+def _competitor(trolley):
+    doc = trolley.to_document()
+    doc["controller"]["kind"] = "oiaftsfc"
+    doc["fuzzy"]["inputs"] = doc["fuzzy"]["inputs"][:2]
+    return parse_design(doc)
+
+
+def test_competitor_structure(trolley):
+    d = _competitor(trolley)
+    cl = ClosedLoop(d)
+    assert cl.theta_f_size == cl.theta_g_size == 36
+    s = cl.initial_state()
+    thg0 = s[cl.slices["theta_g"]]
+    assert (thg0[::4] == 150).all() and (np.delete(thg0, np.arange(0, 36, 4)) == 0).all()
+    rng = np.random.default_rng(2)
+    s = random_state(cl, rng)
+    sl = cl.slices
+    xh, ub, x = s[sl["xhat"]], s[sl["ubar"]], s[sl["x"]]
+    thf, thg = s[sl["theta_f"]], s[sl["theta_g"]]
+    xi = naive_xi(d.fuzzy_inputs, xh)
+    phi = np.concatenate([xi_l * np.array([1.0, xh[0], xh[1], ub[0]]) for xi_l in xi])
+    ehat = np.array([1.0, 0.0]) - xh
+    v = (-(thf @ phi) + np.array([1000, 60]) @ ehat) / max(thg @ phi, 1.0)
+    out = cl.signals(0, s, [0, 1, 0])
+    assert float(out[8]) == pytest.approx(v, rel=1e-12)
+    assert float(out[15]) == 0.0 and float(out[16]) == 0.0
+    # ε rule only on the constant-term entries: an affine entry below ε may still decrease
+    s[sl["theta_g"]] = 0.5
+    s[sl["zf"]] = 0.05
+    s[sl["xhat"]] = [1.5, 0.0]
+    s[sl["x"]] = [1.0, 0.0]
+    vv = float(cl.signals(0, s, [0, 1, 0])[8])
+    s[sl["zf"]] = 0.05 if vv > 0 else -0.05  # the law decreases every entry
+    ds = np.array(cl.rhs(0, s, [0, 1, 0])).ravel()[sl["theta_g"]]
+    assert (ds[::4] == 0).all()
+    assert (np.delete(ds, np.arange(0, 36, 4)) < 0).all()
+
+
+def test_first_order_plant_has_no_filter(trolley):
+    register_plant("lag_test", lambda p: Plant("lag_test", 1, 1, lambda x, ub: -x[0] + ub[0],
+                                                lambda x, ub: 1 + 0 * x[0], p), {}, replace=True)
+    doc = trolley.to_document()
+    doc.update({"n": 1, "plant": {"model": "lag_test", "params": {}}})
+    doc["controller"].update({"K": [10], "K0": [20], "observer_convention": "realizable"})
+    doc["fuzzy"]["inputs"] = [doc["fuzzy"]["inputs"][0], doc["fuzzy"]["inputs"][2]]
+    doc["simulation"].update({"x0": [0.0], "xhat0": [0.0]})
+    d = parse_design(doc)
+    cl = ClosedLoop(d)
+    assert cl.filter is None
+    assert cl.slices["zf"].stop == cl.slices["zf"].start
+    assert cl.state_size == 1 + 1 + 1 + 9 + 9
+
+
+def test_projection_theta_g_norm_rule(trolley):
+    cl = ClosedLoop(trolley)
+    sl = cl.slices
+    s = cl.initial_state()
+    thg = np.full(cl.theta_g_size, 200.0)  # |θ_g| = 1039 > M_g = 1000, every entry above ε
+    s[sl["theta_g"]] = thg
+    s[sl["xhat"]] = [1.5, 0.0]
+    s[sl["x"]] = [1.0, 0.0]  # ẽ1 = 0.5
+    v = float(cl.signals(0, s, [0, 1, 0])[8])
+    for z, outward in [(-0.05 * np.sign(v), True), (0.05 * np.sign(v), False)]:
+        s[sl["zf"]] = z
+        d = np.array(cl.rhs(0, s, [0, 1, 0])).ravel()[sl["theta_g"]]
+        raw = -2.0 * 0.5 * z * v * np.ones(cl.theta_g_size)
+        if outward:
+            assert thg @ raw > 0
+            assert abs(thg @ d) <= 1e-9 * np.linalg.norm(thg) * np.linalg.norm(raw)
+        else:
+            np.testing.assert_allclose(d, raw, rtol=1e-12)

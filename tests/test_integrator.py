@@ -1,0 +1,123 @@
+"""Fixed-step RK4, chunking, compilation and divergence detection."""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+
+from fuzzyhinf.integrator import RK4Integrator, SimulationDiverged, find_compiler
+from fuzzyhinf.simulation import simulate
+
+HAS_CC = find_compiler() is not None
+
+
+class FakeLoop:
+    """A closed-loop stand-in: s' = rhs(t, s), guard(t)."""
+
+    def __init__(self, n, rhs, guard=None):
+        t = ca.SX.sym("t")
+        s = ca.SX.sym("s", n)
+        p = ca.SX.sym("p", 3)
+        g = ca.SX(1.0) if guard is None else guard(t)
+        self.stage = ca.Function("stage", [t, s, p], [rhs(t, s), g])
+        self.held_update = ca.Function("held", [s, p], [p[2]])
+        self.state_size = n
+        self.state_names = [f"x[{i}]" for i in range(n)]
+
+
+A = np.array([[0.0, 1.0], [-4.0, -0.5]])
+
+
+def linear_loop():
+    return FakeLoop(2, lambda t, s: ca.mtimes(ca.DM(A), s))
+
+
+def run(integ, s0, N, bound=1e6):
+    return integ.run(s0, 0.0, N, np.zeros(N), np.ones(N), 0.0, bound=bound)
+
+
+def test_rk4_one_step_is_the_fourth_order_taylor_polynomial():
+    h = 0.05
+    integ = RK4Integrator(linear_loop(), h, chunk=4, compile=False)
+    s0 = np.array([1.0, -0.3])
+    s1 = run(integ, s0, 1).states[1]
+    M = h * A
+    taylor = sum(np.linalg.matrix_power(M, k) / math.factorial(k) for k in range(5))
+    np.testing.assert_allclose(s1, taylor @ s0, rtol=1e-14, atol=1e-15)
+
+
+def test_rk4_local_error_is_fifth_order_against_expm():
+    s0 = np.array([1.0, -0.3])
+    errs = []
+    for h in (0.04, 0.02, 0.01):
+        integ = RK4Integrator(linear_loop(), h, chunk=2, compile=False)
+        s1 = run(integ, s0, 1).states[1]
+        errs.append(np.linalg.norm(s1 - scipy.linalg.expm(A * h) @ s0))
+    for e1, e2 in zip(errs, errs[1:]):
+        assert 25 < e1 / e2 < 40  # 2^5 = 32
+
+
+def test_rk4_global_accuracy_over_many_steps():
+    h, N = 0.01, 300
+    integ = RK4Integrator(linear_loop(), h, chunk=64, compile=False)
+    s0 = np.array([1.0, -0.3])
+    states = run(integ, s0, N).states
+    for k in (0, 1, 77, 150, 300):
+        np.testing.assert_allclose(states[k], scipy.linalg.expm(A * h * k) @ s0, rtol=0, atol=1e-8)
+
+
+def test_divergence_is_located_at_the_first_offending_step():
+    h = 0.01
+    integ = RK4Integrator(FakeLoop(1, lambda t, s: s), h, chunk=100, compile=False)
+    r = 1 + h + h ** 2 / 2 + h ** 3 / 6 + h ** 4 / 24
+    k = math.ceil(math.log(1000.0) / math.log(r))
+    with pytest.raises(SimulationDiverged) as exc:
+        run(integ, np.array([1.0]), 2000, bound=1000.0)
+    e = exc.value
+    assert e.state_name == "x[0]" and e.step == k - 1
+    assert e.time == pytest.approx(k * h, abs=1e-12)
+    assert e.value > 1000 and "x[0]" in str(e) and f"{e.time:.6g}" in str(e)
+
+
+def test_non_finite_state_and_guard():
+    h = 0.01
+    nan_loop = FakeLoop(2, lambda t, s: ca.if_else(t >= 0.5, ca.vertcat(np.nan, 0), ca.vertcat(0, 0)))
+    with pytest.raises(SimulationDiverged) as exc:
+        run(RK4Integrator(nan_loop, h, chunk=30, compile=False), np.zeros(2), 100)
+    # step 49 starts at t = 0.49; its last stage (t_k + h = 0.5) is the first to give NaN
+    assert exc.value.state_name == "x[0]" and exc.value.step == 49
+    assert math.isnan(exc.value.value)
+    g_loop = FakeLoop(1, lambda t, s: 0 * s, guard=lambda t: 0.3 - t)
+    with pytest.raises(SimulationDiverged) as exc:
+        run(RK4Integrator(g_loop, h, chunk=7, compile=False), np.zeros(1), 100)
+    assert exc.value.state_name == "ghat"
+    assert exc.value.time == pytest.approx(0.29, abs=1e-12)  # stage t_k + h = 0.30 gives ĝ = 0
+
+
+def test_chunk_size_does_not_change_the_numbers():
+    a = simulate("design/trolley.json", "D+E", seed=1, T=0.01, chunk=7, compile=False)
+    b = simulate("design/trolley.json", "D+E", seed=1, T=0.01, chunk=1000, compile=False)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.theta_g, b.theta_g)
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+@pytest.mark.parametrize("path,case,T", [("design/trolley.json", "B+D+E+F", 0.05),
+                                         ("design/third_order.json", "C+D+E", 0.3)])
+def test_compiled_equals_virtual_machine(path, case, T):
+    c = simulate(path, case, seed=5, T=T, compile=True)
+    v = simulate(path, case, seed=5, T=T, compile=False)
+    assert c.backend == "compiled" and v.backend == "casadi-vm"
+    for name in ("x", "xhat", "u", "theta_f", "theta_g", "v", "fhat", "ghat", "y_m"):
+        np.testing.assert_allclose(getattr(c, name), getattr(v, name), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+def test_compiled_library_is_cached(tmp_path):
+    i1 = RK4Integrator(linear_loop(), 0.01, chunk=10, compile=True, cache=tmp_path)
+    i2 = RK4Integrator(linear_loop(), 0.01, chunk=10, compile=True, cache=tmp_path)
+    assert i1.library == i2.library and i1.library.parent == tmp_path and i1.library.exists()
+    s = run(i2, np.array([1.0, 0.0]), 25).states
+    s_vm = run(RK4Integrator(linear_loop(), 0.01, chunk=10, compile=False), np.array([1.0, 0.0]), 25).states
+    np.testing.assert_allclose(s, s_vm, rtol=1e-13, atol=1e-15)

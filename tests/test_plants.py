@@ -1,0 +1,63 @@
+"""Plant registry and the paper's examples (spec §10)."""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from fuzzyhinf.design import DesignError
+from fuzzyhinf.plants import Plant, get_plant, known_plants, register_plant
+
+
+def test_trolley_against_the_equation():
+    p = get_plant("trolley", {"m": 1, "k": 10, "f": 200})
+    f, g = p.functions()
+    x, u = np.array([0.3, -0.7]), np.array([0.4])
+    assert float(f(x, u)) == pytest.approx(-10 * 0.3 - 200 * (-0.7) + 10 * 0.4, rel=1e-14)
+    assert float(g(x, u)) == 200.0
+    p2 = get_plant("trolley", {"m": 2})
+    f2, g2 = p2.functions()
+    assert float(g2(x, u)) == 100.0
+    assert (p.n, p.m) == (2, 1)
+
+
+def test_third_order_against_the_equation():
+    p = get_plant("third_order", {})
+    f, g = p.functions()
+    x1, x2, x3, u = 0.4, -0.3, 0.2, 0.9
+    fx = -x1 - 2 * x2 - 3 * x3 + 0.5 * math.sin(x1 * x2) + (1 + 0.2 * math.cos(x1)) * u
+    gx = 1 + 0.5 / (1 + x1 ** 2 + u ** 2)
+    assert float(f([x1, x2, x3], [u])) == pytest.approx(fx, rel=1e-14)
+    assert float(g([x1, x2, x3], [u])) == pytest.approx(gx, rel=1e-14)
+    xs = ca.SX.sym("x", 3)
+    dyn = ca.Function("d", [xs], [p.dynamics(xs, ca.SX(u), 2.0, 0.5)])
+    np.testing.assert_allclose(np.array(dyn([x1, x2, x3])).ravel(), [x2, x3, fx + gx * 2.0 + 0.5], rtol=1e-14)
+
+
+def test_unknown_model_lists_the_known_ones():
+    with pytest.raises(DesignError) as exc:
+        get_plant("segway", {})
+    assert exc.value.field == "plant.model"
+    assert "trolley" in str(exc.value) and "third_order" in str(exc.value)
+
+
+def test_unknown_parameter():
+    with pytest.raises(DesignError) as exc:
+        get_plant("trolley", {"mass": 2})
+    assert exc.value.field == "plant.params.mass"
+
+
+def test_register_a_user_plant():
+    def pendulum(params):
+        return Plant(name="pendulum_test", n=2, m=1, params=params,
+                     f=lambda x, ub: -params["a"] * ca.sin(x[0]) + ub[0],
+                     g=lambda x, ub: params["c"] + 0 * x[0])
+
+    register_plant("pendulum_test", pendulum, {"a": 9.81, "c": 1.0}, replace=True)
+    assert "pendulum_test" in known_plants()
+    p = get_plant("pendulum_test", {"c": 2.0})
+    f, g = p.functions()
+    assert float(f([0.5, 0], [0.1])) == pytest.approx(-9.81 * math.sin(0.5) + 0.1)
+    assert float(g([0.5, 0], [0.1])) == 2.0
+    with pytest.raises(ValueError):
+        register_plant("pendulum_test", pendulum, {})

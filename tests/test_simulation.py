@@ -1,0 +1,150 @@
+"""simulate(): the shipped designs, the cases, seeds, Result I/O (spec §7–§10)."""
+import json
+
+import numpy as np
+import pytest
+
+from fuzzyhinf.design import DesignError, load_design, parse_design
+from fuzzyhinf.integrator import SimulationDiverged
+from fuzzyhinf.simulation import Result, simulate
+
+TROLLEY = "design/trolley.json"
+THIRD = "design/third_order.json"
+
+
+def test_trolley_case_a_full_horizon_tracks_the_step():
+    r = simulate(TROLLEY, "A")
+    assert r.t.shape == (10001,) and r.t[-1] == pytest.approx(1.0)
+    assert r.MSE < 0.2 and r.MSEtilde < 0.01
+    assert r.Ts is not None and r.Ts < 1.0
+    assert abs(r.y[-1] - 1.0) < 0.02
+    assert np.isfinite(r.v).all() and (r.ghat > 0).all()
+
+
+def test_third_order_model_form_full_horizon_tracks_the_step():
+    r = simulate(THIRD, "A")
+    assert r.observer_form == "model"
+    assert r.t[-1] == pytest.approx(10.0)
+    assert r.MSE < 0.05 and r.Ts is not None and r.Ts < 5.0
+    assert abs(r.y[-1] - 1.0) < 1e-3
+    assert (r.theta_g >= 0.2 - 1e-6).all()
+
+
+def test_third_order_error_form_diverges_as_section_7_predicts():
+    with pytest.raises(SimulationDiverged) as exc:
+        simulate(THIRD, "A", observer_form="error")
+    e = exc.value
+    assert 0 < e.time < 1.0
+    assert e.state_name
+    assert f"{e.time:.6g}" in str(e)
+
+
+@pytest.mark.parametrize("path,T", [(TROLLEY, 0.2), (THIRD, 1.0)])
+@pytest.mark.parametrize("case", list("ABCDEFG"))
+def test_every_case_completes(path, T, case):
+    r = simulate(path, case, T=T)
+    assert np.isfinite(r.x).all() and np.isfinite(r.v).all()
+    assert r.case == case
+
+
+def test_combined_cases_and_case_g_gains():
+    r = simulate(TROLLEY, ["D", "F"], T=0.05)
+    assert r.case == "D+F"
+    assert np.any(r.y_m != r.y)  # noise present
+    assert np.any(r.signals["u_plant"] != r.u[:, 0])  # dead-zone present
+    g = simulate(TROLLEY, "G", T=0.05)
+    a = simulate(TROLLEY, "A", T=0.05)
+    assert not np.array_equal(g.x, a.x)
+
+
+def test_seeds_identical_and_different():
+    a = simulate(TROLLEY, "D+E", seed=11, T=0.05)
+    b = simulate(TROLLEY, "D+E", seed=11, T=0.05)
+    c = simulate(TROLLEY, "D+E", seed=12, T=0.05)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.y_m, b.y_m)
+    assert not np.array_equal(a.y_m, c.y_m)
+    assert not np.array_equal(a.x, c.x)
+
+
+def test_data_loss_hold_semantics():
+    r = simulate(TROLLEY, "E", seed=3, T=0.05)
+    arrival = r.signals["arrival"]
+    assert 0 < arrival.mean() < 1
+    last = r.y[0]  # before any arrival the controller holds y(0) (docs/simulation.md)
+    for i in range(r.t.size):
+        if arrival[i]:
+            assert r.y_m[i] == r.y[i]
+            last = r.y[i]
+        else:
+            assert r.y_m[i] == last
+    z = simulate(TROLLEY, "E", seed=3, T=0.05, on_loss="zero")
+    assert (z.y_m[arrival == 0] == 0).all()
+
+
+def test_noise_level_matches_the_snr():
+    r = simulate(TROLLEY, "D", seed=0, T=0.5)
+    nu = r.y_m - r.y
+    assert np.std(nu) == pytest.approx(0.01, rel=0.05)  # P_s = 1, 40 dB
+
+
+def test_metrics_follow_the_definitions():
+    r = simulate(TROLLEY, "A", T=0.05)
+    assert r.MSE == pytest.approx(np.mean((r.yd - r.y) ** 2), rel=1e-14)
+    assert r.MSEhat == pytest.approx(np.mean((r.yd - r.xhat[:, 0]) ** 2), rel=1e-14)
+    assert r.MSEtilde == pytest.approx(np.mean((r.xhat[:, 0] - r.y) ** 2), rel=1e-14)
+    assert r.J1 == pytest.approx(r.dt * np.sum(r.u[:, 0] ** 2), rel=1e-14)
+    assert r.J2 == pytest.approx(r.dt * np.sum(r.v ** 2), rel=1e-14)
+    assert r.Ts is None  # 50 ms is too short to settle from y(0) = 2
+
+
+def test_result_shapes_save_pandas_summary(tmp_path):
+    r = simulate(TROLLEY, "A", T=0.01)
+    N = 100
+    assert r.x.shape == (N + 1, 2) and r.u.shape == (N + 1, 1) and r.theta_f.shape == (N + 1, 27)
+    assert r.v.shape == (N + 1,) and np.isfinite(r.v[-1])
+    path = r.save(tmp_path / "run.npz")
+    with np.load(path) as data:
+        for k in Result.ARRAYS:
+            np.testing.assert_array_equal(data[k], getattr(r, k))
+        assert float(data["MSE"]) == r.MSE and np.isnan(data["Ts"]) and not bool(data["settled"])
+        assert str(data["case"]) == "A" and str(data["design"]) == "trolley"
+    df = r.to_pandas()
+    assert list(df.columns[:3]) == ["y", "y_m", "yd"] and len(df) == N + 1 and "xhat2" in df
+    s = json.loads(json.dumps(r.summary()))
+    assert s["case"] == "A" and s["diverged"] is False and s["Ts"] is None and set(
+        ["MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "design", "seed"]) <= set(s)
+
+
+def test_bad_inputs_are_design_errors():
+    with pytest.raises(DesignError) as exc:
+        simulate(TROLLEY, "Q")
+    assert exc.value.field == "case"
+    with pytest.raises(DesignError):
+        simulate(TROLLEY, "A", T=-1.0)
+    with pytest.raises(DesignError) as exc:
+        simulate(TROLLEY, "A", observer_form="kalman")
+    doc = load_design(TROLLEY).to_document()
+    del doc["cases"]
+    with pytest.raises(DesignError) as exc:
+        simulate(parse_design(doc), "B")
+    assert exc.value.field == "cases.sine_disturbance"
+
+
+def test_projection_under_adversarial_gains():
+    # γ 10^5 times the design's, bounds far below where the laws go.  (With γ1 = 1e7 the
+    # tangential RK4 steps at the sphere |θ_f| = M_f drift outward by ≈ h²|θ_f'|²/(2 M_f)
+    # per step, which accumulates; see docs/simulation.md.)
+    d = load_design(TROLLEY).with_changes({
+        "controller": {"gamma": [1e5, 2e5]},
+        "adaptation": {"M_f": 0.5, "M_g": 900, "epsilon": 100},
+    })
+    r = simulate(d, "A", T=0.1)
+    step_f = np.abs(np.diff(np.linalg.norm(r.theta_f, axis=1))).max()
+    assert np.linalg.norm(r.theta_f, axis=1).max() > 0.5 - step_f - 1e-9  # the bound was reached
+    assert (np.linalg.norm(r.theta_f, axis=1) <= 0.5 + step_f + 1e-12).all()
+    step_g = np.abs(np.diff(r.theta_g, axis=0)).max()
+    assert r.theta_g.min() < 150  # it moved
+    assert (r.theta_g >= 100 - step_g - 1e-12).all()
+    assert (np.linalg.norm(r.theta_g, axis=1) <= 900 + np.abs(np.diff(np.linalg.norm(r.theta_g, axis=1))).max()
+            + 1e-9).all()
