@@ -90,16 +90,16 @@ def reference_sx(reference: dict, t, n: int) -> list:
     """``(y_d, y_d', ..., y_d^(n))`` of the design's reference as SX expressions of t.
 
     ``{"kind": "step", "value": a}``: ``y_d = a``, derivatives 0 (for t ≥ 0).
-    ``{"kind": "sine", "amplitude": a, "frequency": f_Hz, "offset": c}``:
-    ``y_d = a sin(2π f t) + c`` with ``f`` in **Hz**, so
-    ``y_d^(k) = a (2π f)^k sin(2π f t + kπ/2)``.
+    ``{"kind": "sine", "amplitude": a, "omega": ω, "offset": c}``:
+    ``y_d = a sin(ω t) + c`` with ``ω`` in rad/s, so
+    ``y_d^(k) = a ω^k sin(ω t + kπ/2)``.
     """
     kind = reference["kind"]
     if kind == "step":
         return [ca.SX(float(reference.get("value", 1.0)))] + [ca.SX(0.0)] * n
     if kind == "sine":
         a = float(reference["amplitude"])
-        w = 2.0 * math.pi * float(reference["frequency"])
+        w = float(reference["omega"])
         c = float(reference.get("offset", 0.0))
         out = [a * ca.sin(w * t) + c]
         for k in range(1, n + 1):

@@ -507,7 +507,7 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
     else:
         u0 = np.zeros(m)
     reference = dict(sim.get("reference", {"kind": "step", "value": 1}))
-    ref_fields = {"step": ("value",), "sine": ("amplitude", "frequency")}[reference["kind"]]
+    ref_fields = {"step": ("value",), "sine": ("amplitude", "omega")}[reference["kind"]]
     for key in list(reference):
         if key != "kind":
             reference[key] = float(_exact(reference[key], f"simulation.reference.{key}"))

@@ -68,8 +68,8 @@ class SineDisturbance:
     amplitude : float
         Same unit as ``x_n'``.
     omega : float
-        Angular frequency, rad/s (the design field ``cases.sine_disturbance.frequency``
-        is read as rad/s: spec §8 writes ``3 sin(20 t)`` for ``frequency: 20``).
+        Angular frequency, rad/s (design field ``cases.sine_disturbance.omega``;
+        spec §8 writes ``3 sin(20 t)``).
     """
 
     amplitude: float
@@ -392,7 +392,7 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
         sec = _section(design, name, letter)
         f = lambda key: _num(sec[key], f"cases.{name}.{key}")  # noqa: E731
         if letter == "B":
-            comps.append(SineDisturbance(f("amplitude"), f("frequency")))
+            comps.append(SineDisturbance(f("amplitude"), f("omega")))
         elif letter == "C":
             comps.append(PulseDisturbance(f("amplitude"), f("start"), f("end")))
         elif letter == "D":

@@ -158,7 +158,7 @@ def test_measurement_hold_and_zero(trolley):
 
 
 def test_sine_reference_derivatives(trolley):
-    d = trolley.with_changes({"simulation": {"reference": {"kind": "sine", "amplitude": 2, "frequency": 0.5,
+    d = trolley.with_changes({"simulation": {"reference": {"kind": "sine", "amplitude": 2, "omega": math.pi,
                                                            "offset": 0.3}}})
     cl = ClosedLoop(d)
     w = 2 * math.pi * 0.5
