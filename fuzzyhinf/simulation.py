@@ -149,9 +149,13 @@ class Result:
         """Time series as a ``pandas.DataFrame`` indexed by ``t``.
 
         Columns: ``y, y_m, yd, v, fhat, ghat, f, g``, ``x1..xn``,
-        ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1).
+        ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1).  Needs pandas
+        (``pip install 'fuzzyhinf[pandas]'``; the ``dev`` extra has it).
         """
-        import pandas as pd
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Result.to_pandas() needs pandas: pip install 'fuzzyhinf[pandas]'") from None
 
         cols = {k: getattr(self, k) for k in ("y", "y_m", "yd", "v", "fhat", "ghat", "f", "g")}
         for i in range(self.x.shape[1]):
