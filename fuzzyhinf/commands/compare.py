@@ -61,5 +61,7 @@ def handler(args: argparse.Namespace) -> int:
     else:
         print(f"Design '{design.name}', seed {args.seed}: improvement = 100*(OIAFTSFC - OH∞IAZTSFC)/OIAFTSFC "
               f"(positive: the proposed controller is lower)")
+        if args.markdown:
+            print()
         print(text)
     return 0
