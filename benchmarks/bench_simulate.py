@@ -7,7 +7,9 @@ Compares, in one process,
    baseline; the only NumPy copy of the closed loop in the project), and
 3. python-control: ``control.nlsys`` + ``control.input_output_response`` on
    the same right-hand side (the CasADi ``rhs`` Function wrapped in a Python
-   callback), with SciPy's RK45 on the same output grid,
+   callback), with SciPy's RK45 on the same output grid -- once adaptive
+   (rtol 1e-8, its own step count) and once held to the step dt
+   (``first_step = max_step = dt``, the same 10 000 steps as fuzzyhinf),
 
 and prints the median wall time of repeated runs after a warm-up, the ratios,
 the build + compile time (cold cache) and the peak memory.
@@ -180,9 +182,25 @@ def main():
     print(f"python-control nlsys + input_output_response (RK45, rtol 1e-8, atol 1e-10, {counter['n']} RHS calls): "
           f"median {t_ct:.3f} s; max |y difference| {np.abs(y_ct - res.y).max():.3e}")
 
+    # Same discretisation as fuzzyhinf: RK45 held to the step dt (first_step = max_step = dt),
+    # so both integrate with 10 000 steps; timed once (it takes seconds).
+    def run_ct_fixed():
+        counter["n"] = 0
+        return control.input_output_response(sys, t_grid, 0, s0, solve_ivp_method="RK45",
+                                             solve_ivp_kwargs={"first_step": dt, "max_step": dt,
+                                                               "rtol": 1e-8, "atol": 1e-10})
+
+    t_ctf, resp_f = median_time(run_ct_fixed, 1, warmup=0)
+    y_ctf = np.asarray(resp_f.states)[0]
+    print(f"python-control, RK45 held to the step dt ({counter['n']} RHS calls): "
+          f"{t_ctf:.3f} s; max |y difference| {np.abs(y_ctf - res.y).max():.3e}")
+
     print()
     print(f"speed-up vs NumPy loop:      {t_np / t_fz:7.1f}x  (integrator alone {t_np / t_int:.1f}x)")
-    print(f"speed-up vs python-control:  {t_ct / t_fz:7.1f}x  (integrator alone {t_ct / t_int:.1f}x)")
+    print(f"speed-up vs python-control:  {t_ct / t_fz:7.1f}x  (integrator alone {t_ct / t_int:.1f}x)"
+          "  [adaptive RK45, its own step count]")
+    print(f"speed-up vs python-control:  {t_ctf / t_fz:7.1f}x  (integrator alone {t_ctf / t_int:.1f}x)"
+          "  [RK45 held to dt: same step count]")
     print(f"peak RSS of the whole benchmark process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     assert math.isfinite(t_fz)
 
