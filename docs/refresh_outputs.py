@@ -7,7 +7,8 @@ A block in a Markdown file of docs/ of the form
     <!-- end of output -->
 
 holds exactly what ``fuzzyhinf ARGS...`` prints (run from the repository
-root).  ``python docs/refresh_outputs.py`` reruns every such command and
+root); a block opened with ``<!-- text output of: fuzzyhinf ARGS... -->``
+holds it inside a ```` ```text ```` fence.  ``python docs/refresh_outputs.py`` reruns every such command and
 rewrites the blocks; ``tests/test_docs_outputs.py`` reruns them and fails
 when a block differs from what the command prints now.
 """
@@ -21,7 +22,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BLOCK = re.compile(r"(<!-- output of: (fuzzyhinf [^>]*?) -->\n)(.*?)(<!-- end of output -->)", re.S)
+BLOCK = re.compile(r"(<!-- (text )?output of: (fuzzyhinf [^>]*?) -->\n)(.*?)(<!-- end of output -->)", re.S)
 
 
 def run(command: str) -> str:
@@ -39,11 +40,13 @@ def run(command: str) -> str:
 
 def blocks(path: Path):
     """(command, quoted text) for every block of a file."""
-    return [(m.group(2), m.group(3)) for m in BLOCK.finditer(path.read_text(encoding="utf-8"))]
+    return [(m.group(3), bool(m.group(2)), m.group(4)) for m in BLOCK.finditer(path.read_text(encoding="utf-8"))]
 
 
-def render(output: str) -> str:
-    return output if output.endswith("\n") else output + "\n"
+def render(output: str, fenced: bool = False) -> str:
+    """The block text for a command's output (in a text fence when ``fenced``)."""
+    body = output if output.endswith("\n") else output + "\n"
+    return f"```text\n{body}```\n" if fenced else body
 
 
 def refresh(path: Path) -> int:
@@ -53,7 +56,7 @@ def refresh(path: Path) -> int:
     def sub(m):
         nonlocal count
         count += 1
-        return m.group(1) + render(run(m.group(2))) + m.group(4)
+        return m.group(1) + render(run(m.group(3)), bool(m.group(2))) + m.group(5)
 
     new = BLOCK.sub(sub, text)
     if new != text:
