@@ -130,6 +130,14 @@ def test_third_order_error_loop_verdicts(third):
         got = np.sort_complex(c.error_loop_eigenvalues[form])
         np.testing.assert_allclose(np.poly(got), np.poly(ref), rtol=1e-7)
         assert bool(np.all(ref.real < 0)) == (form == "model")
+    # docs/checks.md: the unstable pair is near 38.6 ± 70.6j (paper convention) ...
+    ref = np.linalg.eigvals(_linearised_loop_by_jacobian(third, "error"))
+    assert np.any(np.abs(ref - (38.6 + 70.6j)) < 0.1) and np.any(np.abs(ref - (38.6 - 70.6j)) < 0.1)
+    # ... and near 7.0 ± 23.1j with K0 = (50, 300, 1500) read as the realisable gain
+    real = check_design(third.with_changes({"controller": {"observer_form": "error"}}), "realizable")
+    eigs = real.error_loop_eigenvalues["error"]
+    assert not real.error_loop_stable
+    assert np.any(np.abs(eigs - (7.0 + 23.1j)) < 0.1) and np.any(np.abs(eigs - (7.0 - 23.1j)) < 0.1)
 
 
 def test_trolley_error_loop_matches_jacobian(trolley):
