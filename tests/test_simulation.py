@@ -1,5 +1,6 @@
 """simulate(): the shipped designs, the cases, seeds, Result I/O (spec §7–§10)."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,6 +130,19 @@ def test_bad_inputs_are_design_errors():
     with pytest.raises(DesignError) as exc:
         simulate(parse_design(doc), "B")
     assert exc.value.field == "cases.sine_disturbance"
+
+
+def test_projection_drift_quoted_in_docs():
+    # docs/simulation.md quotes the outward drift of the discrete projection for extreme gains
+    import re
+    text = (Path(__file__).resolve().parents[1] / "docs" / "simulation.md").read_text(encoding="utf-8")
+    m = re.search(r"h\|θ_f'\| = ([0-9.]+)` and `max \|θ_f\|` reaches ([0-9.]+) in 0.1 s", text)
+    assert m, "the drift sentence of docs/simulation.md changed"
+    d = load_design(TROLLEY).with_changes({"controller": {"gamma": [1e7, 2]}, "adaptation": {"M_f": 0.5}})
+    r = simulate(d, "A", T=0.1)
+    step = np.linalg.norm(np.diff(r.theta_f, axis=0), axis=1).max()
+    assert f"{step:.2f}" == m.group(1)
+    assert f"{np.linalg.norm(r.theta_f, axis=1).max():.2f}" == m.group(2)
 
 
 def test_projection_under_adversarial_gains():
