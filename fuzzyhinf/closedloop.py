@@ -108,17 +108,6 @@ def reference_sx(reference: dict, t, n: int) -> list:
     raise DesignError("simulation.reference.kind", kind, "'step' or 'sine'")
 
 
-def _initial_theta(value, size: int, rules: int, first_order: bool, n: int, m: int) -> np.ndarray:
-    if isinstance(value, np.ndarray):
-        return value.astype(float).copy()
-    v = float(value)
-    if first_order:
-        theta = np.zeros(size)
-        theta[fuzzy.first_order_constant_indices(rules, n, m)] = v
-        return theta
-    return np.full(size, v)
-
-
 @dataclass(frozen=True)
 class _Slices:
     x: slice
@@ -312,8 +301,7 @@ class ClosedLoop:
         # θ_g' = −γ2 ẽ1 v ξ_g' (+ γ2 ẽ1 v θ_g θ_gᵀξ_g'/|θ_g|² when the norm rule is active)
         coef_g = ca.if_else(out_g, g2 * et1 * v * thg_xig / ca.fmax(ng2, tiny), 0.0)
         dthg = (-g2 * et1 * v) * xig_filt + coef_g * thg          # norm rule first
-        eps_idx = (fuzzy.first_order_constant_indices(rules_g, n, m) if first_order
-                   else np.arange(size_g))
+        eps_idx = d.epsilon_indices()
         rows = [dthg[i] for i in range(size_g)]
         for i in eps_idx:                                          # ε rule last
             i = int(i)
@@ -353,11 +341,8 @@ class ClosedLoop:
         s0[sl["x"]] = d.x0
         s0[sl["xhat"]] = d.xhat0
         s0[sl["ubar"]] = d.u0
-        first_order = self.kind == "oiaftsfc"
-        s0[sl["theta_f"]] = _initial_theta(d.theta_f0, self.theta_f_size, self.rules_f, first_order,
-                                           self.n, self.m)
-        s0[sl["theta_g"]] = _initial_theta(d.theta_g0, self.theta_g_size, self.rules_g, first_order,
-                                           self.n, self.m)
+        s0[sl["theta_f"]] = d.initial_theta_f()
+        s0[sl["theta_g"]] = d.initial_theta_g()
         return s0
 
     def block(self, states: np.ndarray, name: str) -> np.ndarray:

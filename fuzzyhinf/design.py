@@ -28,6 +28,7 @@ import jsonschema
 import numpy as np
 import sympy
 
+from .fuzzy import first_order_constant_indices
 from .linear import paper_to_realizable_gain
 from .spr import as_rational
 
@@ -354,6 +355,43 @@ class Design:
         return self.rules * ((self.n + self.m + 1) if self.kind == "oiaftsfc" else 1)
 
     @property
+    def theta_g_size(self) -> int:
+        """Length of θ_g: like :attr:`regressor_size`, over ``fuzzy.g_inputs`` when given."""
+        inputs = self.g_inputs if self.g_inputs is not None else self.fuzzy_inputs
+        rules = int(np.prod([fi.sets for fi in inputs]))
+        return rules * ((self.n + self.m + 1) if self.kind == "oiaftsfc" else 1)
+
+    def _initial(self, value, size: int) -> np.ndarray:
+        if isinstance(value, np.ndarray):
+            return value.astype(float).copy()
+        if self.kind == "oiaftsfc":  # a scalar fills the constant-term entries only (spec §11)
+            theta = np.zeros(size)
+            theta[first_order_constant_indices(size // (self.n + self.m + 1), self.n, self.m)] = float(value)
+            return theta
+        return np.full(size, float(value))
+
+    def initial_theta_f(self) -> np.ndarray:
+        """θ_f(0), shape (:attr:`regressor_size`,): ``adaptation.theta_f0`` as a vector.
+
+        A list is taken as it is; a scalar fills every component (for the
+        first-order competitor, every constant-term entry; the affine entries
+        start at 0, spec §11).
+        """
+        return self._initial(self.theta_f0, self.regressor_size)
+
+    def initial_theta_g(self) -> np.ndarray:
+        """θ_g(0), shape (:attr:`theta_g_size`,), filled as :meth:`initial_theta_f`."""
+        return self._initial(self.theta_g0, self.theta_g_size)
+
+    def epsilon_indices(self) -> np.ndarray:
+        """Entries of θ_g held at or above ε by the projection (spec §6; constant terms only for
+        the competitor, spec §11)."""
+        size = self.theta_g_size
+        if self.kind == "oiaftsfc":
+            return first_order_constant_indices(size // (self.n + self.m + 1), self.n, self.m)
+        return np.arange(size)
+
+    @property
     def steps(self) -> int:
         """Number of RK4 steps ``N = round(T/dt)``."""
         return int(round(self.T / self.dt))
@@ -533,7 +571,7 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
     if "sensitivity" in cases:
         _positive(cases["sensitivity"]["factor"], "cases.sensitivity.factor")
 
-    return Design(
+    design = Design(
         name=doc["name"], plant_model=doc["plant"]["model"],
         plant_params={k: float(_exact(v, f"plant.params.{k}")) for k, v in doc["plant"].get("params", {}).items()},
         n=n, m=m, kind=kind, K=K, K0_written=K0w, observer_convention=convention, observer_gain=K0,
@@ -543,6 +581,32 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
         x0=x0, xhat0=xhat0, u0=u0, reference=reference, divergence_bound=bound, cases=copy.deepcopy(cases),
         document=doc, source=source,
     )
+    _check_initial_parameters(design, ad)
+    return design
+
+
+def _check_initial_parameters(design: Design, ad: Mapping) -> None:
+    """θ_f(0) and θ_g(0) must start inside the projection sets of spec §6.
+
+    The projection keeps the parameters in ``|θ_f| ≤ M_f``, ``|θ_g| ≤ M_g``,
+    ``θ_g,i ≥ ε`` only when they start there (Wang's projection argument);
+    a start outside is refused rather than silently pulled in.
+    """
+    thf, thg = design.initial_theta_f(), design.initial_theta_g()
+    nf, ng = float(np.linalg.norm(thf)), float(np.linalg.norm(thg))
+    if nf > design.M_f:
+        raise DesignError("adaptation.theta_f0", ad["theta_f0"],
+                          f"θ_f(0) inside the projection ball |θ_f| ≤ M_f = {design.M_f:g} "
+                          f"(|θ_f(0)| = {nf:.6g} over {thf.size} components); lower theta_f0 or raise M_f")
+    if ng > design.M_g:
+        raise DesignError("adaptation.theta_g0", ad["theta_g0"],
+                          f"θ_g(0) inside the projection ball |θ_g| ≤ M_g = {design.M_g:g} "
+                          f"(|θ_g(0)| = {ng:.6g} over {thg.size} components); lower theta_g0 or raise M_g")
+    low = thg[design.epsilon_indices()]
+    if low.size and low.min() < design.epsilon:
+        raise DesignError("adaptation.theta_g0", ad["theta_g0"],
+                          f"every θ_g,i(0) ≥ ε = {design.epsilon:g} (smallest is {low.min():g}): "
+                          "ĝ(0) must start positive, above the projection's lower bound")
 
 
 def _check_finite(value: Any, path: list) -> None:

@@ -55,6 +55,11 @@ CASES = [
     ("gain-bad-decimal", ["controller", "K", 1], "6e0e", "controller.K[1]"),
     ("sets-zero", ["fuzzy", "inputs", 2, "sets"], 0, "fuzzy.inputs[2].sets"),
     ("compensation-string", ["controller", "compensation"], "yes", "controller.compensation"),
+    # the projection sets of spec §6 must contain θ(0): 27 components of 150 have norm 779.4
+    ("theta-g0-outside-Mg", ["adaptation", "M_g"], 700, "|θ_g(0)| = 779.423"),
+    ("theta-g0-below-epsilon", ["adaptation", "epsilon"], 151, "ε = 151"),
+    ("theta-f0-outside-Mf", ["adaptation", "theta_f0"], 2000, "|θ_f(0)| = 10392.3"),
+    ("theta-g0-list-entry-below-epsilon", ["adaptation", "theta_g0"], [150] * 26 + [0.5], "smallest is 0.5"),
 ]
 
 

@@ -125,3 +125,22 @@ def test_to_json_number():
     assert to_json_number(sympy.Rational(1, 100)) == 0.01
     assert to_json_number(sympy.Rational(1, 3)) == "1/3"
     assert to_json_number(2.5) == 2.5
+
+
+def test_initial_parameters_fill_and_projection_sets():
+    d = load_design(DESIGNS / "trolley.json")
+    np.testing.assert_array_equal(d.initial_theta_g(), np.full(27, 150.0))
+    np.testing.assert_array_equal(d.initial_theta_f(), np.zeros(27))
+    # the competitor: 3^2 rules × (1, x̂1, x̂2, u); θ_g0 fills the constant entries only (spec §11)
+    comp = d.with_changes({"controller": {"kind": "oiaftsfc"},
+                           "fuzzy": {"inputs": d.document["fuzzy"]["inputs"][:2]}})
+    thg = comp.initial_theta_g()
+    assert thg.shape == (36,)
+    np.testing.assert_array_equal(thg[0::4], np.full(9, 150.0))
+    assert not thg[1::4].any() and not thg[2::4].any() and not thg[3::4].any()
+    np.testing.assert_array_equal(comp.epsilon_indices(), np.arange(0, 36, 4))
+    # |θ_g(0)| = 150·3 = 450 for the competitor but 150·√27 ≈ 779 for the proposed controller
+    comp.with_changes({"adaptation": {"M_g": 500}})
+    with pytest.raises(DesignError) as err:
+        d.with_changes({"adaptation": {"M_g": 500}})
+    assert err.value.field == "adaptation.theta_g0" and "M_g = 500" in str(err.value)
