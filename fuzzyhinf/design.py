@@ -17,7 +17,9 @@ import copy
 import json
 import math
 import os
+import stat
 import tempfile
+import threading
 from dataclasses import dataclass, field
 from fractions import Fraction
 from importlib import resources
@@ -680,15 +682,39 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def _new_file_mode(path: Path) -> int:
+    """Permission bits for a file about to be (re)written at ``path``.
+
+    An existing file keeps its mode; a new one gets what ``open()`` would give
+    it (0o666 minus the umask), not the 0o600 of a temporary file.
+    """
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except FileNotFoundError:
+        with _UMASK_LOCK:
+            umask = os.umask(0o022)
+            os.umask(umask)
+        return 0o666 & ~umask
+
+
+_UMASK_LOCK = threading.Lock()
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename)."""
+    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename).
+
+    A reader sees either the old file or the whole new one, never a part; an
+    existing file keeps its permissions, a new one gets the usual ones.
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
+    mode = _new_file_mode(p)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
+            os.fchmod(fh.fileno(), mode)
             os.fsync(fh.fileno())
         os.replace(tmp, p)
     except BaseException:

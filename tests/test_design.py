@@ -92,6 +92,23 @@ def test_save_is_atomic(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.json"]  # no temporary file left
 
 
+def test_saved_files_get_normal_permissions(tmp_path):
+    d = load_design(DESIGNS / "trolley.json")
+    old = os.umask(0o022)
+    try:
+        new = save_design(d, tmp_path / "new.json")
+        assert new.stat().st_mode & 0o777 == 0o644  # as open() would create it, not mkstemp's 0o600
+        kept = tmp_path / "kept.json"
+        kept.write_text("x")
+        kept.chmod(0o640)
+        save_design(d, kept)
+        assert kept.stat().st_mode & 0o777 == 0o640  # an existing file keeps its mode
+        os.umask(0o077)
+        assert save_design(d, tmp_path / "private.json").stat().st_mode & 0o777 == 0o600
+    finally:
+        os.umask(old)
+
+
 def test_save_validates_documents(tmp_path, trolley_doc):
     trolley_doc["n"] = 3
     with pytest.raises(DesignError):
