@@ -69,10 +69,10 @@ def tracking_plot(result):
     """Output ``y`` and reference ``y_d`` (and the measured ``y_m`` when it differs)."""
     fig, axes = _fig(1, 1)
     ax = axes[0, 0]
-    ax.plot(result.t, result.yd, "k--", lw=1, label="y_d")
+    ax.plot(result.t, result.yd, "k--", lw=1, label=r"$y_d$")
     if not np.allclose(result.y_m, result.y):
-        ax.plot(result.t, result.y_m, color="0.7", lw=0.5, label="y_m (measured)")
-    ax.plot(result.t, result.y, label="y")
+        ax.plot(result.t, result.y_m, color="0.7", lw=0.5, label=r"$y_m$ (measured)")
+    ax.plot(result.t, result.y, label=r"$y$")
     ax.set(xlabel="t (s)", ylabel="y", title="Tracking")
     ax.legend(fontsize=8)
     return fig
@@ -84,10 +84,10 @@ def observer_plot(result):
     fig, axes = _fig(n, 1, 2.2)
     for i in range(n):
         ax = axes[i, 0]
-        ax.plot(result.t, result.x[:, i], label=f"x{i + 1}")
-        ax.plot(result.t, result.xhat[:, i], "--", label=f"x̂{i + 1}")
+        ax.plot(result.t, result.x[:, i], label=rf"$x_{{{i + 1}}}$")
+        ax.plot(result.t, result.xhat[:, i], "--", label=rf"$\hat{{x}}_{{{i + 1}}}$")
         ax.legend(fontsize=8, loc="best")
-        ax.set_ylabel(f"x{i + 1}")
+        ax.set_ylabel(rf"$x_{{{i + 1}}}$")
     axes[-1, 0].set_xlabel("t (s)")
     axes[0, 0].set_title("Observer")
     return fig
@@ -97,25 +97,25 @@ def input_plot(result):
     """Input ``u`` (and its derivatives held as states) and the computed ``v = u^(m)``."""
     fig, axes = _fig(2, 1, 2.4)
     for j in range(result.u.shape[1]):
-        axes[0, 0].plot(result.t, result.u[:, j], label="u" if j == 0 else f"u^({j})")
+        axes[0, 0].plot(result.t, result.u[:, j], label=r"$u$" if j == 0 else rf"$u^{{({j})}}$")
     axes[0, 0].legend(fontsize=8)
     axes[0, 0].set(ylabel="u", title="Inputs")
     axes[1, 0].plot(result.t, result.v, color="C1")
-    axes[1, 0].set(xlabel="t (s)", ylabel="v = u^(m)")
+    axes[1, 0].set(xlabel="t (s)", ylabel=r"$v = u^{(m)}$")
     return fig
 
 
 def estimate_plot(result):
     """Fuzzy estimates ``f̂``, ``ĝ`` against the true ``f``, ``g`` along the trajectory."""
     fig, axes = _fig(2, 1, 2.4)
-    axes[0, 0].plot(result.t, result.f, label="f")
-    axes[0, 0].plot(result.t, result.fhat, "--", label="f̂")
+    axes[0, 0].plot(result.t, result.f, label=r"$f$ (true)")
+    axes[0, 0].plot(result.t, result.fhat, "--", label=r"$\hat{f}$")
     axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set(ylabel="f", title="Fuzzy estimates")
-    axes[1, 0].plot(result.t, result.g, label="g")
-    axes[1, 0].plot(result.t, result.ghat, "--", label="ĝ")
+    axes[0, 0].set(ylabel=r"$f$, $\hat{f}$", title="Fuzzy estimates")
+    axes[1, 0].plot(result.t, result.g, label=r"$g$ (true)")
+    axes[1, 0].plot(result.t, result.ghat, "--", label=r"$\hat{g}$")
     axes[1, 0].legend(fontsize=8)
-    axes[1, 0].set(xlabel="t (s)", ylabel="g")
+    axes[1, 0].set(xlabel="t (s)", ylabel=r"$g$, $\hat{g}$")
     return fig
 
 
