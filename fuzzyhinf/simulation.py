@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import os
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,7 +27,11 @@ from .scenarios import Scenario, build_scenario
 
 __all__ = ["simulate", "Result", "SimulationDiverged", "clear_build_cache"]
 
-_BUILD_CACHE: dict = {}
+#: Closed loops and integrators built in this process, most recently used last.
+_BUILD_CACHE: "OrderedDict[str, tuple]" = OrderedDict()
+#: How many builds :func:`simulate` keeps in memory (a sweep over many designs
+#: evicts the least recently used; the compiled libraries stay on disk).
+BUILD_CACHE_SIZE = 32
 
 
 def clear_build_cache() -> None:
@@ -50,6 +55,10 @@ def _build(design, scenario, observer_form, chunk, compile, cache):
         integ = RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache)
         hit = (cl, integ)
         _BUILD_CACHE[key] = hit
+        while len(_BUILD_CACHE) > BUILD_CACHE_SIZE:
+            _BUILD_CACHE.popitem(last=False)
+    else:
+        _BUILD_CACHE.move_to_end(key)
     return hit
 
 

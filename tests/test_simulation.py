@@ -162,3 +162,21 @@ def test_projection_under_adversarial_gains():
     assert (r.theta_g >= 100 - step_g - 1e-12).all()
     assert (np.linalg.norm(r.theta_g, axis=1) <= 900 + np.abs(np.diff(np.linalg.norm(r.theta_g, axis=1))).max()
             + 1e-9).all()
+
+
+def test_build_cache_is_bounded_and_reused(monkeypatch):
+    from fuzzyhinf import simulation as sim
+    sim.clear_build_cache()
+    monkeypatch.setattr(sim, "BUILD_CACHE_SIZE", 2)
+    base = load_design(TROLLEY)
+    designs = [base.with_changes({"controller": {"lambda": lam}}) for lam in (0.01, 0.02, 0.03)]
+    first = simulate(designs[0], "A", T=0.001)
+    assert len(sim._BUILD_CACHE) == 1
+    simulate(designs[0], "A", T=0.002)  # another horizon: the same build
+    assert len(sim._BUILD_CACHE) == 1
+    for d in designs[1:]:
+        simulate(d, "A", T=0.001)
+    assert len(sim._BUILD_CACHE) == 2  # the least recently used (λ = 0.01) was evicted
+    again = simulate(designs[0], "A", T=0.001)
+    np.testing.assert_array_equal(again.y, first.y)
+    sim.clear_build_cache()
