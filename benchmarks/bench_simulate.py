@@ -12,7 +12,8 @@ Compares, in one process,
    (``first_step = max_step = dt``, the same 10 000 steps as fuzzyhinf),
 
 and prints the median wall time of repeated runs after a warm-up, the ratios,
-the build + compile time (cold cache) and the peak memory.
+the build + compile time (cold cache), the peak memory, and the time of a
+ten-point sweep over λ (which shares one compiled loop).
 
 Run from the repository root::
 
@@ -126,7 +127,7 @@ def main():
 
     # build + compile, cold cache
     with tempfile.TemporaryDirectory() as cache:
-        t0 = time.perf_counter()
+        t0 = t0_build = time.perf_counter()
         cl = ClosedLoop(design)
         t1 = time.perf_counter()
         integ = RK4Integrator(cl, dt, chunk=1000, compile=True, cache=cache)
@@ -194,6 +195,19 @@ def main():
     y_ctf = np.asarray(resp_f.states)[0]
     print(f"python-control, RK45 held to the step dt ({counter['n']} RHS calls): "
           f"{t_ctf:.3f} s; max |y difference| {np.abs(y_ctf - res.y).max():.3e}")
+
+    # a sweep: ten values of λ share one build (λ is an input of the compiled loop, not a constant)
+    lambdas = [0.005 * (k + 1) for k in range(10)]
+    clear_build_cache()
+    with tempfile.TemporaryDirectory() as cache:
+        t0 = time.perf_counter()
+        for lam in lambdas:
+            simulate(design.with_changes({"controller": {"lambda": lam}}), "A", cache=cache)
+        t_sweep = time.perf_counter() - t0
+    clear_build_cache()
+    print(f"sweep over {len(lambdas)} values of lambda (cold disk cache, one build + compile shared): "
+          f"{t_sweep:.2f} s in all; {len(lambdas)} separate cold builds alone would take "
+          f"{len(lambdas) * (t2 - t0_build):.2f} s")
 
     print()
     print(f"speed-up vs NumPy loop:      {t_np / t_fz:7.1f}x  (integrator alone {t_np / t_int:.1f}x)")

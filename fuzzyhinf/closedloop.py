@@ -23,6 +23,7 @@ and held are constant over an integration step (see
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -37,7 +38,8 @@ from .linear import (compensation_matrix, input_vector, shift_matrix,
 from .plants import Plant, get_plant
 from .scenarios import Scenario
 
-__all__ = ["ClosedLoop", "filter_realization", "reference_sx", "SIGNALS"]
+__all__ = ["ClosedLoop", "filter_realization", "reference_sx", "structure_key", "SIGNALS",
+           "VALUE_FIELDS"]
 
 #: Output signals of :attr:`ClosedLoop.signals`, in order.
 SIGNALS = (
@@ -60,6 +62,35 @@ SIGNALS = (
     "us",       # compensation term u_s = −(P0 K0)ᵀ ê (0 when off)
     "d",        # disturbance d(t)
 )
+
+
+#: Design fields that enter the closed loop only as numbers — through the
+#: parameter column ``q`` (:meth:`ClosedLoop.parameter_values`), the initial
+#: state, the horizon or the divergence check — so that designs differing only
+#: in them share one built (and compiled) closed loop.
+VALUE_FIELDS = {
+    "": ("name", "description", "notes"),
+    "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0"),
+    "adaptation": ("theta_f0", "theta_g0", "M_f", "M_g", "epsilon"),
+    "simulation": ("T", "x0", "xhat0", "u0", "divergence_bound"),
+}
+
+
+def structure_key(design: Design) -> str:
+    """What fixes the symbolic closed loop of a design, as a canonical JSON string.
+
+    The design document without :data:`VALUE_FIELDS`: two designs with the
+    same key have the same SX expressions and differ only in the parameter
+    column ``q`` and the initial state (plant, n, m, kind, observer form, α,
+    compensation on/off, the fuzzy partitions, dt, the reference and the
+    cases stay in the key).
+    """
+    doc = design.to_document()
+    for section, keys in VALUE_FIELDS.items():
+        target = doc if section == "" else doc.get(section, {})
+        for key in keys:
+            target.pop(key, None)
+    return json.dumps(doc, sort_keys=True, default=str)
 
 
 def filter_realization(alpha: float, n: int):
@@ -199,6 +230,14 @@ class ClosedLoop:
         t = ca.SX.sym("t")
         s = ca.SX.sym("s", self.state_size)
         p = ca.SX.sym("p", 3)
+        # design numbers that enter only as values (spec §4–§6): inputs of the parametric
+        # Functions, so that one compiled library serves a sweep over them
+        q_names = ([f"K[{i}]" for i in range(n)] + [f"K0[{i}]" for i in range(n)]
+                   + [f"P0K0[{i}]" for i in range(n)] + ["lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon"])
+        q = ca.SX.sym("q", len(q_names))
+        self.parameter_names = tuple(q_names)
+        qK, qK0, qPK = q[0:n], q[n:2 * n], q[2 * n:3 * n]
+        q_lam, q_g1, q_g2, q_Mf, q_Mg, q_eps = (q[3 * n + i] for i in range(6))
         nu, arrival, held = p[0], p[1], p[2]
         x = s[slices["x"]]
         xh = s[slices["xhat"]]
@@ -227,21 +266,16 @@ class ClosedLoop:
         ghat = ca.dot(thg, xi_g)
 
         # control law (spec §4 / §11)
-        K = d.K_array
-        K0 = d.observer_gain_array
-        Kt_e = ca.dot(ca.DM(K), ehat)
+        Kt_e = ca.dot(qK, ehat)
         if first_order:
             uh = ca.SX(0.0)
             us = ca.SX(0.0)
-            v = (-fhat + yd_n + Kt_e) / ca.fmax(ghat, d.epsilon)
+            v = (-fhat + yd_n + Kt_e) / ca.fmax(ghat, q_eps)
             guard = ca.SX(1.0)
         else:
-            lam = float(d.lam)
-            uh = -et1 / lam
+            uh = -et1 / q_lam
             if d.compensation:
-                P0 = compensation_matrix(state_feedback_matrix(d.K), d.Q0)
-                pk = P0 @ K0
-                us = -ca.dot(ca.DM(pk), ehat)
+                us = -ca.dot(qPK, ehat)  # P0 K0 with A1ᵀP0 + P0A1 = −Q0 (parameter_values)
             else:
                 us = ca.SX(0.0)
             num = -fhat + yd_n + Kt_e - uh - us
@@ -259,9 +293,9 @@ class ClosedLoop:
         A0 = ca.DM(shift_matrix(n))
         B = ca.DM(input_vector(n))
         if self.observer_form == "error":
-            dxh = ca.mtimes(A0, xh) + B * (yd_n + Kt_e) - ca.DM(K0) * et1
+            dxh = ca.mtimes(A0, xh) + B * (yd_n + Kt_e) - qK0 * et1
         else:
-            dxh = ca.mtimes(A0, xh) + B * (fhat + ghat * v) - ca.DM(K0) * et1
+            dxh = ca.mtimes(A0, xh) + B * (fhat + ghat * v) - qK0 * et1
 
         # input chain: ū' = (u', ..., u^(m−1), v)
         dub = ca.vertcat(*[ub[k] for k in range(1, m)], v) if m > 1 else ca.vertcat(v)
@@ -286,18 +320,18 @@ class ClosedLoop:
             xig_filt, dzg = filter_bank(slices["zg"], xi_g, size_g)
 
         # adaptive laws with projection (spec §6)
-        g1, g2 = float(d.gamma[0]), float(d.gamma[1])
+        g1, g2 = q_g1, q_g2
         tiny = 1e-300
         nf2 = ca.dot(thf, thf)
         thf_xif = ca.dot(thf, xif_filt)
-        out_f = ca.logic_and(nf2 >= d.M_f ** 2, et1 * thf_xif < 0)
+        out_f = ca.logic_and(nf2 >= q_Mf ** 2, et1 * thf_xif < 0)
         # θ_f' = −γ1 ẽ1 ξ_f' (+ γ1 ẽ1 θ_f θ_fᵀξ_f'/|θ_f|² when the law points outward at |θ_f| ≥ M_f)
         coef_f = ca.if_else(out_f, g1 * et1 * thf_xif / ca.fmax(nf2, tiny), 0.0)
         dthf = (-g1 * et1) * xif_filt + coef_f * thf
 
         ng2 = ca.dot(thg, thg)
         thg_xig = ca.dot(thg, xig_filt)
-        out_g = ca.logic_and(ng2 >= d.M_g ** 2, et1 * thg_xig * v < 0)
+        out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig * v < 0)
         # θ_g' = −γ2 ẽ1 v ξ_g' (+ γ2 ẽ1 v θ_g θ_gᵀξ_g'/|θ_g|² when the norm rule is active)
         coef_g = ca.if_else(out_g, g2 * et1 * v * thg_xig / ca.fmax(ng2, tiny), 0.0)
         dthg = (-g2 * et1 * v) * xig_filt + coef_g * thg          # norm rule first
@@ -305,37 +339,66 @@ class ClosedLoop:
         rows = [dthg[i] for i in range(size_g)]
         for i in eps_idx:                                          # ε rule last
             i = int(i)
-            keep = ca.logic_or(thg[i] > d.epsilon, rows[i] >= 0)
+            keep = ca.logic_or(thg[i] > q_eps, rows[i] >= 0)
             rows[i] = ca.if_else(keep, rows[i], 0.0)
         dthg = ca.vertcat(*rows)
 
         ds = ca.vertcat(dx, dxh, dub, dthf, dthg, dzf, dzg)
         held_next = ca.if_else(arrival > 0.5, x[0] + nu, held)
 
-        self.rhs = ca.Function("rhs", [t, s, p], [ds], ["t", "s", "p"], ["ds"])
-        self.stage = ca.Function("stage", [t, s, p], [ds, guard], ["t", "s", "p"], ["ds", "guard"])
-        self.held_update = ca.Function("held_update", [s, p], [held_next], ["s", "p"], ["held"])
-        self.reference = ca.Function("reference", [t], [ca.vertcat(*Yd)], ["t"], ["Yd"])
         values = {
             "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": yd_n, "ehat1": ehat[0], "etilde1": et1,
             "etilde1_true": xh[0] - x[0], "u": ub[0], "v": v, "fhat": fhat, "ghat": ghat,
             "f": f_true, "g": g_true, "u_plant": ub_p[0], "v_plant": v_p, "uh": uh, "us": us,
             "d": dist,
         }
-        self.signals = ca.Function("signals", [t, s, p], [ca.SX(values[k]) for k in SIGNALS],
+        sig = [ca.SX(values[k]) for k in SIGNALS]
+        self.stage_parametric = ca.Function("stage_q", [t, s, p, q], [ds, guard],
+                                            ["t", "s", "p", "q"], ["ds", "guard"])
+        self.signals_parametric = ca.Function("signals_q", [t, s, p, q], sig,
+                                              ["t", "s", "p", "q"], list(SIGNALS))
+        # the same expressions with this design's numbers in place of q
+        q0 = ca.DM(self.parameter_values())
+        ds0, guard0 = (ca.substitute(e, q, q0) for e in (ds, guard))
+        self.rhs = ca.Function("rhs", [t, s, p], [ds0], ["t", "s", "p"], ["ds"])
+        self.stage = ca.Function("stage", [t, s, p], [ds0, guard0], ["t", "s", "p"], ["ds", "guard"])
+        self.held_update = ca.Function("held_update", [s, p], [held_next], ["s", "p"], ["held"])
+        self.reference = ca.Function("reference", [t], [ca.vertcat(*Yd)], ["t"], ["Yd"])
+        self.signals = ca.Function("signals", [t, s, p], [ca.substitute(e, q, q0) for e in sig],
                                    ["t", "s", "p"], list(SIGNALS))
-        self.symbols = {"t": t, "s": s, "p": p}
+        self.symbols = {"t": t, "s": s, "p": p, "q": q}
 
     # ------------------------------------------------------------------
-    def initial_state(self) -> np.ndarray:
+    def parameter_values(self, design: Design | None = None) -> np.ndarray:
+        """Numeric value of the parameter column ``q`` for a design, shape (3n + 6,).
+
+        ``q = (K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` (names in
+        :attr:`parameter_names`; K0 the realisable gain, P0 from
+        ``A1ᵀP0 + P0A1 = −Q0``; ``P0 K0 = 0`` when the compensation term is
+        off or for the competitor).  ``design`` defaults to the closed loop's
+        own; another design must have the same structure
+        (:func:`structure_key`), which :func:`fuzzyhinf.simulate` ensures.
+        """
+        d = self.design if design is None else design
+        K0 = d.observer_gain_array
+        if self.kind == "ohinf" and d.compensation:
+            pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
+        else:
+            pk = np.zeros(self.n)
+        return np.concatenate([d.K_array, K0, pk,
+                               [float(d.lam), float(d.gamma[0]), float(d.gamma[1]), d.M_f, d.M_g, d.epsilon]])
+
+    # ------------------------------------------------------------------
+    def initial_state(self, design: Design | None = None) -> np.ndarray:
         """Initial state column from the design, shape (state_size,).
 
         ``x(0)``, ``x̂(0)``, ``ū(0)`` from ``simulation``; ``θ_f(0)``,
         ``θ_g(0)`` from ``adaptation`` (a scalar fills every component — for
         the competitor only the constant-term entries, spec §11); filter
-        states 0.
+        states 0.  ``design`` defaults to the closed loop's own (another one
+        must have the same structure, :func:`structure_key`).
         """
-        d = self.design
+        d = self.design if design is None else design
         s0 = np.zeros(self.state_size)
         sl = self.slices
         s0[sl["x"]] = d.x0

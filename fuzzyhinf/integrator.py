@@ -102,7 +102,8 @@ def find_compiler() -> str | None:
     return None
 
 
-def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, dt: float):
+def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, dt: float,
+                parameter_size: int = 0):
     """Symbolic RK4 step of a closed loop.
 
     The step is an MX graph with four calls of the SX ``stage`` Function, so
@@ -112,36 +113,40 @@ def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, d
     Parameters
     ----------
     stage : casadi.Function
-        ``(t, s, p) -> (ds, guard)``.
+        ``(t, s, p) -> (ds, guard)``, or ``(t, s, p, q) -> (ds, guard)``
+        when ``parameter_size > 0``.
     held_update : casadi.Function
         ``(s, p) -> held'``.
     state_size : int
     dt : float
         Step, s.
+    parameter_size : int, default 0
+        Length of the parameter column ``q`` passed through to ``stage``.
 
     Returns
     -------
     casadi.Function
-        ``step(acc, t, nu, arrival) -> (acc_next, guard)`` with
+        ``step(acc, t, nu, arrival[, q]) -> (acc_next, guard)`` with
         ``acc = (s, held)`` of length ``state_size + 1``.
     """
     acc = ca.MX.sym("acc", state_size + 1)
     t = ca.MX.sym("t")
     nu = ca.MX.sym("nu")
     arrival = ca.MX.sym("arrival")
+    q = [ca.MX.sym("q", parameter_size)] if parameter_size else []
     s = acc[:state_size]
     held = acc[state_size]
     p = ca.vertcat(nu, arrival, held)
     h = float(dt)
-    k1, g1 = stage(t, s, p)
-    k2, g2 = stage(t + h / 2, s + (h / 2) * k1, p)
-    k3, g3 = stage(t + h / 2, s + (h / 2) * k2, p)
-    k4, g4 = stage(t + h, s + h * k3, p)
+    k1, g1 = stage(t, s, p, *q)
+    k2, g2 = stage(t + h / 2, s + (h / 2) * k1, p, *q)
+    k3, g3 = stage(t + h / 2, s + (h / 2) * k2, p, *q)
+    k4, g4 = stage(t + h, s + h * k3, p, *q)
     s_next = s + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
     guard = ca.fmin(ca.fmin(g1, g2), ca.fmin(g3, g4))
     held_next = held_update(s, p)
-    return ca.Function("rk4_step", [acc, t, nu, arrival], [ca.vertcat(s_next, held_next), guard],
-                       ["acc", "t", "nu", "arrival"], ["acc_next", "guard"])
+    return ca.Function("rk4_step", [acc, t, nu, arrival, *q], [ca.vertcat(s_next, held_next), guard],
+                       ["acc", "t", "nu", "arrival"] + (["q"] if q else []), ["acc_next", "guard"])
 
 
 _LOCK = threading.Lock()
@@ -220,10 +225,16 @@ class RK4Integrator:
     step : casadi.Function
         One RK4 step.
     chunk_function : casadi.Function
-        ``(acc0, T, NU, A) -> (ACC, GUARD)`` over ``chunk`` steps.
+        ``(acc0, T, NU, A[, q]) -> (ACC, GUARD)`` over ``chunk`` steps.
     signals_function, reference_function : casadi.Function
         The closed loop's ``signals`` and ``reference`` mapped over ``chunk``
         points (compiled into the same library).
+    parameter_size : int
+        Length of the closed loop's parameter column ``q`` (0 when it has
+        none): when the closed loop offers ``stage_parametric`` and
+        ``signals_parametric``, those are compiled and ``q`` is an input of
+        :meth:`run`, so one library serves every design of the same
+        structure.
     backend : str
         ``"compiled"`` or ``"casadi-vm"``.
     library : pathlib.Path or None
@@ -238,22 +249,35 @@ class RK4Integrator:
         self.dt = float(dt)
         self.chunk = int(chunk)
         self.state_size = closed_loop.state_size
-        self.step = rk4_step_sx(closed_loop.stage, closed_loop.held_update, self.state_size, self.dt)
+        stage = getattr(closed_loop, "stage_parametric", None)
+        if stage is None:
+            stage, self.parameter_size = closed_loop.stage, 0
+            signals = getattr(closed_loop, "signals", None)
+        else:
+            self.parameter_size = int(stage.size1_in(3))
+            signals = closed_loop.signals_parametric
+        self._default_parameters = (np.asarray(closed_loop.parameter_values(), float)
+                                    if self.parameter_size else np.zeros(0))
+        self.step = rk4_step_sx(stage, closed_loop.held_update, self.state_size, self.dt, self.parameter_size)
         base = self.step.mapaccum("rk4_fold", self.chunk)
         acc0 = ca.MX.sym("acc0", self.state_size + 1)
         T = ca.MX.sym("T", 1, self.chunk)
         NU = ca.MX.sym("NU", 1, self.chunk)
         A = ca.MX.sym("A", 1, self.chunk)
-        ACC, GUARD = base(acc0, T, NU, A)
-        vm = ca.Function("rk4_chunk", [acc0, T, NU, A], [ACC, GUARD],
-                         ["acc0", "t", "nu", "arrival"], ["acc", "guard"])
+        Q = [ca.MX.sym("q", self.parameter_size)] if self.parameter_size else []
+        ACC, GUARD = base(acc0, T, NU, A, *Q)  # q (one column) is repeated over the chunk
+        vm = ca.Function("rk4_chunk", [acc0, T, NU, A, *Q], [ACC, GUARD],
+                         ["acc0", "t", "nu", "arrival"] + (["q"] if Q else []), ["acc", "guard"])
         funs = [vm]
-        for attr, name in (("signals", "signals_chunk"), ("reference", "reference_chunk")):
-            base_fun = getattr(closed_loop, attr, None)
+        for base_fun, name in ((signals, "signals_chunk"), (getattr(closed_loop, "reference", None),
+                                                              "reference_chunk")):
             if base_fun is not None:
                 mapped = base_fun.map(self.chunk)
                 args = mapped.mx_in()
-                funs.append(ca.Function(name, args, mapped.call(args), base_fun.name_in(), base_fun.name_out()))
+                names = list(base_fun.name_in())
+                if name == "signals_chunk" and self.parameter_size:
+                    args[3] = ca.MX.sym("q", self.parameter_size)  # one column, not one per point
+                funs.append(ca.Function(name, args, mapped.call(args), names, base_fun.name_out()))
         self.library = None
         compiler = find_compiler()
         if compile is True and compiler is None:
@@ -270,8 +294,20 @@ class RK4Integrator:
         self.signals_function = funs[1] if len(funs) > 1 else None
         self.reference_function = funs[2] if len(funs) > 2 else None
 
-    def _chunked(self, fun, inputs, n_out_rows):
-        """Evaluate a mapped Function chunk by chunk on (rows, N) inputs; returns list of (rows, N)."""
+    def _parameters(self, parameters) -> np.ndarray:
+        if not self.parameter_size:
+            return np.zeros(0)
+        q = self._default_parameters if parameters is None else np.ascontiguousarray(parameters, float).reshape(-1)
+        if q.size != self.parameter_size:
+            raise ValueError(f"parameters has {q.size} entries, expected {self.parameter_size} "
+                             f"({', '.join(self.closed_loop.parameter_names)})")
+        return q.copy()
+
+    def _chunked(self, fun, inputs, n_out_rows, constants=()):
+        """Evaluate a mapped Function chunk by chunk on (rows, N) inputs; returns list of (rows, N).
+
+        ``constants`` are further inputs passed whole to every chunk.
+        """
         L = self.chunk
         N = inputs[0].shape[1]
         total = -(-N // L) * L
@@ -279,7 +315,7 @@ class RK4Integrator:
         outs = [np.empty((L, r)) for r in n_out_rows]
         results = [np.empty((r, N)) for r in n_out_rows]
         buf, evaluate = fun.buffer()
-        for i, arr in enumerate(ins):
+        for i, arr in enumerate(list(ins) + list(constants)):
             buf.set_arg(i, memoryview(arr))
         for i, arr in enumerate(outs):
             buf.set_res(i, memoryview(arr))
@@ -299,7 +335,7 @@ class RK4Integrator:
         t = np.asarray(t, float).reshape(1, -1)
         return self._chunked(self.reference_function, [t], [self.closed_loop.n + 1])[0]
 
-    def evaluate_signals(self, t, states, p) -> dict:
+    def evaluate_signals(self, t, states, p, parameters=None) -> dict:
         """The closed loop's :attr:`~fuzzyhinf.closedloop.ClosedLoop.signals` along a trajectory.
 
         Parameters
@@ -308,6 +344,8 @@ class RK4Integrator:
         states : ndarray, shape (N, state_size)
         p : ndarray, shape (N, 3)
             ``(ν, arrival, held)`` per point.
+        parameters : ndarray, shape (parameter_size,), optional
+            The parameter column ``q`` (default: the closed loop's own design).
 
         Returns
         -------
@@ -316,12 +354,13 @@ class RK4Integrator:
         from .closedloop import SIGNALS
 
         t = np.asarray(t, float).reshape(1, -1)
+        q = self._parameters(parameters)
         outs = self._chunked(self.signals_function, [t, np.asarray(states, float).T, np.asarray(p, float).T],
-                             [1] * len(SIGNALS))
+                             [1] * len(SIGNALS), constants=(q,) if q.size else ())
         return {k: o.reshape(-1) for k, o in zip(SIGNALS, outs)}
 
     def run(self, s0, t0: float, steps: int, noise, arrival, held0: float,
-            bound: float = 1e6) -> Trajectory:
+            bound: float = 1e6, parameters=None) -> Trajectory:
         """Integrate ``steps`` RK4 steps from ``s0`` at ``t0``.
 
         Parameters
@@ -337,6 +376,9 @@ class RK4Integrator:
             Held measurement before the first step.
         bound : float
             Divergence bound on ``|state|``.
+        parameters : ndarray, shape (parameter_size,), optional
+            The parameter column ``q`` (default: the closed loop's own design;
+            see :meth:`fuzzyhinf.closedloop.ClosedLoop.parameter_values`).
 
         Raises
         ------
@@ -367,8 +409,9 @@ class RK4Integrator:
         t_in, nu_in, ar_in = np.empty(L), np.empty(L), np.empty(L)
         out = np.empty((L, ns + 1))
         gd = np.empty(L)
+        q = self._parameters(parameters)
         buf, evaluate = self.chunk_function.buffer()
-        for i, arr in enumerate((acc, t_in, nu_in, ar_in)):
+        for i, arr in enumerate((acc, t_in, nu_in, ar_in) + ((q,) if q.size else ())):
             buf.set_arg(i, memoryview(arr))
         buf.set_res(0, memoryview(out))
         buf.set_res(1, memoryview(gd))

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import metrics
-from .closedloop import ClosedLoop
+from .closedloop import ClosedLoop, structure_key
 from .design import Design, DesignError, atomic_write_bytes, load_design
 from .integrator import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario
@@ -40,11 +40,9 @@ def clear_build_cache() -> None:
 
 
 def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> str:
-    doc = design.to_document()
-    doc.get("simulation", {}).pop("T", None)  # the horizon does not enter the step
-    doc.pop("description", None)
-    return json.dumps([doc, scenario.key(), scenario.on_loss, observer_form, int(chunk), compile,
-                       str(cache) if cache is not None else None], sort_keys=True, default=str)
+    # the design's structure only: gains, bounds, initial values and the horizon are run-time inputs
+    return json.dumps([structure_key(design), scenario.key(), scenario.on_loss, observer_form, int(chunk),
+                       compile, str(cache) if cache is not None else None], sort_keys=True, default=str)
 
 
 def _build(design, scenario, observer_form, chunk, compile, cache):
@@ -272,10 +270,12 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     rng = np.random.default_rng(seed)
     noise, arrival = scenario.sample(rng, N, yd)
     held0 = float(run_design.x0[0])
-    traj = integ.run(cl.initial_state(), 0.0, N, noise, arrival, held0, bound=run_design.divergence_bound)
+    q = cl.parameter_values(run_design)
+    traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, held0,
+                     bound=run_design.divergence_bound, parameters=q)
 
     p = np.column_stack([noise, arrival, traj.held])
-    sig = integ.evaluate_signals(t, traj.states, p)
+    sig = integ.evaluate_signals(t, traj.states, p, parameters=q)
     sig.update(noise=noise, arrival=arrival, held=traj.held)
     states = traj.states
     y = sig["y"]

@@ -239,3 +239,30 @@ def test_projection_theta_g_norm_rule(trolley):
             assert abs(thg @ d) <= 1e-9 * np.linalg.norm(thg) * np.linalg.norm(raw)
         else:
             np.testing.assert_allclose(d, raw, rtol=1e-12)
+
+
+def test_parametric_stage_with_another_designs_values_is_that_designs_loop(trolley):
+    # one build serves designs that differ only in values (closedloop.VALUE_FIELDS)
+    from fuzzyhinf.closedloop import structure_key
+    other = trolley.with_changes({"controller": {"K": [800, 50], "K0": [3, 1], "lambda": 0.05,
+                                                 "gamma": [4, 5], "Q0": [[3, 1], [1, 2]]},
+                                  "adaptation": {"M_f": 0.2, "M_g": 900, "epsilon": 100}})
+    assert structure_key(other) == structure_key(trolley)
+    assert structure_key(trolley.with_changes({"controller": {"alpha": 10}})) != structure_key(trolley)
+    cl, cl_other = ClosedLoop(trolley), ClosedLoop(other)
+    q_other = cl.parameter_values(other)
+    np.testing.assert_array_equal(q_other, cl_other.parameter_values())
+    names = cl.parameter_names
+    assert q_other[names.index("lambda")] == 0.05 and q_other[names.index("K0[0]")] == other.observer_gain_array[0]
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        s = cl.initial_state() + rng.normal(size=cl.state_size)
+        s[cl.slices["theta_f"]] *= 0.05  # some points inside, some outside |θ_f| ≤ M_f = 0.2
+        s[cl.slices["theta_g"]] = 150 + 30 * rng.normal(size=cl.theta_g_size)
+        p = [0.01, 1, 0.3]
+        ds_q, g_q = cl.stage_parametric(0.2, s, p, q_other)
+        ds_o, g_o = cl_other.stage(0.2, s, p)
+        np.testing.assert_allclose(np.array(ds_q).ravel(), np.array(ds_o).ravel(), rtol=1e-14, atol=1e-12)
+        assert float(g_q) == float(g_o)
+        ds_own = np.array(cl.stage_parametric(0.2, s, p, cl.parameter_values())[0]).ravel()
+        np.testing.assert_array_equal(ds_own, np.array(cl.rhs(0.2, s, p)).ravel())

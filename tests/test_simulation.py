@@ -169,14 +169,38 @@ def test_build_cache_is_bounded_and_reused(monkeypatch):
     sim.clear_build_cache()
     monkeypatch.setattr(sim, "BUILD_CACHE_SIZE", 2)
     base = load_design(TROLLEY)
-    designs = [base.with_changes({"controller": {"lambda": lam}}) for lam in (0.01, 0.02, 0.03)]
+    # α shapes the filters, so each of these is a build of its own
+    designs = [base.with_changes({"controller": {"alpha": a}}) for a in (20, 21, 22)]
     first = simulate(designs[0], "A", T=0.001)
     assert len(sim._BUILD_CACHE) == 1
     simulate(designs[0], "A", T=0.002)  # another horizon: the same build
     assert len(sim._BUILD_CACHE) == 1
     for d in designs[1:]:
         simulate(d, "A", T=0.001)
-    assert len(sim._BUILD_CACHE) == 2  # the least recently used (λ = 0.01) was evicted
+    assert len(sim._BUILD_CACHE) == 2  # the least recently used (α = 20) was evicted
     again = simulate(designs[0], "A", T=0.001)
     np.testing.assert_array_equal(again.y, first.y)
+    sim.clear_build_cache()
+
+
+def test_a_sweep_over_values_shares_one_build_and_gives_each_designs_numbers():
+    # K, K0, λ, γ, Q0, the bounds and the initial values are inputs of the compiled loop, not constants
+    from fuzzyhinf import simulation as sim
+    base = load_design(TROLLEY)
+    variants = [base.with_changes(ch) for ch in (
+        {"controller": {"lambda": 0.02}},
+        {"controller": {"gamma": [3, 1], "K": [900, 70], "K0": [2, 3]}},
+        {"controller": {"Q0": [[2, 0], [0, 1]]}, "adaptation": {"M_f": 0.5, "theta_g0": 140, "epsilon": 120}},
+        {"simulation": {"x0": [1.5, 0], "xhat0": [1, 0]}},
+    )]
+    sim.clear_build_cache()
+    shared = [simulate(d, "A", T=0.05) for d in [base] + variants]
+    assert len(sim._BUILD_CACHE) == 1
+    for d, got in zip(variants, shared[1:]):
+        sim.clear_build_cache()
+        alone = simulate(d, "A", T=0.05)  # built from this design: nothing of the cached build's leaks in
+        np.testing.assert_array_equal(got.y, alone.y)
+        np.testing.assert_array_equal(got.theta_g, alone.theta_g)
+        np.testing.assert_array_equal(got.signals["us"], alone.signals["us"])
+        assert not np.array_equal(got.y, shared[0].y) or not np.array_equal(got.v, shared[0].v)
     sim.clear_build_cache()
