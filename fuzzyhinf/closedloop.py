@@ -180,6 +180,16 @@ class ClosedLoop:
         the competitor (whose law floors ĝ at ε).
     signals : casadi.Function
         ``(t, s, p) -> (y, ym, yd, ...)``, the outputs :data:`SIGNALS`.
+    parameter_names : tuple of str
+        Entries of the parameter column ``q``: ``K[i]``, ``K0[i]``,
+        ``P0K0[i]``, ``lambda``, ``gamma[0]``, ``gamma[1]``, ``M_f``, ``M_g``,
+        ``epsilon``.
+    stage_parametric, signals_parametric : casadi.Function
+        ``stage`` and ``signals`` with ``q`` as a fourth input
+        ``(t, s, p, q)``; ``stage``, ``rhs`` and ``signals`` are these with
+        this design's :meth:`parameter_values` substituted.  The integrator
+        compiles the parametric ones, so one library serves every design of
+        the same :func:`structure_key`.
     held_update : casadi.Function
         ``(s, p) -> held'``: the held measurement after a step starting at s.
     reference : casadi.Function
