@@ -209,6 +209,7 @@ class ClosedLoop:
                               f"{self.plant.name!r} has (design says n = {design.n}, m = {design.m})")
         self.kind = design.kind
         self.n, self.m = design.n, design.m
+        self._structure = structure_key(design)
         self._build()
 
     # ------------------------------------------------------------------
@@ -390,6 +391,9 @@ class ClosedLoop:
         (:func:`structure_key`), which :func:`fuzzyhinf.simulate` ensures.
         """
         d = self.design if design is None else design
+        if d is not self.design and structure_key(d) != self._structure:
+            raise ValueError(f"design {d.name!r} has another structure than the closed loop's "
+                             f"({self.design.name!r}): only the fields of VALUE_FIELDS may differ")
         K0 = d.observer_gain_array
         if self.kind == "ohinf" and d.compensation:
             pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
@@ -409,6 +413,9 @@ class ClosedLoop:
         must have the same structure, :func:`structure_key`).
         """
         d = self.design if design is None else design
+        if d is not self.design and structure_key(d) != self._structure:
+            raise ValueError(f"design {d.name!r} has another structure than the closed loop's "
+                             f"({self.design.name!r}): only the fields of VALUE_FIELDS may differ")
         s0 = np.zeros(self.state_size)
         sl = self.slices
         s0[sl["x"]] = d.x0

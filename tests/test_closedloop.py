@@ -266,3 +266,12 @@ def test_parametric_stage_with_another_designs_values_is_that_designs_loop(troll
         assert float(g_q) == float(g_o)
         ds_own = np.array(cl.stage_parametric(0.2, s, p, cl.parameter_values())[0]).ravel()
         np.testing.assert_array_equal(ds_own, np.array(cl.rhs(0.2, s, p)).ravel())
+
+
+def test_values_of_a_design_of_another_structure_are_refused(trolley):
+    cl = ClosedLoop(trolley)
+    with pytest.raises(ValueError, match="another structure"):
+        cl.parameter_values(trolley.with_changes({"controller": {"alpha": 10}}))
+    with pytest.raises(ValueError, match="another structure"):
+        cl.initial_state(trolley.with_changes({"fuzzy": {"inputs": [
+            {"name": "xhat1", "range": [0, 2], "sets": 3, "width": 0.4}] + trolley.document["fuzzy"]["inputs"][1:]}}))
