@@ -10,7 +10,9 @@ State layout (one column ``s``)
 ``x`` (n) plant state · ``xhat`` (n) observer · ``ubar`` (m) controller
 input chain ``(u, ..., u^(m−1))`` · ``theta_f`` (M_f) · ``theta_g`` (M_g) ·
 ``zf`` ((n−1)·M_f) filter states of ``L⁻¹(s) ξ_f`` · ``zg`` ((n−1)·M_g), only
-when ĝ has its own partition (otherwise one shared bank ``zf``).  Filter
+when ĝ has its own partition or the design asks for the θ_g regressor
+``L⁻¹(s)(ξ_g v)`` (``adaptation.g_regressor: "filtered_product"``; otherwise
+one shared bank ``zf``).  Filter
 states are stored component by component: entries ``j(n−1) .. j(n−1)+n−2``
 belong to regressor component j.
 
@@ -220,13 +222,15 @@ class ClosedLoop:
         inputs_f = d.fuzzy_inputs
         inputs_g = d.g_inputs if d.g_inputs is not None else d.fuzzy_inputs
         shared = d.g_inputs is None
+        product = d.g_regressor == "filtered_product"  # θ_g regressor L⁻¹(ξ_g v) instead of (L⁻¹ξ_g) v
+        own_g_bank = not shared or product
         rules_f = fuzzy.rule_count(inputs_f)
         rules_g = fuzzy.rule_count(inputs_g)
         size_f = rules_f * (n + m + 1) if first_order else rules_f
         size_g = rules_g * (n + m + 1) if first_order else rules_g
         nf = n - 1  # filter order
         sizes = [("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
-                 ("zf", nf * size_f), ("zg", 0 if shared else nf * size_g)]
+                 ("zf", nf * size_f), ("zg", nf * size_g if own_g_bank else 0)]
         slices, names, start = {}, [], 0
         for key, size in sizes:
             slices[key] = slice(start, start + size)
@@ -325,10 +329,10 @@ class ClosedLoop:
             return filtered, ca.reshape(dZ, nf * size, 1)
 
         xif_filt, dzf = filter_bank(slices["zf"], xi_f, size_f)
-        if shared:
+        if not own_g_bank:
             xig_filt, dzg = xif_filt, ca.SX(0, 1)
-        else:
-            xig_filt, dzg = filter_bank(slices["zg"], xi_g, size_g)
+        else:  # with g_regressor "filtered_product" this bank filters ξ_g·v
+            xig_filt, dzg = filter_bank(slices["zg"], xi_g * v if product else xi_g, size_g)
 
         # adaptive laws with projection (spec §6)
         g1, g2 = q_g1, q_g2
@@ -342,10 +346,16 @@ class ClosedLoop:
 
         ng2 = ca.dot(thg, thg)
         thg_xig = ca.dot(thg, xig_filt)
-        out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig * v < 0)
-        # θ_g' = −γ2 ẽ1 v ξ_g' (+ γ2 ẽ1 v θ_g θ_gᵀξ_g'/|θ_g|² when the norm rule is active)
-        coef_g = ca.if_else(out_g, g2 * et1 * v * thg_xig / ca.fmax(ng2, tiny), 0.0)
-        dthg = (-g2 * et1 * v) * xig_filt + coef_g * thg          # norm rule first
+        if product:
+            # θ_g' = −γ2 ẽ1 φ_g, φ_g = L⁻¹(s)(ξ_g v) (+ γ2 ẽ1 θ_g θ_gᵀφ_g/|θ_g|² when the norm rule is active)
+            out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig < 0)
+            coef_g = ca.if_else(out_g, g2 * et1 * thg_xig / ca.fmax(ng2, tiny), 0.0)
+            dthg = (-g2 * et1) * xig_filt + coef_g * thg
+        else:
+            # spec §6: θ_g' = −γ2 ẽ1 v ξ_g' (+ γ2 ẽ1 v θ_g θ_gᵀξ_g'/|θ_g|² when the norm rule is active)
+            out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig * v < 0)
+            coef_g = ca.if_else(out_g, g2 * et1 * v * thg_xig / ca.fmax(ng2, tiny), 0.0)
+            dthg = (-g2 * et1 * v) * xig_filt + coef_g * thg          # norm rule first
         eps_idx = d.epsilon_indices()
         rows = [dthg[i] for i in range(size_g)]
         for i in eps_idx:                                          # ε rule last

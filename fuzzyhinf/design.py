@@ -277,6 +277,9 @@ class Design:
         Initial consequents (a scalar means every component).
     M_f, M_g, epsilon : float
         Projection bounds ``|θ_f| ≤ M_f``, ``|θ_g| ≤ M_g``, ``θ_g,i ≥ ε``.
+    g_regressor : {"spec", "filtered_product"}
+        Regressor of the θ_g law: ``(L⁻¹(s) ξ_g)·v`` as spec §6 prints it, or
+        ``L⁻¹(s)(ξ_g v)`` (see docs/simulation.md).
     dt, T : float
         RK4 step and horizon, s.
     x0, xhat0 : ndarray, shape (n,)
@@ -317,6 +320,7 @@ class Design:
     M_f: float
     M_g: float
     epsilon: float
+    g_regressor: str
     dt: float
     T: float
     x0: np.ndarray
@@ -579,7 +583,8 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
         n=n, m=m, kind=kind, K=K, K0_written=K0w, observer_convention=convention, observer_gain=K0,
         observer_form=ctl.get("observer_form", "error"), alpha=alpha, lam=lam, gamma=gamma, Q0=Q0m,
         compensation=bool(ctl.get("compensation", True)), fuzzy_inputs=fuzzy_inputs, g_inputs=g_inputs,
-        theta_f0=theta_f0, theta_g0=theta_g0, M_f=M_f, M_g=M_g, epsilon=eps, dt=dt, T=T,
+        theta_f0=theta_f0, theta_g0=theta_g0, M_f=M_f, M_g=M_g, epsilon=eps,
+        g_regressor=ad.get("g_regressor", "spec"), dt=dt, T=T,
         x0=x0, xhat0=xhat0, u0=u0, reference=reference, divergence_bound=bound, cases=copy.deepcopy(cases),
         document=doc, source=source,
     )

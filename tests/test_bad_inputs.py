@@ -59,6 +59,7 @@ CASES = [
     ("theta-g0-outside-Mg", ["adaptation", "M_g"], 700, "|θ_g(0)| = 779.423"),
     ("theta-g0-below-epsilon", ["adaptation", "epsilon"], 151, "ε = 151"),
     ("theta-f0-outside-Mf", ["adaptation", "theta_f0"], 2000, "|θ_f(0)| = 10392.3"),
+    ("g-regressor", ["adaptation", "g_regressor"], "filtered", "adaptation.g_regressor"),
     ("theta-g0-list-entry-below-epsilon", ["adaptation", "theta_g0"], [150] * 26 + [0.5], "smallest is 0.5"),
 ]
 

@@ -275,3 +275,50 @@ def test_values_of_a_design_of_another_structure_are_refused(trolley):
     with pytest.raises(ValueError, match="another structure"):
         cl.initial_state(trolley.with_changes({"fuzzy": {"inputs": [
             {"name": "xhat1", "range": [0, 2], "sets": 3, "width": 0.4}] + trolley.document["fuzzy"]["inputs"][1:]}}))
+
+
+def test_why_the_theta_g_regressor_should_be_the_filtered_product():
+    # Spec §6 writes θ_g' = −γ2 ẽ1 (L⁻¹ξ) v.  The SPR-Lyapunov argument rests on writing the
+    # observation error as ẽ1 = H(s)[θ̃_gᵀ ξ v] = H(s)L(s)[θ̃_gᵀ φ] with a regressor φ; for a frozen
+    # θ̃_g this holds exactly for φ = L⁻¹(ξ v) and not for φ = (L⁻¹ξ)·v when v varies.
+    import control
+    t = np.linspace(0.0, 2.0, 20001)
+    xi = np.vstack([0.5 + 0.4 * np.sin(3 * t), 0.5 - 0.4 * np.sin(3 * t)])
+    v = 1.0 + 2.0 * np.sin(11 * t)
+    c = np.array([1.0, -2.0])  # the frozen θ̃_g
+    H = control.tf([1], [1, 61, 1062])           # the trolley's H(s) with K0' = (61, 1062)
+    HL = control.tf([1, 20], [1, 61, 1062])      # H(s) L(s), L(s) = s + 20
+    L_inv = control.tf([1], [1, 20])
+
+    def lsim(sys, u):
+        return control.forced_response(sys, t, u).outputs
+
+    e = lsim(H, c @ (xi * v))
+    product = np.array([lsim(L_inv, xi[i] * v) for i in range(2)])
+    literal = np.array([lsim(L_inv, xi[i]) for i in range(2)]) * v
+    scale = np.abs(e).max()
+    assert np.abs(lsim(HL, c @ product) - e).max() < 1e-6 * scale
+    assert np.abs(lsim(HL, c @ literal) - e).max() > 0.1 * scale
+
+
+def test_filtered_product_regressor_in_the_loop(trolley):
+    d = trolley.with_changes({"adaptation": {"g_regressor": "filtered_product"}})
+    cl = ClosedLoop(d)
+    sl = cl.slices
+    assert sl["zg"].stop - sl["zg"].start == 27  # its own bank of L⁻¹(s) = 1/(s + 20) over ξ·v
+    assert ClosedLoop(trolley).slices["zg"].stop == ClosedLoop(trolley).slices["zg"].start
+    rng = np.random.default_rng(7)
+    s = cl.initial_state()
+    s[sl["zf"]] = rng.normal(size=27)
+    s[sl["zg"]] = rng.normal(size=27)
+    s[sl["theta_g"]] = 150 + rng.normal(size=27)
+    ds = np.array(cl.rhs(0.1, s, [0, 1, 0])).ravel()
+    sig = cl.signals(0.1, s, [0, 1, 0])
+    v, et1 = float(sig[8]), float(sig[5])
+    xhat, ubar = s[sl["xhat"]], s[sl["ubar"]]
+    xi = naive_xi(d.fuzzy_inputs, np.concatenate([xhat, ubar]))
+    Af, Bf, Cf, _ = filter_realization(20.0, 2)
+    np.testing.assert_allclose(ds[sl["zg"]], Af[0, 0] * s[sl["zg"]] + Bf[0, 0] * xi * v, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ds[sl["zf"]], Af[0, 0] * s[sl["zf"]] + Bf[0, 0] * xi, rtol=1e-12, atol=1e-12)
+    # inside the bounds: θ_g' = −γ2 ẽ1 φ_g with φ_g = C_f z_g (no further factor v)
+    np.testing.assert_allclose(ds[sl["theta_g"]], -2.0 * et1 * Cf[0, 0] * s[sl["zg"]], rtol=1e-12, atol=1e-12)

@@ -204,3 +204,15 @@ def test_a_sweep_over_values_shares_one_build_and_gives_each_designs_numbers():
         np.testing.assert_array_equal(got.signals["us"], alone.signals["us"])
         assert not np.array_equal(got.y, shared[0].y) or not np.array_equal(got.v, shared[0].v)
     sim.clear_build_cache()
+
+
+@pytest.mark.parametrize("path", [TROLLEY, "design/third_order.json"])
+def test_filtered_product_regressor_changes_little_with_the_papers_gamma(path):
+    # docs/simulation.md: with γ2 = 2 (trolley) and 1 (third order) both θ_g regressors give the
+    # same metrics to within 0.02 % in case A
+    d = load_design(path)
+    spec = simulate(d, "A")
+    product = simulate(d.with_changes({"adaptation": {"g_regressor": "filtered_product"}}), "A")
+    assert not np.array_equal(spec.theta_g, product.theta_g)  # the laws differ ...
+    for key in ("MSE", "MSEhat", "J1", "J2", "Ts"):  # ... the metrics hardly
+        assert product.metrics()[key] == pytest.approx(spec.metrics()[key], rel=2e-4), key
