@@ -179,6 +179,7 @@ def main():
                                              solve_ivp_kwargs={"rtol": 1e-8, "atol": 1e-10})
 
     t_ct, resp = median_time(run_ct, args.repeat_slow, warmup=0)
+    calls_ct = counter["n"]
     y_ct = np.asarray(resp.states)[0]
     print(f"python-control nlsys + input_output_response (RK45, rtol 1e-8, atol 1e-10, {counter['n']} RHS calls): "
           f"median {t_ct:.3f} s; max |y difference| {np.abs(y_ct - res.y).max():.3e}")
@@ -192,6 +193,7 @@ def main():
                                                                "rtol": 1e-8, "atol": 1e-10})
 
     t_ctf, resp_f = median_time(run_ct_fixed, 1, warmup=0)
+    calls_ctf = counter["n"]
     y_ctf = np.asarray(resp_f.states)[0]
     print(f"python-control, RK45 held to the step dt ({counter['n']} RHS calls): "
           f"{t_ctf:.3f} s; max |y difference| {np.abs(y_ctf - res.y).max():.3e}")
@@ -208,6 +210,10 @@ def main():
     print(f"sweep over {len(lambdas)} values of lambda (cold disk cache, one build + compile shared): "
           f"{t_sweep:.2f} s in all; {len(lambdas)} separate cold builds alone would take "
           f"{len(lambdas) * (t2 - t0_build):.2f} s")
+
+    print(f"per right-hand-side evaluation: fuzzyhinf {t_int / (4 * N) * 1e6:.2f} us "
+          f"({cl.stage_parametric.n_instructions()} SX instructions); python-control "
+          f"{t_ct / calls_ct * 1e6:.0f} us (adaptive), {t_ctf / calls_ctf * 1e6:.0f} us (held to dt)")
 
     print()
     print(f"speed-up vs NumPy loop:      {t_np / t_fz:7.1f}x  (integrator alone {t_np / t_int:.1f}x)")

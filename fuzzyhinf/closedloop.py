@@ -226,8 +226,7 @@ class ClosedLoop:
         own_g_bank = not shared or product
         rules_f = fuzzy.rule_count(inputs_f)
         rules_g = fuzzy.rule_count(inputs_g)
-        size_f = rules_f * (n + m + 1) if first_order else rules_f
-        size_g = rules_g * (n + m + 1) if first_order else rules_g
+        size_f, size_g = d.regressor_size, d.theta_g_size
         nf = n - 1  # filter order
         sizes = [("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
                  ("zf", nf * size_f), ("zg", nf * size_g if own_g_bank else 0)]
@@ -346,16 +345,12 @@ class ClosedLoop:
 
         ng2 = ca.dot(thg, thg)
         thg_xig = ca.dot(thg, xig_filt)
-        if product:
-            # θ_g' = −γ2 ẽ1 φ_g, φ_g = L⁻¹(s)(ξ_g v) (+ γ2 ẽ1 θ_g θ_gᵀφ_g/|θ_g|² when the norm rule is active)
-            out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig < 0)
-            coef_g = ca.if_else(out_g, g2 * et1 * thg_xig / ca.fmax(ng2, tiny), 0.0)
-            dthg = (-g2 * et1) * xig_filt + coef_g * thg
-        else:
-            # spec §6: θ_g' = −γ2 ẽ1 v ξ_g' (+ γ2 ẽ1 v θ_g θ_gᵀξ_g'/|θ_g|² when the norm rule is active)
-            out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig * v < 0)
-            coef_g = ca.if_else(out_g, g2 * et1 * v * thg_xig / ca.fmax(ng2, tiny), 0.0)
-            dthg = (-g2 * et1 * v) * xig_filt + coef_g * thg          # norm rule first
+        # spec §6: θ_g' = −γ2 ẽ1 v ξ_g' (+ γ2 ẽ1 v θ_g θ_gᵀξ_g'/|θ_g|² when the norm rule is active);
+        # with "filtered_product" the regressor v ξ_g' becomes φ_g = L⁻¹(s)(ξ_g v), already in xig_filt
+        vg = ca.SX(1.0) if product else v
+        out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig * vg < 0)
+        coef_g = ca.if_else(out_g, g2 * et1 * vg * thg_xig / ca.fmax(ng2, tiny), 0.0)
+        dthg = (-g2 * et1 * vg) * xig_filt + coef_g * thg          # norm rule first
         eps_idx = d.epsilon_indices()
         rows = [dthg[i] for i in range(size_g)]
         for i in eps_idx:                                          # ε rule last
@@ -390,6 +385,15 @@ class ClosedLoop:
         self.symbols = {"t": t, "s": s, "p": p, "q": q}
 
     # ------------------------------------------------------------------
+    def _same_structure(self, design: Design | None) -> Design:
+        """``design`` (default: the closed loop's own), refused when its structure differs."""
+        if design is None or design is self.design:
+            return self.design
+        if structure_key(design) != self._structure:
+            raise ValueError(f"design {design.name!r} has another structure than the closed loop's "
+                             f"({self.design.name!r}): only the fields of VALUE_FIELDS may differ")
+        return design
+
     def parameter_values(self, design: Design | None = None) -> np.ndarray:
         """Numeric value of the parameter column ``q`` for a design, shape (3n + 6,).
 
@@ -400,10 +404,7 @@ class ClosedLoop:
         own; another design must have the same structure
         (:func:`structure_key`), which :func:`fuzzyhinf.simulate` ensures.
         """
-        d = self.design if design is None else design
-        if d is not self.design and structure_key(d) != self._structure:
-            raise ValueError(f"design {d.name!r} has another structure than the closed loop's "
-                             f"({self.design.name!r}): only the fields of VALUE_FIELDS may differ")
+        d = self._same_structure(design)
         K0 = d.observer_gain_array
         if self.kind == "ohinf" and d.compensation:
             pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
@@ -422,10 +423,7 @@ class ClosedLoop:
         states 0.  ``design`` defaults to the closed loop's own (another one
         must have the same structure, :func:`structure_key`).
         """
-        d = self.design if design is None else design
-        if d is not self.design and structure_key(d) != self._structure:
-            raise ValueError(f"design {d.name!r} has another structure than the closed loop's "
-                             f"({self.design.name!r}): only the fields of VALUE_FIELDS may differ")
+        d = self._same_structure(design)
         s0 = np.zeros(self.state_size)
         sl = self.slices
         s0[sl["x"]] = d.x0

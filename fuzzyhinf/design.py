@@ -355,26 +355,34 @@ class Design:
         return int(np.prod([fi.sets for fi in self.fuzzy_inputs]))
 
     @property
+    def _entries_per_rule(self) -> int:
+        """1 for the proposed controller; ``n + m + 1`` for the competitor's affine consequents."""
+        return (self.n + self.m + 1) if self.kind == "oiaftsfc" else 1
+
+    @property
     def regressor_size(self) -> int:
         """Length of θ_f (and of ξ_f): ``M`` for the proposed controller, ``M (n+m+1)``
         for the first-order competitor (spec §11)."""
-        return self.rules * ((self.n + self.m + 1) if self.kind == "oiaftsfc" else 1)
+        return self.rules * self._entries_per_rule
 
     @property
     def theta_g_size(self) -> int:
         """Length of θ_g: like :attr:`regressor_size`, over ``fuzzy.g_inputs`` when given."""
         inputs = self.g_inputs if self.g_inputs is not None else self.fuzzy_inputs
-        rules = int(np.prod([fi.sets for fi in inputs]))
-        return rules * ((self.n + self.m + 1) if self.kind == "oiaftsfc" else 1)
+        return int(np.prod([fi.sets for fi in inputs])) * self._entries_per_rule
+
+    def _constant_entries(self, size: int) -> np.ndarray:
+        """Indices of the constant-term entries of a θ of length ``size`` (every entry for the
+        proposed controller; one per rule for the competitor, spec §11)."""
+        per_rule = self._entries_per_rule
+        return first_order_constant_indices(size // per_rule, self.n, self.m) if per_rule > 1 else np.arange(size)
 
     def _initial(self, value, size: int) -> np.ndarray:
         if isinstance(value, np.ndarray):
             return value.astype(float).copy()
-        if self.kind == "oiaftsfc":  # a scalar fills the constant-term entries only (spec §11)
-            theta = np.zeros(size)
-            theta[first_order_constant_indices(size // (self.n + self.m + 1), self.n, self.m)] = float(value)
-            return theta
-        return np.full(size, float(value))
+        theta = np.zeros(size)  # a scalar fills the constant-term entries (all of them for "ohinf")
+        theta[self._constant_entries(size)] = float(value)
+        return theta
 
     def initial_theta_f(self) -> np.ndarray:
         """θ_f(0), shape (:attr:`regressor_size`,): ``adaptation.theta_f0`` as a vector.
@@ -392,10 +400,7 @@ class Design:
     def epsilon_indices(self) -> np.ndarray:
         """Entries of θ_g held at or above ε by the projection (spec §6; constant terms only for
         the competitor, spec §11)."""
-        size = self.theta_g_size
-        if self.kind == "oiaftsfc":
-            return first_order_constant_indices(size // (self.n + self.m + 1), self.n, self.m)
-        return np.arange(size)
+        return self._constant_entries(self.theta_g_size)
 
     @property
     def steps(self) -> int:

@@ -47,7 +47,9 @@ import numpy as np
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
            "Trajectory"]
 
-_DEFAULT_FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
+#: Optimisation flags of the generated C (no FMA contraction: compiled == virtual machine).
+DEFAULT_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off")
+_DEFAULT_FLAGS = DEFAULT_OPTIMIZATION_FLAGS + ("-fPIC", "-shared")
 
 
 class SimulationDiverged(RuntimeError):
@@ -219,6 +221,10 @@ class RK4Integrator:
         machine, ``None`` compile when a compiler is found.
     cache : path-like, optional
         Library cache folder (default :func:`cache_dir`).
+    optimization_flags : sequence of str, default ("-O2", "-ffp-contract=off")
+        Compiler flags before ``-fPIC -shared`` (for experiments; flags that
+        reassociate floating point, such as ``-ffast-math``, break the
+        equality of compiled and virtual-machine runs).
 
     Attributes
     ----------
@@ -242,7 +248,7 @@ class RK4Integrator:
     """
 
     def __init__(self, closed_loop, dt: float, chunk: int = 1000, compile: bool | None = None,
-                 cache=None):
+                 cache=None, optimization_flags=DEFAULT_OPTIMIZATION_FLAGS):
         if int(chunk) < 1:
             raise ValueError(f"chunk = {chunk}: expected a positive number of steps")
         self.closed_loop = closed_loop
@@ -286,7 +292,8 @@ class RK4Integrator:
             compile = compiler is not None
         if compile:
             with _LOCK:
-                funs, self.library = _compile(funs, compiler, directory=cache)
+                funs, self.library = _compile(funs, compiler, tuple(optimization_flags) + ("-fPIC", "-shared"),
+                                              directory=cache)
             self.backend = "compiled"
         else:
             self.backend = "casadi-vm"
