@@ -2,18 +2,24 @@
 
 Compares, in one process,
 
-1. fuzzyhinf (closed loop in CasADi SX, RK4 chunks compiled to C),
+1. fuzzyhinf (closed loop in CasADi SX, generated C with the C RK4 driver),
 2. a plain NumPy RK4 loop of the same equations written out below (the
    baseline; the only NumPy copy of the closed loop in the project), and
 3. python-control: ``control.nlsys`` + ``control.input_output_response`` on
    the same right-hand side (the CasADi ``rhs`` Function wrapped in a Python
-   callback), with SciPy's RK45 on the same output grid -- once adaptive
-   (rtol 1e-8, its own step count) and once held to the step dt
-   (``first_step = max_step = dt``, the same 10 000 steps as fuzzyhinf),
+   callback), with SciPy's RK45 on the same output grid -- adaptive, at a
+   ladder of tolerances, and once held to the step dt
+   (``first_step = max_step = dt``, the same 10 000 steps as fuzzyhinf).
 
-and prints the median wall time of repeated runs after a warm-up, the ratios,
+Accuracy is measured for every run against a reference solution (fuzzyhinf's
+RK4 at dt/4, whose error is 4^4 = 256 times smaller), so that the
+python-control tolerance at which it is as accurate as fuzzyhinf can be read
+off (work-precision comparison); the ratio at equal accuracy is interpolated
+log-log between the two neighbouring tolerances of the ladder.
+
+Prints the median wall time of repeated runs after a warm-up, the ratios,
 the build + compile time (cold cache), the peak memory, and the time of a
-ten-point sweep over λ (which shares one compiled loop).
+ten-point sweep over lambda (which shares one compiled loop).
 
 Run from the repository root::
 
@@ -135,7 +141,7 @@ def main():
         t3 = time.perf_counter()
         RK4Integrator(cl, dt, chunk=1000, compile=True, cache=cache)  # warm cache: codegen + load only
         t4 = time.perf_counter()
-    print(f"build SX closed loop: {t1 - t0:.3f} s; RK4 chunk codegen + gcc + load (cold cache): {t2 - t1:.3f} s; "
+    print(f"build SX closed loop: {t1 - t0:.3f} s; codegen + gcc + load (cold cache): {t2 - t1:.3f} s; "
           f"total {t2 - t0:.3f} s; warm-cache rebuild {t4 - t3:.3f} s")
 
     clear_build_cache()
@@ -150,10 +156,15 @@ def main():
     integ_c = RK4Integrator(cl, dt, compile=True)
     t_int, _ = median_time(lambda: integ_c.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), design.x0[0]),
                            args.repeat)
-    print(f"fuzzyhinf simulate (compiled, {res.backend}): median {t_fz * 1e3:.1f} ms "
+    print(f"fuzzyhinf simulate ({res.backend}, flags {' '.join(integ_c.compile_flags or ())}): median {t_fz * 1e3:.1f} ms "
           f"(integrator alone {t_int * 1e3:.1f} ms, {t_int / N * 1e6:.2f} us/step)")
     print(f"  peak memory: process RSS {rss_fz:.0f} MB (ru_maxrss after the fuzzyhinf runs); "
           f"Python allocations (tracemalloc) {py_peak / 2 ** 20:.1f} MB")
+
+    simulate(design, "A", compile=False)  # warm-up of the virtual-machine build
+    t_vm, _ = median_time(lambda: simulate(design, "A", compile=False), args.repeat_slow, warmup=0)
+    print(f"fuzzyhinf simulate in CasADi's virtual machine (compile=False): median {t_vm:.3f} s "
+          f"({t_vm / t_fz:.1f}x the compiled call)")
 
     rhs = numpy_rhs_factory(design)
     t_np, traj_np = median_time(lambda: numpy_rk4(rhs, s0, dt, N), args.repeat_slow, warmup=0)
@@ -161,6 +172,15 @@ def main():
         integ_c.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), design.x0[0]).states, "zf")])
     print(f"NumPy RK4 loop: median {t_np:.3f} s; max |difference| to fuzzyhinf over the trajectory "
           f"{np.abs(traj_np - ref).max():.3e}")
+
+    # reference solution: the same RK4 at dt/4 (error 256 times smaller than at dt)
+    fine = simulate(design, "A", dt=dt / 4)
+    y_ref = fine.y[::4]
+    s_ref = np.column_stack([fine.x, fine.xhat, fine.u, fine.theta_f, fine.theta_g])[::4]
+    s_fz = np.column_stack([res.x, res.xhat, res.u, res.theta_f, res.theta_g])
+    err_fz = np.abs(res.y - y_ref).max()
+    print(f"accuracy of fuzzyhinf (RK4, dt = {dt:g}) against RK4 at dt/4: max |y error| {err_fz:.2e}, "
+          f"max |state error| {np.abs(s_fz - s_ref).max():.2e}")
 
     rhs_cas = cl.rhs
     p_meas = np.array([0.0, 1.0, 0.0])
@@ -172,31 +192,41 @@ def main():
 
     sys = control.nlsys(updfcn, None, states=cl.state_size, inputs=0, outputs=cl.state_size, name="trolley")
     t_grid = dt * np.arange(N + 1)
+    n_sref = s_ref.shape[1]
 
-    def run_ct():
+    def run_ct(**kwargs):
         counter["n"] = 0
-        return control.input_output_response(sys, t_grid, 0, s0, solve_ivp_method="RK45",
-                                             solve_ivp_kwargs={"rtol": 1e-8, "atol": 1e-10})
+        return control.input_output_response(sys, t_grid, 0, s0, solve_ivp_method="RK45", solve_ivp_kwargs=kwargs)
 
-    t_ct, resp = median_time(run_ct, args.repeat_slow, warmup=0)
-    calls_ct = counter["n"]
-    y_ct = np.asarray(resp.states)[0]
-    print(f"python-control nlsys + input_output_response (RK45, rtol 1e-8, atol 1e-10, {counter['n']} RHS calls): "
-          f"median {t_ct:.3f} s; max |y difference| {np.abs(y_ct - res.y).max():.3e}")
+    ladder = [(1e-3, 1e-6), (1e-6, 1e-8), (1e-8, 1e-10), (1e-10, 1e-12), (1e-11, 1e-13), (1e-12, 1e-14)]
+    rows = []
+    print("python-control nlsys + input_output_response, adaptive RK45 (first row: SciPy's default tolerances):")
+    for rtol, atol in ladder:
+        t_ct, resp = median_time(lambda: run_ct(rtol=rtol, atol=atol), args.repeat_slow, warmup=0)
+        states_ct = np.asarray(resp.states).T
+        e_y = np.abs(states_ct[:, 0] - y_ref).max()
+        e_s = np.abs(states_ct[:, :n_sref] - s_ref).max()
+        rows.append((rtol, atol, counter["n"], t_ct, e_y, e_s))
+        print(f"  rtol {rtol:5.0e} atol {atol:5.0e}: {counter['n']:5d} RHS calls, median {t_ct:.3f} s, "
+              f"max |y error| {e_y:.2e}, max |state error| {e_s:.2e}; fuzzyhinf is {t_ct / t_fz:5.1f}x faster "
+              f"(integrator alone {t_ct / t_int:5.1f}x)")
+    # equal accuracy: interpolate log(time) against log(y error) between the neighbouring tolerances
+    t_equal = None
+    for (_, _, _, t_a, e_a, _), (_, _, _, t_b, e_b, _) in zip(rows, rows[1:]):
+        if e_b <= err_fz <= e_a and e_a > e_b:
+            w = (math.log(e_a) - math.log(err_fz)) / (math.log(e_a) - math.log(e_b))
+            t_equal = math.exp((1 - w) * math.log(t_a) + w * math.log(t_b))
+    if t_equal is not None:
+        print(f"  at fuzzyhinf's accuracy (max |y error| {err_fz:.2e}, interpolated): {t_equal:.3f} s")
+    calls_ct, t_ct = rows[2][2], rows[2][3]  # rtol 1e-8, for the per-call cost
 
     # Same discretisation as fuzzyhinf: RK45 held to the step dt (first_step = max_step = dt),
     # so both integrate with 10 000 steps; timed once (it takes seconds).
-    def run_ct_fixed():
-        counter["n"] = 0
-        return control.input_output_response(sys, t_grid, 0, s0, solve_ivp_method="RK45",
-                                             solve_ivp_kwargs={"first_step": dt, "max_step": dt,
-                                                               "rtol": 1e-8, "atol": 1e-10})
-
-    t_ctf, resp_f = median_time(run_ct_fixed, 1, warmup=0)
+    t_ctf, resp_f = median_time(lambda: run_ct(first_step=dt, max_step=dt, rtol=1e-8, atol=1e-10), 1, warmup=0)
     calls_ctf = counter["n"]
     y_ctf = np.asarray(resp_f.states)[0]
-    print(f"python-control, RK45 held to the step dt ({counter['n']} RHS calls): "
-          f"{t_ctf:.3f} s; max |y difference| {np.abs(y_ctf - res.y).max():.3e}")
+    print(f"python-control, RK45 held to the step dt ({calls_ctf} RHS calls): "
+          f"{t_ctf:.3f} s; max |y error| {np.abs(y_ctf - y_ref).max():.2e}")
 
     # a sweep: ten values of λ share one build (λ is an input of the compiled loop, not a constant)
     lambdas = [0.005 * (k + 1) for k in range(10)]
@@ -212,15 +242,19 @@ def main():
           f"{len(lambdas) * (t2 - t0_build):.2f} s")
 
     print(f"per right-hand-side evaluation: fuzzyhinf {t_int / (4 * N) * 1e6:.2f} us "
-          f"({cl.stage_parametric.n_instructions()} SX instructions); python-control "
-          f"{t_ct / calls_ct * 1e6:.0f} us (adaptive), {t_ctf / calls_ctf * 1e6:.0f} us (held to dt)")
+          f"({cl.stage_signals_parametric.n_instructions()} SX instructions); python-control "
+          f"{t_ct / calls_ct * 1e6:.0f} us (adaptive, rtol 1e-8), {t_ctf / calls_ctf * 1e6:.0f} us (held to dt)")
 
     print()
-    print(f"speed-up vs NumPy loop:      {t_np / t_fz:7.1f}x  (integrator alone {t_np / t_int:.1f}x)")
-    print(f"speed-up vs python-control:  {t_ct / t_fz:7.1f}x  (integrator alone {t_ct / t_int:.1f}x)"
-          "  [adaptive RK45, its own step count]")
-    print(f"speed-up vs python-control:  {t_ctf / t_fz:7.1f}x  (integrator alone {t_ctf / t_int:.1f}x)"
-          "  [RK45 held to dt: same step count]")
+    print("speed-up of fuzzyhinf.simulate (whole call; integrator alone in brackets):")
+    print(f"  vs NumPy RK4 loop:                          {t_np / t_fz:7.1f}x  ({t_np / t_int:.1f}x)")
+    if t_equal is not None:
+        print(f"  vs python-control at equal accuracy:        {t_equal / t_fz:7.1f}x  ({t_equal / t_int:.1f}x)")
+    for rtol, atol, _, t_c, e_y, _ in rows:
+        print(f"  vs python-control, RK45 rtol {rtol:5.0e}:        {t_c / t_fz:7.1f}x  ({t_c / t_int:.1f}x)"
+              f"  [y error {e_y:.1e} vs {err_fz:.1e}]")
+    print(f"  vs python-control, RK45 held to dt:         {t_ctf / t_fz:7.1f}x  ({t_ctf / t_int:.1f}x)"
+          "  [same step count]")
     print(f"peak RSS of the whole benchmark process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     assert math.isfinite(t_fz)
 

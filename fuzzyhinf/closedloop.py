@@ -192,6 +192,10 @@ class ClosedLoop:
         this design's :meth:`parameter_values` substituted.  The integrator
         compiles the parametric ones, so one library serves every design of
         the same :func:`structure_key`.
+    stage_signals_parametric : casadi.Function
+        ``(t, s, p, q) -> (ds, guard, signals)``, both in one Function
+        (``signals`` the column of :data:`SIGNALS`); the compiled integrator
+        evaluates it at every RK4 stage and keeps the signals of the first.
     held_update : casadi.Function
         ``(s, p) -> held'``: the held measurement after a step starting at s.
     reference : casadi.Function
@@ -373,6 +377,11 @@ class ClosedLoop:
                                             ["t", "s", "p", "q"], ["ds", "guard"])
         self.signals_parametric = ca.Function("signals_q", [t, s, p, q], sig,
                                               ["t", "s", "p", "q"], list(SIGNALS))
+        # both from the same expressions (shared subexpressions computed once): the compiled
+        # integrator takes the signals of grid point k from the first RK4 stage of step k
+        self.stage_signals_parametric = ca.Function("stage_signals_q", [t, s, p, q],
+                                                    [ds, guard, ca.vertcat(*sig)],
+                                                    ["t", "s", "p", "q"], ["ds", "guard", "signals"])
         # the same expressions with this design's numbers in place of q
         q0 = ca.DM(self.parameter_values())
         ds0, guard0 = (ca.substitute(e, q, q0) for e in (ds, guard))

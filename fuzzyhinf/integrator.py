@@ -1,39 +1,52 @@
 """Fixed-step RK4 of a :class:`~fuzzyhinf.closedloop.ClosedLoop`, compiled to C.
 
-One RK4 step is written once in CasADi (an MX graph calling the SX stage
-function of the closed loop four times),
+One RK4 step is written in CasADi (an MX graph calling the SX stage function
+of the closed loop four times, :func:`rk4_step_sx`),
 
     step(acc, t_k, ν_k, a_k) -> (acc', guard),   acc = (s, held),
 
 with ``s`` the closed-loop state, ``held`` the last arrived measurement,
 ``ν_k``/``a_k`` the noise sample and arrival flag held over the step, and
-``guard`` the smallest ĝ met at the four stages.  ``Function.mapaccum``
-repeats it over a chunk of ``chunk`` steps; Python calls the chunk function
-repeatedly, so the build cost and the memory do not grow with the horizon.
+``guard`` the smallest ĝ met at the four stages.
 
 Compilation
 -----------
-With a C compiler available (``$CC`` or ``gcc``/``cc`` on ``PATH``) the chunk
-function is written with ``casadi.CodeGenerator``, compiled with
-``-O2 -ffp-contract=off`` (no fused multiply-add, so the numbers equal the
-CasADi virtual machine's) into a shared library and loaded with
-``casadi.external``.  Libraries are cached under
-``$FUZZYHINF_CACHE`` (default ``$XDG_CACHE_HOME/fuzzyhinf`` or
-``~/.cache/fuzzyhinf``), named by the SHA-256 of the generated C source and
-the compiler command, so a design compiled once loads instantly next time.
-Without a compiler, or with ``compile=False``, the same chunk function runs
-in CasADi's virtual machine and gives the same numbers.
+With a C compiler available (``$CC`` or ``gcc``/``cc`` on ``PATH``),
+``casadi.CodeGenerator`` writes C for the closed loop's functions (the
+stage together with the output signals, the held-measurement update and the
+reference) and the loop around them is ``rk4_driver.c``, a short C file of
+this package that repeats :func:`rk4_step_sx` operation for operation.  Both
+go into one translation unit, compiled with
+:data:`DEFAULT_OPTIMIZATION_FLAGS` (``-O2 -ffp-contract=off
+-fno-semantic-interposition -march=native``: no fused multiply-add, so the
+numbers equal the CasADi virtual machine's to the last bit; direct calls
+inside the library; code for the host CPU), falling back to ``-O2
+-ffp-contract=off`` when the compiler refuses them, and called through
+``ctypes`` once for the whole horizon.  The signals of grid point k are the
+outputs of the first stage of step k, so no second pass over the trajectory
+is needed.  Libraries are cached under ``$FUZZYHINF_CACHE`` (default
+``$XDG_CACHE_HOME/fuzzyhinf`` or ``~/.cache/fuzzyhinf``), named by the
+SHA-256 of the C source, the compiler command and (for ``-march=native``)
+the host CPU, so a design compiled once loads instantly next time.
+
+Without a compiler, or with ``compile=False``, ``Function.mapaccum`` repeats
+the same step over chunks of ``chunk`` steps in CasADi's virtual machine
+(Python calls the chunk function repeatedly, so the build cost and the memory
+do not grow with the horizon) and gives the same numbers.
 
 Divergence
 ----------
-After each chunk the states are checked; a non-finite state, a state
-beyond the divergence bound, or a ĝ ≤ 0 at a stage stops the run with
-:class:`SimulationDiverged`, located at the first offending step.
+A non-finite state, a state beyond the divergence bound, or a ĝ ≤ 0 at a
+stage stops the run with :class:`SimulationDiverged`, located at the first
+offending step (compiled: checked after every step; virtual machine: after
+every chunk).
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -47,9 +60,34 @@ import numpy as np
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
            "Trajectory"]
 
-#: Optimisation flags of the generated C (no FMA contraction: compiled == virtual machine).
-DEFAULT_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off")
-_DEFAULT_FLAGS = DEFAULT_OPTIMIZATION_FLAGS + ("-fPIC", "-shared")
+#: Optimisation flags of the generated C.  No FMA contraction (so the numbers equal the
+#: CasADi virtual machine's), direct calls inside the library, code for the host CPU.
+DEFAULT_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
+#: What is tried when the compiler refuses the default flags.
+PORTABLE_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off")
+_LINK_FLAGS = ("-fPIC", "-shared")
+
+
+def host_cpu() -> str:
+    """A fingerprint of the host CPU (model and instruction-set flags).
+
+    Part of a library's cache name when it is compiled with ``-march=native``,
+    so that a cache folder shared between machines never hands one machine
+    code for another's CPU.
+    """
+    fields = {}
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key in ("vendor_id", "model name", "flags", "Features", "CPU part") and key not in fields:
+                    fields[key] = value.strip()
+    except OSError:
+        pass
+    if not fields:
+        fields = {"processor": platform.processor(), "machine": platform.machine()}
+    return platform.machine() + ";" + ";".join(f"{k}={v}" for k, v in sorted(fields.items()))
 
 
 class SimulationDiverged(RuntimeError):
@@ -153,37 +191,101 @@ def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, d
 
 _LOCK = threading.Lock()
 
+#: The hand-written RK4 loop compiled with the generated closed loop (package data).
+DRIVER_SOURCE = Path(__file__).with_name("rk4_driver.c")
 
-def _compile(funs: list, compiler: str, flags=_DEFAULT_FLAGS, directory: Path | None = None) -> tuple:
-    """Generate C for ``funs``, compile them into one (cached) library and load them.
 
-    Returns ``(list of Function, path of the library)``.
+def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATION_FLAGS,
+             directory: Path | None = None) -> tuple:
+    """Generate C for ``funs``, append the RK4 driver, compile into one (cached) library.
+
+    ``defines`` are the ``FZH_*`` macros the driver needs (see
+    ``rk4_driver.c``).  When the compiler refuses ``flags``, the
+    :data:`PORTABLE_OPTIMIZATION_FLAGS` are tried before giving up.  Returns
+    ``(path of the shared library, the optimisation flags used)``.
     """
     directory = Path(directory) if directory is not None else cache_dir()
-    name = "fzh_" + funs[0].name()
+    name = "fzh_rk4"
     with tempfile.TemporaryDirectory(prefix="fuzzyhinf-cg-") as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for fun in funs:
             cg.add(fun)
         cg.generate(tmp + os.sep)
         src = Path(tmp, f"{name}.c")
-        source = src.read_bytes()
-        digest = hashlib.sha256(source + b"\0" + " ".join((os.path.basename(compiler),) + tuple(flags)).encode())
-        so_path = directory / f"{name}-{digest.hexdigest()[:24]}.so"
-        if not so_path.exists():
+        generated = src.read_text()
+        # the generated file closes an ``extern "C" {`` block for C++ compilers; the driver goes
+        # before that end, in the same translation unit (direct calls, no PLT)
+        marker = "#ifdef __cplusplus\n} /* extern \"C\" */\n#endif"
+        head, sep, tail = generated.rpartition(marker)
+        if not sep:
+            head, tail = generated, ""
+        macros = "".join(f"#define {k} {v}\n" for k, v in defines.items())
+        source = (head + "\n/* ---- fuzzyhinf RK4 driver ---- */\n" + macros
+                  + DRIVER_SOURCE.read_text() + "\n" + sep + tail).encode()
+        src.write_bytes(source)
+        attempts = [tuple(flags)]
+        if tuple(flags) != PORTABLE_OPTIMIZATION_FLAGS:
+            attempts.append(PORTABLE_OPTIMIZATION_FLAGS)
+        errors = []
+        for opt in attempts:
+            command = (os.path.basename(compiler),) + opt + _LINK_FLAGS
+            key = " ".join(command) + ("\0" + host_cpu() if "-march=native" in opt else "")
+            digest = hashlib.sha256(source + b"\0" + key.encode())
+            so_path = directory / f"{name}-{digest.hexdigest()[:24]}.so"
+            if so_path.exists():
+                return so_path, opt
             directory.mkdir(parents=True, exist_ok=True)
             fd, tmp_so = tempfile.mkstemp(prefix=f".{so_path.name}.", suffix=".tmp", dir=directory)
             os.close(fd)
             try:
-                proc = subprocess.run([compiler, *flags, str(src), "-o", tmp_so, "-lm"],
+                proc = subprocess.run([compiler, *opt, *_LINK_FLAGS, str(src), "-o", tmp_so, "-lm"],
                                       capture_output=True, text=True)
-                if proc.returncode != 0:
-                    raise RuntimeError(f"compiling the RK4 chunk failed ({compiler}): {proc.stderr[-2000:]}")
-                os.replace(tmp_so, so_path)
+                if proc.returncode == 0:
+                    os.replace(tmp_so, so_path)
+                    return so_path, opt
+                errors.append(f"{' '.join(opt)}: {proc.stderr[-2000:]}")
             finally:
                 if os.path.exists(tmp_so):
                     os.unlink(tmp_so)
-    return [ca.external(f.name(), str(so_path)) for f in funs], so_path
+    raise RuntimeError(f"compiling the closed loop failed ({compiler}): " + "\n".join(errors))
+
+
+def _renamed(fun: ca.Function, name: str) -> ca.Function:
+    """``fun`` under another name: the same SX expressions (or an MX call of ``fun``)."""
+    args = fun.sx_in() if fun.is_a("SXFunction") else fun.mx_in()
+    return ca.Function(name, args, fun.call(args), list(fun.name_in()), list(fun.name_out()))
+
+
+_P = ctypes.POINTER(ctypes.c_double)
+
+
+def _load(path: Path, with_reference: bool):
+    lib = ctypes.CDLL(str(path))
+    lib.fzh_rk4_run.restype = ctypes.c_int
+    lib.fzh_rk4_run.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, ctypes.c_double,
+                                _P, _P, _P, ctypes.c_double, _P, _P, _P, _P,
+                                ctypes.POINTER(ctypes.c_longlong)]
+    lib.fzh_stage_points.restype = ctypes.c_int
+    lib.fzh_stage_points.argtypes = [ctypes.c_longlong, _P, _P, _P, _P, _P, _P, _P]
+    if with_reference:
+        lib.fzh_reference_points.restype = ctypes.c_int
+        lib.fzh_reference_points.argtypes = [ctypes.c_longlong, _P, _P]
+    return lib
+
+
+def _ptr(a: np.ndarray | None):
+    """A ctypes double pointer to a C-contiguous float64 array (None: NULL)."""
+    if a is None:
+        return None
+    assert a.dtype == np.float64 and a.flags.c_contiguous
+    return a.ctypes.data_as(_P)
+
+
+def _check_status(status: int, what: str) -> None:
+    if status == -2:
+        raise MemoryError(f"{what}: the compiled closed loop could not allocate its work memory")
+    if status < 0:
+        raise RuntimeError(f"{what}: a generated closed-loop function reported an error ({status})")
 
 
 @dataclass
@@ -198,53 +300,81 @@ class Trajectory:
         Held measurement at the start of step i (``held[N]`` after the last step).
     guard : ndarray, shape (N,)
         Smallest ĝ met in each step (1 for the competitor).
+    signals : dict of str to ndarray, shape (N+1,), or None
+        The closed loop's signals at the grid points (``run(...,
+        signals=True)``), evaluated at ``(t_i, s_i, (ν_i, a_i, held_i))``.
     """
 
     states: np.ndarray
     held: np.ndarray
     guard: np.ndarray
+    signals: dict | None = None
 
 
 class RK4Integrator:
-    """Chunked fixed-step RK4 of a closed loop, compiled when possible.
+    """Fixed-step RK4 of a closed loop, compiled when possible.
+
+    Two backends give the same numbers (tested to 1e-12; in practice equal
+    to the last bit):
+
+    ``"compiled"``
+        CasADi generates C for the closed loop's functions (the stage with
+        its signals, the held-measurement update, the reference); the RK4
+        loop around them is ``rk4_driver.c`` (the same operations as
+        :func:`rk4_step_sx`, in the same order), compiled into the same
+        library and called through ``ctypes`` for the whole horizon at once.
+        The divergence check runs after every step inside the loop, and the
+        signals of grid point k come from the first stage of step k.
+    ``"casadi-vm"``
+        :func:`rk4_step_sx` repeated by ``Function.mapaccum`` over chunks of
+        ``chunk`` steps in CasADi's virtual machine (no compiler needed); the
+        states are checked after each chunk and the signals evaluated after
+        the run.
 
     Parameters
     ----------
     closed_loop : ClosedLoop
+        Or any object with ``stage``, ``held_update``, ``state_size`` and
+        ``state_names``; ``stage_parametric`` / ``signals_parametric`` /
+        ``stage_signals_parametric``, ``parameter_values``, ``signals`` and
+        ``reference`` are used when present.
     dt : float
         Step, s.
     chunk : int, default 1000
-        Steps per call of the chunk function (the last call is padded and
-        the extra steps discarded).
+        Steps per call of the virtual machine's chunk function (the last
+        call is padded and the extra steps discarded); not used when
+        compiled.
     compile : bool or None, default None
         ``True`` compile (error when no compiler), ``False`` CasADi virtual
         machine, ``None`` compile when a compiler is found.
     cache : path-like, optional
         Library cache folder (default :func:`cache_dir`).
-    optimization_flags : sequence of str, default ("-O2", "-ffp-contract=off")
-        Compiler flags before ``-fPIC -shared`` (for experiments; flags that
-        reassociate floating point, such as ``-ffast-math``, break the
-        equality of compiled and virtual-machine runs).
+    optimization_flags : sequence of str, default DEFAULT_OPTIMIZATION_FLAGS
+        ``("-O2", "-ffp-contract=off", "-fno-semantic-interposition",
+        "-march=native")``: compiler flags before ``-fPIC -shared``; when the
+        compiler refuses them, :data:`PORTABLE_OPTIMIZATION_FLAGS` ``("-O2",
+        "-ffp-contract=off")`` are used (for experiments; flags that
+        reassociate floating point, such as ``-ffast-math``, or allow FMA
+        contraction break the equality of compiled and virtual-machine runs).
 
     Attributes
     ----------
     step : casadi.Function
-        One RK4 step.
-    chunk_function : casadi.Function
-        ``(acc0, T, NU, A[, q]) -> (ACC, GUARD)`` over ``chunk`` steps.
-    signals_function, reference_function : casadi.Function
-        The closed loop's ``signals`` and ``reference`` mapped over ``chunk``
-        points (compiled into the same library).
+        One RK4 step (:func:`rk4_step_sx`).
+    chunk_function : casadi.Function or None
+        ``(acc0, T, NU, A[, q]) -> (ACC, GUARD)`` over ``chunk`` steps
+        (virtual machine only).
     parameter_size : int
         Length of the closed loop's parameter column ``q`` (0 when it has
-        none): when the closed loop offers ``stage_parametric`` and
-        ``signals_parametric``, those are compiled and ``q`` is an input of
-        :meth:`run`, so one library serves every design of the same
-        structure.
+        none): when the closed loop offers ``stage_parametric``, that is
+        integrated and ``q`` is an input of :meth:`run`, so one library
+        serves every design of the same structure.
     backend : str
         ``"compiled"`` or ``"casadi-vm"``.
     library : pathlib.Path or None
         The shared library in use.
+    compile_flags : tuple of str or None
+        The optimisation flags the library was compiled with.
     """
 
     def __init__(self, closed_loop, dt: float, chunk: int = 1000, compile: bool | None = None,
@@ -259,12 +389,53 @@ class RK4Integrator:
         if stage is None:
             stage, self.parameter_size = closed_loop.stage, 0
             signals = getattr(closed_loop, "signals", None)
+            fused = None
         else:
             self.parameter_size = int(stage.size1_in(3))
             signals = closed_loop.signals_parametric
+            fused = getattr(closed_loop, "stage_signals_parametric", None)
+        reference = getattr(closed_loop, "reference", None)
+        self._signal_names = list(signals.name_out()) if signals is not None else []
+        self._reference_size = int(reference.size1_out(0)) if reference is not None else 0
         self._default_parameters = (np.asarray(closed_loop.parameter_values(), float)
                                     if self.parameter_size else np.zeros(0))
         self.step = rk4_step_sx(stage, closed_loop.held_update, self.state_size, self.dt, self.parameter_size)
+        self.library = None
+        self.compile_flags = None
+        self.chunk_function = None
+        compiler = find_compiler()
+        if compile is True and compiler is None:
+            raise RuntimeError("compile=True but no C compiler was found (set $CC or install gcc)")
+        if compile is None:
+            compile = compiler is not None
+        if compile:
+            self._build_compiled(stage, fused, signals, reference, compiler, optimization_flags, cache)
+            self.backend = "compiled"
+        else:
+            self._build_vm(signals, reference)
+            self.backend = "casadi-vm"
+
+    # -- the compiled backend ------------------------------------------------------------------
+    def _build_compiled(self, stage, fused, signals, reference, compiler, optimization_flags, cache):
+        if fused is None and signals is not None:  # fuse the two Functions (shared subexpressions kept)
+            args = stage.sx_in() if stage.is_a("SXFunction") else stage.mx_in()
+            sig = signals.call(args)
+            fused = ca.Function(stage.name() + "_signals", args, stage.call(args) + [ca.vertcat(*sig)])
+        the_stage = fused if fused is not None else stage
+        # fixed names in the generated C (a user's Function names could clash with C identifiers)
+        funs = [_renamed(the_stage, "fzh_cl_stage"), _renamed(self.closed_loop.held_update, "fzh_cl_held")]
+        if reference is not None:
+            funs.append(_renamed(reference, "fzh_cl_reference"))
+        defines = {"FZH_NS": self.state_size, "FZH_NQ": self.parameter_size,
+                   "FZH_NSIG": len(self._signal_names), "FZH_NREF": self._reference_size,
+                   "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_REF": "fzh_cl_reference"}
+        with _LOCK:
+            self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
+                                                        directory=cache)
+        self._lib = _load(self.library, self._reference_size > 0)
+
+    # -- the virtual-machine backend -----------------------------------------------------------
+    def _build_vm(self, signals, reference):
         base = self.step.mapaccum("rk4_fold", self.chunk)
         acc0 = ca.MX.sym("acc0", self.state_size + 1)
         T = ca.MX.sym("T", 1, self.chunk)
@@ -272,34 +443,18 @@ class RK4Integrator:
         A = ca.MX.sym("A", 1, self.chunk)
         Q = [ca.MX.sym("q", self.parameter_size)] if self.parameter_size else []
         ACC, GUARD = base(acc0, T, NU, A, *Q)  # q (one column) is repeated over the chunk
-        vm = ca.Function("rk4_chunk", [acc0, T, NU, A, *Q], [ACC, GUARD],
-                         ["acc0", "t", "nu", "arrival"] + (["q"] if Q else []), ["acc", "guard"])
-        funs = [vm]
-        for base_fun, name in ((signals, "signals_chunk"), (getattr(closed_loop, "reference", None),
-                                                              "reference_chunk")):
+        self.chunk_function = ca.Function("rk4_chunk", [acc0, T, NU, A, *Q], [ACC, GUARD],
+                                          ["acc0", "t", "nu", "arrival"] + (["q"] if Q else []),
+                                          ["acc", "guard"])
+        self._vm_signals = self._vm_reference = None
+        for base_fun, attr in ((signals, "_vm_signals"), (reference, "_vm_reference")):
             if base_fun is not None:
                 mapped = base_fun.map(self.chunk)
                 args = mapped.mx_in()
-                names = list(base_fun.name_in())
-                if name == "signals_chunk" and self.parameter_size:
+                if attr == "_vm_signals" and self.parameter_size:
                     args[3] = ca.MX.sym("q", self.parameter_size)  # one column, not one per point
-                funs.append(ca.Function(name, args, mapped.call(args), names, base_fun.name_out()))
-        self.library = None
-        compiler = find_compiler()
-        if compile is True and compiler is None:
-            raise RuntimeError("compile=True but no C compiler was found (set $CC or install gcc)")
-        if compile is None:
-            compile = compiler is not None
-        if compile:
-            with _LOCK:
-                funs, self.library = _compile(funs, compiler, tuple(optimization_flags) + ("-fPIC", "-shared"),
-                                              directory=cache)
-            self.backend = "compiled"
-        else:
-            self.backend = "casadi-vm"
-        self.chunk_function = funs[0]
-        self.signals_function = funs[1] if len(funs) > 1 else None
-        self.reference_function = funs[2] if len(funs) > 2 else None
+                setattr(self, attr, ca.Function(attr[1:], args, mapped.call(args),
+                                                list(base_fun.name_in()), base_fun.name_out()))
 
     def _parameters(self, parameters) -> np.ndarray:
         if not self.parameter_size:
@@ -311,7 +466,7 @@ class RK4Integrator:
         return q.copy()
 
     def _chunked(self, fun, inputs, n_out_rows, constants=()):
-        """Evaluate a mapped Function chunk by chunk on (rows, N) inputs; returns list of (rows, N).
+        """Evaluate a mapped VM Function chunk by chunk on (rows, N) inputs; returns list of (rows, N).
 
         ``constants`` are further inputs passed whole to every chunk.
         """
@@ -339,8 +494,14 @@ class RK4Integrator:
 
     def reference_grid(self, t) -> np.ndarray:
         """``(y_d, ..., y_d^(n))`` on a time grid, shape (n+1, N)."""
-        t = np.asarray(t, float).reshape(1, -1)
-        return self._chunked(self.reference_function, [t], [self.closed_loop.n + 1])[0]
+        if not self._reference_size:
+            raise ValueError("the closed loop has no reference function")
+        t = np.ascontiguousarray(t, float).reshape(-1)
+        if self.backend == "compiled":
+            out = np.empty((t.size, self._reference_size))
+            _check_status(self._lib.fzh_reference_points(t.size, _ptr(t), _ptr(out)), "reference")
+            return out.T
+        return self._chunked(self._vm_reference, [t.reshape(1, -1)], [self._reference_size])[0]
 
     def evaluate_signals(self, t, states, p, parameters=None) -> dict:
         """The closed loop's :attr:`~fuzzyhinf.closedloop.ClosedLoop.signals` along a trajectory.
@@ -358,16 +519,24 @@ class RK4Integrator:
         -------
         dict of str to ndarray, shape (N,)
         """
-        from .closedloop import SIGNALS
-
-        t = np.asarray(t, float).reshape(1, -1)
+        if not self._signal_names:
+            raise ValueError("the closed loop has no signals function")
         q = self._parameters(parameters)
-        outs = self._chunked(self.signals_function, [t, np.asarray(states, float).T, np.asarray(p, float).T],
-                             [1] * len(SIGNALS), constants=(q,) if q.size else ())
-        return {k: o.reshape(-1) for k, o in zip(SIGNALS, outs)}
+        t = np.ascontiguousarray(t, float).reshape(-1)
+        states = np.ascontiguousarray(states, float).reshape(t.size, self.state_size)
+        p = np.ascontiguousarray(p, float).reshape(t.size, 3)
+        if self.backend == "compiled":
+            out = np.empty((t.size, len(self._signal_names)))
+            status = self._lib.fzh_stage_points(t.size, _ptr(t), _ptr(states), _ptr(p),
+                                                _ptr(q) if q.size else None, None, None, _ptr(out))
+            _check_status(status, "signals")
+            return {k: out[:, i].copy() for i, k in enumerate(self._signal_names)}
+        outs = self._chunked(self._vm_signals, [t.reshape(1, -1), states.T, p.T],
+                             [1] * len(self._signal_names), constants=(q,) if q.size else ())
+        return {k: o.reshape(-1) for k, o in zip(self._signal_names, outs)}
 
     def run(self, s0, t0: float, steps: int, noise, arrival, held0: float,
-            bound: float = 1e6, parameters=None) -> Trajectory:
+            bound: float = 1e6, parameters=None, signals: bool = False) -> Trajectory:
         """Integrate ``steps`` RK4 steps from ``s0`` at ``t0``.
 
         Parameters
@@ -378,7 +547,8 @@ class RK4Integrator:
         steps : int
             N.
         noise, arrival : array_like, shape (≥ N,)
-            ν_k and arrival flags (1.0/0.0) per step.
+            ν_k and arrival flags (1.0/0.0) per step; with ``signals=True``
+            shape (≥ N+1,), the last entries for the signals at ``t_N``.
         held0 : float
             Held measurement before the first step.
         bound : float
@@ -386,6 +556,9 @@ class RK4Integrator:
         parameters : ndarray, shape (parameter_size,), optional
             The parameter column ``q`` (default: the closed loop's own design;
             see :meth:`fuzzyhinf.closedloop.ClosedLoop.parameter_values`).
+        signals : bool, default False
+            Also return the closed loop's signals on the grid
+            (:attr:`Trajectory.signals`).
 
         Raises
         ------
@@ -393,9 +566,55 @@ class RK4Integrator:
         """
         N = int(steps)
         ns = self.state_size
+        need = N + 1 if signals else N
+        noise = np.asarray(noise, float).reshape(-1)
+        arrival = np.asarray(arrival, float).reshape(-1)
+        for name, arr in (("noise", noise), ("arrival", arrival)):
+            if arr.size < need:
+                raise ValueError(f"{name} has {arr.size} entries, expected at least {need} for {N} steps")
+        if signals and not self._signal_names:
+            raise ValueError("signals=True, but the closed loop has no signals function")
+        s0 = np.asarray(s0, float).reshape(-1)
+        if s0.size != ns:
+            raise ValueError(f"s0 has {s0.size} entries, expected the state size {ns}")
+        _check_initial(s0, self.closed_loop.state_names, bound, t0)
+        q = self._parameters(parameters)
+        if self.backend == "compiled":
+            traj = self._run_compiled(s0, float(t0), N, noise, arrival, float(held0), float(bound), q, signals)
+        else:
+            traj = self._run_vm(s0, float(t0), N, noise, arrival, float(held0), float(bound), q)
+            if signals:
+                t = t0 + self.dt * np.arange(N + 1)
+                p = np.column_stack([noise[:N + 1], arrival[:N + 1], traj.held])
+                traj.signals = self.evaluate_signals(t, traj.states, p, parameters=q)
+        return traj
+
+    def _run_compiled(self, s0, t0, N, noise, arrival, held0, bound, q, signals) -> Trajectory:
+        ns = self.state_size
+        states = np.empty((N + 1, ns))
+        held = np.empty(N + 1)
+        guard = np.empty(N)
+        sig = np.empty((N + 1, len(self._signal_names))) if signals else None
+        nu = np.ascontiguousarray(noise[:N + 1])  # entry N is read only for the signals
+        ar = np.ascontiguousarray(arrival[:N + 1])
+        stop = ctypes.c_longlong(-1)
+        status = self._lib.fzh_rk4_run(N, t0, self.dt, _ptr(np.ascontiguousarray(s0)), held0, _ptr(nu), _ptr(ar),
+                                       _ptr(q) if q.size else None, bound, _ptr(states), _ptr(held),
+                                       _ptr(guard), _ptr(sig), ctypes.byref(stop))
+        _check_status(status, "RK4 run")
+        if status == 1:
+            k = int(stop.value)
+            block = states[k + 1:k + 2, :]
+            bad = ~np.isfinite(block) | (np.abs(block) > bound)
+            self._raise(block.T, bad.T, guard[k:k + 1], ~(guard[k:k + 1] > 0), k, t0, bound)
+        traj = Trajectory(states, held, guard)
+        if signals:
+            traj.signals = {k: sig[:, i].copy() for i, k in enumerate(self._signal_names)}
+        return traj
+
+    def _run_vm(self, s0, t0, N, noise, arrival, held0, bound, q) -> Trajectory:
+        ns = self.state_size
         L = self.chunk
-        noise = np.asarray(noise, float)
-        arrival = np.asarray(arrival, float)
         total = -(-N // L) * L
         tgrid = t0 + self.dt * np.arange(total)
         nu = np.zeros(total)
@@ -406,17 +625,15 @@ class RK4Integrator:
         held = np.empty(N + 1)
         guard = np.empty(N)
         acc = np.empty(ns + 1)
-        acc[:ns] = np.asarray(s0, float).reshape(-1)
-        acc[ns] = float(held0)
+        acc[:ns] = s0
+        acc[ns] = held0
         states[0] = acc[:ns]
         held[0] = acc[ns]
-        _check_initial(acc[:ns], self.closed_loop.state_names, bound, t0)
         # zero-copy evaluation: CasADi reads and writes these arrays in place
         # (column-major (ns+1) x L result == row-major (L, ns+1) array)
         t_in, nu_in, ar_in = np.empty(L), np.empty(L), np.empty(L)
         out = np.empty((L, ns + 1))
         gd = np.empty(L)
-        q = self._parameters(parameters)
         buf, evaluate = self.chunk_function.buffer()
         for i, arr in enumerate((acc, t_in, nu_in, ar_in) + ((q,) if q.size else ())):
             buf.set_arg(i, memoryview(arr))

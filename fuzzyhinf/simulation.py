@@ -219,9 +219,12 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     divergence_bound : float, optional
         Stop when any ``|state|`` exceeds it (default: the design's, 1e6).
     compile : bool or None, default None
-        Compile the RK4 chunk to C (``None``: when a compiler is found).
+        Compile the closed loop and its RK4 loop to C (``None``: when a
+        compiler is found); ``False`` runs CasADi's virtual machine (same
+        numbers, slower).
     chunk : int, default 1000
-        RK4 steps per call of the chunk function.
+        RK4 steps per call of the virtual machine's chunk function (not used
+        when compiled).
     cache : path-like, optional
         Folder of compiled libraries (default
         :func:`fuzzyhinf.integrator.cache_dir`).
@@ -272,10 +275,8 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     held0 = float(run_design.x0[0])
     q = cl.parameter_values(run_design)
     traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, held0,
-                     bound=run_design.divergence_bound, parameters=q)
-
-    p = np.column_stack([noise, arrival, traj.held])
-    sig = integ.evaluate_signals(t, traj.states, p, parameters=q)
+                     bound=run_design.divergence_bound, parameters=q, signals=True)
+    sig = traj.signals
     sig.update(noise=noise, arrival=arrival, held=traj.held)
     states = traj.states
     y = sig["y"]

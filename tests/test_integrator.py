@@ -67,9 +67,13 @@ def test_rk4_global_accuracy_over_many_steps():
         np.testing.assert_allclose(states[k], scipy.linalg.expm(A * h * k) @ s0, rtol=0, atol=1e-8)
 
 
-def test_divergence_is_located_at_the_first_offending_step():
+BACKENDS = [False] + ([True] if HAS_CC else [])
+
+
+@pytest.mark.parametrize("compile", BACKENDS)
+def test_divergence_is_located_at_the_first_offending_step(compile, tmp_path):
     h = 0.01
-    integ = RK4Integrator(FakeLoop(1, lambda t, s: s), h, chunk=100, compile=False)
+    integ = RK4Integrator(FakeLoop(1, lambda t, s: s), h, chunk=100, compile=compile, cache=tmp_path)
     r = 1 + h + h ** 2 / 2 + h ** 3 / 6 + h ** 4 / 24
     k = math.ceil(math.log(1000.0) / math.log(r))
     with pytest.raises(SimulationDiverged) as exc:
@@ -80,17 +84,23 @@ def test_divergence_is_located_at_the_first_offending_step():
     assert e.value > 1000 and "x[0]" in str(e) and f"{e.time:.6g}" in str(e)
 
 
-def test_non_finite_state_and_guard():
+@pytest.mark.parametrize("compile", BACKENDS)
+def test_non_finite_state_and_guard(compile, tmp_path):
     h = 0.01
     nan_loop = FakeLoop(2, lambda t, s: ca.if_else(t >= 0.5, ca.vertcat(np.nan, 0), ca.vertcat(0, 0)))
     with pytest.raises(SimulationDiverged) as exc:
-        run(RK4Integrator(nan_loop, h, chunk=30, compile=False), np.zeros(2), 100)
+        run(RK4Integrator(nan_loop, h, chunk=30, compile=compile, cache=tmp_path), np.zeros(2), 100)
     # step 49 starts at t = 0.49; its last stage (t_k + h = 0.5) is the first to give NaN
     assert exc.value.state_name == "x[0]" and exc.value.step == 49
     assert math.isnan(exc.value.value)
+    # an infinite bound still stops at a non-finite state
+    with pytest.raises(SimulationDiverged) as exc:
+        run(RK4Integrator(nan_loop, h, chunk=30, compile=compile, cache=tmp_path), np.zeros(2), 100,
+            bound=math.inf)
+    assert exc.value.step == 49 and exc.value.reason == "non-finite"
     g_loop = FakeLoop(1, lambda t, s: 0 * s, guard=lambda t: 0.3 - t)
     with pytest.raises(SimulationDiverged) as exc:
-        run(RK4Integrator(g_loop, h, chunk=7, compile=False), np.zeros(1), 100)
+        run(RK4Integrator(g_loop, h, chunk=7, compile=compile, cache=tmp_path), np.zeros(1), 100)
     assert exc.value.state_name == "ghat"
     assert exc.value.time == pytest.approx(0.29, abs=1e-12)  # stage t_k + h = 0.30 gives ĝ = 0
 
@@ -121,3 +131,81 @@ def test_compiled_library_is_cached(tmp_path):
     s = run(i2, np.array([1.0, 0.0]), 25).states
     s_vm = run(RK4Integrator(linear_loop(), 0.01, chunk=10, compile=False), np.array([1.0, 0.0]), 25).states
     np.testing.assert_allclose(s, s_vm, rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+def test_compiled_run_is_the_virtual_machine_step_to_the_last_bit(tmp_path):
+    # the C driver repeats rk4_step_sx operation for operation: a stiff-ish nonlinear loop
+    # with a time-varying input must give bitwise the same states and guards
+    def rhs(t, s):
+        return ca.vertcat(s[1], -40 * ca.sin(s[0]) - 0.3 * s[1] + ca.cos(7 * t), s[0] * s[1] - s[2])
+
+    loop = FakeLoop(3, rhs, guard=lambda t: 2 + ca.sin(t))
+    s0 = np.array([0.4, -1.0, 0.2])
+    c = run(RK4Integrator(loop, 1e-3, compile=True, cache=tmp_path), s0, 2500)
+    v = run(RK4Integrator(loop, 1e-3, chunk=333, compile=False), s0, 2500)
+    np.testing.assert_array_equal(c.states, v.states)
+    np.testing.assert_array_equal(c.guard, v.guard)
+    np.testing.assert_array_equal(c.held, v.held)
+
+
+@pytest.mark.parametrize("compile", BACKENDS)
+def test_signals_of_a_run_are_the_signals_function_on_its_grid(compile, tmp_path):
+    from fuzzyhinf.closedloop import ClosedLoop
+    from fuzzyhinf.design import load_design
+
+    design = load_design("design/trolley.json")
+    cl = ClosedLoop(design)
+    integ = RK4Integrator(cl, design.dt, chunk=64, compile=compile, cache=tmp_path)
+    N = 300
+    rng = np.random.default_rng(3)
+    noise = 0.01 * rng.standard_normal(N + 1)
+    arrival = (rng.random(N + 1) < 0.7).astype(float)
+    traj = integ.run(cl.initial_state(), 0.0, N, noise, arrival, design.x0[0], signals=True)
+    t = design.dt * np.arange(N + 1)
+    p = np.column_stack([noise, arrival, traj.held])
+    # reference: the closed loop's own CasADi Function, point by point
+    for k in (0, 1, 150, N):
+        ref = cl.signals(t[k], traj.states[k], p[k])
+        for name, value in zip(cl.signals.name_out(), ref):
+            assert traj.signals[name][k] == pytest.approx(float(value), rel=1e-13, abs=1e-14), (name, k)
+    again = integ.evaluate_signals(t, traj.states, p)
+    for name in cl.signals.name_out():
+        np.testing.assert_array_equal(traj.signals[name], again[name])
+
+
+def test_run_refuses_short_inputs():
+    integ = RK4Integrator(linear_loop(), 0.01, compile=False)
+    with pytest.raises(ValueError, match="noise has 5 entries"):
+        integ.run(np.zeros(2), 0.0, 10, np.zeros(5), np.ones(10), 0.0)
+    with pytest.raises(ValueError, match="s0 has 3 entries"):
+        integ.run(np.zeros(3), 0.0, 10, np.zeros(10), np.ones(10), 0.0)
+    with pytest.raises(ValueError, match="no signals function"):
+        integ.run(np.zeros(2), 0.0, 10, np.zeros(11), np.ones(11), 0.0, signals=True)
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+def test_refused_flags_fall_back_to_the_portable_ones(tmp_path):
+    from fuzzyhinf.integrator import PORTABLE_OPTIMIZATION_FLAGS
+
+    integ = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path,
+                          optimization_flags=("-O2", "--no-such-flag-for-fuzzyhinf"))
+    assert integ.compile_flags == PORTABLE_OPTIMIZATION_FLAGS
+    s = run(integ, np.array([1.0, 0.0]), 20).states
+    s_vm = run(RK4Integrator(linear_loop(), 0.01, compile=False), np.array([1.0, 0.0]), 20).states
+    np.testing.assert_array_equal(s, s_vm)
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+def test_native_code_is_cached_per_cpu(tmp_path, monkeypatch):
+    from fuzzyhinf import integrator
+
+    a = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path)
+    if a.compile_flags is None or "-march=native" not in a.compile_flags:
+        pytest.skip("the compiler refused -march=native")
+    monkeypatch.setattr(integrator, "host_cpu", lambda: "another CPU")
+    b = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path)
+    assert a.library != b.library and a.library.exists() and b.library.exists()
+    monkeypatch.undo()
+    c = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path)
+    assert c.library == a.library
