@@ -1,5 +1,6 @@
 """simulate(): the shipped designs, the cases, seeds, Result I/O (spec §7–§10)."""
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,11 @@ def test_third_order_error_form_diverges_as_section_7_predicts():
     assert 0 < e.time < 1.0
     assert e.state_name
     assert f"{e.time:.6g}" in str(e)
+    # the virtual machine (checked chunk by chunk) locates the same step, state and value
+    with pytest.raises(SimulationDiverged) as vm:
+        simulate(THIRD, "A", observer_form="error", compile=False)
+    assert (vm.value.time, vm.value.step, vm.value.state_name) == (e.time, e.step, e.state_name)
+    assert vm.value.value == e.value or (math.isnan(vm.value.value) and math.isnan(e.value))
 
 
 @pytest.mark.parametrize("path,T", [(TROLLEY, 0.2), (THIRD, 1.0)])
