@@ -87,12 +87,17 @@ def structure_key(design: Design) -> str:
     compensation on/off, the fuzzy partitions, dt, the reference and the
     cases stay in the key).
     """
-    doc = design.to_document()
-    for section, keys in VALUE_FIELDS.items():
-        target = doc if section == "" else doc.get(section, {})
-        for key in keys:
-            target.pop(key, None)
-    return json.dumps(doc, sort_keys=True, default=str)
+    doc = design.document  # read only: a filtered shallow view, no copy of the whole document
+    top = VALUE_FIELDS[""]
+    view = {}
+    for key, value in doc.items():
+        if key in top:
+            continue
+        drop = VALUE_FIELDS.get(key)
+        if drop and isinstance(value, dict):
+            value = {k: v for k, v in value.items() if k not in drop}
+        view[key] = value
+    return json.dumps(view, sort_keys=True, default=str)
 
 
 def filter_realization(alpha: float, n: int):
