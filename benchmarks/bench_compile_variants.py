@@ -5,11 +5,12 @@ signals; median of repeated runs after a warm-up) for
 
 * the default: the CasADi-generated closed loop with the C driver
   ``fuzzyhinf/rk4_driver.c``, ``-O2 -ffp-contract=off
-  -fno-semantic-interposition``;
-* the same without ``-fno-semantic-interposition`` (then every call of a
-  CasADi helper such as ``casadi_sq`` goes through the PLT);
-* ``-O3``; ``-march=native``; and, as an upper bound that the project cannot
-  use, ``-O3 -ffast-math -march=native``;
+  -fno-semantic-interposition -march=native``;
+* the portable fallback ``-O2 -ffp-contract=off``; the default without
+  ``-march=native``; the default without ``-fno-semantic-interposition``
+  (then every call of a CasADi helper such as ``casadi_sq`` goes through the
+  PLT); the default with ``-O3``; and, as an upper bound that the project
+  cannot use, ``-O3 -ffast-math -march=native``;
 * ``casadi.cse`` applied to the stage function;
 * the loop before the driver: the CasADi ``mapaccum`` chunk of
   :func:`fuzzyhinf.integrator.rk4_step_sx` generated as C and compiled with
@@ -34,7 +35,8 @@ import numpy as np
 
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
-from fuzzyhinf.integrator import DEFAULT_OPTIMIZATION_FLAGS, RK4Integrator, find_compiler
+from fuzzyhinf.integrator import (DEFAULT_OPTIMIZATION_FLAGS, PORTABLE_OPTIMIZATION_FLAGS, RK4Integrator,
+                                  find_compiler)
 
 DESIGN = "design/trolley.json"
 
@@ -69,15 +71,19 @@ def main():
     design = load_design(DESIGN)
     N = design.steps
     default = tuple(DEFAULT_OPTIMIZATION_FLAGS)
-    plain = tuple(f for f in default if f != "-fno-semantic-interposition")
+
+    def without(flag):
+        return tuple(f for f in default if f != flag)
+
     variants = [
         ("default " + " ".join(default), default, None),
-        ("without -fno-semantic-interposition", plain, None),
-        ("-O3", ("-O3",) + default[1:], None),
-        ("-march=native", default + ("-march=native",), None),
+        ("portable fallback " + " ".join(PORTABLE_OPTIMIZATION_FLAGS), PORTABLE_OPTIMIZATION_FLAGS, None),
+        ("default without -march=native", without("-march=native"), None),
+        ("default without -fno-semantic-interposition", without("-fno-semantic-interposition"), None),
+        ("default with -O3", ("-O3",) + default[1:], None),
         ("-O3 -ffast-math -march=native (upper bound, not usable)",
          ("-O3", "-ffast-math", "-march=native", "-fno-semantic-interposition"), None),
-        ("casadi.cse on the stage", default, "cse"),
+        ("default, casadi.cse on the stage", default, "cse"),
         ("CasADi mapaccum chunk compiled (before the C driver)", default, "mapaccum"),
     ]
     base_time, base_states = None, None
@@ -110,7 +116,7 @@ def main():
         if base_time is None:
             base_time, base_states = t, states
         diff = np.abs(states - base_states).max()
-        print(f"{label:58s} build {t_build:5.2f} s  run {t * 1e3:6.1f} ms  "
+        print(f"{label:62s} build {t_build:5.2f} s  run {t * 1e3:6.1f} ms  "
               f"({base_time / t:4.2f}x of default)  max |state difference| {diff:.1e}")
 
 

@@ -28,7 +28,9 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
+import cProfile
 import math
+import pstats
 import resource
 import statistics
 import tempfile
@@ -219,6 +221,22 @@ def main():
     if t_equal is not None:
         print(f"  at fuzzyhinf's accuracy (max |y error| {err_fz:.2e}, interpolated): {t_equal:.3f} s")
     calls_ct, t_ct = rows[2][2], rows[2][3]  # rtol 1e-8, for the per-call cost
+
+    # where python-control's time goes (one profiled run at rtol 1e-8)
+    prof = cProfile.Profile()
+    prof.runcall(lambda: run_ct(rtol=1e-8, atol=1e-10))
+    stats = pstats.Stats(prof).stats
+    total = sum(v[2] for v in stats.values())  # tottime over all functions
+
+    def cumulative(name):
+        hits = [(v[1], v[3]) for k, v in stats.items() if k[2] == name]
+        return (sum(h[0] for h in hits), sum(h[1] for h in hits)) if hits else (0, 0.0)
+
+    n_u, t_u = cumulative("ufun")
+    n_r, t_r = cumulative("updfcn")
+    print(f"  profile of one run at rtol 1e-8 (cProfile, {total:.3f} s in all): python-control's input "
+          f"interpolation ufun {t_u:.3f} s ({n_u} calls), the RHS callback {t_r:.3f} s ({n_r} calls), "
+          f"the rest {total - t_u - t_r:.3f} s")
 
     # Same discretisation as fuzzyhinf: RK45 held to the step dt (first_step = max_step = dt),
     # so both integrate with 10 000 steps; timed once (it takes seconds).
