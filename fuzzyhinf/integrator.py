@@ -526,11 +526,11 @@ class RK4Integrator:
         states = np.ascontiguousarray(states, float).reshape(t.size, self.state_size)
         p = np.ascontiguousarray(p, float).reshape(t.size, 3)
         if self.backend == "compiled":
-            out = np.empty((t.size, len(self._signal_names)))
+            out = np.empty((len(self._signal_names), t.size))  # one contiguous row per signal
             status = self._lib.fzh_stage_points(t.size, _ptr(t), _ptr(states), _ptr(p),
                                                 _ptr(q) if q.size else None, None, None, _ptr(out))
             _check_status(status, "signals")
-            return {k: out[:, i].copy() for i, k in enumerate(self._signal_names)}
+            return dict(zip(self._signal_names, out))
         outs = self._chunked(self._vm_signals, [t.reshape(1, -1), states.T, p.T],
                              [1] * len(self._signal_names), constants=(q,) if q.size else ())
         return {k: o.reshape(-1) for k, o in zip(self._signal_names, outs)}
@@ -594,7 +594,7 @@ class RK4Integrator:
         states = np.empty((N + 1, ns))
         held = np.empty(N + 1)
         guard = np.empty(N)
-        sig = np.empty((N + 1, len(self._signal_names))) if signals else None
+        sig = np.empty((len(self._signal_names), N + 1)) if signals else None  # a row per signal
         nu = np.ascontiguousarray(noise[:N + 1])  # entry N is read only for the signals
         ar = np.ascontiguousarray(arrival[:N + 1])
         stop = ctypes.c_longlong(-1)
@@ -609,7 +609,7 @@ class RK4Integrator:
             self._raise(block.T, bad.T, guard[k:k + 1], ~(guard[k:k + 1] > 0), k, t0, bound)
         traj = Trajectory(states, held, guard)
         if signals:
-            traj.signals = {k: sig[:, i].copy() for i, k in enumerate(self._signal_names)}
+            traj.signals = dict(zip(self._signal_names, sig))
         return traj
 
     def _run_vm(self, s0, t0, N, noise, arrival, held0, bound, q) -> Trajectory:

@@ -30,8 +30,15 @@ typedef struct {
   casadi_real** res;
   casadi_int* iw;
   casadi_real* w;
-  casadi_real* v; /* 7 x FZH_NS scratch vectors of the RK4 step */
+  casadi_real* v;   /* 7 x FZH_NS scratch vectors of the RK4 step */
+  casadi_real* sig; /* FZH_NSIG signals of one point */
 } fzh_mem;
+
+/* signal j of point k goes to out[j * stride + k] (one contiguous row per signal) */
+static void fzh_scatter(const casadi_real* sig, casadi_real* out, casadi_int stride, casadi_int k) {
+  casadi_int j;
+  for (j = 0; j < FZH_NSIG; ++j) out[j * stride + k] = sig[j];
+}
 
 static int fzh_alloc(fzh_mem* m) {
   casadi_int na = 0, nr = 0, niw = 0, nw = 0, a, r, i, w;
@@ -53,7 +60,8 @@ static int fzh_alloc(fzh_mem* m) {
   m->iw = (casadi_int*)malloc((size_t)(niw + 1) * sizeof(casadi_int));
   m->w = (casadi_real*)malloc((size_t)(nw + 1) * sizeof(casadi_real));
   m->v = (casadi_real*)malloc((size_t)(7 * FZH_NS + 1) * sizeof(casadi_real));
-  return m->arg && m->res && m->iw && m->w && m->v;
+  m->sig = (casadi_real*)malloc((size_t)(FZH_NSIG + 1) * sizeof(casadi_real));
+  return m->arg && m->res && m->iw && m->w && m->v && m->sig;
 }
 
 static void fzh_free(fzh_mem* m) {
@@ -62,6 +70,7 @@ static void fzh_free(fzh_mem* m) {
   free(m->iw);
   free(m->w);
   free(m->v);
+  free(m->sig);
 }
 
 /* ds (and the guard, and the signals when sig != 0) at (t, s, p, q) */
@@ -91,8 +100,9 @@ static int fzh_stage(fzh_mem* m, casadi_real t, const casadi_real* s, const casa
  * states      : (N+1) x FZH_NS, row k = s(t0 + k dt)  (row 0 = s0)
  * held        : N+1 entries (held[0] = held0)
  * guard       : N entries, smallest guard met at the four stages of step k
- * signals     : (N+1) x FZH_NSIG or NULL, row k = signals at (t_k, s_k, p_k);
- *               row N is evaluated with nu[N], arrival[N] (N+1 entries then)
+ * signals     : FZH_NSIG x (N+1) or NULL, column k = signals at (t_k, s_k, p_k)
+ *               (one row per signal); column N is evaluated with nu[N],
+ *               arrival[N] (N+1 entries then)
  * stop        : on return 1, the step k whose end state is non-finite or
  *               beyond bound, or whose guard is not > 0 (rows up to k+1 are set)
  *
@@ -134,7 +144,8 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
     p[1] = arrival[k];
     p[2] = held[k];
     /* k1 (and the signals of grid point k) */
-    if (fzh_stage(&m, t, cur, p, q, k1, &g1, signals ? signals + k * FZH_NSIG : 0)) { status = -1; break; }
+    if (fzh_stage(&m, t, cur, p, q, k1, &g1, signals ? m.sig : 0)) { status = -1; break; }
+    if (signals) fzh_scatter(m.sig, signals, N + 1, k);
     for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h2 * k1[i];
     if (fzh_stage(&m, h2 + t, tmp, p, q, k2, &g2, 0)) { status = -1; break; }
     for (i = 0; i < FZH_NS; ++i) {
@@ -169,7 +180,10 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
     p[0] = nu[N];
     p[1] = arrival[N];
     p[2] = held[N];
-    if (fzh_stage(&m, t, cur, p, q, k1, &g1, signals + N * FZH_NSIG)) status = -1;
+    if (fzh_stage(&m, t, cur, p, q, k1, &g1, m.sig))
+      status = -1;
+    else
+      fzh_scatter(m.sig, signals, N + 1, N);
   }
 #endif
   fzh_free(&m);
@@ -177,7 +191,7 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
 }
 
 /* The stage outputs at N given points: ds (N x FZH_NS, or NULL), guard (N, or
- * NULL) and the signals (N x FZH_NSIG, or NULL); t (N), states (N x FZH_NS),
+ * NULL) and the signals (FZH_NSIG x N, one row per signal, or NULL); t (N), states (N x FZH_NS),
  * p (N x 3) row-major.  Returns 0, or -1 / -2 as fzh_rk4_run. */
 CASADI_SYMBOL_EXPORT int fzh_stage_points(casadi_int N, const casadi_real* t, const casadi_real* states,
                                           const casadi_real* p, const casadi_real* q, casadi_real* ds,
@@ -192,10 +206,11 @@ CASADI_SYMBOL_EXPORT int fzh_stage_points(casadi_int N, const casadi_real* t, co
   }
   for (k = 0; k < N; ++k) {
     if (fzh_stage(&m, t[k], states + k * FZH_NS, p + 3 * k, q, ds ? ds + k * FZH_NS : m.v,
-                  guard ? guard + k : &g_k, signals ? signals + k * FZH_NSIG : 0)) {
+                  guard ? guard + k : &g_k, signals ? m.sig : 0)) {
       status = -1;
       break;
     }
+    if (signals) fzh_scatter(m.sig, signals, N, k);
   }
   fzh_free(&m);
   return status;
