@@ -277,7 +277,8 @@ def _ptr(a: np.ndarray | None):
     """A ctypes double pointer to a C-contiguous float64 array (None: NULL)."""
     if a is None:
         return None
-    assert a.dtype == np.float64 and a.flags.c_contiguous
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+        raise TypeError(f"internal: expected a C-contiguous float64 array, got {a.dtype} {a.flags}")
     return a.ctypes.data_as(_P)
 
 
@@ -422,6 +423,9 @@ class RK4Integrator:
             sig = signals.call(args)
             fused = ca.Function(stage.name() + "_signals", args, stage.call(args) + [ca.vertcat(*sig)])
         the_stage = fused if fused is not None else stage
+        if fused is not None and fused.numel_out(2) != len(self._signal_names):
+            raise ValueError(f"the stage's signals output has {fused.numel_out(2)} entries, "
+                             f"expected one per signal ({len(self._signal_names)})")
         # fixed names in the generated C (a user's Function names could clash with C identifiers)
         funs = [_renamed(the_stage, "fzh_cl_stage"), _renamed(self.closed_loop.held_update, "fzh_cl_held")]
         if reference is not None:
