@@ -24,6 +24,7 @@ from pathlib import Path
 
 from . import __version__, commands
 from .design import DesignError
+from .integrator import cache_limit
 
 EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -87,6 +88,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
     plugins = [p for p in os.environ.get("FUZZYHINF_PLUGINS", "").split(os.pathsep) if p] + args.plugin
+    try:
+        cache_limit()  # a bad $FUZZYHINF_CACHE_MAX is bad input, reported before any work
+    except ValueError as exc:
+        print(f"fuzzyhinf {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         for plugin in plugins:
             load_plugin(plugin)

@@ -27,7 +27,9 @@ outputs of the first stage of step k, so no second pass over the trajectory
 is needed.  Libraries are cached under ``$FUZZYHINF_CACHE`` (default
 ``$XDG_CACHE_HOME/fuzzyhinf`` or ``~/.cache/fuzzyhinf``), named by the
 SHA-256 of the C source, the compiler command and (for ``-march=native``)
-the host CPU, so a design compiled once loads instantly next time.
+the host CPU, so a design compiled once loads instantly next time.  The
+folder keeps the :func:`cache_limit` (``$FUZZYHINF_CACHE_MAX``, default 256)
+most recently used libraries and deletes older ones when it writes a new one.
 
 Without a compiler, or with ``compile=False``, ``Function.mapaccum`` repeats
 the same step over chunks of ``chunk`` steps in CasADi's virtual machine
@@ -58,7 +60,8 @@ import casadi as ca
 import numpy as np
 
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
-           "Trajectory"]
+           "cache_limit", "host_cpu", "Trajectory", "DEFAULT_OPTIMIZATION_FLAGS",
+           "PORTABLE_OPTIMIZATION_FLAGS"]
 
 #: Optimisation flags of the generated C.  No FMA contraction (so the numbers equal the
 #: CasADi virtual machine's), direct calls inside the library, code for the host CPU.
@@ -205,6 +208,7 @@ def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATIO
     ``(path of the shared library, the optimisation flags used)``.
     """
     directory = Path(directory) if directory is not None else cache_dir()
+    limit = cache_limit()  # a bad $FUZZYHINF_CACHE_MAX is reported before compiling
     name = "fzh_rk4"
     with tempfile.TemporaryDirectory(prefix="fuzzyhinf-cg-") as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -233,6 +237,7 @@ def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATIO
             digest = hashlib.sha256(source + b"\0" + key.encode())
             so_path = directory / f"{name}-{digest.hexdigest()[:24]}.so"
             if so_path.exists():
+                _touch(so_path)
                 return so_path, opt
             directory.mkdir(parents=True, exist_ok=True)
             fd, tmp_so = tempfile.mkstemp(prefix=f".{so_path.name}.", suffix=".tmp", dir=directory)
@@ -241,13 +246,74 @@ def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATIO
                 proc = subprocess.run([compiler, *opt, *_LINK_FLAGS, str(src), "-o", tmp_so, "-lm"],
                                       capture_output=True, text=True)
                 if proc.returncode == 0:
+                    os.chmod(tmp_so, 0o777 & ~_umask())  # a usual executable's mode, not mkstemp's 0600
                     os.replace(tmp_so, so_path)
+                    _prune_cache(directory, so_path, limit)
                     return so_path, opt
                 errors.append(f"{' '.join(opt)}: {proc.stderr[-2000:]}")
             finally:
                 if os.path.exists(tmp_so):
                     os.unlink(tmp_so)
     raise RuntimeError(f"compiling the closed loop failed ({compiler}): " + "\n".join(errors))
+
+
+#: Default number of compiled libraries the cache folder keeps (``$FUZZYHINF_CACHE_MAX``).
+CACHE_MAX_DEFAULT = 256
+
+
+def cache_limit() -> int:
+    """How many libraries the cache keeps: ``$FUZZYHINF_CACHE_MAX``, default 256."""
+    raw = os.environ.get("FUZZYHINF_CACHE_MAX")
+    if raw is None or not raw.strip():
+        return CACHE_MAX_DEFAULT
+    try:
+        value = int(raw)
+    except ValueError:
+        raise ValueError(f"FUZZYHINF_CACHE_MAX = {raw!r}: expected a positive integer") from None
+    if value < 1:
+        raise ValueError(f"FUZZYHINF_CACHE_MAX = {raw!r}: expected a positive integer")
+    return value
+
+
+def _umask() -> int:
+    with _UMASK_LOCK:
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return mask
+
+
+_UMASK_LOCK = threading.Lock()
+
+
+def _touch(path: Path) -> None:
+    """Mark a library as just used (its mtime orders the pruning)."""
+    try:
+        os.utime(path)
+    except OSError:  # a read-only shared cache: the order is then by creation
+        pass
+
+
+def _prune_cache(directory: Path, keep: Path, limit: int) -> None:
+    """Delete the least recently used libraries beyond ``limit`` (never ``keep``).
+
+    A process that has a library loaded keeps its mapping when the file is
+    deleted; files that cannot be deleted are left.
+    """
+    entries = []
+    for path in directory.glob("fzh_*.so"):
+        try:
+            entries.append((path.stat().st_mtime, path))
+        except OSError:
+            continue
+    if len(entries) <= limit:
+        return
+    entries.sort(key=lambda e: e[0], reverse=True)
+    for _, path in entries[limit:]:
+        if path != keep:
+            try:
+                path.unlink()
+            except OSError:
+                pass
 
 
 def _renamed(fun: ca.Function, name: str) -> ca.Function:

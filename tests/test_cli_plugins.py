@@ -64,3 +64,9 @@ def test_bad_plugins_exit_2(tmp_path):
     assert p.returncode == 2 and "RuntimeError: plugin is broken" in p.stderr
     p = _cli("--plugin", "no_such_module_xyz", "design", "validate", "design/trolley.json")
     assert p.returncode == 2 and "ModuleNotFoundError" in p.stderr
+
+
+def test_bad_cache_limit_exits_2():
+    p = _cli("simulate", "design/trolley.json", "--case", "A", "--T", "0.01",
+             env={"FUZZYHINF_CACHE_MAX": "many"})
+    assert p.returncode == 2 and "FUZZYHINF_CACHE_MAX" in p.stderr and "'many'" in p.stderr

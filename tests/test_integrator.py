@@ -209,3 +209,39 @@ def test_native_code_is_cached_per_cpu(tmp_path, monkeypatch):
     monkeypatch.undo()
     c = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path)
     assert c.library == a.library
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+def test_cache_keeps_the_most_recently_used_libraries(tmp_path, monkeypatch):
+    import os
+    import stat
+    import time
+
+    monkeypatch.setenv("FUZZYHINF_CACHE_MAX", "2")
+
+    def loop(a):
+        return FakeLoop(1, lambda t, s: a * s)
+
+    first = RK4Integrator(loop(-1.0), 0.01, compile=True, cache=tmp_path).library
+    mode = stat.S_IMODE(first.stat().st_mode)
+    assert mode & 0o700 == 0o700 and mode & 0o044 == 0o044 & ~_umask()  # readable as usual, not 0600
+    time.sleep(0.02)
+    second = RK4Integrator(loop(-2.0), 0.01, compile=True, cache=tmp_path).library
+    time.sleep(0.02)
+    assert RK4Integrator(loop(-1.0), 0.01, compile=True, cache=tmp_path).library == first  # a hit: now recent
+    time.sleep(0.02)
+    third = RK4Integrator(loop(-3.0), 0.01, compile=True, cache=tmp_path).library
+    left = sorted(p.name for p in tmp_path.glob("fzh_*.so"))
+    assert left == sorted([first.name, third.name]) and not second.exists()
+    monkeypatch.setenv("FUZZYHINF_CACHE_MAX", "zero")
+    with pytest.raises(ValueError, match="FUZZYHINF_CACHE_MAX"):
+        RK4Integrator(loop(-4.0), 0.01, compile=True, cache=tmp_path)
+    assert sorted(os.listdir(tmp_path)) == left  # refused before compiling anything
+
+
+def _umask():
+    import os
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
