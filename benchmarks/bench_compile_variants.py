@@ -4,12 +4,12 @@ Times the 10 000-step integrator alone (``RK4Integrator.run`` without the
 signals; median of repeated runs after a warm-up) for
 
 * the default: the CasADi-generated closed loop with the C driver
-  ``fuzzyhinf/rk4_driver.c``, ``-O2 -ffp-contract=off
+  ``fuzzyhinf/rk4_driver.c``, ``-O3 -ffp-contract=off
   -fno-semantic-interposition -march=native``;
 * the portable fallback ``-O2 -ffp-contract=off``; the default without
   ``-march=native``; the default without ``-fno-semantic-interposition``
   (then every call of a CasADi helper such as ``casadi_sq`` goes through the
-  PLT); the default with ``-O3``; and, as an upper bound that the project
+  PLT); the default with ``-O2``; and, as an upper bound that the project
   cannot use, ``-O3 -ffast-math -march=native``;
 * ``casadi.cse`` applied to the stage function;
 * the loop before the driver: the CasADi ``mapaccum`` chunk of
@@ -80,7 +80,7 @@ def main():
         ("portable fallback " + " ".join(PORTABLE_OPTIMIZATION_FLAGS), PORTABLE_OPTIMIZATION_FLAGS, None),
         ("default without -march=native", without("-march=native"), None),
         ("default without -fno-semantic-interposition", without("-fno-semantic-interposition"), None),
-        ("default with -O3", ("-O3",) + default[1:], None),
+        ("default with -O2", ("-O2",) + default[1:], None),
         ("-O3 -ffast-math -march=native (upper bound, not usable)",
          ("-O3", "-ffast-math", "-march=native", "-fno-semantic-interposition"), None),
         ("default, casadi.cse on the stage", default, "cse"),

@@ -17,7 +17,7 @@ stage together with the output signals, the held-measurement update and the
 reference) and the loop around them is ``rk4_driver.c``, a short C file of
 this package that repeats :func:`rk4_step_sx` operation for operation.  Both
 go into one translation unit, compiled with
-:data:`DEFAULT_OPTIMIZATION_FLAGS` (``-O2 -ffp-contract=off
+:data:`DEFAULT_OPTIMIZATION_FLAGS` (``-O3 -ffp-contract=off
 -fno-semantic-interposition -march=native``: no fused multiply-add, so the
 numbers equal the CasADi virtual machine's to the last bit; direct calls
 inside the library; code for the host CPU), falling back to ``-O2
@@ -65,7 +65,7 @@ __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler"
 
 #: Optimisation flags of the generated C.  No FMA contraction (so the numbers equal the
 #: CasADi virtual machine's), direct calls inside the library, code for the host CPU.
-DEFAULT_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
+DEFAULT_OPTIMIZATION_FLAGS = ("-O3", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
 #: What is tried when the compiler refuses the default flags.
 PORTABLE_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off")
 _LINK_FLAGS = ("-fPIC", "-shared")
@@ -417,7 +417,7 @@ class RK4Integrator:
     cache : path-like, optional
         Library cache folder (default :func:`cache_dir`).
     optimization_flags : sequence of str, default DEFAULT_OPTIMIZATION_FLAGS
-        ``("-O2", "-ffp-contract=off", "-fno-semantic-interposition",
+        ``("-O3", "-ffp-contract=off", "-fno-semantic-interposition",
         "-march=native")``: compiler flags before ``-fPIC -shared``; when the
         compiler refuses them, :data:`PORTABLE_OPTIMIZATION_FLAGS` ``("-O2",
         "-ffp-contract=off")`` are used (for experiments; flags that
