@@ -59,6 +59,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .design import current_umask
+
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
            "cache_limit", "host_cpu", "Trajectory", "DEFAULT_OPTIMIZATION_FLAGS",
            "PORTABLE_OPTIMIZATION_FLAGS"]
@@ -246,7 +248,7 @@ def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATIO
                 proc = subprocess.run([compiler, *opt, *_LINK_FLAGS, str(src), "-o", tmp_so, "-lm"],
                                       capture_output=True, text=True)
                 if proc.returncode == 0:
-                    os.chmod(tmp_so, 0o777 & ~_umask())  # a usual executable's mode, not mkstemp's 0600
+                    os.chmod(tmp_so, 0o777 & ~current_umask())  # a usual executable's mode, not mkstemp's 0600
                     os.replace(tmp_so, so_path)
                     _prune_cache(directory, so_path, limit)
                     return so_path, opt
@@ -273,16 +275,6 @@ def cache_limit() -> int:
     if value < 1:
         raise ValueError(f"FUZZYHINF_CACHE_MAX = {raw!r}: expected a positive integer")
     return value
-
-
-def _umask() -> int:
-    with _UMASK_LOCK:
-        mask = os.umask(0o022)
-        os.umask(mask)
-    return mask
-
-
-_UMASK_LOCK = threading.Lock()
 
 
 def _touch(path: Path) -> None:
@@ -675,7 +667,7 @@ class RK4Integrator:
         if status == 1:
             k = int(stop.value)
             block = states[k + 1:k + 2, :]
-            bad = ~np.isfinite(block) | (np.abs(block) > bound)
+            bad = _out_of_bounds(block, bound)
             self._raise(block.T, bad.T, guard[k:k + 1], ~(guard[k:k + 1] > 0), k, t0, bound)
         traj = Trajectory(states, held, guard)
         if signals:
@@ -717,7 +709,7 @@ class RK4Integrator:
             ar_in[:] = ar[lo:lo + L]
             evaluate()
             block = out[:valid, :ns]
-            bad = ~np.isfinite(block) | (np.abs(block) > bound)
+            bad = _out_of_bounds(block, bound)
             gbad = ~(gd[:valid] > 0)
             if bad.any() or gbad.any():
                 self._raise(block.T, bad.T, gd[:valid], gbad, lo, t0, bound)
@@ -748,8 +740,13 @@ class RK4Integrator:
         raise SimulationDiverged(t0 + (k + 1) * self.dt, names[row], value, k, bound, reason)
 
 
+def _out_of_bounds(values: np.ndarray, bound: float) -> np.ndarray:
+    """Where a state is non-finite or beyond the divergence bound (same rule as rk4_driver.c)."""
+    return ~np.isfinite(values) | (np.abs(values) > bound)
+
+
 def _check_initial(s0, names, bound, t0):
-    bad = ~np.isfinite(s0) | (np.abs(s0) > bound)
+    bad = _out_of_bounds(s0, bound)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise SimulationDiverged(t0, names[i], s0[i], 0, bound, "initial state out of bounds")

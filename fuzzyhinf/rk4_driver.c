@@ -40,30 +40,6 @@ static void fzh_scatter(const casadi_real* sig, casadi_real* out, casadi_int str
   for (j = 0; j < FZH_NSIG; ++j) out[j * stride + k] = sig[j];
 }
 
-static int fzh_alloc(fzh_mem* m) {
-  casadi_int na = 0, nr = 0, niw = 0, nw = 0, a, r, i, w;
-  FZH_XCAT(FZH_STAGE, _work)(&na, &nr, &niw, &nw);
-  FZH_XCAT(FZH_HELD, _work)(&a, &r, &i, &w);
-  if (a > na) na = a;
-  if (r > nr) nr = r;
-  if (i > niw) niw = i;
-  if (w > nw) nw = w;
-#if FZH_NREF > 0
-  FZH_XCAT(FZH_REF, _work)(&a, &r, &i, &w);
-  if (a > na) na = a;
-  if (r > nr) nr = r;
-  if (i > niw) niw = i;
-  if (w > nw) nw = w;
-#endif
-  m->arg = (const casadi_real**)malloc((size_t)(na + 1) * sizeof(casadi_real*));
-  m->res = (casadi_real**)malloc((size_t)(nr + 1) * sizeof(casadi_real*));
-  m->iw = (casadi_int*)malloc((size_t)(niw + 1) * sizeof(casadi_int));
-  m->w = (casadi_real*)malloc((size_t)(nw + 1) * sizeof(casadi_real));
-  m->v = (casadi_real*)malloc((size_t)(7 * FZH_NS + 1) * sizeof(casadi_real));
-  m->sig = (casadi_real*)malloc((size_t)(FZH_NSIG + 1) * sizeof(casadi_real));
-  return m->arg && m->res && m->iw && m->w && m->v && m->sig;
-}
-
 static void fzh_free(fzh_mem* m) {
   free(m->arg);
   free(m->res);
@@ -71,6 +47,36 @@ static void fzh_free(fzh_mem* m) {
   free(m->w);
   free(m->v);
   free(m->sig);
+}
+
+/* raise (na, nr, niw, nw) to the work sizes one generated function reports */
+static void fzh_need(int (*work)(casadi_int*, casadi_int*, casadi_int*, casadi_int*), casadi_int* na,
+                     casadi_int* nr, casadi_int* niw, casadi_int* nw) {
+  casadi_int a = 0, r = 0, i = 0, w = 0;
+  work(&a, &r, &i, &w);
+  if (a > *na) *na = a;
+  if (r > *nr) *nr = r;
+  if (i > *niw) *niw = i;
+  if (w > *nw) *nw = w;
+}
+
+/* work memory for every generated function; on failure everything is freed and 0 returned */
+static int fzh_alloc(fzh_mem* m) {
+  casadi_int na = 0, nr = 0, niw = 0, nw = 0;
+  fzh_need(FZH_XCAT(FZH_STAGE, _work), &na, &nr, &niw, &nw);
+  fzh_need(FZH_XCAT(FZH_HELD, _work), &na, &nr, &niw, &nw);
+#if FZH_NREF > 0
+  fzh_need(FZH_XCAT(FZH_REF, _work), &na, &nr, &niw, &nw);
+#endif
+  m->arg = (const casadi_real**)malloc((size_t)(na + 1) * sizeof(casadi_real*));
+  m->res = (casadi_real**)malloc((size_t)(nr + 1) * sizeof(casadi_real*));
+  m->iw = (casadi_int*)malloc((size_t)(niw + 1) * sizeof(casadi_int));
+  m->w = (casadi_real*)malloc((size_t)(nw + 1) * sizeof(casadi_real));
+  m->v = (casadi_real*)malloc((size_t)(7 * FZH_NS + 1) * sizeof(casadi_real));
+  m->sig = (casadi_real*)malloc((size_t)(FZH_NSIG + 1) * sizeof(casadi_real));
+  if (m->arg && m->res && m->iw && m->w && m->v && m->sig) return 1;
+  fzh_free(m);
+  return 0;
 }
 
 /* ds (and the guard, and the signals when sig != 0) at (t, s, p, q) */
@@ -123,10 +129,7 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
   const casadi_real limit = bound < 1.7976931348623157e308 ? bound : 1.7976931348623157e308;
   casadi_int k, i;
   int status = 0;
-  if (!fzh_alloc(&m)) {
-    fzh_free(&m);
-    return -2;
-  }
+  if (!fzh_alloc(&m)) return -2;
   k1 = m.v;
   k2 = k1 + FZH_NS;
   k3 = k2 + FZH_NS;
@@ -200,10 +203,7 @@ CASADI_SYMBOL_EXPORT int fzh_stage_points(casadi_int N, const casadi_real* t, co
   casadi_real g_k;
   casadi_int k;
   int status = 0;
-  if (!fzh_alloc(&m)) {
-    fzh_free(&m);
-    return -2;
-  }
+  if (!fzh_alloc(&m)) return -2;
   for (k = 0; k < N; ++k) {
     if (fzh_stage(&m, t[k], states + k * FZH_NS, p + 3 * k, q, ds ? ds + k * FZH_NS : m.v,
                   guard ? guard + k : &g_k, signals ? m.sig : 0)) {
@@ -222,10 +222,7 @@ CASADI_SYMBOL_EXPORT int fzh_reference_points(casadi_int N, const casadi_real* t
   fzh_mem m;
   casadi_int k;
   int status = 0;
-  if (!fzh_alloc(&m)) {
-    fzh_free(&m);
-    return -2;
-  }
+  if (!fzh_alloc(&m)) return -2;
   for (k = 0; k < N; ++k) {
     m.arg[0] = t + k;
     m.res[0] = out + k * FZH_NREF;
