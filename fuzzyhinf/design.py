@@ -17,8 +17,6 @@ import copy
 import json
 import math
 import os
-import stat
-import tempfile
 import threading
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -30,6 +28,7 @@ import jsonschema
 import numpy as np
 import sympy
 
+from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices
 from .linear import paper_to_realizable_gain
 from .spr import as_rational
@@ -687,23 +686,6 @@ def save_design(design: Design | Mapping, path: str | os.PathLike) -> Path:
     return atomic_write_text(path, text)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file, fsync, rename)."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def _new_file_mode(path: Path) -> int:
-    """Permission bits for a file about to be (re)written at ``path``.
-
-    An existing file keeps its mode; a new one gets what ``open()`` would give
-    it (0o666 minus the umask), not the 0o600 of a temporary file.
-    """
-    try:
-        return stat.S_IMODE(path.stat().st_mode)
-    except FileNotFoundError:
-        return 0o666 & ~current_umask()
-
-
 def current_umask() -> int:
     """The process's umask (read by setting and restoring it, under a lock)."""
     with _UMASK_LOCK:
@@ -713,32 +695,6 @@ def current_umask() -> int:
 
 
 _UMASK_LOCK = threading.Lock()
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename).
-
-    A reader sees either the old file or the whole new one, never a part; an
-    existing file keeps its permissions, a new one gets the usual ones.
-    """
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    mode = _new_file_mode(p)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fchmod(fh.fileno(), mode)
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return p
 
 
 def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:

@@ -135,5 +135,5 @@ def figure_png(fig, dpi: int = 110) -> bytes:
 
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Write a figure as PNG (atomically) and close it."""
-    from .design import atomic_write_bytes
+    from .files import atomic_write_bytes
     return atomic_write_bytes(path, figure_png(fig, dpi))

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
 
-from .design import Design, atomic_write_bytes, atomic_write_text, to_json_number
+from .design import Design, to_json_number
+from .files import atomic_write_bytes, atomic_write_text
 
 __all__ = ["write_report", "ReportFiles"]
 

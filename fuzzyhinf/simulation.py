@@ -21,7 +21,8 @@ import numpy as np
 
 from . import metrics
 from .closedloop import ClosedLoop, structure_key
-from .design import Design, DesignError, atomic_write_bytes, load_design
+from .design import Design, DesignError, load_design
+from .files import atomic_write_bytes
 from .integrator import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario
 

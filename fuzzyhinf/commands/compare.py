@@ -5,7 +5,8 @@ import argparse
 import json
 from pathlib import Path
 
-from ..design import DesignError, atomic_write_text, load_design
+from ..design import DesignError, load_design
+from ..files import atomic_write_text
 
 
 def parse_cases(values, design) -> tuple:
