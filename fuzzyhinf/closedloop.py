@@ -5,6 +5,19 @@ loop — plant, observer, input chain, L⁻¹(s) filter bank and adaptive laws �
 and every signal a figure or a metric needs (v, f̂, ĝ, true f and g, y_m,
 ...) from the same SX expressions.  Nothing is re-implemented in NumPy.
 
+Where each equation lives (one function per spec section)
+--------------------------------------------------------
+§1 plant and input chain: the plant's ``dynamics`` (:mod:`fuzzyhinf.plants`)
+and :func:`input_chain_rhs` · §2 errors: :func:`tracking_errors` · §3 / §11
+fuzzy systems: :func:`fuzzy_regressors` (basis in :mod:`fuzzyhinf.fuzzy`) ·
+§4 / §11 control law, H∞ and compensation terms: :func:`control_law` · §5
+observer: :func:`observer_rhs` · §6 filters L⁻¹(s): :func:`filter_realization`,
+:func:`filter_bank_rhs`; adaptive laws: :func:`adaptive_laws` with
+:func:`wang_projection` (θ_f and θ_g) and :func:`epsilon_rule`; the step
+projection after every integration step: :func:`step_projection` · §8
+measurement, noise and data loss: :func:`measured_output` (actuator and
+disturbances in :mod:`fuzzyhinf.scenarios`).
+
 State layout (one column ``s``)
 -------------------------------
 ``x`` (n) plant state · ``xhat`` (n) observer · ``ubar`` (m) controller
@@ -27,7 +40,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 
 import casadi as ca
 import control
@@ -41,7 +53,9 @@ from .plants import Plant, get_plant
 from .scenarios import Scenario
 
 __all__ = ["ClosedLoop", "filter_realization", "reference_sx", "structure_key", "SIGNALS",
-           "VALUE_FIELDS"]
+           "VALUE_FIELDS", "state_layout", "parameter_names", "measured_output", "tracking_errors",
+           "fuzzy_regressors", "control_law", "observer_rhs", "input_chain_rhs", "filter_bank_rhs",
+           "wang_projection", "epsilon_rule", "adaptive_laws", "step_projection"]
 
 #: Output signals of :attr:`ClosedLoop.signals`, in order.
 SIGNALS = (
@@ -146,15 +160,243 @@ def reference_sx(reference: dict, t, n: int) -> list:
     raise DesignError("simulation.reference.kind", kind, "'step' or 'sine'")
 
 
-@dataclass(frozen=True)
-class _Slices:
-    x: slice
-    xhat: slice
-    ubar: slice
-    theta_f: slice
-    theta_g: slice
-    zf: slice
-    zg: slice
+# ---------------------------------------------------------------------------
+# One function per spec section; ClosedLoop._build wires them together.
+# ---------------------------------------------------------------------------
+
+def state_layout(design: Design) -> tuple[dict, list, int]:
+    """Blocks of the closed-loop state column (see the module docstring).
+
+    Returns
+    -------
+    slices : dict of str to slice
+        ``x``, ``xhat``, ``ubar``, ``theta_f``, ``theta_g``, ``zf``, ``zg``.
+    names : list of str
+        ``"x[0]"``, ``"theta_g[3]"`` ... one per entry.
+    size : int
+        Length of the state column.
+    """
+    n, m = design.n, design.m
+    size_f, size_g = design.regressor_size, design.theta_g_size
+    sizes = [("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
+             ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if _own_g_bank(design) else 0)]
+    slices, names, start = {}, [], 0
+    for key, size in sizes:
+        slices[key] = slice(start, start + size)
+        names += [f"{key}[{i}]" for i in range(size)]
+        start += size
+    return slices, names, start
+
+
+def _own_g_bank(design: Design) -> bool:
+    """Whether θ_g has a filter bank of its own (own partition, or the v2 regressor L⁻¹(ξ_g v))."""
+    return design.g_inputs is not None or design.g_regressor == "filtered_product"
+
+
+def parameter_names(n: int) -> tuple:
+    """Entries of the parameter column ``q``: ``K[i]``, ``K0[i]``, ``P0K0[i]``, λ, γ1, γ2, M_f, M_g, ε."""
+    return tuple([f"K[{i}]" for i in range(n)] + [f"K0[{i}]" for i in range(n)]
+                 + [f"P0K0[{i}]" for i in range(n)]
+                 + ["lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon"])
+
+
+def unpack_parameters(q, n: int) -> dict:
+    """The parameter column ``q`` (SX, length 3n + 6) as named pieces (see :func:`parameter_names`)."""
+    lam, g1, g2, Mf, Mg, eps = (q[3 * n + i] for i in range(6))
+    return {"K": q[0:n], "K0": q[n:2 * n], "P0K0": q[2 * n:3 * n], "lambda": lam,
+            "gamma1": g1, "gamma2": g2, "M_f": Mf, "M_g": Mg, "epsilon": eps}
+
+
+def measured_output(x1, p, on_loss: str):
+    """What the controller sees (spec §1, §8 D–E) and the held value after the step.
+
+    Parameters
+    ----------
+    x1 : SX
+        True output ``y = x1``.
+    p : SX, shape (3,)
+        ``(ν, arrival, held)`` of the step.
+    on_loss : {"hold", "zero"}
+
+    Returns
+    -------
+    ym, held_next : SX
+        ``y_m = x1 + ν`` on arrival, else ``held`` (or 0); the held value is
+        updated to ``x1 + ν`` when the sample arrives.
+    """
+    nu, arrival, held = p[0], p[1], p[2]
+    lost_value = held if on_loss == "hold" else ca.SX(0.0)
+    ym = ca.if_else(arrival > 0.5, x1 + nu, lost_value)
+    held_next = ca.if_else(arrival > 0.5, x1 + nu, held)
+    return ym, held_next
+
+
+def tracking_errors(Yd: list, xhat, ym):
+    """Spec §2: ``ê = Y_d − x̂`` (column) and the measured ``ẽ1 = x̂1 − y_m``."""
+    n = xhat.numel()
+    ehat = ca.vertcat(*Yd[:n]) - xhat
+    return ehat, xhat[0] - ym
+
+
+def fuzzy_regressors(design: Design, xhat, ubar):
+    """Spec §3 (zero-order TS basis ξ(z), z = (x̂, ū)) or §11 (first-order regressor).
+
+    Returns
+    -------
+    xi_f, xi_g : SX columns
+        Regressors of f̂ and ĝ; the same object when ĝ shares f̂'s partition.
+    """
+    inputs_f = design.fuzzy_inputs
+    inputs_g = design.g_inputs
+    if design.kind == "oiaftsfc":
+        xi_f = fuzzy.first_order_regressor_sx(xhat, ubar, inputs_f)
+        xi_g = xi_f if inputs_g is None else fuzzy.first_order_regressor_sx(xhat, ubar, inputs_g)
+    else:
+        z = ca.vertcat(xhat, ubar)
+        xi_f = fuzzy.basis_sx(z, inputs_f)
+        xi_g = xi_f if inputs_g is None else fuzzy.basis_sx(z, inputs_g)
+    return xi_f, xi_g
+
+
+def control_law(design: Design, fhat, ghat, yd_n, ehat, et1, par: dict) -> dict:
+    """Spec §4 (OH∞IAZTSFC) or §11 (competitor): v = u^(m) and its robust terms.
+
+    ``v = (−f̂ + y_d^(n) + Kᵀê − u_h − u_s) / ĝ`` with ``u_h = −ẽ1/λ`` and
+    ``u_s = −(P0K0)ᵀê`` (``P0K0`` from the parameter column, 0 when the
+    compensation term is off); v is NaN where ĝ ≤ 0 (``guard = ĝ``, reported
+    as a divergence).  The competitor has neither term and floors ĝ at ε
+    (``guard = 1``).
+
+    Returns
+    -------
+    dict
+        ``v``, ``uh``, ``us``, ``guard``, ``Kt_e`` (Kᵀê, which the error-form
+        observer reuses).
+    """
+    Kt_e = ca.dot(par["K"], ehat)
+    if design.kind == "oiaftsfc":
+        v = (-fhat + yd_n + Kt_e) / ca.fmax(ghat, par["epsilon"])
+        return {"v": v, "uh": ca.SX(0.0), "us": ca.SX(0.0), "guard": ca.SX(1.0), "Kt_e": Kt_e}
+    uh = -et1 / par["lambda"]
+    us = -ca.dot(par["P0K0"], ehat) if design.compensation else ca.SX(0.0)
+    num = -fhat + yd_n + Kt_e - uh - us
+    v = ca.if_else(ghat > 0, num / ghat, np.nan)
+    return {"v": v, "uh": uh, "us": us, "guard": ghat, "Kt_e": Kt_e}
+
+
+def observer_rhs(form: str, xhat, yd_n, Kt_e, fhat, ghat, v, K0, et1):
+    """Spec §5: ``x̂'`` of the "error" or the "model" observer form.
+
+    ``error``: ``A0 x̂ + B (y_d^(n) + Kᵀê) − K0 ẽ1``;
+    ``model``: ``A0 x̂ + B (f̂ + ĝ v) − K0 ẽ1`` (K0 the realisable gain).
+    """
+    n = xhat.numel()
+    A0 = ca.DM(shift_matrix(n))
+    B = ca.DM(input_vector(n))
+    drive = (yd_n + Kt_e) if form == "error" else (fhat + ghat * v)
+    return ca.mtimes(A0, xhat) + B * drive - K0 * et1
+
+
+def input_chain_rhs(ubar, v):
+    """Spec §1: the controller's integrator chain ``ū' = (u', ..., u^(m−1), v)``."""
+    m = ubar.numel()
+    return ca.vertcat(*[ubar[k] for k in range(1, m)], v) if m > 1 else ca.vertcat(v)
+
+
+def filter_bank_rhs(states, regressor, realization):
+    """Spec §6: every component of ``regressor`` through ``1/L(s)`` (state space).
+
+    Parameters
+    ----------
+    states : SX, shape ((n−1)·M,)
+        Filter states, component by component (column j of the (n−1)×M
+        reshape belongs to component j).
+    regressor : SX, shape (M,)
+    realization : tuple or None
+        ``(A, B, C, D)`` of :func:`filter_realization`; None when n = 1.
+
+    Returns
+    -------
+    filtered, dstates : SX
+        ``L⁻¹(s) regressor`` (shape (M,)) and the filter states' derivative.
+    """
+    if realization is None:
+        return regressor, ca.SX(0, 1)
+    Af, Bf, Cf, _ = realization
+    size = regressor.numel()
+    order = Af.shape[0]
+    Z = ca.reshape(states, order, size)
+    dZ = ca.mtimes(ca.DM(Af), Z) + ca.mtimes(ca.DM(Bf), ca.transpose(regressor))
+    filtered = ca.transpose(ca.mtimes(ca.DM(Cf), Z))
+    return filtered, ca.reshape(dZ, order * size, 1)
+
+
+def wang_projection(theta, rate, regressor, bound):
+    """Spec §6: the law ``θ' = −rate · regressor`` kept inside the ball ``|θ| ≤ bound``.
+
+    When ``|θ| ≥ bound`` and the law points outward (``rate·θᵀregressor < 0``)
+    its radial part is removed: ``θ' = −rate·regressor + rate·θ θᵀregressor/|θ|²``.
+    ``rate = γ1 ẽ1`` with the regressor ξ_f' for θ_f; ``γ2 ẽ1 v`` with ξ_g'
+    (v1 law) or ``γ2 ẽ1`` with φ_g = L⁻¹(ξ_g v) (v2 law) for θ_g.
+    """
+    norm2 = ca.dot(theta, theta)
+    along = ca.dot(theta, regressor)
+    outward = ca.logic_and(norm2 >= bound ** 2, rate * along < 0)
+    coef = ca.if_else(outward, rate * along / ca.fmax(norm2, 1e-300), 0.0)
+    return (-rate) * regressor + coef * theta
+
+
+def epsilon_rule(theta, law, indices, eps):
+    """Spec §6: a component ``θ_i ≤ ε`` (i in ``indices``) whose law would decrease it stays put."""
+    rows = [law[i] for i in range(law.numel())]
+    for i in indices:
+        i = int(i)
+        rows[i] = ca.if_else(ca.logic_or(theta[i] > eps, rows[i] >= 0), rows[i], 0.0)
+    return ca.vertcat(*rows)
+
+
+def adaptive_laws(design: Design, theta_f, theta_g, xif_filt, phi_g, et1, v, par: dict):
+    """Spec §6: ``θ_f'`` and ``θ_g'`` with the Wang projection (norm rule first, ε rule last).
+
+    ``phi_g`` is ``ξ_g'`` (``g_regressor = "spec"``, multiplied by v in the
+    law) or ``φ_g = L⁻¹(s)(ξ_g v)`` (``"filtered_product"``, the v2 default).
+    """
+    et1_g2 = par["gamma2"] * et1
+    rate_g = et1_g2 if design.g_regressor == "filtered_product" else et1_g2 * v
+    dthf = wang_projection(theta_f, par["gamma1"] * et1, xif_filt, par["M_f"])
+    dthg = wang_projection(theta_g, rate_g, phi_g, par["M_g"])
+    return dthf, epsilon_rule(theta_g, dthg, design.epsilon_indices(), par["epsilon"])
+
+
+def step_projection(theta_f, theta_g, eps_indices, par: dict):
+    """Spec §6 "step projection": retract θ onto its constraint sets after a step.
+
+    θ_f: ``θ_f·M_f/|θ_f|`` when ``|θ_f| > M_f``.  θ_g: ``max(θ_g,i, ε)`` on
+    ``eps_indices``; then, when ``|θ_g| > M_g``, ``b + r w`` with ``b`` = ε on
+    those components and 0 elsewhere, ``w = θ_g − b`` and ``r`` the larger
+    root of ``|b + r w|² = M_g²`` (needs ``|b| < M_g``, which the design
+    loader ensures).
+
+    Returns
+    -------
+    theta_f, theta_g : SX
+        The retracted parameter vectors.
+    """
+    Mf, Mg, eps = par["M_f"], par["M_g"], par["epsilon"]
+    nf = ca.norm_2(theta_f)
+    thf = ca.if_else(nf > Mf, theta_f * (Mf / nf), theta_f)
+    mask = np.zeros(theta_g.numel())
+    mask[np.asarray(eps_indices, int)] = 1.0
+    rows = [ca.fmax(theta_g[i], eps) if mask[i] else theta_g[i] for i in range(theta_g.numel())]
+    floored = ca.vertcat(*rows)
+    b = ca.DM(mask) * eps
+    w = floored - b
+    a, beta, c = ca.dot(w, w), ca.dot(b, w), ca.dot(b, b) - Mg ** 2
+    root = ca.sqrt(beta ** 2 - a * c)
+    # larger root of a r² + 2 β r + c = 0 (c < 0), in the form without cancellation
+    r = ca.if_else(beta >= 0, -c / (beta + root), (root - beta) / ca.fmax(a, 1e-300))
+    thg = ca.if_else(ca.dot(floored, floored) > Mg ** 2, b + r * w, floored)
+    return thf, thg
 
 
 class ClosedLoop:
@@ -225,168 +467,68 @@ class ClosedLoop:
 
     # ------------------------------------------------------------------
     def _build(self) -> None:
+        """Wire the spec sections into the stage, signal and projection Functions."""
         d = self.design
-        n, m = self.n, self.m
-        first_order = self.kind == "oiaftsfc"
-        inputs_f = d.fuzzy_inputs
-        inputs_g = d.g_inputs if d.g_inputs is not None else d.fuzzy_inputs
-        shared = d.g_inputs is None
-        product = d.g_regressor == "filtered_product"  # θ_g regressor L⁻¹(ξ_g v) instead of (L⁻¹ξ_g) v
-        own_g_bank = not shared or product
-        rules_f = fuzzy.rule_count(inputs_f)
-        rules_g = fuzzy.rule_count(inputs_g)
-        size_f, size_g = d.regressor_size, d.theta_g_size
-        nf = n - 1  # filter order
-        sizes = [("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
-                 ("zf", nf * size_f), ("zg", nf * size_g if own_g_bank else 0)]
-        slices, names, start = {}, [], 0
-        for key, size in sizes:
-            slices[key] = slice(start, start + size)
-            names += [f"{key}[{i}]" for i in range(size)]
-            start += size
-        self.slices = slices
-        self.state_names = names
-        self.state_size = start
-        self.rules_f, self.rules_g = rules_f, rules_g
-        self.theta_f_size, self.theta_g_size = size_f, size_g
-
+        n = self.n
+        self.slices, self.state_names, self.state_size = state_layout(d)
+        self.rules_f = fuzzy.rule_count(d.fuzzy_inputs)
+        self.rules_g = fuzzy.rule_count(d.g_inputs if d.g_inputs is not None else d.fuzzy_inputs)
+        self.theta_f_size, self.theta_g_size = d.regressor_size, d.theta_g_size
+        self.parameter_names = parameter_names(n)
         t = ca.SX.sym("t")
         s = ca.SX.sym("s", self.state_size)
         p = ca.SX.sym("p", 3)
-        # design numbers that enter only as values (spec §4–§6): inputs of the parametric
-        # Functions, so that one compiled library serves a sweep over them
-        q_names = ([f"K[{i}]" for i in range(n)] + [f"K0[{i}]" for i in range(n)]
-                   + [f"P0K0[{i}]" for i in range(n)] + ["lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon"])
-        q = ca.SX.sym("q", len(q_names))
-        self.parameter_names = tuple(q_names)
-        qK, qK0, qPK = q[0:n], q[n:2 * n], q[2 * n:3 * n]
-        q_lam, q_g1, q_g2, q_Mf, q_Mg, q_eps = (q[3 * n + i] for i in range(6))
-        nu, arrival, held = p[0], p[1], p[2]
-        x = s[slices["x"]]
-        xh = s[slices["xhat"]]
-        ub = s[slices["ubar"]]
-        thf = s[slices["theta_f"]]
-        thg = s[slices["theta_g"]]
+        q = ca.SX.sym("q", len(self.parameter_names))
+        par = unpack_parameters(q, n)
+        block = {key: s[sl] for key, sl in self.slices.items()}
+        x, xh, ub, thf, thg = (block[k] for k in ("x", "xhat", "ubar", "theta_f", "theta_g"))
 
-        # reference and errors (spec §2)
         Yd = reference_sx(d.reference, t, n)
-        yd_vec = ca.vertcat(*Yd[:n])
-        yd_n = Yd[n]
-        ehat = yd_vec - xh
-        lost_value = held if self.scenario.on_loss == "hold" else ca.SX(0.0)
-        ym = ca.if_else(arrival > 0.5, x[0] + nu, lost_value)
-        et1 = xh[0] - ym
-
-        # fuzzy systems (spec §3 / §11)
-        if first_order:
-            xi_f = fuzzy.first_order_regressor_sx(xh, ub, inputs_f)
-            xi_g = xi_f if shared else fuzzy.first_order_regressor_sx(xh, ub, inputs_g)
-        else:
-            z = ca.vertcat(xh, ub)
-            xi_f = fuzzy.basis_sx(z, inputs_f)
-            xi_g = xi_f if shared else fuzzy.basis_sx(z, inputs_g)
-        fhat = ca.dot(thf, xi_f)
-        ghat = ca.dot(thg, xi_g)
-
-        # control law (spec §4 / §11)
-        Kt_e = ca.dot(qK, ehat)
-        if first_order:
-            uh = ca.SX(0.0)
-            us = ca.SX(0.0)
-            v = (-fhat + yd_n + Kt_e) / ca.fmax(ghat, q_eps)
-            guard = ca.SX(1.0)
-        else:
-            uh = -et1 / q_lam
-            if d.compensation:
-                us = -ca.dot(qPK, ehat)  # P0 K0 with A1ᵀP0 + P0A1 = −Q0 (parameter_values)
-            else:
-                us = ca.SX(0.0)
-            num = -fhat + yd_n + Kt_e - uh - us
-            v = ca.if_else(ghat > 0, num / ghat, np.nan)
-            guard = ghat
-
-        # plant (spec §1) behind the actuator (dead-zone, case F)
-        ub_p, v_p = self.scenario.actuator(ub, v)
+        ym, held_next = measured_output(x[0], p, self.scenario.on_loss)
+        ehat, et1 = tracking_errors(Yd, xh, ym)
+        xi_f, xi_g = fuzzy_regressors(d, xh, ub)
+        fhat, ghat = ca.dot(thf, xi_f), ca.dot(thg, xi_g)
+        law = control_law(d, fhat, ghat, Yd[n], ehat, et1, par)
+        v = law["v"]
+        ub_p, v_p = self.scenario.actuator(ub, v)  # the plant behind the actuator (case F)
         dist = self.scenario.disturbance(t)
         dx = self.plant.dynamics(x, ub_p, v_p, dist)
-        f_true = ca.SX(self.plant.f(x, ub_p))
-        g_true = ca.SX(self.plant.g(x, ub_p))
-
-        # observer (spec §5)
-        A0 = ca.DM(shift_matrix(n))
-        B = ca.DM(input_vector(n))
-        if self.observer_form == "error":
-            dxh = ca.mtimes(A0, xh) + B * (yd_n + Kt_e) - qK0 * et1
+        dxh = observer_rhs(self.observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
+        self.filter = filter_realization(float(d.alpha), n)
+        xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, self.filter)
+        if _own_g_bank(d):  # with g_regressor "filtered_product" this bank filters ξ_g·v
+            product = d.g_regressor == "filtered_product"
+            phi_g, dzg = filter_bank_rhs(block["zg"], xi_g * v if product else xi_g, self.filter)
         else:
-            dxh = ca.mtimes(A0, xh) + B * (fhat + ghat * v) - qK0 * et1
-
-        # input chain: ū' = (u', ..., u^(m−1), v)
-        dub = ca.vertcat(*[ub[k] for k in range(1, m)], v) if m > 1 else ca.vertcat(v)
-
-        # filters L⁻¹(s) (spec §6)
-        real = filter_realization(float(d.alpha), n)
-        self.filter = real
-
-        def filter_bank(block: slice, regressor, size):
-            if real is None:
-                return regressor, ca.SX(0, 1)
-            Af, Bf, Cf, _ = real
-            Z = ca.reshape(s[block], nf, size)  # column j = component j's states
-            dZ = ca.mtimes(ca.DM(Af), Z) + ca.mtimes(ca.DM(Bf), ca.transpose(regressor))
-            filtered = ca.transpose(ca.mtimes(ca.DM(Cf), Z))
-            return filtered, ca.reshape(dZ, nf * size, 1)
-
-        xif_filt, dzf = filter_bank(slices["zf"], xi_f, size_f)
-        if not own_g_bank:
-            xig_filt, dzg = xif_filt, ca.SX(0, 1)
-        else:  # with g_regressor "filtered_product" this bank filters ξ_g·v
-            xig_filt, dzg = filter_bank(slices["zg"], xi_g * v if product else xi_g, size_g)
-
-        # adaptive laws with projection (spec §6)
-        g1, g2 = q_g1, q_g2
-        tiny = 1e-300
-        nf2 = ca.dot(thf, thf)
-        thf_xif = ca.dot(thf, xif_filt)
-        out_f = ca.logic_and(nf2 >= q_Mf ** 2, et1 * thf_xif < 0)
-        # θ_f' = −γ1 ẽ1 ξ_f' (+ γ1 ẽ1 θ_f θ_fᵀξ_f'/|θ_f|² when the law points outward at |θ_f| ≥ M_f)
-        coef_f = ca.if_else(out_f, g1 * et1 * thf_xif / ca.fmax(nf2, tiny), 0.0)
-        dthf = (-g1 * et1) * xif_filt + coef_f * thf
-
-        ng2 = ca.dot(thg, thg)
-        thg_xig = ca.dot(thg, xig_filt)
-        # spec §6: θ_g' = −γ2 ẽ1 v ξ_g' (+ γ2 ẽ1 v θ_g θ_gᵀξ_g'/|θ_g|² when the norm rule is active);
-        # with "filtered_product" the regressor v ξ_g' becomes φ_g = L⁻¹(s)(ξ_g v), already in xig_filt
-        vg = ca.SX(1.0) if product else v
-        out_g = ca.logic_and(ng2 >= q_Mg ** 2, et1 * thg_xig * vg < 0)
-        coef_g = ca.if_else(out_g, g2 * et1 * vg * thg_xig / ca.fmax(ng2, tiny), 0.0)
-        dthg = (-g2 * et1 * vg) * xig_filt + coef_g * thg          # norm rule first
-        eps_idx = d.epsilon_indices()
-        rows = [dthg[i] for i in range(size_g)]
-        for i in eps_idx:                                          # ε rule last
-            i = int(i)
-            keep = ca.logic_or(thg[i] > q_eps, rows[i] >= 0)
-            rows[i] = ca.if_else(keep, rows[i], 0.0)
-        dthg = ca.vertcat(*rows)
-
-        ds = ca.vertcat(dx, dxh, dub, dthf, dthg, dzf, dzg)
-        held_next = ca.if_else(arrival > 0.5, x[0] + nu, held)
+            phi_g, dzg = xif_filt, ca.SX(0, 1)
+        dthf, dthg = adaptive_laws(d, thf, thg, xif_filt, phi_g, et1, v, par)
+        ds = ca.vertcat(dx, dxh, input_chain_rhs(ub, v), dthf, dthg, dzf, dzg)
 
         values = {
-            "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": yd_n, "ehat1": ehat[0], "etilde1": et1,
+            "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": ehat[0], "etilde1": et1,
             "etilde1_true": xh[0] - x[0], "u": ub[0], "v": v, "fhat": fhat, "ghat": ghat,
-            "f": f_true, "g": g_true, "u_plant": ub_p[0], "v_plant": v_p, "uh": uh, "us": us,
-            "d": dist,
+            "f": ca.SX(self.plant.f(x, ub_p)), "g": ca.SX(self.plant.g(x, ub_p)),
+            "u_plant": ub_p[0], "v_plant": v_p, "uh": law["uh"], "us": law["us"], "d": dist,
         }
-        sig = [ca.SX(values[k]) for k in SIGNALS]
-        self.stage_parametric = ca.Function("stage_q", [t, s, p, q], [ds, guard],
-                                            ["t", "s", "p", "q"], ["ds", "guard"])
-        self.signals_parametric = ca.Function("signals_q", [t, s, p, q], sig,
-                                              ["t", "s", "p", "q"], list(SIGNALS))
+        self._make_functions(t, s, p, q, ds, law["guard"], [ca.SX(values[k]) for k in SIGNALS],
+                             held_next, Yd, par)
+
+    def _make_functions(self, t, s, p, q, ds, guard, sig, held_next, Yd, par) -> None:
+        """The casadi Functions of the closed loop (see the class docstring)."""
+        names = ["t", "s", "p", "q"]
+        self.stage_parametric = ca.Function("stage_q", [t, s, p, q], [ds, guard], names, ["ds", "guard"])
+        self.signals_parametric = ca.Function("signals_q", [t, s, p, q], sig, names, list(SIGNALS))
         # both from the same expressions (shared subexpressions computed once): the compiled
         # integrator takes the signals of grid point k from the first RK4 stage of step k
         self.stage_signals_parametric = ca.Function("stage_signals_q", [t, s, p, q],
-                                                    [ds, guard, ca.vertcat(*sig)],
-                                                    ["t", "s", "p", "q"], ["ds", "guard", "signals"])
+                                                    [ds, guard, ca.vertcat(*sig)], names,
+                                                    ["ds", "guard", "signals"])
+        self.step_projection_parametric = None
+        if getattr(self.design, "step_projection", False):
+            thf, thg = step_projection(s[self.slices["theta_f"]], s[self.slices["theta_g"]],
+                                       self.design.epsilon_indices(), par)
+            s_proj = ca.vertcat(s[:self.slices["theta_f"].start], thf, thg, s[self.slices["theta_g"].stop:])
+            self.step_projection_parametric = ca.Function("project_q", [s, q], [s_proj], ["s", "q"], ["s_projected"])
         # the same expressions with this design's numbers in place of q
         q0 = ca.DM(self.parameter_values())
         ds0, guard0 = (ca.substitute(e, q, q0) for e in (ds, guard))

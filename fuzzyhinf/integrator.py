@@ -24,12 +24,16 @@ inside the library; code for the host CPU), falling back to ``-O2
 -ffp-contract=off`` when the compiler refuses them, and called through
 ``ctypes`` once for the whole horizon.  The signals of grid point k are the
 outputs of the first stage of step k, so no second pass over the trajectory
-is needed.  Libraries are cached under ``$FUZZYHINF_CACHE`` (default
-``$XDG_CACHE_HOME/fuzzyhinf`` or ``~/.cache/fuzzyhinf``), named by the
-SHA-256 of the C source, the compiler command and (for ``-march=native``)
-the host CPU, so a design compiled once loads instantly next time.  The
-folder keeps the :func:`cache_limit` (``$FUZZYHINF_CACHE_MAX``, default 256)
-most recently used libraries and deletes older ones when it writes a new one.
+is needed.  Compiling, caching and loading are :mod:`fuzzyhinf.libcache`'s
+(:func:`~fuzzyhinf.libcache.compiled_library`): libraries are cached under
+``$FUZZYHINF_CACHE`` (default ``$XDG_CACHE_HOME/fuzzyhinf`` or
+``~/.cache/fuzzyhinf``), named by the SHA-256 of the C source, the compiler
+command and (for ``-march=native``) the host CPU, so a design compiled once
+loads instantly next time; a library is loaded only from a folder no other
+user can write to and when its bytes have the SHA-256 recorded at build
+time; the folder keeps the :func:`cache_limit` (``$FUZZYHINF_CACHE_MAX``,
+default 256) most recently used libraries; and the compiler never outlives
+the command.
 
 Without a compiler, or with ``compile=False``, ``Function.mapaccum`` repeats
 the same step over chunks of ``chunk`` steps in CasADi's virtual machine
@@ -46,11 +50,7 @@ every chunk).
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import platform
-import shutil
-import subprocess
 import tempfile
 import threading
 from dataclasses import dataclass
@@ -59,40 +59,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .design import current_umask
+from .libcache import (DEFAULT_OPTIMIZATION_FLAGS, PORTABLE_OPTIMIZATION_FLAGS, cache_dir, cache_limit,
+                       compiled_library, find_compiler, host_cpu, load_library)
 
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
            "cache_limit", "host_cpu", "Trajectory", "DEFAULT_OPTIMIZATION_FLAGS",
            "PORTABLE_OPTIMIZATION_FLAGS"]
-
-#: Optimisation flags of the generated C.  No FMA contraction (so the numbers equal the
-#: CasADi virtual machine's), direct calls inside the library, code for the host CPU.
-DEFAULT_OPTIMIZATION_FLAGS = ("-O3", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
-#: What is tried when the compiler refuses the default flags.
-PORTABLE_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off")
-_LINK_FLAGS = ("-fPIC", "-shared")
-
-
-def host_cpu() -> str:
-    """A fingerprint of the host CPU (model and instruction-set flags).
-
-    Part of a library's cache name when it is compiled with ``-march=native``,
-    so that a cache folder shared between machines never hands one machine
-    code for another's CPU.
-    """
-    fields = {}
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
-            for line in fh:
-                key, _, value = line.partition(":")
-                key = key.strip()
-                if key in ("vendor_id", "model name", "flags", "Features", "CPU part") and key not in fields:
-                    fields[key] = value.strip()
-    except OSError:
-        pass
-    if not fields:
-        fields = {"processor": platform.processor(), "machine": platform.machine()}
-    return platform.machine() + ";" + ";".join(f"{k}={v}" for k, v in sorted(fields.items()))
 
 
 class SimulationDiverged(RuntimeError):
@@ -126,29 +98,8 @@ class SimulationDiverged(RuntimeError):
                          + (f" ({reason})" if reason else ""))
 
 
-def cache_dir() -> Path:
-    """Folder of the compiled-library cache (see the module docstring)."""
-    env = os.environ.get("FUZZYHINF_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "fuzzyhinf"
-
-
-def find_compiler() -> str | None:
-    """The C compiler to use: ``$CC``, else ``gcc``, else ``cc``; None when there is none."""
-    cc = os.environ.get("CC")
-    if cc and shutil.which(cc):
-        return shutil.which(cc)
-    for name in ("gcc", "cc"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
 def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, dt: float,
-                parameter_size: int = 0):
+                parameter_size: int = 0, projection: ca.Function | None = None):
     """Symbolic RK4 step of a closed loop.
 
     The step is an MX graph with four calls of the SX ``stage`` Function, so
@@ -167,6 +118,9 @@ def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, d
         Step, s.
     parameter_size : int, default 0
         Length of the parameter column ``q`` passed through to ``stage``.
+    projection : casadi.Function, optional
+        ``(s, q) -> s`` applied to the state after the step (the step
+        projection of spec §6); needs ``parameter_size > 0``.
 
     Returns
     -------
@@ -188,6 +142,8 @@ def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, d
     k3, g3 = stage(t + h / 2, s + (h / 2) * k2, p, *q)
     k4, g4 = stage(t + h, s + h * k3, p, *q)
     s_next = s + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+    if projection is not None:
+        s_next = projection(s_next, *q)
     guard = ca.fmin(ca.fmin(g1, g2), ca.fmin(g3, g4))
     held_next = held_update(s, p)
     return ca.Function("rk4_step", [acc, t, nu, arrival, *q], [ca.vertcat(s_next, held_next), guard],
@@ -200,112 +156,44 @@ _LOCK = threading.Lock()
 DRIVER_SOURCE = Path(__file__).with_name("rk4_driver.c")
 
 
+def _c_source(funs: list, defines: dict) -> bytes:
+    """One C translation unit: CasADi's code for ``funs``, then ``defines`` and the RK4 driver."""
+    with tempfile.TemporaryDirectory(prefix="fuzzyhinf-cg-") as tmp:
+        cg = ca.CodeGenerator("fzh_rk4.c", {"with_header": False})
+        for fun in funs:
+            cg.add(fun)
+        cg.generate(tmp + os.sep)
+        generated = Path(tmp, "fzh_rk4.c").read_text()
+    # the generated file closes an ``extern "C" {`` block for C++ compilers; the driver goes
+    # before that end, in the same translation unit (direct calls, no PLT)
+    marker = "#ifdef __cplusplus\n} /* extern \"C\" */\n#endif"
+    head, sep, tail = generated.rpartition(marker)
+    if not sep:
+        head, tail = generated, ""
+    macros = "".join(f"#define {k} {v}\n" for k, v in defines.items())
+    return (head + "\n/* ---- fuzzyhinf RK4 driver ---- */\n" + macros
+            + DRIVER_SOURCE.read_text() + "\n" + sep + tail).encode()
+
+
+#: Libraries :func:`_compile` has verified and loaded, by path (taken by :func:`_load`).
+_LOADED: dict = {}
+
+
 def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATION_FLAGS,
              directory: Path | None = None) -> tuple:
     """Generate C for ``funs``, append the RK4 driver, compile into one (cached) library.
 
     ``defines`` are the ``FZH_*`` macros the driver needs (see
-    ``rk4_driver.c``).  When the compiler refuses ``flags``, the
-    :data:`PORTABLE_OPTIMIZATION_FLAGS` are tried before giving up.  Returns
-    ``(path of the shared library, the optimisation flags used)``.
+    ``rk4_driver.c``).  Compiling, the cache and its checks are
+    :func:`fuzzyhinf.libcache.compiled_library`'s (when the compiler refuses
+    ``flags``, the :data:`PORTABLE_OPTIMIZATION_FLAGS` are tried).  The
+    library is loaded here, under its cache lock, and handed to
+    :func:`_load`.  Returns ``(path of the shared library, the optimisation
+    flags used)``.
     """
-    directory = Path(directory) if directory is not None else cache_dir()
-    limit = cache_limit()  # a bad $FUZZYHINF_CACHE_MAX is reported before compiling
-    name = "fzh_rk4"
-    with tempfile.TemporaryDirectory(prefix="fuzzyhinf-cg-") as tmp:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        for fun in funs:
-            cg.add(fun)
-        cg.generate(tmp + os.sep)
-        src = Path(tmp, f"{name}.c")
-        generated = src.read_text()
-        # the generated file closes an ``extern "C" {`` block for C++ compilers; the driver goes
-        # before that end, in the same translation unit (direct calls, no PLT)
-        marker = "#ifdef __cplusplus\n} /* extern \"C\" */\n#endif"
-        head, sep, tail = generated.rpartition(marker)
-        if not sep:
-            head, tail = generated, ""
-        macros = "".join(f"#define {k} {v}\n" for k, v in defines.items())
-        source = (head + "\n/* ---- fuzzyhinf RK4 driver ---- */\n" + macros
-                  + DRIVER_SOURCE.read_text() + "\n" + sep + tail).encode()
-        src.write_bytes(source)
-        attempts = [tuple(flags)]
-        if tuple(flags) != PORTABLE_OPTIMIZATION_FLAGS:
-            attempts.append(PORTABLE_OPTIMIZATION_FLAGS)
-        errors = []
-        for opt in attempts:
-            command = (os.path.basename(compiler),) + opt + _LINK_FLAGS
-            key = " ".join(command) + ("\0" + host_cpu() if "-march=native" in opt else "")
-            digest = hashlib.sha256(source + b"\0" + key.encode())
-            so_path = directory / f"{name}-{digest.hexdigest()[:24]}.so"
-            if so_path.exists():
-                _touch(so_path)
-                return so_path, opt
-            directory.mkdir(parents=True, exist_ok=True)
-            fd, tmp_so = tempfile.mkstemp(prefix=f".{so_path.name}.", suffix=".tmp", dir=directory)
-            os.close(fd)
-            try:
-                proc = subprocess.run([compiler, *opt, *_LINK_FLAGS, str(src), "-o", tmp_so, "-lm"],
-                                      capture_output=True, text=True)
-                if proc.returncode == 0:
-                    os.chmod(tmp_so, 0o777 & ~current_umask())  # a usual executable's mode, not mkstemp's 0600
-                    os.replace(tmp_so, so_path)
-                    _prune_cache(directory, so_path, limit)
-                    return so_path, opt
-                errors.append(f"{' '.join(opt)}: {proc.stderr[-2000:]}")
-            finally:
-                if os.path.exists(tmp_so):
-                    os.unlink(tmp_so)
-    raise RuntimeError(f"compiling the closed loop failed ({compiler}): " + "\n".join(errors))
-
-
-#: Default number of compiled libraries the cache folder keeps (``$FUZZYHINF_CACHE_MAX``).
-CACHE_MAX_DEFAULT = 256
-
-
-def cache_limit() -> int:
-    """How many libraries the cache keeps: ``$FUZZYHINF_CACHE_MAX``, default 256."""
-    raw = os.environ.get("FUZZYHINF_CACHE_MAX")
-    if raw is None or not raw.strip():
-        return CACHE_MAX_DEFAULT
-    try:
-        value = int(raw)
-    except ValueError:
-        raise ValueError(f"FUZZYHINF_CACHE_MAX = {raw!r}: expected a positive integer") from None
-    if value < 1:
-        raise ValueError(f"FUZZYHINF_CACHE_MAX = {raw!r}: expected a positive integer")
-    return value
-
-
-def _touch(path: Path) -> None:
-    """Mark a library as just used (its mtime orders the pruning)."""
-    try:
-        os.utime(path)
-    except OSError:  # a read-only shared cache: the order is then by creation
-        pass
-
-
-def _prune_cache(directory: Path, keep: Path, limit: int) -> None:
-    """Delete the least recently used libraries beyond ``limit`` (never ``keep``).
-
-    A process that has a library loaded keeps its mapping when the file is
-    deleted; files that cannot be deleted are left.
-    """
-    entries = []
-    for path in directory.glob("fzh_*.so"):
-        try:
-            entries.append((path.stat().st_mtime, path))
-        except OSError:
-            continue
-    if len(entries) <= limit:
-        return
-    entries.sort(key=lambda e: e[0], reverse=True)
-    for _, path in entries[limit:]:
-        if path != keep:
-            try:
-                path.unlink()
-            except OSError:
-                pass
+    lib = compiled_library(_c_source(funs, defines), compiler, flags, directory)
+    _LOADED[lib.path] = lib.handle
+    return lib.path, lib.flags
 
 
 def _renamed(fun: ca.Function, name: str) -> ca.Function:
@@ -318,7 +206,8 @@ _P = ctypes.POINTER(ctypes.c_double)
 
 
 def _load(path: Path, with_reference: bool):
-    lib = ctypes.CDLL(str(path))
+    """The library at ``path`` (loaded by :func:`_compile`, else checked and loaded) with its C signatures."""
+    lib = _LOADED.get(Path(path)) or load_library(path)
     lib.fzh_rk4_run.restype = ctypes.c_int
     lib.fzh_rk4_run.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, ctypes.c_double,
                                 _P, _P, _P, ctypes.c_double, _P, _P, _P, _P,
@@ -458,7 +347,11 @@ class RK4Integrator:
         self._reference_size = int(reference.size1_out(0)) if reference is not None else 0
         self._default_parameters = (np.asarray(closed_loop.parameter_values(), float)
                                     if self.parameter_size else np.zeros(0))
-        self.step = rk4_step_sx(stage, closed_loop.held_update, self.state_size, self.dt, self.parameter_size)
+        # spec §6 step projection (None: off, or a closed loop without a parameter column)
+        self.projection = (getattr(closed_loop, "step_projection_parametric", None)
+                           if self.parameter_size else None)
+        self.step = rk4_step_sx(stage, closed_loop.held_update, self.state_size, self.dt, self.parameter_size,
+                                self.projection)
         self.library = None
         self.compile_flags = None
         self.chunk_function = None
@@ -488,9 +381,13 @@ class RK4Integrator:
         funs = [_renamed(the_stage, "fzh_cl_stage"), _renamed(self.closed_loop.held_update, "fzh_cl_held")]
         if reference is not None:
             funs.append(_renamed(reference, "fzh_cl_reference"))
+        if self.projection is not None:
+            funs.append(_renamed(self.projection, "fzh_cl_project"))
         defines = {"FZH_NS": self.state_size, "FZH_NQ": self.parameter_size,
                    "FZH_NSIG": len(self._signal_names), "FZH_NREF": self._reference_size,
-                   "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_REF": "fzh_cl_reference"}
+                   "FZH_PROJECT_ON": int(self.projection is not None),
+                   "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_REF": "fzh_cl_reference",
+                   "FZH_PROJECT": "fzh_cl_project"}
         with _LOCK:
             self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
                                                         directory=cache)

@@ -10,6 +10,8 @@
  *   FZH_STAGE   stage function  (t, s, p[, q]) -> (ds, guard[, signals])
  *   FZH_HELD    held update     (s, p) -> held'
  *   FZH_REF     reference       t -> (y_d, ..., y_d^(n))   (when FZH_NREF > 0)
+ *   FZH_PROJECT_ON  1 when the step projection of spec §6 is applied after every step
+ *   FZH_PROJECT step projection (s, q) -> s'                  (when FZH_PROJECT_ON)
  *
  * and the *_work size functions CasADi writes next to each of them.  Nothing
  * about the closed loop is written here: every right-hand side, signal and
@@ -67,6 +69,9 @@ static int fzh_alloc(fzh_mem* m) {
   fzh_need(FZH_XCAT(FZH_HELD, _work), &na, &nr, &niw, &nw);
 #if FZH_NREF > 0
   fzh_need(FZH_XCAT(FZH_REF, _work), &na, &nr, &niw, &nw);
+#endif
+#if FZH_PROJECT_ON
+  fzh_need(FZH_XCAT(FZH_PROJECT, _work), &na, &nr, &niw, &nw);
 #endif
   m->arg = (const casadi_real**)malloc((size_t)(na + 1) * sizeof(casadi_real*));
   m->res = (casadi_real**)malloc((size_t)(nr + 1) * sizeof(casadi_real*));
@@ -165,7 +170,16 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
     m.arg[1] = p;
     m.res[0] = &hnext;
     if (FZH_HELD(m.arg, m.res, m.iw, m.w, 0)) { status = -1; break; }
+#if FZH_PROJECT_ON
+    /* the step projection of spec §6 on the RK4 result (tmp is free here) */
+    for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h6 * (acc[i] + k4[i]);
+    m.arg[0] = tmp;
+    m.arg[1] = q;
+    m.res[0] = cur;
+    if (FZH_PROJECT(m.arg, m.res, m.iw, m.w, 0)) { status = -1; break; }
+#else
     for (i = 0; i < FZH_NS; ++i) cur[i] = cur[i] + h6 * (acc[i] + k4[i]);
+#endif
     memcpy(states + (k + 1) * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
     held[k + 1] = hnext;
     guard[k] = fmin(fmin(g1, g2), fmin(g3, g4));

@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,13 +21,14 @@ from typing import Any
 import numpy as np
 
 from . import metrics
-from .closedloop import ClosedLoop, structure_key
+from .closedloop import SIGNALS, ClosedLoop, state_layout, structure_key
 from .design import Design, DesignError, load_design
 from .files import atomic_write_bytes
 from .integrator import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario
 
-__all__ = ["simulate", "Result", "SimulationDiverged", "clear_build_cache"]
+__all__ = ["simulate", "Result", "SimulationDiverged", "clear_build_cache", "check_run_size", "run_memory",
+           "max_run_memory"]
 
 #: Closed loops and integrators built in this process, most recently used last.
 _BUILD_CACHE: "OrderedDict[str, tuple]" = OrderedDict()
@@ -35,9 +37,13 @@ _BUILD_CACHE: "OrderedDict[str, tuple]" = OrderedDict()
 BUILD_CACHE_SIZE = 32
 
 
+_BUILD_LOCK = threading.Lock()
+
+
 def clear_build_cache() -> None:
     """Forget the closed loops and integrators built in this process."""
-    _BUILD_CACHE.clear()
+    with _BUILD_LOCK:
+        _BUILD_CACHE.clear()
 
 
 def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> str:
@@ -47,18 +53,66 @@ def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile
 
 
 def _build(design, scenario, observer_form, chunk, compile, cache):
+    """The (closed loop, integrator) of a structure, from the in-process memo (thread-safe).
+
+    Two threads asking for the same new structure may both build it; the first
+    one stored is kept and returned to both (builds are deterministic).
+    """
     key = _build_key(design, scenario, observer_form, chunk, compile, cache)
-    hit = _BUILD_CACHE.get(key)
-    if hit is None:
-        cl = ClosedLoop(design, scenario, observer_form=observer_form)
-        integ = RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache)
-        hit = (cl, integ)
-        _BUILD_CACHE[key] = hit
+    with _BUILD_LOCK:
+        hit = _BUILD_CACHE.get(key)
+        if hit is not None:
+            _BUILD_CACHE.move_to_end(key)
+            return hit
+    cl = ClosedLoop(design, scenario, observer_form=observer_form)
+    integ = RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache)
+    with _BUILD_LOCK:
+        hit = _BUILD_CACHE.setdefault(key, (cl, integ))
+        _BUILD_CACHE.move_to_end(key)
         while len(_BUILD_CACHE) > BUILD_CACHE_SIZE:
             _BUILD_CACHE.popitem(last=False)
-    else:
-        _BUILD_CACHE.move_to_end(key)
     return hit
+
+
+#: Default largest memory (bytes) one run may allocate for its trajectory (``$FUZZYHINF_MAX_RUN_MEMORY``
+#: overrides it, in bytes): 4 GiB.
+MAX_RUN_MEMORY_DEFAULT = 4 * 2 ** 30
+
+
+def max_run_memory() -> int:
+    """The memory limit of one run, bytes: ``$FUZZYHINF_MAX_RUN_MEMORY`` or 4 GiB."""
+    raw = os.environ.get("FUZZYHINF_MAX_RUN_MEMORY", "").strip()
+    if not raw:
+        return MAX_RUN_MEMORY_DEFAULT
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise DesignError("FUZZYHINF_MAX_RUN_MEMORY", raw, "a positive number of bytes")
+    return value
+
+
+def run_memory(design: Design) -> tuple[int, int]:
+    """Grid points and bytes a run of ``design`` allocates for its trajectory.
+
+    ``N + 1`` grid points of the state column, the signals and the step
+    inputs, 8 bytes each (the closed loop's layout, :func:`state_layout`).
+    """
+    points = design.steps + 1
+    per_point = state_layout(design)[2] + len(SIGNALS) + 6
+    return points, points * per_point * 8
+
+
+def check_run_size(design: Design) -> None:
+    """Refuse a run whose trajectory would not fit in :func:`max_run_memory` (DesignError)."""
+    points, need = run_memory(design)
+    limit = max_run_memory()
+    if need > limit:
+        raise DesignError("simulation.T", design.T,
+                          f"a horizon whose {points:,} grid points (T/dt + 1) need at most "
+                          f"{limit / 2**30:.3g} GiB; this run would need {need / 2**30:.3g} GiB "
+                          f"(raise FUZZYHINF_MAX_RUN_MEMORY, in bytes, to allow it)")
 
 
 @dataclass
@@ -237,49 +291,72 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     Raises
     ------
     DesignError
-        Bad design, case letter or option (naming the field).
+        Bad design, case letter or option (naming the field); a negative or
+        non-integer seed; a horizon whose trajectory would need more memory
+        than :func:`max_run_memory` (4 GiB unless ``$FUZZYHINF_MAX_RUN_MEMORY``
+        says otherwise), refused before anything is built.
     SimulationDiverged
         A state became non-finite or left the divergence bound, or ĝ ≤ 0
         was met; carries ``time``, ``state_name`` and ``value``.
     """
     if not isinstance(design, Design):
         design = load_design(design)
+    seed = _seed(seed)
+    design = _with_options(design, T=T, dt=dt, observer_form=observer_form, compensation=compensation,
+                           divergence_bound=divergence_bound)
+    scenario = build_scenario(design, case, on_loss=on_loss)
+    run_design = scenario.apply_to_design(design)
+    check_run_size(run_design)
+    cl, integ = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
+    N = run_design.steps
+    t = run_design.dt * np.arange(N + 1)
+    yd = integ.reference_grid(t)[0]
+    noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
+    traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, float(run_design.x0[0]),
+                     bound=run_design.divergence_bound, parameters=cl.parameter_values(run_design),
+                     signals=True)
+    traj.signals.update(noise=noise, arrival=arrival, held=traj.held)
+    return _result(cl, integ, run_design, scenario, seed, t, traj)
+
+
+def _seed(seed) -> int:
+    """The seed as a non-negative integer (what ``numpy.random.default_rng`` accepts)."""
+    if isinstance(seed, bool):
+        raise DesignError("seed", seed, "a non-negative integer")
     try:
-        seed = int(seed)
-    except (TypeError, ValueError):
-        raise DesignError("seed", seed, "an integer") from None
+        value = int(seed)
+    except (TypeError, ValueError, OverflowError):
+        raise DesignError("seed", seed, "a non-negative integer") from None
+    if value != seed or value < 0:
+        raise DesignError("seed", seed, "a non-negative integer")
+    return value
+
+
+def _with_options(design: Design, *, T, dt, observer_form, compensation, divergence_bound) -> Design:
+    """The design with the options of :func:`simulate` that are given (validated again)."""
     changes: dict = {}
-    if T is not None:
-        changes.setdefault("simulation", {})["T"] = float(T)
-    if dt is not None:
-        changes.setdefault("simulation", {})["dt"] = float(dt)
-    if divergence_bound is not None:
-        changes.setdefault("simulation", {})["divergence_bound"] = float(divergence_bound)
+    sim = {}
+    for key, value in (("T", T), ("dt", dt), ("divergence_bound", divergence_bound)):
+        if value is not None:
+            try:
+                sim[key] = float(value)
+            except (TypeError, ValueError):
+                raise DesignError(key, value, "a number") from None
+    if sim:
+        changes["simulation"] = sim
     if observer_form is not None:
         if observer_form not in ("error", "model"):
             raise DesignError("observer_form", observer_form, "'error' or 'model'")
         changes.setdefault("controller", {})["observer_form"] = observer_form
     if compensation is not None:
         changes.setdefault("controller", {})["compensation"] = bool(compensation)
-    if changes:
-        design = design.with_changes(changes)
-    scenario = build_scenario(design, case, on_loss=on_loss)
-    run_design = scenario.apply_to_design(design)
-    cl, integ = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
+    return design.with_changes(changes) if changes else design
 
-    N = run_design.steps
-    h = run_design.dt
-    t = h * np.arange(N + 1)
-    yd = integ.reference_grid(t)[0]
-    rng = np.random.default_rng(seed)
-    noise, arrival = scenario.sample(rng, N, yd)
-    held0 = float(run_design.x0[0])
-    q = cl.parameter_values(run_design)
-    traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, held0,
-                     bound=run_design.divergence_bound, parameters=q, signals=True)
-    sig = traj.signals
-    sig.update(noise=noise, arrival=arrival, held=traj.held)
-    states = traj.states
+
+def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scenario, seed: int,
+            t: np.ndarray, traj) -> Result:
+    """A :class:`Result` with the metrics of spec §9 from a trajectory and its signals."""
+    sig, states, h = traj.signals, traj.states, design.dt
     y = sig["y"]
     xhat = cl.block(states, "xhat")
     return Result(
@@ -291,6 +368,6 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         MSEtilde=metrics.mean_squared_error(xhat[:, 0], y),
         J1=metrics.control_energy(sig["u"], h), J2=metrics.control_energy(sig["v"], h),
         Ts=metrics.settling_time(t, y, sig["yd"]),
-        design=run_design.name, case=scenario.label, seed=seed, backend=integ.backend,
+        design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
         observer_form=cl.observer_form, dt=h, signals=sig,
     )

@@ -144,20 +144,45 @@ def test_projection_drift_quoted_in_docs():
     text = (Path(__file__).resolve().parents[1] / "docs" / "simulation.md").read_text(encoding="utf-8")
     m = re.search(r"h\|θ_f'\| = ([0-9.]+)` and `max \|θ_f\|` reaches ([0-9.]+) in 0.1 s", text)
     assert m, "the drift sentence of docs/simulation.md changed"
-    d = load_design(TROLLEY).with_changes({"controller": {"gamma": [1e7, 2]}, "adaptation": {"M_f": 0.5}})
+    d = load_design(TROLLEY).with_changes({"controller": {"gamma": [1e7, 2]}, "adaptation": {
+        "M_f": 0.5, "g_regressor": "spec", "step_projection": False}})
     r = simulate(d, "A", T=0.1)
     step = np.linalg.norm(np.diff(r.theta_f, axis=0), axis=1).max()
     assert f"{step:.2f}" == m.group(1)
     assert f"{np.linalg.norm(r.theta_f, axis=1).max():.2f}" == m.group(2)
+    # the v2 step projection removes the drift: the bound holds on the grid to rounding
+    on = simulate(d.with_changes({"adaptation": {"step_projection": True}}), "A", T=0.1)
+    norms = np.linalg.norm(on.theta_f, axis=1)
+    assert norms.max() <= 0.5 * (1 + 1e-12) and norms.max() >= 0.5 * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("law", ["spec", "filtered_product"])
+def test_step_projection_keeps_every_bound_on_the_grid(law):
+    # spec v2 §6: after every step |θ_f| ≤ M_f, θ_g,i ≥ ε and |θ_g| ≤ M_g, as equalities to rounding;
+    # the runs are chosen so that all three retractions are active on many grid points
+    d = load_design(TROLLEY).with_changes({
+        "controller": {"gamma": [1e6, 1e7]},
+        "adaptation": {"M_f": 5, "M_g": 780, "epsilon": 140, "g_regressor": law, "step_projection": True},
+        "simulation": {"xhat0": [2.5, 1.2]},
+    })
+    r = simulate(d, "A", T=0.3)
+    nf = np.linalg.norm(r.theta_f, axis=1)
+    ng = np.linalg.norm(r.theta_g, axis=1)
+    assert nf.max() <= 5 * (1 + 1e-12) and r.theta_g.min() >= 140 and ng.max() <= 780 * (1 + 1e-12)
+    assert (nf >= 5 * (1 - 1e-12)).sum() > 100                   # on the θ_f sphere
+    assert (r.theta_g == 140).any(axis=1).sum() > 100            # components held at ε exactly
+    assert (ng >= 780 * (1 - 1e-12)).sum() > 10                  # on the θ_g sphere
+    off = simulate(d.with_changes({"adaptation": {"step_projection": False}}), "A", T=0.3)
+    assert np.linalg.norm(off.theta_f, axis=1).max() > 5 * (1 + 1e-6)  # without it the bound is left
 
 
 def test_projection_under_adversarial_gains():
-    # γ 10^5 times the design's, bounds far below where the laws go.  (With γ1 = 1e7 the
-    # tangential RK4 steps at the sphere |θ_f| = M_f drift outward by ≈ h²|θ_f'|²/(2 M_f)
-    # per step, which accumulates; see docs/simulation.md.)
+    # γ 10^5 times the design's, bounds far below where the laws go, the rules alone (v1).
+    # (With γ1 = 1e7 the tangential RK4 steps at the sphere |θ_f| = M_f drift outward by
+    # ≈ h²|θ_f'|²/(2 M_f) per step, which accumulates; see docs/simulation.md.)
     d = load_design(TROLLEY).with_changes({
         "controller": {"gamma": [1e5, 2e5]},
-        "adaptation": {"M_f": 0.5, "M_g": 900, "epsilon": 100},
+        "adaptation": {"M_f": 0.5, "M_g": 900, "epsilon": 100, "g_regressor": "spec", "step_projection": False},
     })
     r = simulate(d, "A", T=0.1)
     step_f = np.abs(np.diff(np.linalg.norm(r.theta_f, axis=1))).max()
@@ -217,8 +242,10 @@ def test_filtered_product_regressor_changes_little_with_the_papers_gamma(path):
     # docs/simulation.md: with γ2 = 2 (trolley) and 1 (third order) both θ_g regressors give the
     # same metrics to within 0.02 % in case A
     d = load_design(path)
-    spec = simulate(d, "A")
+    spec = simulate(d.with_changes({"adaptation": {"g_regressor": "spec"}}), "A")
     product = simulate(d.with_changes({"adaptation": {"g_regressor": "filtered_product"}}), "A")
+    if path == TROLLEY:  # spec §6: "< 1e-6 in y (trolley, case A)"
+        assert 0 < np.abs(spec.y - product.y).max() < 1e-6
     assert not np.array_equal(spec.theta_g, product.theta_g)  # the laws differ ...
     for key in ("MSE", "MSEhat", "J1", "J2", "Ts"):  # ... the metrics hardly
         assert product.metrics()[key] == pytest.approx(spec.metrics()[key], rel=2e-4), key
