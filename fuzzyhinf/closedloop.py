@@ -331,17 +331,30 @@ def filter_bank_rhs(states, regressor, realization):
     return filtered, ca.reshape(dZ, order * size, 1)
 
 
-def wang_projection(theta, rate, regressor, bound):
+#: Relative band ``|θ|² ≥ M²(1 − SPHERE_TOLERANCE)`` in which the norm rules treat θ as on the
+#: sphere when the step projection is on (see :func:`wang_projection`).
+SPHERE_TOLERANCE = 1e-12
+
+
+def wang_projection(theta, rate, regressor, bound, sphere_tolerance: float = 0.0):
     """Spec §6: the law ``θ' = −rate · regressor`` kept inside the ball ``|θ| ≤ bound``.
 
     When ``|θ| ≥ bound`` and the law points outward (``rate·θᵀregressor < 0``)
     its radial part is removed: ``θ' = −rate·regressor + rate·θ θᵀregressor/|θ|²``.
     ``rate = γ1 ẽ1`` with the regressor ξ_f' for θ_f; ``γ2 ẽ1 v`` with ξ_g'
     (v1 law) or ``γ2 ẽ1`` with φ_g = L⁻¹(ξ_g v) (v2 law) for θ_g.
+
+    ``sphere_tolerance`` widens the test to ``|θ|² ≥ bound²(1 − tol)``.  With
+    the step projection on, θ is put back *on* the sphere after every step,
+    exact only to rounding; read literally, the rule would then be decided by
+    the last bit of |θ|², and the choice changes the next step at first order
+    (the θ_g retraction is not radial).  The closed loop passes
+    :data:`SPHERE_TOLERANCE` then, and 0 (the literal v1 rule) otherwise.
     """
     norm2 = ca.dot(theta, theta)
     along = ca.dot(theta, regressor)
-    outward = ca.logic_and(norm2 >= bound ** 2, rate * along < 0)
+    limit = bound ** 2 if sphere_tolerance == 0 else bound ** 2 * (1.0 - sphere_tolerance)
+    outward = ca.logic_and(norm2 >= limit, rate * along < 0)
     coef = ca.if_else(outward, rate * along / ca.fmax(norm2, 1e-300), 0.0)
     return (-rate) * regressor + coef * theta
 
@@ -363,8 +376,9 @@ def adaptive_laws(design: Design, theta_f, theta_g, xif_filt, phi_g, et1, v, par
     """
     et1_g2 = par["gamma2"] * et1
     rate_g = et1_g2 if design.g_regressor == "filtered_product" else et1_g2 * v
-    dthf = wang_projection(theta_f, par["gamma1"] * et1, xif_filt, par["M_f"])
-    dthg = wang_projection(theta_g, rate_g, phi_g, par["M_g"])
+    tol = SPHERE_TOLERANCE if design.step_projection else 0.0
+    dthf = wang_projection(theta_f, par["gamma1"] * et1, xif_filt, par["M_f"], tol)
+    dthg = wang_projection(theta_g, rate_g, phi_g, par["M_g"], tol)
     return dthf, epsilon_rule(theta_g, dthg, design.epsilon_indices(), par["epsilon"])
 
 
@@ -524,7 +538,7 @@ class ClosedLoop:
                                                     [ds, guard, ca.vertcat(*sig)], names,
                                                     ["ds", "guard", "signals"])
         self.step_projection_parametric = None
-        if getattr(self.design, "step_projection", False):
+        if self.design.step_projection:
             thf, thg = step_projection(s[self.slices["theta_f"]], s[self.slices["theta_g"]],
                                        self.design.epsilon_indices(), par)
             s_proj = ca.vertcat(s[:self.slices["theta_f"].start], thf, thg, s[self.slices["theta_g"].stop:])
