@@ -47,7 +47,7 @@ import numpy as np
 
 from . import fuzzy
 from .design import Design, DesignError
-from .linear import (compensation_matrix, input_vector, shift_matrix,
+from .linear import (compensation_matrix, filter_vector, input_vector, shift_matrix,
                      state_feedback_matrix)
 from .plants import Plant, get_plant
 from .scenarios import Scenario
@@ -119,7 +119,7 @@ def filter_realization(alpha: float, n: int):
 
     Parameters
     ----------
-    alpha : float
+    alpha : exact number or float
         Filter pole ``−α`` (rad/s).
     n : int
         Plant order; the filter has order n − 1.
@@ -132,7 +132,7 @@ def filter_realization(alpha: float, n: int):
     """
     if n < 2:
         return None
-    den = [math.comb(n - 1, k) * float(alpha) ** k for k in range(n)]
+    den = filter_vector(alpha, n).ravel()  # L(s)'s coefficients, B_c (their one definition)
     sys = control.tf2ss(control.tf([1.0], den))
     return (np.asarray(sys.A, float), np.asarray(sys.B, float),
             np.asarray(sys.C, float), np.asarray(sys.D, float))
@@ -508,7 +508,7 @@ class ClosedLoop:
         dist = self.scenario.disturbance(t)
         dx = self.plant.dynamics(x, ub_p, v_p, dist)
         dxh = observer_rhs(self.observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
-        self.filter = filter_realization(float(d.alpha), n)
+        self.filter = filter_realization(d.alpha, n)
         xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, self.filter)
         if _own_g_bank(d):  # with g_regressor "filtered_product" this bank filters ξ_g·v
             product = d.g_regressor == "filtered_product"

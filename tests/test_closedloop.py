@@ -16,7 +16,9 @@ from fuzzyhinf.scenarios import build_scenario
 
 @pytest.fixture(scope="module")
 def trolley():
-    return load_design("design/trolley.json")
+    # the hand formulas below are those of the v1 θ_g law (one shared filter bank); the v2 default
+    # (φ_g = L⁻¹(ξ_g v)) has tests of its own at the end of the file
+    return load_design("design/trolley.json").with_changes({"adaptation": {"g_regressor": "spec"}})
 
 
 def naive_xi(inputs, z):
@@ -322,3 +324,30 @@ def test_filtered_product_regressor_in_the_loop(trolley):
     np.testing.assert_allclose(ds[sl["zf"]], Af[0, 0] * s[sl["zf"]] + Bf[0, 0] * xi, rtol=1e-12, atol=1e-12)
     # inside the bounds: θ_g' = −γ2 ẽ1 φ_g with φ_g = C_f z_g (no further factor v)
     np.testing.assert_allclose(ds[sl["theta_g"]], -2.0 * et1 * Cf[0, 0] * s[sl["zg"]], rtol=1e-12, atol=1e-12)
+
+
+def test_step_projection_retraction_against_hand_values():
+    # spec v2 §6 on small vectors, the expected values solved by hand (sympy for the root):
+    # θ_f = (6, 8), M_f = 5 -> (3, 4); θ_g = (3, 4, 0.1), ε = 0.5 on all, M_g = 5:
+    # floor -> (3, 4, 0.5), |.|² = 25.25 > 25; b = (.5, .5, .5), w = (2.5, 3.5, 0),
+    # |b + r w|² = 25  <=>  18.5 r² + 6 r − 24.25 = 0, larger root r = (−6 + √1830.5)/37
+    import casadi as ca
+    import sympy
+    from fuzzyhinf.closedloop import step_projection
+    thf, thg = ca.SX.sym("thf", 2), ca.SX.sym("thg", 3)
+    par = {"M_f": ca.SX.sym("Mf"), "M_g": ca.SX.sym("Mg"), "epsilon": ca.SX.sym("eps")}
+    out = step_projection(thf, thg, [0, 1, 2], par)
+    fun = ca.Function("proj", [thf, thg, par["M_f"], par["M_g"], par["epsilon"]], list(out))
+    f, g = (np.array(o).ravel() for o in fun([6, 8], [3, 4, 0.1], 5, 5, 0.5))
+    np.testing.assert_allclose(f, [3, 4], rtol=1e-15)
+    r = float((-6 + sympy.sqrt(sympy.Rational("1830.5"))) / 37)
+    np.testing.assert_allclose(g, [0.5 + 2.5 * r, 0.5 + 3.5 * r, 0.5], rtol=1e-14)
+    assert abs(np.linalg.norm(g) - 5) < 1e-14
+    # inside every set nothing moves; the ε floor alone when the norm is fine
+    f, g = (np.array(o).ravel() for o in fun([0.3, 0.4], [1, 1, 0.2], 5, 5, 0.5))
+    np.testing.assert_array_equal(f, [0.3, 0.4])
+    np.testing.assert_array_equal(g, [1, 1, 0.5])
+    # only the listed components are floored (the competitor's constant terms, spec §11)
+    out = step_projection(thf, thg, [1], par)
+    fun = ca.Function("proj1", [thf, thg, par["M_f"], par["M_g"], par["epsilon"]], list(out))
+    np.testing.assert_array_equal(np.array(fun([0, 0], [-1, 0.1, 0.2], 5, 5, 0.5)[1]).ravel(), [-1, 0.5, 0.2])

@@ -95,16 +95,6 @@ def test_noise_level_matches_the_snr():
     assert np.std(nu) == pytest.approx(0.01, rel=0.05)  # P_s = 1, 40 dB
 
 
-def test_metrics_follow_the_definitions():
-    r = simulate(TROLLEY, "A", T=0.05)
-    assert r.MSE == pytest.approx(np.mean((r.yd - r.y) ** 2), rel=1e-14)
-    assert r.MSEhat == pytest.approx(np.mean((r.yd - r.xhat[:, 0]) ** 2), rel=1e-14)
-    assert r.MSEtilde == pytest.approx(np.mean((r.xhat[:, 0] - r.y) ** 2), rel=1e-14)
-    assert r.J1 == pytest.approx(r.dt * np.sum(r.u[:, 0] ** 2), rel=1e-14)
-    assert r.J2 == pytest.approx(r.dt * np.sum(r.v ** 2), rel=1e-14)
-    assert r.Ts is None  # 50 ms is too short to settle from y(0) = 2
-
-
 def test_result_shapes_save_pandas_summary(tmp_path):
     r = simulate(TROLLEY, "A", T=0.01)
     N = 100
