@@ -12,10 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import control
 import numpy as np
 
 from . import linear, spr
+
+# python-control loads when check_design builds the systems (annotations below are text only).
 from .design import Design, DesignError, to_json_number
 
 __all__ = ["DesignCheck", "check_design", "hurwitz_exact"]

@@ -24,14 +24,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-import jsonschema
 import numpy as np
-import sympy
 
 from .files import atomic_write_text
-from .fuzzy import first_order_constant_indices
-from .linear import paper_to_realizable_gain
-from .spr import as_rational
+from .fuzzy import first_order_constant_indices, rule_count
+
+# jsonschema, sympy (exact numbers, via fuzzyhinf.spr) and fuzzyhinf.linear load on first use,
+# so that ``import fuzzyhinf`` stays light (issue 12, item 4).
 
 __all__ = [
     "FORMAT",
@@ -96,8 +95,49 @@ def _reject_constant(name: str):
     raise DesignError("", name, "finite JSON numbers only (NaN and Infinity are not JSON)")
 
 
+class _ObjectWithDuplicate(dict):
+    """A JSON object in which ``duplicate`` was written more than once (the last value is kept)."""
+
+    duplicate: str = ""
+
+
+def _object_refusing_duplicates(pairs: list) -> dict:
+    """``object_pairs_hook`` of :func:`_loads`: mark an object whose keys repeat."""
+    obj = dict(pairs)
+    if len(obj) == len(pairs):
+        return obj
+    seen = set()
+    for key, _ in pairs:
+        if key in seen:
+            marked = _ObjectWithDuplicate(pairs)
+            marked.duplicate = key
+            return marked
+        seen.add(key)
+    return obj  # pragma: no cover - unreachable (a shorter dict means a repeated key)
+
+
+def _first_duplicate_key(value: Any, path: list) -> list | None:
+    """Path ``[..., key]`` of the first repeated key in a parsed document, or None."""
+    if isinstance(value, _ObjectWithDuplicate):
+        return path + [value.duplicate]
+    children = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, child in children:
+        found = _first_duplicate_key(child, path + [key])
+        if found is not None:
+            return found
+    return None
+
+
 def _loads(text: str) -> Any:
-    return json.loads(text, parse_float=_DecimalText, parse_constant=_reject_constant)
+    """Parse design JSON: decimal text kept, NaN/Infinity and repeated keys refused."""
+    doc = json.loads(text, parse_float=_DecimalText, parse_constant=_reject_constant,
+                     object_pairs_hook=_object_refusing_duplicates)
+    where = _first_duplicate_key(doc, [])
+    if where is not None:
+        raise DesignError(_path(where), where[-1],
+                          "each key once per JSON object (this one is written twice; "
+                          "JSON readers would silently keep only the last value)")
+    return doc
 
 
 def design_schema() -> dict:
@@ -109,7 +149,10 @@ def design_schema() -> dict:
 _VALIDATOR = None
 
 
-def _validator() -> jsonschema.protocols.Validator:
+def _validator():
+    """The (cached) jsonschema validator of :func:`design_schema`."""
+    import jsonschema
+
     global _VALIDATOR
     if _VALIDATOR is None:
         schema = design_schema()
@@ -132,7 +175,8 @@ def _path(parts) -> str:
 _REAL = "a finite number or a string holding a decimal or a ratio such as '0.01' or '1/3'"
 
 
-def _schema_error(err: jsonschema.ValidationError) -> DesignError:
+def _schema_error(err) -> DesignError:
+    """A :class:`DesignError` for a ``jsonschema.ValidationError``."""
     path = _path(err.absolute_path)
     v = err.validator
     if v == "required":
@@ -159,17 +203,27 @@ def _schema_error(err: jsonschema.ValidationError) -> DesignError:
     return DesignError(path, err.instance, err.message)
 
 
-def _exact(value: Any, field: str) -> sympy.Rational:
-    if isinstance(value, bool):
-        raise DesignError(field, value, _REAL)
-    if isinstance(value, _DecimalText):
-        value = value.text
-    if isinstance(value, float) and not math.isfinite(value):
-        raise DesignError(field, value, "a finite number")
+def _exact(value: Any, field: str):
+    """The exact value (sympy Rational) of a design number, read by :func:`fuzzyhinf.spr.as_rational`.
+
+    A JSON number is read from the decimal text it was written as; a value
+    that is not a number is a :class:`DesignError` naming ``field``.
+    """
+    from .spr import as_rational
+
+    text = value.text if isinstance(value, _DecimalText) else value
     try:
-        return as_rational(value, field)
+        exact = as_rational(text, field)
     except (ValueError, TypeError):
         raise DesignError(field, value, _REAL) from None
+    if not math.isfinite(float(exact)):  # e.g. "1e400": exact, but every float use would be inf
+        raise DesignError(field, value, f"a number of magnitude at most {np.finfo(float).max:.4g} (float64)")
+    return exact
+
+
+def _float(value: Any, field: str) -> float:
+    """A design number as float64 (finite: :func:`_exact` refuses magnitudes beyond float64)."""
+    return float(_exact(value, field))
 
 
 def to_json_number(value: Any):
@@ -185,6 +239,8 @@ def to_json_number(value: Any):
         return int(value)
     if isinstance(value, (float, np.floating)):
         return int(value) if float(value).is_integer() and abs(value) < 2**53 else float(value)
+    import sympy
+
     r = sympy.Rational(value) if not isinstance(value, Fraction) else sympy.Rational(value.numerator, value.denominator)
     if r.q == 1:
         return int(r.p)
@@ -276,9 +332,12 @@ class Design:
         Initial consequents (a scalar means every component).
     M_f, M_g, epsilon : float
         Projection bounds ``|θ_f| ≤ M_f``, ``|θ_g| ≤ M_g``, ``θ_g,i ≥ ε``.
-    g_regressor : {"spec", "filtered_product"}
-        Regressor of the θ_g law: ``(L⁻¹(s) ξ_g)·v`` as spec §6 prints it, or
-        ``L⁻¹(s)(ξ_g v)`` (see docs/simulation.md).
+    g_regressor : {"filtered_product", "spec"}
+        Regressor of the θ_g law (spec §6): ``φ_g = L⁻¹(s)(ξ_g v)``, the v2
+        default, or ``(L⁻¹(s) ξ_g)·v``, the v1 law (``"spec"``).
+    step_projection : bool
+        Retract θ_f and θ_g onto the projection sets after every RK4 step
+        (spec §6, v2 default True; False is the v1 behaviour).
     dt, T : float
         RK4 step and horizon, s.
     x0, xhat0 : ndarray, shape (n,)
@@ -320,6 +379,7 @@ class Design:
     M_g: float
     epsilon: float
     g_regressor: str
+    step_projection: bool
     dt: float
     T: float
     x0: np.ndarray
@@ -350,8 +410,13 @@ class Design:
 
     @property
     def rules(self) -> int:
-        """Number of rules ``M = Π q_j`` of the f̂ partition."""
-        return int(np.prod([fi.sets for fi in self.fuzzy_inputs]))
+        """Number of rules ``M = Π q_j`` of the f̂ partition (:func:`fuzzyhinf.fuzzy.rule_count`)."""
+        return rule_count(self.fuzzy_inputs)
+
+    @property
+    def rules_g(self) -> int:
+        """Number of rules of the ĝ partition (``fuzzy.g_inputs`` when given, else :attr:`rules`)."""
+        return rule_count(self.g_inputs) if self.g_inputs is not None else self.rules
 
     @property
     def _entries_per_rule(self) -> int:
@@ -367,8 +432,20 @@ class Design:
     @property
     def theta_g_size(self) -> int:
         """Length of θ_g: like :attr:`regressor_size`, over ``fuzzy.g_inputs`` when given."""
-        inputs = self.g_inputs if self.g_inputs is not None else self.fuzzy_inputs
-        return int(np.prod([fi.sets for fi in inputs])) * self._entries_per_rule
+        return self.rules_g * self._entries_per_rule
+
+    @property
+    def state_count(self) -> int:
+        """Length of the closed loop's state column (the layout of ``fuzzyhinf.closedloop.ClosedLoop``).
+
+        ``x`` (n), ``x̂`` (n), ``ū`` (m), ``θ_f``, ``θ_g``, and the ``n − 1``
+        states of ``1/L(s)`` per component of ``ξ_f``, plus per component of
+        the ĝ regressor when it has its own filter bank (a separate
+        ``fuzzy.g_inputs`` or ``g_regressor = "filtered_product"``, spec §6).
+        """
+        own_g_bank = self.g_inputs is not None or self.g_regressor == "filtered_product"
+        filters = (self.n - 1) * (self.regressor_size + (self.theta_g_size if own_g_bank else 0))
+        return 2 * self.n + self.m + self.regressor_size + self.theta_g_size + filters
 
     def _constant_entries(self, size: int) -> np.ndarray:
         """Indices of the constant-term entries of a θ of length ``size`` (every entry for the
@@ -430,7 +507,22 @@ def _merge(doc: dict, changes: Mapping) -> None:
             doc[k] = copy.deepcopy(v)
 
 
+#: Largest number of rules ``M = Π q_j`` a partition (of f̂ or of ĝ) may have, and largest
+#: closed-loop state count (:attr:`Design.state_count`).  The closed loop is one CasADi
+#: expression compiled to C whose size grows with both: 2187 rules (13 129 states) take about
+#: 2 min and 1.5 GB to compile on 2 cores (docs/design-files.md).  Larger designs are refused
+#: before anything is built.
+MAX_RULES = 2187
+MAX_STATES = 15_000
+
+#: Largest number of RK4 steps ``round(T/dt)`` a design may ask for: beyond 2**53 the step
+#: counter and ``t = k·dt`` are no longer exact in float64.  (The grid points and memory of an
+#: actual run are limited by :func:`fuzzyhinf.simulate`.)
+MAX_STEPS = 2**53
+
+
 def _vector(doc: dict, path: list, length: int | None, what: str) -> tuple:
+    """The exact entries of the list at ``path`` (of ``length`` entries when given)."""
     value = doc
     for p in path:
         value = value[p]
@@ -440,32 +532,208 @@ def _vector(doc: dict, path: list, length: int | None, what: str) -> tuple:
     return tuple(_exact(v, f"{name}[{i}]") for i, v in enumerate(value))
 
 
-def _positive(value: Any, name: str, *, allow_zero: bool = False) -> sympy.Rational:
+def _float_vector(doc: dict, path: list, length: int, what: str) -> np.ndarray:
+    """:func:`_vector` as float64, shape (length,), each entry finite."""
+    name = _path(path)
+    values = _vector(doc, path, length, what)
+    return np.array([_float(v, f"{name}[{i}]") for i, v in enumerate(values)])
+
+
+def _positive(value: Any, name: str, *, allow_zero: bool = False):
+    """The exact value of a number that must be > 0 (>= 0 with ``allow_zero``)."""
     r = _exact(value, name)
     if r < 0 or (r == 0 and not allow_zero):
         raise DesignError(name, value, "a number >= 0" if allow_zero else "a number > 0")
     return r
 
 
+def _positive_float(value: Any, name: str) -> float:
+    """A number > 0 as a finite float64 that is > 0 too (``"1e-400"`` would round to 0)."""
+    _positive(value, name)
+    x = _float(value, name)
+    if x <= 0:
+        raise DesignError(name, value, f"a number > 0 of magnitude at least {np.finfo(float).tiny:.4g} (float64)")
+    return x
+
+
 def _fuzzy_inputs(items: list, base: str) -> tuple:
+    """The :class:`FuzzyInput` of each entry of ``fuzzy.inputs`` (or ``fuzzy.g_inputs``)."""
     out = []
     for i, item in enumerate(items):
         name = f"{base}[{i}]"
-        lo = float(_exact(item["range"][0], f"{name}.range[0]"))
-        hi = float(_exact(item["range"][1], f"{name}.range[1]"))
+        lo = _float(item["range"][0], f"{name}.range[0]")
+        hi = _float(item["range"][1], f"{name}.range[1]")
         if not hi > lo and item["sets"] > 1:
             raise DesignError(f"{name}.range", item["range"], "[lo, hi] with lo < hi")
-        width = float(_positive(item["width"], f"{name}.width"))
+        width = _positive_float(item["width"], f"{name}.width")
         out.append(FuzzyInput(item["name"], lo, hi, int(item["sets"]), width))
     return tuple(out)
 
 
-def _theta0(value: Any, rules: int, name: str):
+def _partitions(doc: dict, kind: str) -> tuple:
+    """``(fuzzy_inputs, g_inputs)`` (``g_inputs`` None when absent), each of the right length and size."""
+    n, m, fz = int(doc["n"]), int(doc["m"]), doc["fuzzy"]
+    want = n if kind == "oiaftsfc" else n + m
+    what = ("the competitor's antecedents x̂1..x̂n" if kind == "oiaftsfc"
+            else "z = (x̂1..x̂n, u, ..., u^(m-1)), n + m inputs")
+    out = []
+    for key in ("inputs", "g_inputs"):
+        if key not in fz:
+            out.append(None)
+            continue
+        inputs = _fuzzy_inputs(fz[key], f"fuzzy.{key}")
+        if len(inputs) != want:
+            raise DesignError(f"fuzzy.{key}", [fi.name for fi in inputs], f"{want} inputs ({what})")
+        out.append(inputs)
+    return tuple(out)
+
+
+def _state_count(n: int, m: int, entries_per_rule: int, rules_f: int, rules_g: int,
+                 own_g_bank: bool) -> int:
+    """Closed-loop state count (see :attr:`Design.state_count`), exact for any rule counts."""
+    size_f, size_g = rules_f * entries_per_rule, rules_g * entries_per_rule
+    return 2 * n + m + size_f + size_g + (n - 1) * (size_f + (size_g if own_g_bank else 0))
+
+
+def _check_rule_count(doc: dict, kind: str, fuzzy_inputs: tuple, g_inputs: tuple | None) -> None:
+    """Refuse a partition of more than :data:`MAX_RULES` rules, before anything is allocated."""
+    n, m = int(doc["n"]), int(doc["m"])
+    rules_f = rule_count(fuzzy_inputs)
+    rules_g = rule_count(g_inputs) if g_inputs is not None else rules_f
+    product = doc["adaptation"].get("g_regressor", "filtered_product") == "filtered_product"
+    states = _state_count(n, m, (n + m + 1) if kind == "oiaftsfc" else 1, rules_f, rules_g,
+                          g_inputs is not None or product)
+    if max(rules_f, rules_g) <= MAX_RULES and states <= MAX_STATES:
+        return
+    key = "g_inputs" if g_inputs is not None and rules_g >= rules_f else "inputs"
+    inputs = g_inputs if key == "g_inputs" else fuzzy_inputs
+    sets = [fi.sets for fi in inputs]
+    raise DesignError(f"fuzzy.{key}", {"sets": sets},
+                      f"at most MAX_RULES = {MAX_RULES} rules and MAX_STATES = {MAX_STATES} closed-loop "
+                      f"states (this grid has {' × '.join(map(str, sets))} = {rule_count(inputs)} rules, "
+                      f"a closed loop of {states} states, too large to compile); use fewer sets or fewer inputs")
+
+
+def _theta0(value: Any, size: int, name: str):
+    """An initial θ: a float, or for a list an array of ``size`` entries."""
     if isinstance(value, list):
-        if len(value) != rules:
-            raise DesignError(name, value, f"a number or a list of M = {rules} numbers (one per rule)")
-        return np.array([float(_exact(v, f"{name}[{i}]")) for i, v in enumerate(value)])
-    return float(_exact(value, name))
+        if len(value) != size:
+            raise DesignError(name, value, f"a number or a list of M = {size} numbers (one per rule)")
+        return np.array([_float(v, f"{name}[{i}]") for i, v in enumerate(value)])
+    return _float(value, name)
+
+
+def _q0_matrix(Q0: Any, n: int) -> np.ndarray:
+    """``controller.Q0`` as a symmetric positive definite (n, n) array (identity when null)."""
+    if Q0 is None:
+        return np.eye(n)
+    if len(Q0) != n or any(len(row) != n for row in Q0):
+        raise DesignError("controller.Q0", Q0, f"null or an {n}×{n} matrix (list of {n} rows)")
+    Q0m = np.array([[_float(x, f"controller.Q0[{i}][{j}]") for j, x in enumerate(row)]
+                    for i, row in enumerate(Q0)])
+    if not np.allclose(Q0m, Q0m.T, rtol=0, atol=1e-12 * max(1.0, np.abs(Q0m).max())):
+        raise DesignError("controller.Q0", Q0, "a symmetric matrix")
+    if np.linalg.eigvalsh(Q0m).min() <= 0:
+        raise DesignError("controller.Q0", Q0, "a positive definite matrix")
+    return Q0m
+
+
+def _controller_fields(doc: dict) -> dict:
+    """The :class:`Design` fields read from ``controller`` (gains exact; K0 made realisable, spec §5)."""
+    from .linear import paper_to_realizable_gain
+
+    n, ctl = int(doc["n"]), doc["controller"]
+    K = _vector(doc, ["controller", "K"], n, "K = (k_n, ..., k_1), one per state")
+    K0w = _vector(doc, ["controller", "K0"], n, "K0, one per state")
+    convention = ctl.get("observer_convention", "realizable")
+    return dict(
+        kind=ctl.get("kind", "ohinf"), K=K, K0_written=K0w, observer_convention=convention,
+        observer_gain=paper_to_realizable_gain(K, K0w) if convention == "paper" else K0w,
+        observer_form=ctl.get("observer_form", "error"),
+        alpha=_positive(ctl["alpha"], "controller.alpha"), lam=_positive(ctl["lambda"], "controller.lambda"),
+        gamma=tuple(_positive(g, f"controller.gamma[{i}]") for i, g in enumerate(ctl["gamma"])),
+        Q0=_q0_matrix(ctl.get("Q0"), n), compensation=bool(ctl.get("compensation", True)),
+    )
+
+
+def _adaptation_fields(ad: dict, size_f: int, size_g: int) -> dict:
+    """The :class:`Design` fields read from ``adaptation`` (spec §6; v2 defaults)."""
+    return dict(
+        theta_f0=_theta0(ad["theta_f0"], size_f, "adaptation.theta_f0"),
+        theta_g0=_theta0(ad["theta_g0"], size_g, "adaptation.theta_g0"),
+        M_f=_positive_float(ad["M_f"], "adaptation.M_f"), M_g=_positive_float(ad["M_g"], "adaptation.M_g"),
+        epsilon=_positive_float(ad["epsilon"], "adaptation.epsilon"),
+        g_regressor=ad.get("g_regressor", "filtered_product"),
+        step_projection=bool(ad.get("step_projection", True)),
+    )
+
+
+def _reference(sim: dict) -> dict:
+    """``simulation.reference`` with float values (a step of 1 when absent)."""
+    reference = dict(sim.get("reference", {"kind": "step", "value": 1}))
+    for key in list(reference):
+        if key != "kind":
+            reference[key] = _float(reference[key], f"simulation.reference.{key}")
+    if reference["kind"] == "step":
+        reference.setdefault("value", 1.0)
+    for key in {"step": ("value",), "sine": ("amplitude", "omega")}[reference["kind"]]:
+        if key not in reference:
+            raise DesignError(f"simulation.reference.{key}", None,
+                              f"a number (required for a {reference['kind']} reference)")
+    return reference
+
+
+def _simulation_fields(doc: dict) -> dict:
+    """The :class:`Design` fields read from ``simulation`` (horizon and step checked)."""
+    n, m, sim = int(doc["n"]), int(doc["m"]), doc["simulation"]
+    dt = _positive_float(sim["dt"], "simulation.dt")
+    T = _positive_float(sim["T"], "simulation.T")
+    if T < dt:
+        raise DesignError("simulation.T", sim["T"], f"a horizon of at least one step dt = {dt}")
+    if T / dt > MAX_STEPS:
+        raise DesignError("simulation.T", sim["T"], f"at most MAX_STEPS = 2**53 RK4 steps of dt = {dt:g} s "
+                          f"(T/dt = {T / dt:.4g})")
+    return dict(
+        dt=dt, T=T,
+        x0=_float_vector(doc, ["simulation", "x0"], n, "the initial plant state x(0)"),
+        xhat0=_float_vector(doc, ["simulation", "xhat0"], n, "the initial observer state x̂(0)"),
+        u0=(_float_vector(doc, ["simulation", "u0"], m, "the initial (u, ..., u^(m-1))")
+            if "u0" in sim else np.zeros(m)),
+        reference=_reference(sim),
+        divergence_bound=_positive_float(sim.get("divergence_bound", 1e6), "simulation.divergence_bound"),
+    )
+
+
+def _checked_cases(doc: dict) -> dict:
+    """A copy of ``cases`` (spec §8) after checking every number in it."""
+    cases = doc.get("cases", {})
+    for cname, params in cases.items():
+        for key, value in params.items():
+            if key != "on_loss":
+                _float(value, f"cases.{cname}.{key}")
+    if "data_loss" in cases:
+        p = _exact(cases["data_loss"]["arrival_probability"], "cases.data_loss.arrival_probability")
+        if not 0 <= p <= 1:
+            raise DesignError("cases.data_loss.arrival_probability", cases["data_loss"]["arrival_probability"],
+                              "a probability in [0, 1]")
+    if "sensitivity" in cases:
+        _positive(cases["sensitivity"]["factor"], "cases.sensitivity.factor")
+    return copy.deepcopy(cases)
+
+
+def _validated_document(document: Any) -> dict:
+    """A deep copy of ``document`` that satisfies the JSON Schema (else the best :class:`DesignError`)."""
+    import jsonschema
+
+    if not isinstance(document, Mapping):
+        raise DesignError("", document, "a JSON object (a design document)")
+    doc = copy.deepcopy(dict(document))
+    _check_finite(doc, [])
+    errors = sorted(_validator().iter_errors(doc),
+                    key=lambda e: (len(list(e.absolute_path)), list(map(str, e.absolute_path))))
+    if errors:
+        raise _schema_error(jsonschema.exceptions.best_match(errors))
+    return doc
 
 
 def parse_design(document: Mapping, source: str | None = None) -> Design:
@@ -484,116 +752,43 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
         On the first violation found, naming the field, the value and what
         was expected.
     """
-    if not isinstance(document, Mapping):
-        raise DesignError("", document, "a JSON object (a design document)")
-    doc = copy.deepcopy(dict(document))
-    _check_finite(doc, [])
-    errors = sorted(_validator().iter_errors(doc), key=lambda e: (len(list(e.absolute_path)), list(map(str, e.absolute_path))))
-    if errors:
-        best = jsonschema.exceptions.best_match(errors)
-        raise _schema_error(best)
-
+    doc = _validated_document(document)
     n, m = int(doc["n"]), int(doc["m"])
-    ctl = doc["controller"]
-    kind = ctl.get("kind", "ohinf")
-    K = _vector(doc, ["controller", "K"], n, "K = (k_n, ..., k_1), one per state")
-    K0w = _vector(doc, ["controller", "K0"], n, "K0, one per state")
-    convention = ctl.get("observer_convention", "realizable")
-    if convention == "paper":
-        K0 = paper_to_realizable_gain(K, K0w)
-    else:
-        K0 = K0w
-    alpha = _positive(ctl["alpha"], "controller.alpha")
-    lam = _positive(ctl["lambda"], "controller.lambda")
-    gamma = tuple(_positive(g, f"controller.gamma[{i}]") for i, g in enumerate(ctl["gamma"]))
-    Q0 = ctl.get("Q0")
-    if Q0 is None:
-        Q0m = np.eye(n)
-    else:
-        if len(Q0) != n or any(len(row) != n for row in Q0):
-            raise DesignError("controller.Q0", Q0, f"null or an {n}×{n} matrix (list of {n} rows)")
-        Q0m = np.array([[float(_exact(x, f"controller.Q0[{i}][{j}]")) for j, x in enumerate(row)]
-                        for i, row in enumerate(Q0)])
-        if not np.allclose(Q0m, Q0m.T, rtol=0, atol=1e-12 * max(1.0, np.abs(Q0m).max())):
-            raise DesignError("controller.Q0", Q0, "a symmetric matrix")
-        if np.linalg.eigvalsh(Q0m).min() <= 0:
-            raise DesignError("controller.Q0", Q0, "a positive definite matrix")
-
-    fz = doc["fuzzy"]
-    fuzzy_inputs = _fuzzy_inputs(fz["inputs"], "fuzzy.inputs")
-    g_inputs = _fuzzy_inputs(fz["g_inputs"], "fuzzy.g_inputs") if "g_inputs" in fz else None
-    want = n if kind == "oiaftsfc" else n + m
-    what = ("the competitor's antecedents x̂1..x̂n" if kind == "oiaftsfc"
-            else "z = (x̂1..x̂n, u, ..., u^(m-1)), n + m inputs")
-    if len(fuzzy_inputs) != want:
-        raise DesignError("fuzzy.inputs", [fi.name for fi in fuzzy_inputs], f"{want} inputs ({what})")
-    if g_inputs is not None and len(g_inputs) != want:
-        raise DesignError("fuzzy.g_inputs", [fi.name for fi in g_inputs], f"{want} inputs ({what})")
-    rules = int(np.prod([fi.sets for fi in fuzzy_inputs]))
-    rules_g = int(np.prod([fi.sets for fi in (g_inputs or fuzzy_inputs)]))
-    if kind == "oiaftsfc":
-        rules, rules_g = rules * (n + m + 1), rules_g * (n + m + 1)
-
-    ad = doc["adaptation"]
-    theta_f0 = _theta0(ad["theta_f0"], rules, "adaptation.theta_f0")
-    theta_g0 = _theta0(ad["theta_g0"], rules_g, "adaptation.theta_g0")
-    M_f = float(_positive(ad["M_f"], "adaptation.M_f"))
-    M_g = float(_positive(ad["M_g"], "adaptation.M_g"))
-    eps = float(_positive(ad["epsilon"], "adaptation.epsilon"))
-    if eps >= M_g:
-        raise DesignError("adaptation.epsilon", ad["epsilon"], f"a lower bound ε < M_g = {M_g}")
-
-    sim = doc["simulation"]
-    dt = float(_positive(sim["dt"], "simulation.dt"))
-    T = float(_positive(sim["T"], "simulation.T"))
-    if T < dt:
-        raise DesignError("simulation.T", sim["T"], f"a horizon of at least one step dt = {dt}")
-    x0 = np.array([float(v) for v in _vector(doc, ["simulation", "x0"], n, "the initial plant state x(0)")])
-    xhat0 = np.array([float(v) for v in _vector(doc, ["simulation", "xhat0"], n, "the initial observer state x̂(0)")])
-    if "u0" in sim:
-        u0 = np.array([float(v) for v in _vector(doc, ["simulation", "u0"], m, "the initial (u, ..., u^(m-1))")])
-    else:
-        u0 = np.zeros(m)
-    reference = dict(sim.get("reference", {"kind": "step", "value": 1}))
-    ref_fields = {"step": ("value",), "sine": ("amplitude", "omega")}[reference["kind"]]
-    for key in list(reference):
-        if key != "kind":
-            reference[key] = float(_exact(reference[key], f"simulation.reference.{key}"))
-    for key in ref_fields:
-        if key not in reference:
-            if reference["kind"] == "step" and key == "value":
-                reference["value"] = 1.0
-            else:
-                raise DesignError(f"simulation.reference.{key}", None,
-                                  f"a number (required for a {reference['kind']} reference)")
-    bound = float(_positive(sim.get("divergence_bound", 1e6), "simulation.divergence_bound"))
-
-    cases = doc.get("cases", {})
-    for cname, params in cases.items():
-        for key, value in params.items():
-            if key != "on_loss":
-                _exact(value, f"cases.{cname}.{key}")
-    if "data_loss" in cases:
-        p = _exact(cases["data_loss"]["arrival_probability"], "cases.data_loss.arrival_probability")
-        if not 0 <= p <= 1:
-            raise DesignError("cases.data_loss.arrival_probability", cases["data_loss"]["arrival_probability"],
-                              "a probability in [0, 1]")
-    if "sensitivity" in cases:
-        _positive(cases["sensitivity"]["factor"], "cases.sensitivity.factor")
-
+    ctl = _controller_fields(doc)
+    fuzzy_inputs, g_inputs = _partitions(doc, ctl["kind"])
+    _check_rule_count(doc, ctl["kind"], fuzzy_inputs, g_inputs)
+    per_rule = (n + m + 1) if ctl["kind"] == "oiaftsfc" else 1
+    size_f = rule_count(fuzzy_inputs) * per_rule
+    size_g = (rule_count(g_inputs) if g_inputs is not None else rule_count(fuzzy_inputs)) * per_rule
     design = Design(
         name=doc["name"], plant_model=doc["plant"]["model"],
-        plant_params={k: float(_exact(v, f"plant.params.{k}")) for k, v in doc["plant"].get("params", {}).items()},
-        n=n, m=m, kind=kind, K=K, K0_written=K0w, observer_convention=convention, observer_gain=K0,
-        observer_form=ctl.get("observer_form", "error"), alpha=alpha, lam=lam, gamma=gamma, Q0=Q0m,
-        compensation=bool(ctl.get("compensation", True)), fuzzy_inputs=fuzzy_inputs, g_inputs=g_inputs,
-        theta_f0=theta_f0, theta_g0=theta_g0, M_f=M_f, M_g=M_g, epsilon=eps,
-        g_regressor=ad.get("g_regressor", "spec"), dt=dt, T=T,
-        x0=x0, xhat0=xhat0, u0=u0, reference=reference, divergence_bound=bound, cases=copy.deepcopy(cases),
-        document=doc, source=source,
+        plant_params={k: _float(v, f"plant.params.{k}") for k, v in doc["plant"].get("params", {}).items()},
+        n=n, m=m, **ctl, fuzzy_inputs=fuzzy_inputs, g_inputs=g_inputs,
+        **_adaptation_fields(doc["adaptation"], size_f, size_g), **_simulation_fields(doc),
+        cases=_checked_cases(doc), document=doc, source=source,
     )
-    _check_initial_parameters(design, ad)
+    _check_epsilon_inside_ball(design, doc["adaptation"])
+    _check_initial_parameters(design, doc["adaptation"])
     return design
+
+
+def _check_epsilon_inside_ball(design: Design, ad: Mapping) -> None:
+    """The set ``{θ_g : θ_g,i ≥ ε on the ε components, |θ_g| ≤ M_g}`` must have an interior (spec §6).
+
+    With ``b`` holding ε on the components the ε rule applies to
+    (:meth:`Design.epsilon_indices`) and 0 elsewhere, the step projection
+    needs ``|b| = ε·sqrt(count) < M_g``; compared exactly, as
+    ``ε² · count < M_g²`` on the numbers as written.
+    """
+    count = int(design.epsilon_indices().size)
+    eps, M_g = _exact(ad["epsilon"], "adaptation.epsilon"), _exact(ad["M_g"], "adaptation.M_g")
+    if eps * eps * count < M_g * M_g:
+        return
+    raise DesignError("adaptation.epsilon", ad["epsilon"],
+                      f"ε·sqrt({count}) < adaptation.M_g = {design.M_g:g}: the vector b holding ε on the "
+                      f"{count} components of θ_g the ε rule applies to has |b| = "
+                      f"{design.epsilon * math.sqrt(count):.6g}, which must lie strictly inside the M_g ball "
+                      "(spec §6); lower epsilon or raise M_g")
 
 
 def _check_initial_parameters(design: Design, ad: Mapping) -> None:

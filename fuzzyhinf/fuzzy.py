@@ -28,14 +28,15 @@ the formula above and costs ``Σ q_j`` exponentials instead of ``M``.
 The expressions are written once, as CasADi SX (:func:`basis_sx`,
 :func:`first_order_regressor_sx`); :func:`basis_function` wraps them in a
 ``casadi.Function`` and :func:`evaluate_basis` evaluates that Function on
-NumPy arrays (one point or a batch).
+NumPy arrays (one point or a batch).  CasADi is imported by those functions
+when first called, so this module (and ``import fuzzyhinf``) stays light.
 """
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Sequence
 
-import casadi as ca
 import numpy as np
 
 __all__ = [
@@ -69,8 +70,23 @@ def set_centres(fuzzy_input) -> np.ndarray:
 
 
 def rule_count(inputs: Sequence) -> int:
-    """Number of rules ``M = Π q_j`` of the full grid."""
-    return int(np.prod([int(fi.sets) for fi in inputs]))
+    """Number of rules ``M = Π q_j`` of the full grid.
+
+    The one rule-count function of the package.  The product is an exact
+    Python integer, so it cannot overflow (18 inputs of 50 sets give
+    ``50**18``, which an int64 product would wrap).
+
+    Parameters
+    ----------
+    inputs : sequence of FuzzyInput
+        Any objects with an integer ``sets``.
+
+    Returns
+    -------
+    int
+        ``Π_j q_j`` (1 for an empty partition).
+    """
+    return math.prod(int(fi.sets) for fi in inputs)
 
 
 def rule_centres(inputs: Sequence) -> np.ndarray:
@@ -99,6 +115,8 @@ def basis_sx(z, inputs: Sequence) -> ca.SX:
         ``ξ_l(z) ≥ 0`` with ``Σ_l ξ_l = 1``, computed without 0/0 anywhere
         (see the module docstring).
     """
+    import casadi as ca
+
     z = ca.SX(z)
     if z.numel() != len(inputs):
         raise ValueError(f"z has {z.numel()} entries, the partition has {len(inputs)} inputs")
@@ -128,6 +146,8 @@ def basis_sx(z, inputs: Sequence) -> ca.SX:
 
 def basis_function(inputs: Sequence, name: str = "xi") -> ca.Function:
     """``casadi.Function`` ``z (d) -> xi (M)`` built from :func:`basis_sx`."""
+    import casadi as ca
+
     z = ca.SX.sym("z", len(inputs))
     return ca.Function(name, [z], [basis_sx(z, inputs)], ["z"], ["xi"])
 
@@ -179,6 +199,8 @@ def first_order_regressor_sx(xhat, ubar, inputs: Sequence) -> ca.SX:
     inputs : sequence of FuzzyInput, length n
         Partition of the x̂ antecedents.
     """
+    import casadi as ca
+
     xhat = ca.SX(xhat)
     ubar = ca.SX(ubar)
     xi = basis_sx(xhat, inputs)
@@ -189,6 +211,8 @@ def first_order_regressor_sx(xhat, ubar, inputs: Sequence) -> ca.SX:
 
 def first_order_regressor_function(inputs: Sequence, m: int, name: str = "phi") -> ca.Function:
     """``casadi.Function`` ``(xhat (n), ubar (m)) -> phi (3^n (n+m+1))``."""
+    import casadi as ca
+
     n = len(inputs)
     xhat = ca.SX.sym("xhat", n)
     ubar = ca.SX.sym("ubar", m)

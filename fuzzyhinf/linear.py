@@ -17,14 +17,18 @@ Conventions (spec notation)
   ``A2 = A0 - K0 Cᵀ`` with ``det(sI - A2) = s^n + K0[0] s^(n-1) + ... + K0[n-1]``.
 * A gain printed in the paper's convention (``A2 = A1 - K0 Cᵀ``) is converted
   by :func:`paper_to_realizable_gain`.
+
+Each matrix is defined once, entry by entry on exact numbers
+(:func:`state_feedback_matrix`, :func:`observer_matrix`,
+:func:`paper_observer_matrix`); ``exact=True`` returns the sympy Matrix,
+otherwise its float64 array.  python-control and SciPy are imported by the
+functions that need them.
 """
 from __future__ import annotations
 
 from typing import Sequence
 
-import control
 import numpy as np
-import scipy.linalg
 import sympy
 
 from .spr import as_rational, filter_polynomial_coefficients
@@ -65,51 +69,71 @@ def output_vector(n: int) -> np.ndarray:
     return c
 
 
-def _as_float_vector(values: Sequence, name: str) -> np.ndarray:
-    v = np.array([float(as_rational(x, name)) for x in values], dtype=float)
-    return v
+def _exact_vector(values: Sequence, name: str) -> list:
+    """``values`` as exact Rationals (:func:`fuzzyhinf.spr.as_rational`), named ``name[i]`` in errors."""
+    return [as_rational(x, f"{name}[{i}]") for i, x in enumerate(values)]
 
 
-def state_feedback_matrix(K: Sequence) -> np.ndarray:
+def _matrix(entries: list, exact: bool):
+    """A square matrix from exact ``entries`` (list of rows): sympy Matrix or float64 array."""
+    if exact:
+        return sympy.Matrix(entries)
+    return np.array([[float(x) for x in row] for row in entries], dtype=float)
+
+
+def state_feedback_matrix(K: Sequence, exact: bool = False):
     """State-feedback matrix ``A1 = A0 - B Kᵀ`` (paper eq. 3).
 
     Parameters
     ----------
     K : sequence of n numbers
         Feedback gain ``K = (k_n, ..., k_1)``.
+    exact : bool, default False
+        Return a sympy Matrix of Rationals instead of float64.
 
     Returns
     -------
-    ndarray, shape (n, n)
+    ndarray or sympy.Matrix, shape (n, n)
+        Ones on the superdiagonal, last row ``-Kᵀ``.
     """
-    k = _as_float_vector(K, "K")
-    n = k.size
-    return shift_matrix(n) - input_vector(n) @ k.reshape(1, n)
+    k = _exact_vector(K, "K")
+    n = len(k)
+    entries = [[(1 if j == i + 1 else 0) - (k[j] if i == n - 1 else 0) for j in range(n)] for i in range(n)]
+    return _matrix(entries, exact)
 
 
-def observer_matrix(K0: Sequence) -> np.ndarray:
+def observer_matrix(K0: Sequence, exact: bool = False):
     """Observer-error matrix ``A2 = A0 - K0 Cᵀ`` for a realisable gain (spec §5).
+
+    The one definition of ``A2`` in the package (the SPR proof, the KYP
+    certificate and the design checks all take it from here).
 
     Parameters
     ----------
     K0 : sequence of n numbers
         Realisable observer gain.
+    exact : bool, default False
+        Return a sympy Matrix of Rationals instead of float64.
 
     Returns
     -------
-    ndarray, shape (n, n)
+    ndarray or sympy.Matrix, shape (n, n)
         Observer canonical form: first column ``-K0``, ones on the superdiagonal.
     """
-    k0 = _as_float_vector(K0, "K0")
-    n = k0.size
-    return shift_matrix(n) - k0.reshape(n, 1) @ output_vector(n).T
+    k0 = _exact_vector(K0, "K0")
+    n = len(k0)
+    entries = [[(1 if j == i + 1 else 0) - (k0[i] if j == 0 else 0) for j in range(n)] for i in range(n)]
+    return _matrix(entries, exact)
 
 
-def paper_observer_matrix(K: Sequence, K0_printed: Sequence) -> np.ndarray:
-    """The matrix printed in the paper, ``A1 - K0 Cᵀ`` (not realisable, spec §5)."""
-    k0 = _as_float_vector(K0_printed, "K0")
-    n = k0.size
-    return state_feedback_matrix(K) - k0.reshape(n, 1) @ output_vector(n).T
+def paper_observer_matrix(K: Sequence, K0_printed: Sequence, exact: bool = False):
+    """The matrix printed in the paper, ``A1 - K0 Cᵀ`` (not realisable, spec §5), shape (n, n)."""
+    A1 = state_feedback_matrix(K, exact=True)
+    k0 = _exact_vector(K0_printed, "K0")
+    if len(k0) != A1.rows:
+        raise ValueError(f"K0 has {len(k0)} entries, expected n = {A1.rows} like K")
+    entries = [[A1[i, j] - (k0[i] if j == 0 else 0) for j in range(A1.cols)] for i in range(A1.rows)]
+    return _matrix(entries, exact)
 
 
 def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
@@ -137,24 +161,20 @@ def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
     >>> paper_to_realizable_gain([1000, 60], [1, 2])
     (61, 1062)
     """
-    k = [as_rational(x, "K") for x in K]
-    k0 = [as_rational(x, "K0") for x in K0_printed]
-    n = len(k)
-    if len(k0) != n:
-        raise ValueError(f"K0 has {len(k0)} entries, expected n = {n} like K")
-    A = sympy.zeros(n, n)
-    for i in range(n - 1):
-        A[i, i + 1] = 1
-    for j in range(n):
-        A[n - 1, j] -= k[j]
-        A[j, 0] -= k0[j]
+    A = paper_observer_matrix(K, K0_printed, exact=True)
     s = sympy.Symbol("s")
     coeffs = sympy.Poly(A.charpoly(s).as_expr(), s).all_coeffs()
     return tuple(sympy.Rational(c) for c in coeffs[1:])
 
 
 def filter_vector(alpha, n: int) -> np.ndarray:
-    """``B_c`` of spec §6: coefficients of ``L(s) = (s + α)^(n-1)``, shape (n, 1)."""
+    """``B_c`` of spec §6 as float64, shape (n, 1).
+
+    The coefficients of ``L(s) = (s + α)^(n-1)`` in descending powers, each
+    the float64 nearest to the exact value of
+    :func:`fuzzyhinf.spr.filter_polynomial_coefficients` (their one
+    definition).
+    """
     return np.array([float(c) for c in filter_polynomial_coefficients(alpha, n)]).reshape(n, 1)
 
 
@@ -172,6 +192,8 @@ def compensation_matrix(A1: np.ndarray, Q0: np.ndarray | None = None) -> np.ndar
     -------
     ndarray, shape (n, n), symmetric
     """
+    import scipy.linalg
+
     A1 = np.asarray(A1, dtype=float)
     n = A1.shape[0]
     Q0 = np.eye(n) if Q0 is None else np.asarray(Q0, dtype=float)
@@ -218,22 +240,26 @@ def error_loop_matrix(A1, A2, K0, P0, lam, form: str, compensation: bool = True)
     return np.vstack([top, bottom])
 
 
-def closed_loop_system(K: Sequence) -> control.StateSpace:
+def closed_loop_system(K: Sequence):
     """Ideal tracking-error dynamics ``e' = A1 e`` as a python-control system.
 
     Returns ``StateSpace(A1, B, Cᵀ, 0)``; its poles are the roots of
     ``s^n + k_1 s^(n-1) + ... + k_n``.
     """
+    import control
+
     A1 = state_feedback_matrix(K)
     n = A1.shape[0]
     return control.ss(A1, input_vector(n), output_vector(n).T, 0)
 
 
-def observer_error_system(K0: Sequence) -> control.StateSpace:
+def observer_error_system(K0: Sequence):
     """Observer-error dynamics ``ẽ' = A2 ẽ + B r`` as ``StateSpace(A2, B, Cᵀ, 0)``.
 
     Its transfer function is ``H(s) = Cᵀ (sI - A2)⁻¹ B = 1/det(sI - A2)``.
     """
+    import control
+
     A2 = observer_matrix(K0)
     n = A2.shape[0]
     return control.ss(A2, input_vector(n), output_vector(n).T, 0)

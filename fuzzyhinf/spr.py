@@ -48,6 +48,7 @@ floating-point evidence that must agree with it away from the boundary.
 """
 from __future__ import annotations
 
+import dataclasses
 import decimal
 import fractions
 import math
@@ -130,40 +131,63 @@ def as_rational(value: Any, field: str = "value") -> sympy.Rational:
     """
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value.item()
-    if isinstance(value, (bool, np.bool_)):
-        raise _bad(field, value, "booleans are not numbers here")
-    if isinstance(value, sympy.Basic):
-        if isinstance(value, sympy.Rational):
-            return value
-        if isinstance(value, sympy.Float):
-            if not value.is_finite:
-                raise _bad(field, value, "not a finite number")
-            return sympy.Rational(str(value))
-        raise _bad(field, value, "not a rational number")
-    if isinstance(value, numbers.Integral):
-        return sympy.Integer(int(value))
-    if isinstance(value, fractions.Fraction):
-        return sympy.Rational(value.numerator, value.denominator)
-    if isinstance(value, decimal.Decimal):
-        if not value.is_finite():
-            raise _bad(field, value, "not a finite number")
-        f = fractions.Fraction(value)
-        return sympy.Rational(f.numerator, f.denominator)
-    if isinstance(value, (float, np.floating)):
-        x = float(value)
-        if not math.isfinite(x):
-            raise _bad(field, value, "not a finite number")
-        return sympy.Rational(float.__repr__(x))
-    if isinstance(value, numbers.Rational):  # e.g. gmpy2.mpq
-        return sympy.Rational(int(value.numerator), int(value.denominator))
-    if isinstance(value, str):
-        text = value.strip()
-        try:
-            f = fractions.Fraction(text)
-        except (ValueError, ZeroDivisionError):
-            raise _bad(field, value, "not a number") from None
-        return sympy.Rational(f.numerator, f.denominator)
+    for kinds, convert in _RATIONAL_READERS:
+        if isinstance(value, kinds):
+            return convert(value, field)
     raise _bad(field, value, "unsupported type")
+
+
+def _from_bool(value, field):
+    raise _bad(field, value, "booleans are not numbers here")
+
+
+def _from_sympy(value, field) -> sympy.Rational:
+    """A sympy Rational as is, a finite sympy Float through its decimal string."""
+    if isinstance(value, sympy.Rational):
+        return value
+    if isinstance(value, sympy.Float) and value.is_finite:
+        return sympy.Rational(str(value))
+    raise _bad(field, value, "not a finite number" if isinstance(value, sympy.Float) else "not a rational number")
+
+
+def _from_fraction(value: fractions.Fraction) -> sympy.Rational:
+    return sympy.Rational(value.numerator, value.denominator)
+
+
+def _from_decimal(value: decimal.Decimal, field) -> sympy.Rational:
+    if not value.is_finite():
+        raise _bad(field, value, "not a finite number")
+    return _from_fraction(fractions.Fraction(value))
+
+
+def _from_float(value, field) -> sympy.Rational:
+    """A finite float through its shortest round-trip decimal ``repr`` (``0.1`` is 1/10)."""
+    x = float(value)
+    if not math.isfinite(x):
+        raise _bad(field, value, "not a finite number")
+    return sympy.Rational(float.__repr__(x))
+
+
+def _from_string(value: str, field) -> sympy.Rational:
+    """An integer, decimal or ratio string (``"1062"``, ``"-2.5e3"``, ``"1/3"``)."""
+    try:
+        return _from_fraction(fractions.Fraction(value.strip()))
+    except (ValueError, ZeroDivisionError):
+        raise _bad(field, value, "not a number") from None
+
+
+#: ``(types, reader(value, field))`` tried in order by :func:`as_rational` (bool before Integral,
+#: since ``bool`` is an Integral).
+_RATIONAL_READERS = (
+    ((bool, np.bool_), _from_bool),
+    (sympy.Basic, _from_sympy),
+    (numbers.Integral, lambda v, f: sympy.Integer(int(v))),
+    (fractions.Fraction, lambda v, f: _from_fraction(v)),
+    (decimal.Decimal, _from_decimal),
+    ((float, np.floating), _from_float),
+    (numbers.Rational, lambda v, f: sympy.Rational(int(v.numerator), int(v.denominator))),  # e.g. gmpy2.mpq
+    (str, _from_string),
+)
 
 
 def _gain_vector(observer_gain: Any, field: str = "observer_gain") -> tuple:
@@ -465,75 +489,66 @@ def spr_proof(observer_gain: Sequence, alpha: Any) -> SPRProof:
     """
     k0 = _gain_vector(observer_gain)
     a = _alpha(alpha)
-    n = len(k0)
-    num = filter_polynomial_coefficients(a, n)
+    num = filter_polynomial_coefficients(a, len(k0))
     den = (sympy.Integer(1),) + k0
-
     hurwitz, column = _routh_first_column(den)
+    p = _real_part_numerator(num, den)
+    re_numerator = _ascending_coefficients(p, len(k0))
+    witnesses = (sympy.Integer(0),) if p.is_zero else _nonnegative_real_roots(p)
+    re_positive = bool(re_numerator[0] > 0) and not witnesses
+    hf_positive = bool(re_numerator[-1] > 0)
+    proof = SPRProof(
+        spr=bool(hurwitz and re_positive and hf_positive), hurwitz=bool(hurwitz), re_positive=re_positive,
+        high_frequency_positive=hf_positive, observer_gain=k0, alpha=a, numerator=num, denominator=den,
+        routh_column=column, re_numerator=re_numerator, re_numerator_expr=str(p.as_expr()),
+        value_at_zero=re_numerator[0], witnesses=witnesses,
+        witness_omegas=tuple(math.sqrt(float(r)) for r in witnesses),
+        high_frequency_limit=re_numerator[-1], reasons=(),
+    )
+    return dataclasses.replace(proof, reasons=_failure_reasons(proof))
 
+
+def _real_part_numerator(num: Sequence, den: Sequence) -> sympy.Poly:
+    """``p(w) = Re[L(jω) D(−jω)] = R_L R_D + w I_L I_D`` (exact, in ``w = ω²``)."""
     RL, IL = _even_odd(num)
     RD, ID = _even_odd(den)
-    p = RL * RD + sympy.Poly(W, W, domain="QQ") * IL * ID
+    return RL * RD + sympy.Poly(W, W, domain="QQ") * IL * ID
+
+
+def _ascending_coefficients(p: sympy.Poly, n: int) -> tuple:
+    """The n coefficients of ``p`` in ascending powers of ``w`` (zeros padded; ``deg p <= n − 1``)."""
     asc = list(reversed(p.all_coeffs())) if not p.is_zero else []
-    asc = [sympy.Rational(c) for c in asc] + [sympy.Integer(0)] * (n - len(asc))
     if len(asc) > n:  # cannot happen: deg p <= n - 1
         raise AssertionError("degree of the real-part numerator exceeds n - 1")
-    re_numerator = tuple(asc)
-    p0 = re_numerator[0]
-    limit = re_numerator[n - 1]
+    return tuple(sympy.Rational(c) for c in asc) + (sympy.Integer(0),) * (n - len(asc))
 
-    if p.is_zero:
-        witnesses = (sympy.Integer(0),)
-    else:
-        witnesses = _nonnegative_real_roots(p)
-    witness_omegas = tuple(math.sqrt(float(r)) for r in witnesses)
 
-    re_positive = bool(p0 > 0) and not witnesses
-    hf_positive = bool(limit > 0)
-    spr = bool(hurwitz and re_positive and hf_positive)
-    p_expr = str(p.as_expr())
-
+def _failure_reasons(proof: SPRProof) -> tuple:
+    """One sentence per failed condition (i)–(iii) of an :class:`SPRProof`."""
     reasons = []
-    if not hurwitz:
-        reasons.append(_hurwitz_reason(den, column, RD, ID))
-    if p.is_zero:
+    if not proof.hurwitz:
+        reasons.append(_hurwitz_reason(proof.denominator, proof.routh_column, *_even_odd(proof.denominator)))
+    p0, n = proof.value_at_zero, proof.n
+    if not any(proof.re_numerator):
         reasons.append("(ii) Re G(jω) is identically zero: p(w) ≡ 0")
     else:
         if p0 <= 0:
             reasons.append(
                 f"(ii) p(0) = {p0} <= 0, so Re G(j0) = G(0) = p(0)/D(0)^2 is not positive"
             )
-        if witnesses:
-            ws = _join(witnesses)
-            om = _join(f"{x:.6g}" for x in witness_omegas)
+        if proof.witnesses:
+            ws = _join(proof.witnesses)
+            om = _join(f"{x:.6g}" for x in proof.witness_omegas)
             reasons.append(
-                f"(ii) p(w) = {p_expr} has the non-negative real root(s) w = {ws} "
+                f"(ii) p(w) = {proof.re_numerator_expr} has the non-negative real root(s) w = {ws} "
                 f"(ω ≈ {om} rad/s), where Re G(jω) = 0"
             )
-    if not hf_positive:
+    if not proof.high_frequency_positive:
         reasons.append(
-            f"(iii) lim_{{ω→∞}} ω² Re G(jω) = {limit} is not positive "
+            f"(iii) lim_{{ω→∞}} ω² Re G(jω) = {proof.high_frequency_limit} is not positive "
             f"(coefficient of w^{n - 1} in p)"
         )
-
-    return SPRProof(
-        spr=spr,
-        hurwitz=bool(hurwitz),
-        re_positive=re_positive,
-        high_frequency_positive=hf_positive,
-        observer_gain=k0,
-        alpha=a,
-        numerator=num,
-        denominator=den,
-        routh_column=column,
-        re_numerator=re_numerator,
-        re_numerator_expr=p_expr,
-        value_at_zero=p0,
-        witnesses=witnesses,
-        witness_omegas=witness_omegas,
-        high_frequency_limit=limit,
-        reasons=tuple(reasons),
-    )
+    return tuple(reasons)
 
 
 def _hurwitz_reason(den, column, RD, ID) -> str:
@@ -583,14 +598,12 @@ def filtered_realisation(observer_gain: Sequence, alpha: Any, exact: bool = Fals
     C : (n, 1)
         ``e_1``.
     """
+    from .linear import observer_matrix  # linear imports this module
+
     k0 = _gain_vector(observer_gain)
     n = len(k0)
     bc = filter_polynomial_coefficients(alpha, n)
-    A = sympy.zeros(n, n)
-    for i in range(n):
-        A[i, 0] -= k0[i]
-        if i + 1 < n:
-            A[i, i + 1] += 1
+    A = observer_matrix(k0, exact=True)
     Bm = sympy.Matrix(n, 1, list(bc))
     Cm = sympy.zeros(n, 1)
     Cm[0, 0] = 1
@@ -751,41 +764,64 @@ def spr_frequency_sweep(observer_gain: Sequence, alpha: Any, omega: Any = None,
     num = np.array([float(c) for c in filter_polynomial_coefficients(a, n)])
     den = np.array([1.0] + [float(c) for c in k0])
     g = _FloatG(num, den)
-
     poles = np.roots(den)
-    mags = np.abs(poles)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = np.where(mags > 0, poles.real / np.where(mags > 0, mags, 1.0), 0.0)
-    max_ratio = float(np.max(ratios)) if ratios.size else -1.0
-
+    max_ratio = _max_pole_real_ratio(poles)
     if omega is None:
-        scales = [m for m in mags if m > 0]
-        if n > 1:
-            scales.append(float(a))
-        lo = min(scales) if scales else 1.0
-        hi = max(scales) if scales else 1.0
-        grid = np.concatenate([[0.0], np.logspace(np.log10(lo) - 4, np.log10(hi) + 6, 20000)])
-        re_g, rel = g.parts(grid)
-        grid, re_g, rel = _refine(g, grid, re_g, rel)
+        scales = [float(mag) for mag in np.abs(poles) if mag > 0] + ([float(a)] if n > 1 else [])
+        grid, re_g, rel = _default_grid(g, scales)
     else:
         grid = np.sort(np.asarray(omega, dtype=float).ravel())
         if grid.size == 0 or not np.all(np.isfinite(grid)) or grid[0] < 0:
             raise ValueError("omega: expected a non-empty array of finite frequencies >= 0 (rad/s)")
         re_g, rel = g.parts(grid)
 
-    finite = np.isfinite(re_g)
-    if finite.any():
-        i_min = int(np.argmin(np.where(finite, re_g, np.inf)))
-        min_re_g, omega_at_min = float(re_g[i_min]), float(grid[i_min])
-    else:
-        min_re_g, omega_at_min = float("nan"), float("nan")
+    min_re_g, omega_at_min = _finite_minimum(re_g, grid)
     j_min = int(np.argmin(rel))
-    min_rel, omega_at_min_rel = float(rel[j_min]), float(grid[j_min])
+    hf, settled = _high_frequency_product(g, grid, re_g, given_grid=omega is not None)
+    verdict, reasons = _sweep_verdict(max_ratio, float(rel[j_min]), float(grid[j_min]), hf, settled,
+                                      float(rel[-1]), float(grid[-1]), rtol)
+    return SPRSweep(
+        omega=grid, re_g=re_g, min_re_g=min_re_g, omega_at_min=omega_at_min,
+        high_frequency_product=hf, high_frequency_settled=settled,
+        min_relative=float(rel[j_min]), omega_at_min_relative=float(grid[j_min]),
+        max_pole_real_ratio=max_ratio, verdict=verdict, reasons=reasons,
+    )
 
+
+def _finite_minimum(values: np.ndarray, grid: np.ndarray) -> tuple:
+    """``(min, ω at the min)`` over the finite ``values`` (NaNs when none is finite)."""
+    finite = np.isfinite(values)
+    if not finite.any():
+        return float("nan"), float("nan")
+    i_min = int(np.argmin(np.where(finite, values, np.inf)))
+    return float(values[i_min]), float(grid[i_min])
+
+
+def _max_pole_real_ratio(poles: np.ndarray) -> float:
+    """``max Re(λ)/|λ|`` over the roots λ of ``D`` (a root at 0 counts as 0; −1 when there is none)."""
+    mags = np.abs(poles)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.where(mags > 0, poles.real / np.where(mags > 0, mags, 1.0), 0.0)
+    return float(np.max(ratios)) if ratios.size else -1.0
+
+
+def _default_grid(g: "_FloatG", scales: list) -> tuple:
+    """ω = 0 and 20000 log-spaced ω from 1e-4·min(scales) to 1e6·max(scales), refined at the minima.
+
+    Returns ``(omega, re_g, rel)``, each of shape (N,).
+    """
+    lo = min(scales) if scales else 1.0
+    hi = max(scales) if scales else 1.0
+    grid = np.concatenate([[0.0], np.logspace(np.log10(lo) - 4, np.log10(hi) + 6, 20000)])
+    re_g, rel = g.parts(grid)
+    return _refine(g, grid, re_g, rel)
+
+
+def _high_frequency_product(g: "_FloatG", grid, re_g, given_grid: bool) -> tuple:
+    """``(ω² Re G at the top ω, settled)``: settled when it matches its value a decade lower to 1 %."""
     w_top = grid[-1]
     hf = float(w_top**2 * re_g[-1])
-    r_top = float(rel[-1])
-    if omega is None:
+    if not given_grid:
         w_prev = np.array([w_top / 10.0])
         re_prev, _ = g.parts(w_prev)
         hf_prev = float(w_prev[0] ** 2 * re_prev[0])
@@ -793,7 +829,11 @@ def spr_frequency_sweep(observer_gain: Sequence, alpha: Any, omega: Any = None,
         below = np.nonzero(grid <= w_top / 10.0)[0]
         hf_prev = float(grid[below[-1]] ** 2 * re_g[below[-1]]) if below.size and grid[below[-1]] > 0 else float("nan")
     settled = bool(np.isfinite(hf) and np.isfinite(hf_prev) and abs(hf - hf_prev) <= 1e-2 * abs(hf))
+    return hf, settled
 
+
+def _sweep_verdict(max_ratio, min_rel, omega_at_min_rel, hf, settled, r_top, w_top, rtol) -> tuple:
+    """``(verdict, reasons)`` of :class:`SPRSweep` from the sweep's extreme values."""
     false_reasons, none_reasons = [], []
     if max_ratio > rtol:
         false_reasons.append(f"D has a root with Re λ/|λ| = {max_ratio:.3g} > 0 (unstable)")
@@ -807,27 +847,11 @@ def spr_frequency_sweep(observer_gain: Sequence, alpha: Any, omega: Any = None,
         false_reasons.append(f"ω² Re G(jω) → {hf:.6g} < 0 at high frequency")
     elif not (settled and hf > 0 and r_top > rtol):
         none_reasons.append(f"ω² Re G(jω) = {hf:.6g} at ω = {w_top:.3g} rad/s is not clearly settled positive")
-
     if false_reasons:
-        verdict, reasons = False, tuple(false_reasons)
-    elif none_reasons:
-        verdict, reasons = None, tuple(none_reasons)
-    else:
-        verdict, reasons = True, ()
-
-    return SPRSweep(
-        omega=grid,
-        re_g=re_g,
-        min_re_g=min_re_g,
-        omega_at_min=omega_at_min,
-        high_frequency_product=hf,
-        high_frequency_settled=settled,
-        min_relative=min_rel,
-        omega_at_min_relative=omega_at_min_rel,
-        max_pole_real_ratio=max_ratio,
-        verdict=verdict,
-        reasons=reasons,
-    )
+        return False, tuple(false_reasons)
+    if none_reasons:
+        return None, tuple(none_reasons)
+    return True, ()
 
 
 def _refine(g: _FloatG, grid, re_g, rel, count: int = 8, points: int = 64, levels: int = 3):
@@ -1084,27 +1108,37 @@ def kyp_certificate(A2: Any, B_c: Any, C: Any, margin: float | None = None) -> K
     floor = 0.0 if margin is None else float(margin)
 
     for T in _balancings(A, B, Cv):
-        Ab = A * T[None, :] / T[:, None]
-        w0 = float(np.max(np.abs(np.linalg.eigvals(Ab))))
-        if not np.isfinite(w0) or w0 <= 0:
-            w0 = float(np.linalg.norm(Ab, 2)) or 1.0
-        Ah = Ab / w0
-        b = B / T
-        c = Cv * T
-        beta, gamma = np.linalg.norm(b), np.linalg.norm(c)
-        bh, ch = b / beta, c / gamma
-        Ph, status, t = _solve_scaled(Ah, bh, ch)
-        if Ph is None or not status.startswith("optimal") or not (t > floor):
+        P, status, t, w0 = _solve_in_scaling(A, B, Cv, T)
+        if P is None or not status.startswith("optimal") or not (t > floor):
             continue
-        Ph = 0.5 * (Ph + Ph.T)
-        r = ch - Ph @ bh  # make P̂ b̂ = ĉ hold to rounding
-        Ph = Ph + np.outer(r, bh) + np.outer(bh, r) - float(bh @ r) * np.outer(bh, bh)
-        P = (Ph * (gamma / beta)) / T[:, None] / T[None, :]
-        P = 0.5 * (P + P.T)
         cert = _verify(A, B, Cv, A_ex, P, status, t, T, w0)
         if cert is not None:
             return cert
     return None
+
+
+def _solve_in_scaling(A: np.ndarray, B: np.ndarray, Cv: np.ndarray, T: np.ndarray) -> tuple:
+    """Solve the KYP programme in the coordinates ``x = diag(T) x̂``, frequency-normalised.
+
+    Returns ``(P, status, t, ω0)``: ``P`` mapped back to the original
+    coordinates (None when the solver gives nothing), the solver status, the
+    optimal margin ``t`` and the frequency scale ``ω0`` (rad/s).
+    """
+    Ab = A * T[None, :] / T[:, None]
+    w0 = float(np.max(np.abs(np.linalg.eigvals(Ab))))
+    if not np.isfinite(w0) or w0 <= 0:
+        w0 = float(np.linalg.norm(Ab, 2)) or 1.0
+    b, c = B / T, Cv * T
+    beta, gamma = np.linalg.norm(b), np.linalg.norm(c)
+    bh, ch = b / beta, c / gamma
+    Ph, status, t = _solve_scaled(Ab / w0, bh, ch)
+    if Ph is None:
+        return None, status, t, w0
+    Ph = 0.5 * (Ph + Ph.T)
+    r = ch - Ph @ bh  # make P̂ b̂ = ĉ hold to rounding
+    Ph = Ph + np.outer(r, bh) + np.outer(bh, r) - float(bh @ r) * np.outer(bh, bh)
+    P = (Ph * (gamma / beta)) / T[:, None] / T[None, :]
+    return 0.5 * (P + P.T), status, t, w0
 
 
 def _verify(A, B, Cv, A_ex, P, status, t, T, w0) -> KYPCertificate | None:

@@ -1,4 +1,5 @@
 """Design files: loading, exact reading, conversion, saving (spec §5, §10)."""
+import copy
 import json
 import os
 
@@ -161,3 +162,158 @@ def test_initial_parameters_fill_and_projection_sets():
     with pytest.raises(DesignError) as err:
         d.with_changes({"adaptation": {"M_g": 500}})
     assert err.value.field == "adaptation.theta_g0" and "M_g = 500" in str(err.value)
+
+
+# --- spec v2 §6 defaults (issue 12, item 1) -------------------------------------------------
+
+def test_v2_defaults_and_v1_switches(trolley_doc):
+    d = load_design(DESIGNS / "trolley.json")  # the shipped designs take the defaults
+    assert (d.g_regressor, d.step_projection) == ("filtered_product", True)
+    for name in ("trolley.json", "third_order.json"):
+        assert "g_regressor" not in json.loads((DESIGNS / name).read_text())["adaptation"]
+    trolley_doc["adaptation"].update(g_regressor="spec", step_projection=False)
+    v1 = parse_design(trolley_doc)
+    assert (v1.g_regressor, v1.step_projection) == ("spec", False)
+    trolley_doc["adaptation"]["step_projection"] = "no"
+    with pytest.raises(DesignError) as err:
+        parse_design(trolley_doc)
+    assert err.value.field == "adaptation.step_projection"
+
+
+def _nine_rules(doc, epsilon, M_g, theta_g0=1):
+    doc["fuzzy"]["inputs"][0]["sets"] = 1  # 1 × 3 × 3 = 9 rules
+    doc["adaptation"].update(epsilon=epsilon, M_g=M_g, theta_g0=theta_g0)
+    return doc
+
+
+def test_epsilon_vector_must_be_strictly_inside_the_Mg_ball(trolley_doc):
+    # b = (1, ..., 1) over 9 components has |b| = 3: M_g = 3 leaves only θ_g = b (degenerate), refused,
+    # although ε < M_g and |θ_g(0)| = 3 <= M_g (which the v1 checks accepted)
+    with pytest.raises(DesignError) as err:
+        parse_design(_nine_rules(copy.deepcopy(trolley_doc), 1, 3))
+    assert err.value.field == "adaptation.epsilon"
+    assert "sqrt(9)" in str(err.value) and "|b| = 3" in str(err.value) and "M_g = 3" in str(err.value)
+    parse_design(_nine_rules(copy.deepcopy(trolley_doc), 1, "3.000000001"))
+    # 27 components: |b| = 200·√27 ≈ 1039.23 > M_g = 1000 (reported before θ_g(0) < ε)
+    trolley_doc["adaptation"]["epsilon"] = 200
+    with pytest.raises(DesignError, match=r"\|b\| = 1039\.23") as err:
+        parse_design(trolley_doc)
+    assert err.value.field == "adaptation.epsilon"
+
+
+def test_epsilon_ball_of_the_competitor_counts_constant_terms_only(trolley_doc):
+    doc = _nine_rules(copy.deepcopy(trolley_doc), 1, 4)
+    doc["controller"]["kind"] = "oiaftsfc"
+    doc["fuzzy"]["inputs"] = doc["fuzzy"]["inputs"][1:]  # x̂ antecedents: 3 × 3 = 9 rules, 36 entries
+    comp = parse_design(doc)  # |b| = 1·√9 = 3 < 4 (all 36 entries would give 6 > 4)
+    assert comp.epsilon_indices().size == 9
+    doc["adaptation"]["M_g"] = 3
+    with pytest.raises(DesignError, match=r"sqrt\(9\)"):
+        parse_design(doc)
+
+
+@pytest.mark.parametrize("name", ["trolley.json", "third_order.json"])
+def test_shipped_designs_and_their_competitors_pass_the_epsilon_ball(name):
+    from fuzzyhinf.comparison import competitor_of
+    d = load_design(DESIGNS / name)
+    comp = competitor_of(d)  # what compare simulates: parsed again, so checked again
+    for x in (d, comp):
+        count = x.epsilon_indices().size
+        assert x.epsilon * np.sqrt(count) < x.M_g
+
+
+# --- bad input refused in the design layer (issue 12, item 2) -----------------------------
+
+TROLLEY_TEXT = (DESIGNS / "trolley.json").read_text()
+
+
+@pytest.mark.parametrize("edit,field", [
+    (lambda t: t.replace('"alpha": 20,', '"alpha": 20, "alpha": 30,'), "controller.alpha"),
+    (lambda t: t.replace('"n": 2,', '"n": 2, "n": 3,'), "n"),
+    (lambda t: t.replace('"sets": 3, "width": 0.5},\n      {"name": "u"',
+                         '"sets": 3, "sets": 5, "width": 0.5},\n      {"name": "u"'), "fuzzy.inputs[1].sets"),
+])
+def test_duplicate_keys_are_refused_with_their_path(edit, field, write_doc):
+    text = edit(TROLLEY_TEXT)
+    assert text != TROLLEY_TEXT
+    with pytest.raises(DesignError) as err:
+        load_design(write_doc(text))
+    assert err.value.field == field and "twice" in str(err.value)
+
+
+def test_rule_count_is_exact_beyond_int64():
+    from types import SimpleNamespace
+    from fuzzyhinf.fuzzy import rule_count
+    inputs = [SimpleNamespace(sets=50)] * 18
+    assert rule_count(inputs) == 3814697265625000000000000000000  # 50**18 by hand: 5**18 · 10**18
+    assert rule_count([]) == 1
+
+
+def _with_sets(doc, sets):
+    for fi, q in zip(doc["fuzzy"]["inputs"], sets):
+        fi["sets"] = q
+    doc["adaptation"].update(theta_g0=1, epsilon=1)
+    return doc
+
+
+def test_rule_cap_refuses_before_building(trolley_doc):
+    from fuzzyhinf.design import MAX_RULES
+    assert MAX_RULES == 2187
+    parse_design(_with_sets(copy.deepcopy(trolley_doc), [3, 27, 27]))  # 2187 rules, 8753 states
+    with pytest.raises(DesignError) as err:
+        parse_design(_with_sets(copy.deepcopy(trolley_doc), [50, 50, 50]))
+    # 125 000 rules; states 2n + m + 2·125000 (θ_f, θ_g) + (n−1)·2·125000 (two filter banks) = 500 005
+    assert err.value.field == "fuzzy.inputs"
+    assert "125000 rules" in str(err.value) and "500005 states" in str(err.value)
+    assert "MAX_RULES = 2187" in str(err.value)
+
+
+def test_state_cap_refuses_a_large_competitor(trolley_doc):
+    doc = _with_sets(copy.deepcopy(trolley_doc), [46, 46])
+    doc["controller"]["kind"] = "oiaftsfc"
+    doc["fuzzy"]["inputs"] = doc["fuzzy"]["inputs"][:2]
+    # 2116 rules <= MAX_RULES, but 4 entries per rule: 5 + 2·8464 + 2·8464 filter states = 33861
+    with pytest.raises(DesignError, match="33861 states"):
+        parse_design(doc)
+
+
+def test_state_count_matches_the_closed_loop():
+    from fuzzyhinf.closedloop import ClosedLoop
+    from fuzzyhinf.comparison import competitor_of
+    d = load_design(DESIGNS / "trolley.json")
+    for x in (d, d.with_changes({"adaptation": {"g_regressor": "spec"}}), competitor_of(d)):
+        assert ClosedLoop(x).state_size == x.state_count
+
+
+def test_eighteen_inputs_of_fifty_sets_do_not_overflow(trolley_doc):
+    doc = copy.deepcopy(trolley_doc)
+    doc.update(n=12, m=6)
+    doc["controller"].update(K=[1] * 12, K0=[1] * 12, observer_convention="realizable")
+    doc["simulation"].update(x0=[0] * 12, xhat0=[0] * 12, u0=[0] * 6)
+    doc["fuzzy"]["inputs"] = [{"name": f"z{i}", "range": [-1, 1], "sets": 50, "width": 0.5} for i in range(18)]
+    with pytest.raises(DesignError, match="3814697265625000000000000000000 rules"):
+        parse_design(doc)
+
+
+@pytest.mark.parametrize("path,value,field", [
+    (["simulation", "T"], 1e300, "simulation.T"),          # 1e304 steps of dt = 1e-4
+    (["simulation", "T"], "1e400", "simulation.T"),        # beyond float64
+    (["simulation", "dt"], "1e-400", "simulation.dt"),     # > 0 exactly, 0.0 as a float
+    (["controller", "alpha"], "1e400", "controller.alpha"),
+    (["controller", "K", 0], "-1e309", "controller.K[0]"),
+    (["fuzzy", "inputs", 0, "width"], "1e-330", "fuzzy.inputs[0].width"),
+])
+def test_absurd_numbers_are_refused(path, value, field, trolley_doc):
+    doc = copy.deepcopy(trolley_doc)
+    target = doc
+    for p in path[:-1]:
+        target = target[p]
+    target[path[-1]] = value
+    with pytest.raises(DesignError) as err:
+        parse_design(doc)
+    assert err.value.field == field
+
+
+def test_steps_of_a_long_horizon_are_exact(trolley_doc):
+    trolley_doc["simulation"].update(T=1e9, dt=1e-4)  # refused later by simulate's memory limit, not here
+    assert parse_design(trolley_doc).steps == 10**13
