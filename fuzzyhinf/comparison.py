@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
 from .design import Design
 
 __all__ = ["METRICS", "CASES", "PAPER_CLAIMS", "Run", "Comparison", "competitor_of", "compare",
-           "improvement", "format_table"]
+           "improvement", "format_table", "ProgressBar", "format_duration"]
 
 METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts")
 CASES = ("A", "B", "C", "D", "E", "F", "G")
@@ -149,14 +150,59 @@ class Comparison:
                 "rows": self.rows()}
 
 
-def _progress(i: int, total: int, label: str, stream=None) -> None:
-    stream = stream or sys.stderr
-    width = 24
-    done = int(width * i / total)
-    bar = "#" * done + "-" * (width - done)
-    end = "\r" if stream.isatty() and i < total else "\n"
-    stream.write(f"[{bar}] {i}/{total} {label}".ljust(70) + end)
-    stream.flush()
+def format_duration(seconds: float) -> str:
+    """``"42 s"``, ``"3 min 05 s"`` or ``"1 h 02 min"``."""
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+class ProgressBar:
+    """Progress lines ``[####----] i/total label  elapsed 12 s, about 30 s left`` on a stream.
+
+    Call it as ``bar(i, total, label)`` before run ``i`` (0-based) and with
+    ``i == total`` at the end.  The clock starts at the call with ``i == 0``;
+    the remaining time is the mean time per finished run times the runs left.
+    On a terminal the line is redrawn in place.
+
+    Parameters
+    ----------
+    stream : file-like, optional
+        Default ``sys.stderr`` (looked up at each call).
+    clock : callable, default time.monotonic
+        Seconds; pass a fake clock to test.
+    """
+
+    def __init__(self, stream=None, clock: Callable[[], float] = time.monotonic):
+        self.stream = stream
+        self.clock = clock
+        self.started: float | None = None
+
+    def line(self, i: int, total: int, label: str) -> str:
+        """The progress text for run ``i`` of ``total`` (starts the clock when ``i == 0``)."""
+        now = self.clock()
+        if i == 0 or self.started is None:
+            self.started = now
+        elapsed = now - self.started
+        width = 24
+        done = int(width * i / total) if total else width
+        text = f"[{'#' * done}{'-' * (width - done)}] {i}/{total} {label}  elapsed {format_duration(elapsed)}"
+        if 0 < i < total:
+            text += f", about {format_duration(elapsed / i * (total - i))} left"
+        return text
+
+    def __call__(self, i: int, total: int, label: str) -> None:
+        stream = self.stream or sys.stderr
+        end = "\r" if stream.isatty() and i < total else "\n"
+        stream.write(self.line(i, total, label).ljust(90) + end)
+        stream.flush()
+
+
+#: Kept for callers that pass ``progress=_progress``; prefer ``progress=True``.
+_progress = ProgressBar()
 
 
 def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
@@ -185,7 +231,7 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
     cases = tuple(cases)
     rival = competitor_of(design)
     total = 2 * len(cases)
-    report = progress if callable(progress) else (_progress if progress else None)
+    report = progress if callable(progress) else (ProgressBar() if progress else None)
     results = {"proposed": {}, "competitor": {}}
     i = 0
     for c in cases:

@@ -1,56 +1,174 @@
-"""Figures of a design and of a run (matplotlib, Agg backend).
+"""Figures of a design and of a run.
 
 Each function takes plain objects (a :class:`~fuzzyhinf.checks.DesignCheck`
-or a simulation ``Result``) and returns a :class:`matplotlib.figure.Figure`;
-:func:`save_figure` writes it as PNG.  The run figures are those of the
-paper's Figs. 3–4: output tracking, observer states, inputs ``u`` and
-``u^(m)``, and the fuzzy estimates against the true functions along the
-trajectory.
+or a simulation ``Result``) and returns a :class:`matplotlib.figure.Figure`
+that is not registered with pyplot: nothing here selects a backend or
+keeps a global figure list, so saving figures works headless and a figure
+returned as the last expression of a Jupyter cell displays (the figures
+have a ``_repr_png_``).  :func:`save_figure` writes one as PNG.  matplotlib
+is imported on the first figure, not with this module.
+
+The run figures are those of the paper's Figs. 3–4: output tracking (with a
+zoom on the start-up and d(t) when the case has a disturbance), observer
+states, inputs ``u``, ``D(u)`` and ``u^(m)``, and the fuzzy estimates
+against the true functions along the trajectory.  Axis units come from
+:func:`signal_units`.
 """
 from __future__ import annotations
 
+import functools
 import io
+import sys
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+__all__ = ["PLANT_BASE_UNITS", "signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
+           "input_plot", "estimate_plot", "run_figures", "save_figure", "figure_png"]
 
-__all__ = ["pole_map", "re_g_plot", "tracking_plot", "observer_plot", "input_plot",
-           "estimate_plot", "run_figures", "save_figure", "figure_png"]
+#: Units of the output ``y`` and of the input ``u`` of the shipped plants
+#: (``""`` = dimensionless).  The trolley is Ogata's spring–mass–damper: y is
+#: the mass position and u the cart position, both in metres; the
+#: third-order stand-in of spec §10 is dimensionless.  Other plants are
+#: labelled in arbitrary units, "a.u.".
+PLANT_BASE_UNITS = {"trolley": ("m", "m"), "third_order": ("", "")}
+
+_SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 
 
-def _fig(rows: int = 1, cols: int = 1, height: float = 3.2):
-    fig, axes = plt.subplots(rows, cols, figsize=(7.0, height * rows), squeeze=False, layout="constrained")
-    return fig, axes
+def _unit(base: str, per_s: int) -> str:
+    """``base / s^per_s`` as text (``per_s < 0`` multiplies); "–" for dimensionless."""
+    power = "" if abs(per_s) == 1 else str(abs(per_s)).translate(_SUPERSCRIPT)
+    if per_s == 0:
+        return base or "–"
+    if per_s > 0:
+        return f"{base or '1'}/s{power}"
+    return f"{base}·s{power}" if base else f"s{power}"
 
 
-def pole_map(check):
-    """Eigenvalues of A1, A2 and of the linearised error loop in the complex plane."""
-    fig, axes = _fig(1, 2, 3.4)
-    ax = axes[0, 0]
-    for eigs, marker, label in ((check.A1_eigenvalues, "x", "A1 = A0 − B Kᵀ"),
-                                (check.A2_eigenvalues, "o", "A2 = A0 − K0 Cᵀ")):
-        ax.scatter(np.real(eigs), np.imag(eigs), marker=marker, label=label)
+def signal_units(design) -> dict:
+    """Units of the signals of a design's plant, for axis labels.
+
+    With ``[y]``, ``[u]`` from :data:`PLANT_BASE_UNITS`: ``x_i = y^(i−1)`` in
+    ``[y]/s^(i−1)``, ``u^(j)`` in ``[u]/s^j``, ``v = u^(m)`` in ``[u]/s^m``;
+    ``f`` and ``d`` in ``[y]/s^n`` (they enter ``x_n'``) and ``g`` in
+    ``[y]/[u]·s^(m−n)``.
+
+    Parameters
+    ----------
+    design : Design or None
+        Anything with ``plant_model``, ``n`` and ``m``; None gives "a.u."
+        throughout (``n``, ``m`` then taken as 2 and 1 for the lists).
+
+    Returns
+    -------
+    dict
+        ``{"t": "s", "y", "x": [n units], "ubar": [m units], "v", "f", "g", "d"}``.
+    """
+    model, n, m = (None, 2, 1) if design is None else (design.plant_model, design.n, design.m)
+    y, u = PLANT_BASE_UNITS.get(model, ("a.u.", "a.u."))
+    ratio = "" if y == u and y != "a.u." else ("a.u." if "a.u." in (y, u) else f"{y}/{u}")
+    return {"t": "s", "y": _unit(y, 0), "x": [_unit(y, i) for i in range(n)],
+            "ubar": [_unit(u, j) for j in range(m)], "v": _unit(u, m), "f": _unit(y, n),
+            "g": _unit(ratio, n - m), "d": _unit(y, n)}
+
+
+def _units_for(result, units) -> dict:
+    if units is not None:
+        return units
+    generic = signal_units(None)
+    n, m = result.x.shape[1], result.u.shape[1]
+    return {**generic, "x": ["a.u."] * n, "ubar": ["a.u."] * m}
+
+
+@functools.lru_cache(maxsize=None)
+def _figure_class():
+    from matplotlib.figure import Figure
+
+    class DisplayFigure(Figure):
+        """A pyplot-free Figure that Jupyter displays as PNG."""
+
+        def _repr_png_(self):
+            return _png_bytes(self, 100)
+
+    return DisplayFigure
+
+
+def _figure(height: float, width: float = 7.0):
+    return _figure_class()(figsize=(width, height), layout="constrained")
+
+
+def _grid(rows: int, cols: int, height: float, sharex: bool = False):
+    fig = _figure(height * rows)
+    return fig, fig.subplots(rows, cols, squeeze=False, sharex=sharex)
+
+
+def _default_title(result) -> str:
+    return f"{result.design}, case {result.case}"
+
+
+# --- pole maps -----------------------------------------------------------------
+
+#: Marker styles of the pole maps: hollow markers of different shapes and
+#: sizes so that coinciding poles stay visible.
+_POLE_STYLES = ({"marker": "x", "s": 60, "color": "C0", "linewidths": 1.6, "zorder": 3},
+                {"marker": "o", "s": 130, "facecolors": "none", "edgecolors": "C1", "linewidths": 1.4},
+                {"marker": "s", "s": 90, "facecolors": "none", "edgecolors": "C2", "linewidths": 1.4})
+
+
+def _real_axis(ax, re: np.ndarray) -> None:
+    """Real axis that shows every pole: symmetric-log when |Re| spans decades."""
+    mags = np.abs(re[re != 0])
+    lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
+    neg, pos = -re.min() if re.min() < 0 else 0.0, re.max() if re.max() > 0 else 0.0
+    if hi / lo > 20:
+        thresh = 10.0 ** np.round(np.log10(lo))
+        ax.set_xscale("symlog", linthresh=thresh)
+        ax.set_xlim(-neg * 2.5 if neg else -thresh, pos * 2.5 if pos else thresh)
+        ax.set_xlabel(f"Re (1/s), symmetric log\n(linear for |Re| < {thresh:g})")
+    else:
+        pad = 0.12 * max(neg + pos, hi)
+        ax.set_xlim(-neg - pad, pos + pad)
+        ax.set_xlabel("Re (1/s)")
+
+
+def _pole_axes(ax, groups, title: str) -> None:
+    """Scatter ``groups = [(eigenvalues, label), ...]`` with the real axis of :func:`_real_axis`."""
+    for (eigs, label), style in zip(groups, _POLE_STYLES):
+        eigs = np.asarray(eigs, dtype=complex)
+        ax.scatter(eigs.real, eigs.imag, label=f"{label} ({eigs.size})", **style)
+    every = np.concatenate([np.asarray(e, dtype=complex) for e, _ in groups])
+    _real_axis(ax, every.real)
+    im = float(np.abs(every.imag).max())
+    ax.set_ylim(-1.2 * im if im else -1.0, 1.2 * im if im else 1.0)
     ax.axvline(0, color="k", lw=0.8)
-    ax.set(xlabel="Re (1/s)", ylabel="Im (1/s)", title="Poles of A1 and A2")
-    ax.legend(fontsize=8)
-    ax = axes[0, 1]
-    for form, eigs in check.error_loop_eigenvalues.items():
-        ax.scatter(np.real(eigs), np.imag(eigs), marker="x" if form == "error" else "+", label=f"{form} form")
-    ax.axvline(0, color="k", lw=0.8)
-    ax.set_xscale("symlog", linthresh=1.0)
-    ax.set(xlabel="Re (1/s)", ylabel="Im (1/s)", title="Linearised error loop")
-    ax.legend(fontsize=8)
+    ax.axvspan(0, ax.get_xlim()[1], color="r", alpha=0.06, lw=0)
+    ax.set(ylabel="Im (1/s)", title=title)
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
+
+
+def pole_map(check, title: str | None = None):
+    """Eigenvalues of A1, A2 (left) and of the linearised error loop (right), 1/s.
+
+    The unstable half-plane is shaded; when the real parts span more than a
+    factor 20 the real axis is symmetric-log (and labelled so).
+    """
+    fig = _figure(4.2, width=9.0)
+    axes = fig.subplots(1, 2, squeeze=False)
+    _pole_axes(axes[0, 0], [(check.A1_eigenvalues, "A1 = A0 − B Kᵀ"),
+                            (check.A2_eigenvalues, "A2 = A0 − K0 Cᵀ")], "Poles of A1 and A2")
+    _pole_axes(axes[0, 1], [(e, f"{form} form") for form, e in check.error_loop_eigenvalues.items()],
+               "Linearised error loop")
+    if title:
+        fig.suptitle(title)
     return fig
 
 
-def re_g_plot(check):
+def re_g_plot(check, title: str | None = None):
     """``Re H(jω)L(jω)`` over frequency (the numeric sweep), with its minimum marked."""
     sw = check.sweep
-    fig, axes = _fig(1, 1, 3.4)
+    fig, axes = _grid(1, 1, 3.4)
     ax = axes[0, 0]
     om, re = np.asarray(sw.omega), np.asarray(sw.re_g)
     keep = om > 0
@@ -60,80 +178,143 @@ def re_g_plot(check):
     for w in check.proof.witness_omegas:
         if w > 0:
             ax.axvline(w, color="r", ls="--", lw=0.8)
-    ax.set(xlabel="ω (rad/s)", ylabel="Re G(jω)", title=f"H(s)L(s): {'SPR' if check.spr else 'not SPR'}")
+    verdict = "SPR" if check.spr else "not SPR"
+    ax.set(xlabel="ω (rad/s), log scale", ylabel="Re G(jω) (s)",
+           title=f"{title}: H(s)L(s) {verdict}" if title else f"H(s)L(s): {verdict}")
     ax.legend(fontsize=8)
     return fig
 
 
-def tracking_plot(result):
-    """Output ``y`` and reference ``y_d`` (and the measured ``y_m`` when it differs)."""
-    fig, axes = _fig(1, 1)
-    ax = axes[0, 0]
-    ax.plot(result.t, result.yd, "k--", lw=1, label=r"$y_d$")
+# --- run figures ---------------------------------------------------------------
+
+def _disturbance(result):
+    d = result.signals.get("d")
+    return None if d is None or not np.any(np.asarray(d) != 0) else np.asarray(d)
+
+
+def _tracking_axes(ax, result, window: slice, units: dict, reference: bool = True) -> None:
+    t = result.t[window]
+    if reference:
+        ax.plot(t, result.yd[window], "k--", lw=1, label=r"$y_d$")
     if not np.allclose(result.y_m, result.y):
-        ax.plot(result.t, result.y_m, color="0.7", lw=0.5, label=r"$y_m$ (measured)")
-    ax.plot(result.t, result.y, label=r"$y$")
-    ax.set(xlabel="t (s)", ylabel="y", title="Tracking")
-    ax.legend(fontsize=8)
+        ax.plot(t, result.y_m[window], color="0.7", lw=0.5, label=r"$y_m$ (measured)")
+    ax.plot(t, result.y[window], label=r"$y$")
+    ax.set(xlabel=f"t ({units['t']})", ylabel=f"y, $y_d$ ({units['y']})" if reference else f"y ({units['y']})")
+
+
+def tracking_plot(result, units: dict | None = None, title: str | None = None, zoom: float = 0.2):
+    """Output ``y``, reference ``y_d`` (and ``y_m`` when it differs), with a start-up zoom.
+
+    Parameters
+    ----------
+    result : Result
+    units : dict, optional
+        From :func:`signal_units`; "a.u." when omitted.
+    title : str, optional
+        Figure title; default ``"<design>, case <case>"``.
+    zoom : float, default 0.2
+        Length of the start-up window shown beside the full run, s, scaled
+        to ``y`` alone (no zoom panel when the run is shorter than twice
+        this).  A disturbance
+        ``d(t)`` (cases B, C) gets a panel below.
+    """
+    units = _units_for(result, units)
+    d = _disturbance(result)
+    zoomed = zoom > 0 and result.t[-1] > 2 * zoom
+    layout = [["full", "zoom"] if zoomed else ["full"]]
+    if d is not None:
+        layout.append(["d", "d"] if zoomed else ["d"])
+    fig = _figure(3.2 + (2.0 if d is not None else 0.0))
+    axes = fig.subplot_mosaic(layout, width_ratios=[2, 1] if zoomed else None,
+                              height_ratios=[3, 2] if d is not None else None)
+    _tracking_axes(axes["full"], result, slice(None), units)
+    axes["full"].legend(fontsize=8)
+    if zoomed:
+        window = slice(0, int(np.searchsorted(result.t, zoom)) + 1)
+        _tracking_axes(axes["zoom"], result, window, units, reference=False)
+        axes["zoom"].set_title(f"start-up: first {zoom:g} {units['t']}", fontsize=9)
+    if d is not None:
+        axes["d"].plot(result.t, d, color="C3")
+        axes["d"].set(xlabel=f"t ({units['t']})", ylabel=f"d ({units['d']})")
+        axes["d"].set_title("disturbance d(t) on $x_n'$", fontsize=9)
+    fig.suptitle(f"{title or _default_title(result)}: tracking")
     return fig
 
 
-def observer_plot(result):
+def observer_plot(result, units: dict | None = None, title: str | None = None):
     """Observer states ``x̂_i`` against the plant states ``x_i``."""
+    units = _units_for(result, units)
     n = result.x.shape[1]
-    fig, axes = _fig(n, 1, 2.2)
+    fig, axes = _grid(n, 1, 2.0, sharex=True)
     for i in range(n):
         ax = axes[i, 0]
         ax.plot(result.t, result.x[:, i], label=rf"$x_{{{i + 1}}}$")
         ax.plot(result.t, result.xhat[:, i], "--", label=rf"$\hat{{x}}_{{{i + 1}}}$")
         ax.legend(fontsize=8, loc="best")
-        ax.set_ylabel(rf"$x_{{{i + 1}}}$")
-    axes[-1, 0].set_xlabel("t (s)")
-    axes[0, 0].set_title("Observer")
+        ax.set_ylabel(rf"$x_{{{i + 1}}}$ ({units['x'][i]})")
+    axes[-1, 0].set_xlabel(f"t ({units['t']})")
+    fig.suptitle(f"{title or _default_title(result)}: observer")
     return fig
 
 
-def input_plot(result):
-    """Input ``u`` (and its derivatives held as states) and the computed ``v = u^(m)``."""
-    fig, axes = _fig(2, 1, 2.4)
-    for j in range(result.u.shape[1]):
-        axes[0, 0].plot(result.t, result.u[:, j], label=r"$u$" if j == 0 else rf"$u^{{({j})}}$")
+def input_plot(result, units: dict | None = None, title: str | None = None):
+    """Controller input ``u`` (and ``u^(j)``), the actuator output ``D(u)`` when it differs, and ``v = u^(m)``."""
+    units = _units_for(result, units)
+    m = result.u.shape[1]
+    fig, axes = _grid(1 + m, 1, 2.2, sharex=True)
+    u_plant = result.signals.get("u_plant")
+    axes[0, 0].plot(result.t, result.u[:, 0], label=r"$u$ (controller)")
+    if u_plant is not None and not np.allclose(u_plant, result.u[:, 0]):
+        axes[0, 0].plot(result.t, u_plant, "--", label=r"$D(u)$ (actuator output)")
     axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set(ylabel="u", title="Inputs")
-    axes[1, 0].plot(result.t, result.v, color="C1")
-    axes[1, 0].set(xlabel="t (s)", ylabel=r"$v = u^{(m)}$")
+    axes[0, 0].set_ylabel(f"u ({units['ubar'][0]})")
+    for j in range(1, m):
+        axes[j, 0].plot(result.t, result.u[:, j])
+        axes[j, 0].set_ylabel(rf"$u^{{({j})}}$ ({units['ubar'][j]})")
+    axes[m, 0].plot(result.t, result.v, color="C1")
+    axes[m, 0].set(xlabel=f"t ({units['t']})", ylabel=rf"$v = u^{{({m})}}$ ({units['v']})")
+    fig.suptitle(f"{title or _default_title(result)}: inputs")
     return fig
 
 
-def estimate_plot(result):
+def estimate_plot(result, units: dict | None = None, title: str | None = None):
     """Fuzzy estimates ``f̂``, ``ĝ`` against the true ``f``, ``g`` along the trajectory."""
-    fig, axes = _fig(2, 1, 2.4)
-    axes[0, 0].plot(result.t, result.f, label=r"$f$ (true)")
-    axes[0, 0].plot(result.t, result.fhat, "--", label=r"$\hat{f}$")
-    axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set(ylabel=r"$f$, $\hat{f}$", title="Fuzzy estimates")
-    axes[1, 0].plot(result.t, result.g, label=r"$g$ (true)")
-    axes[1, 0].plot(result.t, result.ghat, "--", label=r"$\hat{g}$")
-    axes[1, 0].legend(fontsize=8)
-    axes[1, 0].set(xlabel="t (s)", ylabel=r"$g$, $\hat{g}$")
+    units = _units_for(result, units)
+    fig, axes = _grid(2, 1, 2.4, sharex=True)
+    for ax, true, est, name in ((axes[0, 0], result.f, result.fhat, "f"), (axes[1, 0], result.g, result.ghat, "g")):
+        ax.plot(result.t, true, label=rf"${name}$ (true)")
+        ax.plot(result.t, est, "--", label=rf"$\hat{{{name}}}$")
+        ax.legend(fontsize=8)
+        ax.set_ylabel(rf"${name}$, $\hat{{{name}}}$ ({units[name]})")
+    axes[1, 0].set_xlabel(f"t ({units['t']})")
+    fig.suptitle(f"{title or _default_title(result)}: fuzzy estimates")
     return fig
 
 
-def run_figures(result) -> dict:
+def run_figures(result, units: dict | None = None, title: str | None = None) -> dict:
     """The four run figures, keyed ``tracking``, ``observer``, ``inputs``, ``estimates``."""
-    return {"tracking": tracking_plot(result), "observer": observer_plot(result),
-            "inputs": input_plot(result), "estimates": estimate_plot(result)}
+    return {name: plot(result, units=units, title=title) for name, plot in
+            (("tracking", tracking_plot), ("observer", observer_plot), ("inputs", input_plot),
+             ("estimates", estimate_plot))}
 
 
-def figure_png(fig, dpi: int = 110) -> bytes:
-    """PNG bytes of a figure (the figure is closed)."""
+# --- output --------------------------------------------------------------------
+
+def _png_bytes(fig, dpi: int) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    plt.close(fig)
     return buf.getvalue()
 
 
+def figure_png(fig, dpi: int = 110) -> bytes:
+    """PNG bytes of a figure (a pyplot-managed figure is closed afterwards)."""
+    data = _png_bytes(fig, dpi)
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close(fig)
+    return data
+
+
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Write a figure as PNG (atomically) and close it."""
+    """Write a figure as PNG (atomically)."""
     from .files import atomic_write_bytes
     return atomic_write_bytes(path, figure_png(fig, dpi))

@@ -13,15 +13,16 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable, Mapping
+
+import numpy as np
 
 from .design import Design, to_json_number
 from .files import atomic_write_bytes, atomic_write_text
 
-__all__ = ["write_report", "ReportFiles"]
+__all__ = ["write_report", "ReportFiles", "estimate_motion", "estimate_note", "HARDLY_MOVES"]
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:960px;margin:2em auto;
@@ -39,6 +40,15 @@ class ReportFiles:
     html: Path
     markdown: Path
     figures: list = field(default_factory=list)
+    #: Whether every design check of spec §7 passed.
+    check_passed: bool = True
+    #: Cases whose run diverged.
+    diverged: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """The checks passed and no run diverged."""
+        return self.check_passed and not self.diverged
 
 
 class _Doc:
@@ -104,73 +114,169 @@ class _Doc:
         return "\n\n".join(out) + "\n"
 
 
+def _number(x) -> str:
+    """A number as the design file would write it (``1e-04`` → ``0.0001``, Rational → ``p/q``)."""
+    value = to_json_number(x)
+    return value if isinstance(value, str) else f"{value:.10g}"
+
+
+def _value(x) -> str:
+    """Readable text of a design value: yes/no, numbers, vectors ``(a, b)``, ``key = value`` lists."""
+    if x is None:
+        return "—"
+    if isinstance(x, (bool, np.bool_)):
+        return "yes" if x else "no"
+    if isinstance(x, str):
+        return x
+    if isinstance(x, Mapping):
+        return ", ".join(f"{k} = {_value(v)}" for k, v in x.items()) or "—"
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return "(" + ", ".join(_value(v) for v in x) + ")"
+    return _number(x)
+
+
+def _theta0(value) -> str:
+    if np.ndim(value) == 0:
+        return _number(value)
+    v = np.asarray(value, dtype=float)
+    return f"per rule, {_number(v.min())} … {_number(v.max())}"
+
+
+def _fuzzy_partition(inputs) -> str:
+    return "; ".join(f"{fi.name} ∈ [{fi.lo:g}, {fi.hi:g}], {fi.sets} sets, δ = {fi.width:g}" for fi in inputs)
+
+
+def _case_rows(d: Design) -> list:
+    from .scenarios import CASE_LETTERS
+    letter = {section: c for c, (section, _) in CASE_LETTERS.items() if section}
+    return [(f"case {letter.get(name, '?')} ({name})", _value(params)) for name, params in d.cases.items()]
+
+
 def _design_rows(d: Design) -> list:
-    def vec(v):
-        return "(" + ", ".join(str(to_json_number(x)) for x in v) + ")"
+    """Rows ``[field, value]`` of the design table, every value formatted for reading."""
+    params = _value(d.plant_params) if d.plant_params else "default parameters"
     rows = [
-        ("name", d.name), ("plant", f"{d.plant_model} {d.plant_params}"), ("n, m", f"{d.n}, {d.m}"),
-        ("controller", d.kind), ("K = (k_n..k_1)", vec(d.K)),
-        ("K0 as written", f"{vec(d.K0_written)} ({d.observer_convention} convention)"),
-        ("K0 realisable", vec(d.observer_gain)), ("observer form", d.observer_form),
-        ("α, L(s) = (s+α)^(n−1)", str(to_json_number(d.alpha))), ("λ", str(to_json_number(d.lam))),
-        ("γ", vec(d.gamma)), ("compensation u_s", str(d.compensation)),
-        ("fuzzy inputs", "; ".join(f"{fi.name} ∈ [{fi.lo:g}, {fi.hi:g}], {fi.sets} sets, δ = {fi.width:g}"
-                                   for fi in d.fuzzy_inputs)),
-        ("rules M", str(d.rules)),
-        ("θ_f(0), θ_g(0)", f"{d.theta_f0 if not hasattr(d.theta_f0, 'shape') else 'per rule'}, "
-                           f"{d.theta_g0 if not hasattr(d.theta_g0, 'shape') else 'per rule'}"),
-        ("M_f, M_g, ε", f"{d.M_f:g}, {d.M_g:g}, {d.epsilon:g}"),
-        ("dt, T", f"{d.dt:g} s, {d.T:g} s ({d.steps} RK4 steps)"),
-        ("x(0), x̂(0), ū(0)", f"{list(d.x0)}, {list(d.xhat0)}, {list(d.u0)}"),
-        ("reference", json.dumps(d.reference)),
+        ("name", d.name), ("plant", f"{d.plant_model} ({params})"), ("n, m", f"{d.n}, {d.m}"),
+        ("controller", d.kind), ("K = (k_n..k_1)", _value(d.K)),
+        ("K0 as written", f"{_value(d.K0_written)} ({d.observer_convention} convention)"),
+        ("K0 realisable", _value(d.observer_gain)), ("observer form", d.observer_form),
+        ("α, L(s) = (s+α)^(n−1)", _number(d.alpha)), ("λ", _number(d.lam)), ("γ", _value(d.gamma)),
+        ("compensation u_s", _value(d.compensation)),
+        ("fuzzy inputs", _fuzzy_partition(d.fuzzy_inputs)),
+    ]
+    if d.g_inputs:
+        rows.append(("fuzzy inputs of ĝ", _fuzzy_partition(d.g_inputs)))
+    rows += [
+        ("rules M", str(d.rules)), ("θ_f(0), θ_g(0)", f"{_theta0(d.theta_f0)}, {_theta0(d.theta_g0)}"),
+        ("M_f, M_g, ε", f"{_number(d.M_f)}, {_number(d.M_g)}, {_number(d.epsilon)}"),
+        ("θ_g regressor", d.g_regressor),
+    ]
+    if hasattr(d, "step_projection"):
+        rows.append(("projection after every step", _value(d.step_projection)))
+    rows += [
+        ("dt, T", f"{_number(d.dt)} s, {_number(d.T)} s ({d.steps} RK4 steps)"),
+        ("x(0), x̂(0), ū(0)", f"{_value(d.x0)}, {_value(d.xhat0)}, {_value(d.u0)}"),
+        ("reference", _value(d.reference)), ("divergence bound", _number(d.divergence_bound)),
+        *_case_rows(d),
     ]
     return [list(r) for r in rows]
 
 
-def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A",), seed: int = 0,
-                 *, progress=None, **simulate_options) -> ReportFiles:
-    """Check and simulate a design and write the report into ``out_dir``.
+#: An estimate "hardly moves" when its range over the run (max − min) is at
+#: most this fraction of the largest magnitude of the true function.
+HARDLY_MOVES = 0.05
+
+_METRIC_HEAD = ["case", "MSE", "MSÊ", "MSẼ", "J1", "J2", "Ts (s)"]
+
+
+def _captions(result) -> dict:
+    """Figure captions of a run, naming the d(t) and D(u) panels when the run has them."""
+    d, u_plant = result.signals.get("d"), result.signals.get("u_plant")
+    disturbed = d is not None and bool(np.any(np.asarray(d) != 0))
+    dead_zone = u_plant is not None and not np.allclose(u_plant, result.u[:, 0])
+    zoomed = result.t[-1] > 0.4  # tracking_plot's default zoom: the first 0.2 s, when the run is long enough
+    return {"tracking": "output y and reference y_d" + (" over the run and over the first 0.2 s" if zoomed else "")
+                        + ("; below, the disturbance d(t)" if disturbed else ""),
+            "observer": "observer states x̂ against x",
+            "inputs": "controller input u" + (", the actuator output D(u)" if dead_zone else "") + " and u^(m)",
+            "estimates": "f̂ against f and ĝ against g along the trajectory"}
+
+
+def estimate_motion(result) -> dict:
+    """How much the fuzzy estimates and their consequent parameters moved in a run.
 
     Parameters
     ----------
-    design : Design
-    out_dir : path-like
-        Folder to write (created if needed).
-    cases : iterable of str, default ("A",)
-        Cases to simulate (letters A–G or combinations such as ``"D+F"``).
-    seed : int, default 0
-    progress : callable, optional
-        ``progress(i, total, label)`` before each run.
-    **simulate_options
-        Passed to :func:`fuzzyhinf.simulate`.
+    result : Result
+        Needs ``f, g, fhat, ghat`` (shape (N+1,)) and ``theta_f, theta_g``
+        (shape (N+1, M)).
 
     Returns
     -------
-    ReportFiles
+    dict
+        For ``"f"`` and ``"g"``: ``theta_change`` = max over t and i of
+        ``|θ_i(t) − θ_i(0)|``, ``theta_final_change`` = max_i
+        ``|θ_i(T) − θ_i(0)|``, ``theta_scale`` = max_i ``|θ_i(0)|``,
+        ``estimate_range`` = max − min of the estimate, ``true_size`` =
+        max |value| of the true function, and ``hardly_moves`` =
+        ``estimate_range <= HARDLY_MOVES · true_size``.
     """
-    from .checks import check_design
-    from .commands.check_spr import format_report
-    from .plotting import figure_png, pole_map, re_g_plot, run_figures
-    from .simulation import SimulationDiverged, simulate
+    out = {}
+    for name in ("f", "g"):
+        theta = np.asarray(getattr(result, f"theta_{name}"), dtype=float)
+        est, true = np.asarray(getattr(result, f"{name}hat")), np.asarray(getattr(result, name))
+        moved = np.abs(theta - theta[0])
+        size = float(np.max(np.abs(true)))
+        out[name] = {"theta_change": float(moved.max()), "theta_final_change": float(moved[-1].max()),
+                     "theta_scale": float(np.abs(theta[0]).max()), "estimate_range": float(np.ptp(est)),
+                     "true_size": size, "hardly_moves": float(np.ptp(est)) <= HARDLY_MOVES * size}
+    return out
 
-    out = Path(out_dir)
-    cases = tuple(cases)
-    doc = _Doc()
-    figures = []
 
-    def add_fig(name, fig, alt):
+def _theta_change_text(name: str, m: dict) -> str:
+    text = f"{m['theta_change']:.3g} for θ_{name}"
+    if m["theta_scale"] > 0:
+        share = 100 * m["theta_change"] / m["theta_scale"]
+        text += f" ({share:.3g} % of max_i |θ_{name},i(0)| = {m['theta_scale']:.3g})"
+    return text
+
+
+_HAT = {"f": "f̂", "g": "ĝ"}
+
+
+def estimate_note(result) -> str | None:
+    """A sentence for under the f̂/ĝ figure when an estimate hardly moves (None otherwise)."""
+    motion = estimate_motion(result)
+    still = [name for name in ("f", "g") if motion[name]["hardly_moves"]]
+    if not still:
+        return None
+    spans = "; ".join(f"{_HAT[n]} spans {motion[n]['estimate_range']:.3g} while |{n}| reaches "
+                      f"{motion[n]['true_size']:.3g}" for n in still)
+    which = " and ".join(_HAT[n] for n in still)
+    return (f"{which} hardly move{'s' if len(still) == 1 else ''} over the run ({spans}). "
+            f"The largest change of a consequent parameter, max over t and i of |θ_i(t) − θ_i(0)|, is "
+            f"{_theta_change_text('f', motion['f'])} and {_theta_change_text('g', motion['g'])}.")
+
+
+class _Figures:
+    """Writes figures as ``out/figures/NAME`` and adds them to the document."""
+
+    def __init__(self, out: Path, doc: _Doc):
+        self.out, self.doc, self.paths = out, doc, []
+
+    def add(self, name: str, fig, alt: str) -> None:
+        from .plotting import figure_png
         png = figure_png(fig)
-        figures.append(atomic_write_bytes(out / "figures" / name, png))
-        doc.img(name, png, alt)
+        self.paths.append(atomic_write_bytes(self.out / "figures" / name, png))
+        self.doc.img(name, png, alt)
 
-    check = check_design(design)
-    doc.h(1, f"Design report: {design.name}")
-    if design.document.get("description"):
-        doc.p(design.document["description"])
-    doc.h(2, "Design")
-    doc.table(["field", "value"], _design_rows(design))
+
+def _checks_section(figures: _Figures, design: Design, check) -> None:
+    from .check_report import format_report
+    from .plotting import pole_map, re_g_plot
+
+    doc, v = figures.doc, check.to_dict()
     doc.h(2, "Checks (spec §7)")
-    v = check.to_dict()
     doc.table(["check", "verdict"], [
         ["H(s)L(s) strictly positive real (exact proof)", "yes" if check.spr else "NO"],
         ["A1 = A0 − B Kᵀ Hurwitz", "yes" if check.A1_hurwitz else "NO"],
@@ -184,37 +290,103 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
           f"lim ω² Re G(jω) = {v['high_frequency_limit']}; non-negative real roots: "
           f"{', '.join(v['witnesses']) if v['witnesses'] else 'none'}.")
     doc.pre(format_report(check))
-    add_fig("poles.png", pole_map(check), "Eigenvalues of A1, A2 and of the linearised error loop")
-    add_fig("re_g.png", re_g_plot(check), "Re H(jω)L(jω) over frequency")
+    figures.add("poles.png", pole_map(check, title=design.name),
+                "Eigenvalues of A1, A2 and of the linearised error loop")
+    figures.add("re_g.png", re_g_plot(check, title=design.name), "Re H(jω)L(jω) over frequency")
 
-    doc.h(2, "Simulations")
-    metric_rows = []
-    for i, case in enumerate(cases):
-        if progress:
-            progress(i, len(cases), f"{design.name} case {case}")
-        doc.h(3, f"Case {case}")
-        try:
-            r = simulate(design, case=case, seed=seed, **simulate_options)
-        except SimulationDiverged as exc:
-            doc.p(f"The run diverged: {exc}")
-            metric_rows.append([case, "diverged", "", "", "", "", ""])
-            continue
-        s = r.summary()
-        ts = "not settled" if s["Ts"] is None else f"{s['Ts']:.4g}"
-        row = [case, f"{s['MSE']:.4g}", f"{s['MSEhat']:.4g}", f"{s['MSEtilde']:.4g}", f"{s['J1']:.4g}",
-               f"{s['J2']:.4g}", ts]
-        metric_rows.append(row)
-        doc.table(["case", "MSE", "MSÊ", "MSẼ", "J1", "J2", "Ts (s)"], [row])
-        captions = {"tracking": "output y and reference y_d", "observer": "observer states x̂ against x",
-                    "inputs": "u and u^(m)", "estimates": "f̂ against f and ĝ against g along the trajectory"}
-        for key, fig in run_figures(r).items():
-            add_fig(f"case{case.replace('+', '')}_{key}.png", fig, f"Case {case}: {captions[key]}")
+
+def _case_title(case: str) -> str:
+    from .scenarios import CASE_LETTERS
+    parts = [CASE_LETTERS[c][1] for c in case.split("+") if c in CASE_LETTERS]
+    return f"Case {case}: " + "; ".join(parts) if parts else f"Case {case}"
+
+
+def _metric_row(case: str, s: dict) -> list:
+    ts = "not settled" if s["Ts"] is None else f"{s['Ts']:.4g}"
+    return [case, *(f"{s[k]:.4g}" for k in ("MSE", "MSEhat", "MSEtilde", "J1", "J2")), ts]
+
+
+def _case_section(figures: _Figures, design: Design, case: str, seed: int, options: dict) -> list:
+    """Simulate one case, add its metrics, figures and notes; return its metrics row."""
+    from .plotting import run_figures, signal_units
+    from .simulation import SimulationDiverged, simulate
+
+    figures.doc.h(3, _case_title(case))
+    try:
+        r = simulate(design, case=case, seed=seed, **options)
+    except SimulationDiverged as exc:
+        figures.doc.p(f"The run diverged: {exc}")
+        return [case, "diverged", "", "", "", "", ""]
+    row = _metric_row(case, r.summary())
+    figures.doc.table(_METRIC_HEAD, [row])
+    runs = run_figures(r, units=signal_units(design), title=f"{design.name}, case {case}")
+    captions = _captions(r)
+    for key, fig in runs.items():
+        figures.add(f"case{case.replace('+', '')}_{key}.png", fig, f"Case {case}: {captions[key]}")
+    note = estimate_note(r)
+    if note:
+        figures.doc.p(note)
+    return row
+
+
+def _progress_reporter(progress):
+    if callable(progress):
+        return progress
     if progress:
-        progress(len(cases), len(cases), f"{design.name} done")
+        from .comparison import ProgressBar
+        return ProgressBar()
+    return None
+
+
+def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A",), seed: int = 0,
+                 *, progress: bool | Callable = True, **simulate_options) -> ReportFiles:
+    """Check and simulate a design and write the report into ``out_dir``.
+
+    Parameters
+    ----------
+    design : Design
+    out_dir : path-like
+        Folder to write (created if needed).
+    cases : iterable of str, default ("A",)
+        Cases to simulate (letters A–G or combinations such as ``"D+F"``).
+    seed : int, default 0
+    progress : bool or callable, default True
+        Print progress lines (elapsed time, estimate of the rest) on stderr
+        before each run; or call ``progress(i, total, label)``; False: quiet.
+    **simulate_options
+        Passed to :func:`fuzzyhinf.simulate`.
+
+    Returns
+    -------
+    ReportFiles
+        With ``check_passed`` and the ``diverged`` cases (a caller exits 1
+        unless :attr:`ReportFiles.ok`).
+    """
+    from .checks import check_design
+
+    out, cases, report = Path(out_dir), tuple(cases), _progress_reporter(progress)
+    figures = _Figures(out, _Doc())
+    doc = figures.doc
+    doc.h(1, f"Design report: {design.name}")
+    if design.document.get("description"):
+        doc.p(design.document["description"])
+    doc.h(2, "Design")
+    doc.table(["field", "value"], _design_rows(design))
+    check = check_design(design)
+    _checks_section(figures, design, check)
+    doc.h(2, "Simulations")
+    rows = []
+    for i, case in enumerate(cases):
+        if report:
+            report(i, len(cases), f"{design.name} case {case}")
+        rows.append(_case_section(figures, design, case, seed, simulate_options))
+    if report:
+        report(len(cases), len(cases), f"{design.name} done")
     doc.h(2, "Metrics")
-    doc.table(["case", "MSE", "MSÊ", "MSẼ", "J1", "J2", "Ts (s)"], metric_rows)
+    doc.table(_METRIC_HEAD, rows)
     doc.p(f"Seed {seed}. MSE = mean((y_d − y)²), MSÊ = mean(ê1²), MSẼ = mean(ẽ1²), J1 = ∫u² dt, "
           f"J2 = ∫(u^(m))² dt over the N+1 grid points; Ts: ±2 % band (spec §9).")
     html_path = atomic_write_text(out / "report.html", doc.html(f"fuzzyhinf report: {design.name}"))
     md_path = atomic_write_text(out / "report.md", doc.markdown())
-    return ReportFiles(html=html_path, markdown=md_path, figures=figures)
+    return ReportFiles(html=html_path, markdown=md_path, figures=figures.paths, check_passed=check.passed,
+                       diverged=[r[0] for r in rows if r[1] == "diverged"])
