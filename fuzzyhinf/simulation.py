@@ -27,7 +27,7 @@ from .files import atomic_write_bytes
 from .integrator import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario
 
-__all__ = ["simulate", "Result", "SimulationDiverged", "clear_build_cache", "check_run_size", "run_memory",
+__all__ = ["simulate", "Result", "SimulationDiverged", "clear_build_cache", "cached_builds", "check_run_size", "run_memory",
            "max_run_memory"]
 
 #: Closed loops and integrators built in this process, most recently used last.
@@ -44,6 +44,12 @@ def clear_build_cache() -> None:
     """Forget the closed loops and integrators built in this process."""
     with _BUILD_LOCK:
         _BUILD_CACHE.clear()
+
+
+def cached_builds() -> int:
+    """How many (closed loop, integrator) builds the process keeps in memory now."""
+    with _BUILD_LOCK:
+        return len(_BUILD_CACHE)
 
 
 def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> str:

@@ -193,12 +193,12 @@ def test_build_cache_is_bounded_and_reused(monkeypatch):
     # α shapes the filters, so each of these is a build of its own
     designs = [base.with_changes({"controller": {"alpha": a}}) for a in (20, 21, 22)]
     first = simulate(designs[0], "A", T=0.001)
-    assert len(sim._BUILD_CACHE) == 1
+    assert sim.cached_builds() == 1
     simulate(designs[0], "A", T=0.002)  # another horizon: the same build
-    assert len(sim._BUILD_CACHE) == 1
+    assert sim.cached_builds() == 1
     for d in designs[1:]:
         simulate(d, "A", T=0.001)
-    assert len(sim._BUILD_CACHE) == 2  # the least recently used (α = 20) was evicted
+    assert sim.cached_builds() == 2  # the least recently used (α = 20) was evicted
     again = simulate(designs[0], "A", T=0.001)
     np.testing.assert_array_equal(again.y, first.y)
     sim.clear_build_cache()
@@ -216,7 +216,7 @@ def test_a_sweep_over_values_shares_one_build_and_gives_each_designs_numbers():
     )]
     sim.clear_build_cache()
     shared = [simulate(d, "A", T=0.05) for d in [base] + variants]
-    assert len(sim._BUILD_CACHE) == 1
+    assert sim.cached_builds() == 1
     for d, got in zip(variants, shared[1:]):
         sim.clear_build_cache()
         alone = simulate(d, "A", T=0.05)  # built from this design: nothing of the cached build's leaks in
