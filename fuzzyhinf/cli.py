@@ -24,9 +24,10 @@ from pathlib import Path
 
 from . import __version__, commands
 from .design import DesignError
+from .files import OutputError
 from .integrator import cache_limit
 
-EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -80,28 +81,78 @@ def load_plugin(spec: str):
                           f"(import failed: {type(exc).__name__}: {exc})") from exc
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "func", None) is None:
-        parser.print_help(sys.stderr)
-        return EXIT_BAD_INPUT
+def _say(command, text: str) -> None:
+    """One line on stderr: ``fuzzyhinf VERB: error: text``."""
+    line = " ".join(str(text).split()) or "(no message)"
+    print(f"fuzzyhinf{' ' + command if command else ''}: error: {line}", file=sys.stderr)
+
+
+def _exit_code(exc: BaseException, command) -> int:
+    """The exit code and the one-line message for an exception that reached :func:`main`.
+
+    Bad input of every kind (DesignError, OutputError, other ValueErrors from
+    option values, OSError on inputs and outputs, MemoryError of a too large
+    run) is exit 2 with the message; an unexpected exception (a bug, or bad
+    input the checks missed) is also exit 2, with its type, the hint
+    ``FUZZYHINF_DEBUG=1`` for the traceback, and a request to report it.
+    Interrupted (Ctrl-C): 130.
+    """
+    if isinstance(exc, KeyboardInterrupt):
+        print(f"fuzzyhinf{' ' + command if command else ''}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if isinstance(exc, (DesignError, OutputError)):
+        _say(command, exc)
+    elif isinstance(exc, MemoryError):
+        _say(command, "out of memory (a shorter --T, a larger --dt or fewer fuzzy sets need less)")
+    elif isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        _say(command, f"{where}{exc.strerror or exc}")
+    elif isinstance(exc, ValueError):
+        _say(command, exc)
+    else:
+        _say(command, f"internal error: {type(exc).__name__}: {exc} (set FUZZYHINF_DEBUG=1 to see the traceback; "
+                      f"please report it)")
+    return EXIT_BAD_INPUT
+
+
+def _run(args) -> int:
+    """Load the plugins and run the verb's handler."""
     plugins = [p for p in os.environ.get("FUZZYHINF_PLUGINS", "").split(os.pathsep) if p] + args.plugin
+    cache_limit()  # a bad $FUZZYHINF_CACHE_MAX (ValueError naming it) is bad input, reported before any work
+    for plugin in plugins:
+        load_plugin(plugin)
+    return int(args.func(args))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code (never raises, never prints a traceback).
+
+    0 success, 1 negative verdict, 2 bad input (and unexpected errors, with
+    one line naming the exception), 130 interrupted.  With the environment
+    variable ``FUZZYHINF_DEBUG=1`` an unexpected exception propagates with
+    its traceback.
+    """
+    command = None
     try:
-        cache_limit()  # a bad $FUZZYHINF_CACHE_MAX is bad input, reported before any work
-    except ValueError as exc:
-        print(f"fuzzyhinf {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        for plugin in plugins:
-            load_plugin(plugin)
-        return int(args.func(args))
-    except DesignError as exc:
-        print(f"fuzzyhinf {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except BrokenPipeError:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help, --version, or a bad option (argparse printed why)
+            return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+        command = args.command
+        if getattr(args, "func", None) is None:
+            parser.print_help(sys.stderr)
+            return EXIT_BAD_INPUT
+        return _run(args)
+    except BrokenPipeError:  # the reader of our output went away (| head)
         return EXIT_OK
+    except BaseException as exc:  # noqa: B036 -- every exception ends in an exit code
+        if isinstance(exc, SystemExit):
+            return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+        if os.environ.get("FUZZYHINF_DEBUG") and not isinstance(exc, (DesignError, OutputError,
+                                                                       KeyboardInterrupt)):
+            raise
+        return _exit_code(exc, command)
 
 
 if __name__ == "__main__":

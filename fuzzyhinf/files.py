@@ -12,14 +12,28 @@ libraries) goes through :func:`atomic_write_bytes`:
   disturbed); an existing file keeps its mode;
 - when the target is a symbolic link, the file it points to is replaced and
   the link keeps pointing where it did.
+
+Before a command does any work, :func:`check_output_file` and
+:class:`OutputFolder` apply the output policy of the command line (see
+``docs/user-guide.md``, "Output files"): an output must be writable and of
+the right kind (a file or a folder), never one of the command's input
+files, and an existing file is replaced only with ``--force`` or when
+fuzzyhinf wrote it.  A folder output records the files fuzzyhinf wrote in it,
+with their SHA-256, in :data:`MANIFEST`; a file listed there and unchanged
+since is "one fuzzyhinf wrote".
 """
 from __future__ import annotations
 
+import fnmatch
+import hashlib
+import json
 import os
 import stat
 from pathlib import Path
+from typing import Callable, Iterable
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "resolve_output"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "resolve_output", "OutputError", "check_output_file",
+           "OutputFolder", "MANIFEST"]
 
 
 def resolve_output(path: str | os.PathLike) -> Path:
@@ -91,3 +105,210 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes, mode: int | None = 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically, as :func:`atomic_write_bytes`."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+MANIFEST = ".fuzzyhinf-outputs.json"
+"""Name of the record, in an output folder, of the files fuzzyhinf wrote there (name -> SHA-256)."""
+
+
+class OutputError(ValueError):
+    """An output path that cannot, or must not, be written.
+
+    Attributes
+    ----------
+    option : str
+        The command-line option that gave the path (``"--out"``).
+    value : str
+        The path as given.
+    expected : str
+        What the option should name.
+    """
+
+    def __init__(self, option: str, value, expected: str):
+        self.option, self.value, self.expected = option, value, expected
+        super().__init__(f"option '{option}': got {str(value)!r}; expected {expected}")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _probe_writable(folder: Path, option: str, value) -> None:
+    """Refuse unless a file can be created in ``folder``, or in the nearest existing folder above it."""
+    existing = folder
+    while not os.path.lexists(existing) and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputError(option, value, f"a path inside a folder ({existing} is a file, not a folder)")
+    try:
+        fd, tmp = _temporary(existing, "fuzzyhinf-probe")
+    except OSError as exc:
+        raise OutputError(option, value, f"a writable place (cannot create a file in {existing}: "
+                                         f"{exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def _refuse_input(target: Path, inputs: Iterable, option: str, value) -> None:
+    for given in inputs:
+        if given is not None and Path(given).exists() and _same_file(target, Path(given)):
+            raise OutputError(option, value, f"a file other than the input file {given} "
+                                             f"(fuzzyhinf never overwrites a file it was given)")
+
+
+def check_output_file(path, option: str, *, inputs: Iterable = (), force: bool = False,
+                      written_by_fuzzyhinf: Callable[[Path], bool] | None = None) -> Path:
+    """Check an output file before any work: writable, not a folder, not an input, not someone else's.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write (a symbolic link is followed: its target is checked
+        and will be replaced, the link stays).
+    option : str
+        The option that gave ``path``, for the message.
+    inputs : iterable of path-like
+        The command's input files; ``path`` must not be any of them (compared
+        as files: through symbolic and hard links).
+    force : bool
+        Allow replacing an existing file that fuzzyhinf did not write.
+    written_by_fuzzyhinf : callable, optional
+        ``written_by_fuzzyhinf(file) -> bool`` recognises a file the tool
+        wrote, which is replaced without ``force`` (default: none is).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputError
+        Naming ``option``, the value and what was expected.
+    """
+    value = os.fspath(path)
+    if not value or value.endswith(("/", os.sep)):
+        raise OutputError(option, value, "a file name (not a folder)")
+    target = resolve_output(value)
+    if target.exists():
+        if target.is_dir():
+            raise OutputError(option, value, f"a file, not the existing folder {target}")
+        if not target.is_file():
+            raise OutputError(option, value, f"a regular file ({target} is a device, pipe or socket)")
+        _refuse_input(target, inputs, option, value)
+        if not force and not (written_by_fuzzyhinf and written_by_fuzzyhinf(target)):
+            raise OutputError(option, value, f"a new file, or --force to replace the existing {target} "
+                                             f"(not a file fuzzyhinf wrote)")
+    _probe_writable(target.parent, option, value)
+    return Path(value)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _read_manifest(folder: Path) -> dict:
+    """The ``name -> SHA-256`` record of :data:`MANIFEST` in ``folder`` (empty when missing or unreadable)."""
+    try:
+        doc = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+        files = doc["files"]
+        return {str(k): str(v) for k, v in files.items()} if isinstance(files, dict) else {}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+class OutputFolder:
+    """An output folder, checked before any work; on exit it records the files written in it.
+
+    Parameters
+    ----------
+    path : path-like
+        The folder (created when missing, with its parents).
+    option : str
+        The option that gave ``path``, for the messages.
+    names : iterable of str
+        The files the command may write, relative to ``path``; shell
+        patterns are allowed (``"figures/*.png"``).
+    inputs : iterable of path-like
+        The command's input files, which must not be among them.
+    force : bool
+        Allow replacing existing files that fuzzyhinf did not write.
+
+    Raises
+    ------
+    OutputError
+        ``path`` is a file, is not writable, or holds a file the command would
+        replace that is an input, or that fuzzyhinf did not write (without
+        ``force``).
+
+    Notes
+    -----
+    Use it as a context manager around the writing: on leaving, also after an
+    error, every file matching ``names`` that the command wrote is recorded in
+    ``path/`` :data:`MANIFEST` with its SHA-256, so the next run may replace it.
+    """
+
+    def __init__(self, path, option: str, names: Iterable[str], *, inputs: Iterable = (), force: bool = False):
+        self.path, self.option, self.names = Path(path), option, tuple(names)
+        value = os.fspath(path)
+        if self.path.exists() and not self.path.is_dir():
+            raise OutputError(option, value, f"a folder, not the existing file {self.path}")
+        self._kept = self._check_existing(list(inputs), force, value) if self.path.is_dir() else {}
+        _probe_writable(self.path, option, value)
+
+    def _matches(self):
+        """``(name, path)`` of the existing entries matching ``names``."""
+        for pattern in self.names:
+            sub = Path(pattern).parent
+            folder = self.path / sub
+            if os.path.lexists(folder) and not folder.is_dir():
+                raise OutputError(self.option, os.fspath(self.path),
+                                  f"a folder whose {sub} is a folder (it is a file)")
+            if not folder.is_dir():
+                continue
+            for entry in sorted(folder.iterdir()):
+                if fnmatch.fnmatchcase(entry.name, Path(pattern).name):
+                    yield (sub / entry.name).as_posix(), entry
+
+    def _check_existing(self, inputs: list, force: bool, value) -> dict:
+        """Refuse inputs and foreign files among the files to be replaced; return the foreign ones' hashes."""
+        ours, foreign = _read_manifest(self.path), {}
+        for name, entry in self._matches():
+            if not entry.is_file():
+                raise OutputError(self.option, value, f"a folder where {name} can be written (it is a folder "
+                                                      f"or a special file)")
+            _refuse_input(entry, inputs, self.option, value)
+            digest = _sha256(entry)
+            if ours.get(name) != digest:
+                foreign[name] = digest
+        if foreign and not force:
+            shown = ", ".join(list(foreign)[:3]) + (" ..." if len(foreign) > 3 else "")
+            raise OutputError(self.option, value, f"a new or empty folder, one fuzzyhinf wrote, or --force to "
+                                                  f"replace {shown} (not written by fuzzyhinf, or changed since)")
+        return foreign
+
+    def __enter__(self) -> "OutputFolder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if not self.path.is_dir():
+            return
+        record = _read_manifest(self.path)
+        changed = False
+        for name, entry in self._matches():
+            if entry.is_file():
+                digest = _sha256(entry)
+                if self._kept.get(name) != digest and record.get(name) != digest:
+                    record[name], changed = digest, True
+        if changed:
+            doc = {"format": "fuzzyhinf.outputs/1",
+                   "about": "files fuzzyhinf wrote in this folder (SHA-256); fuzzyhinf replaces them without "
+                            "--force while they are unchanged", "files": dict(sorted(record.items()))}
+            atomic_write_text(self.path / MANIFEST, json.dumps(doc, indent=1) + "\n")

@@ -2,10 +2,16 @@
 
 ``K`` places the eigenvalues of ``A1 = A0 - B Kᵀ`` (the ideal tracking-error
 dynamics), ``K0`` those of the observer-error matrix ``A2 = A0 - K0 Cᵀ``.
-Both are computed with :func:`control.place` (distinct poles) or
-:func:`control.acker` (repeated poles, which ``place`` rejects for a single
-input) and then checked: the placed eigenvalues must match the requested
-ones.
+Both are computed with :func:`control.acker` and then checked: the
+characteristic polynomial of the placed matrix must match the requested
+one.  Both problems have a single input, so the gain is unique; in the
+companion form of ``A0`` Ackermann's formula gives exactly the coefficients
+of ``prod(s - p_i)``, for distinct, repeated and nearly repeated poles
+alike.  (:func:`control.place`, the Tits–Yang algorithm, is made for the
+freedom of several inputs; for a single input it rejects repeated poles
+and loses digits for close ones: poles ``-1, -1.0000000001`` came out at
+``-1, -1.0000047``.)  Poles whose gains do not fit in double precision are
+refused with :class:`PlacementError`, a ``ValueError``.
 
 :func:`spr_observer_poles` gives observer poles that make ``H(s)L(s)``
 strictly positive real by construction.
@@ -19,7 +25,11 @@ import numpy as np
 
 from .linear import input_vector, output_vector, shift_matrix
 
-__all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles"]
+__all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles", "PlacementError"]
+
+
+class PlacementError(ValueError, ArithmeticError):
+    """Requested poles that cannot be placed in double precision (the message says what to change)."""
 
 
 def parse_poles(values: Sequence, name: str = "poles") -> np.ndarray:
@@ -49,10 +59,20 @@ def parse_poles(values: Sequence, name: str = "poles") -> np.ndarray:
     return poles if np.any(poles.imag != 0) else poles.real
 
 
-def _place(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> np.ndarray:
-    distinct = len(np.unique(np.round(poles, 12))) == len(poles)
-    gain = control.place(A, B, poles) if distinct else control.acker(A, B, poles)
-    return np.real_if_close(np.asarray(gain, dtype=complex)).astype(float).ravel()
+def _place(A: np.ndarray, B: np.ndarray, poles: np.ndarray, what: str) -> np.ndarray:
+    """Single-input gain placing the eigenvalues of ``A - B gain`` at ``poles`` (Ackermann)."""
+    with np.errstate(all="ignore"):
+        gain = np.real_if_close(np.asarray(control.acker(A, B, poles), dtype=complex)).ravel()
+    if np.iscomplexobj(gain) or not np.all(np.isfinite(gain)):
+        raise PlacementError(f"{what}: the gains for poles {_show(poles)} do not fit in double precision "
+                             f"(got {_show(gain)}); use poles of smaller magnitude")
+    return gain.astype(float)
+
+
+def _show(values) -> str:
+    """``(-1, -2+3j)``: numbers as a user types them."""
+    text = [f"{np.real(v):g}" if np.imag(v) == 0 else f"{complex(v):g}".strip("()") for v in values]
+    return "(" + ", ".join(text) + ")"
 
 
 def _clean(gain: np.ndarray, digits: int | None) -> np.ndarray:
@@ -63,12 +83,21 @@ def _clean(gain: np.ndarray, digits: int | None) -> np.ndarray:
 
 
 def _verify(A: np.ndarray, poles: np.ndarray, what: str) -> None:
-    got = np.sort_complex(np.linalg.eigvals(A))
+    """Raise :class:`PlacementError` unless the eigenvalues of ``A`` are ``poles`` (as a polynomial)."""
     want = np.sort_complex(np.asarray(poles, dtype=complex))
-    scale = max(1.0, float(np.abs(want).max()))
-    # repeated poles are sensitive (an m-fold pole moves like eps^(1/m)): compare polynomials
-    if not np.allclose(np.poly(got), np.poly(want), rtol=1e-8, atol=1e-8 * scale ** len(want)):
-        raise ArithmeticError(f"{what}: placed eigenvalues {got} do not match the requested {want}")
+    with np.errstate(all="ignore"):
+        try:
+            got = np.sort_complex(np.linalg.eigvals(A))
+        except np.linalg.LinAlgError:
+            got = np.full(want.shape, np.nan)
+        # repeated poles are sensitive (an m-fold pole moves like eps^(1/m)): compare polynomials, each
+        # coefficient against the bound of its size, the same coefficient of prod(s + |p_i|)
+        bound = np.real(np.poly(-np.abs(want)))
+        same = bool(np.all(np.abs(np.poly(got) - np.poly(want)) <= 1e-8 * bound))
+    if not same:
+        raise PlacementError(f"{what}: the placed eigenvalues {_show(got)} do not match the requested "
+                             f"{_show(want)} in double "
+                             f"precision; spread the poles or use poles of smaller magnitude")
 
 
 def feedback_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
@@ -86,10 +115,17 @@ def feedback_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n,)
+
+    Raises
+    ------
+    ValueError
+        Poles that are not numbers, not finite, not in conjugate pairs or not
+        in the open left half-plane; :class:`PlacementError` when the gains do
+        not fit in double precision.
     """
     p = parse_poles(poles, "poles")
     n = p.size
-    K = _clean(_place(shift_matrix(n), input_vector(n), p), digits)
+    K = _clean(_place(shift_matrix(n), input_vector(n), p, "feedback gain K"), digits)
     _verify(shift_matrix(n) - input_vector(n) @ K.reshape(1, n), p, "feedback gain K")
     return K
 
@@ -110,10 +146,17 @@ def observer_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n,)
+
+    Raises
+    ------
+    ValueError
+        Poles that are not numbers, not finite, not in conjugate pairs or not
+        in the open left half-plane; :class:`PlacementError` when the gains do
+        not fit in double precision.
     """
     p = parse_poles(poles, "observer poles")
     n = p.size
-    K0 = _clean(_place(shift_matrix(n).T, output_vector(n), p), digits)
+    K0 = _clean(_place(shift_matrix(n).T, output_vector(n), p, "observer gain K0"), digits)
     _verify(shift_matrix(n) - K0.reshape(n, 1) @ output_vector(n).T, p, "observer gain K0")
     return K0
 

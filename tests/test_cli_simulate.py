@@ -13,7 +13,6 @@ from fuzzyhinf.commands import simulate as cmd
 from fuzzyhinf.design import DesignError
 
 ROOT = Path(__file__).resolve().parents[1]
-HAS_CLI = (ROOT / "fuzzyhinf" / "cli.py").exists()
 
 
 def ns(**kw):
@@ -54,7 +53,6 @@ def _run(*args):
                           capture_output=True, text=True)
 
 
-@pytest.mark.skipif(not HAS_CLI, reason="fuzzyhinf/cli.py not written yet")
 def test_cli_exit_codes():
     p = _run("design/trolley.json", "--case", "B", "--T", "0.01", "--json")
     assert p.returncode == 0, p.stderr

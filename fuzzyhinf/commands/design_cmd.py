@@ -6,6 +6,8 @@ import json
 import re
 
 from ..design import DesignError, load_design, save_design, to_json_number
+from ..files import check_output_file
+from . import options
 
 
 _NUM = r"(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?"
@@ -35,11 +37,13 @@ def register(subparsers) -> None:
                     help="n poles of A1, e.g. -20 -50 or -3+4j -3-4j")
     grp = pl.add_mutually_exclusive_group(required=True)
     grp.add_argument("--observer-poles", nargs="+", metavar="P", help="n poles of A2")
-    grp.add_argument("--spr-observer", type=float, metavar="FAST",
+    grp.add_argument("--spr-observer", type=options.positive_number, metavar="FAST",
                      help="observer poles: n-1 at -alpha and one at -FAST")
     pl.add_argument("--alpha", type=str, default=None, help="alpha of L(s) = (s+alpha)^(n-1) (default: BASE's)")
     pl.add_argument("--name", default=None, help="design name (default: BASE's name + '-placed')")
-    pl.add_argument("-o", "--output", required=True, help="design file to write (atomically)")
+    pl.add_argument("-o", "--output", required=True,
+                    help="design file to write (atomically; never over BASE; an existing file only with --force)")
+    options.add_force(pl, "an existing --output file")
     # let "-2+1j" and "-1e3" be values, not options (argparse only knows plain negative numbers)
     pl._negative_number_matcher = _POLE
     pl.set_defaults(func=place_handler)
@@ -52,41 +56,56 @@ def register(subparsers) -> None:
     va.set_defaults(func=validate_handler)
 
 
-def place_handler(args: argparse.Namespace) -> int:
-    from ..placement import feedback_gain, observer_gain, spr_observer_poles
+def _alpha(args, base):
+    """alpha of L(s): ``--alpha`` (checked: a number > 0) or the base design's."""
     from ..spr import as_rational
 
+    if args.alpha is None:
+        return base.alpha
+    try:
+        alpha = as_rational(args.alpha, "--alpha")
+    except ValueError:
+        raise DesignError("--alpha", args.alpha, "a number > 0") from None
+    if alpha <= 0:
+        raise DesignError("--alpha", args.alpha, "a number > 0")
+    return alpha
+
+
+def _gains(args, n: int, alpha) -> tuple:
+    """``(K, K0)`` placed from ``--poles`` and ``--observer-poles`` / ``--spr-observer``; errors name the option."""
+    from ..placement import feedback_gain, observer_gain, spr_observer_poles
+
+    if len(args.poles) != n:
+        raise DesignError("--poles", args.poles, f"{n} poles (the plant order n of {args.base})")
+    try:
+        K = feedback_gain(args.poles)
+    except ValueError as exc:
+        raise DesignError("--poles", args.poles, str(exc)) from None
+    if args.observer_poles is None:  # --spr-observer is > 0 (its option type), alpha > 0 (the design's or checked)
+        return K, observer_gain(spr_observer_poles(float(alpha), n, args.spr_observer))
+    if len(args.observer_poles) != n:
+        raise DesignError("--observer-poles", args.observer_poles, f"{n} poles (the plant order n)")
+    try:
+        return K, observer_gain(args.observer_poles)
+    except ValueError as exc:
+        raise DesignError("--observer-poles", args.observer_poles, str(exc)) from None
+
+
+def place_handler(args: argparse.Namespace) -> int:
+    """Run ``design place``: check the output, place K and K0, write the design (0; bad input: DesignError)."""
     base = load_design(args.base)
-    n = base.n
+    check_output_file(args.output, "--output", inputs=[args.base], force=args.force)
     args.poles = _poles(args.poles)
     if args.observer_poles is not None:
         args.observer_poles = _poles(args.observer_poles)
-    if len(args.poles) != n:
-        raise DesignError("--poles", args.poles, f"{n} poles (the plant order n of {args.base})")
-    alpha = base.alpha
-    if args.alpha is not None:
-        try:
-            alpha = as_rational(args.alpha, "--alpha")
-        except ValueError:
-            raise DesignError("--alpha", args.alpha, "a number > 0") from None
-        if alpha <= 0:
-            raise DesignError("--alpha", args.alpha, "a number > 0")
-    try:
-        K = feedback_gain(args.poles)
-        if args.observer_poles is not None:
-            if len(args.observer_poles) != n:
-                raise DesignError("--observer-poles", args.observer_poles, f"{n} poles (the plant order n)")
-            K0 = observer_gain(args.observer_poles)
-        else:
-            K0 = observer_gain(spr_observer_poles(float(alpha), n, args.spr_observer))
-    except ValueError as exc:
-        raise DesignError("--poles" if "observer" not in str(exc) else "--observer-poles",
-                          args.observer_poles if "observer" in str(exc) else args.poles, str(exc)) from None
-    obs = args.observer_poles if args.observer_poles is not None else f"n-1 at -alpha, one at -{args.spr_observer}"
+    alpha = _alpha(args, base)
+    K, K0 = _gains(args, base.n, alpha)
+    obs = (" ".join(args.observer_poles) if args.observer_poles is not None
+           else f"n-1 at -alpha, one at -{args.spr_observer:g}")
     changes = {
         "name": args.name or f"{base.name}-placed",
         "description": f"Placed by 'fuzzyhinf design place' from {args.base}: poles of A1 {' '.join(args.poles)}; "
-                       f"observer poles {' '.join(obs) if isinstance(obs, list) else obs}.",
+                       f"observer poles {obs}.",
         "controller": {"K": [to_json_number(k) for k in K], "K0": [to_json_number(k) for k in K0],
                        "observer_convention": "realizable", "alpha": to_json_number(alpha)},
     }

@@ -2,32 +2,47 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from ..design import load_design
+from ..files import OutputFolder
+from . import options
+
+OUTPUT_NAMES = ("report.html", "report.md", "figures/*.png")
+"""The files ``report -o DIR`` writes into DIR."""
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "report", help="write a self-contained HTML design report (and Markdown)",
         description="Check the design (spec §7), simulate the cases and write DIR/report.html (figures embedded), "
-                    "DIR/report.md and DIR/figures/*.png.")
+                    "DIR/report.md and DIR/figures/*.png. Exit 0 when every check passes and no run diverges, "
+                    "1 otherwise (the report is written all the same), 2 on bad input.")
     p.add_argument("design")
     p.add_argument("--cases", nargs="+", default=["A"], metavar="C", help="cases to simulate (default: A)")
-    p.add_argument("--T", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--T", type=options.positive_number, default=None, metavar="SECONDS",
                    help="simulation horizon (default: the design's simulation.T)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=options.seed, default=0, help="seed of the random cases, 0 <= S < 2**63")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    options.add_force(p, "existing report files in DIR")
     p.set_defaults(func=handler)
 
 
 def handler(args: argparse.Namespace) -> int:
-    from ..comparison import _progress
+    """Run ``report``: 0, or 1 when a check failed or a run diverged (the report is written in both cases)."""
     from ..report import write_report
     from .compare import parse_cases
 
     design = load_design(args.design)
     cases = parse_cases(args.cases, design)
+    folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
     opts = {} if args.T is None else {"T": args.T}
-    files = write_report(design, args.output, cases, seed=args.seed, progress=_progress, **opts)
+    with folder:
+        files = write_report(design, folder.path, cases, seed=args.seed, progress=not args.no_progress, **opts)
     print(f"wrote {files.html} ({len(files.figures)} figures) and {files.markdown}")
-    return 0
+    if not files.check_passed:
+        print("fuzzyhinf report: a design check failed (see the report's Checks section)", file=sys.stderr)
+    if files.diverged:
+        print(f"fuzzyhinf report: the run(s) of case(s) {', '.join(files.diverged)} diverged", file=sys.stderr)
+    return 0 if files.ok else 1

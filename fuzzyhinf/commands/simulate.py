@@ -5,6 +5,8 @@ import json
 import math
 
 from ..design import load_design
+from ..files import check_output_file
+from . import options
 
 
 def register(subparsers) -> None:
@@ -16,15 +18,19 @@ def register(subparsers) -> None:
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--case", default="A",
                    help="case letters A..G, alone or combined with '+' (e.g. D+F); default A")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise and data-loss draws (default 0)")
-    p.add_argument("--out", metavar="RESULT.npz", default=None, help="write the run to this .npz file")
+    p.add_argument("--seed", type=options.seed, default=0,
+                   help="seed of the noise and data-loss draws, 0 <= S < 2**63 (default 0)")
+    p.add_argument("--out", metavar="RESULT.npz", default=None,
+                   help="write the run to this .npz file (atomically; never over the design file)")
+    options.add_force(p, "an existing --out file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--observer-form", choices=["error", "model"], default=None,
                    help="override the design's observer form")
     p.add_argument("--on-loss", choices=["hold", "zero"], default=None,
                    help="lost measurement in case E: hold the last arrived value or use 0")
-    p.add_argument("--T", type=float, default=None, dest="T", help="horizon, s (default: the design's)")
-    p.add_argument("--dt", type=float, default=None, help="RK4 step, s (default: the design's)")
+    p.add_argument("--T", type=options.positive_number, default=None, dest="T",
+                   help="horizon, s (default: the design's)")
+    p.add_argument("--dt", type=options.positive_number, default=None, help="RK4 step, s (default: the design's)")
     p.add_argument("--no-compile", action="store_true", help="run in CasADi's virtual machine (no C compiler)")
     p.set_defaults(func=handler)
 
@@ -43,6 +49,9 @@ def handler(args) -> int:
 
     design = load_design(args.design)
     case = parse_case(args.case)  # a bad letter is a DesignError (field "case") before any build
+    if args.out:  # before any work: a refused output must not cost a run
+        check_output_file(args.out, "--out", inputs=[args.design], force=getattr(args, "force", False),
+                          written_by_fuzzyhinf=options.is_result_file)
     label = "+".join(case)
     try:
         result = simulate(design, case, seed=args.seed, observer_form=getattr(args, "observer_form", None),

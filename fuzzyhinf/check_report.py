@@ -1,0 +1,124 @@
+"""The human-readable report of the spec §7 design checks.
+
+:func:`format_report` renders a :class:`fuzzyhinf.checks.DesignCheck` as the
+text that ``fuzzyhinf check-spr`` prints and that the design report
+(:func:`fuzzyhinf.report.write_report`) embeds.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["format_report"]
+
+
+def _fmt_eigs(values) -> str:
+    return ", ".join(_fmt_c(z) for z in sorted(values, key=lambda z: (z.real, z.imag)))
+
+
+def _fmt_c(z) -> str:
+    z = complex(z)
+    if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
+        return f"{z.real:.6g}"
+    return f"{z.real:.6g}{z.imag:+.6g}j"
+
+
+def _vec(values) -> str:
+    return "(" + ", ".join(str(v) for v in values) + ")"
+
+
+def _yes(flag) -> str:
+    return "yes" if flag else "NO"
+
+
+def _gain_lines(check) -> list:
+    """Design name, sizes, K and K0 (as written and realisable)."""
+    d = check.design
+    lines = [f"Design '{d.name}'" + (f" ({d.source})" if d.source else ""),
+             f"  n = {d.n}, m = {d.m}, observer form '{d.observer_form}', alpha = {d.alpha}, lambda = {d.lam}",
+             f"  K  = {_vec(d.K)}  (k_n, ..., k_1)"]
+    if check.convention == "paper":
+        lines.append(f"  K0 = {_vec(check.K0_written)} as written, paper convention (A2 = A1 - K0 C^T)")
+        lines.append(f"     -> realisable observer gain K0' = {_vec(check.K0_realizable)} "
+                     f"(A2 = A0 - K0' C^T, same H(s))")
+    else:
+        lines.append(f"  K0 = {_vec(check.K0_realizable)} realisable convention (A2 = A0 - K0 C^T)")
+    return lines
+
+
+def _hurwitz_lines(check) -> list:
+    """A1 and A2 (and the printed A1 - K0 C^T of a paper-convention K0): Hurwitz and eigenvalues."""
+    lines = [f"A1 = A0 - B K^T    Hurwitz: {_yes(check.A1_hurwitz)}   eigenvalues: "
+             f"{_fmt_eigs(check.A1_eigenvalues)}",
+             f"A2 = A0 - K0 C^T   Hurwitz: {_yes(check.A2_hurwitz)}   eigenvalues: "
+             f"{_fmt_eigs(check.A2_eigenvalues)}"]
+    if check.paper_A2_eigenvalues is not None:
+        lines.append(f"printed A1 - K0 C^T Hurwitz: {_yes(check.paper_A2_hurwitz)}   eigenvalues: "
+                     f"{_fmt_eigs(check.paper_A2_eigenvalues)}")
+    return lines
+
+
+def _spr_lines(check) -> list:
+    """The exact SPR proof of H(s)L(s), its witnesses and reasons, the numeric sweep."""
+    pr, sw = check.proof, check.sweep
+    lines = ["H(s)L(s) = L(s) / det(sI - A2)",
+             f"  numerator coefficients (descending s):   {' '.join(str(c) for c in pr.numerator)}",
+             f"  denominator coefficients (descending s): {' '.join(str(c) for c in pr.denominator)}",
+             f"  Re G(jw) numerator, w = omega^2:  p(w) = {pr.re_numerator_expr}",
+             f"  p(0) = {pr.value_at_zero}   lim omega^2 Re G(j omega) = {pr.high_frequency_limit}"]
+    if pr.witnesses:
+        ws = ", ".join(f"w = {w} (omega = {o:.6g} rad/s)" for w, o in zip(pr.witnesses, pr.witness_omegas))
+        lines.append(f"  non-negative real roots of p (witnesses): {ws}")
+    else:
+        lines.append("  non-negative real roots of p: none")
+    lines.append(f"  exact verdict: {'SPR' if check.spr else 'NOT SPR'}")
+    lines += [f"    - {r}" for r in pr.reasons]
+    agree = {True: "agrees", False: "DISAGREES", None: "inconclusive"}[check.sweep_agrees]
+    lines.append(f"  numeric sweep ({np.size(sw.omega)} points): min Re G = {sw.min_re_g:.6g} "
+                 f"at omega = {sw.omega_at_min:.6g} rad/s ({agree})")
+    return lines
+
+
+def _kyp_lines(check) -> list:
+    """The KYP certificate P (spec §7), or why there is none."""
+    k = check.kyp
+    if k is None:
+        return ["  KYP certificate: not computed or not found numerically"] if check.spr else []
+    matrix = np.array2string(np.asarray(k.P), precision=6, separator=", ").replace("\n", "\n        ")
+    return [f"  KYP certificate: P > 0 (min eig {k.min_eig_P:.3g}), A2^T P + P A2 < 0 "
+            f"(max eig {k.max_eig_lyap:.3g}), |P B_c - C| = {k.residual:.2g}",
+            "    P = " + matrix]
+
+
+def _error_loop_lines(check) -> list:
+    """Stability and eigenvalues of the linearised error loop, each observer form."""
+    lines = []
+    for form, eigs in check.error_loop_eigenvalues.items():
+        mark = " (the design's form)" if form == check.error_loop_form else ""
+        stable = bool(np.all(np.real(eigs) < 0))
+        lines.append(f"Linearised error loop, {form} form{mark}: {'stable' if stable else 'UNSTABLE'}")
+        lines.append(f"  eigenvalues: {_fmt_eigs(eigs)}")
+    return lines
+
+
+def format_report(check) -> str:
+    """The human-readable report of :func:`fuzzyhinf.checks.check_design`.
+
+    Parameters
+    ----------
+    check : fuzzyhinf.checks.DesignCheck
+
+    Returns
+    -------
+    str
+        Several lines (no trailing newline): the gains, A1/A2 Hurwitz with
+        their eigenvalues (1/s), the SPR proof of H(s)L(s), the KYP
+        certificate, the linearised error loop and the verdict.
+    """
+    lines = _gain_lines(check) + [""] + _hurwitz_lines(check) + [""] + _spr_lines(check) + _kyp_lines(check)
+    lines += [""] + _error_loop_lines(check) + [""]
+    if check.passed:
+        lines.append("Verdict: PASS (SPR, A1 and A2 Hurwitz, error loop stable)")
+    else:
+        lines.append("Verdict: FAIL")
+        lines += [f"  - {f}" for f in check.failures()]
+    return "\n".join(lines)

@@ -1,0 +1,59 @@
+"""Option types and options shared by several verbs.
+
+An option type raises :class:`argparse.ArgumentTypeError`, which argparse
+turns into exit code 2 with ``argument --seed: got '-1'; expected ...``.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import zipfile
+from pathlib import Path
+
+SEED_MAX = 2**63 - 1
+"""Largest seed: the seed is stored in result files as a 64-bit integer."""
+
+
+def seed(text: str) -> int:
+    """``--seed``: a decimal integer 0 <= seed <= :data:`SEED_MAX`."""
+    value = str(text).strip()
+    if not re.fullmatch(r"[0-9]+", value) or int(value) > SEED_MAX:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected an integer 0 <= seed <= 2**63 - 1")
+    return int(value)
+
+
+def positive_number(text: str) -> float:
+    """A finite number > 0 (``--T``, ``--dt``, ``--spr-observer``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a finite number > 0")
+    return value
+
+
+def add_force(parser: argparse.ArgumentParser, what: str) -> None:
+    """The ``--force`` option: replace existing output files fuzzyhinf did not write."""
+    parser.add_argument("--force", action="store_true",
+                        help=f"replace {what} even when fuzzyhinf did not write it (an input file of the "
+                             f"command is never replaced)")
+
+
+RESULT_MEMBERS = ("t", "y", "yd", "x", "xhat", "u", "theta_f", "theta_g", "MSE", "design", "case", "seed",
+                  "backend", "observer_form")
+"""Arrays every result file of :meth:`fuzzyhinf.simulation.Result.save` holds."""
+
+
+def is_result_file(path: Path) -> bool:
+    """True when ``path`` is a result ``.npz`` written by fuzzyhinf (it holds :data:`RESULT_MEMBERS`).
+
+    Only the zip directory is read; no array is loaded.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (OSError, zipfile.BadZipFile, ValueError):
+        return False
+    return all(f"{m}.npy" in names for m in RESULT_MEMBERS)
