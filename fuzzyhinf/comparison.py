@@ -201,10 +201,6 @@ class ProgressBar:
         stream.flush()
 
 
-#: Kept for callers that pass ``progress=_progress``; prefer ``progress=True``.
-_progress = ProgressBar()
-
-
 def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
             progress: bool | Callable = False, **simulate_options) -> Comparison:
     """Run the proposed controller and the competitor over ``cases``.

@@ -34,6 +34,7 @@ the operating set (spec §1).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
@@ -164,8 +165,26 @@ def get_plant(name: str, params: Mapping | None = None) -> Plant:
         if key not in defaults:
             raise DesignError(f"plant.params.{key}", value,
                               f"a parameter of plant {name!r}: " + (", ".join(sorted(defaults)) or "none"))
-        merged[key] = float(value)
-    return factory(merged)
+        try:
+            merged[key] = float(value)
+        except (TypeError, ValueError, OverflowError):
+            merged[key] = math.nan
+        if not math.isfinite(merged[key]) or isinstance(value, bool):
+            raise DesignError(f"plant.params.{key}", value, "a finite number")
+    try:
+        return factory(merged)
+    except DesignError:
+        raise
+    except (ArithmeticError, ValueError, TypeError) as exc:
+        raise DesignError("plant.params", merged, f"parameters plant {name!r} can be built with "
+                          f"({type(exc).__name__}: {exc})") from None
+
+
+def _require_positive(params: Mapping, names, why: str) -> None:
+    """DesignError for the first of ``names`` that is not > 0."""
+    for key in names:
+        if not params[key] > 0:
+            raise DesignError(f"plant.params.{key}", params[key], f"a positive number ({why})")
 
 
 # --- the paper's examples (spec §10) ----------------------------------------
@@ -184,6 +203,7 @@ def trolley(params: Mapping | None = None) -> Plant:
     """
     p = dict(TROLLEY_DEFAULTS)
     p.update(params or {})
+    _require_positive(p, ("m", "f"), "a mass and a damping; g = f/m must be > 0, spec §1")
     mass, k, fr = p["m"], p["k"], p["f"]
     return Plant(
         name="trolley", n=2, m=1, params=p,

@@ -61,3 +61,12 @@ def test_register_a_user_plant():
     assert float(g([0.5, 0], [0.1])) == 2.0
     with pytest.raises(ValueError):
         register_plant("pendulum_test", pendulum, {})
+
+
+@pytest.mark.parametrize("key,value", [("m", 0), ("m", -1.0), ("f", 0.0), ("m", float("inf")), ("k", "ten")])
+def test_trolley_parameters_that_make_no_plant_are_refused(key, value):
+    # m = 0 used to end in ZeroDivisionError inside the plant factory; g = f/m must be > 0 (spec §1)
+    from fuzzyhinf.design import DesignError
+    with pytest.raises(DesignError) as exc:
+        get_plant("trolley", {key: value})
+    assert exc.value.field == f"plant.params.{key}"
