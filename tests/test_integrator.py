@@ -124,16 +124,6 @@ def test_compiled_equals_virtual_machine(path, case, T):
 
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")
-def test_compiled_library_is_cached(tmp_path):
-    i1 = RK4Integrator(linear_loop(), 0.01, chunk=10, compile=True, cache=tmp_path)
-    i2 = RK4Integrator(linear_loop(), 0.01, chunk=10, compile=True, cache=tmp_path)
-    assert i1.library == i2.library and i1.library.parent == tmp_path and i1.library.exists()
-    s = run(i2, np.array([1.0, 0.0]), 25).states
-    s_vm = run(RK4Integrator(linear_loop(), 0.01, chunk=10, compile=False), np.array([1.0, 0.0]), 25).states
-    np.testing.assert_allclose(s, s_vm, rtol=1e-13, atol=1e-15)
-
-
-@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
 def test_compiled_run_is_the_virtual_machine_step_to_the_last_bit(tmp_path):
     # the C driver repeats rk4_step_sx operation for operation: a stiff-ish nonlinear loop
     # with a time-varying input must give bitwise the same states and guards
@@ -196,52 +186,4 @@ def test_refused_flags_fall_back_to_the_portable_ones(tmp_path):
     np.testing.assert_array_equal(s, s_vm)
 
 
-@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
-def test_native_code_is_cached_per_cpu(tmp_path, monkeypatch):
-    from fuzzyhinf import integrator
-
-    a = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path)
-    if a.compile_flags is None or "-march=native" not in a.compile_flags:
-        pytest.skip("the compiler refused -march=native")
-    monkeypatch.setattr(integrator, "host_cpu", lambda: "another CPU")
-    b = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path)
-    assert a.library != b.library and a.library.exists() and b.library.exists()
-    monkeypatch.undo()
-    c = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path)
-    assert c.library == a.library
-
-
-@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
-def test_cache_keeps_the_most_recently_used_libraries(tmp_path, monkeypatch):
-    import os
-    import stat
-    import time
-
-    monkeypatch.setenv("FUZZYHINF_CACHE_MAX", "2")
-
-    def loop(a):
-        return FakeLoop(1, lambda t, s: a * s)
-
-    first = RK4Integrator(loop(-1.0), 0.01, compile=True, cache=tmp_path).library
-    mode = stat.S_IMODE(first.stat().st_mode)
-    assert mode & 0o700 == 0o700 and mode & 0o044 == 0o044 & ~_umask()  # readable as usual, not 0600
-    time.sleep(0.02)
-    second = RK4Integrator(loop(-2.0), 0.01, compile=True, cache=tmp_path).library
-    time.sleep(0.02)
-    assert RK4Integrator(loop(-1.0), 0.01, compile=True, cache=tmp_path).library == first  # a hit: now recent
-    time.sleep(0.02)
-    third = RK4Integrator(loop(-3.0), 0.01, compile=True, cache=tmp_path).library
-    left = sorted(p.name for p in tmp_path.glob("fzh_*.so"))
-    assert left == sorted([first.name, third.name]) and not second.exists()
-    monkeypatch.setenv("FUZZYHINF_CACHE_MAX", "zero")
-    with pytest.raises(ValueError, match="FUZZYHINF_CACHE_MAX"):
-        RK4Integrator(loop(-4.0), 0.01, compile=True, cache=tmp_path)
-    assert sorted(os.listdir(tmp_path)) == left  # refused before compiling anything
-
-
-def _umask():
-    import os
-
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+# the library cache (names, LRU, modes, load checks, pruning, the compiler): tests/test_libcache.py
