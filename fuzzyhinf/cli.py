@@ -20,12 +20,13 @@ import importlib.util
 import os
 import pkgutil
 import sys
+import warnings
 from pathlib import Path
 
 from . import __version__, commands
 from .design import DesignError
 from .files import OutputError
-from .integrator import cache_limit
+from .libcache import cache_limit
 
 EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -115,13 +116,21 @@ def _exit_code(exc: BaseException, command) -> int:
     return EXIT_BAD_INPUT
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Print a warning as ``fuzzyhinf: warning: ...`` (no source file, no code line)."""
+    text = str(message)
+    print(text if text.startswith("fuzzyhinf") else f"fuzzyhinf: warning: {text}", file=file or sys.stderr)
+
+
 def _run(args) -> int:
-    """Load the plugins and run the verb's handler."""
+    """Load the plugins and run the verb's handler (warnings printed as one line each)."""
     plugins = [p for p in os.environ.get("FUZZYHINF_PLUGINS", "").split(os.pathsep) if p] + args.plugin
     cache_limit()  # a bad $FUZZYHINF_CACHE_MAX (ValueError naming it) is bad input, reported before any work
-    for plugin in plugins:
-        load_plugin(plugin)
-    return int(args.func(args))
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        for plugin in plugins:
+            load_plugin(plugin)
+        return int(args.func(args))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,7 +17,6 @@ import copy
 import json
 import math
 import os
-import threading
 from dataclasses import dataclass, field
 from fractions import Fraction
 from importlib import resources
@@ -879,17 +878,6 @@ def save_design(design: Design | Mapping, path: str | os.PathLike) -> Path:
     doc = design.to_document() if isinstance(design, Design) else parse_design(design).to_document()
     text = json.dumps(doc, indent=2, ensure_ascii=False) + "\n"
     return atomic_write_text(path, text)
-
-
-def current_umask() -> int:
-    """The process's umask (read by setting and restoring it, under a lock)."""
-    with _UMASK_LOCK:
-        umask = os.umask(0o022)
-        os.umask(umask)
-    return umask
-
-
-_UMASK_LOCK = threading.Lock()
 
 
 def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:

@@ -280,3 +280,15 @@ def test_report_no_progress_is_quiet(tmp_path, capsys):
     assert capsys.readouterr().err == ""
     assert main(["report", str(DESIGNS / "trolley.json"), "--T", "0.01", "-o", str(tmp_path / "r")]) == 0
     assert "case A" in capsys.readouterr().err
+
+
+def test_an_unsafe_cache_folder_is_one_warning_line_and_the_run_works(tmp_path, monkeypatch, capsys):
+    from fuzzyhinf.cli import main
+    unsafe = tmp_path / "shared-cache"
+    unsafe.mkdir()
+    unsafe.chmod(0o777)
+    monkeypatch.setenv("FUZZYHINF_CACHE", str(unsafe))
+    assert main(["simulate", "design/trolley.json", "--T", "0.001", "--json"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("fuzzyhinf: not using the library cache")
+    assert "FUZZYHINF_CACHE" in err[0] and "Traceback" not in err[0]
