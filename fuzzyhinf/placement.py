@@ -23,7 +23,7 @@ from typing import Sequence
 import control
 import numpy as np
 
-from .linear import input_vector, output_vector, shift_matrix
+from .linear import input_vector, observer_matrix, output_vector, shift_matrix, state_feedback_matrix
 
 __all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles", "PlacementError"]
 
@@ -126,7 +126,7 @@ def feedback_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
     p = parse_poles(poles, "poles")
     n = p.size
     K = _clean(_place(shift_matrix(n), input_vector(n), p, "feedback gain K"), digits)
-    _verify(shift_matrix(n) - input_vector(n) @ K.reshape(1, n), p, "feedback gain K")
+    _verify(state_feedback_matrix(K), p, "feedback gain K")
     return K
 
 
@@ -157,7 +157,7 @@ def observer_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
     p = parse_poles(poles, "observer poles")
     n = p.size
     K0 = _clean(_place(shift_matrix(n).T, output_vector(n), p, "observer gain K0"), digits)
-    _verify(shift_matrix(n) - K0.reshape(n, 1) @ output_vector(n).T, p, "observer gain K0")
+    _verify(observer_matrix(K0), p, "observer gain K0")
     return K0
 
 
