@@ -127,6 +127,7 @@ def _run(args) -> int:
     plugins = [p for p in os.environ.get("FUZZYHINF_PLUGINS", "").split(os.pathsep) if p] + args.plugin
     cache_limit()  # a bad $FUZZYHINF_CACHE_MAX (ValueError naming it) is bad input, reported before any work
     with warnings.catch_warnings():
+        warnings.simplefilter("default")
         warnings.showwarning = _one_line_warning
         for plugin in plugins:
             load_plugin(plugin)

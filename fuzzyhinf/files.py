@@ -32,7 +32,7 @@ import stat
 from pathlib import Path
 from typing import Callable, Iterable
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "resolve_output", "OutputError", "check_output_file",
+__all__ = ["atomic_write_bytes", "atomic_write_text", "resolve_output", "file_sha256", "OutputError", "check_output_file",
            "OutputFolder", "MANIFEST"]
 
 
@@ -206,7 +206,8 @@ def check_output_file(path, option: str, *, inputs: Iterable = (), force: bool =
     return Path(value)
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's bytes, hex (read in 1 MiB blocks)."""
     digest = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -285,7 +286,7 @@ class OutputFolder:
                 raise OutputError(self.option, value, f"a folder where {name} can be written (it is a folder "
                                                       f"or a special file)")
             _refuse_input(entry, inputs, self.option, value)
-            digest = _sha256(entry)
+            digest = file_sha256(entry)
             if ours.get(name) != digest:
                 foreign[name] = digest
         if foreign and not force:
@@ -304,7 +305,7 @@ class OutputFolder:
         changed = False
         for name, entry in self._matches():
             if entry.is_file():
-                digest = _sha256(entry)
+                digest = file_sha256(entry)
                 if self._kept.get(name) != digest and record.get(name) != digest:
                     record[name], changed = digest, True
         if changed:

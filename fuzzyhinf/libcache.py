@@ -94,7 +94,7 @@ try:
 except ImportError:  # not POSIX: no cross-process locks
     fcntl = None
 
-from .files import atomic_write_bytes
+from .files import atomic_write_bytes, file_sha256
 
 __all__ = ["cache_dir", "cache_limit", "find_compiler", "host_cpu", "compiled_library", "load_library",
            "prune_cache", "run_compiler", "unsafe_reason", "library_name", "lock_path", "hash_path",
@@ -231,14 +231,6 @@ def unsafe_reason(path: Path, folder: bool = False) -> str | None:
     return _owner_and_mode_problem(st)
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _recorded_hash(library: Path) -> str | None:
     try:
         text = hash_path(library).read_text(encoding="ascii", errors="replace")
@@ -256,7 +248,7 @@ def _library_problem(library: Path) -> str | None:
             return "no recorded SHA-256 (NAME.so.sha256 is missing)"
         if reason:
             return f"{path.name} is {reason}"
-    recorded, actual = _recorded_hash(library), _sha256(library)
+    recorded, actual = _recorded_hash(library), file_sha256(library)
     if recorded != actual:
         return f"its SHA-256 {actual[:16]}... differs from the recorded {recorded[:16]}..."
     return None
@@ -406,7 +398,7 @@ def _build(path: Path, source: bytes, compiler: str, flags: tuple) -> str | None
             return proc.stderr[-2000:] or f"exit status {proc.returncode}"
         mode = stat.S_IMODE(out.stat().st_mode) & ~0o022
         os.chmod(out, mode)
-        atomic_write_bytes(hash_path(path), f"{_sha256(out)}  {path.name}\n".encode("ascii"), mode=mode & 0o666)
+        atomic_write_bytes(hash_path(path), f"{file_sha256(out)}  {path.name}\n".encode("ascii"), mode=mode & 0o666)
         os.replace(out, path)
     return None
 

@@ -284,6 +284,8 @@ def test_report_no_progress_is_quiet(tmp_path, capsys):
 
 def test_an_unsafe_cache_folder_is_one_warning_line_and_the_run_works(tmp_path, monkeypatch, capsys):
     from fuzzyhinf.cli import main
+    from fuzzyhinf.simulation import clear_build_cache
+    clear_build_cache()  # a build kept in memory from another test would not touch the cache at all
     unsafe = tmp_path / "shared-cache"
     unsafe.mkdir()
     unsafe.chmod(0o777)

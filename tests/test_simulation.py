@@ -239,3 +239,35 @@ def test_filtered_product_regressor_changes_little_with_the_papers_gamma(path):
     assert not np.array_equal(spec.theta_g, product.theta_g)  # the laws differ ...
     for key in ("MSE", "MSEhat", "J1", "J2", "Ts"):  # ... the metrics hardly
         assert product.metrics()[key] == pytest.approx(spec.metrics()[key], rel=2e-4), key
+
+
+def test_build_memo_is_thread_safe_and_hands_every_thread_the_stored_build(monkeypatch):
+    # two threads that miss the memo at the same moment both build; both must get the one build
+    # that was stored (the old memo returned each thread its own and kept an arbitrary one)
+    import threading
+    import time
+    from fuzzyhinf import simulation as sim
+    from fuzzyhinf.scenarios import build_scenario
+    sim.clear_build_cache()
+    real = sim.ClosedLoop
+
+    def slow(*args, **kwargs):
+        time.sleep(0.2)  # both threads are inside the build now
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sim, "ClosedLoop", slow)
+    d = load_design(TROLLEY)
+    scenario = build_scenario(d, "A")
+    got, barrier = [None, None], threading.Barrier(2)
+
+    def worker(i):
+        barrier.wait()
+        got[i] = sim._build(d, scenario, d.observer_form, 1000, None, None)
+
+    threads = [threading.Thread(target=worker, args=(i,)) for i in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert got[0] is got[1] and sim.cached_builds() == 1
+    sim.clear_build_cache()
