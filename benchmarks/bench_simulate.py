@@ -61,6 +61,7 @@ def median_time(fun, repeat: int, warmup: int = 1):
 
 
 # --- baseline: the trolley closed loop (error-form observer, case A) in NumPy -----------
+# spec v2 defaults: θ_g regressor φ_g = L⁻¹(s)(ξ v) (its own filter bank), step projection
 def numpy_rhs_factory(design):
     K = design.K_array
     K0 = design.observer_gain_array
@@ -78,7 +79,7 @@ def numpy_rhs_factory(design):
 
     def rhs(t, s):
         x, xh, u = s[0:2], s[2:4], s[4]
-        thf, thg, zf = s[5:5 + M], s[5 + M:5 + 2 * M], s[5 + 2 * M:5 + 3 * M]
+        thf, thg, zf, zg = s[5:5 + M], s[5 + M:5 + 2 * M], s[5 + 2 * M:5 + 3 * M], s[5 + 3 * M:5 + 4 * M]
         et1 = xh[0] - x[0]
         ehat = np.array([yd, 0.0]) - xh
         z = (xh[0], xh[1], u)
@@ -97,14 +98,33 @@ def numpy_rhs_factory(design):
         dxh = [xh[1] - K0[0] * et1, 0.0 + Ke - K0[1] * et1]
         xif = Cf * zf
         dz = Af * zf + Bf * xi
+        phig = Cf * zg
+        dzg = Af * zg + Bf * xi * v
         dthf = -g1 * et1 * xif
-        if thf @ thf >= Mf ** 2 and et1 * (thf @ xif) < 0:
+        if thf @ thf >= Mf ** 2 * (1 - 1e-12) and et1 * (thf @ xif) < 0:
             dthf = dthf + g1 * et1 * thf * (thf @ xif) / (thf @ thf)
-        dthg = -g2 * et1 * xif * v
-        if thg @ thg >= Mg ** 2 and et1 * (thg @ xif) * v < 0:
-            dthg = dthg + g2 * et1 * v * thg * (thg @ xif) / (thg @ thg)
+        dthg = -g2 * et1 * phig
+        if thg @ thg >= Mg ** 2 * (1 - 1e-12) and et1 * (thg @ phig) < 0:
+            dthg = dthg + g2 * et1 * thg * (thg @ phig) / (thg @ thg)
         dthg = np.where((thg <= eps) & (dthg < 0), 0.0, dthg)
-        return np.concatenate([dx, dxh, [v], dthf, dthg, dz])
+        return np.concatenate([dx, dxh, [v], dthf, dthg, dz, dzg])
+
+    def project(s):
+        """The step projection of spec v2 §6 on θ_f and θ_g."""
+        thf, thg = s[5:5 + M], s[5 + M:5 + 2 * M]
+        if np.linalg.norm(thf) > Mf:
+            s[5:5 + M] = thf * (Mf / np.linalg.norm(thf))
+        thg = np.maximum(thg, eps)
+        if thg @ thg > Mg ** 2:
+            b = np.full(M, eps)
+            w = thg - b
+            a, beta, c = w @ w, b @ w, b @ b - Mg ** 2
+            root = np.sqrt(beta ** 2 - a * c)
+            thg = b + (-c / (beta + root) if beta >= 0 else (root - beta) / a) * w
+        s[5 + M:5 + 2 * M] = thg
+        return s
+
+    rhs.project = project
 
     return rhs
 
@@ -119,7 +139,7 @@ def numpy_rk4(rhs, s0, dt, N):
         k2 = rhs(t + dt / 2, s + dt / 2 * k1)
         k3 = rhs(t + dt / 2, s + dt / 2 * k2)
         k4 = rhs(t + dt, s + dt * k3)
-        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        s = rhs.project(s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
         out[k + 1] = s
     return out
 
@@ -170,8 +190,9 @@ def main():
 
     rhs = numpy_rhs_factory(design)
     t_np, traj_np = median_time(lambda: numpy_rk4(rhs, s0, dt, N), args.repeat_slow, warmup=0)
-    ref = np.column_stack([res.x, res.xhat, res.u, res.theta_f, res.theta_g, ClosedLoop(design).block(
-        integ_c.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), design.x0[0]).states, "zf")])
+    states_c = integ_c.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), design.x0[0]).states
+    ref = np.column_stack([res.x, res.xhat, res.u, res.theta_f, res.theta_g, cl.block(states_c, "zf"),
+                           cl.block(states_c, "zg")])
     print(f"NumPy RK4 loop: median {t_np:.3f} s; max |difference| to fuzzyhinf over the trajectory "
           f"{np.abs(traj_np - ref).max():.3e}")
 
