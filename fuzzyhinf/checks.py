@@ -203,7 +203,6 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
         raise DesignError("convention", convention, "'paper' or 'realizable'")
     if convention is not None and convention != design.observer_convention:
         design = design.with_changes({"controller": {"observer_convention": convention}})
-    n = design.n
     K, K0 = design.K, design.observer_gain
 
     A1 = linear.state_feedback_matrix(K)

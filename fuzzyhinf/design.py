@@ -203,12 +203,12 @@ def _schema_error(err) -> DesignError:
 
 
 def _exact(value: Any, field: str):
-    """The exact value (sympy Rational) of a design number, read by :func:`fuzzyhinf.spr.as_rational`.
+    """The exact value (sympy Rational) of a design number, read by :func:`fuzzyhinf.exact.as_rational`.
 
     A JSON number is read from the decimal text it was written as; a value
     that is not a number is a :class:`DesignError` naming ``field``.
     """
-    from .spr import as_rational
+    from .exact import as_rational
 
     text = value.text if isinstance(value, _DecimalText) else value
     try:

@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 import sympy
 
-from .spr import as_rational, filter_polynomial_coefficients
+from .exact import as_rational, filter_polynomial_coefficients
 
 __all__ = [
     "shift_matrix",
@@ -70,7 +70,7 @@ def output_vector(n: int) -> np.ndarray:
 
 
 def _exact_vector(values: Sequence, name: str) -> list:
-    """``values`` as exact Rationals (:func:`fuzzyhinf.spr.as_rational`), named ``name[i]`` in errors."""
+    """``values`` as exact Rationals (:func:`fuzzyhinf.exact.as_rational`), named ``name[i]`` in errors."""
     return [as_rational(x, f"{name}[{i}]") for i, x in enumerate(values)]
 
 
@@ -172,7 +172,7 @@ def filter_vector(alpha, n: int) -> np.ndarray:
 
     The coefficients of ``L(s) = (s + α)^(n-1)`` in descending powers, each
     the float64 nearest to the exact value of
-    :func:`fuzzyhinf.spr.filter_polynomial_coefficients` (their one
+    :func:`fuzzyhinf.exact.filter_polynomial_coefficients` (their one
     definition).
     """
     return np.array([float(c) for c in filter_polynomial_coefficients(alpha, n)]).reshape(n, 1)

@@ -58,7 +58,7 @@ def register(subparsers) -> None:
 
 def _alpha(args, base):
     """alpha of L(s): ``--alpha`` (checked: a number > 0) or the base design's."""
-    from ..spr import as_rational
+    from ..exact import as_rational
 
     if args.alpha is None:
         return base.alpha
