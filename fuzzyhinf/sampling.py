@@ -1,0 +1,314 @@
+"""Runs tables for ensembles (spec §13): dotted design paths and their distributions.
+
+An ensemble varies design values given by *dotted paths* into the design
+document — ``"controller.lambda"``, ``"plant.params.m"``, ``"simulation.x0"``,
+one component with an index, ``"controller.K[0]"`` — and the noise seed
+``"seed"``.  :func:`sample` draws a runs table from distributions:
+
+``uniform(a, b)``
+    a + (b − a)·U on [a, b).
+``loguniform(a, b)``
+    log-uniform on [a, b), ``0 < a < b``.
+``normal(mu, sigma)`` or ``normal(mu, sigma, lo, hi)``
+    Gaussian, truncated to [lo, hi] when the bounds are given.
+``list(v1, v2, ...)`` (or a Python list)
+    one of the values, each with probability 1/k (the values may be numbers
+    or, for a vector path, vectors).
+
+A distribution is written as text (``"uniform(0.8, 1.2)"``, what the command
+line takes; parsed by a small grammar, never evaluated) or as a tuple
+``("uniform", 0.8, 1.2)``.  Latin hypercube sampling (``method="lhs"``,
+:class:`scipy.stats.qmc.LatinHypercube`) or plain Monte Carlo
+(``"random"``), both from a seeded generator, so a table is reproducible.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .design import Design, DesignError
+
+__all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "sample", "apply_run"]
+
+_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*(\[\d+\])?$")
+_CALL = re.compile(r"^\s*([a-z]+)\s*\((.*)\)\s*$", re.S)
+_KINDS = {"uniform": (2, 2), "loguniform": (2, 2), "normal": (2, 4), "list": (1, None)}
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One distribution of :mod:`fuzzyhinf.sampling`.
+
+    Attributes
+    ----------
+    kind : {"uniform", "loguniform", "normal", "list"}
+    args : tuple
+        ``(a, b)``; ``(a, b)``; ``(mu, sigma[, lo, hi])``; the values.
+    """
+
+    kind: str
+    args: tuple
+
+    def ppf(self, u: np.ndarray) -> list:
+        """Map uniform draws ``u`` in [0, 1) to values of the distribution (a list, one per draw)."""
+        u = np.asarray(u, float)
+        if self.kind == "uniform":
+            a, b = self.args
+            return list(a + (b - a) * u)
+        if self.kind == "loguniform":
+            a, b = self.args
+            return list(np.exp(math.log(a) + (math.log(b) - math.log(a)) * u))
+        if self.kind == "normal":
+            from scipy.stats import truncnorm
+            mu, sigma, lo, hi = (tuple(self.args) + (-math.inf, math.inf))[:4]
+            return list(truncnorm.ppf(u, (lo - mu) / sigma, (hi - mu) / sigma, loc=mu, scale=sigma))
+        k = len(self.args)
+        return [self.args[min(int(x * k), k - 1)] for x in u]
+
+    def support(self) -> tuple:
+        """The values at the ends of the support (what the domain check of :func:`sample` tries)."""
+        if self.kind in ("uniform", "loguniform"):
+            return self.args
+        if self.kind == "normal":
+            return tuple(x for x in self.args[2:4] if math.isfinite(x))
+        return self.args
+
+
+def _number(text: str, option: str, spec: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise DesignError(option, spec, f"numbers as the arguments (got {text.strip()!r})") from None
+    if not math.isfinite(value):
+        raise DesignError(option, spec, "finite numbers as the arguments")
+    return value
+
+
+def _list_values(args: Sequence, option: str, spec) -> tuple:
+    values = []
+    for v in args:
+        if isinstance(v, (list, tuple)):
+            values.append(tuple(_checked_number(x, option, spec) for x in v))
+        else:
+            values.append(_checked_number(v, option, spec))
+    return tuple(values)
+
+
+def _checked_number(v, option, spec) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise DesignError(option, spec, f"numbers as the values (got {v!r})")
+    return _number(str(float(v)), option, spec)
+
+
+def _parse_text(spec: str, option: str) -> tuple:
+    """``"kind(a, b, ...)"`` -> ``(kind, args)`` (a ``list`` may hold ``[..]`` vectors as JSON)."""
+    m = _CALL.match(spec)
+    if not m:
+        raise DesignError(option, spec, "a distribution such as 'uniform(0.8, 1.2)', 'loguniform(1e-3, 1e-1)', "
+                                        "'normal(1, 0.1, 0.5, 1.5)' or 'list(1, 2, 3)'")
+    kind, body = m.group(1), m.group(2)
+    if kind == "list":
+        try:
+            values = json.loads("[" + body + "]")
+        except json.JSONDecodeError:
+            raise DesignError(option, spec, "list(...) of numbers or of [..] vectors") from None
+        return kind, _list_values(values, option, spec)
+    parts = [p for p in body.split(",")] if body.strip() else []
+    return kind, tuple(_number(p, option, spec) for p in parts)
+
+
+def parse_distribution(spec: Any, option: str = "vary") -> Distribution:
+    """A :class:`Distribution` from text, a tuple ``(kind, *args)`` or a list of values.
+
+    Raises
+    ------
+    DesignError
+        Naming ``option``: unknown kind, wrong number of arguments, bounds in
+        the wrong order, a non-positive loguniform bound or sigma.
+    """
+    if isinstance(spec, Distribution):
+        return spec
+    if isinstance(spec, str):
+        kind, args = _parse_text(spec, option)
+    elif isinstance(spec, list):
+        kind, args = "list", _list_values(spec, option, spec)
+    elif isinstance(spec, tuple) and spec and isinstance(spec[0], str):
+        kind = spec[0]
+        args = _list_values(spec[1:], option, spec) if kind == "list" else tuple(
+            _checked_number(v, option, spec) for v in spec[1:])
+    else:
+        raise DesignError(option, spec, "a distribution: text such as 'uniform(0.8, 1.2)', a tuple "
+                                        "('uniform', 0.8, 1.2) or a list of values")
+    _check_arguments(kind, args, option, spec)
+    return Distribution(kind, args)
+
+
+def _check_arguments(kind: str, args: tuple, option: str, spec) -> None:
+    if kind not in _KINDS:
+        raise DesignError(option, spec, "one of " + ", ".join(_KINDS) + f" (not {kind!r})")
+    lo, hi = _KINDS[kind]
+    if len(args) < lo or (hi is not None and len(args) > hi) or (kind == "normal" and len(args) == 3):
+        counts = {"uniform": "2", "loguniform": "2", "normal": "2 or 4", "list": "at least 1"}[kind]
+        raise DesignError(option, spec, f"{counts} arguments for {kind}")
+    if kind in ("uniform", "loguniform") and not args[0] < args[1]:
+        raise DesignError(option, spec, f"{kind}(a, b) with a < b")
+    if kind == "loguniform" and not args[0] > 0:
+        raise DesignError(option, spec, "loguniform(a, b) with 0 < a")
+    if kind == "normal" and (not args[1] > 0 or (len(args) == 4 and not args[2] < args[3])):
+        raise DesignError(option, spec, "normal(mu, sigma[, lo, hi]) with sigma > 0 and lo < hi")
+
+
+def _split(path: str) -> tuple[list, int | None]:
+    """``"a.b[2]"`` -> (["a", "b"], 2)."""
+    index = None
+    if path.endswith("]"):
+        path, _, idx = path[:-1].partition("[")
+        index = int(idx)
+    return path.split("."), index
+
+
+def resolve_path(document: Mapping, path: str) -> Any:
+    """The value at a dotted ``path`` of a design document (DesignError naming the path if absent)."""
+    if path == "seed":
+        return 0
+    if not isinstance(path, str) or not _PATH.match(path):
+        raise DesignError(path, path, "a dotted design path such as 'controller.lambda', 'plant.params.m' "
+                                      "or 'controller.K[0]'")
+    keys, index = _split(path)
+    value: Any = document
+    for i, key in enumerate(keys):
+        if not isinstance(value, Mapping) or key not in value:
+            where = ".".join(keys[:i]) or "the design"
+            raise DesignError(path, path, f"a path of the design ({key!r} is not a field of {where})")
+        value = value[key]
+    if index is not None:
+        if not isinstance(value, list) or index >= len(value):
+            raise DesignError(path, path, f"an index into a vector of the design (field {'.'.join(keys)} "
+                                          f"has {len(value) if isinstance(value, list) else 'no'} entries)")
+        value = value[index]
+    return value
+
+
+def set_path(changes: dict, document: Mapping, path: str, value: Any) -> None:
+    """Write ``value`` at ``path`` into the nested ``changes`` mapping (for :meth:`Design.with_changes`).
+
+    An indexed path copies the document's vector once and sets one entry.
+    """
+    keys, index = _split(path)
+    node = changes
+    for key in keys[:-1]:
+        node = node.setdefault(key, {})
+    if index is None:
+        node[keys[-1]] = list(value) if isinstance(value, tuple) else value
+        return
+    vector = node.get(keys[-1])
+    if vector is None:
+        vector = list(resolve_path(document, ".".join(keys)))
+        node[keys[-1]] = vector
+    vector[index] = value
+
+
+def apply_run(design: Design, run: Mapping) -> tuple[Design, int | None]:
+    """The design of one row of a runs table and its seed (None when the row has none).
+
+    Every key but ``"seed"`` is a dotted path; the result is validated like
+    a loaded file.
+    """
+    changes: dict = {}
+    seed = None
+    for path, value in run.items():
+        if path == "seed":
+            seed = value
+            continue
+        resolve_path(design.document, path)
+        set_path(changes, design.document, path, _plain(value))
+    return (design.with_changes(changes) if changes else design), seed
+
+
+def _plain(value):
+    """numpy scalars and tuples as JSON-ready Python values."""
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, (tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _draws(dims: int, n: int, method: str, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    if method == "lhs":
+        from scipy.stats import qmc
+        return qmc.LatinHypercube(d=dims, seed=rng).random(n)
+    if method == "random":
+        return rng.random((n, dims))
+    raise DesignError("method", method, "'lhs' or 'random'")
+
+
+def _check_domain(design: Design, path: str, dist: Distribution, drawn: list) -> None:
+    """Refuse a distribution whose values the design cannot take (e.g. a negative mass)."""
+    finite = [v for v in drawn if not isinstance(v, tuple)]
+    ends = list(dist.support()) + ([min(finite), max(finite)] if finite else [])
+    for value in dict.fromkeys(ends):  # each end once, in order
+        try:
+            candidate, _ = apply_run(design, {path: value})
+            if path.startswith("plant.params."):
+                from .plants import get_plant
+                get_plant(candidate.plant_model, candidate.plant_params)
+        except DesignError as exc:
+            raise DesignError(path, f"{dist.kind}{dist.args}",
+                              f"values the design can take; {value!r} is refused: {exc}") from None
+
+
+def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int = 0):
+    """Draw a runs table: one row per run, one column per varied path.
+
+    Parameters
+    ----------
+    design : Design
+        The nominal design (paths are checked against its document).
+    vary : mapping of str to distribution
+        Dotted path (or ``"seed"``) -> distribution (see the module docstring).
+    n : int
+        Number of runs, >= 1.
+    method : {"lhs", "random"}, default "lhs"
+        Latin hypercube (``scipy.stats.qmc``) or plain Monte Carlo.
+    seed : int, default 0
+        Seed of the draws.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``n`` rows; a vector path holds tuples.  A ``"seed"`` column, when
+        varied, holds integers.
+
+    Raises
+    ------
+    DesignError
+        A bad path, distribution, ``n`` or ``method``, or a distribution whose
+        support leaves the design's domain (its ends and the drawn extremes
+        are tried on the design).
+    """
+    import pandas as pd
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise DesignError("n", n, "a positive number of runs")
+    if not vary:
+        raise DesignError("vary", vary, "at least one path and its distribution")
+    paths = list(vary)
+    dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
+    for path in paths:
+        resolve_path(design.document, path)
+    u = _draws(len(paths), int(n), method, seed)
+    table = {}
+    for j, (path, dist) in enumerate(zip(paths, dists)):
+        values = dist.ppf(u[:, j])
+        if path == "seed":
+            values = [int(abs(v)) for v in values]
+        else:
+            _check_domain(design, path, dist, values)
+        table[path] = values
+    return pd.DataFrame(table)
