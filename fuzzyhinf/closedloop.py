@@ -49,11 +49,12 @@ from . import fuzzy
 from .design import Design, DesignError
 from .linear import (compensation_matrix, filter_vector, input_vector, shift_matrix,
                      state_feedback_matrix)
-from .plants import Plant, get_plant
-from .scenarios import Scenario
+from .plants import Plant, accepts_symbols, get_plant, plant_defaults, plant_values, symbolic_plant
+from .scenarios import Scenario, build_scenario
 
-__all__ = ["ClosedLoop", "filter_realization", "reference_sx", "structure_key", "SIGNALS",
-           "VALUE_FIELDS", "state_layout", "parameter_names", "measured_output", "tracking_errors",
+__all__ = ["ClosedLoop", "filter_realization", "reference_sx", "structure_key", "structure_view",
+           "structure_difference", "SIGNALS", "VALUE_FIELDS", "REFERENCE_VALUES", "state_layout",
+           "parameter_names", "unpack_parameters", "measured_output", "tracking_errors",
            "fuzzy_regressors", "control_law", "observer_rhs", "input_chain_rhs", "filter_bank_rhs",
            "wang_projection", "epsilon_rule", "adaptive_laws", "step_projection"]
 
@@ -81,37 +82,95 @@ SIGNALS = (
 
 
 #: Design fields that enter the closed loop only as numbers — through the
-#: parameter column ``q`` (:meth:`ClosedLoop.parameter_values`), the initial
-#: state, the horizon or the divergence check — so that designs differing only
-#: in them share one built (and compiled) closed loop.
+#: parameter column ``q`` (:meth:`ClosedLoop.parameter_values`: gains,
+#: adaptation values, plant parameters, the reference's amplitude and offset,
+#: the disturbance amplitudes of cases B and C), the initial state, the
+#: horizon, the divergence check or the sampling of cases D and E — so that
+#: designs differing only in them share one built (and compiled) closed loop.
+#: A dotted entry (``"reference.value"``) names a field inside a sub-section.
+#: ``plant.params`` is a value only for a plant whose factory accepts CasADi
+#: symbols (:func:`fuzzyhinf.plants.accepts_symbols`, both built-in plants);
+#: for another plant it stays in the structure key.
 VALUE_FIELDS = {
     "": ("name", "description", "notes"),
+    "plant": ("params",),
     "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0"),
     "adaptation": ("theta_f0", "theta_g0", "M_f", "M_g", "epsilon"),
-    "simulation": ("T", "x0", "xhat0", "u0", "divergence_bound"),
+    "simulation": ("T", "x0", "xhat0", "u0", "divergence_bound",
+                   "reference.value", "reference.amplitude", "reference.offset"),
+    "cases": ("sine_disturbance.amplitude", "pulse_disturbance.amplitude", "noise.snr_db",
+              "data_loss.arrival_probability"),
 }
+
+#: Entries of a reference that are run-time values, by kind (``reference.<key>`` in ``q``).
+#: ω of a sine stays structural: its powers ω^k are constants of the expressions.
+REFERENCE_VALUES = {"step": ("value",), "sine": ("amplitude", "offset")}
+
+
+def structure_view(design: Design) -> dict:
+    """The design document without :data:`VALUE_FIELDS` (what fixes the symbolic closed loop).
+
+    Only the sections along a dropped field are copied; the document is not changed.
+    """
+    view = {}
+    for key, value in design.document.items():
+        if key in VALUE_FIELDS[""]:
+            continue
+        drop = VALUE_FIELDS.get(key, ())
+        if key == "plant" and not accepts_symbols(design.plant_model):
+            drop = ()  # a factory that needs numbers: its parameters are baked into the loop
+        view[key] = _without(value, drop) if drop and isinstance(value, dict) else value
+    return view
+
+
+def _without(section: dict, paths) -> dict:
+    """A copy of ``section`` without the dotted ``paths`` (only the dicts along a path are copied)."""
+    out = dict(section)
+    for path in paths:
+        head, _, rest = path.partition(".")
+        if head in out and not rest:
+            del out[head]
+        elif head in out and isinstance(out[head], dict):
+            out[head] = _without(out[head], [rest])
+    return out
 
 
 def structure_key(design: Design) -> str:
     """What fixes the symbolic closed loop of a design, as a canonical JSON string.
 
-    The design document without :data:`VALUE_FIELDS`: two designs with the
-    same key have the same SX expressions and differ only in the parameter
-    column ``q`` and the initial state (plant, n, m, kind, observer form, α,
-    compensation on/off, the fuzzy partitions, dt, the reference and the
-    cases stay in the key).
+    :func:`structure_view` as JSON: two designs with the same key have the
+    same SX expressions and differ only in the parameter column ``q`` and
+    the initial state (plant model, n, m, kind, observer form, α,
+    compensation on/off, the fuzzy partitions, dt, the reference's kind and
+    ω, the cases' other fields stay in the key).
     """
-    doc = design.document  # read only: a filtered shallow view, no copy of the whole document
-    top = VALUE_FIELDS[""]
-    view = {}
-    for key, value in doc.items():
-        if key in top:
-            continue
-        drop = VALUE_FIELDS.get(key)
-        if drop and isinstance(value, dict):
-            value = {k: v for k, v in value.items() if k not in drop}
-        view[key] = value
-    return json.dumps(view, sort_keys=True, default=str)
+    return json.dumps(structure_view(design), sort_keys=True, default=str)
+
+
+def structure_difference(a: Design, b: Design) -> str | None:
+    """The first dotted key (``"controller.alpha"``, ``"fuzzy.inputs[0].sets"``) in which the
+    structures of two designs differ, in sorted key order; None when they have the same structure."""
+    return _first_difference(structure_view(a), structure_view(b), "")
+
+
+def _first_difference(a, b, path: str) -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b), key=str):
+            sub = f"{path}.{key}" if path else str(key)
+            if key not in a or key not in b:
+                return sub
+            found = _first_difference(a[key], b[key], sub)
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            found = _first_difference(x, y, f"{path}[{i}]")
+            if found:
+                return found
+        return None
+    same = json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
+    return None if same else (path or "(the document)")
 
 
 def filter_realization(alpha: float, n: int):
@@ -138,21 +197,24 @@ def filter_realization(alpha: float, n: int):
             np.asarray(sys.C, float), np.asarray(sys.D, float))
 
 
-def reference_sx(reference: dict, t, n: int) -> list:
+def reference_sx(reference: dict, t, n: int, values: dict | None = None) -> list:
     """``(y_d, y_d', ..., y_d^(n))`` of the design's reference as SX expressions of t.
 
     ``{"kind": "step", "value": a}``: ``y_d = a``, derivatives 0 (for t ≥ 0).
     ``{"kind": "sine", "amplitude": a, "omega": ω, "offset": c}``:
     ``y_d = a sin(ω t) + c`` with ``ω`` in rad/s, so
-    ``y_d^(k) = a ω^k sin(ω t + kπ/2)``.
+    ``y_d^(k) = a ω^k sin(ω t + kπ/2)``.  ``values`` may give ``a`` (and
+    ``c``) as SX symbols (:data:`REFERENCE_VALUES`); the numbers of
+    ``reference`` are used otherwise.
     """
+    values = values or {}
     kind = reference["kind"]
     if kind == "step":
-        return [ca.SX(float(reference.get("value", 1.0)))] + [ca.SX(0.0)] * n
+        return [ca.SX(values.get("value", float(reference.get("value", 1.0))))] + [ca.SX(0.0)] * n
     if kind == "sine":
-        a = float(reference["amplitude"])
+        a = values.get("amplitude", float(reference["amplitude"]))
         w = float(reference["omega"])
-        c = float(reference.get("offset", 0.0))
+        c = values.get("offset", float(reference.get("offset", 0.0)))
         out = [a * ca.sin(w * t) + c]
         for k in range(1, n + 1):
             out.append(a * w ** k * ca.sin(w * t + k * math.pi / 2))
@@ -193,18 +255,53 @@ def _own_g_bank(design: Design) -> bool:
     return design.g_inputs is not None or design.g_regressor == "filtered_product"
 
 
-def parameter_names(n: int) -> tuple:
-    """Entries of the parameter column ``q``: ``K[i]``, ``K0[i]``, ``P0K0[i]``, λ, γ1, γ2, M_f, M_g, ε."""
+def parameter_names(n: int, plant=(), reference_kind: str | None = None, amplitudes=()) -> tuple:
+    """Entries of the parameter column ``q``, in order (the one definition of its layout).
+
+    ``K[i]``, ``K0[i]``, ``P0K0[i]`` (i < n), ``lambda``, ``gamma[0]``,
+    ``gamma[1]``, ``M_f``, ``M_g``, ``epsilon``; then ``plant.<key>`` for
+    each name in ``plant``; ``reference.<key>`` for the run-time entries of
+    a reference of ``reference_kind`` (:data:`REFERENCE_VALUES`); then the
+    disturbance amplitudes ``amplitudes``
+    (:meth:`fuzzyhinf.scenarios.Scenario.amplitude_names`).
+    """
     return tuple([f"K[{i}]" for i in range(n)] + [f"K0[{i}]" for i in range(n)]
                  + [f"P0K0[{i}]" for i in range(n)]
-                 + ["lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon"])
+                 + ["lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon"]
+                 + [f"plant.{key}" for key in plant]
+                 + [f"reference.{key}" for key in REFERENCE_VALUES.get(reference_kind, ())]
+                 + list(amplitudes))
 
 
-def unpack_parameters(q, n: int) -> dict:
-    """The parameter column ``q`` (SX, length 3n + 6) as named pieces (see :func:`parameter_names`)."""
+def unpack_parameters(q, names) -> dict:
+    """The parameter column ``q`` (SX) as named pieces.
+
+    Parameters
+    ----------
+    q : SX column
+    names : tuple of str or int
+        :func:`parameter_names` of the column (an int n: ``parameter_names(n)``).
+
+    Returns
+    -------
+    dict
+        ``K``, ``K0``, ``P0K0`` (SX columns of length n), ``lambda``,
+        ``gamma1``, ``gamma2``, ``M_f``, ``M_g``, ``epsilon``; ``plant`` and
+        ``reference`` (dicts key -> SX) and ``amplitudes`` (list of SX).
+    """
+    names = parameter_names(names) if isinstance(names, int) else tuple(names)
+    n = sum(name.startswith("K[") for name in names)
     lam, g1, g2, Mf, Mg, eps = (q[3 * n + i] for i in range(6))
-    return {"K": q[0:n], "K0": q[n:2 * n], "P0K0": q[2 * n:3 * n], "lambda": lam,
-            "gamma1": g1, "gamma2": g2, "M_f": Mf, "M_g": Mg, "epsilon": eps}
+    out = {"K": q[0:n], "K0": q[n:2 * n], "P0K0": q[2 * n:3 * n], "lambda": lam,
+           "gamma1": g1, "gamma2": g2, "M_f": Mf, "M_g": Mg, "epsilon": eps,
+           "plant": {}, "reference": {}, "amplitudes": []}
+    for i in range(3 * n + 6, len(names)):
+        head, _, key = names[i].partition(".")
+        if head in ("plant", "reference"):
+            out[head][key] = q[i]
+        else:
+            out["amplitudes"].append(q[i])
+    return out
 
 
 def measured_output(x1, p, on_loss: str):
@@ -425,7 +522,8 @@ class ClosedLoop:
     observer_form : {"error", "model"}, optional
         Overrides ``design.observer_form``.
     plant : Plant, optional
-        Overrides the registered ``design.plant_model``.
+        Overrides the registered ``design.plant_model`` (its numbers are then
+        baked into the loop: ``q`` has no plant entries).
 
     Attributes
     ----------
@@ -443,10 +541,20 @@ class ClosedLoop:
         the competitor (whose law floors ĝ at ε).
     signals : casadi.Function
         ``(t, s, p) -> (y, ym, yd, ...)``, the outputs :data:`SIGNALS`.
+    plant : Plant
+        The plant with this design's numbers (checked by
+        :func:`~fuzzyhinf.plants.get_plant`).
+    plant_parameters : tuple of str
+        The plant parameters that are entries ``plant.<key>`` of ``q`` (the
+        registered defaults' names when the factory accepts symbols,
+        :func:`~fuzzyhinf.plants.accepts_symbols`; else empty).
     parameter_names : tuple of str
-        Entries of the parameter column ``q``: ``K[i]``, ``K0[i]``,
-        ``P0K0[i]``, ``lambda``, ``gamma[0]``, ``gamma[1]``, ``M_f``, ``M_g``,
-        ``epsilon``.
+        Entries of the parameter column ``q`` (:func:`parameter_names`):
+        ``K[i]``, ``K0[i]``, ``P0K0[i]``, ``lambda``, ``gamma[0]``,
+        ``gamma[1]``, ``M_f``, ``M_g``, ``epsilon``, then ``plant.<key>``,
+        ``reference.value`` (step) or ``reference.amplitude``,
+        ``reference.offset`` (sine), then ``sine_disturbance.amplitude`` /
+        ``pulse_disturbance.amplitude`` when case B / C is in the scenario.
     stage_parametric, signals_parametric : casadi.Function
         ``stage`` and ``signals`` with ``q`` as a fourth input
         ``(t, s, p, q)``; ``stage``, ``rhs`` and ``signals`` are these with
@@ -459,8 +567,11 @@ class ClosedLoop:
         evaluates it at every RK4 stage and keeps the signals of the first.
     held_update : casadi.Function
         ``(s, p) -> held'``: the held measurement after a step starting at s.
-    reference : casadi.Function
-        ``t -> (y_d, ..., y_d^(n))`` column of length n + 1.
+    reference_parametric : casadi.Function
+        ``(t, q) -> (y_d, ..., y_d^(n))``, column of length n + 1 (see
+        :meth:`reference_grid`).  There is no ``reference`` Function of t
+        alone: the integrator would compile the design's numbers into its
+        library.
     """
 
     def __init__(self, design: Design, scenario: Scenario | None = None,
@@ -471,6 +582,8 @@ class ClosedLoop:
         if self.observer_form not in ("error", "model"):
             raise DesignError("controller.observer_form", self.observer_form, "'error' or 'model'")
         self.plant = plant if plant is not None else get_plant(design.plant_model, design.plant_params)
+        symbolic = plant is None and accepts_symbols(design.plant_model)
+        self.plant_parameters = tuple(plant_defaults(design.plant_model)) if symbolic else ()
         if self.plant.n != design.n or self.plant.m != design.m:
             raise DesignError("n", design.n, f"n = {self.plant.n}, m = {self.plant.m} as the plant "
                               f"{self.plant.name!r} has (design says n = {design.n}, m = {design.m})")
@@ -488,25 +601,29 @@ class ClosedLoop:
         self.rules_f = fuzzy.rule_count(d.fuzzy_inputs)
         self.rules_g = fuzzy.rule_count(d.g_inputs if d.g_inputs is not None else d.fuzzy_inputs)
         self.theta_f_size, self.theta_g_size = d.regressor_size, d.theta_g_size
-        self.parameter_names = parameter_names(n)
+        self.parameter_names = parameter_names(n, self.plant_parameters, d.reference["kind"],
+                                               self.scenario.amplitude_names())
         t = ca.SX.sym("t")
         s = ca.SX.sym("s", self.state_size)
         p = ca.SX.sym("p", 3)
         q = ca.SX.sym("q", len(self.parameter_names))
-        par = unpack_parameters(q, n)
+        par = unpack_parameters(q, self.parameter_names)
         block = {key: s[sl] for key, sl in self.slices.items()}
         x, xh, ub, thf, thg = (block[k] for k in ("x", "xhat", "ubar", "theta_f", "theta_g"))
+        # the plant, the reference and the disturbances with q entries in place of their numbers
+        plant = symbolic_plant(d.plant_model, par["plant"]) if self.plant_parameters else self.plant
+        scenario = self.scenario.with_amplitudes(par["amplitudes"]) if par["amplitudes"] else self.scenario
 
-        Yd = reference_sx(d.reference, t, n)
+        Yd = reference_sx(d.reference, t, n, par["reference"])
         ym, held_next = measured_output(x[0], p, self.scenario.on_loss)
         ehat, et1 = tracking_errors(Yd, xh, ym)
         xi_f, xi_g = fuzzy_regressors(d, xh, ub)
         fhat, ghat = ca.dot(thf, xi_f), ca.dot(thg, xi_g)
         law = control_law(d, fhat, ghat, Yd[n], ehat, et1, par)
         v = law["v"]
-        ub_p, v_p = self.scenario.actuator(ub, v)  # the plant behind the actuator (case F)
-        dist = self.scenario.disturbance(t)
-        dx = self.plant.dynamics(x, ub_p, v_p, dist)
+        ub_p, v_p = scenario.actuator(ub, v)  # the plant behind the actuator (case F)
+        dist = scenario.disturbance(t)
+        dx = plant.dynamics(x, ub_p, v_p, dist)
         dxh = observer_rhs(self.observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
         self.filter = filter_realization(d.alpha, n)
         xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, self.filter)
@@ -521,7 +638,7 @@ class ClosedLoop:
         values = {
             "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": ehat[0], "etilde1": et1,
             "etilde1_true": xh[0] - x[0], "u": ub[0], "v": v, "fhat": fhat, "ghat": ghat,
-            "f": ca.SX(self.plant.f(x, ub_p)), "g": ca.SX(self.plant.g(x, ub_p)),
+            "f": ca.SX(plant.f(x, ub_p)), "g": ca.SX(plant.g(x, ub_p)),
             "u_plant": ub_p[0], "v_plant": v_p, "uh": law["uh"], "us": law["us"], "d": dist,
         }
         self._make_functions(t, s, p, q, ds, law["guard"], [ca.SX(values[k]) for k in SIGNALS],
@@ -549,7 +666,7 @@ class ClosedLoop:
         self.rhs = ca.Function("rhs", [t, s, p], [ds0], ["t", "s", "p"], ["ds"])
         self.stage = ca.Function("stage", [t, s, p], [ds0, guard0], ["t", "s", "p"], ["ds", "guard"])
         self.held_update = ca.Function("held_update", [s, p], [held_next], ["s", "p"], ["held"])
-        self.reference = ca.Function("reference", [t], [ca.vertcat(*Yd)], ["t"], ["Yd"])
+        self.reference_parametric = ca.Function("reference_q", [t, q], [ca.vertcat(*Yd)], ["t", "q"], ["Yd"])
         self.signals = ca.Function("signals", [t, s, p], [ca.substitute(e, q, q0) for e in sig],
                                    ["t", "s", "p"], list(SIGNALS))
         self.symbols = {"t": t, "s": s, "p": p, "q": q}
@@ -560,21 +677,48 @@ class ClosedLoop:
         if design is None or design is self.design:
             return self.design
         if structure_key(design) != self._structure:
+            key = structure_difference(self.design, design)
             raise ValueError(f"design {design.name!r} has another structure than the closed loop's "
-                             f"({self.design.name!r}): only the fields of VALUE_FIELDS may differ")
+                             f"({self.design.name!r}): {key!r} differs, and it fixes the compiled loop; "
+                             f"only run-time values (closedloop.VALUE_FIELDS) may differ")
         return design
 
-    def parameter_values(self, design: Design | None = None) -> np.ndarray:
-        """Numeric value of the parameter column ``q`` for a design, shape (3n + 6,).
+    def parameter_values(self, design: Design | None = None, scenario: Scenario | None = None) -> np.ndarray:
+        """Numeric value of the parameter column ``q`` for a design, shape (len(parameter_names),).
 
-        ``q = (K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` (names in
-        :attr:`parameter_names`; K0 the realisable gain, P0 from
-        ``A1ᵀP0 + P0A1 = −Q0``; ``P0 K0 = 0`` when the compensation term is
-        off or for the competitor).  ``design`` defaults to the closed loop's
+        ``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` (K0 the realisable gain, P0
+        from ``A1ᵀP0 + P0A1 = −Q0``; ``P0 K0 = 0`` when the compensation term
+        is off or for the competitor), then the plant parameters (checked by
+        :func:`~fuzzyhinf.plants.plant_values`), the reference values and the
+        disturbance amplitudes of ``scenario``, in the order of
+        :attr:`parameter_names`.  ``design`` defaults to the closed loop's
         own; another design must have the same structure
         (:func:`structure_key`), which :func:`fuzzyhinf.simulate` ensures.
+        ``scenario`` defaults to the closed loop's own for its own design and
+        to the design's ``cases`` read for the closed loop's case letters for
+        another design.
+
+        Raises
+        ------
+        ValueError
+            A design of another structure (naming the key), or a scenario
+            whose disturbances are not the closed loop's.
+        DesignError
+            Plant parameters the plant refuses (``plant.params.<key>``).
         """
         d = self._same_structure(design)
+        values = dict(zip(self.parameter_names, self._controller_values(d)))
+        if self.plant_parameters:
+            values.update((f"plant.{k}", v) for k, v in plant_values(d.plant_model, d.plant_params).items())
+        defaults = {"value": 1.0, "offset": 0.0}
+        for key in REFERENCE_VALUES.get(d.reference["kind"], ()):
+            values[f"reference.{key}"] = float(d.reference.get(key, defaults.get(key)))
+        scenario = self._scenario_of(d, scenario)
+        values.update(zip(scenario.amplitude_names(), (float(a) for a in scenario.amplitudes())))
+        return np.array([values[name] for name in self.parameter_names], float)
+
+    def _controller_values(self, d: Design) -> np.ndarray:
+        """``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` of a design, shape (3n + 6,)."""
         K0 = d.observer_gain_array
         if self.kind == "ohinf" and d.compensation:
             pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
@@ -582,6 +726,33 @@ class ClosedLoop:
             pk = np.zeros(self.n)
         return np.concatenate([d.K_array, K0, pk,
                                [float(d.lam), float(d.gamma[0]), float(d.gamma[1]), d.M_f, d.M_g, d.epsilon]])
+
+    def _scenario_of(self, design: Design, scenario: Scenario | None) -> Scenario:
+        """The scenario whose disturbance amplitudes go into ``q`` (see :meth:`parameter_values`)."""
+        if scenario is None:
+            own = design is self.design or not self.scenario.amplitude_names()
+            scenario = self.scenario if own else build_scenario(design, self.scenario.letters,
+                                                                 on_loss=self.scenario.on_loss)
+        if scenario.amplitude_names() != self.scenario.amplitude_names():
+            raise ValueError(f"scenario {scenario.label!r} has the disturbances "
+                             f"{list(scenario.amplitude_names())}, the closed loop "
+                             f"{list(self.scenario.amplitude_names())}; pass the scenario it was built for")
+        return scenario
+
+    def reference_grid(self, t, parameters=None) -> np.ndarray:
+        """``(y_d, ..., y_d^(n))`` on a time grid, shape (n + 1, N), CasADi's virtual machine.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s.
+        parameters : ndarray, optional
+            The parameter column ``q`` (default: :meth:`parameter_values`).
+        """
+        t = np.asarray(t, float).reshape(1, -1)
+        q = self.parameter_values() if parameters is None else np.asarray(parameters, float).reshape(-1, 1)
+        fun = self.reference_parametric.map(t.shape[1]) if t.shape[1] > 1 else self.reference_parametric
+        return np.array(fun(t, q))
 
     # ------------------------------------------------------------------
     def initial_state(self, design: Design | None = None) -> np.ndarray:

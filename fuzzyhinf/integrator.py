@@ -46,6 +46,16 @@ A non-finite state, a state beyond the divergence bound, or a ĝ ≤ 0 at a
 stage stops the run with :class:`SimulationDiverged`, located at the first
 offending step (compiled: checked after every step; virtual machine: after
 every chunk).
+
+Batches
+-------
+:meth:`RK4Integrator.run_batch` integrates R runs of the same closed loop
+(one row each of initial state, noise, arrival and parameter column) in one
+call of the library, on POSIX threads over the runs (:func:`batch_threads`,
+``$FUZZYHINF_THREADS``), each run equal to its :meth:`RK4Integrator.run` to
+the last bit (the two share the driver's one RK4 step); it keeps the
+requested signals and the final states only, and records a diverging run
+(:class:`BatchTrajectory`) instead of raising, so the others go on.
 """
 from __future__ import annotations
 
@@ -63,8 +73,8 @@ from .libcache import (DEFAULT_OPTIMIZATION_FLAGS, PORTABLE_OPTIMIZATION_FLAGS, 
                        compiled_library, find_compiler, host_cpu, load_library)
 
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
-           "cache_limit", "host_cpu", "Trajectory", "DEFAULT_OPTIMIZATION_FLAGS",
-           "PORTABLE_OPTIMIZATION_FLAGS"]
+           "cache_limit", "host_cpu", "Trajectory", "BatchTrajectory", "batch_threads", "THREADS_ENV",
+           "DEFAULT_OPTIMIZATION_FLAGS", "PORTABLE_OPTIMIZATION_FLAGS"]
 
 
 class SimulationDiverged(RuntimeError):
@@ -203,6 +213,7 @@ def _renamed(fun: ca.Function, name: str) -> ca.Function:
 
 
 _P = ctypes.POINTER(ctypes.c_double)
+_I64 = ctypes.POINTER(ctypes.c_longlong)
 
 
 def _load(path: Path, with_reference: bool):
@@ -212,6 +223,10 @@ def _load(path: Path, with_reference: bool):
     lib.fzh_rk4_run.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, ctypes.c_double,
                                 _P, _P, _P, ctypes.c_double, _P, _P, _P, _P,
                                 ctypes.POINTER(ctypes.c_longlong)]
+    lib.fzh_rk4_batch.restype = ctypes.c_int
+    lib.fzh_rk4_batch.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
+                                  _P, _P, _P, _P, _P, ctypes.c_double, _I64, ctypes.c_longlong, _P, _P, _P,
+                                  ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong]
     lib.fzh_stage_points.restype = ctypes.c_int
     lib.fzh_stage_points.argtypes = [ctypes.c_longlong, _P, _P, _P, _P, _P, _P, _P]
     if with_reference:
@@ -259,6 +274,129 @@ class Trajectory:
     signals: dict | None = None
 
 
+#: Environment variable with the default number of threads of :meth:`RK4Integrator.run_batch`.
+THREADS_ENV = "FUZZYHINF_THREADS"
+
+
+def batch_threads(threads=None) -> int:
+    """The number of threads a batch runs on.
+
+    Parameters
+    ----------
+    threads : int or None, default None
+        A positive number is used as it is; None or ≤ 0 means the default:
+        ``$FUZZYHINF_THREADS`` when set, else ``os.cpu_count()``.
+
+    Raises
+    ------
+    ValueError
+        ``threads`` is not an integer, or ``$FUZZYHINF_THREADS`` is not a
+        positive integer (the message names the variable and its value).
+    """
+    if threads is not None:
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)):
+            raise ValueError(f"threads = {threads!r}: expected an integer number of threads "
+                             "(None or <= 0: the default)")
+        if threads > 0:
+            return int(threads)
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if not raw:
+        return os.cpu_count() or 1
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"${THREADS_ENV} = {raw!r}: expected a positive integer number of threads")
+    return value
+
+
+@dataclass
+class BatchTrajectory:
+    """What :meth:`RK4Integrator.run_batch` keeps of R runs (no state trajectories).
+
+    Attributes
+    ----------
+    signals : dict of str to ndarray, shape (R, N+1)
+        The requested signals on the grid, one row per run; NaN after the
+        step at which a run diverged (from its first point for a run whose
+        initial state is out of bounds).
+    final_states : ndarray, shape (R, state_size)
+        The state after the last step run: ``s(t_N)``, or for a diverged run
+        the state at the end of its offending step (``s0`` when the initial
+        state is out of bounds).
+    diverged : ndarray of bool, shape (R,)
+    step : ndarray of int, shape (R,)
+        :attr:`SimulationDiverged.step` of a diverged run, -1 for the others.
+    time : ndarray, shape (R,)
+        :attr:`SimulationDiverged.time` (s), NaN when not diverged.
+    value : ndarray, shape (R,)
+        :attr:`SimulationDiverged.value`, NaN when not diverged.
+    state_name : list of str or None, length R
+        :attr:`SimulationDiverged.state_name` (None when not diverged).
+    reason : list of str or None, length R
+    bound : float
+        The divergence bound in force.
+    """
+
+    signals: dict
+    final_states: np.ndarray
+    diverged: np.ndarray
+    step: np.ndarray
+    time: np.ndarray
+    value: np.ndarray
+    state_name: list
+    reason: list
+    bound: float
+
+    def error(self, run: int) -> SimulationDiverged | None:
+        """The :class:`SimulationDiverged` that :meth:`RK4Integrator.run` raises for ``run``, or None."""
+        if not self.diverged[run]:
+            return None
+        return SimulationDiverged(self.time[run], self.state_name[run], self.value[run], self.step[run],
+                                  self.bound, self.reason[run])
+
+    def record(self, run: int, diverged: SimulationDiverged) -> None:
+        """Mark ``run`` as diverged with the place and value of ``diverged``."""
+        self.diverged[run] = True
+        self.step[run] = diverged.step
+        self.time[run] = diverged.time
+        self.value[run] = diverged.value
+        self.state_name[run] = diverged.state_name
+        self.reason[run] = diverged.reason
+
+
+def _empty_batch(block: np.ndarray, names, state_size: int, bound: float) -> BatchTrajectory:
+    """A :class:`BatchTrajectory` of R runs, none diverged, on ``block`` (K, R, N+1) (values not set)."""
+    R = block.shape[1]
+    return BatchTrajectory(dict(zip(names, block)), np.empty((R, state_size)), np.zeros(R, bool),
+                           np.full(R, -1, np.int64), np.full(R, np.nan), np.full(R, np.nan), [None] * R,
+                           [None] * R, float(bound))
+
+
+def _batch_rows(name: str, values, runs: int, need: int, width: int) -> np.ndarray:
+    """``values`` (runs, ≥ need) or (≥ need,) as a C-contiguous (runs, width) array (zero padded)."""
+    a = np.asarray(values, float)
+    if a.ndim == 1:
+        a = np.broadcast_to(a, (runs, a.size))
+    if a.ndim != 2 or a.shape[0] != runs or a.shape[1] < need:
+        raise ValueError(f"{name} has shape {np.shape(values)}, expected ({runs}, >= {need}) or (>= {need},) "
+                         f"for {runs} runs of {width - 1} steps")
+    if a.shape[1] < width:
+        a = np.concatenate([a, np.zeros((runs, width - a.shape[1]))], axis=1)
+    return np.ascontiguousarray(a[:, :width])
+
+
+def _batch_column(name: str, values, runs: int) -> np.ndarray:
+    """A scalar or (runs,) ``values`` as a C-contiguous (runs,) array."""
+    a = np.asarray(values, float)
+    if a.ndim == 0:
+        return np.full(runs, float(a))
+    if a.shape != (runs,):
+        raise ValueError(f"{name} has shape {a.shape}, expected a number or ({runs},) for {runs} runs")
+    return np.ascontiguousarray(a)
+
+
 class RK4Integrator:
     """Fixed-step RK4 of a closed loop, compiled when possible.
 
@@ -299,7 +437,7 @@ class RK4Integrator:
         Library cache folder (default :func:`cache_dir`).
     optimization_flags : sequence of str, default DEFAULT_OPTIMIZATION_FLAGS
         ``("-O3", "-ffp-contract=off", "-fno-semantic-interposition",
-        "-march=native")``: compiler flags before ``-fPIC -shared``; when the
+        "-march=native")``: compiler flags before ``-fPIC -shared -pthread``; when the
         compiler refuses them, :data:`PORTABLE_OPTIMIZATION_FLAGS` ``("-O2",
         "-ffp-contract=off")`` are used (for experiments; flags that
         reassociate floating point, such as ``-ffast-math``, or allow FMA
@@ -548,6 +686,144 @@ class RK4Integrator:
                 traj.signals = self.evaluate_signals(t, traj.states, p, parameters=q)
         return traj
 
+    def run_batch(self, s0, t0: float, steps: int, noise, arrival, held0, *, bound: float, parameters=None,
+                  signals=("y",), threads=None) -> BatchTrajectory:
+        """R independent runs of ``steps`` RK4 steps from ``t0``, in one call.
+
+        Run r computes what ``run(s0[r], t0, steps, noise[r], arrival[r],
+        held0[r], bound, parameters[r], signals=True)`` computes, to the
+        last bit, but keeps only the requested signals and the final state
+        (no state trajectory), and a run that diverges is recorded in the
+        result instead of raising; the other runs go on.  Compiled: one call
+        of ``fzh_rk4_batch`` in ``rk4_driver.c`` with POSIX threads over the
+        runs (each thread its own work memory, runs handed out one at a
+        time); virtual machine: a Python loop over the runs.
+
+        Parameters
+        ----------
+        s0 : array_like, shape (R, state_size)
+            Initial states, one row per run.
+        t0 : float
+            Initial time, s.
+        steps : int
+            N, the same for every run.
+        noise, arrival : array_like, shape (R, ≥ N+1), or (≥ N+1,) for all runs
+            ν_k and arrival flags per step; the entries N are read for the
+            signals at ``t_N`` (with ``signals=()`` N entries suffice).
+        held0 : float or array_like, shape (R,)
+        bound : float
+            Divergence bound on ``|state|``.
+        parameters : array_like, shape (R, parameter_size) or (parameter_size,), optional
+            Parameter columns ``q`` (default: the closed loop's own design).
+        signals : sequence of str, default ("y",)
+            Names among the closed loop's signals to keep (``()``: none).
+        threads : int, optional
+            Threads of the compiled backend (:func:`batch_threads`: None or
+            ≤ 0 means ``$FUZZYHINF_THREADS``, else ``os.cpu_count()``);
+            the virtual machine runs on one.
+
+        Returns
+        -------
+        BatchTrajectory
+
+        Raises
+        ------
+        ValueError
+            A shape, an unknown signal, ``threads`` or ``$FUZZYHINF_THREADS``.
+        RuntimeError, MemoryError
+            A generated function failed, or no work memory.
+        """
+        N, bound = int(steps), float(bound)
+        names = self._batch_signal_names(signals)
+        s0, nu, ar, held, q = self._batch_arrays(s0, N, noise, arrival, held0, parameters, bool(names))
+        R = s0.shape[0]
+        nthreads = batch_threads(threads)
+        block = np.empty((len(names), R, N + 1))  # one contiguous (R, N+1) block per signal
+        out = _empty_batch(block, names, self.state_size, bound)
+        skip = _out_of_bounds(s0, bound).any(axis=1)
+        for r in np.flatnonzero(skip):
+            out.record(r, _initial_divergence(s0[r], self.closed_loop.state_names, bound, float(t0)))
+        if self.backend == "compiled":
+            self._batch_compiled(out, block, s0, float(t0), N, nu, ar, held, bound, q, names, skip, nthreads)
+        else:
+            self._batch_vm(out, block, s0, float(t0), N, nu, ar, held, bound, q, names, skip)
+        return out
+
+    def _batch_arrays(self, s0, N, noise, arrival, held0, parameters, with_signals) -> tuple:
+        """``(s0, noise, arrival, held0, q)`` of a batch as C-contiguous (R, ...) arrays (checked)."""
+        s0 = np.asarray(s0, float)
+        if s0.ndim != 2 or s0.shape[1] != self.state_size:
+            raise ValueError(f"s0 has shape {s0.shape}, expected (runs, {self.state_size}): one initial "
+                             "state per row")
+        R = s0.shape[0]
+        need = N + 1 if with_signals else N
+        return (np.ascontiguousarray(s0), _batch_rows("noise", noise, R, need, N + 1),
+                _batch_rows("arrival", arrival, R, need, N + 1), _batch_column("held0", held0, R),
+                self._batch_parameters(parameters, R))
+
+    def _batch_signal_names(self, signals) -> tuple:
+        names = (signals,) if isinstance(signals, str) else tuple(signals)
+        unknown = [n for n in names if n not in self._signal_names]
+        if unknown:
+            raise ValueError(f"signals: unknown {', '.join(map(repr, unknown))}; expected names among "
+                             f"{', '.join(self._signal_names) or '(none: the closed loop has no signals)'}")
+        return names
+
+    def _batch_parameters(self, parameters, runs: int) -> np.ndarray:
+        nq = self.parameter_size
+        if not nq:
+            return np.zeros((runs, 0))
+        q = self._default_parameters if parameters is None else np.asarray(parameters, float)
+        if q.ndim == 1:
+            q = np.broadcast_to(q, (runs, q.size))
+        if q.shape != (runs, nq):
+            raise ValueError(f"parameters has shape {np.shape(parameters)}, expected ({runs}, {nq}) or ({nq},) "
+                             f"({', '.join(getattr(self.closed_loop, 'parameter_names', ()))})")
+        return np.ascontiguousarray(q)
+
+    def _batch_compiled(self, out, block, s0, t0, N, nu, ar, held, bound, q, names, skip, nthreads):
+        """One ``fzh_rk4_batch`` call; fills ``out`` (and ``block``, its signals)."""
+        R = s0.shape[0]
+        last_guard = np.empty(R)
+        status = skip.astype(np.intc)  # nonzero: not run (initial state out of bounds)
+        stop = np.full(R, -1, np.int64)
+        index = np.array([self._signal_names.index(n) for n in names], np.int64)
+        rc = self._lib.fzh_rk4_batch(R, N, t0, self.dt, _ptr(s0), _ptr(held), _ptr(nu), _ptr(ar),
+                                     _ptr(q) if q.size else None, bound,
+                                     index.ctypes.data_as(_I64) if names else None, len(names),
+                                     _ptr(block) if names else None, _ptr(out.final_states), _ptr(last_guard),
+                                     status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+                                     stop.ctypes.data_as(_I64), nthreads)
+        _check_status(rc, "RK4 batch")
+        failed = np.flatnonzero(status < 0)
+        if failed.size:
+            raise RuntimeError(f"RK4 batch: a generated closed-loop function reported an error in run "
+                               f"{failed[0]}")
+        for r in np.flatnonzero((status == 1) & ~skip):
+            col = out.final_states[r].reshape(-1, 1)  # the state at the end of the offending step
+            g = last_guard[r:r + 1]
+            out.record(r, self._divergence(col, _out_of_bounds(col, bound), g, ~(g > 0), int(stop[r]), t0, bound))
+
+    def _batch_vm(self, out, block, s0, t0, N, nu, ar, held, bound, q, names, skip):
+        """The virtual machine's batch: :meth:`run`'s steps run by run; fills ``out`` and ``block``."""
+        t = t0 + self.dt * np.arange(N + 1)
+        for r in range(s0.shape[0]):
+            if skip[r]:
+                out.final_states[r] = s0[r]
+                block[:, r] = np.nan
+                continue
+            traj, diverged = self._vm_steps(s0[r], t0, N, nu[r], ar[r], held[r], bound, q[r])
+            end = N + 1 if diverged is None else diverged.step + 1  # grid points with signals
+            out.final_states[r] = traj.states[N if diverged is None else end]
+            if diverged is not None:
+                out.record(r, diverged)
+            if names:
+                p = np.column_stack([nu[r, :end], ar[r, :end], traj.held[:end]])
+                values = self.evaluate_signals(t[:end], traj.states[:end], p, parameters=q[r])
+                for j, name in enumerate(names):
+                    block[j, r, :end] = values[name]
+                block[:, r, end:] = np.nan
+
     def _run_compiled(self, s0, t0, N, noise, arrival, held0, bound, q, signals) -> Trajectory:
         ns = self.state_size
         states = np.empty((N + 1, ns))
@@ -565,13 +841,20 @@ class RK4Integrator:
             k = int(stop.value)
             block = states[k + 1:k + 2, :]
             bad = _out_of_bounds(block, bound)
-            self._raise(block.T, bad.T, guard[k:k + 1], ~(guard[k:k + 1] > 0), k, t0, bound)
+            raise self._divergence(block.T, bad.T, guard[k:k + 1], ~(guard[k:k + 1] > 0), k, t0, bound)
         traj = Trajectory(states, held, guard)
         if signals:
             traj.signals = dict(zip(self._signal_names, sig))
         return traj
 
     def _run_vm(self, s0, t0, N, noise, arrival, held0, bound, q) -> Trajectory:
+        traj, diverged = self._vm_steps(s0, t0, N, noise, arrival, held0, bound, q)
+        if diverged is not None:
+            raise diverged
+        return traj
+
+    def _vm_steps(self, s0, t0, N, noise, arrival, held0, bound, q) -> tuple:
+        """``(trajectory, None)``, or at a divergence ``(trajectory up to its chunk, SimulationDiverged)``."""
         ns = self.state_size
         L = self.chunk
         total = -(-N // L) * L
@@ -608,15 +891,18 @@ class RK4Integrator:
             block = out[:valid, :ns]
             bad = _out_of_bounds(block, bound)
             gbad = ~(gd[:valid] > 0)
-            if bad.any() or gbad.any():
-                self._raise(block.T, bad.T, gd[:valid], gbad, lo, t0, bound)
             states[lo + 1:lo + 1 + valid] = block
             held[lo + 1:lo + 1 + valid] = out[:valid, ns]
             guard[lo:lo + valid] = gd[:valid]
+            if bad.any() or gbad.any():
+                end = lo + 1 + valid
+                return (Trajectory(states[:end], held[:end], guard[:end - 1]),
+                        self._divergence(block.T, bad.T, gd[:valid], gbad, lo, t0, bound))
             acc[:] = out[valid - 1]
-        return Trajectory(states, held, guard)
+        return Trajectory(states, held, guard), None
 
-    def _raise(self, block, bad, gd, gbad, lo, t0, bound):
+    def _divergence(self, block, bad, gd, gbad, lo, t0, bound) -> SimulationDiverged:
+        """The :class:`SimulationDiverged` of the first offending step of ``block`` (columns = steps from ``lo``)."""
         cols_bad = np.flatnonzero(bad.any(axis=0))
         k_state = int(cols_bad[0]) if cols_bad.size else None
         g_nonpos = np.flatnonzero(gd <= 0)  # ĝ ≤ 0 met inside a step (NaN is not ≤ 0)
@@ -624,17 +910,17 @@ class RK4Integrator:
         names = self.closed_loop.state_names
         if k_guard is not None and (k_state is None or k_guard <= k_state):
             k = lo + k_guard
-            raise SimulationDiverged(t0 + k * self.dt, "ghat", gd[k_guard], k, bound,
-                                     "ĝ ≤ 0 at an RK4 stage; v = (...)/ĝ is undefined")
+            return SimulationDiverged(t0 + k * self.dt, "ghat", gd[k_guard], k, bound,
+                                      "ĝ ≤ 0 at an RK4 stage; v = (...)/ĝ is undefined")
         if k_state is None:  # a NaN guard without a bad state cannot happen; be safe
             k_state = int(np.flatnonzero(gbad)[0])
-            raise SimulationDiverged(t0 + (lo + k_state) * self.dt, "ghat", gd[k_state], lo + k_state, bound,
-                                     "non-finite ĝ")
+            return SimulationDiverged(t0 + (lo + k_state) * self.dt, "ghat", gd[k_state], lo + k_state, bound,
+                                      "non-finite ĝ")
         row = int(np.flatnonzero(bad[:, k_state])[0])
         value = block[row, k_state]
         k = lo + k_state
         reason = "non-finite" if not np.isfinite(value) else f"|value| > divergence bound {bound:g}"
-        raise SimulationDiverged(t0 + (k + 1) * self.dt, names[row], value, k, bound, reason)
+        return SimulationDiverged(t0 + (k + 1) * self.dt, names[row], value, k, bound, reason)
 
 
 def _out_of_bounds(values: np.ndarray, bound: float) -> np.ndarray:
@@ -642,8 +928,16 @@ def _out_of_bounds(values: np.ndarray, bound: float) -> np.ndarray:
     return ~np.isfinite(values) | (np.abs(values) > bound)
 
 
-def _check_initial(s0, names, bound, t0):
+def _initial_divergence(s0, names, bound, t0) -> SimulationDiverged | None:
+    """The :class:`SimulationDiverged` of an initial state out of bounds, or None."""
     bad = _out_of_bounds(s0, bound)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise SimulationDiverged(t0, names[i], s0[i], 0, bound, "initial state out of bounds")
+    if not bad.any():
+        return None
+    i = int(np.flatnonzero(bad)[0])
+    return SimulationDiverged(t0, names[i], s0[i], 0, bound, "initial state out of bounds")
+
+
+def _check_initial(s0, names, bound, t0):
+    diverged = _initial_divergence(s0, names, bound, t0)
+    if diverged is not None:
+        raise diverged

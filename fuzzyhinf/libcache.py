@@ -106,8 +106,8 @@ __all__ = ["cache_dir", "cache_limit", "find_compiler", "host_cpu", "compiled_li
 DEFAULT_OPTIMIZATION_FLAGS = ("-O3", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
 #: What is tried when the compiler refuses the default flags.
 PORTABLE_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off")
-#: Flags that make a shared library.
-LINK_FLAGS = ("-fPIC", "-shared")
+#: Flags that make a shared library (``-pthread``: the batch driver runs threads, POSIX only).
+LINK_FLAGS = ("-fPIC", "-shared", "-pthread")
 #: Default number of compiled libraries the cache folder keeps (``$FUZZYHINF_CACHE_MAX``).
 CACHE_MAX_DEFAULT = 256
 #: Part of every library's name hash: libraries of the cache layout before the

@@ -31,19 +31,36 @@ a design then selects it with ``"plant": {"model": NAME, "params": {...}}``::
 must return scalar SX expressions built from CasADi operations (``ca.sin``,
 ``ca.cos``, ``ca.exp``, ``**``, ``ca.if_else``, ...); ``g`` must be positive on
 the operating set (spec §1).
+
+Plant parameters are run-time values
+------------------------------------
+The closed loop calls the factory a second time with CasADi SX symbols in
+place of the numbers (``params["a"]`` is the symbol ``plant.a``), so that f
+and g are expressions of the parameter column and one compiled loop serves
+every value of ``plant.params`` (:func:`accepts_symbols`).  Write the
+factory with CasADi operations on the parameters and check values only when
+they are numbers (as :func:`trolley` does with ``m, f > 0``): a factory that
+branches on a parameter in Python (``if params["a"] > 0``), converts it
+(``float(params["a"])``, ``math.sin``) or otherwise gives other numbers with
+symbols is detected once per plant (its f and g with the symbols replaced by
+the defaults must equal its f and g built from the defaults at a few test
+points) and then built with the numbers baked in: designs of that plant
+which differ in ``plant.params`` get a build each.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from numbers import Real
 from typing import Callable, Mapping
 
 import casadi as ca
+import numpy as np
 
 from .design import DesignError
 
 __all__ = ["Plant", "register_plant", "get_plant", "known_plants", "plant_defaults",
-           "trolley", "third_order"]
+           "plant_values", "accepts_symbols", "symbolic_plant", "trolley", "third_order"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +118,8 @@ class Plant:
 
 
 _REGISTRY: dict[str, tuple[Callable, dict]] = {}
+#: :func:`accepts_symbols` of each registered plant, decided once (cleared by :func:`register_plant`).
+_ACCEPTS_SYMBOLS: dict[str, bool] = {}
 
 
 def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mapping | None = None,
@@ -123,6 +142,7 @@ def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mappin
     if not replace and name in _REGISTRY:
         raise ValueError(f"a plant named {name!r} is already registered (pass replace=True)")
     _REGISTRY[name] = (factory, dict(defaults or {}))
+    _ACCEPTS_SYMBOLS.pop(name, None)
 
 
 def known_plants() -> list[str]:
@@ -143,6 +163,23 @@ def _lookup(name: str):
     return _REGISTRY[name]
 
 
+def _merged_params(name: str, params: Mapping | None) -> tuple[Callable, dict]:
+    """The factory of ``name`` and its defaults updated with ``params`` (known keys, finite floats)."""
+    factory, defaults = _lookup(name)
+    merged = dict(defaults)
+    for key, value in dict(params or {}).items():
+        if key not in defaults:
+            raise DesignError(f"plant.params.{key}", value,
+                              f"a parameter of plant {name!r}: " + (", ".join(sorted(defaults)) or "none"))
+        try:
+            merged[key] = float(value)
+        except (TypeError, ValueError, OverflowError):
+            merged[key] = math.nan
+        if not math.isfinite(merged[key]) or isinstance(value, bool):
+            raise DesignError(f"plant.params.{key}", value, "a finite number")
+    return factory, merged
+
+
 def get_plant(name: str, params: Mapping | None = None) -> Plant:
     """Build a registered plant with the given parameters.
 
@@ -157,22 +194,17 @@ def get_plant(name: str, params: Mapping | None = None) -> Plant:
     ------
     DesignError
         Field ``plant.model`` for an unknown model (the message lists the
-        known ones), ``plant.params.<key>`` for an unknown parameter.
+        known ones), ``plant.params.<key>`` for an unknown parameter, a value
+        that is not a finite number or one the factory refuses.
     """
-    factory, defaults = _lookup(name)
-    merged = dict(defaults)
-    for key, value in dict(params or {}).items():
-        if key not in defaults:
-            raise DesignError(f"plant.params.{key}", value,
-                              f"a parameter of plant {name!r}: " + (", ".join(sorted(defaults)) or "none"))
-        try:
-            merged[key] = float(value)
-        except (TypeError, ValueError, OverflowError):
-            merged[key] = math.nan
-        if not math.isfinite(merged[key]) or isinstance(value, bool):
-            raise DesignError(f"plant.params.{key}", value, "a finite number")
+    factory, merged = _merged_params(name, params)
+    return _built(name, factory, merged)
+
+
+def _built(name: str, factory: Callable, merged: dict) -> Plant:
+    """``factory(merged)``, its arithmetic and value errors as a DesignError on ``plant.params``."""
     try:
-        return factory(merged)
+        return factory(dict(merged))
     except DesignError:
         raise
     except (ArithmeticError, ValueError, TypeError) as exc:
@@ -180,11 +212,78 @@ def get_plant(name: str, params: Mapping | None = None) -> Plant:
                           f"({type(exc).__name__}: {exc})") from None
 
 
+def plant_values(name: str, params: Mapping | None = None) -> dict:
+    """The parameter values of a plant: its defaults updated with ``params``, checked.
+
+    The checks of :func:`get_plant` (the factory is called with the numbers,
+    so its own checks run, e.g. the trolley's ``m, f > 0``).
+
+    Returns
+    -------
+    dict of str to float
+        One entry per default, in the order of the registered defaults.
+    """
+    factory, merged = _merged_params(name, params)
+    _built(name, factory, merged)
+    return merged
+
+
+def accepts_symbols(name: str) -> bool:
+    """Whether the factory of a registered plant can be called with SX symbols as parameters.
+
+    Decided once per registration: the factory is called with the defaults
+    and with symbols ``plant.<key>``; it accepts symbols when both builds
+    succeed with the same n and m and the symbolic f and g, evaluated with
+    the defaults, equal the numeric ones (to 1e-12 relative, NaN = NaN) at a
+    few test points.  False for an unknown name.
+    """
+    if name not in _ACCEPTS_SYMBOLS:
+        _ACCEPTS_SYMBOLS[name] = name in _REGISTRY and _symbolic_build_agrees(*_REGISTRY[name])
+    return _ACCEPTS_SYMBOLS[name]
+
+
+def _symbolic_build_agrees(factory: Callable, defaults: dict) -> bool:
+    symbols = {key: ca.SX.sym(f"plant.{key}") for key in defaults}
+    try:
+        numeric, symbolic = factory(dict(defaults)), factory(dict(symbols))
+        if (symbolic.n, symbolic.m) != (numeric.n, numeric.m):
+            return False
+        x, ub = ca.SX.sym("x", numeric.n), ca.SX.sym("ubar", numeric.m)
+        q = ca.vertcat(*symbols.values()) if symbols else ca.SX(0, 1)
+        of_q = ca.Function("probe_q", [x, ub, q], [ca.SX(symbolic.f(x, ub)), ca.SX(symbolic.g(x, ub))])
+        baked = ca.Function("probe", [x, ub], [ca.SX(numeric.f(x, ub)), ca.SX(numeric.g(x, ub))])
+        values = [float(v) for v in defaults.values()]
+        # a few fixed test points (x, ū) in [-1.5, 1.5]
+        for point in np.random.default_rng(20240607).uniform(-1.5, 1.5, size=(3, numeric.n + numeric.m)):
+            xp, up = point[:numeric.n], point[numeric.n:numeric.n + numeric.m]
+            got = np.array([float(v) for v in of_q(xp, up, values)])
+            want = np.array([float(v) for v in baked(xp, up)])
+            if not np.allclose(got, want, rtol=1e-12, atol=0.0, equal_nan=True):
+                return False
+    except Exception:  # noqa: BLE001 -- a probe: any failure means "build with numbers"
+        return False
+    return True
+
+
+def symbolic_plant(name: str, symbols: Mapping) -> Plant:
+    """The registered plant built with ``symbols`` (SX, one per default) in place of its parameters.
+
+    Only for a plant whose :func:`accepts_symbols` is True; f and g are then
+    expressions of the symbols.
+    """
+    factory, defaults = _lookup(name)
+    missing = set(defaults) - set(symbols)
+    if missing:
+        raise ValueError(f"symbolic_plant({name!r}): no symbol for {', '.join(sorted(missing))}")
+    return factory({key: symbols[key] for key in defaults})
+
+
 def _require_positive(params: Mapping, names, why: str) -> None:
-    """DesignError for the first of ``names`` that is not > 0."""
+    """DesignError for the first of ``names`` whose number is not > 0 (SX symbols are skipped)."""
     for key in names:
-        if not params[key] > 0:
-            raise DesignError(f"plant.params.{key}", params[key], f"a positive number ({why})")
+        value = params[key]
+        if isinstance(value, Real) and not value > 0:  # a symbol (SX) is checked as a number elsewhere
+            raise DesignError(f"plant.params.{key}", value, f"a positive number ({why})")
 
 
 # --- the paper's examples (spec §10) ----------------------------------------

@@ -21,6 +21,7 @@
  * without FMA contraction).
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -105,6 +106,65 @@ static int fzh_stage(fzh_mem* m, casadi_real t, const casadi_real* s, const casa
   return FZH_STAGE(m->arg, m->res, m->iw, m->w, 0);
 }
 
+/* One RK4 step at t from cur, which it overwrites with the step's result
+ * (after the step projection when FZH_PROJECT_ON); p = (nu_k, arrival_k,
+ * held_k) is held over the step.  With sig != 0 the signals of the step's grid
+ * point (from the first stage) go to sig.  *hnext is the held measurement after
+ * the step, *guard the smallest guard met at the four stages.
+ *
+ * This is the one RK4 step of the driver (fzh_rk4_run and fzh_rk4_batch both
+ * call it): the operations of integrator.rk4_step_sx in the same order.
+ * Returns 0, 1 when the result is non-finite or beyond limit or the guard is
+ * not > 0, -1 when a generated function failed.
+ */
+static int fzh_step(fzh_mem* m, casadi_real t, casadi_real dt, casadi_real* cur, const casadi_real* p,
+                    const casadi_real* q, casadi_real limit, casadi_real* sig, casadi_real* hnext,
+                    casadi_real* guard) {
+  casadi_real *restrict k1 = m->v, *restrict k2 = k1 + FZH_NS, *restrict k3 = k2 + FZH_NS,
+              *restrict k4 = k3 + FZH_NS, *restrict tmp = k4 + FZH_NS, *restrict acc = tmp + FZH_NS;
+  casadi_real g1, g2, g3, g4;
+  const casadi_real h2 = dt / 2, h6 = dt / 6;
+  casadi_int i;
+  int bad;
+  if (fzh_stage(m, t, cur, p, q, k1, &g1, sig)) return -1;
+  for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h2 * k1[i];
+  if (fzh_stage(m, h2 + t, tmp, p, q, k2, &g2, 0)) return -1;
+  for (i = 0; i < FZH_NS; ++i) {
+    acc[i] = k1[i] + 2. * k2[i];
+    tmp[i] = cur[i] + h2 * k2[i];
+  }
+  if (fzh_stage(m, h2 + t, tmp, p, q, k3, &g3, 0)) return -1;
+  for (i = 0; i < FZH_NS; ++i) {
+    acc[i] = acc[i] + 2. * k3[i];
+    tmp[i] = cur[i] + dt * k3[i];
+  }
+  if (fzh_stage(m, dt + t, tmp, p, q, k4, &g4, 0)) return -1;
+  m->arg[0] = cur;
+  m->arg[1] = p;
+  m->res[0] = hnext;
+  if (FZH_HELD(m->arg, m->res, m->iw, m->w, 0)) return -1;
+#if FZH_PROJECT_ON
+  /* the step projection of spec §6 on the RK4 result (tmp is free here) */
+  for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h6 * (acc[i] + k4[i]);
+  m->arg[0] = tmp;
+  m->arg[1] = q;
+  m->res[0] = cur;
+  if (FZH_PROJECT(m->arg, m->res, m->iw, m->w, 0)) return -1;
+#else
+  for (i = 0; i < FZH_NS; ++i) cur[i] = cur[i] + h6 * (acc[i] + k4[i]);
+#endif
+  *guard = fmin(fmin(g1, g2), fmin(g3, g4));
+  bad = !(*guard > 0);
+  /* |s_i| <= limit fails for NaN, for ±inf and beyond the bound */
+  for (i = 0; i < FZH_NS; ++i) bad |= !(fabs(cur[i]) <= limit);
+  return bad;
+}
+
+/* the largest finite bound: |s_i| <= it fails for NaN and ±inf only */
+static casadi_real fzh_limit(casadi_real bound) {
+  return bound < 1.7976931348623157e308 ? bound : 1.7976931348623157e308;
+}
+
 /* RK4 over N steps from s0 at t0.
  *
  * nu, arrival : N entries (held over each step);  q : FZH_NQ entries
@@ -126,65 +186,25 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
                                      casadi_real* held, casadi_real* guard, casadi_real* signals,
                                      casadi_int* stop) {
   fzh_mem m;
-  casadi_real *restrict k1, *restrict k2, *restrict k3, *restrict k4, *restrict tmp, *restrict acc,
-      *restrict cur, p[3];
-  casadi_real g1, g2, g3, g4, hnext;
-  const casadi_real h2 = dt / 2, h6 = dt / 6;
-  /* |s_i| <= limit fails for NaN, for ±inf and beyond the bound */
-  const casadi_real limit = bound < 1.7976931348623157e308 ? bound : 1.7976931348623157e308;
-  casadi_int k, i;
+  casadi_real *cur, p[3], hnext;
+  const casadi_real limit = fzh_limit(bound);
+  casadi_int k;
   int status = 0;
   if (!fzh_alloc(&m)) return -2;
-  k1 = m.v;
-  k2 = k1 + FZH_NS;
-  k3 = k2 + FZH_NS;
-  k4 = k3 + FZH_NS;
-  tmp = k4 + FZH_NS;
-  acc = tmp + FZH_NS;
-  cur = acc + FZH_NS;
+  cur = m.v + 6 * FZH_NS;
   memcpy(cur, s0, FZH_NS * sizeof(casadi_real));
   memcpy(states, s0, FZH_NS * sizeof(casadi_real));
   held[0] = held0;
   for (k = 0; k < N; ++k) {
-    const casadi_real t = t0 + dt * (casadi_real)k;
     int bad;
     p[0] = nu[k];
     p[1] = arrival[k];
     p[2] = held[k];
-    /* k1 (and the signals of grid point k) */
-    if (fzh_stage(&m, t, cur, p, q, k1, &g1, signals ? m.sig : 0)) { status = -1; break; }
+    bad = fzh_step(&m, t0 + dt * (casadi_real)k, dt, cur, p, q, limit, signals ? m.sig : 0, &hnext, guard + k);
+    if (bad < 0) { status = -1; break; }
     if (signals) fzh_scatter(m.sig, signals, N + 1, k);
-    for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h2 * k1[i];
-    if (fzh_stage(&m, h2 + t, tmp, p, q, k2, &g2, 0)) { status = -1; break; }
-    for (i = 0; i < FZH_NS; ++i) {
-      acc[i] = k1[i] + 2. * k2[i];
-      tmp[i] = cur[i] + h2 * k2[i];
-    }
-    if (fzh_stage(&m, h2 + t, tmp, p, q, k3, &g3, 0)) { status = -1; break; }
-    for (i = 0; i < FZH_NS; ++i) {
-      acc[i] = acc[i] + 2. * k3[i];
-      tmp[i] = cur[i] + dt * k3[i];
-    }
-    if (fzh_stage(&m, dt + t, tmp, p, q, k4, &g4, 0)) { status = -1; break; }
-    m.arg[0] = cur;
-    m.arg[1] = p;
-    m.res[0] = &hnext;
-    if (FZH_HELD(m.arg, m.res, m.iw, m.w, 0)) { status = -1; break; }
-#if FZH_PROJECT_ON
-    /* the step projection of spec §6 on the RK4 result (tmp is free here) */
-    for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h6 * (acc[i] + k4[i]);
-    m.arg[0] = tmp;
-    m.arg[1] = q;
-    m.res[0] = cur;
-    if (FZH_PROJECT(m.arg, m.res, m.iw, m.w, 0)) { status = -1; break; }
-#else
-    for (i = 0; i < FZH_NS; ++i) cur[i] = cur[i] + h6 * (acc[i] + k4[i]);
-#endif
     memcpy(states + (k + 1) * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
     held[k + 1] = hnext;
-    guard[k] = fmin(fmin(g1, g2), fmin(g3, g4));
-    bad = !(guard[k] > 0);
-    for (i = 0; i < FZH_NS; ++i) bad |= !(fabs(cur[i]) <= limit);
     if (bad) {
       *stop = k;
       status = 1;
@@ -193,11 +213,10 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
   }
 #if FZH_NSIG > 0
   if (status == 0 && signals) {
-    const casadi_real t = t0 + dt * (casadi_real)N;
     p[0] = nu[N];
     p[1] = arrival[N];
     p[2] = held[N];
-    if (fzh_stage(&m, t, cur, p, q, k1, &g1, m.sig))
+    if (fzh_stage(&m, t0 + dt * (casadi_real)N, cur, p, q, m.v, &hnext /* unused guard */, m.sig))
       status = -1;
     else
       fzh_scatter(m.sig, signals, N + 1, N);
@@ -205,6 +224,159 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
 #endif
   fzh_free(&m);
   return status;
+}
+
+/* ---- a batch of independent runs, threads over runs ---------------------------------------- */
+
+/* The inputs and outputs of fzh_rk4_batch, shared by its threads (next under lock). */
+typedef struct {
+  casadi_int R, N, K;
+  casadi_real t0, dt, limit;
+  const casadi_real *s0, *held0, *nu, *arrival, *q;
+  const casadi_int* signal_index;
+  casadi_real *signals, *final_state, *last_guard;
+  int* status;
+  casadi_int* stop_step;
+  casadi_int next; /* the next run nobody has claimed */
+  pthread_mutex_t lock;
+} fzh_batch_job;
+
+/* the K requested signals of run r's point k (from sig), or NaN (sig == 0), into their blocks */
+static void fzh_batch_put(const fzh_batch_job* b, casadi_int r, casadi_int k, const casadi_real* sig) {
+  casadi_real* out = b->signals + r * (b->N + 1) + k;
+  casadi_int j;
+  for (j = 0; j < b->K; ++j) out[j * b->R * (b->N + 1)] = sig ? sig[b->signal_index[j]] : NAN;
+}
+
+/* run r of the batch, exactly the steps of fzh_rk4_run (without keeping the trajectory) */
+static void fzh_batch_one(fzh_mem* m, const fzh_batch_job* b, casadi_int r) {
+  const casadi_int N = b->N, K = b->K;
+  const casadi_real *nu = b->nu + r * (N + 1), *arrival = b->arrival + r * (N + 1),
+                    *q = FZH_NQ > 0 ? b->q + r * FZH_NQ : 0;
+  casadi_real *cur = m->v + 6 * FZH_NS, p[3], held = b->held0[r], hnext, g = NAN;
+  casadi_int k = 0, nan_from;
+  int status = 0;
+  memcpy(cur, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
+  for (; k < N; ++k) {
+    int bad;
+    p[0] = nu[k];
+    p[1] = arrival[k];
+    p[2] = held;
+    bad = fzh_step(m, b->t0 + b->dt * (casadi_real)k, b->dt, cur, p, q, b->limit, K ? m->sig : 0, &hnext, &g);
+    if (bad < 0) { status = -1; break; }
+    if (K) fzh_batch_put(b, r, k, m->sig);
+    held = hnext;
+    if (bad) {
+      status = 1;
+      b->stop_step[r] = k;
+      break;
+    }
+  }
+  nan_from = status == 1 ? k + 1 : k; /* the stop step's point is set, a failed step's is not */
+  if (status == 0 && K) {
+    p[0] = nu[N];
+    p[1] = arrival[N];
+    p[2] = held;
+    if (fzh_stage(m, b->t0 + b->dt * (casadi_real)N, cur, p, q, m->v, &hnext /* unused guard */, m->sig))
+      status = -1;
+    else
+      fzh_batch_put(b, r, N, m->sig);
+    nan_from = status == 0 ? N + 1 : N;
+  }
+  for (k = nan_from; K && k <= N; ++k) fzh_batch_put(b, r, k, 0);
+  memcpy(b->final_state + r * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
+  b->last_guard[r] = g;
+  b->status[r] = status;
+}
+
+/* a run nobody has claimed yet, or -1 */
+static casadi_int fzh_batch_claim(fzh_batch_job* b) {
+  casadi_int r;
+  pthread_mutex_lock(&b->lock);
+  r = b->next < b->R ? b->next++ : -1;
+  pthread_mutex_unlock(&b->lock);
+  return r;
+}
+
+/* one thread: its own work memory, runs claimed one at a time (skipped runs get NaN signals) */
+static void* fzh_batch_worker(void* arg) {
+  fzh_batch_job* b = (fzh_batch_job*)arg;
+  fzh_mem m;
+  casadi_int r, k;
+  if (!fzh_alloc(&m)) return 0; /* the other threads do its share */
+  while ((r = fzh_batch_claim(b)) >= 0) {
+    if (b->status[r] == 0) {
+      fzh_batch_one(&m, b, r);
+    } else {
+      for (k = 0; b->K && k <= b->N; ++k) fzh_batch_put(b, r, k, 0);
+      memcpy(b->final_state + r * FZH_NS, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
+    }
+  }
+  fzh_free(&m);
+  return 0;
+}
+
+/* R independent runs of N steps from t0, each the steps of fzh_rk4_run.
+ *
+ * s0 (R x FZH_NS), held0 (R), nu and arrival (R x (N+1), entry N read only
+ * for the signals), q (R x FZH_NQ, or NULL when FZH_NQ = 0): row r is run r.
+ * signal_index : K indices into the stage's FZH_NSIG signals
+ * signals      : K x R x (N+1) (or NULL when K = 0): signals[j][r][k] =
+ *                signal signal_index[j] of run r at grid point k (one
+ *                contiguous R x (N+1) block per signal); NaN after the step
+ *                at which a run stopped
+ * final_state  : R x FZH_NS, the state after the last step run (for a
+ *                stopped run, the state at the end of its stop step)
+ * last_guard   : R, the guard of the last step run (NaN when none ran)
+ * status       : R; on entry 0 to run the run, anything else to skip it
+ *                (kept; NaN signals, final state s0); on return 0 (all steps
+ *                ran), 1 (stopped, see stop_step) or -1 (a generated
+ *                function failed)
+ * stop_step    : R; for status 1 the step as in fzh_rk4_run's stop
+ * nthreads     : threads to use (the calling thread is one of them), at
+ *                least 1, at most R
+ *
+ * Returns 0, or -2 when no thread could allocate its work memory (some runs
+ * not run).
+ */
+CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t0, casadi_real dt,
+                                       const casadi_real* s0, const casadi_real* held0, const casadi_real* nu,
+                                       const casadi_real* arrival, const casadi_real* q, casadi_real bound,
+                                       const casadi_int* signal_index, casadi_int K, casadi_real* signals,
+                                       casadi_real* final_state, casadi_real* last_guard, int* status,
+                                       casadi_int* stop_step, casadi_int nthreads) {
+  fzh_batch_job b;
+  pthread_t* threads;
+  casadi_int i, started = 0;
+  b.R = R;
+  b.N = N;
+  b.K = K;
+  b.t0 = t0;
+  b.dt = dt;
+  b.limit = fzh_limit(bound);
+  b.s0 = s0;
+  b.held0 = held0;
+  b.nu = nu;
+  b.arrival = arrival;
+  b.q = q;
+  b.signal_index = signal_index;
+  b.signals = signals;
+  b.final_state = final_state;
+  b.last_guard = last_guard;
+  b.status = status;
+  b.stop_step = stop_step;
+  b.next = 0;
+  if (pthread_mutex_init(&b.lock, 0)) return -2;
+  if (nthreads > R) nthreads = R;
+  if (nthreads < 1) nthreads = 1;
+  threads = nthreads > 1 ? (pthread_t*)malloc((size_t)(nthreads - 1) * sizeof(pthread_t)) : 0;
+  for (i = 0; threads && i < nthreads - 1; ++i) /* a thread that cannot start leaves its share to the others */
+    if (pthread_create(threads + started, 0, fzh_batch_worker, &b) == 0) ++started;
+  fzh_batch_worker(&b);
+  for (i = 0; i < started; ++i) pthread_join(threads[i], 0);
+  free(threads);
+  pthread_mutex_destroy(&b.lock);
+  return b.next < R ? -2 : 0;
 }
 
 /* The stage outputs at N given points: ds (N x FZH_NS, or NULL), guard (N, or

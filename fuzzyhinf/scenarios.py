@@ -25,7 +25,7 @@ composes two scenarios.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Iterable, Sequence
 
 import casadi as ca
@@ -45,6 +45,8 @@ __all__ = [
     "parse_case",
     "build_scenario",
     "noise_standard_deviation",
+    "AMPLITUDE_SECTIONS",
+    "RUN_TIME_FIELDS",
 ]
 
 #: Case letter -> (design ``cases`` section it reads, description).
@@ -162,6 +164,14 @@ class Sensitivity:
     """Case G: K, K0, γ, α and λ multiplied by ``factor`` (exactly, as written)."""
 
     factor: str
+
+
+#: Design section of each disturbance component whose amplitude is a run-time value.
+AMPLITUDE_SECTIONS = {SineDisturbance: "sine_disturbance", PulseDisturbance: "pulse_disturbance"}
+
+#: Component fields that are run-time values (not part of :meth:`Scenario.key`).
+RUN_TIME_FIELDS = {SineDisturbance: ("amplitude",), PulseDisturbance: ("amplitude",),
+                   DataLoss: ("arrival_probability",)}
 
 
 def noise_standard_deviation(snr_db: float, yd) -> float:
@@ -284,8 +294,9 @@ class Scenario:
         rng : numpy.random.Generator
         steps : int
             N; N + 1 samples are drawn (the last one defines ``y_m`` at ``t_N``).
-        yd : array_like, shape (N+1,)
-            Reference on the grid (for the noise power).
+        yd : array_like, shape (N+1,), or None
+            Reference on the grid (for the noise power); may be None when
+            the scenario has no noise component.
 
         Returns
         -------
@@ -307,9 +318,45 @@ class Scenario:
         return noise, arrival
 
     def key(self) -> tuple:
-        """Hashable description of what the compiled step depends on."""
-        return tuple(sorted((type(c).__name__, tuple(sorted(vars(c).items()))) for c in self.components
-                            if not isinstance(c, (MeasurementNoise, Sensitivity))))
+        """Hashable description of what the compiled step depends on.
+
+        The components without their run-time values (:data:`RUN_TIME_FIELDS`:
+        the disturbance amplitudes, entries of the parameter column, and the
+        arrival probability, used only when sampling); noise and sensitivity
+        components do not enter the step.
+        """
+        return tuple(sorted((type(c).__name__, tuple(sorted((k, v) for k, v in vars(c).items()
+                                                            if k not in RUN_TIME_FIELDS.get(type(c), ()))))
+                            for c in self.components if not isinstance(c, (MeasurementNoise, Sensitivity))))
+
+    def amplitude_names(self) -> tuple:
+        """Names of the disturbance amplitudes in the parameter column, one per disturbance component.
+
+        ``"sine_disturbance.amplitude"`` (case B), ``"pulse_disturbance.amplitude"``
+        (case C), in component order; a second component of the same kind is
+        ``"sine_disturbance[1].amplitude"``.
+        """
+        names, seen = [], {}
+        for c in self.components:
+            section = AMPLITUDE_SECTIONS.get(type(c))
+            if section is not None:
+                count = seen[section] = seen.get(section, -1) + 1
+                names.append(f"{section}.amplitude" if count == 0 else f"{section}[{count}].amplitude")
+        return tuple(names)
+
+    def amplitudes(self) -> tuple:
+        """The disturbance amplitudes, in the order of :meth:`amplitude_names`."""
+        return tuple(c.amplitude for c in self.components if type(c) in AMPLITUDE_SECTIONS)
+
+    def with_amplitudes(self, values) -> "Scenario":
+        """The scenario with the disturbance amplitudes replaced (numbers or SX symbols, in order)."""
+        values = list(values)
+        if len(values) != len(self.amplitudes()):
+            raise ValueError(f"{len(values)} amplitudes given, the scenario has {len(self.amplitudes())}")
+        it = iter(values)
+        comps = tuple(replace(c, amplitude=next(it)) if type(c) in AMPLITUDE_SECTIONS else c
+                      for c in self.components)
+        return Scenario(comps, self.letters)
 
 
 def parse_case(case: str | Iterable[str]) -> tuple:

@@ -53,7 +53,8 @@ def cached_builds() -> int:
 
 
 def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> str:
-    # the design's structure only: gains, bounds, initial values and the horizon are run-time inputs
+    # the design's and the scenario's structure only: gains, bounds, plant parameters, reference and
+    # disturbance amplitudes (the parameter column), initial values and the horizon are run-time inputs
     return json.dumps([structure_key(design), scenario.key(), scenario.on_loss, observer_form, int(chunk),
                        compile, str(cache) if cache is not None else None], sort_keys=True, default=str)
 
@@ -316,11 +317,11 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     cl, integ = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
     N = run_design.steps
     t = run_design.dt * np.arange(N + 1)
-    yd = integ.reference_grid(t)[0]
+    q = cl.parameter_values(run_design, scenario)  # everything of the run that is not structure
+    yd = cl.reference_grid(t, q)[0] if scenario.noise is not None else None  # for the noise power
     noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
     traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, float(run_design.x0[0]),
-                     bound=run_design.divergence_bound, parameters=cl.parameter_values(run_design),
-                     signals=True)
+                     bound=run_design.divergence_bound, parameters=q, signals=True)
     traj.signals.update(noise=noise, arrival=arrival, held=traj.held)
     return _result(cl, integ, run_design, scenario, seed, t, traj)
 

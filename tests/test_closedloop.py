@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from fuzzyhinf.closedloop import ClosedLoop, filter_realization
+from fuzzyhinf.closedloop import SIGNALS, ClosedLoop, filter_realization
 from fuzzyhinf.design import load_design, parse_design
 from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
 from fuzzyhinf.plants import Plant, register_plant
@@ -165,7 +165,7 @@ def test_sine_reference_derivatives(trolley):
     cl = ClosedLoop(d)
     w = 2 * math.pi * 0.5
     t = 0.37
-    Yd = np.array(cl.reference(t)).ravel()
+    Yd = np.array(cl.reference_parametric(t, cl.parameter_values())).ravel()
     np.testing.assert_allclose(Yd, [2 * math.sin(w * t) + 0.3, 2 * w * math.cos(w * t),
                                     -2 * w ** 2 * math.sin(w * t)], rtol=1e-13)
 
@@ -351,3 +351,93 @@ def test_step_projection_retraction_against_hand_values():
     out = step_projection(thf, thg, [1], par)
     fun = ca.Function("proj1", [thf, thg, par["M_f"], par["M_g"], par["epsilon"]], list(out))
     np.testing.assert_array_equal(np.array(fun([0, 0], [-1, 0.1, 0.2], 5, 5, 0.5)[1]).ravel(), [-1, 0.5, 0.2])
+
+
+def test_plant_reference_and_disturbance_values_are_entries_of_q(trolley):
+    # plant parameters, the reference value and the case-B/C amplitudes are run-time values: the
+    # stage of one closed loop with another design's q is that design's loop (hand formulas for f, g)
+    from fuzzyhinf.closedloop import structure_key
+    other = trolley.with_changes({"plant": {"params": {"m": 1.7, "k": 6.0, "f": 120.0}},
+                                  "simulation": {"reference": {"kind": "step", "value": 0.4}},
+                                  "cases": {"sine_disturbance": {"amplitude": 1.5},
+                                            "pulse_disturbance": {"amplitude": -2.0}}})
+    assert structure_key(other) == structure_key(trolley)
+    cl = ClosedLoop(trolley, build_scenario(trolley, "B+C"))
+    names = cl.parameter_names
+    assert names[-6:] == ("plant.m", "plant.k", "plant.f", "reference.value",
+                          "sine_disturbance.amplitude", "pulse_disturbance.amplitude")
+    q = cl.parameter_values(other)  # the amplitudes from other's cases, for the closed loop's letters
+    assert list(q[-6:]) == [1.7, 6.0, 120.0, 0.4, 1.5, -2.0]
+    np.testing.assert_array_equal(q, cl.parameter_values(other, build_scenario(other, "B+C")))
+    s = cl.initial_state(other)
+    t = 0.4  # inside the pulse [0.3, 0.6]
+    sig = dict(zip(SIGNALS, (float(v) for v in cl.signals_parametric(t, s, [0, 1, 0], q))))
+    x1, x2, u = s[0], s[1], s[4]
+    assert sig["f"] == pytest.approx(-(6 / 1.7) * x1 - (120 / 1.7) * x2 + (6 / 1.7) * u, rel=1e-14)
+    assert sig["g"] == pytest.approx(120 / 1.7, rel=1e-15)
+    assert sig["yd"] == 0.4
+    assert sig["d"] == pytest.approx(1.5 * math.sin(20 * t) - 2.0, rel=1e-14)
+    ds = np.array(cl.stage_parametric(t, s, [0, 1, 0], q)[0]).ravel()
+    assert ds[1] == pytest.approx(sig["f"] + sig["g"] * sig["v"] + sig["d"], rel=1e-13)
+
+
+def test_sine_reference_amplitude_and_offset_are_values_omega_is_structure(trolley):
+    from fuzzyhinf.closedloop import structure_key
+    sine = {"kind": "sine", "amplitude": 2, "omega": 3.0, "offset": 0.3}
+    d = trolley.with_changes({"simulation": {"reference": sine}})
+    other = d.with_changes({"simulation": {"reference": {"amplitude": 0.5, "offset": -1}}})
+    assert structure_key(other) == structure_key(d)
+    assert structure_key(d.with_changes({"simulation": {"reference": {"omega": 4.0}}})) != structure_key(d)
+    cl = ClosedLoop(d)
+    t = np.array([0.1, 0.37])
+    Yd = cl.reference_grid(t, cl.parameter_values(other))
+    np.testing.assert_allclose(Yd[0], 0.5 * np.sin(3 * t) - 1, rtol=1e-14)
+    np.testing.assert_allclose(Yd[2], -0.5 * 9 * np.sin(3 * t), rtol=1e-13)
+
+
+def test_another_structure_is_refused_naming_the_first_differing_key(trolley):
+    cl = ClosedLoop(trolley)
+    with pytest.raises(ValueError, match=r"another structure.*'controller\.alpha' differs"):
+        cl.parameter_values(trolley.with_changes({"controller": {"alpha": 10}}))
+    inputs = trolley.document["fuzzy"]["inputs"]
+    fewer = [dict(inputs[0], sets=2)] + inputs[1:]
+    with pytest.raises(ValueError, match=r"'fuzzy\.inputs\[0\]\.sets' differs"):
+        cl.initial_state(trolley.with_changes({"fuzzy": {"inputs": fewer}}))
+    with pytest.raises(ValueError, match=r"'simulation\.dt' differs"):
+        cl.parameter_values(trolley.with_changes({"simulation": {"dt": 2e-4}}))
+
+
+def test_plant_values_are_checked_as_numbers_in_a_shared_build(trolley):
+    from fuzzyhinf.design import DesignError
+    cl = ClosedLoop(trolley)
+    with pytest.raises(DesignError) as exc:
+        cl.parameter_values(trolley.with_changes({"plant": {"params": {"m": -1.0}}}))
+    assert exc.value.field == "plant.params.m"
+
+
+def test_a_plant_factory_that_needs_numbers_keeps_its_parameters_in_the_structure(trolley):
+    # a factory branching on a parameter in Python cannot take symbols: numbers baked in, and
+    # plant.params stays part of the structure key for that plant
+    from fuzzyhinf.closedloop import structure_key
+    from fuzzyhinf.plants import accepts_symbols
+
+    def branching(params):
+        sign = 1.0 if params["c"] > 0 else -1.0
+        return Plant(name="branching_test", n=2, m=1, params=params,
+                     f=lambda x, ub: -sign * params["c"] * x[0] - x[1] + ub[0],
+                     g=lambda x, ub: 2.0 + 0 * x[0])
+
+    register_plant("branching_test", branching, {"c": 3.0}, replace=True)
+    assert not accepts_symbols("branching_test")
+    doc = trolley.to_document()
+    doc["plant"] = {"model": "branching_test", "params": {"c": 3.0}}
+    d = parse_design(doc)
+    other = d.with_changes({"plant": {"params": {"c": 5.0}}})
+    assert structure_key(other) != structure_key(d)
+    cl = ClosedLoop(d)
+    assert cl.plant_parameters == () and not any(n.startswith("plant.") for n in cl.parameter_names)
+    s = cl.initial_state()
+    f = float(cl.signals(0, s, [0, 1, 0])[SIGNALS.index("f")])
+    assert f == pytest.approx(-3.0 * s[0] - s[1] + s[4], rel=1e-15)
+    with pytest.raises(ValueError, match=r"'plant\.params\.c' differs"):
+        cl.parameter_values(other)

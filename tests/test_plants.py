@@ -70,3 +70,48 @@ def test_trolley_parameters_that_make_no_plant_are_refused(key, value):
     with pytest.raises(DesignError) as exc:
         get_plant("trolley", {key: value})
     assert exc.value.field == f"plant.params.{key}"
+
+
+def test_builtin_plants_take_symbols_and_give_the_numeric_plant():
+    # the closed loop builds f and g with SX symbols in place of the parameters (issue #8)
+    from fuzzyhinf.plants import accepts_symbols, symbolic_plant
+    assert accepts_symbols("trolley") and accepts_symbols("third_order")
+    syms = {k: ca.SX.sym(k) for k in ("m", "k", "f")}
+    p = symbolic_plant("trolley", syms)
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    fun = ca.Function("fg", [x, u, ca.vertcat(*syms.values())], [p.f(x, u), p.g(x, u)])
+    fx, gx = (float(v) for v in fun([0.3, -0.7], [0.4], [2.0, 8.0, 150.0]))
+    assert fx == pytest.approx(-4 * 0.3 - 75 * (-0.7) + 4 * 0.4, rel=1e-14) and gx == 75.0
+
+
+def test_a_factory_that_needs_numbers_is_detected():
+    # branching on a parameter, or float() of it (NaN for a CasADi symbol), means "bake the numbers in"
+    from fuzzyhinf.plants import accepts_symbols
+
+    def branching(params):
+        return Plant(name="b", n=1, m=1, params=params,
+                     f=lambda x, ub: (x[0] if params["a"] > 0 else -x[0]) + ub[0], g=lambda x, ub: 1 + 0 * x[0])
+
+    def converting(params):
+        a = float(params["a"])
+        return Plant(name="c", n=1, m=1, params=params, f=lambda x, ub: a * x[0], g=lambda x, ub: 1 + 0 * x[0])
+
+    def symbolic(params):
+        return Plant(name="s", n=1, m=1, params=params, f=lambda x, ub: params["a"] * x[0],
+                     g=lambda x, ub: 1 + 0 * x[0])
+
+    for name, factory, expected in (("branching_p", branching, False), ("converting_p", converting, False),
+                                    ("symbolic_p", symbolic, True)):
+        register_plant(name, factory, {"a": 2.0}, replace=True)
+        assert accepts_symbols(name) is expected, name
+    register_plant("symbolic_p", converting, {"a": 2.0}, replace=True)  # re-registering decides again
+    assert not accepts_symbols("symbolic_p")
+    assert not accepts_symbols("no_such_plant")
+
+
+def test_plant_values_merge_and_check_the_numbers():
+    from fuzzyhinf.plants import plant_values
+    assert plant_values("trolley", {"m": 2}) == {"m": 2.0, "k": 10.0, "f": 200.0}
+    with pytest.raises(DesignError) as exc:
+        plant_values("trolley", {"f": -1})
+    assert exc.value.field == "plant.params.f"

@@ -126,3 +126,20 @@ def test_case_g_scales_as_written(trolley):
     coeffs = sympy.Poly((s * sympy.eye(2) - A).det(), s).all_coeffs()
     assert g.observer_gain == tuple(coeffs[1:])
     assert build_scenario(trolley, "A").apply_to_design(trolley) is trolley
+
+
+def test_amplitudes_and_arrival_probability_are_not_part_of_the_key(trolley):
+    # run-time values (issue #8): one compiled step serves every amplitude and arrival probability
+    other = trolley.with_changes({"cases": {"sine_disturbance": {"amplitude": 0.5},
+                                            "pulse_disturbance": {"amplitude": 4},
+                                            "data_loss": {"arrival_probability": 0.3}}})
+    a, b = build_scenario(trolley, "B+C+E"), build_scenario(other, "B+C+E")
+    assert a.key() == b.key()
+    assert a.amplitude_names() == ("sine_disturbance.amplitude", "pulse_disturbance.amplitude")
+    assert b.amplitudes() == (0.5, 4.0)
+    omega = trolley.with_changes({"cases": {"sine_disturbance": {"omega": 10}}})
+    assert build_scenario(omega, "B").key() != build_scenario(trolley, "B").key()
+    twice = build_scenario(trolley, "B") + build_scenario(other, "B")
+    assert twice.amplitude_names() == ("sine_disturbance.amplitude", "sine_disturbance[1].amplitude")
+    moved = a.with_amplitudes([7.0, 8.0])
+    assert moved.amplitudes() == (7.0, 8.0) and moved.key() == a.key() and moved.letters == a.letters

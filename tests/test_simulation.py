@@ -271,3 +271,90 @@ def test_build_memo_is_thread_safe_and_hands_every_thread_the_stored_build(monke
         th.join()
     assert got[0] is got[1] and sim.cached_builds() == 1
     sim.clear_build_cache()
+
+
+def _trolley_f_g(r, m, k, f):
+    """The trolley's f and g (spec §10) from a run's states, by hand."""
+    return -(k / m) * r.x[:, 0] - (f / m) * r.x[:, 1] + (k / m) * r.u[:, 0], np.full(r.t.size, f / m)
+
+
+@pytest.mark.parametrize("case", ["A", "B+C"])
+def test_a_sweep_over_plant_reference_disturbance_and_initial_values_shares_one_build(case):
+    # issue #8 item 1: plant parameters, the reference value, the disturbance amplitudes and the
+    # initial states are run-time values of one build; each run is that design's own run
+    from fuzzyhinf import simulation as sim
+    base = load_design(TROLLEY)
+    changes = [
+        {"plant": {"params": {"m": 1.2}}},
+        {"plant": {"params": {"k": 7.5, "f": 160.0}}},
+        {"simulation": {"reference": {"kind": "step", "value": 0.6}}},
+        {"cases": {"sine_disturbance": {"amplitude": 1.0}, "pulse_disturbance": {"amplitude": -0.5}}},
+        {"simulation": {"x0": [1.5, 0.2], "xhat0": [1.0, 0.1], "u0": [0.3]}},
+    ]
+    designs = [base] + [base.with_changes(ch) for ch in changes]
+    sim.clear_build_cache()
+    shared = [simulate(d, case, T=0.05) for d in designs]
+    assert sim.cached_builds() == 1
+    for d, got in zip(designs, shared):
+        p = {"m": 1.0, "k": 10.0, "f": 200.0, **d.plant_params}
+        f, g = _trolley_f_g(got, p["m"], p["k"], p["f"])
+        np.testing.assert_allclose(got.f, f, rtol=1e-13, atol=1e-9)
+        np.testing.assert_array_equal(got.g, g)
+        assert (got.yd == d.reference["value"]).all()
+        if case == "B+C":
+            cases = d.document["cases"]
+            t = got.t
+            want = (cases["sine_disturbance"]["amplitude"] * np.sin(20.0 * t)
+                    + np.where((t >= 0.3) & (t <= 0.6), cases["pulse_disturbance"]["amplitude"], 0.0))
+            np.testing.assert_allclose(got.signals["d"], want, rtol=1e-13, atol=1e-14)
+        sim.clear_build_cache()
+        alone = simulate(d, case, T=0.05)  # a build of this design alone
+        for key in Result.ARRAYS:
+            np.testing.assert_array_equal(getattr(got, key), getattr(alone, key), err_msg=key)
+    sim.clear_build_cache()
+
+
+def test_a_sine_reference_sweep_over_amplitude_and_offset_shares_one_build_with_noise():
+    # case D: the noise power mean(y_d²) follows each design's reference
+    from fuzzyhinf import simulation as sim
+    sine = {"kind": "sine", "amplitude": 1.0, "omega": 5.0, "offset": 0.0}
+    base = load_design(TROLLEY).with_changes({"simulation": {"reference": sine}})
+    designs = [base] + [base.with_changes({"simulation": {"reference": {"amplitude": a, "offset": c}}})
+                        for a, c in ((0.5, 0.2), (2.0, -1.0))]
+    sim.clear_build_cache()
+    shared = [simulate(d, "D", seed=4, T=0.05) for d in designs]
+    assert sim.cached_builds() == 1
+    for d, got in zip(designs, shared):
+        ref = d.reference
+        np.testing.assert_allclose(got.yd, ref["amplitude"] * np.sin(5.0 * got.t) + ref["offset"],
+                                   rtol=1e-14, atol=1e-15)
+        sim.clear_build_cache()
+        alone = simulate(d, "D", seed=4, T=0.05)
+        for key in Result.ARRAYS:
+            np.testing.assert_array_equal(getattr(got, key), getattr(alone, key), err_msg=key)
+    sim.clear_build_cache()
+
+
+def test_designs_differing_only_in_plant_parameters_share_one_compiled_library(tmp_path):
+    # the library's cache key is its C source: no value of the design may be written into it
+    from fuzzyhinf.closedloop import ClosedLoop
+    from fuzzyhinf.integrator import RK4Integrator, find_compiler
+    if find_compiler() is None:
+        pytest.skip("no C compiler")
+    base = load_design(TROLLEY)
+    other = base.with_changes({"plant": {"params": {"m": 2.5, "k": 3.0, "f": 90.0}},
+                               "simulation": {"reference": {"kind": "step", "value": 0.3}}})
+    libs = [RK4Integrator(ClosedLoop(d), d.dt, compile=True, cache=tmp_path).library for d in (base, other)]
+    assert libs[0] == libs[1]
+    assert len(list(tmp_path.glob("*.so"))) == 1
+
+
+def test_a_structure_change_is_refused_naming_the_key():
+    from fuzzyhinf.closedloop import ClosedLoop
+    base = load_design(TROLLEY)
+    cl = ClosedLoop(base)
+    with pytest.raises(ValueError, match=r"'controller\.observer_form' differs"):
+        cl.parameter_values(base.with_changes({"controller": {"observer_form": "model"}}))
+    with pytest.raises(ValueError, match=r"'simulation\.reference\.kind' differs"):
+        cl.parameter_values(base.with_changes({"simulation": {"reference": {
+            "kind": "sine", "amplitude": 1, "omega": 2}}}))
