@@ -22,7 +22,8 @@ __version__ = "0.1.0"
 from .design import Design, DesignError, load_design, parse_design, save_design  # noqa: E402
 
 __all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design",
-           "check_design", "feedback_gain", "observer_gain", "spr_observer_poles", "simulate"]
+           "check_design", "feedback_gain", "observer_gain", "spr_observer_poles", "simulate",
+           "ensemble", "Ensemble", "sample"]
 
 
 def __getattr__(name):
@@ -36,4 +37,10 @@ def __getattr__(name):
     if name == "simulate":
         from .simulation import simulate
         return simulate
+    if name in ("ensemble", "Ensemble"):
+        from . import ensembles
+        return getattr(ensembles, name)
+    if name == "sample":
+        from .sampling import sample
+        return sample
     raise AttributeError(f"module 'fuzzyhinf' has no attribute {name!r}")

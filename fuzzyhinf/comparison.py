@@ -174,11 +174,14 @@ class ProgressBar:
         Default ``sys.stderr`` (looked up at each call).
     clock : callable, default time.monotonic
         Seconds; pass a fake clock to test.
+    unit : str, optional
+        When given, the line also shows the rate, ``12.5 runs/s`` for ``unit="runs"``.
     """
 
-    def __init__(self, stream=None, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, stream=None, clock: Callable[[], float] = time.monotonic, unit: str | None = None):
         self.stream = stream
         self.clock = clock
+        self.unit = unit
         self.started: float | None = None
 
     def line(self, i: int, total: int, label: str) -> str:
@@ -190,6 +193,8 @@ class ProgressBar:
         width = 24
         done = int(width * i / total) if total else width
         text = f"[{'#' * done}{'-' * (width - done)}] {i}/{total} {label}  elapsed {format_duration(elapsed)}"
+        if self.unit and i > 0 and elapsed > 0:
+            text += f", {i / elapsed:.3g} {self.unit}/s"
         if 0 < i < total:
             text += f", about {format_duration(elapsed / i * (total - i))} left"
         return text

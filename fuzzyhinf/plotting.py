@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["PLANT_BASE_UNITS", "signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
-           "input_plot", "estimate_plot", "run_figures", "save_figure", "figure_png"]
+           "input_plot", "estimate_plot", "run_figures", "save_figure", "figure_png", "new_figure"]
 
 #: Units of the output ``y`` and of the input ``u`` of the shipped plants
 #: (``""`` = dimensionless).  The trolley is Ogata's spring–mass–damper: y is
@@ -96,6 +96,14 @@ def _figure_class():
 
 def _figure(height: float, width: float = 7.0):
     return _figure_class()(figsize=(width, height), layout="constrained")
+
+
+def new_figure(height: float, width: float = 7.0):
+    """An empty figure, width × height inches, not registered with pyplot (Jupyter displays it as PNG).
+
+    For figures made outside this module (:mod:`fuzzyhinf.ensemble_report`) that should behave as these do.
+    """
+    return _figure(height, width)
 
 
 def _grid(rows: int, cols: int, height: float, sharex: bool = False):

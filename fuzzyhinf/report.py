@@ -22,7 +22,7 @@ import numpy as np
 from .design import Design, to_json_number
 from .files import atomic_write_bytes, atomic_write_text
 
-__all__ = ["write_report", "ReportFiles", "estimate_motion", "estimate_note", "HARDLY_MOVES"]
+__all__ = ["write_report", "ReportFiles", "ReportDocument", "estimate_motion", "estimate_note", "HARDLY_MOVES"]
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:960px;margin:2em auto;
@@ -51,8 +51,15 @@ class ReportFiles:
         return self.check_passed and not self.diverged
 
 
-class _Doc:
-    """Collects the report once and renders it as HTML and as Markdown."""
+class ReportDocument:
+    """Collects a report once and renders it as HTML (figures embedded) and as Markdown.
+
+    Add parts in reading order with :meth:`h`, :meth:`p`, :meth:`pre`,
+    :meth:`table` and :meth:`img` (PNG bytes); :meth:`html` gives a
+    self-contained page, :meth:`markdown` the same text with the figures as
+    ``figures/NAME``.  Shared by the design report and
+    :mod:`fuzzyhinf.ensemble_report`, so both look alike.
+    """
 
     def __init__(self):
         self.parts = []  # (kind, payload)
@@ -261,7 +268,7 @@ def estimate_note(result) -> str | None:
 class _Figures:
     """Writes figures as ``out/figures/NAME`` and adds them to the document."""
 
-    def __init__(self, out: Path, doc: _Doc):
+    def __init__(self, out: Path, doc: ReportDocument):
         self.out, self.doc, self.paths = out, doc, []
 
     def add(self, name: str, fig, alt: str) -> None:
@@ -365,7 +372,7 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     from .checks import check_design
 
     out, cases, report = Path(out_dir), tuple(cases), _progress_reporter(progress)
-    figures = _Figures(out, _Doc())
+    figures = _Figures(out, ReportDocument())
     doc = figures.doc
     doc.h(1, f"Design report: {design.name}")
     if design.document.get("description"):

@@ -27,7 +27,7 @@ from .files import atomic_write_bytes
 from .integrator import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario
 
-__all__ = ["simulate", "Result", "SimulationDiverged", "clear_build_cache", "cached_builds", "check_run_size", "run_memory",
+__all__ = ["simulate", "build", "Result", "SimulationDiverged", "clear_build_cache", "cached_builds", "check_run_size", "run_memory",
            "max_run_memory"]
 
 #: Closed loops and integrators built in this process, most recently used last.
@@ -79,6 +79,18 @@ def _build(design, scenario, observer_form, chunk, compile, cache):
         while len(_BUILD_CACHE) > BUILD_CACHE_SIZE:
             _BUILD_CACHE.popitem(last=False)
     return hit
+
+
+def build(design: Design, scenario: Scenario, observer_form: str | None = None, *, chunk: int = 1000,
+          compile: bool | None = None, cache=None) -> tuple[ClosedLoop, RK4Integrator]:
+    """The (closed loop, integrator) :func:`simulate` uses for a run design and its scenario.
+
+    From the in-process memo (one build per structure, :func:`structure_key`;
+    thread-safe), built and compiled on the first request.  ``design`` is the
+    design the run uses (``scenario.apply_to_design`` applied, as in
+    :func:`simulate`); the options are :func:`simulate`'s.
+    """
+    return _build(design, scenario, observer_form or design.observer_form, chunk, compile, cache)
 
 
 #: Default largest memory (bytes) one run may allocate for its trajectory (``$FUZZYHINF_MAX_RUN_MEMORY``
