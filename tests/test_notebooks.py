@@ -24,12 +24,13 @@ def images(cell) -> int:
 
 
 def plotting_cells(nb) -> list:
-    """Code cells that end by showing a fuzzyhinf figure (they call a ``*_plot`` function)."""
-    return [c for c in nb.cells if c.cell_type == "code" and "fuzzyhinf.plotting" in c.source]
+    """Code cells that end by showing a fuzzyhinf figure (fuzzyhinf.plotting or the ensemble report's)."""
+    return [c for c in nb.cells if c.cell_type == "code"
+            and ("fuzzyhinf.plotting" in c.source or "fuzzyhinf.ensemble_report" in c.source)]
 
 
 def test_there_are_notebooks():
-    assert len(NOTEBOOKS) >= 3
+    assert len(NOTEBOOKS) >= 4
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
