@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
-import time
 
 import numpy as np
 
@@ -32,20 +30,11 @@ from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
 from fuzzyhinf.integrator import RK4Integrator
 from fuzzyhinf.scenarios import build_scenario
+from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 DESIGN = "design/trolley.json"
 
 
-def median_time(fun, repeat: int, warmup: int = 1):
-    """Median wall time (s) of ``repeat`` calls of ``fun`` after ``warmup`` calls, and its last result."""
-    for _ in range(warmup):
-        fun()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fun()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def setup(runs: int):

@@ -71,23 +71,13 @@ from fuzzyhinf.integrator import RK4Integrator
 from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
 from fuzzyhinf.scenarios import build_scenario
 from fuzzyhinf.simulation import simulate
+from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 DESIGN = "design/trolley.json"
 THREADS = 2
 SPHERE_TOLERANCE = 1e-12  # the package's band |θ|² ≥ M²(1 − tol) of the norm rule (closedloop.SPHERE_TOLERANCE)
 
 
-def median_time(fun, repeat: int, warmup: int = 1):
-    """Median wall time (s) of ``repeat`` calls of ``fun`` after ``warmup`` calls, and its last result."""
-    for _ in range(warmup):
-        fun()
-    times = []
-    out = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fun()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def has_module(name: str) -> bool:

@@ -32,7 +32,6 @@ import cProfile
 import math
 import pstats
 import resource
-import statistics
 import tempfile
 import time
 import tracemalloc
@@ -45,19 +44,11 @@ from fuzzyhinf.design import load_design
 from fuzzyhinf.integrator import RK4Integrator
 from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
 from fuzzyhinf.simulation import clear_build_cache, simulate
+from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 DESIGN = "design/trolley.json"
 
 
-def median_time(fun, repeat: int, warmup: int = 1):
-    for _ in range(warmup):
-        fun()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fun()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 # --- baseline: the trolley closed loop (error-form observer, case A) in NumPy -----------
