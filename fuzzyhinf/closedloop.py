@@ -144,7 +144,8 @@ def structure_key(design: Design) -> str:
     compensation on/off, the fuzzy partitions, dt, the reference's kind and
     ω, the cases' other fields stay in the key).
     """
-    return json.dumps(structure_view(design), sort_keys=True, default=str)
+    return design.cached("closedloop.structure_key",
+                         lambda: json.dumps(structure_view(design), sort_keys=True, default=str))
 
 
 def structure_difference(a: Design, b: Design) -> str | None:
@@ -718,14 +719,19 @@ class ClosedLoop:
         return np.array([values[name] for name in self.parameter_names], float)
 
     def _controller_values(self, d: Design) -> np.ndarray:
-        """``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` of a design, shape (3n + 6,)."""
-        K0 = d.observer_gain_array
-        if self.kind == "ohinf" and d.compensation:
-            pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
-        else:
-            pk = np.zeros(self.n)
-        return np.concatenate([d.K_array, K0, pk,
-                               [float(d.lam), float(d.gamma[0]), float(d.gamma[1]), d.M_f, d.M_g, d.epsilon]])
+        """``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` of a design, shape (3n + 6,).
+
+        Computed once per (immutable) design: P0 is a Lyapunov solve.
+        """
+        def compute():
+            K0 = d.observer_gain_array
+            if self.kind == "ohinf" and d.compensation:
+                pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
+            else:
+                pk = np.zeros(self.n)
+            return np.concatenate([d.K_array, K0, pk, [float(d.lam), float(d.gamma[0]), float(d.gamma[1]),
+                                                       d.M_f, d.M_g, d.epsilon]])
+        return d.cached(f"closedloop.controller_values.{self.kind}", compute).copy()
 
     def _scenario_of(self, design: Design, scenario: Scenario | None) -> Scenario:
         """The scenario whose disturbance amplitudes go into ``q`` (see :meth:`parameter_values`)."""

@@ -482,6 +482,18 @@ class Design:
         """Number of RK4 steps ``N = round(T/dt)``."""
         return int(round(self.T / self.dt))
 
+    def cached(self, name: str, compute):
+        """``compute()``, computed once per design and kept with it (a design never changes).
+
+        For values derived from the whole design that other modules need
+        often (the closed loop's structure key, its parameter column), so a
+        sweep or an ensemble does not recompute them per run.
+        """
+        memo = self.__dict__.setdefault("_derived", {})  # frozen dataclass: write the dict directly
+        if name not in memo:
+            memo[name] = compute()
+        return memo[name]
+
     def with_changes(self, changes: Mapping) -> "Design":
         """A new design from this one's document with ``changes`` merged in.
 

@@ -317,3 +317,14 @@ def test_absurd_numbers_are_refused(path, value, field, trolley_doc):
 def test_steps_of_a_long_horizon_are_exact(trolley_doc):
     trolley_doc["simulation"].update(T=1e9, dt=1e-4)  # refused later by simulate's memory limit, not here
     assert parse_design(trolley_doc).steps == 10**13
+
+
+def test_derived_values_are_computed_once_per_design_and_not_shared():
+    # Design.cached: the closed loop's structure key and parameter column are kept with the design
+    d = load_design("design/trolley.json")
+    calls = []
+    assert d.cached("x", lambda: calls.append(1) or 41) == 41
+    assert d.cached("x", lambda: calls.append(1) or 42) == 41 and calls == [1]
+    other = d.with_changes({"controller": {"lambda": 0.02}})
+    assert other.cached("x", lambda: 7) == 7  # a derived design computes its own
+    assert other == other.with_changes({}) and d.to_document() == load_design("design/trolley.json").to_document()
