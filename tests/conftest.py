@@ -28,3 +28,14 @@ def write_doc(tmp_path):
         p.write_text(doc if isinstance(doc, str) else json.dumps(doc))
         return p
     return _write
+
+
+def refused(capsys, argv, *needles):
+    """Run ``fuzzyhinf.cli.main(argv)``: exit 2, no traceback, a message holding each needle."""
+    from fuzzyhinf.cli import main
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in err, err
+    return err

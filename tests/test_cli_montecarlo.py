@@ -14,7 +14,7 @@ from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
 from fuzzyhinf.sampling import apply_run
 from fuzzyhinf.simulation import SimulationDiverged, simulate
-from conftest import DESIGNS
+from conftest import DESIGNS, refused
 
 FAST = ["--T", "0.02"]  # 200 RK4 steps of the trolley
 VARY = ["--vary", "plant.params.m=uniform(0.8,1.2)", "--vary", "controller.lambda=loguniform(0.005,0.02)"]
@@ -33,13 +33,6 @@ def montecarlo(design, out, *extra, runs=12, cases=("A", "D")):
                  "--chunk-size", "5", "--no-progress", "-o", str(out), *extra])
 
 
-def refused(capsys, argv, *needles):
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    for needle in needles:
-        assert needle in err, err
-    return err
 
 
 # --- parsing ---------------------------------------------------------------------------------------------

@@ -14,7 +14,7 @@ import pytest
 
 from fuzzyhinf.cli import main
 from fuzzyhinf.files import MANIFEST
-from conftest import DESIGNS, ROOT
+from conftest import DESIGNS, ROOT, refused
 
 TROLLEY = DESIGNS / "trolley.json"
 FAST = ["--T", "0.01"]  # 100 RK4 steps: enough to write a result
@@ -33,14 +33,6 @@ def digest(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def refused(capsys, argv, *needles):
-    """Run ``main(argv)``: exit 2, no traceback, a message holding each needle."""
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    for needle in needles:
-        assert needle in err, err
-    return err
 
 
 def listing(folder) -> list:
