@@ -50,6 +50,7 @@ import numpy as np
 
 from . import metrics
 from .design import Design, DesignError, load_design, parse_design
+from .sampling import apply_run, resolve_path, split_path
 
 __all__ = ["ensemble", "run_chunk", "Ensemble", "METRICS", "METRIC_SIGNALS"]
 
@@ -225,13 +226,6 @@ class _Column:
     target: tuple = ()
 
 
-def _split_path(path: str) -> tuple[str, int | None]:
-    if path.endswith("]") and "[" in path:
-        base, _, idx = path[:-1].partition("[")
-        return base, int(idx)
-    return path, None
-
-
 def _is_value_path(design: Design, base: str) -> bool:
     """Whether a dotted path lies inside a field of :data:`fuzzyhinf.closedloop.VALUE_FIELDS`."""
     from .closedloop import VALUE_FIELDS
@@ -266,7 +260,7 @@ def _classify(ctx: _Context, path: str) -> _Column:
     """Where the values of column ``path`` go (see :class:`_Column`)."""
     if path == "seed":
         return _Column(path, "seed")
-    base, index = _split_path(path)
+    base, index = split_path(path)
     if not _is_value_path(ctx.design, base):
         return _Column(path, "structure")
     if "." not in base:
@@ -437,7 +431,6 @@ def _full_inputs(ctx: _Context, rows, row_ids) -> tuple:
 def _row_design(ctx: _Context, row: Mapping, run_id: int) -> tuple:
     """The run design and scenario of one row (as :func:`fuzzyhinf.simulate` makes them), checked."""
     from .closedloop import structure_difference, structure_key
-    from .sampling import apply_run
     from .scenarios import build_scenario
 
     values = {k: v for k, v in row.items() if k != "seed"}
@@ -672,7 +665,6 @@ def _table_rows(design: Design, runs) -> tuple:
     """``(rows, inputs, frame)``: the runs as dicts, the column names, the runs as a DataFrame (checked)."""
     import pandas as pd
 
-    from .sampling import resolve_path
 
     if isinstance(runs, pd.DataFrame):
         frame = runs.reset_index(drop=True)
@@ -701,7 +693,6 @@ def _table_rows(design: Design, runs) -> tuple:
 
 def _refuse_structure_changes(ctx: _Context, rows, inputs) -> None:
     """Refuse, before any run, a column outside the run-time values whose value differs from the design's."""
-    from .sampling import resolve_path
 
     for path in inputs:
         if _classify(ctx, path).kind != "structure":

@@ -14,7 +14,7 @@ Compilation
 With a C compiler available (``$CC`` or ``gcc``/``cc`` on ``PATH``),
 ``casadi.CodeGenerator`` writes C for the closed loop's functions (the
 stage together with the output signals, the held-measurement update and the
-reference) and the loop around them is ``rk4_driver.c``, a short C file of
+step projection) and the loop around them is ``rk4_driver.c``, a short C file of
 this package that repeats :func:`rk4_step_sx` operation for operation.  Both
 go into one translation unit, compiled with
 :data:`DEFAULT_OPTIMIZATION_FLAGS` (``-O3 -ffp-contract=off
@@ -216,7 +216,7 @@ _P = ctypes.POINTER(ctypes.c_double)
 _I64 = ctypes.POINTER(ctypes.c_longlong)
 
 
-def _load(path: Path, with_reference: bool):
+def _load(path: Path):
     """The library at ``path`` (loaded by :func:`_compile`, else checked and loaded) with its C signatures."""
     lib = _LOADED.get(Path(path)) or load_library(path)
     lib.fzh_rk4_run.restype = ctypes.c_int
@@ -229,9 +229,6 @@ def _load(path: Path, with_reference: bool):
                                   ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong]
     lib.fzh_stage_points.restype = ctypes.c_int
     lib.fzh_stage_points.argtypes = [ctypes.c_longlong, _P, _P, _P, _P, _P, _P, _P]
-    if with_reference:
-        lib.fzh_reference_points.restype = ctypes.c_int
-        lib.fzh_reference_points.argtypes = [ctypes.c_longlong, _P, _P]
     return lib
 
 
@@ -405,7 +402,7 @@ class RK4Integrator:
 
     ``"compiled"``
         CasADi generates C for the closed loop's functions (the stage with
-        its signals, the held-measurement update, the reference); the RK4
+        its signals, the held-measurement update, the step projection); the RK4
         loop around them is ``rk4_driver.c`` (the same operations as
         :func:`rk4_step_sx`, in the same order), compiled into the same
         library and called through ``ctypes`` for the whole horizon at once.
@@ -422,8 +419,8 @@ class RK4Integrator:
     closed_loop : ClosedLoop
         Or any object with ``stage``, ``held_update``, ``state_size`` and
         ``state_names``; ``stage_parametric`` / ``signals_parametric`` /
-        ``stage_signals_parametric``, ``parameter_values``, ``signals`` and
-        ``reference`` are used when present.
+        ``stage_signals_parametric``, ``step_projection_parametric``,
+        ``parameter_values`` and ``signals`` are used when present.
     dt : float
         Step, s.
     chunk : int, default 1000
@@ -480,9 +477,7 @@ class RK4Integrator:
             self.parameter_size = int(stage.size1_in(3))
             signals = closed_loop.signals_parametric
             fused = getattr(closed_loop, "stage_signals_parametric", None)
-        reference = getattr(closed_loop, "reference", None)
         self._signal_names = list(signals.name_out()) if signals is not None else []
-        self._reference_size = int(reference.size1_out(0)) if reference is not None else 0
         self._default_parameters = (np.asarray(closed_loop.parameter_values(), float)
                                     if self.parameter_size else np.zeros(0))
         # spec §6 step projection (None: off, or a closed loop without a parameter column)
@@ -499,14 +494,14 @@ class RK4Integrator:
         if compile is None:
             compile = compiler is not None
         if compile:
-            self._build_compiled(stage, fused, signals, reference, compiler, optimization_flags, cache)
+            self._build_compiled(stage, fused, signals, compiler, optimization_flags, cache)
             self.backend = "compiled"
         else:
-            self._build_vm(signals, reference)
+            self._build_vm(signals)
             self.backend = "casadi-vm"
 
     # -- the compiled backend ------------------------------------------------------------------
-    def _build_compiled(self, stage, fused, signals, reference, compiler, optimization_flags, cache):
+    def _build_compiled(self, stage, fused, signals, compiler, optimization_flags, cache):
         if fused is None and signals is not None:  # fuse the two Functions (shared subexpressions kept)
             args = stage.sx_in() if stage.is_a("SXFunction") else stage.mx_in()
             sig = signals.call(args)
@@ -517,22 +512,18 @@ class RK4Integrator:
                              f"expected one per signal ({len(self._signal_names)})")
         # fixed names in the generated C (a user's Function names could clash with C identifiers)
         funs = [_renamed(the_stage, "fzh_cl_stage"), _renamed(self.closed_loop.held_update, "fzh_cl_held")]
-        if reference is not None:
-            funs.append(_renamed(reference, "fzh_cl_reference"))
         if self.projection is not None:
             funs.append(_renamed(self.projection, "fzh_cl_project"))
         defines = {"FZH_NS": self.state_size, "FZH_NQ": self.parameter_size,
-                   "FZH_NSIG": len(self._signal_names), "FZH_NREF": self._reference_size,
-                   "FZH_PROJECT_ON": int(self.projection is not None),
-                   "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_REF": "fzh_cl_reference",
-                   "FZH_PROJECT": "fzh_cl_project"}
+                   "FZH_NSIG": len(self._signal_names), "FZH_PROJECT_ON": int(self.projection is not None),
+                   "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_PROJECT": "fzh_cl_project"}
         with _LOCK:
             self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
                                                         directory=cache)
-        self._lib = _load(self.library, self._reference_size > 0)
+        self._lib = _load(self.library)
 
     # -- the virtual-machine backend -----------------------------------------------------------
-    def _build_vm(self, signals, reference):
+    def _build_vm(self, signals):
         base = self.step.mapaccum("rk4_fold", self.chunk)
         acc0 = ca.MX.sym("acc0", self.state_size + 1)
         T = ca.MX.sym("T", 1, self.chunk)
@@ -543,15 +534,14 @@ class RK4Integrator:
         self.chunk_function = ca.Function("rk4_chunk", [acc0, T, NU, A, *Q], [ACC, GUARD],
                                           ["acc0", "t", "nu", "arrival"] + (["q"] if Q else []),
                                           ["acc", "guard"])
-        self._vm_signals = self._vm_reference = None
-        for base_fun, attr in ((signals, "_vm_signals"), (reference, "_vm_reference")):
-            if base_fun is not None:
-                mapped = base_fun.map(self.chunk)
-                args = mapped.mx_in()
-                if attr == "_vm_signals" and self.parameter_size:
-                    args[3] = ca.MX.sym("q", self.parameter_size)  # one column, not one per point
-                setattr(self, attr, ca.Function(attr[1:], args, mapped.call(args),
-                                                list(base_fun.name_in()), base_fun.name_out()))
+        self._vm_signals = None
+        if signals is not None:
+            mapped = signals.map(self.chunk)
+            args = mapped.mx_in()
+            if self.parameter_size:
+                args[3] = ca.MX.sym("q", self.parameter_size)  # one column, not one per point
+            self._vm_signals = ca.Function("vm_signals", args, mapped.call(args),
+                                           list(signals.name_in()), signals.name_out())
 
     def _parameters(self, parameters) -> np.ndarray:
         if not self.parameter_size:
@@ -588,17 +578,6 @@ class RK4Integrator:
             for res, arr in zip(results, outs):
                 res[:, lo:lo + valid] = arr[:valid].T
         return results
-
-    def reference_grid(self, t) -> np.ndarray:
-        """``(y_d, ..., y_d^(n))`` on a time grid, shape (n+1, N)."""
-        if not self._reference_size:
-            raise ValueError("the closed loop has no reference function")
-        t = np.ascontiguousarray(t, float).reshape(-1)
-        if self.backend == "compiled":
-            out = np.empty((t.size, self._reference_size))
-            _check_status(self._lib.fzh_reference_points(t.size, _ptr(t), _ptr(out)), "reference")
-            return out.T
-        return self._chunked(self._vm_reference, [t.reshape(1, -1)], [self._reference_size])[0]
 
     def evaluate_signals(self, t, states, p, parameters=None) -> dict:
         """The closed loop's :attr:`~fuzzyhinf.closedloop.ClosedLoop.signals` along a trajectory.

@@ -150,9 +150,7 @@ def observer_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
     Raises
     ------
     ValueError
-        Poles that are not numbers, not finite, not in conjugate pairs or not
-        in the open left half-plane; :class:`PlacementError` when the gains do
-        not fit in double precision.
+        As :func:`feedback_gain`.
     """
     p = parse_poles(poles, "observer poles")
     n = p.size

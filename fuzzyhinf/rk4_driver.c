@@ -6,10 +6,8 @@
  *   FZH_NS      closed-loop state size
  *   FZH_NQ      length of the parameter column q (0: the stage has no q input)
  *   FZH_NSIG    number of output signals of the stage (0: none)
- *   FZH_NREF    length of the reference column (0: no reference function)
  *   FZH_STAGE   stage function  (t, s, p[, q]) -> (ds, guard[, signals])
  *   FZH_HELD    held update     (s, p) -> held'
- *   FZH_REF     reference       t -> (y_d, ..., y_d^(n))   (when FZH_NREF > 0)
  *   FZH_PROJECT_ON  1 when the step projection of spec §6 is applied after every step
  *   FZH_PROJECT step projection (s, q) -> s'                  (when FZH_PROJECT_ON)
  *
@@ -68,9 +66,6 @@ static int fzh_alloc(fzh_mem* m) {
   casadi_int na = 0, nr = 0, niw = 0, nw = 0;
   fzh_need(FZH_XCAT(FZH_STAGE, _work), &na, &nr, &niw, &nw);
   fzh_need(FZH_XCAT(FZH_HELD, _work), &na, &nr, &niw, &nw);
-#if FZH_NREF > 0
-  fzh_need(FZH_XCAT(FZH_REF, _work), &na, &nr, &niw, &nw);
-#endif
 #if FZH_PROJECT_ON
   fzh_need(FZH_XCAT(FZH_PROJECT, _work), &na, &nr, &niw, &nw);
 #endif
@@ -401,23 +396,3 @@ CASADI_SYMBOL_EXPORT int fzh_stage_points(casadi_int N, const casadi_real* t, co
   fzh_free(&m);
   return status;
 }
-
-#if FZH_NREF > 0
-/* The reference column at N times: out (N x FZH_NREF) row-major. */
-CASADI_SYMBOL_EXPORT int fzh_reference_points(casadi_int N, const casadi_real* t, casadi_real* out) {
-  fzh_mem m;
-  casadi_int k;
-  int status = 0;
-  if (!fzh_alloc(&m)) return -2;
-  for (k = 0; k < N; ++k) {
-    m.arg[0] = t + k;
-    m.res[0] = out + k * FZH_NREF;
-    if (FZH_REF(m.arg, m.res, m.iw, m.w, 0)) {
-      status = -1;
-      break;
-    }
-  }
-  fzh_free(&m);
-  return status;
-}
-#endif

@@ -33,7 +33,7 @@ import numpy as np
 
 from .design import Design, DesignError
 
-__all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "sample", "apply_run"]
+__all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "sample", "apply_run"]
 
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*(\[\d+\])?$")
 _CALL = re.compile(r"^\s*([a-z]+)\s*\((.*)\)\s*$", re.S)
@@ -163,13 +163,18 @@ def _check_arguments(kind: str, args: tuple, option: str, spec) -> None:
         raise DesignError(option, spec, "normal(mu, sigma[, lo, hi]) with sigma > 0 and lo < hi")
 
 
+def split_path(path: str) -> tuple[str, int | None]:
+    """``"a.b[2]"`` -> ``("a.b", 2)``; ``"a.b"`` -> ``("a.b", None)``."""
+    if path.endswith("]") and "[" in path:
+        base, _, idx = path[:-1].partition("[")
+        return base, int(idx)
+    return path, None
+
+
 def _split(path: str) -> tuple[list, int | None]:
     """``"a.b[2]"`` -> (["a", "b"], 2)."""
-    index = None
-    if path.endswith("]"):
-        path, _, idx = path[:-1].partition("[")
-        index = int(idx)
-    return path.split("."), index
+    base, index = split_path(path)
+    return base.split("."), index
 
 
 def resolve_path(document: Mapping, path: str) -> Any:
