@@ -511,6 +511,56 @@ def step_projection(theta_f, theta_g, eps_indices, par: dict):
     return thf, thg
 
 
+def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd: list, par: dict,
+                        realization, v_held=None) -> dict:
+    """The controller part of the loop (spec §2–§6) wired once: its law and its states' derivative.
+
+    Parameters
+    ----------
+    design : Design
+    observer_form : {"error", "model"}
+    block : dict of str to SX
+        The controller's state blocks ``xhat``, ``ubar``, ``theta_f``,
+        ``theta_g``, ``zf``, ``zg`` (see :func:`state_layout`).
+    ym : SX
+        The measurement the controller sees.
+    Yd : list of SX, length n + 1
+        ``(y_d, ..., y_d^(n))``.
+    par : dict
+        :func:`unpack_parameters` of the parameter column.
+    realization : tuple or None
+        :func:`filter_realization` of ``1/L(s)``.
+    v_held : SX, optional
+        The v the states are integrated with; default the law's own v (the
+        continuous loop).  A sampled-data controller (spec §14) holds the v of
+        the last sample.
+
+    Returns
+    -------
+    dict
+        ``ds`` (the derivative of ``(x̂, ū, θ_f, θ_g, z_f, z_g)``, in the
+        state order), ``v`` (the v the states see), ``law``
+        (:func:`control_law`), ``fhat``, ``ghat``, ``ehat``, ``et1``.
+    """
+    n = design.n
+    xh, ub, thf, thg = (block[k] for k in ("xhat", "ubar", "theta_f", "theta_g"))
+    ehat, et1 = tracking_errors(Yd, xh, ym)
+    xi_f, xi_g = fuzzy_regressors(design, xh, ub)
+    fhat, ghat = ca.dot(thf, xi_f), ca.dot(thg, xi_g)
+    law = control_law(design, fhat, ghat, Yd[n], ehat, et1, par)
+    v = law["v"] if v_held is None else v_held
+    dxh = observer_rhs(observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
+    xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, realization)
+    if _own_g_bank(design):  # with g_regressor "filtered_product" this bank filters ξ_g·v
+        product = design.g_regressor == "filtered_product"
+        phi_g, dzg = filter_bank_rhs(block["zg"], xi_g * v if product else xi_g, realization)
+    else:
+        phi_g, dzg = xif_filt, ca.SX(0, 1)
+    dthf, dthg = adaptive_laws(design, thf, thg, xif_filt, phi_g, et1, v, par)
+    ds = ca.vertcat(dxh, input_chain_rhs(ub, v), dthf, dthg, dzf, dzg)
+    return {"ds": ds, "v": v, "law": law, "fhat": fhat, "ghat": ghat, "ehat": ehat, "et1": et1}
+
+
 class ClosedLoop:
     """Symbolic closed loop of one design under one scenario.
 
@@ -610,31 +660,21 @@ class ClosedLoop:
         q = ca.SX.sym("q", len(self.parameter_names))
         par = unpack_parameters(q, self.parameter_names)
         block = {key: s[sl] for key, sl in self.slices.items()}
-        x, xh, ub, thf, thg = (block[k] for k in ("x", "xhat", "ubar", "theta_f", "theta_g"))
+        x, xh, ub = (block[k] for k in ("x", "xhat", "ubar"))
         # the plant, the reference and the disturbances with q entries in place of their numbers
         plant = symbolic_plant(d.plant_model, par["plant"]) if self.plant_parameters else self.plant
         scenario = self.scenario.with_amplitudes(par["amplitudes"]) if par["amplitudes"] else self.scenario
 
         Yd = reference_sx(d.reference, t, n, par["reference"])
         ym, held_next = measured_output(x[0], p, self.scenario.on_loss)
-        ehat, et1 = tracking_errors(Yd, xh, ym)
-        xi_f, xi_g = fuzzy_regressors(d, xh, ub)
-        fhat, ghat = ca.dot(thf, xi_f), ca.dot(thg, xi_g)
-        law = control_law(d, fhat, ghat, Yd[n], ehat, et1, par)
-        v = law["v"]
+        self.filter = filter_realization(d.alpha, n)
+        ctl = controller_dynamics(d, self.observer_form, block, ym, Yd, par, self.filter)
+        law, v, fhat, ghat = ctl["law"], ctl["v"], ctl["fhat"], ctl["ghat"]
+        ehat, et1 = ctl["ehat"], ctl["et1"]
         ub_p, v_p = scenario.actuator(ub, v)  # the plant behind the actuator (case F)
         dist = scenario.disturbance(t)
         dx = plant.dynamics(x, ub_p, v_p, dist)
-        dxh = observer_rhs(self.observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
-        self.filter = filter_realization(d.alpha, n)
-        xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, self.filter)
-        if _own_g_bank(d):  # with g_regressor "filtered_product" this bank filters ξ_g·v
-            product = d.g_regressor == "filtered_product"
-            phi_g, dzg = filter_bank_rhs(block["zg"], xi_g * v if product else xi_g, self.filter)
-        else:
-            phi_g, dzg = xif_filt, ca.SX(0, 1)
-        dthf, dthg = adaptive_laws(d, thf, thg, xif_filt, phi_g, et1, v, par)
-        ds = ca.vertcat(dx, dxh, input_chain_rhs(ub, v), dthf, dthg, dzf, dzg)
+        ds = ca.vertcat(dx, ctl["ds"])
 
         values = {
             "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": ehat[0], "etilde1": et1,
