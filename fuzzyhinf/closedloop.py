@@ -305,6 +305,28 @@ def unpack_parameters(q, names) -> dict:
     return out
 
 
+def controller_parameter_values(design: Design) -> np.ndarray:
+    """``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` of a design, shape (3n + 6,).
+
+    The controller entries of the parameter column (:func:`parameter_names`
+    with no plant, reference or amplitude entries): K0 the realisable gain,
+    ``P0 K0`` with ``A1ᵀP0 + P0A1 = −Q0`` (0 when the compensation term is
+    off or for the competitor).  Computed once per (immutable) design: P0 is
+    a Lyapunov solve.
+    """
+    d = design
+
+    def compute():
+        K0 = d.observer_gain_array
+        if d.kind == "ohinf" and d.compensation:
+            pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
+        else:
+            pk = np.zeros(d.n)
+        return np.concatenate([d.K_array, K0, pk, [float(d.lam), float(d.gamma[0]), float(d.gamma[1]),
+                                                   d.M_f, d.M_g, d.epsilon]])
+    return d.cached(f"closedloop.controller_values.{d.kind}", compute).copy()
+
+
 def measured_output(x1, p, on_loss: str):
     """What the controller sees (spec §1, §8 D–E) and the held value after the step.
 
@@ -759,19 +781,8 @@ class ClosedLoop:
         return np.array([values[name] for name in self.parameter_names], float)
 
     def _controller_values(self, d: Design) -> np.ndarray:
-        """``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` of a design, shape (3n + 6,).
-
-        Computed once per (immutable) design: P0 is a Lyapunov solve.
-        """
-        def compute():
-            K0 = d.observer_gain_array
-            if self.kind == "ohinf" and d.compensation:
-                pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
-            else:
-                pk = np.zeros(self.n)
-            return np.concatenate([d.K_array, K0, pk, [float(d.lam), float(d.gamma[0]), float(d.gamma[1]),
-                                                       d.M_f, d.M_g, d.epsilon]])
-        return d.cached(f"closedloop.controller_values.{self.kind}", compute).copy()
+        """The controller entries of ``q`` for a design (:func:`controller_parameter_values`)."""
+        return controller_parameter_values(d)
 
     def _scenario_of(self, design: Design, scenario: Scenario | None) -> Scenario:
         """The scenario whose disturbance amplitudes go into ``q`` (see :meth:`parameter_values`)."""

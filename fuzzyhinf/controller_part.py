@@ -1,0 +1,205 @@
+"""The controller of a design on its own (spec §14): what a deployed controller computes.
+
+The controller's state is ``x_c = (x̂, ū, θ_f, θ_g, z_f, z_g)``, the blocks of
+the closed-loop state column after the plant's ``x`` (same order, same
+names; :func:`fuzzyhinf.closedloop.state_layout`).  Its inputs are the
+measured output ``y`` and the reference column ``r = (y_d, ..., y_d^(n))``;
+its outputs ``u = ū_1`` and ``v = u^(m)``.  Every expression comes from
+:func:`fuzzyhinf.closedloop.controller_dynamics` and
+:func:`fuzzyhinf.closedloop.step_projection`, the same functions the
+simulator's closed loop is wired from, so the exported C code, the FMU, the
+python-control systems and the simulator compute one controller.
+
+The sampled-data controller of spec §14 reads ``y_k`` and ``r_k`` at the
+sample ``t_k``, computes ``v_k`` from its state at ``t_k``, and integrates its
+states over ``[t_k, t_k + T_s)`` with ``y_k``, ``r_k`` and ``v_k`` held, by
+``substeps`` RK4 steps of ``T_s / substeps`` each, the step projection of §6
+after every step (when the design has it on).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .design import Design, DesignError
+
+#: Blocks of the controller state, in order.
+CONTROLLER_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
+
+
+def substep_count(design: Design, sample_time: float, substeps: int | None = None) -> int:
+    """RK4 steps per sample period: ``substeps``, or ``T_s / dt`` when it is an integer.
+
+    Raises
+    ------
+    DesignError
+        Field ``sample_time`` when ``T_s`` is not positive, or (no
+        ``substeps`` given) not an integer multiple of the design's dt (to
+        1e-9 relative); field ``substeps`` when it is not a positive integer.
+    """
+    ts = float(sample_time)
+    if not np.isfinite(ts) or ts <= 0:
+        raise DesignError("sample_time", sample_time, "a positive number of seconds")
+    if substeps is not None:
+        if isinstance(substeps, bool) or int(substeps) != substeps or int(substeps) < 1:
+            raise DesignError("substeps", substeps, "a positive integer")
+        return int(substeps)
+    ratio = ts / design.dt
+    q = int(round(ratio))
+    if q < 1 or abs(ratio - q) > 1e-9 * max(1.0, ratio):
+        lower, upper = max(1, int(np.floor(ratio))), max(1, int(np.ceil(ratio)))
+        raise DesignError("sample_time", sample_time,
+                          f"an integer multiple of dt = {design.dt:g} s (nearest: {lower * design.dt:g} s "
+                          f"or {upper * design.dt:g} s), or give substeps")
+    return q
+
+
+class ControllerPart:
+    """The controller of one design, continuous and sampled (spec §2–§6, §14).
+
+    Parameters
+    ----------
+    design : Design
+    sample_time : float, optional
+        ``T_s``, s.  Default: the design's ``simulation.sampling.period`` if
+        it has one, else ``dt`` (one RK4 step per sample).
+    substeps : int, optional
+        RK4 steps per period (default ``T_s / dt``, see :func:`substep_count`).
+    observer_form : {"error", "model"}, optional
+        Overrides the design's.
+
+    Attributes
+    ----------
+    n, m : int
+    state_size : int
+        Length of ``x_c``.
+    state_names : list of str
+        ``"xhat[0]"``, ``"theta_g[3]"`` ..., as in the closed loop.
+    slices : dict of str to slice
+        Where each block lives in ``x_c``.
+    parameters : ndarray, shape (3n + 6,)
+        The controller's numbers (:func:`~fuzzyhinf.closedloop.controller_parameter_values`),
+        the ``q`` input of the Functions below.
+    sample_time : float
+        ``T_s``, s.
+    substeps : int
+    law : casadi.Function
+        ``(xc, y, r, q) -> (v, guard, u, fhat, ghat)``: the control law at
+        the state ``xc`` (``guard`` is ĝ for the proposed controller, whose v
+        is NaN when ĝ ≤ 0; 1 for the competitor).
+    rhs : casadi.Function
+        ``(xc, y, r, v, q) -> dxc``: the controller states' derivative with
+        ``v`` held (``v`` = the law's own gives the continuous controller).
+    period_step : casadi.Function
+        ``(xc, y, r, q) -> (xc_next, u, v)``: one sample period of the
+        sampled-data controller; ``u = ū_1`` and ``v`` at ``t_k``.
+    """
+
+    def __init__(self, design: Design, sample_time: float | None = None, substeps: int | None = None,
+                 observer_form: str | None = None):
+        from . import closedloop
+        self.design = design
+        self.n, self.m = design.n, design.m
+        self.observer_form = observer_form or design.observer_form
+        if self.observer_form not in ("error", "model"):
+            raise DesignError("controller.observer_form", self.observer_form, "'error' or 'model'")
+        if sample_time is None:
+            sample_time = getattr(design, "sample_period", None) or design.dt
+        self.substeps = substep_count(design, sample_time, substeps)
+        self.sample_time = float(sample_time)
+        slices, names, _ = closedloop.state_layout(design)
+        offset = slices["xhat"].start
+        self.slices = {k: slice(slices[k].start - offset, slices[k].stop - offset) for k in CONTROLLER_BLOCKS}
+        self.state_size = self.slices["zg"].stop
+        self.state_names = names[offset:offset + self.state_size]
+        self.parameter_names = closedloop.parameter_names(self.n)
+        self.parameters = closedloop.controller_parameter_values(design)
+        self._build(closedloop)
+
+    def _build(self, closedloop) -> None:
+        """The law, the right-hand side and the one-period step as casadi Functions."""
+        import casadi as ca
+        d, n = self.design, self.n
+        xc = ca.SX.sym("xc", self.state_size)
+        y, r, v = ca.SX.sym("y"), ca.SX.sym("r", n + 1), ca.SX.sym("v")
+        q = ca.SX.sym("q", len(self.parameter_names))
+        par = closedloop.unpack_parameters(q, self.parameter_names)
+        block = {k: xc[sl] for k, sl in self.slices.items()}
+        Yd = [r[i] for i in range(n + 1)]
+        realization = closedloop.filter_realization(d.alpha, n)
+        own = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par, realization)
+        held = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par, realization, v_held=v)
+        law = own["law"]
+        self.law = ca.Function("controller_law", [xc, y, r, q],
+                               [own["v"], law["guard"], block["ubar"][0], own["fhat"], own["ghat"]],
+                               ["xc", "y", "r", "q"], ["v", "guard", "u", "fhat", "ghat"])
+        self.rhs = ca.Function("controller_rhs", [xc, y, r, v, q], [held["ds"]],
+                               ["xc", "y", "r", "v", "q"], ["dxc"])
+        self.project = None
+        if d.step_projection:
+            thf, thg = closedloop.step_projection(block["theta_f"], block["theta_g"], d.epsilon_indices(), par)
+            projected = ca.vertcat(xc[:self.slices["theta_f"].start], thf, thg, xc[self.slices["theta_g"].stop:])
+            self.project = ca.Function("controller_project", [xc, q], [projected], ["xc", "q"], ["xc_projected"])
+        self.substep = self._rk4_substep(ca, xc, y, r, v, q)
+        self.period_step = self._period(ca)
+
+    def _rk4_substep(self, ca, xc, y, r, v, q):
+        """One RK4 step of ``h = T_s / substeps`` with held inputs, then the step projection.
+
+        The arithmetic is the compiled driver's (``rk4_driver.c``, ``fzh_step``):
+        ``k1 + 2 k2``, ``+ 2 k3``, ``x + h/6 (acc + k4)``.
+        """
+        h = self.sample_time / self.substeps
+        h2, h6 = h / 2, h / 6
+        f = self.rhs
+        k1 = f(xc, y, r, v, q)
+        k2 = f(xc + h2 * k1, y, r, v, q)
+        acc = k1 + 2. * k2
+        k3 = f(xc + h2 * k2, y, r, v, q)
+        acc = acc + 2. * k3
+        k4 = f(xc + h * k3, y, r, v, q)
+        nxt = xc + h6 * (acc + k4)
+        if self.project is not None:
+            nxt = self.project(nxt, q)
+        return ca.Function("controller_substep", [xc, y, r, v, q], [nxt], ["xc", "y", "r", "v", "q"], ["xc_next"])
+
+    def _period(self, ca):
+        """``(xc, y, r, q) -> (xc_next, u, v)``: v from the law at t_k, then ``substeps`` RK4 steps."""
+        xc = ca.MX.sym("xc", self.state_size)
+        y, r = ca.MX.sym("y"), ca.MX.sym("r", self.n + 1)
+        q = ca.MX.sym("q", len(self.parameter_names))
+        v, _, u, _, _ = self.law(xc, y, r, q)
+        nxt = xc
+        for _ in range(self.substeps):
+            nxt = self.substep(nxt, y, r, v, q)
+        return ca.Function("controller_period", [xc, y, r, q], [nxt, u, v],
+                           ["xc", "y", "r", "q"], ["xc_next", "u", "v"])
+
+    def initial_state(self) -> np.ndarray:
+        """``x_c(0)`` from the design, shape (state_size,): x̂(0), ū(0), θ_f(0), θ_g(0), filters 0."""
+        xc = np.zeros(self.state_size)
+        sl = self.slices
+        xc[sl["xhat"]] = self.design.xhat0
+        xc[sl["ubar"]] = self.design.u0
+        xc[sl["theta_f"]] = self.design.initial_theta_f()
+        xc[sl["theta_g"]] = self.design.initial_theta_g()
+        return xc
+
+    def step(self, xc, y: float, r) -> tuple[np.ndarray, float, float]:
+        """One sample period numerically (CasADi's virtual machine).
+
+        Parameters
+        ----------
+        xc : array_like, shape (state_size,)
+        y : float
+            Measured output at ``t_k``.
+        r : array_like, shape (n + 1,)
+            ``(y_d, ..., y_d^(n))`` at ``t_k``.
+
+        Returns
+        -------
+        xc_next : ndarray, shape (state_size,)
+        u, v : float
+            ``u(t_k)`` and the held ``v_k``.
+        """
+        nxt, u, v = self.period_step(np.asarray(xc, float), float(y), np.asarray(r, float), self.parameters)
+        return np.asarray(nxt, float).ravel(), float(u), float(v)
