@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["mean_squared_error", "control_energy", "settling_time"]
+__all__ = ["mean_squared_error", "mean_square", "control_energy", "settling_time"]
 
 
 def mean_squared_error(reference, signal) -> float:
@@ -29,6 +29,26 @@ def mean_squared_error(reference, signal) -> float:
     if a.shape != b.shape:
         raise ValueError(f"shapes differ: {a.shape} and {b.shape}")
     return float(np.mean((a - b) ** 2))
+
+
+def mean_square(difference) -> float:
+    """Mean of the squares over the grid, ``mean(w²)``, for a difference already formed.
+
+    ``mean_square(y_d − y)`` equals ``mean_squared_error(y_d, y)`` bit for
+    bit when the difference is formed the same way (one IEEE subtraction).
+
+    Parameters
+    ----------
+    difference : array_like, shape (N+1,)
+        For MSÊ the signal ``ehat1`` (``y_d − x̂1``), for MSẼ ``etilde1_true``
+        (``x̂1 − y``).
+
+    Returns
+    -------
+    float
+    """
+    w = np.asarray(difference, float)
+    return float(np.mean(w ** 2))
 
 
 def control_energy(signal, dt: float) -> float:

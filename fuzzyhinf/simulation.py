@@ -119,7 +119,7 @@ def run_memory(design: Design) -> tuple[int, int]:
     inputs, 8 bytes each (the closed loop's layout, :func:`state_layout`).
     """
     points = design.steps + 1
-    per_point = state_layout(design)[2] + len(SIGNALS) + 6
+    per_point = design.cached("simulation.state_size", lambda: state_layout(design)[2]) + len(SIGNALS) + 6
     return points, points * per_point * 8
 
 
@@ -383,8 +383,8 @@ def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scen
         u=cl.block(states, "ubar"), v=sig["v"], fhat=sig["fhat"], ghat=sig["ghat"], f=sig["f"],
         g=sig["g"], theta_f=cl.block(states, "theta_f"), theta_g=cl.block(states, "theta_g"),
         MSE=metrics.mean_squared_error(sig["yd"], y),
-        MSEhat=metrics.mean_squared_error(sig["yd"], xhat[:, 0]),
-        MSEtilde=metrics.mean_squared_error(xhat[:, 0], y),
+        # ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals (the same subtractions, contiguous in memory)
+        MSEhat=metrics.mean_square(sig["ehat1"]), MSEtilde=metrics.mean_square(sig["etilde1_true"]),
         J1=metrics.control_energy(sig["u"], h), J2=metrics.control_energy(sig["v"], h),
         Ts=metrics.settling_time(t, y, sig["yd"]),
         design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
