@@ -496,7 +496,6 @@ def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> tuple:
 def _records(ctx: _Context, rows, row_ids, seeds, batch, wall_share: float) -> list:
     """One table record per run: inputs, seed, the §9 metrics from the kept signals, divergence."""
     t, dt = ctx.t, ctx.run_design.dt
-    zeros = np.zeros(t.size)
     y_all, yd_all, eh_all, et_all, u_all, v_all = (batch.signals[k] for k in METRIC_SIGNALS)
     out = []
     for r, (row, run_id) in enumerate(zip(rows, row_ids)):
@@ -507,8 +506,8 @@ def _records(ctx: _Context, rows, row_ids, seeds, batch, wall_share: float) -> l
         else:
             y, yd = y_all[r], yd_all[r]
             Ts = metrics.settling_time(t, y, yd)
-            rec.update(MSE=metrics.mean_squared_error(yd, y), MSEhat=metrics.mean_squared_error(eh_all[r], zeros),
-                       MSEtilde=metrics.mean_squared_error(et_all[r], zeros),
+            rec.update(MSE=metrics.mean_squared_error(yd, y), MSEhat=metrics.mean_square(eh_all[r]),
+                       MSEtilde=metrics.mean_square(et_all[r]),
                        J1=metrics.control_energy(u_all[r], dt), J2=metrics.control_energy(v_all[r], dt),
                        Ts=math.nan if Ts is None else Ts, settled=Ts is not None, diverged=False,
                        t_diverged=math.nan, diverged_state=None)
