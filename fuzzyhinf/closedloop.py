@@ -274,6 +274,45 @@ def parameter_names(n: int, plant=(), reference_kind: str | None = None, amplitu
                  + list(amplitudes))
 
 
+#: Design paths whose values are entries of ``q`` (vector paths: one name per entry).
+_PATH_ENTRIES = {"controller.lambda": ("lambda",), "controller.gamma": ("gamma[0]", "gamma[1]"),
+                 "adaptation.M_f": ("M_f",), "adaptation.M_g": ("M_g",), "adaptation.epsilon": ("epsilon",)}
+
+
+def parameter_entries(path: str, names) -> tuple:
+    """The entries of the parameter column ``q`` that a (non-indexed) design path sets.
+
+    Parameters
+    ----------
+    path : str
+        A dotted design path: ``"controller.lambda"``, ``"controller.gamma"``,
+        ``"adaptation.M_g"``, ``"plant.params.m"``,
+        ``"simulation.reference.value"``, ``"cases.sine_disturbance.amplitude"``.
+    names : collection of str
+        :func:`parameter_names` of the closed loop (plant, reference and
+        amplitude entries exist only where the loop has them).
+
+    Returns
+    -------
+    tuple of str
+        The entry names (``("gamma[0]", "gamma[1]")`` for a vector), or ()
+        when the path is not an entry of this ``q`` (K and K0 enter through
+        the controller entries computed from the design, not one to one).
+    """
+    if path in _PATH_ENTRIES:
+        return _PATH_ENTRIES[path]
+    keys = path.split(".")
+    if path.startswith("plant.params.") and len(keys) == 3:
+        name = f"plant.{keys[2]}"
+    elif path.startswith("simulation.reference.") and len(keys) == 3:
+        name = f"reference.{keys[2]}"
+    elif path.startswith("cases.") and len(keys) == 3 and keys[2] == "amplitude":
+        name = f"{keys[1]}.amplitude"
+    else:
+        return ()
+    return (name,) if name in names else ()
+
+
 def unpack_parameters(q, names) -> dict:
     """The parameter column ``q`` (SX) as named pieces.
 

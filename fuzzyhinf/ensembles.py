@@ -60,9 +60,6 @@ METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")
 METRIC_SIGNALS = ("y", "yd", "ehat1", "etilde1_true", "u", "v")
 #: Quantiles of :meth:`Ensemble.summary`, percent.
 QUANTILES = (5, 25, 50, 75, 95)
-#: Columns of the parameter column ``q`` by design path (vector paths: one name per entry).
-_Q_PATHS = {"controller.lambda": ("lambda",), "controller.gamma": ("gamma[0]", "gamma[1]"),
-            "adaptation.M_f": ("M_f",), "adaptation.M_g": ("M_g",), "adaptation.epsilon": ("epsilon",)}
 _POSITIVE = ("lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon")
 _STATE_PATHS = {"simulation.x0": "x", "simulation.xhat0": "xhat", "simulation.u0": "ubar"}
 _SAMPLING_PATHS = {"cases.noise.snr_db": "noise", "cases.data_loss.arrival_probability": "data_loss"}
@@ -241,19 +238,9 @@ def _is_value_path(design: Design, base: str) -> bool:
 
 
 def _q_names(ctx: _Context, base: str) -> tuple:
-    """The entries of ``q`` a (non-indexed) path sets, or () when it is not one of them."""
-    if base in _Q_PATHS:
-        return _Q_PATHS[base]
-    keys = base.split(".")
-    if base.startswith("plant.params.") and len(keys) == 3:
-        name = f"plant.{keys[2]}"
-    elif base.startswith("simulation.reference.") and len(keys) == 3:
-        name = f"reference.{keys[2]}"
-    elif base.startswith("cases.") and len(keys) == 3 and keys[2] == "amplitude":
-        name = f"{keys[1]}.amplitude"
-    else:
-        return ()
-    return (name,) if name in ctx.index else ()
+    """The entries of ``q`` a (non-indexed) path sets (:func:`~fuzzyhinf.closedloop.parameter_entries`)."""
+    from .closedloop import parameter_entries
+    return parameter_entries(base, ctx.index)
 
 
 def _classify(ctx: _Context, path: str) -> _Column:
