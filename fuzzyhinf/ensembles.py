@@ -482,8 +482,8 @@ def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> tuple:
 
 def _records(ctx: _Context, rows, row_ids, seeds, batch, wall_share: float) -> list:
     """One table record per run: inputs, seed, the §9 metrics from the kept signals, divergence."""
-    t, dt = ctx.t, ctx.run_design.dt
-    y_all, yd_all, eh_all, et_all, u_all, v_all = (batch.signals[k] for k in METRIC_SIGNALS)
+    values = metrics.grid_metrics(ctx.t, {k: batch.signals[k] for k in METRIC_SIGNALS}, ctx.run_design.dt)
+    columns = {k: values[k].tolist() for k in METRICS}
     out = []
     for r, (row, run_id) in enumerate(zip(rows, row_ids)):
         rec = {"run": int(run_id), **row, "seed": seeds[r]}
@@ -491,13 +491,9 @@ def _records(ctx: _Context, rows, row_ids, seeds, batch, wall_share: float) -> l
             rec.update(dict.fromkeys(METRICS, math.nan), settled=False, diverged=True,
                        t_diverged=float(batch.time[r]), diverged_state=batch.state_name[r])
         else:
-            y, yd = y_all[r], yd_all[r]
-            Ts = metrics.settling_time(t, y, yd)
-            rec.update(MSE=metrics.mean_squared_error(yd, y), MSEhat=metrics.mean_square(eh_all[r]),
-                       MSEtilde=metrics.mean_square(et_all[r]),
-                       J1=metrics.control_energy(u_all[r], dt), J2=metrics.control_energy(v_all[r], dt),
-                       Ts=math.nan if Ts is None else Ts, settled=Ts is not None, diverged=False,
-                       t_diverged=math.nan, diverged_state=None)
+            rec.update({k: columns[k][r] for k in METRICS})
+            rec.update(settled=not math.isnan(rec["Ts"]), diverged=False, t_diverged=math.nan,
+                       diverged_state=None)
         rec["wall_time"] = wall_share
         out.append(rec)
     return out

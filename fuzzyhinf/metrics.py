@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["mean_squared_error", "mean_square", "control_energy", "settling_time"]
+__all__ = ["mean_squared_error", "mean_square", "control_energy", "settling_time", "settling_times",
+           "grid_metrics"]
 
 
 def mean_squared_error(reference, signal) -> float:
@@ -28,7 +29,7 @@ def mean_squared_error(reference, signal) -> float:
     b = np.asarray(signal, float)
     if a.shape != b.shape:
         raise ValueError(f"shapes differ: {a.shape} and {b.shape}")
-    return float(np.mean((a - b) ** 2))
+    return _scalar(np.mean((a - b) ** 2, axis=-1))
 
 
 def mean_square(difference) -> float:
@@ -48,7 +49,7 @@ def mean_square(difference) -> float:
     float
     """
     w = np.asarray(difference, float)
-    return float(np.mean(w ** 2))
+    return _scalar(np.mean(w ** 2, axis=-1))
 
 
 def control_energy(signal, dt: float) -> float:
@@ -67,7 +68,7 @@ def control_energy(signal, dt: float) -> float:
         In (unit of w)²·s.
     """
     w = np.asarray(signal, float)
-    return float(dt * np.sum(w ** 2))
+    return _scalar(dt * np.sum(w ** 2, axis=-1))
 
 
 def settling_time(t, y, yd, band: float = 0.02):
@@ -93,13 +94,73 @@ def settling_time(t, y, yd, band: float = 0.02):
         ``Ts`` in s; ``None`` when the output is not inside the band at the
         end of the run (not settled), never a number in that case.
     """
+    value = settling_times(t, np.asarray(y, float)[np.newaxis], yd, band)[0]
+    return None if np.isnan(value) else float(value)
+
+
+def settling_times(t, y, yd, band: float = 0.02) -> np.ndarray:
+    """:func:`settling_time` of many runs at once, NaN for a run that is not settled.
+
+    Parameters
+    ----------
+    t : array_like, shape (N+1,)
+        Time grid, s.
+    y : array_like, shape (R, N+1)
+        True outputs, one run per row.
+    yd : array_like, shape (R, N+1), (N+1,) or scalar
+        References.
+    band : float, default 0.02
+
+    Returns
+    -------
+    ndarray, shape (R,)
+        ``Ts`` per run, s; NaN when the run ends outside the band.
+    """
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     yd = np.broadcast_to(np.asarray(yd, float), y.shape)
     inside = np.abs(yd - y) <= band * np.abs(yd)
-    if inside.size == 0 or not inside[-1]:
-        return None
-    outside = np.flatnonzero(~inside)
-    if outside.size == 0:
-        return float(t[0])
-    return float(t[outside[-1] + 1])
+    out = np.full(y.shape[0], np.nan)
+    if y.shape[-1] == 0:
+        return out
+    # the last grid point outside the band, counted from the end (N+1 when always inside)
+    from_end = np.argmin(inside[:, ::-1], axis=1)
+    always = inside.all(axis=1)
+    settled = inside[:, -1]
+    last_out = y.shape[1] - 1 - from_end
+    out[settled] = np.where(always[settled], t[0], t[np.minimum(last_out[settled] + 1, t.size - 1)])
+    return out
+
+
+def grid_metrics(t, signals, dt: float) -> dict:
+    """The §9 metrics of many runs from their signals on the grid.
+
+    Parameters
+    ----------
+    t : array_like, shape (N+1,)
+        Time grid, s.
+    signals : mapping of str to array_like, shape (R, N+1)
+        ``y``, ``yd``, ``ehat1`` (``y_d − x̂1``), ``etilde1_true``
+        (``x̂1 − y``), ``u``, ``v``, one run per row.
+    dt : float
+        Grid step, s.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (R,)
+        ``MSE``, ``MSEhat``, ``MSEtilde``, ``J1``, ``J2``, ``Ts`` (NaN when
+        not settled); each equal, bit for bit, to the single-run function
+        applied to that row.
+    """
+    y, yd = np.asarray(signals["y"], float), np.asarray(signals["yd"], float)
+    return {"MSE": np.atleast_1d(mean_squared_error(yd, y)),
+            "MSEhat": np.atleast_1d(mean_square(signals["ehat1"])),
+            "MSEtilde": np.atleast_1d(mean_square(signals["etilde1_true"])),
+            "J1": np.atleast_1d(control_energy(signals["u"], dt)),
+            "J2": np.atleast_1d(control_energy(signals["v"], dt)),
+            "Ts": settling_times(t, y, yd)}
+
+
+def _scalar(value):
+    """A float for a 0-d result (one run), the array otherwise (many runs)."""
+    return float(value) if np.ndim(value) == 0 else value

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from fuzzyhinf.metrics import control_energy, mean_squared_error, settling_time
+from fuzzyhinf import metrics
 
 
 def test_mean_squared_error_hand():
@@ -59,3 +60,35 @@ def test_settling_is_the_last_entry_not_the_first():
 
 def test_settled_from_the_start():
     assert settling_time([0, 1, 2], [1, 1, 1], [1, 1, 1]) == 0.0
+
+
+def _settling_by_scan(t, y, yd, band=0.02):
+    """Independent reference: walk back from the end while inside the band."""
+    inside = [abs(a - b) <= band * abs(a) for a, b in zip(yd, y)]
+    if not inside[-1]:
+        return None
+    k = len(inside) - 1
+    while k > 0 and inside[k - 1]:
+        k -= 1
+    return float(t[k])
+
+
+def test_many_runs_at_once_equal_each_run_and_a_scan():
+    rng = np.random.default_rng(1)
+    t = 1e-3 * np.arange(801)
+    y = 1 + 0.05 * rng.standard_normal((40, 801)) * np.exp(-t * rng.uniform(0, 12, (40, 1)))
+    y[3] = 1.0  # always inside
+    y[4, -1] = 2.0  # not settled
+    yd = np.ones(801)
+    signals = {"y": y, "yd": np.broadcast_to(yd, y.shape), "ehat1": y - 0.5, "etilde1_true": 0.1 * y,
+               "u": 2 * y, "v": -y}
+    many = metrics.grid_metrics(t, signals, 1e-3)
+    for r in range(40):
+        expected = _settling_by_scan(t, y[r], yd)
+        assert metrics.settling_time(t, y[r], yd) == expected
+        assert (np.isnan(many["Ts"][r]) if expected is None else many["Ts"][r] == expected)
+        # bit for bit the single-run reductions
+        assert many["MSE"][r] == metrics.mean_squared_error(yd, y[r])
+        assert many["MSEhat"][r] == metrics.mean_square(y[r] - 0.5)
+        assert many["J2"][r] == metrics.control_energy(-y[r], 1e-3)
+    assert many["Ts"][3] == 0.0 and np.isnan(many["Ts"][4])
