@@ -14,6 +14,10 @@ feedback_gain, observer_gain, spr_observer_poles
     Pole placement with python-control.
 simulate
     The closed loop in CasADi, integrated with fixed-step RK4 (spec §8–§9).
+to_iosystem
+    The controller, the plant or the closed loop as a python-control system.
+tune
+    Constrained tuning of the gains with Optuna (spec §12).
 """
 from __future__ import annotations
 
@@ -23,7 +27,7 @@ from .design import Design, DesignError, load_design, parse_design, save_design 
 
 __all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design",
            "check_design", "feedback_gain", "observer_gain", "spr_observer_poles", "simulate",
-           "ensemble", "Ensemble", "sample"]
+           "ensemble", "Ensemble", "sample", "to_iosystem", "tune", "Tuning"]
 
 
 def __getattr__(name):
@@ -43,4 +47,10 @@ def __getattr__(name):
     if name == "sample":
         from .sampling import sample
         return sample
+    if name in ("tune", "Tuning"):
+        from . import tuning
+        return getattr(tuning, name)
+    if name == "to_iosystem":
+        from .iosystem import to_iosystem
+        return to_iosystem
     raise AttributeError(f"module 'fuzzyhinf' has no attribute {name!r}")

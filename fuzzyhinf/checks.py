@@ -9,6 +9,7 @@ go on with python-control (``bode``, ``pzmap``, ``step_response`` ...).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -220,11 +221,14 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     cert = spr.kyp_certificate_for(K0, design.alpha) if (kyp and proof.spr) else None
 
     P0 = linear.compensation_matrix(A1, design.Q0) if A1_hurwitz else None
+    # the competitor's law (spec §11) has neither u_h (1/λ → 0) nor u_s
+    competitor = design.kind == "oiaftsfc"
+    lam = math.inf if competitor else float(design.lam)
     loops = {}
     if P0 is not None:
         for form in ("error", "model"):
-            M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, float(design.lam), form,
-                                         compensation=design.compensation)
+            M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, lam, form,
+                                         compensation=design.compensation and not competitor)
             loops[form] = np.linalg.eigvals(M)
     stable = bool(P0 is not None and np.all(loops[design.observer_form].real < 0))
 

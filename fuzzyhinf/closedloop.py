@@ -27,14 +27,29 @@ when ĝ has its own partition or the design asks for the θ_g regressor
 ``L⁻¹(s)(ξ_g v)`` (``adaptation.g_regressor: "filtered_product"``; otherwise
 one shared bank ``zf``).  Filter
 states are stored component by component: entries ``j(n−1) .. j(n−1)+n−2``
-belong to regressor component j.
+belong to regressor component j.  With backlash in the scenario (case I) one
+more entry ends the column: ``w`` (1), the play operator's output, so that no
+other block moves.
 
 Measurement input ``p = (ν, arrival, held)``
 --------------------------------------------
 The controller sees ``y_m = x1 + ν`` when ``arrival = 1``, and ``held``
 (``on_loss="hold"``) or 0 (``"zero"``) when ``arrival = 0``.  ν, arrival
 and held are constant over an integration step (see
-:mod:`fuzzyhinf.integrator`).
+:mod:`fuzzyhinf.integrator`).  With an input delay (case J) ``p`` has m + 1
+more entries, the actuator values ``(u, ..., u^(m−1), v)`` (after the other
+actuator blocks) that the plant sees at this stage: those of the same RK4
+stage ``delay_steps`` steps earlier, which the integrator keeps in a ring
+buffer (the stage function returns the current ones as its last output).
+
+Sampled-data controller (spec §14)
+----------------------------------
+With ``simulation.sampling.period = q_s·dt`` the state column ends (before
+``w``) with the block ``sampled = (y_m,k, v_k, y_d(t_k), ..., y_d^(n)(t_k))``
+of zero derivative: the controller's blocks are integrated with these held
+values, the plant with ``u^(m) = v_k`` and the true disturbance at the stage
+times.  ``sample_update_parametric`` refreshes the block (and the held
+measurement of case E) before every step k with ``k % q_s == 0``.
 """
 from __future__ import annotations
 
@@ -92,7 +107,7 @@ SIGNALS = (
 #: symbols (:func:`fuzzyhinf.plants.accepts_symbols`, both built-in plants);
 #: for another plant it stays in the structure key.
 VALUE_FIELDS = {
-    "": ("name", "description", "notes"),
+    "": ("name", "description", "notes", "tuning"),
     "plant": ("params",),
     "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0"),
     "adaptation": ("theta_f0", "theta_g0", "M_f", "M_g", "epsilon"),
@@ -227,13 +242,23 @@ def reference_sx(reference: dict, t, n: int, values: dict | None = None) -> list
 # One function per spec section; ClosedLoop._build wires them together.
 # ---------------------------------------------------------------------------
 
-def state_layout(design: Design) -> tuple[dict, list, int]:
+def state_layout(design: Design, scenario: Scenario | None = None) -> tuple[dict, list, int]:
     """Blocks of the closed-loop state column (see the module docstring).
+
+    Parameters
+    ----------
+    design : Design
+    scenario : Scenario, optional
+        With a backlash component (case I) the column ends with ``w`` (1
+        entry, the play operator's output, spec §8 I; no ``w`` key otherwise).
 
     Returns
     -------
     slices : dict of str to slice
-        ``x``, ``xhat``, ``ubar``, ``theta_f``, ``theta_g``, ``zf``, ``zg``.
+        ``x``, ``xhat``, ``ubar``, ``theta_f``, ``theta_g``, ``zf``, ``zg``,
+        ``sampled`` (the values a sampled-data controller holds over a
+        period, spec §14: ``(y_m,k, v_k, y_d(t_k), ..., y_d^(n)(t_k))``, n + 3
+        entries with zero derivative; empty for a continuous controller).
     names : list of str
         ``"x[0]"``, ``"theta_g[3]"`` ... one per entry.
     size : int
@@ -242,7 +267,10 @@ def state_layout(design: Design) -> tuple[dict, list, int]:
     n, m = design.n, design.m
     size_f, size_g = design.regressor_size, design.theta_g_size
     sizes = [("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
-             ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if _own_g_bank(design) else 0)]
+             ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if _own_g_bank(design) else 0),
+             ("sampled", n + 3 if design.sample_steps else 0)]
+    if scenario is not None and scenario.backlash is not None:
+        sizes.append(("w", 1))  # last, so that no other block moves (spec §8 I)
     slices, names, start = {}, [], 0
     for key, size in sizes:
         slices[key] = slice(start, start + size)
@@ -678,7 +706,24 @@ class ClosedLoop:
         (``signals`` the column of :data:`SIGNALS`); the compiled integrator
         evaluates it at every RK4 stage and keeps the signals of the first.
     held_update : casadi.Function
-        ``(s, p) -> held'``: the held measurement after a step starting at s.
+        ``(s, p) -> held'``: the held measurement after a step starting at s
+        (unchanged over a step for a sampled-data controller: it changes at
+        the samples only).
+    sample_steps : int
+        RK4 steps per sample period (spec §14), 0 for continuous control.
+    sample_update_parametric : casadi.Function or None
+        ``(t, s, p, q) -> (s', held')``: the sample at t: the controller reads
+        ``y_m`` (noise, loss) and ``y_d, ..., y_d^(n)`` and computes ``v_k``
+        from its state; ``s'`` is ``s`` with the ``sampled`` block replaced.
+    delay_steps : int
+        Input delay of case J in RK4 steps, 0 without one.
+    input_size : int
+        Length of the stage input ``p``: 3, or 3 + m + 1 with a delay.
+    actuator_size : int
+        m + 1, the delayed actuator values per stage.
+    delay_initial_parametric : casadi.Function or None
+        ``(s, q) -> (u, 0, ..., 0)`` after the actuator blocks: what the plant
+        sees before t = τ (u(0) held).
     reference_parametric : casadi.Function
         ``(t, q) -> (y_d, ..., y_d^(n))``, column of length n + 1 (see
         :meth:`reference_grid`).  There is no ``reference`` Function of t
@@ -709,15 +754,19 @@ class ClosedLoop:
         """Wire the spec sections into the stage, signal and projection Functions."""
         d = self.design
         n = self.n
-        self.slices, self.state_names, self.state_size = state_layout(d)
+        self.slices, self.state_names, self.state_size = state_layout(d, self.scenario)
         self.rules_f = fuzzy.rule_count(d.fuzzy_inputs)
         self.rules_g = fuzzy.rule_count(d.g_inputs if d.g_inputs is not None else d.fuzzy_inputs)
         self.theta_f_size, self.theta_g_size = d.regressor_size, d.theta_g_size
         self.parameter_names = parameter_names(n, self.plant_parameters, d.reference["kind"],
                                                self.scenario.amplitude_names())
+        # spec §14 sampled-data controller (RK4 steps per period, 0: continuous) and case J delay
+        self.sample_steps, self.delay_steps = d.sample_steps, self.scenario.delay_steps
+        self.actuator_size = self.m + 1  # (u, ..., u^(m-1), v) as the plant sees them
+        self.input_size = 3 + (self.actuator_size if self.delay_steps else 0)
         t = ca.SX.sym("t")
         s = ca.SX.sym("s", self.state_size)
-        p = ca.SX.sym("p", 3)
+        p = ca.SX.sym("p", self.input_size)
         q = ca.SX.sym("q", len(self.parameter_names))
         par = unpack_parameters(q, self.parameter_names)
         block = {key: s[sl] for key, sl in self.slices.items()}
@@ -729,13 +778,25 @@ class ClosedLoop:
         Yd = reference_sx(d.reference, t, n, par["reference"])
         ym, held_next = measured_output(x[0], p, self.scenario.on_loss)
         self.filter = filter_realization(d.alpha, n)
-        ctl = controller_dynamics(d, self.observer_form, block, ym, Yd, par, self.filter)
+        Yd_c, v_held = Yd, None
+        if self.sample_steps:  # the controller sees what it read at the last sample (sample_update)
+            held_block = block["sampled"]
+            ym, v_held, Yd_c = held_block[0], held_block[1], [held_block[2 + i] for i in range(n + 1)]
+            held_next = p[2]  # the held measurement of case E changes only at a sample
+        ctl = controller_dynamics(d, self.observer_form, block, ym, Yd_c, par, self.filter, v_held)
         law, v, fhat, ghat = ctl["law"], ctl["v"], ctl["fhat"], ctl["ghat"]
         ehat, et1 = ctl["ehat"], ctl["et1"]
-        ub_p, v_p = scenario.actuator(ub, v)  # the plant behind the actuator (case F)
+        w = block.get("w")  # the play operator's output (case I), else None
+        ub_p, v_p = scenario.actuator(ub, v, w)  # the plant behind the actuator (cases F, H, I)
+        act = None
+        if self.delay_steps:  # case J: the plant sees the actuator values of delay_steps steps ago (p)
+            act = ca.vertcat(ub_p, v_p)
+            ub_p, v_p = p[3:3 + self.m], p[3 + self.m]
         dist = scenario.disturbance(t)
         dx = plant.dynamics(x, ub_p, v_p, dist)
-        ds = ca.vertcat(dx, ctl["ds"])
+        ds = ca.vertcat(dx, ctl["ds"], ca.SX.zeros(self.slices["sampled"].stop - self.slices["sampled"].start))
+        if w is not None:  # w is the last block of the state column: its derivative comes last
+            ds = ca.vertcat(ds, scenario.backlash_rate(ub, v, w))
 
         values = {
             "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": ehat[0], "etilde1": et1,
@@ -744,18 +805,39 @@ class ClosedLoop:
             "u_plant": ub_p[0], "v_plant": v_p, "uh": law["uh"], "us": law["us"], "d": dist,
         }
         self._make_functions(t, s, p, q, ds, law["guard"], [ca.SX(values[k]) for k in SIGNALS],
-                             held_next, Yd, par)
+                             held_next, Yd, par, act)
+        self._make_sampled_functions(t, s, p, q, Yd, par, block, scenario)
 
-    def _make_functions(self, t, s, p, q, ds, guard, sig, held_next, Yd, par) -> None:
+    def _make_sampled_functions(self, t, s, p, q, Yd, par, block, scenario) -> None:
+        """``sample_update_parametric`` (spec §14) and ``delay_initial_parametric`` (case J), or None."""
+        self.sample_update_parametric = self.delay_initial_parametric = None
+        if self.sample_steps:
+            ym_k, held_k = measured_output(block["x"][0], p, self.scenario.on_loss)
+            v_k = controller_dynamics(self.design, self.observer_form, block, ym_k, Yd, par, self.filter)["v"]
+            sl = self.slices["sampled"]
+            s_new = ca.vertcat(s[:sl.start], ym_k, v_k, *Yd, s[sl.stop:])
+            self.sample_update_parametric = ca.Function("sample_q", [t, s, p, q], [s_new, held_k],
+                                                        ["t", "s", "p", "q"], ["s_sampled", "held"])
+        if self.delay_steps:
+            ub = block["ubar"]
+            ub0 = ca.vertcat(ub[0], ca.SX.zeros(self.m - 1))  # u(0) held: zero derivatives
+            extra = {"w": block["w"]} if getattr(scenario, "backlash", None) is not None else {}
+            a_u, a_v = scenario.actuator(ub0, ca.SX(0.0), **extra)
+            self.delay_initial_parametric = ca.Function("delay_init_q", [s, q], [ca.vertcat(a_u, a_v)],
+                                                        ["s", "q"], ["actuator"])
+
+    def _make_functions(self, t, s, p, q, ds, guard, sig, held_next, Yd, par, act=None) -> None:
         """The casadi Functions of the closed loop (see the class docstring)."""
         names = ["t", "s", "p", "q"]
-        self.stage_parametric = ca.Function("stage_q", [t, s, p, q], [ds, guard], names, ["ds", "guard"])
+        extra, extra_names = ([act], ["actuator"]) if act is not None else ([], [])
+        self.stage_parametric = ca.Function("stage_q", [t, s, p, q], [ds, guard] + extra, names,
+                                            ["ds", "guard"] + extra_names)
         self.signals_parametric = ca.Function("signals_q", [t, s, p, q], sig, names, list(SIGNALS))
         # both from the same expressions (shared subexpressions computed once): the compiled
         # integrator takes the signals of grid point k from the first RK4 stage of step k
         self.stage_signals_parametric = ca.Function("stage_signals_q", [t, s, p, q],
-                                                    [ds, guard, ca.vertcat(*sig)], names,
-                                                    ["ds", "guard", "signals"])
+                                                    [ds, guard, ca.vertcat(*sig)] + extra, names,
+                                                    ["ds", "guard", "signals"] + extra_names)
         self.step_projection_parametric = None
         if self.design.step_projection:
             thf, thg = step_projection(s[self.slices["theta_f"]], s[self.slices["theta_g"]],
@@ -857,7 +939,7 @@ class ClosedLoop:
         ``x(0)``, ``x̂(0)``, ``ū(0)`` from ``simulation``; ``θ_f(0)``,
         ``θ_g(0)`` from ``adaptation`` (a scalar fills every component — for
         the competitor only the constant-term entries, spec §11); filter
-        states 0.  ``design`` defaults to the closed loop's own (another one
+        states 0; with backlash ``w(0) = u(0)``.  ``design`` defaults to the closed loop's own (another one
         must have the same structure, :func:`structure_key`).
         """
         d = self._same_structure(design)
@@ -868,6 +950,8 @@ class ClosedLoop:
         s0[sl["ubar"]] = d.u0
         s0[sl["theta_f"]] = d.initial_theta_f()
         s0[sl["theta_g"]] = d.initial_theta_g()
+        if "w" in sl:
+            s0[sl["w"]] = d.u0[0]  # the play starts centred on u(0) (spec §8 I)
         return s0
 
     def block(self, states: np.ndarray, name: str) -> np.ndarray:
@@ -881,8 +965,9 @@ class ClosedLoop:
         ----------
         t : ndarray, shape (N,)
         states : ndarray, shape (N, state_size)
-        p : ndarray, shape (N, 3)
-            ``(ν, arrival, held)`` per point.
+        p : ndarray, shape (N, input_size)
+            ``(ν, arrival, held)`` per point (and the delayed actuator
+            values with case J).
 
         Returns
         -------

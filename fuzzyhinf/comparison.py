@@ -14,18 +14,18 @@ values, never used to produce them.
 from __future__ import annotations
 
 import math
-import sys
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
-from .design import Design
+from .design import Design, DesignError
+from .progress import ProgressBar
+from .scenarios import PAPER_CASES
 
 __all__ = ["METRICS", "CASES", "PAPER_CLAIMS", "Run", "Comparison", "competitor_of", "compare",
-           "improvement", "format_table", "ProgressBar", "format_duration"]
+           "improvement", "format_table", "tune_both"]
 
 METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts")
-CASES = ("A", "B", "C", "D", "E", "F", "G")
+CASES = PAPER_CASES
 METRIC_LABELS = {"MSE": "MSE", "MSEhat": "MSÊ", "J1": "J1", "J2": "J2", "Ts": "Ts"}
 
 #: Improvements (%) of OH∞IAZTSFC over OIAFTSFC claimed in the paper's text
@@ -87,6 +87,10 @@ def competitor_of(design: Design) -> Design:
     for key in ("theta_f0", "theta_g0"):
         if isinstance(ad[key], list):
             changes.setdefault("adaptation", {})[key] = sum(float(v) for v in ad[key]) / len(ad[key])
+    if "h" not in doc.get("cases", {}).get("backlash", {}):
+        # case I's default h comes from the u universe, which the twin no longer has: pin it
+        from .scenarios import backlash_half_width
+        changes["cases"] = {"backlash": {"h": backlash_half_width(design)}}
     new = design.with_changes(changes)
     return new
 
@@ -127,9 +131,12 @@ class Comparison:
     seed: int
     proposed: dict
     competitor: dict
+    ablation: dict = field(default_factory=dict)
+    """``{variant: {case: Run}}`` of :mod:`fuzzyhinf.ablation` (empty unless ``compare(..., ablation=True)``)."""
 
     def rows(self) -> list[dict]:
-        """One dict per case with both controllers' metrics, the improvements and the paper's claims."""
+        """One dict per case with both controllers' metrics, the improvements and the paper's claims
+        (and ``"ablation"``: ``{variant: run}`` when the comparison has the ablation runs)."""
         claims = PAPER_CLAIMS.get(self.design, {})
         out = []
         for c in self.cases:
@@ -142,6 +149,8 @@ class Comparison:
                 "improvement": {k: improvement(p.value(k), q.value(k)) for k in METRICS},
                 "paper_claim": None if claim is None else dict(zip(METRICS, claim)),
             })
+            if self.ablation:
+                out[-1]["ablation"] = {v: runs[c].to_dict() for v, runs in self.ablation.items()}
         return out
 
     def to_dict(self) -> dict:
@@ -150,64 +159,9 @@ class Comparison:
                 "rows": self.rows()}
 
 
-def format_duration(seconds: float) -> str:
-    """``"42 s"``, ``"3 min 05 s"`` or ``"1 h 02 min"``."""
-    s = int(round(seconds))
-    if s < 60:
-        return f"{s} s"
-    if s < 3600:
-        return f"{s // 60} min {s % 60:02d} s"
-    return f"{s // 3600} h {s % 3600 // 60:02d} min"
-
-
-class ProgressBar:
-    """Progress lines ``[####----] i/total label  elapsed 12 s, about 30 s left`` on a stream.
-
-    Call it as ``bar(i, total, label)`` before run ``i`` (0-based) and with
-    ``i == total`` at the end.  The clock starts at the call with ``i == 0``;
-    the remaining time is the mean time per finished run times the runs left.
-    On a terminal the line is redrawn in place.
-
-    Parameters
-    ----------
-    stream : file-like, optional
-        Default ``sys.stderr`` (looked up at each call).
-    clock : callable, default time.monotonic
-        Seconds; pass a fake clock to test.
-    unit : str, optional
-        When given, the line also shows the rate, ``12.5 runs/s`` for ``unit="runs"``.
-    """
-
-    def __init__(self, stream=None, clock: Callable[[], float] = time.monotonic, unit: str | None = None):
-        self.stream = stream
-        self.clock = clock
-        self.unit = unit
-        self.started: float | None = None
-
-    def line(self, i: int, total: int, label: str) -> str:
-        """The progress text for run ``i`` of ``total`` (starts the clock when ``i == 0``)."""
-        now = self.clock()
-        if i == 0 or self.started is None:
-            self.started = now
-        elapsed = now - self.started
-        width = 24
-        done = int(width * i / total) if total else width
-        text = f"[{'#' * done}{'-' * (width - done)}] {i}/{total} {label}  elapsed {format_duration(elapsed)}"
-        if self.unit and i > 0 and elapsed > 0:
-            text += f", {i / elapsed:.3g} {self.unit}/s"
-        if 0 < i < total:
-            text += f", about {format_duration(elapsed / i * (total - i))} left"
-        return text
-
-    def __call__(self, i: int, total: int, label: str) -> None:
-        stream = self.stream or sys.stderr
-        end = "\r" if stream.isatty() and i < total else "\n"
-        stream.write(self.line(i, total, label).ljust(90) + end)
-        stream.flush()
-
-
 def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
-            progress: bool | Callable = False, **simulate_options) -> Comparison:
+            progress: bool | Callable = False, ablation: bool = False, rival: Design | None = None,
+            **simulate_options) -> Comparison:
     """Run the proposed controller and the competitor over ``cases``.
 
     Parameters
@@ -215,11 +169,19 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
     design : Design
         A proposed-controller design; its competitor is :func:`competitor_of`.
     cases : iterable of str, default "A".."G"
-        Case letters (each may be a combination such as ``"D+F"``).
+        Case letters (each may be a combination such as ``"D+F"``), the
+        paper's A–G and the actuator cases H (saturation) and I (backlash);
+        a run that diverges is recorded as such (:class:`Run`), not raised.
     seed : int, default 0
         Seed of every run (both controllers see the same noise and arrivals).
     progress : bool or callable, default False
         Print a progress bar on stderr (or call ``progress(i, total, label)``).
+    ablation : bool, default False
+        Also run the proposed controller's ablation variants
+        (:data:`fuzzyhinf.ablation.VARIANTS`) on every case.
+    rival : Design, optional
+        The competitor to run (default :func:`competitor_of` the design; a
+        tuned competitor for :func:`tune_both`).
     **simulate_options
         Passed to :func:`fuzzyhinf.simulate` (``T``, ``compile`` ...).
 
@@ -227,11 +189,16 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
     -------
     Comparison
     """
+    from .ablation import VARIANTS, run_variant
     from .simulation import SimulationDiverged, simulate
 
+    if ablation and design.kind != "ohinf":
+        raise DesignError("--ablation", design.kind, "a design of the proposed controller (controller.kind 'ohinf'); "
+                          "the ablation takes terms away from its law")
     cases = tuple(cases)
-    rival = competitor_of(design)
-    total = 2 * len(cases)
+    rival = competitor_of(design) if rival is None else rival
+    variants = VARIANTS if ablation else ()
+    total = (2 + len(variants)) * len(cases)
     report = progress if callable(progress) else (ProgressBar() if progress else None)
     results = {"proposed": {}, "competitor": {}}
     i = 0
@@ -247,9 +214,37 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
             else:
                 results[role][c] = Run(role, c, metrics={k: getattr(r, k) for k in (*METRICS, "MSEtilde")})
             i += 1
+        for v in variants:
+            if report:
+                report(i, total, f"{design.name} proposed {v} case {c}")
+            results.setdefault(v, {})[c] = Run(v, c, **run_variant(design, v, case=c, seed=seed, **simulate_options))
+            i += 1
     if report:
         report(total, total, f"{design.name} done")
-    return Comparison(design.name, cases, seed, results["proposed"], results["competitor"])
+    return Comparison(design.name, cases, seed, results["proposed"], results["competitor"],
+                      ablation={v: results[v] for v in variants})
+
+
+def tune_both(design: Design, cases: Iterable[str] = CASES, *, trials: int = 200, seed: int = 0,
+              objective: str | None = None, workers: int = 1, progress: bool | Callable = False) -> tuple:
+    """Tune the proposed controller and its competitor with the same objective, cases, budget and seed
+    (spec §12, fairness).
+
+    Each is tuned from its own starting design (the design and
+    :func:`competitor_of` it) by :func:`fuzzyhinf.tune`, so each objective is
+    normalised by its own starting values; compare the tuned pair with
+    ``compare(tuned.design, rival=tuned_rival.design)``.
+
+    Returns
+    -------
+    (Tuning, Tuning)
+        The proposed controller's and the competitor's.
+    """
+    from .tuning import DEFAULT_OBJECTIVE, tune
+
+    options = dict(cases=tuple(cases), objective=objective or DEFAULT_OBJECTIVE, trials=trials, seed=seed,
+                   workers=workers, progress=progress)
+    return tune(design, **options), tune(competitor_of(design), **options)
 
 
 def _fmt(value, kind: str = "g") -> str:
@@ -264,13 +259,19 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
     """The paper's table form: per case, both controllers' metrics, the improvement and the claim.
 
     ``Ts`` is "not settled" when the output never stays in the ±2 % band;
-    a diverged run is shown as "diverged".
+    a diverged run is shown as "diverged".  With ablation runs, the proposed
+    controller's row is followed by one row per variant
+    (:data:`fuzzyhinf.ablation.VARIANT_LABELS`); the improvement row stays
+    the full proposed controller against the competitor.
     """
     head = ["case", "controller", *[METRIC_LABELS[m] for m in METRICS]]
+    from .ablation import VARIANT_LABELS
+
     lines = []
     for row in comparison.rows():
-        for role, name in (("proposed", "OH∞IAZTSFC"), ("competitor", "OIAFTSFC")):
-            r = row[role]
+        roles = [("proposed", "OH∞IAZTSFC")] + [(v, f"  {VARIANT_LABELS[v]}") for v in row.get("ablation", {})]
+        for role, name in roles + [("competitor", "OIAFTSFC")]:
+            r = row[role] if role in row else row["ablation"][role]
             if r["diverged"]:
                 cells = ["diverged"] + [""] * (len(METRICS) - 1)
             else:

@@ -92,6 +92,14 @@ class ControllerPart:
     period_step : casadi.Function
         ``(xc, y, r, q) -> (xc_next, u, v)``: one sample period of the
         sampled-data controller; ``u = ū_1`` and ``v`` at ``t_k``.
+    adaptive_period_step : casadi.Function
+        ``(xc, y, r, q, adapt) -> (xc_next, u, v)``: the same with a run-time
+        adaptation flag (1: as ``period_step``; 0: θ_f and θ_g frozen — their
+        derivatives multiplied by 0 and no step projection, so θ stays
+        bitwise constant).  ``period_step`` is this Function with ``adapt = 1``;
+        the exported C code and the FMU use it (the simulator does not).
+    approximators : casadi.Function
+        ``(xc, q) -> (fhat, ghat)``: f̂ and ĝ at the state ``xc``.
     """
 
     def __init__(self, design: Design, sample_time: float | None = None, substeps: int | None = None,
@@ -134,45 +142,70 @@ class ControllerPart:
                                ["xc", "y", "r", "q"], ["v", "guard", "u", "fhat", "ghat"])
         self.rhs = ca.Function("controller_rhs", [xc, y, r, v, q], [held["ds"]],
                                ["xc", "y", "r", "v", "q"], ["dxc"])
+        self.approximators = ca.Function("controller_approximators", [xc, q], [own["fhat"], own["ghat"]],
+                                         ["xc", "q"], ["fhat", "ghat"])
+        adapt = ca.SX.sym("adapt")
+        th = slice(self.slices["theta_f"].start, self.slices["theta_g"].stop)
+        ds = held["ds"]
+        self._rhs_adapt = ca.Function("controller_rhs_adapt", [xc, y, r, v, q, adapt],
+                                      [ca.vertcat(ds[:th.start], adapt * ds[th], ds[th.stop:])],
+                                      ["xc", "y", "r", "v", "q", "adapt"], ["dxc"])
         self.project = None
         if d.step_projection:
             thf, thg = closedloop.step_projection(block["theta_f"], block["theta_g"], d.epsilon_indices(), par)
             projected = ca.vertcat(xc[:self.slices["theta_f"].start], thf, thg, xc[self.slices["theta_g"].stop:])
             self.project = ca.Function("controller_project", [xc, q], [projected], ["xc", "q"], ["xc_projected"])
-        self.substep = self._rk4_substep(ca, xc, y, r, v, q)
-        self.period_step = self._period(ca)
+            self._select = ca.Function("controller_project_if", [xc, q, adapt],
+                                       [ca.if_else(adapt != 0, projected, xc)], ["xc", "q", "adapt"], ["xc_next"])
+        self._substep_adapt = self._rk4_substep(ca)
+        self.substep = self._adapting(ca, "controller_substep", self._substep_adapt)
+        self.adaptive_period_step = self._period(ca)
+        self.period_step = self._adapting(ca, "controller_period", self.adaptive_period_step)
 
-    def _rk4_substep(self, ca, xc, y, r, v, q):
+    @staticmethod
+    def _adapting(ca, name: str, fn):
+        """``fn`` (last input the adaptation flag) with the flag fixed to 1, as a Function ``name``."""
+        ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in() - 1)]
+        return ca.Function(name, ins, fn.call(ins + [ca.MX(1.0)]), fn.name_in()[:-1], fn.name_out())
+
+    def _rk4_substep(self, ca):
         """One RK4 step of ``h = T_s / substeps`` with held inputs, then the step projection.
 
         The arithmetic is the compiled driver's (``rk4_driver.c``, ``fzh_step``):
-        ``k1 + 2 k2``, ``+ 2 k3``, ``x + h/6 (acc + k4)``.
+        ``k1 + 2 k2``, ``+ 2 k3``, ``x + h/6 (acc + k4)``.  With ``adapt = 0``
+        the θ derivatives are 0 and the projection is skipped (θ frozen).  An
+        MX Function calling the SX right-hand side four times (generated C
+        holds the right-hand side once).
         """
+        xc, y, r, v = ca.MX.sym("xc", self.state_size), ca.MX.sym("y"), ca.MX.sym("r", self.n + 1), ca.MX.sym("v")
+        q, adapt = ca.MX.sym("q", len(self.parameter_names)), ca.MX.sym("adapt")
         h = self.sample_time / self.substeps
         h2, h6 = h / 2, h / 6
-        f = self.rhs
-        k1 = f(xc, y, r, v, q)
-        k2 = f(xc + h2 * k1, y, r, v, q)
+        f = self._rhs_adapt
+        k1 = f(xc, y, r, v, q, adapt)
+        k2 = f(xc + h2 * k1, y, r, v, q, adapt)
         acc = k1 + 2. * k2
-        k3 = f(xc + h2 * k2, y, r, v, q)
+        k3 = f(xc + h2 * k2, y, r, v, q, adapt)
         acc = acc + 2. * k3
-        k4 = f(xc + h * k3, y, r, v, q)
+        k4 = f(xc + h * k3, y, r, v, q, adapt)
         nxt = xc + h6 * (acc + k4)
         if self.project is not None:
-            nxt = self.project(nxt, q)
-        return ca.Function("controller_substep", [xc, y, r, v, q], [nxt], ["xc", "y", "r", "v", "q"], ["xc_next"])
+            nxt = self._select(nxt, q, adapt)
+        return ca.Function("controller_substep_adapt", [xc, y, r, v, q, adapt], [nxt],
+                           ["xc", "y", "r", "v", "q", "adapt"], ["xc_next"])
 
     def _period(self, ca):
-        """``(xc, y, r, q) -> (xc_next, u, v)``: v from the law at t_k, then ``substeps`` RK4 steps."""
+        """``(xc, y, r, q, adapt) -> (xc_next, u, v)``: v from the law at t_k, then ``substeps`` RK4 steps."""
         xc = ca.MX.sym("xc", self.state_size)
         y, r = ca.MX.sym("y"), ca.MX.sym("r", self.n + 1)
         q = ca.MX.sym("q", len(self.parameter_names))
+        adapt = ca.MX.sym("adapt")
         v, _, u, _, _ = self.law(xc, y, r, q)
         nxt = xc
         for _ in range(self.substeps):
-            nxt = self.substep(nxt, y, r, v, q)
-        return ca.Function("controller_period", [xc, y, r, q], [nxt, u, v],
-                           ["xc", "y", "r", "q"], ["xc_next", "u", "v"])
+            nxt = self._substep_adapt(nxt, y, r, v, q, adapt)
+        return ca.Function("controller_period_adapt", [xc, y, r, q, adapt], [nxt, u, v],
+                           ["xc", "y", "r", "q", "adapt"], ["xc_next", "u", "v"])
 
     def initial_state(self) -> np.ndarray:
         """``x_c(0)`` from the design, shape (state_size,): x̂(0), ū(0), θ_f(0), θ_g(0), filters 0."""

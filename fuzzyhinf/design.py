@@ -25,6 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .errors import DesignError, short_repr
 from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices, rule_count
 
@@ -47,32 +48,7 @@ __all__ = [
 FORMAT = "fuzzyhinf.design/1"
 
 
-class DesignError(ValueError):
-    """A design document that cannot be used.
-
-    Attributes
-    ----------
-    field : str
-        Dotted path of the offending field (``"controller.K[1]"``), or ``""``
-        for the whole document.
-    value : object
-        The offending value as it was read.
-    expected : str
-        What the field should hold.
-    """
-
-    def __init__(self, field: str, value: Any, expected: str):
-        self.field = field
-        self.value = value
-        self.expected = expected
-        where = f"field '{field}'" if field else "design"
-        shown = _show(value)
-        super().__init__(f"{where}: got {shown}; expected {expected}")
-
-
-def _show(value: Any) -> str:
-    text = json.dumps(value, default=str) if not isinstance(value, str) else repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+_show = short_repr  # the value as an error message shows it (placement, repair use it too)
 
 
 class _DecimalText(float):
@@ -297,7 +273,11 @@ class Design:
     ----------
     name : str
     plant_model : str
-        Name of a registered plant (``"trolley"``, ``"third_order"``).
+        Name of a registered plant (``"trolley"``, ``"third_order"``,
+        ``"rate_actuator"``); for a plant written in the file
+        (``plant.model = "expression"``, ``plant.f``, ``plant.g``) the name it
+        is registered under, ``"expression:<hash>"``
+        (:func:`fuzzyhinf.plants.expression_plant`).
     plant_params : dict of str to float
     n, m : int
         Plant order and order of the highest input derivative.
@@ -440,11 +420,13 @@ class Design:
         ``x`` (n), ``x̂`` (n), ``ū`` (m), ``θ_f``, ``θ_g``, and the ``n − 1``
         states of ``1/L(s)`` per component of ``ξ_f``, plus per component of
         the ĝ regressor when it has its own filter bank (a separate
-        ``fuzzy.g_inputs`` or ``g_regressor = "filtered_product"``, spec §6).
+        ``fuzzy.g_inputs`` or ``g_regressor = "filtered_product"``, spec §6),
+        plus n + 3 held values with ``simulation.sampling`` (spec §14).
         """
         own_g_bank = self.g_inputs is not None or self.g_regressor == "filtered_product"
         filters = (self.n - 1) * (self.regressor_size + (self.theta_g_size if own_g_bank else 0))
-        return 2 * self.n + self.m + self.regressor_size + self.theta_g_size + filters
+        held = self.n + 3 if self.sample_steps else 0  # a sampled-data controller's held values (spec §14)
+        return 2 * self.n + self.m + self.regressor_size + self.theta_g_size + filters + held
 
     def _constant_entries(self, size: int) -> np.ndarray:
         """Indices of the constant-term entries of a θ of length ``size`` (every entry for the
@@ -481,6 +463,20 @@ class Design:
     def steps(self) -> int:
         """Number of RK4 steps ``N = round(T/dt)``."""
         return int(round(self.T / self.dt))
+
+    @property
+    def sample_steps(self) -> int:
+        """RK4 steps per sample period of the sampled-data controller (spec §14); 0: continuous.
+
+        ``simulation.sampling.period / dt`` (an integer, checked when the design was parsed).
+        """
+        return sample_steps(self.document.get("simulation", {}).get("sampling"), self.dt)
+
+    @property
+    def sample_period(self) -> float | None:
+        """``simulation.sampling.period`` in s, or None for a continuous controller."""
+        q = self.sample_steps
+        return q * self.dt if q else None
 
     def cached(self, name: str, compute):
         """``compute()``, computed once per design and kept with it (a design never changes).
@@ -704,6 +700,9 @@ def _simulation_fields(doc: dict) -> dict:
     if T / dt > MAX_STEPS:
         raise DesignError("simulation.T", sim["T"], f"at most MAX_STEPS = 2**53 RK4 steps of dt = {dt:g} s "
                           f"(T/dt = {T / dt:.4g})")
+    sample_steps(sim.get("sampling"), dt)
+    if "tau" in doc.get("cases", {}).get("delay", {}):
+        whole_steps(doc["cases"]["delay"]["tau"], dt, "cases.delay.tau", "an input delay")
     return dict(
         dt=dt, T=T,
         x0=_float_vector(doc, ["simulation", "x0"], n, "the initial plant state x(0)"),
@@ -713,6 +712,29 @@ def _simulation_fields(doc: dict) -> dict:
         reference=_reference(sim),
         divergence_bound=_positive_float(sim.get("divergence_bound", 1e6), "simulation.divergence_bound"),
     )
+
+
+def whole_steps(value: Any, dt: float, field: str, what: str) -> int:
+    """``value / dt`` as a positive integer (to 1e-9 relative), else a DesignError naming ``field``.
+
+    The message gives the value, dt and the nearest multiples of dt.
+    """
+    seconds = _positive_float(value, field)
+    ratio = seconds / dt
+    q = int(round(ratio))
+    if q < 1 or abs(ratio - q) > 1e-9 * max(1.0, ratio):
+        lower = max(1, math.floor(ratio)) * dt
+        upper = max(1, math.ceil(ratio)) * dt
+        raise DesignError(field, value, f"{what} that is an integer multiple of dt = {dt:g} s "
+                          f"(nearest multiples: {lower:.12g} s and {upper:.12g} s)")
+    return q
+
+
+def sample_steps(sampling: Any, dt: float) -> int:
+    """RK4 steps per sample period of ``simulation.sampling`` (spec §14); 0 when absent (continuous)."""
+    if not sampling or "period" not in sampling:
+        return 0
+    return whole_steps(sampling["period"], dt, "simulation.sampling.period", "a sample period")
 
 
 def _checked_cases(doc: dict) -> dict:
@@ -729,6 +751,12 @@ def _checked_cases(doc: dict) -> dict:
                               "a probability in [0, 1]")
     if "sensitivity" in cases:
         _positive(cases["sensitivity"]["factor"], "cases.sensitivity.factor")
+    if "saturation" in cases:
+        sat = cases["saturation"]
+        if not _exact(sat["u_min"], "cases.saturation.u_min") < _exact(sat["u_max"], "cases.saturation.u_max"):
+            raise DesignError("cases.saturation.u_max", sat["u_max"], f"a bound u_max > u_min = {sat['u_min']}")
+    if "h" in cases.get("backlash", {}):
+        _positive_float(cases["backlash"]["h"], "cases.backlash.h")
     return copy.deepcopy(cases)
 
 
@@ -771,16 +799,67 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
     per_rule = (n + m + 1) if ctl["kind"] == "oiaftsfc" else 1
     size_f = rule_count(fuzzy_inputs) * per_rule
     size_g = (rule_count(g_inputs) if g_inputs is not None else rule_count(fuzzy_inputs)) * per_rule
+    sim = _simulation_fields(doc)
     design = Design(
-        name=doc["name"], plant_model=doc["plant"]["model"],
+        name=doc["name"], plant_model=_plant_model(doc, ctl["kind"], fuzzy_inputs, g_inputs, sim["u0"]),
         plant_params={k: _float(v, f"plant.params.{k}") for k, v in doc["plant"].get("params", {}).items()},
         n=n, m=m, **ctl, fuzzy_inputs=fuzzy_inputs, g_inputs=g_inputs,
-        **_adaptation_fields(doc["adaptation"], size_f, size_g), **_simulation_fields(doc),
+        **_adaptation_fields(doc["adaptation"], size_f, size_g), **sim,
         cases=_checked_cases(doc), document=doc, source=source,
     )
     _check_epsilon_inside_ball(design, doc["adaptation"])
     _check_initial_parameters(design, doc["adaptation"])
     return design
+
+
+#: Registry names of the expression plants already checked in this process, by their text,
+#: parameter values and universes (:func:`_plant_model`; a sweep re-parses a design often).
+_EXPRESSION_PLANTS: dict = {}
+
+
+def _plant_model(doc: dict, kind: str, fuzzy_inputs: tuple, g_inputs: tuple | None, u0: np.ndarray) -> str:
+    """``plant.model``; for a plant written in the file (``"expression"``) its registry name.
+
+    An expression plant is parsed (:mod:`fuzzyhinf.expression`), registered
+    (:func:`fuzzyhinf.plants.expression_plant`) and checked on the operating
+    set: g > 0 and f, g finite on a grid over the universes of
+    ``fuzzy.inputs`` (and of ``fuzzy.g_inputs`` when given), x_i on the
+    universe of x̂_i and u^(j) on that of fuzzy input n + j; a variable without
+    a universe (ū for the competitor, whose antecedents are x̂ only) is held
+    at its initial value ``simulation.u0``.
+    """
+    n, m, plant = int(doc["n"]), int(doc["m"]), doc["plant"]
+    if plant["model"].startswith("expression:"):  # the registry name of a file plant is not a model to write
+        raise DesignError("plant.model", plant["model"], "'expression' (with plant.f and plant.g) or a registered "
+                          "plant model; 'expression:<hash>' names a plant parsed in this process, not a model")
+    if plant["model"] != "expression":
+        for key in ("f", "g"):
+            if key in plant:
+                raise DesignError(f"plant.{key}", plant[key], f"no plant.{key} with model {plant['model']!r} "
+                                  "(only a plant of model 'expression' is written in the file)")
+        return plant["model"]
+    for key in ("f", "g"):
+        if key not in plant:
+            raise DesignError(f"plant.{key}", None, f"a required field '{key}' (an expression) for model 'expression'")
+    params = {k: _float(v, f"plant.params.{k}") for k, v in plant.get("params", {}).items()}
+    grids = []
+    for key, inputs in (("fuzzy.inputs", fuzzy_inputs), ("fuzzy.g_inputs", g_inputs)):
+        if inputs is not None:
+            axes = [(fi.lo, fi.hi) for fi in inputs[:n]]
+            axes += [(inputs[n + j].lo, inputs[n + j].hi) if len(inputs) > n + j else float(u0[j]) for j in range(m)]
+            grids.append((key, tuple(axes)))
+    memo = json.dumps([plant["f"], plant["g"], n, m, list(params.items()), grids])
+    if memo not in _EXPRESSION_PLANTS:
+        from .expression import check_on_universes
+        from .plants import expression_plant
+
+        name, built = expression_plant(plant["f"], plant["g"], n, m, params)
+        for key, axes in grids:
+            held = any(isinstance(a, float) for a in axes)
+            where = f"the universes of {key}" + (", ū held at simulation.u0" if held else "")
+            check_on_universes(built, axes, {"plant.f": plant["f"], "plant.g": plant["g"]}, where)
+        _EXPRESSION_PLANTS[memo] = name
+    return _EXPRESSION_PLANTS[memo]
 
 
 def _check_epsilon_inside_ball(design: Design, ad: Mapping) -> None:

@@ -254,6 +254,8 @@ def _classify(ctx: _Context, path: str) -> _Column:
         return _Column(path, "noop")
     if base.startswith("controller.") and ctx.scenario.sensitivity is not None:
         return _Column(path, "full")  # case G scales the gains as written
+    if base == "simulation.u0" and "w" in ctx.cl.slices:
+        return _Column(path, "full")  # case I: the play state starts at u(0) too (initial_state)
     names = _q_names(ctx, base)
     if base in _STATE_PATHS:
         block = ctx.cl.slices[_STATE_PATHS[base]]
@@ -637,7 +639,7 @@ def _progress(progress, total: int, label: str, chunks) -> Callable[[int], None]
     if not progress:
         return lambda done: None
     if progress is True:
-        from .comparison import ProgressBar
+        from .progress import ProgressBar
         progress = ProgressBar()
     progress(0, total, label)
     return lambda done: progress(done, total, label)

@@ -47,6 +47,19 @@ stage stops the run with :class:`SimulationDiverged`, located at the first
 offending step (compiled: checked after every step; virtual machine: after
 every chunk).
 
+Sampled-data controller and input delay
+---------------------------------------
+A closed loop with ``sample_steps = q_s > 0`` (spec §14) is sampled before
+every step k with ``k % q_s == 0`` (and at ``t_N`` when ``N % q_s == 0``) by
+its ``sample_update_parametric`` Function: the held block of the state and
+the held measurement are refreshed, then the step runs; ``states[k]`` is the
+state after the sample.  A closed loop with ``delay_steps = q > 0`` (case J)
+reads, at stage j of step k, the actuator values of stage j of step k − q
+from a ring buffer of 4·q·(m + 1) values (filled with the initial input held
+before t = τ); the compiled driver keeps it in each run's work memory, the
+virtual machine in the accumulator.  Both are structure (compile-time macros
+of ``rk4_driver.c``), like dt.
+
 Batches
 -------
 :meth:`RK4Integrator.run_batch` integrates R runs of the same closed loop
@@ -109,7 +122,8 @@ class SimulationDiverged(RuntimeError):
 
 
 def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, dt: float,
-                parameter_size: int = 0, projection: ca.Function | None = None):
+                parameter_size: int = 0, projection: ca.Function | None = None, *,
+                sample: ca.Function | None = None, delay_steps: int = 0, actuator_size: int = 0):
     """Symbolic RK4 step of a closed loop.
 
     The step is an MX graph with four calls of the SX ``stage`` Function, so
@@ -120,7 +134,8 @@ def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, d
     ----------
     stage : casadi.Function
         ``(t, s, p) -> (ds, guard)``, or ``(t, s, p, q) -> (ds, guard)``
-        when ``parameter_size > 0``.
+        when ``parameter_size > 0``; with ``delay_steps`` a third output, the
+        actuator values of the stage (``actuator_size`` entries).
     held_update : casadi.Function
         ``(s, p) -> held'``.
     state_size : int
@@ -131,33 +146,60 @@ def rk4_step_sx(stage: ca.Function, held_update: ca.Function, state_size: int, d
     projection : casadi.Function, optional
         ``(s, q) -> s`` applied to the state after the step (the step
         projection of spec §6); needs ``parameter_size > 0``.
+    sample : casadi.Function, optional
+        ``(t, s, p, q) -> (s', held')``, the sample of a sampled-data
+        controller (spec §14), applied before the RK4 stages when the step's
+        ``sample`` input is 1 (the step then has that input after ``arrival``).
+    delay_steps, actuator_size : int, default 0
+        Case J: ``acc`` also holds a ring of the actuator values of the four
+        stages of the last ``delay_steps`` steps (oldest first); stage j sees
+        ``p = (ν, arrival, held, ring[stage j of step k − delay_steps])``.
 
     Returns
     -------
     casadi.Function
-        ``step(acc, t, nu, arrival[, q]) -> (acc_next, guard)`` with
-        ``acc = (s, held)`` of length ``state_size + 1``.
+        ``step(acc, t, nu, arrival[, sample][, q]) -> (acc_next, guard[, point])``
+        with ``acc = (s, held[, ring])``; ``point = (s, held, p[3:])`` at the
+        step's start after its sample (only with ``sample`` or a delay): the
+        state and inputs of the grid point's signals.
     """
-    acc = ca.MX.sym("acc", state_size + 1)
+    na = int(actuator_size) if delay_steps else 0
+    ring_size = 4 * int(delay_steps) * na
+    acc = ca.MX.sym("acc", state_size + 1 + ring_size)
     t = ca.MX.sym("t")
     nu = ca.MX.sym("nu")
     arrival = ca.MX.sym("arrival")
+    flag = [ca.MX.sym("sample")] if sample is not None else []
     q = [ca.MX.sym("q", parameter_size)] if parameter_size else []
     s = acc[:state_size]
     held = acc[state_size]
-    p = ca.vertcat(nu, arrival, held)
+    ring = acc[state_size + 1:]
+    delayed = [ring[j * na:(j + 1) * na] for j in range(4)] if na else [ca.MX(0, 1)] * 4
+    if sample is not None:
+        s_new, held_new = sample(t, s, ca.vertcat(nu, arrival, held, delayed[0]), *q)
+        s = ca.if_else(flag[0], s_new, s, True)
+        held = ca.if_else(flag[0], held_new, held, True)
+    p = [ca.vertcat(nu, arrival, held, delayed[j]) for j in range(4)]
     h = float(dt)
-    k1, g1 = stage(t, s, p, *q)
-    k2, g2 = stage(t + h / 2, s + (h / 2) * k1, p, *q)
-    k3, g3 = stage(t + h / 2, s + (h / 2) * k2, p, *q)
-    k4, g4 = stage(t + h, s + h * k3, p, *q)
+    k1, g1, *a1 = stage(t, s, p[0], *q)
+    k2, g2, *a2 = stage(t + h / 2, s + (h / 2) * k1, p[1], *q)
+    k3, g3, *a3 = stage(t + h / 2, s + (h / 2) * k2, p[2], *q)
+    k4, g4, *a4 = stage(t + h, s + h * k3, p[3], *q)
     s_next = s + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
     if projection is not None:
         s_next = projection(s_next, *q)
     guard = ca.fmin(ca.fmin(g1, g2), ca.fmin(g3, g4))
-    held_next = held_update(s, p)
-    return ca.Function("rk4_step", [acc, t, nu, arrival, *q], [ca.vertcat(s_next, held_next), guard],
-                       ["acc", "t", "nu", "arrival"] + (["q"] if q else []), ["acc_next", "guard"])
+    held_next = held_update(s, p[0])
+    acc_next = [s_next, held_next]
+    if na:
+        acc_next += [ring[4 * na:], a1[0], a2[0], a3[0], a4[0]]
+    outputs, out_names = [ca.vertcat(*acc_next), guard], ["acc_next", "guard"]
+    if sample is not None or na:
+        outputs.append(ca.vertcat(s, held, delayed[0]))
+        out_names.append("point")
+    return ca.Function("rk4_step", [acc, t, nu, arrival, *flag, *q], outputs,
+                       ["acc", "t", "nu", "arrival"] + (["sample"] if flag else []) + (["q"] if q else []),
+                       out_names)
 
 
 _LOCK = threading.Lock()
@@ -263,12 +305,20 @@ class Trajectory:
     signals : dict of str to ndarray, shape (N+1,), or None
         The closed loop's signals at the grid points (``run(...,
         signals=True)``), evaluated at ``(t_i, s_i, (ν_i, a_i, held_i))``.
+    inputs : ndarray, shape (N+1, input_size), or None
+        The stage input p of each grid point's first stage (virtual machine
+        only): ``(ν_i, a_i, held_i)`` and, with an input delay (case J), the
+        delayed actuator values.
+
+    With a sampled-data controller (spec §14) ``states[i]`` and ``held[i]``
+    at a sample are the values after the sample (what step i starts from).
     """
 
     states: np.ndarray
     held: np.ndarray
     guard: np.ndarray
     signals: dict | None = None
+    inputs: np.ndarray | None = None
 
 
 #: Environment variable with the default number of threads of :meth:`RK4Integrator.run_batch`.
@@ -483,8 +533,10 @@ class RK4Integrator:
         # spec §6 step projection (None: off, or a closed loop without a parameter column)
         self.projection = (getattr(closed_loop, "step_projection_parametric", None)
                            if self.parameter_size else None)
+        self._sampled_structure(closed_loop)
         self.step = rk4_step_sx(stage, closed_loop.held_update, self.state_size, self.dt, self.parameter_size,
-                                self.projection)
+                                self.projection, sample=self.sample_function, delay_steps=self.delay_steps,
+                                actuator_size=self.actuator_size)
         self.library = None
         self.compile_flags = None
         self.chunk_function = None
@@ -500,6 +552,27 @@ class RK4Integrator:
             self._build_vm(signals)
             self.backend = "casadi-vm"
 
+    def _sampled_structure(self, closed_loop) -> None:
+        """The sampled-data period (spec §14) and the input delay (case J) of the closed loop, if any."""
+        self.sample_steps = int(getattr(closed_loop, "sample_steps", 0) or 0)
+        self.delay_steps = int(getattr(closed_loop, "delay_steps", 0) or 0)
+        self.input_size = int(getattr(closed_loop, "input_size", 3))
+        self.actuator_size = int(getattr(closed_loop, "actuator_size", 0)) if self.delay_steps else 0
+        self.sample_function = closed_loop.sample_update_parametric if self.sample_steps else None
+        self.delay_initial = closed_loop.delay_initial_parametric if self.delay_steps else None
+        if (self.sample_steps or self.delay_steps) and not self.parameter_size:
+            raise ValueError("a sampled-data controller or an input delay needs a closed loop with a "
+                             "parameter column (stage_parametric)")
+        self._ring_size = 4 * self.delay_steps * self.actuator_size
+        self._points = bool(self.sample_steps or self.delay_steps)
+
+    def _initial_ring(self, s0, q) -> np.ndarray:
+        """Case J: the ring of delayed actuator values before t = τ (u(0) held), shape (ring size,)."""
+        if not self.delay_steps:
+            return np.zeros(0)
+        a0 = np.asarray(self.delay_initial(s0, q), float).reshape(-1)
+        return np.tile(a0, 4 * self.delay_steps)
+
     # -- the compiled backend ------------------------------------------------------------------
     def _build_compiled(self, stage, fused, signals, compiler, optimization_flags, cache):
         if fused is None and signals is not None:  # fuse the two Functions (shared subexpressions kept)
@@ -514,9 +587,16 @@ class RK4Integrator:
         funs = [_renamed(the_stage, "fzh_cl_stage"), _renamed(self.closed_loop.held_update, "fzh_cl_held")]
         if self.projection is not None:
             funs.append(_renamed(self.projection, "fzh_cl_project"))
+        if self.sample_function is not None:
+            funs.append(_renamed(self.sample_function, "fzh_cl_sample"))
+        if self.delay_initial is not None:
+            funs.append(_renamed(self.delay_initial, "fzh_cl_delay_init"))
         defines = {"FZH_NS": self.state_size, "FZH_NQ": self.parameter_size,
                    "FZH_NSIG": len(self._signal_names), "FZH_PROJECT_ON": int(self.projection is not None),
-                   "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_PROJECT": "fzh_cl_project"}
+                   "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_PROJECT": "fzh_cl_project",
+                   "FZH_NP": self.input_size, "FZH_SAMPLE_Q": self.sample_steps, "FZH_SAMPLE": "fzh_cl_sample",
+                   "FZH_DELAY_Q": self.delay_steps, "FZH_NA": self.actuator_size,
+                   "FZH_DELAY_INIT": "fzh_cl_delay_init"}
         with _LOCK:
             self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
                                                         directory=cache)
@@ -525,15 +605,17 @@ class RK4Integrator:
     # -- the virtual-machine backend -----------------------------------------------------------
     def _build_vm(self, signals):
         base = self.step.mapaccum("rk4_fold", self.chunk)
-        acc0 = ca.MX.sym("acc0", self.state_size + 1)
+        acc0 = ca.MX.sym("acc0", self.state_size + 1 + self._ring_size)
         T = ca.MX.sym("T", 1, self.chunk)
         NU = ca.MX.sym("NU", 1, self.chunk)
         A = ca.MX.sym("A", 1, self.chunk)
+        F = [ca.MX.sym("F", 1, self.chunk)] if self.sample_steps else []  # 1 at a sample step
         Q = [ca.MX.sym("q", self.parameter_size)] if self.parameter_size else []
-        ACC, GUARD = base(acc0, T, NU, A, *Q)  # q (one column) is repeated over the chunk
-        self.chunk_function = ca.Function("rk4_chunk", [acc0, T, NU, A, *Q], [ACC, GUARD],
-                                          ["acc0", "t", "nu", "arrival"] + (["q"] if Q else []),
-                                          ["acc", "guard"])
+        outs = base(acc0, T, NU, A, *F, *Q)  # q (one column) is repeated over the chunk
+        self.chunk_function = ca.Function("rk4_chunk", [acc0, T, NU, A, *F, *Q], list(outs),
+                                          ["acc0", "t", "nu", "arrival"] + (["sample"] if F else [])
+                                          + (["q"] if Q else []),
+                                          ["acc", "guard"] + (["point"] if self._points else []))
         self._vm_signals = None
         if signals is not None:
             mapped = signals.map(self.chunk)
@@ -586,8 +668,9 @@ class RK4Integrator:
         ----------
         t : ndarray, shape (N,)
         states : ndarray, shape (N, state_size)
-        p : ndarray, shape (N, 3)
-            ``(ν, arrival, held)`` per point.
+        p : ndarray, shape (N, input_size)
+            ``(ν, arrival, held)`` per point (and the delayed actuator values
+            with an input delay, case J: :attr:`Trajectory.inputs`).
         parameters : ndarray, shape (parameter_size,), optional
             The parameter column ``q`` (default: the closed loop's own design).
 
@@ -600,7 +683,7 @@ class RK4Integrator:
         q = self._parameters(parameters)
         t = np.ascontiguousarray(t, float).reshape(-1)
         states = np.ascontiguousarray(states, float).reshape(t.size, self.state_size)
-        p = np.ascontiguousarray(p, float).reshape(t.size, 3)
+        p = np.ascontiguousarray(p, float).reshape(t.size, self.input_size)
         if self.backend == "compiled":
             out = np.empty((len(self._signal_names), t.size))  # one contiguous row per signal
             status = self._lib.fzh_stage_points(t.size, _ptr(t), _ptr(states), _ptr(p),
@@ -661,8 +744,7 @@ class RK4Integrator:
             traj = self._run_vm(s0, float(t0), N, noise, arrival, float(held0), float(bound), q)
             if signals:
                 t = t0 + self.dt * np.arange(N + 1)
-                p = np.column_stack([noise[:N + 1], arrival[:N + 1], traj.held])
-                traj.signals = self.evaluate_signals(t, traj.states, p, parameters=q)
+                traj.signals = self.evaluate_signals(t, traj.states, traj.inputs, parameters=q)
         return traj
 
     def run_batch(self, s0, t0: float, steps: int, noise, arrival, held0, *, bound: float, parameters=None,
@@ -797,8 +879,7 @@ class RK4Integrator:
             if diverged is not None:
                 out.record(r, diverged)
             if names:
-                p = np.column_stack([nu[r, :end], ar[r, :end], traj.held[:end]])
-                values = self.evaluate_signals(t[:end], traj.states[:end], p, parameters=q[r])
+                values = self.evaluate_signals(t[:end], traj.states[:end], traj.inputs[:end], parameters=q[r])
                 for j, name in enumerate(names):
                     block[j, r, :end] = values[name]
                 block[:, r, end:] = np.nan
@@ -809,8 +890,9 @@ class RK4Integrator:
         held = np.empty(N + 1)
         guard = np.empty(N)
         sig = np.empty((len(self._signal_names), N + 1)) if signals else None  # a row per signal
-        nu = np.ascontiguousarray(noise[:N + 1])  # entry N is read only for the signals
-        ar = np.ascontiguousarray(arrival[:N + 1])
+        # entry N is read only for the signals and a sample at t_N (ν = 0, arrived when not given)
+        nu = np.ascontiguousarray(noise[:N + 1] if noise.size > N else np.append(noise[:N], 0.0))
+        ar = np.ascontiguousarray(arrival[:N + 1] if arrival.size > N else np.append(arrival[:N], 1.0))
         stop = ctypes.c_longlong(-1)
         status = self._lib.fzh_rk4_run(N, t0, self.dt, _ptr(np.ascontiguousarray(s0)), held0, _ptr(nu), _ptr(ar),
                                        _ptr(q) if q.size else None, bound, _ptr(states), _ptr(held),
@@ -833,7 +915,10 @@ class RK4Integrator:
         return traj
 
     def _vm_steps(self, s0, t0, N, noise, arrival, held0, bound, q) -> tuple:
-        """``(trajectory, None)``, or at a divergence ``(trajectory up to its chunk, SimulationDiverged)``."""
+        """``(trajectory, None)``, or at a divergence ``(trajectory up to its chunk, SimulationDiverged)``.
+
+        The trajectory carries :attr:`Trajectory.inputs`, the p of each grid point's signals.
+        """
         ns = self.state_size
         L = self.chunk
         total = -(-N // L) * L
@@ -845,40 +930,76 @@ class RK4Integrator:
         states = np.empty((N + 1, ns))
         held = np.empty(N + 1)
         guard = np.empty(N)
-        acc = np.empty(ns + 1)
+        inputs = np.zeros((N + 1, self.input_size))
+        inputs[:, 0] = noise[:N + 1] if len(noise) > N else np.append(noise[:N], 0.0)
+        inputs[:, 1] = arrival[:N + 1] if len(arrival) > N else np.append(arrival[:N], 1.0)
+        acc = np.empty(ns + 1 + self._ring_size)
         acc[:ns] = s0
         acc[ns] = held0
+        acc[ns + 1:] = self._initial_ring(s0, q)
         states[0] = acc[:ns]
         held[0] = acc[ns]
-        # zero-copy evaluation: CasADi reads and writes these arrays in place
-        # (column-major (ns+1) x L result == row-major (L, ns+1) array)
-        t_in, nu_in, ar_in = np.empty(L), np.empty(L), np.empty(L)
-        out = np.empty((L, ns + 1))
-        gd = np.empty(L)
-        buf, evaluate = self.chunk_function.buffer()
-        for i, arr in enumerate((acc, t_in, nu_in, ar_in) + ((q,) if q.size else ())):
-            buf.set_arg(i, memoryview(arr))
-        buf.set_res(0, memoryview(out))
-        buf.set_res(1, memoryview(gd))
+        # buf must outlive every evaluate() call (it owns the argument and result pointers)
+        buf, evaluate, (t_in, nu_in, ar_in, *flag_in), (out, gd, *point) = self._vm_buffers(acc, q)
         for c in range(total // L):
             lo = c * L
             valid = min(L, N - lo)
             t_in[:] = tgrid[lo:lo + L]
             nu_in[:] = nu[lo:lo + L]
             ar_in[:] = ar[lo:lo + L]
+            if flag_in:
+                flag_in[0][:] = (np.arange(lo, lo + L) % self.sample_steps) == 0
             evaluate()
             block = out[:valid, :ns]
             bad = _out_of_bounds(block, bound)
             gbad = ~(gd[:valid] > 0)
             states[lo + 1:lo + 1 + valid] = block
             held[lo + 1:lo + 1 + valid] = out[:valid, ns]
+            if point:  # the state and inputs each step starts from (after its sample)
+                states[lo:lo + valid] = point[0][:valid, :ns]
+                held[lo:lo + valid] = point[0][:valid, ns]
+                inputs[lo:lo + valid, 3:] = point[0][:valid, ns + 1:]
             guard[lo:lo + valid] = gd[:valid]
             if bad.any() or gbad.any():
                 end = lo + 1 + valid
-                return (Trajectory(states[:end], held[:end], guard[:end - 1]),
+                inputs[:end, 2] = held[:end]
+                return (Trajectory(states[:end], held[:end], guard[:end - 1], inputs=inputs[:end]),
                         self._divergence(block.T, bad.T, gd[:valid], gbad, lo, t0, bound))
             acc[:] = out[valid - 1]
-        return Trajectory(states, held, guard), None
+        self._last_point(acc, states, held, inputs, t0, N, q)
+        inputs[:, 2] = held
+        return Trajectory(states, held, guard, inputs=inputs), None
+
+    def _vm_buffers(self, acc, q) -> tuple:
+        """``(buffer, evaluate, inputs, outputs)`` of the chunk Function on arrays it reads and writes in place.
+
+        Zero-copy: a column-major (rows × L) result is the row-major (L, rows) array.  Inputs
+        ``(t, ν, arrival[, sample flag])`` of shape (L,), outputs ``(acc (L, len(acc)), guard (L,)
+        [, point (L, ns + 1 + delayed)])``; ``acc`` and ``q`` are read as given.  Keep ``buffer``
+        alive while calling ``evaluate``.
+        """
+        L, ns = self.chunk, self.state_size
+        ins = [np.empty(L) for _ in range(4 if self.sample_steps else 3)]
+        outs = [np.empty((L, acc.size)), np.empty(L)]
+        if self._points:
+            outs.append(np.empty((L, ns + 1 + self.input_size - 3)))
+        buf, evaluate = self.chunk_function.buffer()
+        for i, arr in enumerate([acc, *ins] + ([q] if q.size else [])):
+            buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate(outs):
+            buf.set_res(i, memoryview(arr))
+        return buf, evaluate, ins, outs
+
+    def _last_point(self, acc, states, held, inputs, t0, N, q) -> None:
+        """The sample at t_N (when N is a sample step) and the delayed actuator values of its signals."""
+        ns = self.state_size
+        delayed = acc[ns + 1:ns + 1 + self.actuator_size] if self.delay_steps else np.zeros(0)
+        inputs[N, 3:] = delayed
+        if self.sample_steps and N % self.sample_steps == 0:
+            p = np.concatenate([inputs[N, :2], [held[N]], delayed])
+            s_new, h_new = self.sample_function(t0 + self.dt * N, states[N], p, q)
+            states[N] = np.asarray(s_new, float).reshape(-1)
+            held[N] = float(h_new)
 
     def _divergence(self, block, bad, gd, gbad, lo, t0, bound) -> SimulationDiverged:
         """The :class:`SimulationDiverged` of the first offending step of ``block`` (columns = steps from ``lo``)."""

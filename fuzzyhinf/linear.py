@@ -216,7 +216,7 @@ def error_loop_matrix(A1, A2, K0, P0, lam, form: str, compensation: bool = True)
         Realisable observer gain.
     P0 : ndarray, shape (n, n)
     lam : float
-        H∞ attenuation parameter λ > 0.
+        H∞ attenuation parameter λ > 0 (``math.inf``: no u_h term, as for the competitor).
     form : {"error", "model"}
         Observer form of the design.
     compensation : bool

@@ -32,6 +32,14 @@ must return scalar SX expressions built from CasADi operations (``ca.sin``,
 ``ca.cos``, ``ca.exp``, ``**``, ``ca.if_else``, ...); ``g`` must be positive on
 the operating set (spec §1).
 
+Plants written in the design file
+---------------------------------
+``"plant": {"model": "expression", "f": "...", "g": "...", "params": {...}}``
+needs no Python: :func:`expression_plant` parses the two texts
+(:mod:`fuzzyhinf.expression`, no ``eval``) and registers the plant under
+``"expression:<hash>"``; the design loader calls it and checks g > 0 on the
+fuzzy universes (docs/design-files.md).
+
 Plant parameters are run-time values
 ------------------------------------
 The closed loop calls the factory a second time with CasADi SX symbols in
@@ -57,10 +65,11 @@ from typing import Callable, Mapping
 import casadi as ca
 import numpy as np
 
-from .design import DesignError
+from .errors import DesignError
 
 __all__ = ["Plant", "register_plant", "get_plant", "known_plants", "plant_defaults",
-           "plant_values", "accepts_symbols", "symbolic_plant", "trolley", "third_order"]
+           "plant_values", "accepts_symbols", "symbolic_plant", "trolley", "third_order", "rate_actuator",
+           "expression_plant", "EXPRESSION_PREFIX"]
 
 
 @dataclass(frozen=True)
@@ -146,8 +155,9 @@ def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mappin
 
 
 def known_plants() -> list[str]:
-    """Names of the registered plants, sorted."""
-    return sorted(_REGISTRY)
+    """Names of the registered plants, sorted (without the plants written in design files,
+    ``"expression:<hash>"``, :func:`expression_plant`)."""
+    return sorted(k for k in _REGISTRY if not k.startswith(EXPRESSION_PREFIX))
 
 
 def plant_defaults(name: str) -> dict:
@@ -159,7 +169,8 @@ def _lookup(name: str):
     if name not in _REGISTRY:
         raise DesignError("plant.model", name,
                           "a registered plant model: " + ", ".join(repr(k) for k in known_plants())
-                          + " (or register one with fuzzyhinf.plants.register_plant)")
+                          + " (or register one with fuzzyhinf.plants.register_plant), or 'expression' "
+                          "with plant.f and plant.g written in the file")
     return _REGISTRY[name]
 
 
@@ -333,5 +344,109 @@ def third_order(params: Mapping | None = None) -> Plant:
     )
 
 
+RATE_ACTUATOR_DEFAULTS = {"a1": 4.0, "a2": 1.2, "s": 0.5, "b0": 2.0, "b1": 0.5, "c": 0.4,
+                          "g0": 0.8, "g1": 0.4}
+
+
+def rate_actuator(params: Mapping | None = None) -> Plant:
+    """The rate-dependent actuator stage of spec §10.3, n = 2, m = 2.
+
+    ``x2' = −a1 x1 − a2 x2 + s sin(x1) + (b0 + b1 tanh(u')) u + c u'
+    + (g0 + g1 / (1 + u²)) u'' + d``: f is nonaffine in u and u' (through
+    ``tanh(u') u``) and g depends on u, so the fuzzy inputs are
+    ``(x̂1, x̂2, u, u')`` and the control is ``v = u''``.
+
+    Parameters (defaults, dimensionless): ``a1 = 4`` stiffness, ``a2 = 1.2``
+    damping, ``s = 0.5`` weight of ``sin(x1)``, ``b0 = 2`` static input gain,
+    ``b1 = 0.5`` its rate-dependent part (``tanh(u')``), ``c = 0.4`` weight of
+    ``u'``, ``g0 = 0.8`` and ``g1 = 0.4`` in ``g(u) = g0 + g1/(1 + u²)``, which
+    lies between ``g0`` and ``g0 + g1`` (both must be > 0: g > 0 for every u,
+    spec §1).
+    """
+    p = dict(RATE_ACTUATOR_DEFAULTS)
+    p.update(params or {})
+    _require_positive(p, ("g0",), "g = g0 + g1/(1 + u²) tends to g0 for large |u| and must be > 0, spec §1")
+    if isinstance(p["g0"], Real) and isinstance(p["g1"], Real) and not p["g0"] + p["g1"] > 0:
+        raise DesignError("plant.params.g1", p["g1"], "g0 + g1 > 0 (g(u = 0) = g0 + g1 must be > 0, spec §1)")
+    return Plant(
+        name="rate_actuator", n=2, m=2, params=p,
+        f=lambda x, ub: (-p["a1"] * x[0] - p["a2"] * x[1] + p["s"] * ca.sin(x[0])
+                         + (p["b0"] + p["b1"] * ca.tanh(ub[1])) * ub[0] + p["c"] * ub[1]),
+        g=lambda x, ub: p["g0"] + p["g1"] / (1 + ub[0] ** 2),
+    )
+
+
+# --- plants written in the design file ("model": "expression") -------------
+
+#: Registry names of the expression plants start with this (the rest is a hash of f, g, n, m
+#: and the parameter names, so designs that write the same plant share one entry).
+EXPRESSION_PREFIX = "expression:"
+
+
+def expression_plant(f: str, g: str, n: int, m: int, params: Mapping) -> tuple[str, Plant]:
+    """Register (once) and build a plant written as expressions (``plant.model = "expression"``).
+
+    ``x_n' = f + g u^(m) + d`` with ``f`` and ``g`` texts in the grammar of
+    :mod:`fuzzyhinf.expression` over ``x1..xn``, ``u, du, ..., d{m-1}u`` and
+    the names of ``params``.  The plant is registered under
+    ``"expression:<hash>"`` with ``params`` as its defaults (the parameter
+    order is that of the design), so its parameters are run-time entries
+    ``plant.<name>`` of the closed loop's ``q`` like those of the built-in
+    plants (the expressions are CasADi operations, so
+    :func:`accepts_symbols` holds).
+
+    Returns
+    -------
+    name : str
+        The registry name (the design's ``plant_model``).
+    plant : Plant
+        Built with the numbers of ``params``.
+
+    Raises
+    ------
+    DesignError
+        ``plant.f`` / ``plant.g`` with the column of a syntax error, an
+        unknown name or a wrong arity; ``plant.params.<name>`` for a name
+        that reads as a signal or a function.
+    """
+    import hashlib
+    import json
+
+    from . import expression as ex
+
+    for key in params:
+        ex.check_parameter_name(key, f"plant.params.{key}")
+    names = ex.variable_names(n, m) + tuple(params)
+    trees = (ex.parse_expression(f, "plant.f", names), ex.parse_expression(g, "plant.g", names))
+    digest = hashlib.sha256(json.dumps([f, g, n, m, list(params)]).encode()).hexdigest()[:16]
+    name = EXPRESSION_PREFIX + digest
+    if name not in _REGISTRY:
+        register_plant(name, _expression_factory(name, f, g, n, m, trees),
+                       {k: float(v) for k, v in params.items()})
+    return name, get_plant(name, params)
+
+
+def _expression_factory(name: str, f: str, g: str, n: int, m: int, trees) -> Callable:
+    """``factory(params) -> Plant`` of an expression plant (trees parsed once)."""
+    from . import expression as ex
+
+    signals = ex.variable_names(n, m)
+
+    def factory(params):
+        p = dict(params)
+
+        def env(x, ub):
+            values = dict(zip(signals, [x[i] for i in range(n)] + [ub[j] for j in range(m)]))
+            values.update(p)
+            return values
+
+        return Plant(name=name, n=n, m=m, params=p,
+                     f=lambda x, ub: ex.to_casadi(trees[0], env(x, ub), "plant.f", f),
+                     g=lambda x, ub: ex.to_casadi(trees[1], env(x, ub), "plant.g", g))
+
+    return factory
+
+
 register_plant("trolley", trolley, TROLLEY_DEFAULTS)
 register_plant("third_order", third_order, THIRD_ORDER_DEFAULTS)
+register_plant("rate_actuator", rate_actuator, RATE_ACTUATOR_DEFAULTS)

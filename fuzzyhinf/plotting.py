@@ -24,14 +24,14 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["PLANT_BASE_UNITS", "signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
-           "input_plot", "estimate_plot", "run_figures", "save_figure", "figure_png", "new_figure"]
+           "input_plot", "actuator_name", "estimate_plot", "run_figures", "save_figure", "figure_png", "new_figure"]
 
 #: Units of the output ``y`` and of the input ``u`` of the shipped plants
 #: (``""`` = dimensionless).  The trolley is Ogata's spring–mass–damper: y is
 #: the mass position and u the cart position, both in metres; the
 #: third-order stand-in of spec §10 is dimensionless.  Other plants are
 #: labelled in arbitrary units, "a.u.".
-PLANT_BASE_UNITS = {"trolley": ("m", "m"), "third_order": ("", "")}
+PLANT_BASE_UNITS = {"trolley": ("m", "m"), "third_order": ("", ""), "rate_actuator": ("", "")}
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 
@@ -265,15 +265,36 @@ def observer_plot(result, units: dict | None = None, title: str | None = None):
     return fig
 
 
+def actuator_name(case, math: bool = False) -> str:
+    """The actuator output of a case label, in the blocks' order (play, dead-zone, saturation, delay).
+
+    ``"D(u)"`` (F), ``"sat(u)"`` (H), ``"w"`` (I, the play operator's
+    output), ``"u(t−τ)"`` (J), ``"sat(D(w))"`` (F+H+I) ...; ``"D(u)"`` when
+    the label names none of them.  ``math=True`` gives Matplotlib mathtext
+    (without the ``$``).
+    """
+    letters = set(str(case or "").replace("+", "").upper())
+    name = "w" if "I" in letters else "u"
+    if "F" in letters:
+        name = f"D({name})"
+    if "H" in letters:
+        name = (r"\mathrm{sat}" if math else "sat") + f"({name})"
+    if "J" in letters:
+        name += r"(t-\tau)" if math else "(t−τ)"
+    return "D(u)" if name == "u" else name
+
+
 def input_plot(result, units: dict | None = None, title: str | None = None):
-    """Controller input ``u`` (and ``u^(j)``), the actuator output ``D(u)`` when it differs, and ``v = u^(m)``."""
+    """Controller input ``u`` (and ``u^(j)``), the actuator output (``D(u)``, ``sat(u)``, the play's w:
+    :func:`actuator_name`) when it differs, and ``v = u^(m)``."""
     units = _units_for(result, units)
     m = result.u.shape[1]
     fig, axes = _grid(1 + m, 1, 2.2, sharex=True)
     u_plant = result.signals.get("u_plant")
     axes[0, 0].plot(result.t, result.u[:, 0], label=r"$u$ (controller)")
     if u_plant is not None and not np.allclose(u_plant, result.u[:, 0]):
-        axes[0, 0].plot(result.t, u_plant, "--", label=r"$D(u)$ (actuator output)")
+        label = f"${actuator_name(getattr(result, 'case', None), math=True)}$ (actuator output)"
+        axes[0, 0].plot(result.t, u_plant, "--", label=label)
     axes[0, 0].legend(fontsize=8)
     axes[0, 0].set_ylabel(f"u ({units['ubar'][0]})")
     for j in range(1, m):

@@ -22,7 +22,8 @@ import numpy as np
 from .design import Design, to_json_number
 from .files import atomic_write_bytes, atomic_write_text
 
-__all__ = ["write_report", "ReportFiles", "ReportDocument", "estimate_motion", "estimate_note", "HARDLY_MOVES"]
+__all__ = ["write_report", "ReportFiles", "ReportDocument", "estimate_motion", "estimate_note", "HARDLY_MOVES",
+           "sample_time_sweep", "SWEEP_MULTIPLES", "DEGRADATION"]
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:960px;margin:2em auto;
@@ -197,7 +198,8 @@ _METRIC_HEAD = ["case", "MSE", "MSÊ", "MSẼ", "J1", "J2", "Ts (s)"]
 
 
 def _captions(result) -> dict:
-    """Figure captions of a run, naming the d(t) and D(u) panels when the run has them."""
+    """Figure captions of a run, naming the d(t) and actuator-output panels when the run has them."""
+    from .plotting import actuator_name
     d, u_plant = result.signals.get("d"), result.signals.get("u_plant")
     disturbed = d is not None and bool(np.any(np.asarray(d) != 0))
     dead_zone = u_plant is not None and not np.allclose(u_plant, result.u[:, 0])
@@ -205,7 +207,8 @@ def _captions(result) -> dict:
     return {"tracking": "output y and reference y_d" + (" over the run and over the first 0.2 s" if zoomed else "")
                         + ("; below, the disturbance d(t)" if disturbed else ""),
             "observer": "observer states x̂ against x",
-            "inputs": "controller input u" + (", the actuator output D(u)" if dead_zone else "") + " and u^(m)",
+            "inputs": "controller input u" + (f", the actuator output {actuator_name(result.case)}" if dead_zone
+                                              else "") + " and u^(m)",
             "estimates": "f̂ against f and ĝ against g along the trajectory"}
 
 
@@ -336,17 +339,143 @@ def _case_section(figures: _Figures, design: Design, case: str, seed: int, optio
     return row
 
 
+#: Sample periods of the report's sweep (spec §14), as multiples of the design's dt.
+SWEEP_MULTIPLES = (1, 2, 5, 10, 20, 50)
+#: Relative MSE increase against continuous control beyond which tracking counts as degraded.
+DEGRADATION = 0.10
+
+
+def sample_time_sweep(design: Design, case: str = "A", seed: int = 0, multiples=SWEEP_MULTIPLES,
+                      **simulate_options) -> list:
+    """Simulate continuous control and the sampled-data controller at several sample times (spec §14).
+
+    Parameters
+    ----------
+    design : Design
+    case : str, default "A"
+    seed : int, default 0
+    multiples : sequence of int, default :data:`SWEEP_MULTIPLES`
+        Sample times ``T_s = q · dt``.
+    **simulate_options
+        Passed to :func:`fuzzyhinf.simulate` (``T``, ``compile`` ...).
+
+    Returns
+    -------
+    list of dict
+        The continuous run first (``"sample_time": None``), then one per q:
+        ``sample_time`` (s), ``multiple`` (q), ``MSE``, ``J2``, ``Ts`` (s or
+        None), ``diverged`` (bool; the metrics None), ``degraded`` (MSE more
+        than :data:`DEGRADATION` above the continuous run's, or diverged).
+    """
+    from .simulation import SimulationDiverged, simulate
+
+    def run(q):
+        row = {"sample_time": None if q is None else q * design.dt, "multiple": q}
+        try:
+            r = simulate(design, case, seed=seed, sample_time=row["sample_time"], **simulate_options)
+        except SimulationDiverged:
+            return dict(row, MSE=None, J2=None, Ts=None, diverged=True)
+        return dict(row, MSE=r.MSE, J2=r.J2, Ts=r.Ts, diverged=False)
+
+    rows = [run(None)]
+    base = rows[0]["MSE"]
+    for q in multiples:
+        row = run(int(q))
+        row["degraded"] = row["diverged"] or (base is not None and row["MSE"] > (1 + DEGRADATION) * base)
+        rows.append(row)
+    rows[0]["degraded"] = False
+    return rows
+
+
+def sweep_table(rows: list) -> tuple:
+    """The rows of :func:`sample_time_sweep` as a table and the verdict sentence.
+
+    Returns
+    -------
+    header : list of str
+    table : list of list of str
+        One row per run: T_s, MSE, J2, Ts, degraded.
+    verdict : str
+        Up to which T_s tracking stays within :data:`DEGRADATION` of continuous control.
+    """
+    table = []
+    for r in rows:
+        ts = "continuous" if r["sample_time"] is None else f"{r['sample_time']:.4g} ({r['multiple']}·dt)"
+        if r["diverged"]:
+            table.append([ts, "diverged", "", "", "yes"])
+            continue
+        settle = "not settled" if r["Ts"] is None else f"{r['Ts']:.4g}"
+        table.append([ts, f"{r['MSE']:.4g}", f"{r['J2']:.4g}", settle, "yes" if r["degraded"] else "no"])
+    pct = f"{DEGRADATION * 100:g} %"
+    first_bad = next((r["sample_time"] for r in rows[1:] if r["degraded"]), None)
+    good = [r["sample_time"] for r in rows[1:] if first_bad is None or r["sample_time"] < first_bad]
+    if first_bad is None:
+        verdict = (f"Tracking stays within {pct} of continuous control at every period tried "
+                   f"(up to {good[-1]:.4g} s).")
+    elif good:
+        verdict = (f"Tracking stays within {pct} of continuous control up to T_s = {good[-1]:.4g} s "
+                   f"and degrades from T_s = {first_bad:.4g} s on.")
+    else:
+        verdict = f"Tracking degrades by more than {pct} already at T_s = {first_bad:.4g} s."
+    return ["T_s (s)", "MSE", "J2", "Ts (s)", "degraded"], table, verdict
+
+
+def _sweep_figure(rows: list, design: Design, case: str):
+    """MSE, J2 and Ts against the sample time, continuous control dashed, the first degraded T_s marked."""
+    from .plotting import new_figure
+    fig = new_figure(6.0)
+    axes = fig.subplots(3, 1, sharex=True)
+    sampled = [r for r in rows[1:] if not r["diverged"]]
+    first_bad = next((r["sample_time"] for r in rows[1:] if r["degraded"]), None)
+    for ax, key, label in zip(axes, ("MSE", "J2", "Ts"), ("MSE", "J2", "Ts (s)")):
+        pts = [(r["sample_time"], r[key]) for r in sampled if r[key] is not None]
+        if pts:
+            ax.plot(*zip(*pts), "o-", label="sampled-data controller")
+        else:
+            ax.text(0.5, 0.5, "no sampled run settled" if key == "Ts" else "every sampled run diverged",
+                    transform=ax.transAxes, ha="center", va="center", color="gray")
+        if rows[0][key] is not None:
+            ax.axhline(rows[0][key], ls="--", color="gray", label="continuous")
+        if first_bad is not None:
+            ax.axvline(first_bad, color="red", ls=":", label=f"MSE > +{DEGRADATION:.0%}")
+        ax.set_xscale("log")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize="small")
+    axes[0].set_title(f"{design.name}, case {case}: metrics against the sample time")
+    axes[-1].set_xlabel("sample time T_s (s)")
+    return fig
+
+
+def _sweep_section(figures: _Figures, design: Design, case: str, seed: int, options: dict) -> None:
+    """The sample-time sweep (spec §14): a table and a figure; where tracking degrades by > 10 %."""
+    options = {k: v for k, v in options.items() if k != "sample_time"}
+    # every period is a structure of its own: the virtual machine (same numbers) spares a compile per period
+    options.setdefault("compile", False)
+    rows = sample_time_sweep(design, case, seed, **options)
+    doc = figures.doc
+    doc.h(2, "Sample time (spec §14)")
+    doc.p(f"Case {case}: continuous control against the sampled-data controller, which reads y_m and y_d with "
+          f"its derivatives every T_s and holds them and its v over the period (T_s = q·dt, dt = {design.dt:g} s). "
+          f"Degraded: MSE more than {DEGRADATION:.0%} above continuous control's, or diverged.")
+    header, table, verdict = sweep_table(rows)
+    doc.table(header, table)
+    doc.p(verdict)
+    figures.add("sample_time.png", _sweep_figure(rows, design, case), "Metrics against the sample time")
+
+
 def _progress_reporter(progress):
     if callable(progress):
         return progress
     if progress:
-        from .comparison import ProgressBar
+        from .progress import ProgressBar
         return ProgressBar()
     return None
 
 
 def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A",), seed: int = 0,
-                 *, progress: bool | Callable = True, **simulate_options) -> ReportFiles:
+                 *, progress: bool | Callable = True, sample_sweep: bool = False,
+                 **simulate_options) -> ReportFiles:
     """Check and simulate a design and write the report into ``out_dir``.
 
     Parameters
@@ -360,6 +489,10 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     progress : bool or callable, default True
         Print progress lines (elapsed time, estimate of the rest) on stderr
         before each run; or call ``progress(i, total, label)``; False: quiet.
+    sample_sweep : bool, default False
+        Add the sample-time section (:func:`sample_time_sweep` of the first
+        case: MSE, J2 and Ts against T_s = dt … 50·dt, where tracking
+        degrades by more than 10 % against continuous control).
     **simulate_options
         Passed to :func:`fuzzyhinf.simulate`.
 
@@ -393,6 +526,10 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     doc.table(_METRIC_HEAD, rows)
     doc.p(f"Seed {seed}. MSE = mean((y_d − y)²), MSÊ = mean(ê1²), MSẼ = mean(ẽ1²), J1 = ∫u² dt, "
           f"J2 = ∫(u^(m))² dt over the N+1 grid points; Ts: ±2 % band (spec §9).")
+    if sample_sweep and cases:
+        if report:
+            report(len(cases), len(cases), f"{design.name} sample-time sweep")
+        _sweep_section(figures, design, cases[0], seed, simulate_options)
     html_path = atomic_write_text(out / "report.html", doc.html(f"fuzzyhinf report: {design.name}"))
     md_path = atomic_write_text(out / "report.md", doc.markdown())
     return ReportFiles(html=html_path, markdown=md_path, figures=figures.paths, check_passed=check.passed,

@@ -10,6 +10,15 @@
  *   FZH_HELD    held update     (s, p) -> held'
  *   FZH_PROJECT_ON  1 when the step projection of spec §6 is applied after every step
  *   FZH_PROJECT step projection (s, q) -> s'                  (when FZH_PROJECT_ON)
+ *   FZH_NP      length of the step input p = (nu, arrival, held[, delayed actuator values])
+ *   FZH_SAMPLE_Q  RK4 steps per sample period of a sampled-data controller (spec §14; 0: continuous)
+ *   FZH_SAMPLE  sample update   (t, s, p, q) -> (s', held'), applied before every step k with
+ *               k % FZH_SAMPLE_Q == 0 (and at the last grid point when N % FZH_SAMPLE_Q == 0)
+ *   FZH_DELAY_Q input delay of case J in steps (0: none); the stage then has one more output,
+ *               the FZH_NA actuator values of the stage, and reads the values of the same stage
+ *               FZH_DELAY_Q steps earlier in p[3..] (a ring buffer of 4 FZH_DELAY_Q FZH_NA values)
+ *   FZH_NA      actuator values per stage (m + 1)
+ *   FZH_DELAY_INIT  (s, q) -> the actuator values the plant sees before t = tau (u(0) held)
  *
  * and the *_work size functions CasADi writes next to each of them.  Nothing
  * about the closed loop is written here: every right-hand side, signal and
@@ -23,6 +32,23 @@
 #include <stdlib.h>
 #include <string.h>
 
+#ifndef FZH_NP
+#define FZH_NP 3
+#endif
+#ifndef FZH_SAMPLE_Q
+#define FZH_SAMPLE_Q 0
+#endif
+#ifndef FZH_DELAY_Q
+#define FZH_DELAY_Q 0
+#endif
+#if FZH_DELAY_Q > 0
+#define FZH_RING (4 * FZH_DELAY_Q * FZH_NA)
+#else
+#undef FZH_NA
+#define FZH_NA 0
+#define FZH_RING 0
+#endif
+
 #define FZH_CAT(a, b) a##b
 #define FZH_XCAT(a, b) FZH_CAT(a, b)
 
@@ -33,6 +59,8 @@ typedef struct {
   casadi_real* w;
   casadi_real* v;   /* 7 x FZH_NS scratch vectors of the RK4 step */
   casadi_real* sig; /* FZH_NSIG signals of one point */
+  casadi_real* ring; /* FZH_RING actuator values of the last FZH_DELAY_Q steps (case J) */
+  casadi_real* act;  /* 4 x FZH_NA actuator values of the current step's stages */
 } fzh_mem;
 
 /* signal j of point k goes to out[j * stride + k] (one contiguous row per signal) */
@@ -48,6 +76,8 @@ static void fzh_free(fzh_mem* m) {
   free(m->w);
   free(m->v);
   free(m->sig);
+  free(m->ring);
+  free(m->act);
 }
 
 /* raise (na, nr, niw, nw) to the work sizes one generated function reports */
@@ -69,20 +99,30 @@ static int fzh_alloc(fzh_mem* m) {
 #if FZH_PROJECT_ON
   fzh_need(FZH_XCAT(FZH_PROJECT, _work), &na, &nr, &niw, &nw);
 #endif
+#if FZH_SAMPLE_Q > 0
+  fzh_need(FZH_XCAT(FZH_SAMPLE, _work), &na, &nr, &niw, &nw);
+#endif
+#if FZH_DELAY_Q > 0
+  fzh_need(FZH_XCAT(FZH_DELAY_INIT, _work), &na, &nr, &niw, &nw);
+#endif
   m->arg = (const casadi_real**)malloc((size_t)(na + 1) * sizeof(casadi_real*));
   m->res = (casadi_real**)malloc((size_t)(nr + 1) * sizeof(casadi_real*));
   m->iw = (casadi_int*)malloc((size_t)(niw + 1) * sizeof(casadi_int));
   m->w = (casadi_real*)malloc((size_t)(nw + 1) * sizeof(casadi_real));
   m->v = (casadi_real*)malloc((size_t)(7 * FZH_NS + 1) * sizeof(casadi_real));
   m->sig = (casadi_real*)malloc((size_t)(FZH_NSIG + 1) * sizeof(casadi_real));
-  if (m->arg && m->res && m->iw && m->w && m->v && m->sig) return 1;
+  m->ring = (casadi_real*)malloc((size_t)(FZH_RING + 1) * sizeof(casadi_real));
+  m->act = (casadi_real*)malloc((size_t)(4 * FZH_NA + 1) * sizeof(casadi_real));
+  if (m->arg && m->res && m->iw && m->w && m->v && m->sig && m->ring && m->act) return 1;
   fzh_free(m);
   return 0;
 }
 
-/* ds (and the guard, and the signals when sig != 0) at (t, s, p, q) */
+/* ds (and the guard, and the signals when sig != 0, and the actuator values when act != 0)
+ * at (t, s, p, q) */
 static int fzh_stage(fzh_mem* m, casadi_real t, const casadi_real* s, const casadi_real* p,
-                     const casadi_real* q, casadi_real* ds, casadi_real* guard, casadi_real* sig) {
+                     const casadi_real* q, casadi_real* ds, casadi_real* guard, casadi_real* sig,
+                     casadi_real* act) {
   m->arg[0] = &t;
   m->arg[1] = s;
   m->arg[2] = p;
@@ -98,7 +138,74 @@ static int fzh_stage(fzh_mem* m, casadi_real t, const casadi_real* s, const casa
 #else
   (void)sig;
 #endif
+#if FZH_DELAY_Q > 0
+  m->res[FZH_NSIG > 0 ? 3 : 2] = act;
+#else
+  (void)act;
+#endif
   return FZH_STAGE(m->arg, m->res, m->iw, m->w, 0);
+}
+
+/* p[3..] = the actuator values of stage j of step k - FZH_DELAY_Q (case J; nothing without a delay) */
+static void fzh_delayed(const fzh_mem* m, casadi_int k, int j, casadi_real* p) {
+#if FZH_DELAY_Q > 0
+  memcpy(p + 3, m->ring + (k % FZH_DELAY_Q) * 4 * FZH_NA + j * FZH_NA, FZH_NA * sizeof(casadi_real));
+#else
+  (void)m;
+  (void)k;
+  (void)j;
+  (void)p;
+#endif
+}
+
+/* case J: every ring entry = the actuator values of the initial state s0 held (u(0), zero derivatives) */
+static int fzh_delay_init(fzh_mem* m, const casadi_real* s0, const casadi_real* q) {
+#if FZH_DELAY_Q > 0
+  casadi_int i;
+  m->arg[0] = s0;
+  m->arg[1] = q;
+  m->res[0] = m->act;
+  if (FZH_DELAY_INIT(m->arg, m->res, m->iw, m->w, 0)) return -1;
+  for (i = 0; i < 4 * FZH_DELAY_Q; ++i) memcpy(m->ring + i * FZH_NA, m->act, FZH_NA * sizeof(casadi_real));
+#else
+  (void)m;
+  (void)s0;
+  (void)q;
+#endif
+  return 0;
+}
+
+/* Spec §14: at a sample (k % FZH_SAMPLE_Q == 0) the controller reads y_m, y_d and its derivatives
+ * and computes v_k; cur's held block and p[2] (the held measurement) are updated.  Returns 1 when
+ * step k is a sample, 0 when not (or without sampling), -1 when the generated function failed. */
+static int fzh_sample(fzh_mem* m, casadi_int k, casadi_real t, casadi_real* cur, casadi_real* p,
+                      const casadi_real* q) {
+#if FZH_SAMPLE_Q > 0
+  casadi_real* out = m->v + 4 * FZH_NS; /* tmp of the RK4 step, free here */
+  casadi_real held;
+  if (k % FZH_SAMPLE_Q != 0) return 0;
+  fzh_delayed(m, k, 0, p);
+  m->arg[0] = &t;
+  m->arg[1] = cur;
+  m->arg[2] = p;
+#if FZH_NQ > 0
+  m->arg[3] = q;
+#endif
+  m->res[0] = out;
+  m->res[1] = &held;
+  if (FZH_SAMPLE(m->arg, m->res, m->iw, m->w, 0)) return -1;
+  memcpy(cur, out, FZH_NS * sizeof(casadi_real));
+  p[2] = held;
+  return 1;
+#else
+  (void)m;
+  (void)k;
+  (void)t;
+  (void)cur;
+  (void)p;
+  (void)q;
+  return 0;
+#endif
 }
 
 /* One RK4 step at t from cur, which it overwrites with the step's result
@@ -107,33 +214,46 @@ static int fzh_stage(fzh_mem* m, casadi_real t, const casadi_real* s, const casa
  * point (from the first stage) go to sig.  *hnext is the held measurement after
  * the step, *guard the smallest guard met at the four stages.
  *
+ * With an input delay (FZH_DELAY_Q > 0) p[3..] is set, stage by stage, to the
+ * ring buffer's values of stage j of step k - FZH_DELAY_Q, which the step then
+ * replaces by its own; a sample of step k (fzh_sample) comes before the call.
+ *
  * This is the one RK4 step of the driver (fzh_rk4_run and fzh_rk4_batch both
  * call it): the operations of integrator.rk4_step_sx in the same order.
  * Returns 0, 1 when the result is non-finite or beyond limit or the guard is
  * not > 0, -1 when a generated function failed.
  */
-static int fzh_step(fzh_mem* m, casadi_real t, casadi_real dt, casadi_real* cur, const casadi_real* p,
-                    const casadi_real* q, casadi_real limit, casadi_real* sig, casadi_real* hnext,
-                    casadi_real* guard) {
+static int fzh_step(fzh_mem* m, casadi_int k, casadi_real t, casadi_real dt, casadi_real* cur,
+                    casadi_real* p, const casadi_real* q, casadi_real limit, casadi_real* sig,
+                    casadi_real* hnext, casadi_real* guard) {
   casadi_real *restrict k1 = m->v, *restrict k2 = k1 + FZH_NS, *restrict k3 = k2 + FZH_NS,
               *restrict k4 = k3 + FZH_NS, *restrict tmp = k4 + FZH_NS, *restrict acc = tmp + FZH_NS;
   casadi_real g1, g2, g3, g4;
   const casadi_real h2 = dt / 2, h6 = dt / 6;
   casadi_int i;
   int bad;
-  if (fzh_stage(m, t, cur, p, q, k1, &g1, sig)) return -1;
+  casadi_real* act = FZH_DELAY_Q > 0 ? m->act : 0;
+  fzh_delayed(m, k, 0, p);
+  if (fzh_stage(m, t, cur, p, q, k1, &g1, sig, act)) return -1;
   for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h2 * k1[i];
-  if (fzh_stage(m, h2 + t, tmp, p, q, k2, &g2, 0)) return -1;
+  fzh_delayed(m, k, 1, p);
+  if (fzh_stage(m, h2 + t, tmp, p, q, k2, &g2, 0, act ? act + FZH_NA : 0)) return -1;
   for (i = 0; i < FZH_NS; ++i) {
     acc[i] = k1[i] + 2. * k2[i];
     tmp[i] = cur[i] + h2 * k2[i];
   }
-  if (fzh_stage(m, h2 + t, tmp, p, q, k3, &g3, 0)) return -1;
+  fzh_delayed(m, k, 2, p);
+  if (fzh_stage(m, h2 + t, tmp, p, q, k3, &g3, 0, act ? act + 2 * FZH_NA : 0)) return -1;
   for (i = 0; i < FZH_NS; ++i) {
     acc[i] = acc[i] + 2. * k3[i];
     tmp[i] = cur[i] + dt * k3[i];
   }
-  if (fzh_stage(m, dt + t, tmp, p, q, k4, &g4, 0)) return -1;
+  fzh_delayed(m, k, 3, p);
+  if (fzh_stage(m, dt + t, tmp, p, q, k4, &g4, 0, act ? act + 3 * FZH_NA : 0)) return -1;
+#if FZH_DELAY_Q > 0
+  /* this step's stages replace those of step k - FZH_DELAY_Q, read above */
+  memcpy(m->ring + (k % FZH_DELAY_Q) * 4 * FZH_NA, m->act, 4 * FZH_NA * sizeof(casadi_real));
+#endif
   m->arg[0] = cur;
   m->arg[1] = p;
   m->res[0] = hnext;
@@ -163,7 +283,7 @@ static casadi_real fzh_limit(casadi_real bound) {
 /* RK4 over N steps from s0 at t0.
  *
  * nu, arrival : N entries (held over each step);  q : FZH_NQ entries
- * states      : (N+1) x FZH_NS, row k = s(t0 + k dt)  (row 0 = s0)
+ * states      : (N+1) x FZH_NS, row k = s(t0 + k dt)  (row 0 = s0; at a sample, the state after it)
  * held        : N+1 entries (held[0] = held0)
  * guard       : N entries, smallest guard met at the four stages of step k
  * signals     : FZH_NSIG x (N+1) or NULL, column k = signals at (t_k, s_k, p_k)
@@ -181,7 +301,7 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
                                      casadi_real* held, casadi_real* guard, casadi_real* signals,
                                      casadi_int* stop) {
   fzh_mem m;
-  casadi_real *cur, p[3], hnext;
+  casadi_real *cur, p[FZH_NP], hnext;
   const casadi_real limit = fzh_limit(bound);
   casadi_int k;
   int status = 0;
@@ -190,12 +310,20 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
   memcpy(cur, s0, FZH_NS * sizeof(casadi_real));
   memcpy(states, s0, FZH_NS * sizeof(casadi_real));
   held[0] = held0;
-  for (k = 0; k < N; ++k) {
-    int bad;
+  if (fzh_delay_init(&m, s0, q)) status = -1;
+  for (k = 0; k < N && status == 0; ++k) {
+    int bad, sampled;
     p[0] = nu[k];
     p[1] = arrival[k];
     p[2] = held[k];
-    bad = fzh_step(&m, t0 + dt * (casadi_real)k, dt, cur, p, q, limit, signals ? m.sig : 0, &hnext, guard + k);
+    sampled = fzh_sample(&m, k, t0 + dt * (casadi_real)k, cur, p, q);
+    if (sampled < 0) { status = -1; break; }
+    if (sampled) { /* row k is the state the step starts from, after the sample */
+      memcpy(states + k * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
+      held[k] = p[2];
+    }
+    bad = fzh_step(&m, k, t0 + dt * (casadi_real)k, dt, cur, p, q, limit, signals ? m.sig : 0, &hnext,
+                   guard + k);
     if (bad < 0) { status = -1; break; }
     if (signals) fzh_scatter(m.sig, signals, N + 1, k);
     memcpy(states + (k + 1) * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
@@ -206,17 +334,27 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
       break;
     }
   }
-#if FZH_NSIG > 0
-  if (status == 0 && signals) {
+  if (status == 0) { /* the last grid point: its sample, then its signals */
+    int sampled;
     p[0] = nu[N];
     p[1] = arrival[N];
     p[2] = held[N];
-    if (fzh_stage(&m, t0 + dt * (casadi_real)N, cur, p, q, m.v, &hnext /* unused guard */, m.sig))
-      status = -1;
-    else
-      fzh_scatter(m.sig, signals, N + 1, N);
-  }
+    sampled = fzh_sample(&m, N, t0 + dt * (casadi_real)N, cur, p, q);
+    if (sampled < 0) status = -1;
+    if (sampled > 0) {
+      memcpy(states + N * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
+      held[N] = p[2];
+    }
+#if FZH_NSIG > 0
+    fzh_delayed(&m, N, 0, p);
+    if (status == 0 && signals) {
+      if (fzh_stage(&m, t0 + dt * (casadi_real)N, cur, p, q, m.v, &hnext /* unused guard */, m.sig, m.act))
+        status = -1;
+      else
+        fzh_scatter(m.sig, signals, N + 1, N);
+    }
 #endif
+  }
   fzh_free(&m);
   return status;
 }
@@ -248,16 +386,19 @@ static void fzh_batch_one(fzh_mem* m, const fzh_batch_job* b, casadi_int r) {
   const casadi_int N = b->N, K = b->K;
   const casadi_real *nu = b->nu + r * (N + 1), *arrival = b->arrival + r * (N + 1),
                     *q = FZH_NQ > 0 ? b->q + r * FZH_NQ : 0;
-  casadi_real *cur = m->v + 6 * FZH_NS, p[3], held = b->held0[r], hnext, g = NAN;
+  casadi_real *cur = m->v + 6 * FZH_NS, p[FZH_NP], held = b->held0[r], hnext, g = NAN;
   casadi_int k = 0, nan_from;
   int status = 0;
   memcpy(cur, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
-  for (; k < N; ++k) {
+  if (fzh_delay_init(m, cur, q)) status = -1;
+  for (; k < N && status == 0; ++k) {
     int bad;
     p[0] = nu[k];
     p[1] = arrival[k];
     p[2] = held;
-    bad = fzh_step(m, b->t0 + b->dt * (casadi_real)k, b->dt, cur, p, q, b->limit, K ? m->sig : 0, &hnext, &g);
+    if (fzh_sample(m, k, b->t0 + b->dt * (casadi_real)k, cur, p, q) < 0) { status = -1; break; }
+    bad = fzh_step(m, k, b->t0 + b->dt * (casadi_real)k, b->dt, cur, p, q, b->limit, K ? m->sig : 0, &hnext,
+                   &g);
     if (bad < 0) { status = -1; break; }
     if (K) fzh_batch_put(b, r, k, m->sig);
     held = hnext;
@@ -268,15 +409,20 @@ static void fzh_batch_one(fzh_mem* m, const fzh_batch_job* b, casadi_int r) {
     }
   }
   nan_from = status == 1 ? k + 1 : k; /* the stop step's point is set, a failed step's is not */
-  if (status == 0 && K) {
+  if (status == 0) { /* the last grid point: its sample (as fzh_rk4_run), then its signals */
     p[0] = nu[N];
     p[1] = arrival[N];
     p[2] = held;
-    if (fzh_stage(m, b->t0 + b->dt * (casadi_real)N, cur, p, q, m->v, &hnext /* unused guard */, m->sig))
-      status = -1;
-    else
-      fzh_batch_put(b, r, N, m->sig);
-    nan_from = status == 0 ? N + 1 : N;
+    if (fzh_sample(m, N, b->t0 + b->dt * (casadi_real)N, cur, p, q) < 0) status = -1;
+    fzh_delayed(m, N, 0, p);
+    if (status == 0 && K) {
+      if (fzh_stage(m, b->t0 + b->dt * (casadi_real)N, cur, p, q, m->v, &hnext /* unused guard */, m->sig,
+                    m->act))
+        status = -1;
+      else
+        fzh_batch_put(b, r, N, m->sig);
+    }
+    if (K) nan_from = status == 0 ? N + 1 : N;
   }
   for (k = nan_from; K && k <= N; ++k) fzh_batch_put(b, r, k, 0);
   memcpy(b->final_state + r * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
@@ -376,7 +522,7 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t
 
 /* The stage outputs at N given points: ds (N x FZH_NS, or NULL), guard (N, or
  * NULL) and the signals (FZH_NSIG x N, one row per signal, or NULL); t (N), states (N x FZH_NS),
- * p (N x 3) row-major.  Returns 0, or -1 / -2 as fzh_rk4_run. */
+ * p (N x FZH_NP) row-major.  Returns 0, or -1 / -2 as fzh_rk4_run. */
 CASADI_SYMBOL_EXPORT int fzh_stage_points(casadi_int N, const casadi_real* t, const casadi_real* states,
                                           const casadi_real* p, const casadi_real* q, casadi_real* ds,
                                           casadi_real* guard, casadi_real* signals) {
@@ -386,8 +532,8 @@ CASADI_SYMBOL_EXPORT int fzh_stage_points(casadi_int N, const casadi_real* t, co
   int status = 0;
   if (!fzh_alloc(&m)) return -2;
   for (k = 0; k < N; ++k) {
-    if (fzh_stage(&m, t[k], states + k * FZH_NS, p + 3 * k, q, ds ? ds + k * FZH_NS : m.v,
-                  guard ? guard + k : &g_k, signals ? m.sig : 0)) {
+    if (fzh_stage(&m, t[k], states + k * FZH_NS, p + FZH_NP * k, q, ds ? ds + k * FZH_NS : m.v,
+                  guard ? guard + k : &g_k, signals ? m.sig : 0, m.act)) {
       status = -1;
       break;
     }

@@ -12,7 +12,20 @@ A :class:`Scenario` is a tuple of components, each one of
   (``on_loss="hold"``) or by 0 (``"zero"``);
 * :class:`DeadZone` (case F): the asymmetric actuator dead-zone ``D(u)``;
 * :class:`Sensitivity` (case G): every gain of the design lowered by a
-  factor (``fuzzyhinf.design.sensitivity_variant``).
+  factor (``fuzzyhinf.design.sensitivity_variant``);
+* :class:`Saturation` (case H): the actuator output clipped to
+  ``[u_min, u_max]``;
+* :class:`Backlash` (case I): a play operator of width 2h on the actuator,
+  its output w an extra state of the closed loop (the last entry of the
+  state column);
+* :class:`Delay` (case J): the plant sees the actuator output of τ = q·dt
+  ago, exactly (a ring buffer of the RK4 stage values in the integrator).
+
+Actuator blocks compose in one fixed order, whatever the letters' order:
+the controller's u passes the play operator (I) first, then the dead-zone
+(F), then the saturation (H): the plant sees ``sat(D(w))`` and the input
+derivatives multiplied by every block's slope (chain rule,
+:meth:`Scenario.actuator`).
 
 Random inputs are drawn once per run from ``numpy.random.default_rng(seed)``
 (noise first, then arrivals, always both, so composing cases never shifts
@@ -25,13 +38,13 @@ composes two scenarios.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Iterable, Sequence
 
 import casadi as ca
 import numpy as np
 
-from .design import Design, DesignError, sensitivity_variant
+from .design import Design, DesignError, sensitivity_variant, whole_steps
 
 __all__ = [
     "CASE_LETTERS",
@@ -41,15 +54,22 @@ __all__ = [
     "DataLoss",
     "DeadZone",
     "Sensitivity",
+    "Saturation",
+    "Backlash",
+    "Delay",
     "Scenario",
     "parse_case",
     "build_scenario",
     "noise_standard_deviation",
+    "backlash_half_width",
     "AMPLITUDE_SECTIONS",
     "RUN_TIME_FIELDS",
 ]
 
 #: Case letter -> (design ``cases`` section it reads, description).
+#: The paper's seven cases (spec §8 A–G), the default scenario set of comparisons and tuning.
+PAPER_CASES = ("A", "B", "C", "D", "E", "F", "G")
+
 CASE_LETTERS = {
     "A": (None, "ideal: no disturbance, noise, loss or dead-zone"),
     "B": ("sine_disturbance", "sinusoidal disturbance d(t) = a sin(ω t)"),
@@ -58,7 +78,16 @@ CASE_LETTERS = {
     "E": ("data_loss", "lossy measurement link (Bernoulli arrivals)"),
     "F": ("dead_zone", "asymmetric actuator dead-zone"),
     "G": ("sensitivity", "all gains, α and λ lowered by a factor"),
+    "H": ("saturation", "actuator saturation sat(u) = min(max(u, u_min), u_max)"),
+    "I": ("backlash", "actuator backlash: play operator of width 2h"),
+    "J": ("delay", "input delay: the plant sees the actuator output of tau seconds ago"),
 }
+
+#: Default input delay of case J in RK4 steps when the design has no ``cases.delay`` section (spec §8 J).
+DELAY_STEPS_DEFAULT = 10
+
+#: Default backlash half-width h as a fraction of the u universe's half-width (spec §8 I).
+BACKLASH_FRACTION = 0.05
 
 
 @dataclass(frozen=True)
@@ -160,6 +189,86 @@ class DeadZone:
 
 
 @dataclass(frozen=True)
+class Saturation:
+    """Actuator saturation (case H): ``sat(u) = min(max(u, u_min), u_max)``.
+
+    ``sat'(u) = 1`` on the closed interval ``[u_min, u_max]``, 0 outside; the
+    plant sees ``sat(u)`` in place of u in f and g and ``sat'(u) u^(k)`` in
+    place of the input derivatives (k = 1..m).  The controller does not know
+    it (no anti-windup).  Same unit as u.
+    """
+
+    u_min: float
+    u_max: float
+
+    def __post_init__(self):
+        if not self.u_min < self.u_max:
+            raise DesignError("cases.saturation.u_max", self.u_max, f"a bound u_max > u_min = {self.u_min}")
+
+    def output(self, u) -> ca.SX:
+        """``sat(u)`` as an SX expression."""
+        return ca.fmin(ca.fmax(u, self.u_min), self.u_max)
+
+    def slope(self, u) -> ca.SX:
+        """``sat'(u)``: 1 on ``[u_min, u_max]`` (closed), else 0."""
+        return ca.if_else(ca.logic_and(u >= self.u_min, u <= self.u_max), 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Backlash:
+    """Actuator backlash (case I): the play operator of width 2h.
+
+    ``w' = u'`` when ``u − w ≥ h`` and ``u' > 0`` or ``w − u ≥ h`` and
+    ``u' < 0``, else ``w' = 0``; ``w(0) = u(0)``.  w is an extra state of the
+    closed loop integrated by the same RK4; the plant sees w in place of u
+    and ``gate · u^(k)`` in place of the input derivatives (the rate gate of
+    :meth:`gate` multiplies every one, k = 1..m).  h in the unit of u.
+    """
+
+    h: float
+
+    def __post_init__(self):
+        if not self.h > 0:
+            raise DesignError("cases.backlash.h", self.h, "a half-width h > 0")
+
+    def gate(self, u, w, du) -> ca.SX:
+        """1 where the play moves w (``w' = du``), else 0; ``du = u'``."""
+        push = ca.logic_and(u - w >= self.h, du > 0)
+        pull = ca.logic_and(w - u >= self.h, du < 0)
+        return ca.if_else(ca.logic_or(push, pull), 1.0, 0.0)
+
+    def rate(self, u, w, du) -> ca.SX:
+        """``w'`` of the play operator, SX expression."""
+        return self.gate(u, w, du) * du
+
+
+@dataclass(frozen=True)
+class Delay:
+    """Input delay (case J): the plant sees the actuator output of ``steps`` RK4 steps ago.
+
+    ``τ = steps · dt``; stage j of step k sees the actuator values (u, its
+    derivatives, v, after the other actuator blocks) of stage j of step
+    k − steps, kept in a ring buffer by the integrator (exact, no Padé
+    approximation); before t = τ the plant sees the initial input held
+    (the actuator output of u(0) with zero derivatives).
+
+    Attributes
+    ----------
+    steps : int
+        q ≥ 1.
+    tau : float
+        ``q · dt``, s (informative).
+    """
+
+    steps: int
+    tau: float
+
+    def __post_init__(self):
+        if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
+            raise DesignError("cases.delay.tau", self.tau, "a delay of at least one step dt")
+
+
+@dataclass(frozen=True)
 class Sensitivity:
     """Case G: K, K0, γ, α and λ multiplied by ``factor`` (exactly, as written)."""
 
@@ -196,7 +305,8 @@ class Scenario:
     ----------
     components : tuple
         Any of the component classes of this module; at most one noise, one
-        data loss, one dead-zone and one sensitivity component.
+        data loss, one dead-zone, one sensitivity, one saturation and one
+        backlash component.
     letters : tuple of str
         The case letters it was built from (informative).
     """
@@ -205,7 +315,7 @@ class Scenario:
     letters: tuple = ("A",)
 
     def __post_init__(self):
-        for kind in (MeasurementNoise, DataLoss, DeadZone, Sensitivity):
+        for kind in (MeasurementNoise, DataLoss, DeadZone, Sensitivity, Saturation, Backlash, Delay):
             if sum(isinstance(c, kind) for c in self.components) > 1:
                 raise DesignError("case", self.label, f"at most one {kind.__name__} component")
 
@@ -241,6 +351,29 @@ class Scenario:
         return self._find(Sensitivity)
 
     @property
+    def saturation(self) -> Saturation | None:
+        return self._find(Saturation)
+
+    @property
+    def backlash(self) -> Backlash | None:
+        return self._find(Backlash)
+
+    @property
+    def delay(self) -> Delay | None:
+        return self._find(Delay)
+
+    @property
+    def delay_steps(self) -> int:
+        """The input delay in RK4 steps (case J), 0 without one."""
+        d = self.delay
+        return int(d.steps) if d is not None else 0
+
+    @property
+    def has_actuator(self) -> bool:
+        """Whether the plant sees anything else than the controller's ū (cases F, H, I)."""
+        return any(isinstance(c, (DeadZone, Saturation, Backlash)) for c in self.components)
+
+    @property
     def on_loss(self) -> str:
         """``"hold"`` or ``"zero"`` (``"hold"`` when there is no data loss)."""
         dl = self.data_loss
@@ -254,8 +387,14 @@ class Scenario:
                 d = d + c.expression(t)
         return d
 
-    def actuator(self, ubar, v):
+    def actuator(self, ubar, v, w=None):
         """What the plant sees of the controller's ``(ū, v)``.
+
+        The blocks in their fixed order: play operator (case I: its output
+        ``w`` in place of u, the rate gate times every derivative), dead-zone
+        (case F: ``D(·)``, ``D'(·)`` times every derivative), saturation
+        (case H: ``sat(·)``, ``sat'(·)`` times every derivative).  Without
+        any of them ``(ubar, v)`` are returned unchanged.
 
         Parameters
         ----------
@@ -263,21 +402,37 @@ class Scenario:
             ``(u, ..., u^(m−1))`` of the controller.
         v : SX scalar
             ``u^(m)``.
+        w : SX scalar, optional
+            The play operator's state (required with a backlash component).
 
         Returns
         -------
         ubar_plant : SX (m, 1)
-            ``(D(u), D'(u) u', ..., D'(u) u^(m−1))`` (``ubar`` without dead-zone).
+            The actuator output and its derivatives, e.g.
+            ``(D(u), D'(u) u', ..., D'(u) u^(m−1))`` for case F.
         v_plant : SX scalar
-            ``D'(u) v`` (``v`` without dead-zone).
+            Its m-th derivative, e.g. ``D'(u) v``.
         """
-        dz = self.dead_zone
-        if dz is None:
+        if not self.has_actuator:
             return ubar, v
-        u = ubar[0]
-        slope = dz.slope(u)
-        rows = [dz.output(u)] + [slope * ubar[k] for k in range(1, ubar.numel())]
-        return ca.vertcat(*rows), slope * v
+        a = ubar[0]
+        derivs = [ubar[k] for k in range(1, ubar.numel())] + [v]
+        bl = self.backlash
+        if bl is not None:
+            if w is None:
+                raise ValueError("a scenario with backlash needs the play operator's state w")
+            gate = bl.gate(a, w, derivs[0])
+            a, derivs = w, [gate * d for d in derivs]
+        for block in (self.dead_zone, self.saturation):
+            if block is not None:
+                slope = block.slope(a)
+                a, derivs = block.output(a), [slope * d for d in derivs]
+        return ca.vertcat(a, *derivs[:-1]), derivs[-1]
+
+    def backlash_rate(self, ubar, v, w) -> ca.SX:
+        """``w'`` of the play operator driven by the controller's u (``u' = ū_2``, or v when m = 1)."""
+        du = ubar[1] if ubar.numel() > 1 else v
+        return self.backlash.rate(ubar[0], w, du)
 
     def apply_to_design(self, design: Design) -> Design:
         """The design the run uses: the sensitivity variant for case G, else ``design``."""
@@ -305,16 +460,18 @@ class Scenario:
         arrival : ndarray of float, shape (N+1,)
             1.0 when step k's measurement arrives, 0.0 when it is lost.
         """
-        standard = rng.standard_normal(steps + 1)
-        uniform = rng.random(steps + 1)
-        nz = self.noise
-        sigma = noise_standard_deviation(nz.snr_db, yd) if nz is not None else 0.0
-        noise = sigma * standard
-        dl = self.data_loss
+        nz, dl = self.noise, self.data_loss
+        # The normal draws come first in the stream, then the uniform ones; a draw that no
+        # component uses is skipped only where no later draw depends on its place in the stream.
+        standard = rng.standard_normal(steps + 1) if (nz is not None or dl is not None) else None
+        if nz is None:
+            noise = np.zeros(steps + 1)
+        else:
+            noise = noise_standard_deviation(nz.snr_db, yd) * standard
         if dl is None:
             arrival = np.ones(steps + 1)
         else:
-            arrival = (uniform < dl.arrival_probability).astype(float)
+            arrival = (rng.random(steps + 1) < dl.arrival_probability).astype(float)
         return noise, arrival
 
     def key(self) -> tuple:
@@ -373,19 +530,26 @@ def parse_case(case: str | Iterable[str]) -> tuple:
         try:
             parts = [str(p).strip() for p in case]
         except TypeError:
-            raise DesignError("case", case, "a case letter A..G or a combination such as 'D+F'") from None
+            raise DesignError("case", case, f"a case letter {_letter_range()} or a combination such as 'D+F'") from None
     letters = []
     for p in parts:
         u = p.upper()
         if u not in CASE_LETTERS:
-            raise DesignError("case", case, "case letters A..G, alone or combined (e.g. 'D+F' or ['D', 'F'])")
+            raise DesignError("case", case,
+                              f"case letters {_letter_range()}, alone or combined (e.g. 'D+F' or ['D', 'F'])")
         if u not in letters:
             letters.append(u)
     if not letters:
-        raise DesignError("case", case, "case letters A..G, alone or combined (e.g. 'D+F' or ['D', 'F'])")
+        raise DesignError("case", case, f"case letters {_letter_range()}, alone or combined (e.g. 'D+F' or ['D', 'F'])")
     if len(letters) > 1 and "A" in letters:
         letters.remove("A")
     return tuple(sorted(letters))
+
+
+def _letter_range() -> str:
+    """``"A..J"`` (say): the first and last of :data:`CASE_LETTERS`."""
+    letters = sorted(CASE_LETTERS)
+    return f"{letters[0]}..{letters[-1]}"
 
 
 def _section(design: Design, name: str, letter: str) -> dict:
@@ -409,6 +573,34 @@ def _ratio(text: str) -> float:
         a, b = text.split("/", 1)
         return float(a) / float(b)
     return float(text)
+
+
+def backlash_half_width(design: Design) -> float:
+    """Case I's h: ``cases.backlash.h``, by default :data:`BACKLASH_FRACTION` × the half-width of
+    the u universe (``fuzzy.inputs[n]``, spec §8 I), in the unit of u.
+
+    Raises
+    ------
+    DesignError
+        ``cases.backlash.h`` when it is absent and the design has no u input (the competitor).
+    """
+    sec = (design.cases or {}).get("backlash", {})
+    if "h" in sec:
+        return _num(sec["h"], "cases.backlash.h")
+    if len(design.fuzzy_inputs) <= design.n:
+        raise DesignError("cases.backlash.h", None, "a backlash half-width h > 0 (the design has no u "
+                          "universe to take the default 0.05 × its half-width from)")
+    u = design.fuzzy_inputs[design.n]
+    return BACKLASH_FRACTION * (u.hi - u.lo) / 2.0
+
+
+def _delay(design: Design) -> Delay:
+    """Case J from ``cases.delay.tau`` (an integer multiple of dt), default :data:`DELAY_STEPS_DEFAULT` steps."""
+    sec = (design.cases or {}).get("delay", {})
+    if "tau" not in sec:
+        return Delay(DELAY_STEPS_DEFAULT, DELAY_STEPS_DEFAULT * design.dt)
+    steps = whole_steps(sec["tau"], design.dt, "cases.delay.tau", "an input delay")
+    return Delay(steps, steps * design.dt)
 
 
 def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str | None = None) -> Scenario:
@@ -436,6 +628,12 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
         name = CASE_LETTERS[letter][0]
         if name is None:
             continue
+        if letter == "I":
+            comps.append(Backlash(backlash_half_width(design)))
+            continue
+        if letter == "J":
+            comps.append(_delay(design))
+            continue
         sec = _section(design, name, letter)
         f = lambda key: _num(sec[key], f"cases.{name}.{key}")  # noqa: E731
         if letter == "B":
@@ -451,6 +649,8 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
         elif letter == "G":
             factor = sec["factor"]
             comps.append(Sensitivity(getattr(factor, "text", str(factor))))
+        elif letter == "H":
+            comps.append(Saturation(f("u_min"), f("u_max")))
     if on_loss is not None and not any(isinstance(c, DataLoss) for c in comps):
         pass  # nothing is lost, the option has no effect
     return Scenario(tuple(comps), letters)

@@ -16,7 +16,7 @@ import os
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -27,8 +27,8 @@ from .files import atomic_write_bytes
 from .integrator import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario
 
-__all__ = ["simulate", "build", "Result", "SimulationDiverged", "clear_build_cache", "cached_builds", "check_run_size", "run_memory",
-           "max_run_memory"]
+__all__ = ["simulate", "build", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
+           "cached_builds", "check_run_size", "run_memory", "max_run_memory"]
 
 #: Closed loops and integrators built in this process, most recently used last.
 _BUILD_CACHE: "OrderedDict[str, tuple]" = OrderedDict()
@@ -179,6 +179,9 @@ class Result:
         ``"compiled"`` or ``"casadi-vm"``.
     observer_form : str
     dt : float
+    sample_time : float or None
+        The sampled-data controller's period T_s (spec §14), s; None for
+        continuous control.
     """
 
     t: np.ndarray
@@ -208,6 +211,7 @@ class Result:
     observer_form: str
     dt: float
     signals: dict = field(default_factory=dict, repr=False)
+    sample_time: float | None = None
 
     ARRAYS = ("t", "y", "y_m", "yd", "x", "xhat", "u", "v", "fhat", "ghat", "f", "g",
               "theta_f", "theta_g")
@@ -222,7 +226,8 @@ class Result:
         out = {"design": self.design, "case": self.case, "seed": int(self.seed), "diverged": False}
         out.update(self.metrics())
         out.update({"settled": self.Ts is not None, "backend": self.backend,
-                    "observer_form": self.observer_form, "dt": self.dt, "T": float(self.t[-1]),
+                    "observer_form": self.observer_form, "dt": self.dt, "sample_time": self.sample_time,
+                    "T": float(self.t[-1]),
                     "steps": int(self.t.size - 1), "final_error": float(self.yd[-1] - self.y[-1])})
         return out
 
@@ -251,7 +256,8 @@ class Result:
 
         Arrays under the attribute names above, the metrics as 0-d arrays
         (``Ts`` NaN when not settled, plus ``settled``), and ``design``,
-        ``case``, ``seed``, ``backend``, ``observer_form`` as 0-d arrays.
+        ``case``, ``seed``, ``backend``, ``observer_form``, ``dt`` and
+        ``sample_time`` (NaN for continuous control) as 0-d arrays.
         """
         data = {k: getattr(self, k) for k in self.ARRAYS}
         for k, v in self.metrics().items():
@@ -261,6 +267,7 @@ class Result:
             data[k] = np.array(getattr(self, k))
         data["seed"] = np.array(self.seed)
         data["dt"] = np.array(self.dt)
+        data["sample_time"] = np.array(np.nan if self.sample_time is None else self.sample_time)
         bio = io.BytesIO()
         np.savez(bio, **data)
         return atomic_write_bytes(path, bio.getvalue())
@@ -270,7 +277,8 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
              T: float | None = None, dt: float | None = None, observer_form: str | None = None,
              compensation: bool | None = None, on_loss: str | None = None,
              divergence_bound: float | None = None, compile: bool | None = None,
-             chunk: int = 1000, cache=None) -> Result:
+             chunk: int = 1000, cache=None, sample_time: float | None = None,
+             parameters: Mapping[str, float] | None = None) -> Result:
     """Simulate a design under a case of spec §8 with fixed-step RK4.
 
     Parameters
@@ -302,6 +310,17 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     cache : path-like, optional
         Folder of compiled libraries (default
         :func:`fuzzyhinf.integrator.cache_dir`).
+    sample_time : float, optional
+        Run the sampled-data controller of spec §14 with this period T_s (s;
+        an integer multiple of dt), in place of the design's
+        ``simulation.sampling.period`` (default: the design's; absent =
+        continuous control).
+    parameters : mapping of str to float, optional
+        Entries of the run's parameter column ``q`` replaced by name
+        (:attr:`fuzzyhinf.closedloop.ClosedLoop.parameter_names`: ``"lambda"``,
+        ``"gamma[0]"``, ``"plant.m"`` ...), for studies that need a value no
+        design can hold, such as λ = ∞ (no u_h) in :mod:`fuzzyhinf.ablation`.
+        An unknown name is a DesignError.
 
     Returns
     -------
@@ -322,7 +341,7 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         design = load_design(design)
     seed = _seed(seed)
     design = _with_options(design, T=T, dt=dt, observer_form=observer_form, compensation=compensation,
-                           divergence_bound=divergence_bound)
+                           divergence_bound=divergence_bound, sample_time=sample_time)
     scenario = build_scenario(design, case, on_loss=on_loss)
     run_design = scenario.apply_to_design(design)
     check_run_size(run_design)
@@ -330,12 +349,25 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     N = run_design.steps
     t = run_design.dt * np.arange(N + 1)
     q = cl.parameter_values(run_design, scenario)  # everything of the run that is not structure
+    if parameters:
+        q = _replaced(q, cl.parameter_names, parameters)
     yd = cl.reference_grid(t, q)[0] if scenario.noise is not None else None  # for the noise power
     noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
     traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, float(run_design.x0[0]),
                      bound=run_design.divergence_bound, parameters=q, signals=True)
     traj.signals.update(noise=noise, arrival=arrival, held=traj.held)
     return _result(cl, integ, run_design, scenario, seed, t, traj)
+
+
+def _replaced(q: np.ndarray, names, parameters: Mapping[str, float]) -> np.ndarray:
+    """``q`` with the entries named in ``parameters`` replaced (simulate's ``parameters``)."""
+    q = q.copy()
+    names = list(names)
+    for name, value in parameters.items():
+        if name not in names:
+            raise DesignError("parameters", name, f"an entry of the parameter column: {', '.join(names)}")
+        q[names.index(name)] = float(value)
+    return q
 
 
 def _seed(seed) -> int:
@@ -351,7 +383,8 @@ def _seed(seed) -> int:
     return value
 
 
-def _with_options(design: Design, *, T, dt, observer_form, compensation, divergence_bound) -> Design:
+def _with_options(design: Design, *, T, dt, observer_form, compensation, divergence_bound,
+                  sample_time=None) -> Design:
     """The design with the options of :func:`simulate` that are given (validated again)."""
     changes: dict = {}
     sim = {}
@@ -361,6 +394,8 @@ def _with_options(design: Design, *, T, dt, observer_form, compensation, diverge
                 sim[key] = float(value)
             except (TypeError, ValueError):
                 raise DesignError(key, value, "a number") from None
+    if sample_time is not None:
+        sim["sampling"] = {"period": _sample_time(sample_time, sim.get("dt", design.dt))}
     if sim:
         changes["simulation"] = sim
     if observer_form is not None:
@@ -370,6 +405,29 @@ def _with_options(design: Design, *, T, dt, observer_form, compensation, diverge
     if compensation is not None:
         changes.setdefault("controller", {})["compensation"] = bool(compensation)
     return design.with_changes(changes) if changes else design
+
+
+def with_sample_time(design: Design, sample_time: float) -> Design:
+    """``design`` with ``simulation.sampling.period = sample_time`` (spec §14).
+
+    Raises
+    ------
+    DesignError
+        Field ``sample_time`` when it is not a positive integer multiple of
+        the design's dt (the message gives the nearest multiples).
+    """
+    return _with_options(design, T=None, dt=None, observer_form=None, compensation=None,
+                         divergence_bound=None, sample_time=sample_time)
+
+
+def _sample_time(value, dt: float) -> float:
+    """``sample_time`` as seconds, refused (field ``sample_time``) unless an integer multiple of dt."""
+    from .design import whole_steps
+    try:
+        whole_steps(value, dt, "sample_time", "a sample period")
+    except DesignError as err:
+        raise DesignError("sample_time", value, err.expected) from None
+    return float(value)
 
 
 def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scenario, seed: int,
@@ -388,5 +446,5 @@ def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scen
         J1=metrics.control_energy(sig["u"], h), J2=metrics.control_energy(sig["v"], h),
         Ts=metrics.settling_time(t, y, sig["yd"]),
         design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
-        observer_form=cl.observer_form, dt=h, signals=sig,
+        observer_form=cl.observer_form, dt=h, signals=sig, sample_time=design.sample_period,
     )

@@ -186,3 +186,19 @@ def test_cli_report_subprocess():
     assert r.returncode == 0, r.stderr
     assert "realisable observer gain K0' = (150, 5700, 52100)" in r.stdout
     assert "exact verdict: SPR" in r.stdout and "Verdict: PASS" in r.stdout
+
+
+def test_competitor_error_loop_has_neither_uh_nor_us():
+    """Spec §11: OIAFTSFC has no u_h and no u_s, so its linearised loop is block triangular."""
+    from fuzzyhinf.comparison import competitor_of
+    d = load_design("design/trolley.json")
+    # a λ so small that the proposed controller's error-form loop is unstable
+    d = d.with_changes({"controller": {"lambda": 1e-7, "K0": [1, 2], "observer_convention": "realizable"}})
+    comp = competitor_of(d)
+    check = check_design(comp, kyp=False)
+    A1 = np.array([[0, 1], [-1000, -60]], float)
+    A2 = np.array([[-1, 1], [-2, 0]], float)
+    expected = np.sort_complex(np.concatenate([np.linalg.eigvals(A1), np.linalg.eigvals(A2)]))
+    got = np.sort_complex(check.error_loop_eigenvalues[comp.observer_form])
+    assert np.allclose(got, expected, rtol=1e-9, atol=1e-9)
+    assert check.error_loop_stable

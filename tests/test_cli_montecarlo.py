@@ -191,7 +191,7 @@ def test_a_refusal_at_the_first_chunk_leaves_nothing_behind(design, tmp_path, ca
 
 
 def test_progress_bar_shows_the_rate():
-    from fuzzyhinf.comparison import ProgressBar
+    from fuzzyhinf.progress import ProgressBar
 
     times = iter([0.0, 2.0])
     bar = ProgressBar(clock=lambda: next(times), unit="runs")

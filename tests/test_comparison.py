@@ -116,7 +116,7 @@ def test_cli_compare_json(tmp_path, capsys):
 
 
 def test_cli_compare_bad_case(capsys):
-    assert main(["compare", str(DESIGNS / "trolley.json"), "--cases", "H", "--no-progress"]) == 2
+    assert main(["compare", str(DESIGNS / "trolley.json"), "--cases", "K", "--no-progress"]) == 2
     assert "--cases" in capsys.readouterr().err
 
 

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fuzzyhinf.comparison import ProgressBar, format_duration
+from fuzzyhinf.progress import ProgressBar, format_duration
 from fuzzyhinf.design import load_design
 from fuzzyhinf.report import HARDLY_MOVES, estimate_motion, estimate_note, write_report
 from conftest import DESIGNS

@@ -20,7 +20,7 @@ def test_parse_case_spellings():
     assert parse_case(["F", "D"]) == ("D", "F")
     assert parse_case("df") == ("D", "F")
     assert parse_case("A+B") == ("B",)
-    for bad in ["Z", "", "D+H", ["D", "X"]]:
+    for bad in ["Z", "", "D+K", ["D", "X"]]:
         with pytest.raises(DesignError) as exc:
             parse_case(bad)
         assert exc.value.field == "case"

@@ -1,4 +1,5 @@
-"""``fuzzyhinf compare DESIGN.json [--cases A..G] [--seed S] [--json] [--out DIR]``."""
+"""``fuzzyhinf compare DESIGN.json [--cases A..J] [--seed S] [--ablation] [--tune-both --trials N] [--json]
+[--out DIR]``."""
 from __future__ import annotations
 
 import argparse
@@ -35,11 +36,25 @@ def register(subparsers) -> None:
                     "print MSE, MSEhat, J1, J2, Ts for each, the improvement 100*(competitor - proposed)/competitor "
                     "and the paper's claimed improvement beside it.")
     p.add_argument("design")
-    p.add_argument("--cases", nargs="+", default=None, metavar="C", help="case letters (default: A B C D E F G)")
+    p.add_argument("--cases", nargs="+", default=None, metavar="C",
+                   help="case letters or combinations such as F+H (default: the paper's A B C D E F G; "
+                        "H saturation, I backlash)")
     p.add_argument("--T", type=options.positive_number, default=None, metavar="SECONDS",
                    help="simulation horizon (default: the design's simulation.T)")
+    options.add_sample_time(p)
     p.add_argument("--seed", type=options.seed, default=0,
                    help="seed of the random cases D and E, 0 <= S < 2**63 (default 0)")
+    p.add_argument("--ablation", action="store_true",
+                   help="also run the proposed controller without u_h (lambda -> inf), without u_s and without "
+                        "adaptation (gamma = 0, the same loop as theta frozen at theta(0)); one row each per case")
+    p.add_argument("--rival", default=None, metavar="COMPETITOR.json",
+                   help="the competitor's design file (controller.kind 'oiaftsfc', e.g. a tuned one) instead of "
+                        "the design's OIAFTSFC twin")
+    p.add_argument("--tune-both", action="store_true",
+                   help="also tune both controllers (fuzzyhinf tune: same default objective, cases, --trials and "
+                        "--seed) and print the tuned pair's table after the untuned one")
+    p.add_argument("--trials", type=_trials, default=200, help="trials of each tuning with --tune-both (default 200)")
+    p.add_argument("--workers", type=_trials, default=1, help="threads of the tuning's batch runs (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.add_argument("--out", default=None, metavar="DIR",
@@ -47,6 +62,44 @@ def register(subparsers) -> None:
     options.add_force(p, "existing comparison.* files in DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=handler)
+
+
+def _trials(text: str) -> int:
+    value = str(text).strip()
+    if not value.isdigit() or int(value) < 1:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected an integer >= 1")
+    return int(value)
+
+
+TUNED_NAMES = ("comparison_tuned.json", "comparison_tuned.md", "comparison_tuned.txt")
+"""The further files ``compare --tune-both --out DIR`` writes."""
+
+
+def tuned_comparison(args, design, cases, opts) -> tuple:
+    """``(Comparison, (Tuning, Tuning))`` of ``--tune-both``: both tuned (same objective, cases, budget, seed),
+    then compared under the same seed."""
+    from ..comparison import compare, tune_both
+
+    start = design if args.T is None else design.with_changes({"simulation": {"T": args.T}})
+    pair = tune_both(start, cases, trials=args.trials, seed=args.seed, workers=args.workers,
+                     progress=not args.no_progress)
+    if pair[0].design is None or pair[1].design is None:
+        raise DesignError("--tune-both", args.trials, "a budget with a feasible trial for both controllers")
+    result = compare(pair[0].design, cases, seed=args.seed, progress=not args.no_progress,
+                     rival=pair[1].design, ablation=args.ablation, **opts)
+    return result, pair
+
+
+def _print_tuned(result, pair, args) -> None:
+    from ..comparison import format_table
+
+    print()
+    print(f"Tuned pair ({args.trials} trials each, seed {args.seed}, objective {pair[0].objectives[0].text} over "
+          f"cases {' '.join(pair[0].cases)}; normalised objective: proposed {pair[0].value:.6g} from "
+          f"{pair[0].start_value:.6g}, competitor {pair[1].value:.6g} from {pair[1].start_value:.6g})")
+    if args.markdown:
+        print()
+    print(format_table(result, markdown=args.markdown))
 
 
 def diverged_runs(result) -> list:
@@ -59,12 +112,22 @@ def handler(args: argparse.Namespace) -> int:
     """Run ``compare``: 0, or 1 when a run diverged (after writing and printing everything)."""
     from ..comparison import compare, format_table
 
-    design = load_design(args.design)
+    design = options.with_sample_time(load_design(args.design), args)
     cases = parse_cases(args.cases, design)
-    folder = None if not args.out else OutputFolder(args.out, "--out", OUTPUT_NAMES, inputs=[args.design],
+    if args.tune_both and args.json:
+        raise DesignError("--json", True, "no --json with --tune-both (--out DIR writes comparison_tuned.json)")
+    names = OUTPUT_NAMES + (TUNED_NAMES if args.tune_both else ())
+    folder = None if not args.out else OutputFolder(args.out, "--out", names, inputs=[args.design],
                                                     force=args.force)  # checked before any run
     opts = {} if args.T is None else {"T": args.T}
-    result = compare(design, cases, seed=args.seed, progress=not args.no_progress, **opts)
+    rival = None
+    if args.rival:
+        rival = options.with_sample_time(load_design(args.rival), args)
+        if rival.kind != "oiaftsfc" or args.tune_both:
+            raise DesignError("--rival", args.rival, "a competitor design (controller.kind 'oiaftsfc'), and "
+                              "not with --tune-both")
+    result = compare(design, cases, seed=args.seed, progress=not args.no_progress, ablation=args.ablation,
+                     rival=rival, **opts)
     data = result.to_dict()
     text = format_table(result, markdown=args.markdown)
     if folder is not None:
@@ -80,7 +143,19 @@ def handler(args: argparse.Namespace) -> int:
         if args.markdown:
             print()
         print(text)
-    diverged = diverged_runs(result)
+    if args.tune_both:
+        tuned, pair = tuned_comparison(args, design, cases, opts)
+        if folder is not None:
+            with folder:
+                atomic_write_text(folder.path / "comparison_tuned.json", json.dumps(tuned.to_dict(), indent=2) + "\n")
+                atomic_write_text(folder.path / "comparison_tuned.md", format_table(tuned, markdown=True) + "\n")
+                atomic_write_text(folder.path / "comparison_tuned.txt", format_table(tuned) + "\n")
+        _print_tuned(tuned, pair, args)
+    ablated = [f"{v} {row['case']}" for row in result.rows() for v, run in row.get("ablation", {}).items()
+               if run["diverged"]]
+    if ablated:  # a result of the ablation, not a failure of the design: the exit code ignores it
+        print(f"fuzzyhinf compare: ablation run(s) diverged: {', '.join(ablated)}", file=sys.stderr)
+    diverged = diverged_runs(result) + (["tuned " + r for r in diverged_runs(tuned)] if args.tune_both else [])
     if diverged:
         print(f"fuzzyhinf compare: {len(diverged)} run(s) diverged: {', '.join(diverged)}", file=sys.stderr)
     return 1 if diverged else 0

@@ -77,6 +77,7 @@ def register(subparsers) -> None:
                    help="Latin hypercube (default) or plain Monte Carlo")
     p.add_argument("--T", type=options.positive_number, default=None, dest="T", metavar="SECONDS",
                    help="horizon, s (default: the design's simulation.T)")
+    options.add_sample_time(p)
     p.add_argument("--chunk-size", type=count, default=256, metavar="C",
                    help="runs per chunk: the unit of work, of a part file and of what an interruption loses "
                         "(default 256)")
@@ -322,7 +323,7 @@ def _design(args):
     design = load_design(args.design)
     if args.T is not None:
         design = design.with_changes({"simulation": {"T": float(args.T)}})
-    return design
+    return options.with_sample_time(design, args)
 
 
 def handler(args: argparse.Namespace) -> int:
@@ -366,7 +367,7 @@ def _write(design, table, cases: tuple, folder: OutputFolder, plan: dict, args, 
 def _progress(args):
     if args.no_progress:
         return None
-    from ..comparison import ProgressBar
+    from ..progress import ProgressBar
     return ProgressBar(unit="runs")
 
 

@@ -34,6 +34,22 @@ def positive_number(text: str) -> float:
     return value
 
 
+def add_sample_time(parser: argparse.ArgumentParser) -> None:
+    """The ``--sample-time TS`` option: the sampled-data controller of spec §14."""
+    parser.add_argument("--sample-time", type=positive_number, default=None, metavar="TS", dest="sample_time",
+                        help="run the sampled-data controller (spec §14) with period TS, s, an integer "
+                             "multiple of dt (default: the design's simulation.sampling.period, else continuous)")
+
+
+def with_sample_time(design, args):
+    """``design`` with ``--sample-time`` applied (DesignError, exit 2, unless a multiple of dt)."""
+    ts = getattr(args, "sample_time", None)
+    if ts is None:
+        return design
+    from ..simulation import with_sample_time as apply
+    return apply(design, ts)
+
+
 def add_force(parser: argparse.ArgumentParser, what: str) -> None:
     """The ``--force`` option: replace existing output files fuzzyhinf did not write."""
     parser.add_argument("--force", action="store_true",

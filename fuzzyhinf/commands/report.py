@@ -22,6 +22,11 @@ def register(subparsers) -> None:
     p.add_argument("--cases", nargs="+", default=["A"], metavar="C", help="cases to simulate (default: A)")
     p.add_argument("--T", type=options.positive_number, default=None, metavar="SECONDS",
                    help="simulation horizon (default: the design's simulation.T)")
+    options.add_sample_time(p)
+    p.add_argument("--sample-sweep", action="store_true",
+                   help="add a section sweeping the sample time of the sampled-data controller (spec §14) over "
+                        "dt, 2dt, 5dt, 10dt, 20dt, 50dt for the first case: MSE, J2, Ts against it and where "
+                        "tracking degrades by more than 10 %% against continuous control (7 more runs)")
     p.add_argument("--seed", type=options.seed, default=0, help="seed of the random cases, 0 <= S < 2**63")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
@@ -34,12 +39,13 @@ def handler(args: argparse.Namespace) -> int:
     from ..report import write_report
     from .compare import parse_cases
 
-    design = load_design(args.design)
+    design = options.with_sample_time(load_design(args.design), args)
     cases = parse_cases(args.cases, design)
     folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
     opts = {} if args.T is None else {"T": args.T}
     with folder:
-        files = write_report(design, folder.path, cases, seed=args.seed, progress=not args.no_progress, **opts)
+        files = write_report(design, folder.path, cases, seed=args.seed, progress=not args.no_progress,
+                             sample_sweep=args.sample_sweep, **opts)
     print(f"wrote {files.html} ({len(files.figures)} figures) and {files.markdown}")
     if not files.check_passed:
         print("fuzzyhinf report: a design check failed (see the report's Checks section)", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""``fuzzyhinf simulate DESIGN.json --case A..G [--seed S] [--out RESULT.npz] [--json] ...``."""
+"""``fuzzyhinf simulate DESIGN.json --case A..J [--seed S] [--sample-time TS] [--out RESULT.npz] [--json] ...``."""
 from __future__ import annotations
 
 import json
@@ -11,13 +11,13 @@ from . import options
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "simulate", help="simulate a design under a case A-G and print the metrics",
+        "simulate", help="simulate a design under a case A-J and print the metrics",
         description="Closed-loop simulation (spec §8) with fixed-step RK4 compiled to C; prints MSE, MSEhat, "
                     "MSEtilde, J1, J2 and Ts (spec §9). Exit 0 when the run completes, 1 when it diverges, "
                     "2 on bad input.")
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--case", default="A",
-                   help="case letters A..G, alone or combined with '+' (e.g. D+F); default A")
+                   help="case letters A..J, alone or combined with '+' (e.g. D+F, D+J); default A")
     p.add_argument("--seed", type=options.seed, default=0,
                    help="seed of the noise and data-loss draws, 0 <= S < 2**63 (default 0)")
     p.add_argument("--out", metavar="RESULT.npz", default=None,
@@ -31,6 +31,12 @@ def register(subparsers) -> None:
     p.add_argument("--T", type=options.positive_number, default=None, dest="T",
                    help="horizon, s (default: the design's)")
     p.add_argument("--dt", type=options.positive_number, default=None, help="RK4 step, s (default: the design's)")
+    options.add_sample_time(p)
+    p.add_argument("--sample-sweep", action="store_true",
+                   help="instead of one run: continuous control and the sampled-data controller at "
+                        "T_s = 1, 2, 5, 10, 20, 50 dt (spec §14), a table of MSE, J2, Ts and where tracking "
+                        "degrades by more than 10 %% (CasADi's virtual machine: same numbers, no compile "
+                        "per period)")
     p.add_argument("--no-compile", action="store_true", help="run in CasADi's virtual machine (no C compiler)")
     p.set_defaults(func=handler)
 
@@ -39,6 +45,31 @@ def _number(value):
     if value is None:
         return None
     return float(value) if math.isfinite(value) else str(value)
+
+
+def _sample_sweep(args, design, case, label) -> int:
+    """``--sample-sweep``: the table of :func:`fuzzyhinf.report.sample_time_sweep`; exit 0."""
+    from ..design import DesignError
+    from ..report import sweep_table, sample_time_sweep
+
+    for option, given in (("--sample-time", getattr(args, "sample_time", None) is not None),
+                          ("--out", bool(args.out)), ("--json", args.json)):
+        if given:
+            raise DesignError(option, "given", "no " + option + " with --sample-sweep (it sweeps the "
+                              "sample time and prints a table)")
+    rows = sample_time_sweep(design, case, args.seed, compile=False, observer_form=getattr(args, "observer_form", None),
+                             on_loss=getattr(args, "on_loss", None), T=getattr(args, "T", None),
+                             dt=getattr(args, "dt", None))
+    header, table, verdict = sweep_table(rows)
+    dt = getattr(args, "dt", None) or design.dt
+    print(f"Design '{design.name}', case {label}, seed {args.seed}: sample-time sweep (dt = {dt:g} s; "
+          f"degraded: MSE more than 10 % above continuous control's, or diverged)")
+    widths = [max(len(h), *(len(row[i]) for row in table)) for i, h in enumerate(header)]
+    print("  " + "  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip())
+    for row in table:
+        print("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+    print(f"  {verdict}")
+    return 0
 
 
 def handler(args) -> int:
@@ -53,10 +84,12 @@ def handler(args) -> int:
         check_output_file(args.out, "--out", inputs=[args.design], force=getattr(args, "force", False),
                           written_by_fuzzyhinf=options.is_result_file)
     label = "+".join(case)
+    if getattr(args, "sample_sweep", False):
+        return _sample_sweep(args, design, case, label)
     try:
         result = simulate(design, case, seed=args.seed, observer_form=getattr(args, "observer_form", None),
                           on_loss=getattr(args, "on_loss", None), T=getattr(args, "T", None),
-                          dt=getattr(args, "dt", None),
+                          dt=getattr(args, "dt", None), sample_time=getattr(args, "sample_time", None),
                           compile=False if getattr(args, "no_compile", False) else None)
     except SimulationDiverged as exc:
         info = {"design": design.name, "case": label, "seed": args.seed, "diverged": True,
@@ -77,7 +110,8 @@ def handler(args) -> int:
     else:
         print(f"Design '{design.name}', case {label}, seed {args.seed} "
               f"({summary['steps']} RK4 steps of {summary['dt']:g} s, {summary['observer_form']} observer, "
-              f"{summary['backend']})")
+              + (f"sampled every {summary['sample_time']:g} s, " if summary["sample_time"] else "")
+              + f"{summary['backend']})")
         print(f"  MSE      = {summary['MSE']:.6g}")
         print(f"  MSEhat   = {summary['MSEhat']:.6g}")
         print(f"  MSEtilde = {summary['MSEtilde']:.6g}")

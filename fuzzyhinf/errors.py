@@ -1,0 +1,40 @@
+"""The error every bad input of a design or an option becomes (exit 2 on the command line).
+
+Kept apart from :mod:`fuzzyhinf.design` so that the modules the design loader
+uses (plants, the expression parser) can raise it without importing the loader.
+"""
+from __future__ import annotations
+
+import json
+from typing import Any
+
+__all__ = ["DesignError", "short_repr"]
+
+
+class DesignError(ValueError):
+    """A design document that cannot be used.
+
+    Attributes
+    ----------
+    field : str
+        Dotted path of the offending field (``"controller.K[1]"``), or ``""``
+        for the whole document.
+    value : object
+        The offending value as it was read.
+    expected : str
+        What the field should hold.
+    """
+
+    def __init__(self, field: str, value: Any, expected: str):
+        self.field = field
+        self.value = value
+        self.expected = expected
+        where = f"field '{field}'" if field else "design"
+        shown = short_repr(value)
+        super().__init__(f"{where}: got {shown}; expected {expected}")
+
+
+def short_repr(value: Any) -> str:
+    """``value`` as JSON (a string as its repr), cut to 80 characters."""
+    text = json.dumps(value, default=str) if not isinstance(value, str) else repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
