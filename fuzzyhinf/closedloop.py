@@ -929,8 +929,28 @@ class ClosedLoop:
         """
         t = np.asarray(t, float).reshape(1, -1)
         q = self.parameter_values() if parameters is None else np.asarray(parameters, float).reshape(-1, 1)
-        fun = self.reference_parametric.map(t.shape[1]) if t.shape[1] > 1 else self.reference_parametric
-        return np.array(fun(t, q))
+        return np.array(self._mapped_reference(t.shape[1])(t, q))
+
+    #: Grid lengths whose mapped reference Function a closed loop keeps (:meth:`_mapped_reference`).
+    _REFERENCE_MAPS_KEPT = 8
+
+    def _mapped_reference(self, count: int):
+        """``reference_parametric`` mapped over ``count`` points, kept for the last few counts.
+
+        Building the map costs about 10 ms, more than evaluating it over
+        10 000 points; a simulation of case D needs it at every call (the noise
+        power is a mean over the reference), so it is built once per length.
+        """
+        if count <= 1:
+            return self.reference_parametric
+        maps = self.__dict__.setdefault("_reference_maps", {})
+        fun = maps.get(count)
+        if fun is None:
+            fun = self.reference_parametric.map(count)
+            maps[count] = fun
+            for old in list(maps)[:-self._REFERENCE_MAPS_KEPT]:
+                maps.pop(old, None)
+        return fun
 
     # ------------------------------------------------------------------
     def initial_state(self, design: Design | None = None) -> np.ndarray:

@@ -476,7 +476,7 @@ def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> tuple:
         if scenario.noise is not None:
             key = tuple(Q[r, reference])
             if key not in grids:
-                grids[key] = ctx.cl.reference_grid(ctx.t, Q[r])[0]
+                grids[key] = ctx.integ.reference_grid(N, Q[r])[0]
             yd = grids[key]
         noise[r], arrival[r] = scenario.sample(np.random.default_rng(seeds[r]), N, yd)
     return noise, arrival

@@ -269,6 +269,9 @@ def _load(path: Path):
     lib.fzh_rk4_batch.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
                                   _P, _P, _P, _P, _P, ctypes.c_double, _I64, ctypes.c_longlong, _P, _P, _P,
                                   ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong]
+    if hasattr(lib, "fzh_reference_grid"):
+        lib.fzh_reference_grid.restype = ctypes.c_int
+        lib.fzh_reference_grid.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, _P]
     lib.fzh_stage_points.restype = ctypes.c_int
     lib.fzh_stage_points.argtypes = [ctypes.c_longlong, _P, _P, _P, _P, _P, _P, _P]
     return lib
@@ -591,12 +594,17 @@ class RK4Integrator:
             funs.append(_renamed(self.sample_function, "fzh_cl_sample"))
         if self.delay_initial is not None:
             funs.append(_renamed(self.delay_initial, "fzh_cl_delay_init"))
+        reference = getattr(self.closed_loop, "reference_parametric", None)
+        if reference is not None:
+            funs.append(_renamed(reference, "fzh_cl_reference"))
         defines = {"FZH_NS": self.state_size, "FZH_NQ": self.parameter_size,
                    "FZH_NSIG": len(self._signal_names), "FZH_PROJECT_ON": int(self.projection is not None),
                    "FZH_STAGE": "fzh_cl_stage", "FZH_HELD": "fzh_cl_held", "FZH_PROJECT": "fzh_cl_project",
                    "FZH_NP": self.input_size, "FZH_SAMPLE_Q": self.sample_steps, "FZH_SAMPLE": "fzh_cl_sample",
                    "FZH_DELAY_Q": self.delay_steps, "FZH_NA": self.actuator_size,
                    "FZH_DELAY_INIT": "fzh_cl_delay_init"}
+        if reference is not None:
+            defines.update(FZH_REFERENCE="fzh_cl_reference", FZH_NR=reference.numel_out(0))
         with _LOCK:
             self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
                                                         directory=cache)
@@ -660,6 +668,26 @@ class RK4Integrator:
             for res, arr in zip(results, outs):
                 res[:, lo:lo + valid] = arr[:valid].T
         return results
+
+    def reference_grid(self, steps: int, parameters=None) -> np.ndarray:
+        """``(y_d, ..., y_d^(n))`` at ``t_k = k·dt``, k = 0..steps, shape (n + 1, steps + 1).
+
+        The closed loop's ``reference_parametric`` evaluated in the compiled
+        library when there is one (a loop in C), else by
+        :meth:`fuzzyhinf.closedloop.ClosedLoop.reference_grid` in CasADi's
+        virtual machine; the same numbers either way.  ``parameters`` is the
+        parameter column ``q`` (default: the closed loop's own design).
+        """
+        N = int(steps) + 1
+        q = self._parameters(parameters)
+        lib = getattr(self, "_lib", None)
+        if lib is None or not hasattr(lib, "fzh_reference_grid"):
+            return self.closed_loop.reference_grid(self.dt * np.arange(N), q if q.size else None)
+        rows = self.closed_loop.reference_parametric.numel_out(0)
+        out = np.empty((rows, N))
+        _check_status(lib.fzh_reference_grid(N, 0.0, self.dt, _ptr(q) if q.size else None, _ptr(out)),
+                      "reference grid")
+        return out
 
     def evaluate_signals(self, t, states, p, parameters=None) -> dict:
         """The closed loop's :attr:`~fuzzyhinf.closedloop.ClosedLoop.signals` along a trajectory.

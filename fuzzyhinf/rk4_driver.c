@@ -105,6 +105,9 @@ static int fzh_alloc(fzh_mem* m) {
 #if FZH_DELAY_Q > 0
   fzh_need(FZH_XCAT(FZH_DELAY_INIT, _work), &na, &nr, &niw, &nw);
 #endif
+#ifdef FZH_REFERENCE
+  fzh_need(FZH_XCAT(FZH_REFERENCE, _work), &na, &nr, &niw, &nw);
+#endif
   m->arg = (const casadi_real**)malloc((size_t)(na + 1) * sizeof(casadi_real*));
   m->res = (casadi_real**)malloc((size_t)(nr + 1) * sizeof(casadi_real*));
   m->iw = (casadi_int*)malloc((size_t)(niw + 1) * sizeof(casadi_int));
@@ -542,3 +545,30 @@ CASADI_SYMBOL_EXPORT int fzh_stage_points(casadi_int N, const casadi_real* t, co
   fzh_free(&m);
   return status;
 }
+
+#ifdef FZH_REFERENCE
+/* (y_d, ..., y_d^(n)) at t_k = t0 + dt k, k = 0..N-1, into out (FZH_NR x N, one row per
+ * derivative): the closed loop's reference Function (t, q) -> Y_d, the numbers it would give in
+ * CasADi's virtual machine.  Returns 0, -1 when the generated function failed, -2 without memory. */
+CASADI_SYMBOL_EXPORT int fzh_reference_grid(casadi_int N, casadi_real t0, casadi_real dt,
+                                            const casadi_real* q, casadi_real* out) {
+  fzh_mem m;
+  casadi_real t, yd[FZH_NR];
+  casadi_int k, i;
+  int status = 0;
+  if (!fzh_alloc(&m)) return -2;
+  for (k = 0; k < N; ++k) {
+    t = t0 + dt * (casadi_real)k;
+    m.arg[0] = &t;
+    m.arg[1] = q;
+    m.res[0] = yd;
+    if (FZH_REFERENCE(m.arg, m.res, m.iw, m.w, 0)) {
+      status = -1;
+      break;
+    }
+    for (i = 0; i < FZH_NR; ++i) out[i * N + k] = yd[i];
+  }
+  fzh_free(&m);
+  return status;
+}
+#endif

@@ -351,7 +351,7 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     q = cl.parameter_values(run_design, scenario)  # everything of the run that is not structure
     if parameters:
         q = _replaced(q, cl.parameter_names, parameters)
-    yd = cl.reference_grid(t, q)[0] if scenario.noise is not None else None  # for the noise power
+    yd = integ.reference_grid(N, q)[0] if scenario.noise is not None else None  # for the noise power
     noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
     traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, float(run_design.x0[0]),
                      bound=run_design.divergence_bound, parameters=q, signals=True)

@@ -286,7 +286,7 @@ class _CaseRunner:
         self.bound = run_design.divergence_bound
         self.t = run_design.dt * np.arange(self.steps + 1)
         q = self.cl.parameter_values(run_design, self.scenario)
-        yd = self.cl.reference_grid(self.t, q)[0] if self.scenario.noise is not None else None
+        yd = self.integ.reference_grid(self.steps, q)[0] if self.scenario.noise is not None else None
         # as fuzzyhinf.simulate draws them: the same noise and arrivals for every row
         self.noise, self.arrival = self.scenario.sample(np.random.default_rng(seed), self.steps, yd)
 

@@ -187,3 +187,21 @@ def test_refused_flags_fall_back_to_the_portable_ones(tmp_path):
 
 
 # the library cache (names, LRU, modes, load checks, pruning, the compiler): tests/test_libcache.py
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="needs a C compiler")
+def test_compiled_reference_grid_is_the_analytic_reference():
+    """The C loop over the reference (case D's noise power) gives a ω^k sin(ωt + kπ/2) + offset exactly as the VM."""
+    from fuzzyhinf.closedloop import ClosedLoop
+    from fuzzyhinf.design import load_design
+    d = load_design("design/trolley.json").with_changes(
+        {"simulation": {"T": 0.05, "reference": {"kind": "sine", "amplitude": 0.7, "omega": 3.1, "offset": 0.2}}})
+    cl = ClosedLoop(d)
+    q = cl.parameter_values()
+    compiled = RK4Integrator(cl, d.dt, compile=True).reference_grid(d.steps, q)
+    vm = RK4Integrator(cl, d.dt, compile=False).reference_grid(d.steps, q)
+    t = d.dt * np.arange(d.steps + 1)
+    analytic = [0.7 * np.sin(3.1 * t) + 0.2] + [0.7 * 3.1 ** k * np.sin(3.1 * t + k * math.pi / 2) for k in (1, 2)]
+    assert compiled.shape == (3, d.steps + 1)
+    assert np.array_equal(compiled, vm)
+    assert np.allclose(compiled, np.array(analytic), rtol=0, atol=1e-13)
