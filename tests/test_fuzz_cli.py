@@ -196,3 +196,30 @@ def test_fuzz_running_verbs(mutant, tmp_path_factory, capsys):
             assert (folder / "rep" / "report.html").read_text(encoding="utf-8").rstrip().endswith("</html>")
     assert design.read_bytes() == before
     no_temporary_files(folder)
+
+
+NEW_VERBS = settings(max_examples=30 * SCALE, deadline=None, derandomize=True, database=None,
+                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+
+@NEW_VERBS
+@given(mutant=mutations(most=1))
+def test_fuzz_export_repair_and_sampling(mutant, tmp_path_factory, capsys):
+    """export c, check-spr --repair and a sampled-data simulate on a mutated design: an exit code, never a
+    traceback; outputs complete or absent; the input unchanged."""
+    folder = tmp_path_factory.mktemp("fuzz")
+    design = write_mutant(folder, mutant)
+    before = design.read_bytes()
+    rc = run(["simulate", str(design), "--T", "0.005", "--dt", "0.0001", "--sample-time", "0.0002", "--json"], capsys)
+    if rc != 2:
+        out = folder / "c"
+        rc = run(["export", "c", str(design), "-o", str(out)], capsys)
+        assert out.exists() == (rc == 0)
+        if rc == 0:
+            assert {"Makefile", "README.md", "example_main.c"} <= {p.name for p in out.iterdir()}
+        fixed = folder / "fixed.json"
+        rc = run(["check-spr", str(design), "--no-kyp", "--repair", "-o", str(fixed)], capsys)
+        if fixed.exists():
+            json.loads(fixed.read_text(encoding="utf-8"))
+    assert design.read_bytes() == before
+    no_temporary_files(folder)
