@@ -38,9 +38,11 @@ def test_a_period_that_is_not_a_multiple_of_dt_is_refused(capsys, trolley_doc, w
         assert needle in str(err.value)
     refused(capsys, ["simulate", str(write_doc(bad)), "--T", "0.001"], "simulation.sampling.period", "0.0002 s")
     refused(capsys, ["simulate", str(DESIGNS / "trolley.json"), "--sample-time", "0.00025", "--T", "0.001"],
-            "sample_time", "0.00025", "0.0002 s and 0.0003 s")
+            "'--sample-time'", "0.00025", "0.0002 s and 0.0003 s")
     refused(capsys, ["simulate", str(DESIGNS / "trolley.json"), "--sample-time", "0"], "--sample-time")
-    refused(capsys, ["compare", str(DESIGNS / "trolley.json"), "--sample-time", "1.5e-4"], "sample_time")
+    refused(capsys, ["compare", str(DESIGNS / "trolley.json"), "--sample-time", "1.5e-4"], "'--sample-time'")
+    refused(capsys, ["tune", str(DESIGNS / "trolley.json"), "--sample-time", "1.5e-4", "-o", "never.json"],
+            "'--sample-time'")
     with pytest.raises(DesignError, match="sample_time"):
         simulate(DESIGNS / "trolley.json", "A", T=0.001, sample_time=0.5e-4)
 

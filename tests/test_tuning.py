@@ -218,3 +218,18 @@ def test_an_interrupted_first_batch_starts_over(short, tmp_path):
     assert resumed.counts["interrupted"] == 3
     assert resumed.value == whole.value
     assert resumed.design.document["controller"] == whole.design.document["controller"]
+
+
+def test_cli_tunes_the_sampled_data_controller(short, tmp_path, capsys):
+    """--sample-time: the trials run the sampled-data loop (spec §14) and the tuned design keeps the period."""
+    start = tmp_path / "start.json"
+    fh.save_design(short, start)
+    space = tmp_path / "space.json"
+    space.write_text(json.dumps(FIXED_ALPHA))
+    out = tmp_path / "T.json"
+    assert main(["tune", str(start), "--cases", "A", "--trials", "4", "--space", str(space), "--sample-time",
+                 str(5 * short.dt), "-o", str(out), "--no-progress"]) in (0, 1)
+    doc = json.loads(out.read_text())
+    assert doc["simulation"]["sampling"]["period"] == pytest.approx(5 * short.dt)
+    tuned = fh.load_design(out)
+    assert fh.simulate(tuned, "A").sample_time == pytest.approx(5 * short.dt)

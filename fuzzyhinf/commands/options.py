@@ -46,8 +46,14 @@ def with_sample_time(design, args):
     ts = getattr(args, "sample_time", None)
     if ts is None:
         return design
+    from ..design import DesignError
     from ..simulation import with_sample_time as apply
-    return apply(design, ts)
+    try:
+        return apply(design, ts)
+    except DesignError as err:
+        if err.field != "sample_time":
+            raise
+        raise DesignError("--sample-time", ts, err.expected) from None
 
 
 def add_force(parser: argparse.ArgumentParser, what: str) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import math
 
-from ..design import load_design
+from ..design import DesignError, load_design
 from ..files import check_output_file
 from . import options
 
@@ -49,7 +49,6 @@ def _number(value):
 
 def _sample_sweep(args, design, case, label) -> int:
     """``--sample-sweep``: the table of :func:`fuzzyhinf.report.sample_time_sweep`; exit 0."""
-    from ..design import DesignError
     from ..report import sweep_table, sample_time_sweep
 
     for option, given in (("--sample-time", getattr(args, "sample_time", None) is not None),
@@ -91,6 +90,10 @@ def handler(args) -> int:
                           on_loss=getattr(args, "on_loss", None), T=getattr(args, "T", None),
                           dt=getattr(args, "dt", None), sample_time=getattr(args, "sample_time", None),
                           compile=False if getattr(args, "no_compile", False) else None)
+    except DesignError as err:  # the period is checked against the run's dt (after --dt)
+        if err.field != "sample_time":
+            raise
+        raise DesignError("--sample-time", args.sample_time, err.expected) from None
     except SimulationDiverged as exc:
         info = {"design": design.name, "case": label, "seed": args.seed, "diverged": True,
                 "time": exc.time, "state": exc.state_name, "value": _number(exc.value),

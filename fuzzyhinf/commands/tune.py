@@ -44,6 +44,7 @@ def register(subparsers) -> None:
     p.add_argument("--max-u", type=options.positive_number, default=None, metavar="U", help="hard bound on max |u|")
     p.add_argument("--max-v", type=options.positive_number, default=None, metavar="V",
                    help="hard bound on max |u^(m)|")
+    options.add_sample_time(p)
     p.add_argument("--space", default=None, metavar="SPACE.json",
                    help="JSON object restricting or widening the design space (docs/user-guide.md)")
     p.add_argument("-o", "--out", required=True, metavar="TUNED.json",
@@ -93,6 +94,7 @@ def _inputs(args) -> tuple:
     if args.competitor:
         from ..comparison import competitor_of
         design = competitor_of(design)
+    design = options.with_sample_time(design, args)  # tune the sampled-data controller (spec §14)
     cases = parse_cases(args.cases, design)
     if args.pareto:
         parse_pareto(args.pareto, "--pareto")
