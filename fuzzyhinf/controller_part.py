@@ -53,6 +53,24 @@ def substep_count(design: Design, sample_time: float, substeps: int | None = Non
     return q
 
 
+def rk4_step(f, t, x, h: float):
+    """One classical RK4 step ``x(t) -> x(t + h)`` of ``x' = f(t, x)``, SX or MX.
+
+    The arithmetic of the compiled driver (``rk4_driver.c``, ``fzh_step``):
+    stage states ``x + (h/2) k``, ``acc = k1 + 2 k2``, ``acc + 2 k3``, then
+    ``x + (h/6)(acc + k4)``, so that a step built here and the simulator's
+    agree to the last bit.  ``t`` may be a number when ``f`` ignores it.
+    """
+    h2, h6 = h / 2, h / 6
+    k1 = f(t, x)
+    k2 = f(t + h2, x + h2 * k1)
+    acc = k1 + 2. * k2
+    k3 = f(t + h2, x + h2 * k2)
+    acc = acc + 2. * k3
+    k4 = f(t + h, x + h * k3)
+    return x + h6 * (acc + k4)
+
+
 class ControllerPart:
     """The controller of one design, continuous and sampled (spec §2–§6, §14).
 
@@ -180,15 +198,7 @@ class ControllerPart:
         xc, y, r, v = ca.MX.sym("xc", self.state_size), ca.MX.sym("y"), ca.MX.sym("r", self.n + 1), ca.MX.sym("v")
         q, adapt = ca.MX.sym("q", len(self.parameter_names)), ca.MX.sym("adapt")
         h = self.sample_time / self.substeps
-        h2, h6 = h / 2, h / 6
-        f = self._rhs_adapt
-        k1 = f(xc, y, r, v, q, adapt)
-        k2 = f(xc + h2 * k1, y, r, v, q, adapt)
-        acc = k1 + 2. * k2
-        k3 = f(xc + h2 * k2, y, r, v, q, adapt)
-        acc = acc + 2. * k3
-        k4 = f(xc + h * k3, y, r, v, q, adapt)
-        nxt = xc + h6 * (acc + k4)
+        nxt = rk4_step(lambda _, z: self._rhs_adapt(z, y, r, v, q, adapt), 0.0, xc, h)
         if self.project is not None:
             nxt = self._select(nxt, q, adapt)
         return ca.Function("controller_substep_adapt", [xc, y, r, v, q, adapt], [nxt],

@@ -227,12 +227,12 @@ def _plant_period(design: Design, rhs, sample_time: float, substeps: int | None)
     The input chain ``ū' = (u', ..., u^(m−1), v_k)`` is integrated with the
     plant (from the controller's ``ū(t_k)``), so the plant sees the ū of the
     sampled-data controller inside the period; stage times ``t + h/2``,
-    ``t + h`` for d(t).  RK4 arithmetic as in the controller part.
+    ``t + h`` for d(t).  RK4 arithmetic of :func:`fuzzyhinf.controller_part.rk4_step`.
     """
     import casadi as ca
 
     from .closedloop import input_chain_rhs
-    from .controller_part import substep_count
+    from .controller_part import rk4_step, substep_count
     q = substep_count(design, sample_time, substeps)
     n, m = design.n, design.m
     h = sample_time / q
@@ -243,14 +243,7 @@ def _plant_period(design: Design, rhs, sample_time: float, substeps: int | None)
 
     z = ca.vertcat(x, ub)
     for i in range(q):
-        ti = t + i * h
-        k1 = f(ti, z)
-        k2 = f(ti + h / 2, z + (h / 2) * k1)
-        acc = k1 + 2. * k2
-        k3 = f(ti + h / 2, z + (h / 2) * k2)
-        acc = acc + 2. * k3
-        k4 = f(ti + h, z + h * k3)
-        z = z + (h / 6) * (acc + k4)
+        z = rk4_step(f, t + i * h, z, h)
     return ca.Function("plant_period", [t, x, ub, v], [z[:n]], ["t", "x", "ubar", "v"], ["x_next"])
 
 
