@@ -367,12 +367,20 @@ def sample_time_sweep(design: Design, case: str = "A", seed: int = 0, multiples=
         None), ``diverged`` (bool; the metrics None), ``degraded`` (MSE more
         than :data:`DEGRADATION` above the continuous run's, or diverged).
     """
+    from .design import parse_design
     from .simulation import SimulationDiverged, simulate
 
+    continuous = design  # the reference run is continuous control, also for a design that samples
+    if "sampling" in design.document.get("simulation", {}):
+        document = design.to_document()
+        del document["simulation"]["sampling"]
+        continuous = parse_design(document, source=design.source)
+    dt = simulate_options.get("dt") or design.dt
+
     def run(q):
-        row = {"sample_time": None if q is None else q * design.dt, "multiple": q}
+        row = {"sample_time": None if q is None else q * dt, "multiple": q}
         try:
-            r = simulate(design, case, seed=seed, sample_time=row["sample_time"], **simulate_options)
+            r = simulate(continuous, case, seed=seed, sample_time=row["sample_time"], **simulate_options)
         except SimulationDiverged:
             return dict(row, MSE=None, J2=None, Ts=None, diverged=True)
         return dict(row, MSE=r.MSE, J2=r.J2, Ts=r.Ts, diverged=False)
@@ -474,7 +482,7 @@ def _progress_reporter(progress):
 
 
 def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A",), seed: int = 0,
-                 *, progress: bool | Callable = True, sample_sweep: bool = False,
+                 *, progress: bool | Callable = True, sample_sweep: bool = True,
                  **simulate_options) -> ReportFiles:
     """Check and simulate a design and write the report into ``out_dir``.
 
@@ -489,10 +497,11 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     progress : bool or callable, default True
         Print progress lines (elapsed time, estimate of the rest) on stderr
         before each run; or call ``progress(i, total, label)``; False: quiet.
-    sample_sweep : bool, default False
-        Add the sample-time section (:func:`sample_time_sweep` of the first
+    sample_sweep : bool, default True
+        The sample-time section (:func:`sample_time_sweep` of the first
         case: MSE, J2 and Ts against T_s = dt … 50·dt, where tracking
-        degrades by more than 10 % against continuous control).
+        degrades by more than 10 % against continuous control; 7 more runs
+        in CasADi's virtual machine).
     **simulate_options
         Passed to :func:`fuzzyhinf.simulate`.
 
@@ -516,20 +525,22 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     _checks_section(figures, design, check)
     doc.h(2, "Simulations")
     rows = []
+    sweep = bool(sample_sweep and cases)
+    steps = len(cases) + sweep  # the sweep is one step of the progress line
     for i, case in enumerate(cases):
         if report:
-            report(i, len(cases), f"{design.name} case {case}")
+            report(i, steps, f"{design.name} case {case}")
         rows.append(_case_section(figures, design, case, seed, simulate_options))
-    if report:
-        report(len(cases), len(cases), f"{design.name} done")
     doc.h(2, "Metrics")
     doc.table(_METRIC_HEAD, rows)
     doc.p(f"Seed {seed}. MSE = mean((y_d − y)²), MSÊ = mean(ê1²), MSẼ = mean(ẽ1²), J1 = ∫u² dt, "
           f"J2 = ∫(u^(m))² dt over the N+1 grid points; Ts: ±2 % band (spec §9).")
-    if sample_sweep and cases:
+    if sweep:
         if report:
-            report(len(cases), len(cases), f"{design.name} sample-time sweep")
+            report(len(cases), steps, f"{design.name} sample-time sweep")
         _sweep_section(figures, design, cases[0], seed, simulate_options)
+    if report:
+        report(steps, steps, f"{design.name} done")
     html_path = atomic_write_text(out / "report.html", doc.html(f"fuzzyhinf report: {design.name}"))
     md_path = atomic_write_text(out / "report.md", doc.markdown())
     return ReportFiles(html=html_path, markdown=md_path, figures=figures.paths, check_passed=check.passed,

@@ -49,8 +49,8 @@ def test_cases_are_named_and_every_figure_is_written(report):
     md = report.markdown.read_text()
     assert "### Case A: ideal" in md and "### Case C: pulse disturbance" in md
     names = sorted(p.name for p in report.figures)
-    assert names == sorted(["poles.png", "re_g.png"] + [f"case{c}_{k}.png" for c in "AC"
-                                                         for k in ("tracking", "observer", "inputs", "estimates")])
+    assert names == sorted(["poles.png", "re_g.png", "sample_time.png"]
+                           + [f"case{c}_{k}.png" for c in "AC" for k in ("tracking", "observer", "inputs", "estimates")])
     assert report.ok and report.check_passed and report.diverged == []
 
 
@@ -97,6 +97,9 @@ def test_progress_bar_shows_elapsed_and_remaining_time():
 def test_write_report_progress_switch(design, tmp_path, capsys):
     calls = []
     write_report(design, tmp_path / "a", cases=["A"], T=0.01, progress=lambda *a: calls.append(a))
+    assert [(i, n) for i, n, _ in calls] == [(0, 2), (1, 2), (2, 2)]  # case A, the sample-time sweep, done
+    calls.clear()
+    write_report(design, tmp_path / "d", cases=["A"], T=0.01, progress=lambda *a: calls.append(a), sample_sweep=False)
     assert [(i, n) for i, n, _ in calls] == [(0, 1), (1, 1)]
     capsys.readouterr()
     write_report(design, tmp_path / "b", cases=["A"], T=0.01, progress=False)

@@ -179,8 +179,21 @@ def test_report_sample_sweep_section(tmp_path):
     assert "Tracking stays within 10 % of continuous control" in section
     assert (out / "figures" / "sample_time.png").stat().st_size > 1000
     plain = tmp_path / "plain"
-    assert main(["report", str(DESIGNS / "trolley.json"), "--T", "0.005", "--no-progress", "-o", str(plain)]) == 0
-    assert "## Sample time" not in (plain / "report.md").read_text()  # the sweep is asked for
+    assert main(["report", str(DESIGNS / "trolley.json"), "--T", "0.005", "--no-progress", "--no-sample-sweep",
+                 "-o", str(plain)]) == 0
+    assert "## Sample time" not in (plain / "report.md").read_text()  # left out when asked
+    default = tmp_path / "default"
+    assert main(["report", str(DESIGNS / "trolley.json"), "--T", "0.005", "--no-progress", "-o", str(default)]) == 0
+    assert "## Sample time (spec §14)" in (default / "report.md").read_text()  # in the report by default
+
+
+def test_the_sweep_of_a_sampled_design_compares_with_continuous_control():
+    from fuzzyhinf.report import sample_time_sweep
+    trolley = load_design(DESIGNS / "trolley.json").with_changes({"simulation": {"T": 0.05}})
+    sampled = with_sample_time(trolley, 10 * trolley.dt)
+    rows = sample_time_sweep(sampled, "A", multiples=(10,), compile=False)
+    assert rows[0]["MSE"] == simulate(trolley, "A", compile=False).MSE  # the reference row is continuous
+    assert rows[1]["MSE"] == simulate(sampled, "A", compile=False).MSE
 
 
 def test_cli_simulate_sample_sweep_prints_the_table(capsys):

@@ -23,10 +23,11 @@ def register(subparsers) -> None:
     p.add_argument("--T", type=options.positive_number, default=None, metavar="SECONDS",
                    help="simulation horizon (default: the design's simulation.T)")
     options.add_sample_time(p)
-    p.add_argument("--sample-sweep", action="store_true",
-                   help="add a section sweeping the sample time of the sampled-data controller (spec §14) over "
+    p.add_argument("--sample-sweep", action=argparse.BooleanOptionalAction, default=True,
+                   help="the section sweeping the sample time of the sampled-data controller (spec §14) over "
                         "dt, 2dt, 5dt, 10dt, 20dt, 50dt for the first case: MSE, J2, Ts against it and where "
-                        "tracking degrades by more than 10 %% against continuous control (7 more runs)")
+                        "tracking degrades by more than 10 %% against continuous control (7 more runs in CasADi's "
+                        "virtual machine; default on, --no-sample-sweep leaves it out)")
     p.add_argument("--seed", type=options.seed, default=0, help="seed of the random cases, 0 <= S < 2**63")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
