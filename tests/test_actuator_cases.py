@@ -247,7 +247,7 @@ def test_compare_reports_a_diverging_run(third_doc, write_doc):
 def test_report_of_case_h_names_the_saturated_actuator_output(trolley, tmp_path):
     from fuzzyhinf.report import write_report
     d = trolley.with_changes({"cases": {"saturation": {"u_min": -0.15, "u_max": 0.15}}})
-    files = write_report(d, tmp_path, ["H"], progress=False, compile=False)
+    files = write_report(d, tmp_path, ["H"], progress=False, compile=False, sample_sweep=False)
     assert not files.diverged
     assert "the actuator output sat(u)" in files.markdown.read_text(encoding="utf-8")
 

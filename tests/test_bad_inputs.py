@@ -259,7 +259,8 @@ def test_compare_exit_1_when_a_run_diverges(tmp_path, capsys):
 
 def test_report_exit_1_when_a_run_diverges_or_a_check_fails(tmp_path, capsys):
     out = tmp_path / "rep"
-    assert main(["report", str(_diverging(tmp_path)), "--T", "0.01", "--no-progress", "-o", str(out)]) == 1
+    assert main(["report", str(_diverging(tmp_path)), "--T", "0.01", "--no-progress", "--no-sample-sweep",
+                 "-o", str(out)]) == 1
     assert (out / "report.html").is_file() and (out / "report.md").is_file()
     assert "diverged" in capsys.readouterr().err
     from conftest import DESIGNS
@@ -268,7 +269,7 @@ def test_report_exit_1_when_a_run_diverges_or_a_check_fails(tmp_path, capsys):
     bad = tmp_path / "failing.json"
     bad.write_text(json.dumps(doc))
     assert main(["check-spr", str(bad), "--no-kyp"]) == 1
-    rc = main(["report", str(bad), "--T", "0.001", "--no-progress", "-o", str(tmp_path / "rep2")])
+    rc = main(["report", str(bad), "--T", "0.001", "--no-progress", "--no-sample-sweep", "-o", str(tmp_path / "rep2")])
     assert rc == 1 and (tmp_path / "rep2" / "report.md").is_file()
     assert "check failed" in capsys.readouterr().err
 

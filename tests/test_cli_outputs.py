@@ -18,6 +18,7 @@ from conftest import DESIGNS, ROOT, refused
 
 TROLLEY = DESIGNS / "trolley.json"
 FAST = ["--T", "0.01"]  # 100 RK4 steps: enough to write a result
+REPORT_FAST = [*FAST, "--no-sample-sweep"]  # the sweep is tested in test_sampled_data
 
 
 @pytest.fixture
@@ -198,8 +199,8 @@ def test_report_output_folder_policy(design, tmp_path, capsys):
     refused(capsys, ["report", str(design), *FAST, "-o", str(out)], "figures/poles.png", "--force")
     assert (out / "figures" / "poles.png").read_bytes() == b"my picture"
     (out / "figures" / "poles.png").unlink()
-    assert main(["report", str(design), *FAST, "-o", str(out), "--no-progress"]) == 0
-    assert main(["report", str(design), *FAST, "-o", str(out), "--no-progress"]) == 0
+    assert main(["report", str(design), *REPORT_FAST, "-o", str(out), "--no-progress"]) == 0
+    assert main(["report", str(design), *REPORT_FAST, "-o", str(out), "--no-progress"]) == 0
 
 
 def test_demo_out_is_a_file(tmp_path, capsys):

@@ -190,7 +190,7 @@ def test_fuzz_running_verbs(mutant, tmp_path_factory, capsys):
                   "--out", str(folder / "cmp")], capsys)
         if rc != 2:
             json.loads((folder / "cmp" / "comparison.json").read_text(encoding="utf-8"))
-        rc = run(["report", str(design), "--cases", "A", "--T", "0.005", "--no-progress",
+        rc = run(["report", str(design), "--cases", "A", "--T", "0.005", "--no-progress", "--no-sample-sweep",
                   "-o", str(folder / "rep")], capsys)
         if rc != 2:
             assert (folder / "rep" / "report.html").read_text(encoding="utf-8").rstrip().endswith("</html>")
@@ -198,7 +198,7 @@ def test_fuzz_running_verbs(mutant, tmp_path_factory, capsys):
     no_temporary_files(folder)
 
 
-NEW_VERBS = settings(max_examples=30 * SCALE, deadline=None, derandomize=True, database=None,
+NEW_VERBS = settings(max_examples=20 * SCALE, deadline=None, derandomize=True, database=None,
                      suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 

@@ -102,9 +102,9 @@ def test_write_report_progress_switch(design, tmp_path, capsys):
     write_report(design, tmp_path / "d", cases=["A"], T=0.01, progress=lambda *a: calls.append(a), sample_sweep=False)
     assert [(i, n) for i, n, _ in calls] == [(0, 1), (1, 1)]
     capsys.readouterr()
-    write_report(design, tmp_path / "b", cases=["A"], T=0.01, progress=False)
+    write_report(design, tmp_path / "b", cases=["A"], T=0.01, progress=False, sample_sweep=False)
     assert capsys.readouterr().err == ""
-    write_report(design, tmp_path / "c", cases=["A"], T=0.01)
+    write_report(design, tmp_path / "c", cases=["A"], T=0.01, sample_sweep=False)
     assert "elapsed" in capsys.readouterr().err
 
 
@@ -115,7 +115,7 @@ def test_a_diverged_run_is_reported_and_makes_the_report_not_ok(design, tmp_path
         raise simulation.SimulationDiverged(0.05, "x[0]", 1e7, 500, 1e6)
 
     monkeypatch.setattr(simulation, "simulate", diverge)
-    files = write_report(design, tmp_path, cases=["A"], T=0.01, progress=False)
+    files = write_report(design, tmp_path, cases=["A"], T=0.01, progress=False, sample_sweep=False)
     assert files.diverged == ["A"] and not files.ok
     assert "The run diverged: " + str(simulation.SimulationDiverged(0.05, "x[0]", 1e7, 500, 1e6)) \
         in files.markdown.read_text()
