@@ -198,7 +198,7 @@ def test_fuzz_running_verbs(mutant, tmp_path_factory, capsys):
     no_temporary_files(folder)
 
 
-NEW_VERBS = settings(max_examples=20 * SCALE, deadline=None, derandomize=True, database=None,
+NEW_VERBS = settings(max_examples=30 * SCALE, deadline=None, derandomize=True, database=None,
                      suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
