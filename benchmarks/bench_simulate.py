@@ -23,7 +23,7 @@ ten-point sweep over lambda (which shares one compiled loop).
 
 Run from the repository root::
 
-    PYTHONPATH=. /work/venv/bin/python benchmarks/bench_simulate.py [--repeat 5]
+    python benchmarks/bench_simulate.py [--repeat 5]
 """
 from __future__ import annotations
 
