@@ -1,7 +1,6 @@
 """``fuzzyhinf export c DESIGN.json -o DIR ...`` and ``fuzzyhinf export fmu DESIGN.json -o NAME.fmu ...`` (spec §14)."""
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import zipfile
@@ -12,11 +11,6 @@ from ..files import OutputFolder, check_output_file
 from . import options
 
 
-def _positive_int(text: str) -> int:
-    value = str(text).strip()
-    if not value.isdigit() or int(value) < 1:
-        raise argparse.ArgumentTypeError(f"got {text!r}; expected a positive integer")
-    return int(value)
 
 
 def _common(p) -> None:
@@ -24,7 +18,7 @@ def _common(p) -> None:
     p.add_argument("--sample-time", type=options.positive_number, default=None, dest="sample_time", metavar="TS",
                    help="sample time T_s, s: an integer multiple of the design's dt unless --substeps is given "
                         "(default: the design's simulation.sampling.period, else dt)")
-    p.add_argument("--substeps", type=_positive_int, default=None, metavar="Q",
+    p.add_argument("--substeps", type=options.positive_int, default=None, metavar="Q",
                    help="RK4 steps per sample period (default T_s / dt)")
 
 

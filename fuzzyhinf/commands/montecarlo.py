@@ -48,12 +48,6 @@ DROPPED_COLUMNS = ("wall_time",)
 """Columns of :attr:`Ensemble.table` left out of ``runs.parquet`` (not reproducible from run to run)."""
 
 
-def count(text: str) -> int:
-    """An integer >= 1 (``--runs``, ``--chunk-size``, ``--threads``, ``--dask-workers``)."""
-    value = str(text).strip()
-    if not value.isdigit() or int(value) < 1:
-        raise argparse.ArgumentTypeError(f"got {text!r}; expected an integer >= 1")
-    return int(value)
 
 
 def register(subparsers) -> None:
@@ -69,7 +63,7 @@ def register(subparsers) -> None:
                    help="a dotted design path and its distribution, e.g. 'plant.params.m=uniform(0.8,1.2)', "
                         "'controller.lambda=loguniform(1e-3,1e-1)', 'simulation.x0[0]=normal(0,0.1,-0.3,0.3)', "
                         "'seed=list(1,2,3)'; repeatable")
-    p.add_argument("--runs", type=count, required=True, metavar="N", help="number of runs per case")
+    p.add_argument("--runs", type=options.positive_int, required=True, metavar="N", help="number of runs per case")
     p.add_argument("--cases", nargs="+", default=["A"], metavar="C", help="cases to run (default: A)")
     p.add_argument("--seed", type=options.seed, default=0,
                    help="seed of the draws; run i has the noise seed S + i unless 'seed' is varied (default 0)")
@@ -78,13 +72,13 @@ def register(subparsers) -> None:
     p.add_argument("--T", type=options.positive_number, default=None, dest="T", metavar="SECONDS",
                    help="horizon, s (default: the design's simulation.T)")
     options.add_sample_time(p)
-    p.add_argument("--chunk-size", type=count, default=256, metavar="C",
+    p.add_argument("--chunk-size", type=options.positive_int, default=256, metavar="C",
                    help="runs per chunk: the unit of work, of a part file and of what an interruption loses "
                         "(default 256)")
-    p.add_argument("--threads", type=count, default=None, metavar="T",
+    p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",
                    help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--dask-workers", type=count, default=None, metavar="W",
+    where.add_argument("--dask-workers", type=options.positive_int, default=None, metavar="W",
                        help="run the chunks on a Dask LocalCluster of W worker processes")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run the chunks on a running Dask cluster, e.g. tcp://HOST:8786")

@@ -34,6 +34,14 @@ def positive_number(text: str) -> float:
     return value
 
 
+def positive_int(text: str) -> int:
+    """An integer >= 1 (``--runs``, ``--trials``, ``--workers``, ``--substeps`` ...)."""
+    value = str(text).strip()
+    if not value.isdigit() or int(value) < 1:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a positive integer (>= 1)")
+    return int(value)
+
+
 def add_sample_time(parser: argparse.ArgumentParser) -> None:
     """The ``--sample-time TS`` option: the sampled-data controller of spec §14."""
     parser.add_argument("--sample-time", type=positive_number, default=None, metavar="TS", dest="sample_time",

@@ -33,13 +33,13 @@ def register(subparsers) -> None:
     group.add_argument("--objective", default=None, metavar="EXPR",
                        help="sum of w*METRIC over MSE, MSEhat, MSEtilde, J1, J2, Ts (default 'MSE + 0.1*J2')")
     group.add_argument("--pareto", default=None, metavar="A,B", help="two objectives, e.g. MSE,J2 (NSGA-II)")
-    p.add_argument("--trials", type=_positive_int, default=200, help="trials of the study (default 200)")
+    p.add_argument("--trials", type=options.positive_int, default=200, help="trials of the study (default 200)")
     p.add_argument("--seed", type=options.seed, default=0, help="seed of the sampler and of the runs (default 0)")
     p.add_argument("--sampler", choices=["tpe", "cmaes", "nsga2"], default=None,
                    help="default tpe (nsga2 with --pareto)")
     p.add_argument("--study", default=None, metavar="FILE.db",
                    help="SQLite file of the study: rerunning the command continues it")
-    p.add_argument("--workers", type=_positive_int, default=1,
+    p.add_argument("--workers", type=options.positive_int, default=1,
                    help="threads of each batch of runs (the result does not depend on it; default 1)")
     p.add_argument("--max-u", type=options.positive_number, default=None, metavar="U", help="hard bound on max |u|")
     p.add_argument("--max-v", type=options.positive_number, default=None, metavar="V",
@@ -56,11 +56,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=handler)
 
 
-def _positive_int(text: str) -> int:
-    value = str(text).strip()
-    if not value.isdigit() or int(value) < 1:
-        raise argparse.ArgumentTypeError(f"got {text!r}; expected an integer >= 1")
-    return int(value)
 
 
 def _is_design_file(path: Path) -> bool:

@@ -94,18 +94,18 @@ class CController:
 
     def step(self, y: float, r) -> tuple[int, float, float]:
         """``PREFIX_step``: ``(code, u, v)`` (u, v NaN when the code is negative)."""
-        rr = np.ascontiguousarray(r, dtype=float)
-        u, v = ctypes.c_double(np.nan), ctypes.c_double(np.nan)
-        code = self._step(self.state, float(y), rr.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                          ctypes.byref(u), ctypes.byref(v))
-        return int(code), u.value, v.value
+        return self._call_io(self._step, y, r)
 
     def output(self, y: float, r) -> tuple[int, float, float]:
         """``PREFIX_output``: ``(code, u, v)`` of the next step, state unchanged."""
+        return self._call_io(self._output, y, r)
+
+    def _call_io(self, fn, y: float, r) -> tuple[int, float, float]:
+        """``fn(state, y, r, &u, &v)`` of the C API: ``(code, u, v)``."""
         rr = np.ascontiguousarray(r, dtype=float)
         u, v = ctypes.c_double(np.nan), ctypes.c_double(np.nan)
-        code = self._output(self.state, float(y), rr.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                            ctypes.byref(u), ctypes.byref(v))
+        code = fn(self.state, float(y), rr.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                  ctypes.byref(u), ctypes.byref(v))
         return int(code), u.value, v.value
 
     def call(self, name: str, *args) -> None:
