@@ -6,13 +6,16 @@ measured here in one process, interleaved, as medians (the machines are shared a
 noisy; the differences are what this script reports):
 
 1. ``simulate(design, case)`` against the integrator call it makes (the same initial
-   state, parameter column, draws and signals), case A and case D, trolley design
-   (10 000 RK4 steps): the difference is the Python cost of one call.
+   state, parameter column, draws and signals, made alone without the metrics), case A
+   and case D, trolley design (10 000 RK4 steps), two ways: the median of the paired
+   differences of the two calls made one after the other (what simulate costs above a
+   bare integrator call, the metrics included), and simulate's time minus that of the
+   ``RK4Integrator.run`` call inside it (the Python of simulate alone).
 2. ``fuzzyhinf.ensemble`` of R runs (a λ sweep) against the time spent inside the
    compiled batch call (``fzh_rk4_batch``, timed by wrapping the method that calls it):
    the rest, divided by R, is the Python cost per run, split into the batch engine's
-   own (``RK4Integrator.run_batch`` around the C call), the §9 metrics of every run
-   (:func:`fuzzyhinf.metrics.grid_metrics`) and the rest (rows, draws, the table).
+   own (``RK4Integrator.run_batch`` around the C call) and the rest (rows, draws, the
+   table).  The §9 metrics are computed inside the compiled call, by its threads.
 
 Run from the repository root: ``python benchmarks/bench_overhead.py [--runs R] [--repeat K]``.
 """
@@ -42,7 +45,6 @@ def integrator_call(design, case: str, seed: int):
     cl, integ = simulation.build(run_design, scenario, run_design.observer_form)
     N = run_design.steps
     q = cl.parameter_values(run_design, scenario)
-    t = run_design.dt * np.arange(N + 1)
     yd = integ.reference_grid(N, q)[0] if scenario.noise is not None else None
     noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
     s0 = cl.initial_state(run_design)
@@ -50,21 +52,30 @@ def integrator_call(design, case: str, seed: int):
                              bound=run_design.divergence_bound, parameters=q, signals=True)
 
 
-def single_run_overhead(design, case: str, repeat: int) -> tuple:
-    """Medians (s) of simulate and of its integrator call, interleaved."""
+def single_run_overhead(design, case: str, repeat: int) -> dict:
+    """Medians (s): simulate, its integrator call made alone, their paired difference, and simulate
+    minus the integrator call inside it (interleaved, ``repeat`` times)."""
     call = integrator_call(design, case, 0)
     whole = lambda: simulate(design, case, seed=0)  # noqa: E731
     whole(), call()  # warm-up
-    t_sim, t_int = [], []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        whole()
-        t1 = time.perf_counter()
-        call()
-        t2 = time.perf_counter()
-        t_sim.append(t1 - t0)
-        t_int.append(t2 - t1)
-    return statistics.median(t_sim), statistics.median(t_int)
+    sink: dict = {}
+    original = _timing(integrator.RK4Integrator, "run", sink)
+    t_sim, t_int, inside = [], [], []
+    try:
+        for _ in range(repeat):
+            sink.clear()
+            t0 = time.perf_counter()
+            whole()
+            t1 = time.perf_counter()
+            inside.append(t1 - t0 - sink["run"])
+            call()
+            t2 = time.perf_counter()
+            t_sim.append(t1 - t0)
+            t_int.append(t2 - t1)
+    finally:
+        integrator.RK4Integrator.run = original
+    return {"simulate": statistics.median(t_sim), "integrator": statistics.median(t_int),
+            "paired": statistics.median(a - b for a, b in zip(t_sim, t_int)), "inside": statistics.median(inside)}
 
 
 def _timing(cls, name: str, sink: dict):
@@ -83,23 +94,11 @@ def _timing(cls, name: str, sink: dict):
 
 
 def ensemble_overhead(design, case: str, runs: int, repeat: int) -> dict:
-    """Medians (s) of the ensemble call, of its run_batch call, of the compiled batch inside, of the metrics."""
-    from fuzzyhinf import ensembles, metrics
-
+    """Medians (s) of the ensemble call, of its run_batch call and of the compiled batch call inside."""
     rows = [{"controller.lambda": float(lam)} for lam in np.linspace(0.005, 0.02, runs)]
     sink: dict = {}
     wrapped = [(integrator.RK4Integrator, "_batch_compiled"), (integrator.RK4Integrator, "run_batch")]
     originals = [_timing(cls, name, sink) for cls, name in wrapped]
-    grid_metrics = metrics.grid_metrics
-
-    def timed_metrics(*args, **kwargs):
-        t0 = time.perf_counter()
-        try:
-            return grid_metrics(*args, **kwargs)
-        finally:
-            sink["metrics"] = sink.get("metrics", 0.0) + time.perf_counter() - t0
-
-    ensembles.metrics.grid_metrics = timed_metrics
     try:
         ensemble(design, rows, case=case, progress=False)  # warm-up (builds)
         samples: dict = {}
@@ -113,13 +112,12 @@ def ensemble_overhead(design, case: str, runs: int, repeat: int) -> dict:
     finally:
         for (cls, name), original in zip(wrapped, originals):
             setattr(cls, name, original)
-        ensembles.metrics.grid_metrics = grid_metrics
     return {key: statistics.median(values) for key, values in samples.items()}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=41, help="interleaved repetitions of part 1 (median)")
+    ap.add_argument("--repeat", type=int, default=101, help="interleaved repetitions of part 1 (median)")
     ap.add_argument("--runs", type=int, default=100, help="runs of the ensemble in part 2")
     ap.add_argument("--ensemble-repeat", type=int, default=5, help="repetitions of part 2 (median)")
     args = ap.parse_args()
@@ -127,18 +125,18 @@ def main() -> None:
     print(f"trolley design, {design.steps} RK4 steps per run")
     print("1. one simulate() call above the integrator call it makes (target <= 0.3 ms):")
     for case in ("A", "D"):
-        t_sim, t_int = single_run_overhead(design, case, args.repeat)
-        print(f"   case {case}: simulate {t_sim * 1e3:.2f} ms, integrator {t_int * 1e3:.2f} ms, "
-              f"above it {(t_sim - t_int) * 1e3:.3f} ms")
+        t = single_run_overhead(design, case, args.repeat)
+        print(f"   case {case}: simulate {t['simulate'] * 1e3:.2f} ms, integrator alone {t['integrator'] * 1e3:.2f} ms; "
+              f"above it {t['paired'] * 1e3:.3f} ms (median of paired differences), "
+              f"{t['inside'] * 1e3:.3f} ms (simulate minus the integrator call inside it)")
     print(f"2. Python per run of an ensemble of {args.runs} runs (target <= 50 µs), µs/run:")
     for case in ("A", "D"):
         t = ensemble_overhead(design, case, args.runs, args.ensemble_repeat)
         per = lambda seconds: seconds / args.runs * 1e6  # noqa: E731
         c = t["_batch_compiled"]
-        print(f"   case {case}: ensemble {t['ensemble'] * 1e3:.1f} ms, compiled batch {c * 1e3:.1f} ms; Python "
-              f"{per(t['ensemble'] - c):.0f} µs/run = run_batch's own {per(t['run_batch'] - c):.0f} + the "
-              f"§9 metrics of the {design.steps + 1}-point signals {per(t['metrics']):.0f} + the rest (rows, "
-              f"draws, table) {per(t['ensemble'] - t['run_batch'] - t['metrics']):.0f}")
+        print(f"   case {case}: ensemble {t['ensemble'] * 1e3:.1f} ms, compiled batch {c * 1e3:.1f} ms (the runs and "
+              f"their §9 metrics); Python {per(t['ensemble'] - c):.0f} µs/run = run_batch's own "
+              f"{per(t['run_batch'] - c):.0f} + the rest (rows, draws, table) {per(t['ensemble'] - t['run_batch']):.0f}")
 
 
 if __name__ == "__main__":

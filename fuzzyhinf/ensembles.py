@@ -48,16 +48,16 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from . import metrics
 from .design import Design, DesignError, load_design, parse_design
+from .metrics import GRID_METRICS, GRID_SIGNALS
 from .sampling import apply_run, resolve_path, split_path
 
 __all__ = ["ensemble", "run_chunk", "Ensemble", "METRICS", "METRIC_SIGNALS"]
 
 #: The §9 metrics of every run, columns of :attr:`Ensemble.table`.
 METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")
-#: Signals every batch keeps for the metrics (returned only when requested).
-METRIC_SIGNALS = ("y", "yd", "ehat1", "etilde1_true", "u", "v")
+#: Signals the metrics are computed from (in the batch, returned only when requested).
+METRIC_SIGNALS = GRID_SIGNALS
 #: Quantiles of :meth:`Ensemble.summary`, percent.
 QUANTILES = (5, 25, 50, 75, 95)
 _POSITIVE = ("lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon")
@@ -458,34 +458,51 @@ def _seeds(rows, row_ids, seed: int) -> list:
     return out
 
 
-def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> tuple:
+def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios, threads=None) -> tuple:
     """Noise and arrivals per row, ``Scenario.sample(default_rng(seed), N, y_d)`` as :func:`simulate` draws them.
 
-    Without noise and data loss the draws do not enter the run: one row serves all.
+    Without noise and data loss the draws do not enter the run: one row serves all.  Otherwise the
+    rows are drawn on ``threads`` threads (:func:`fuzzyhinf.integrator.batch_threads`): each row has its
+    own generator, and NumPy fills an array of draws without holding the GIL.
     """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .integrator import batch_threads
+
     N = ctx.run_design.steps
     if ctx.scenario.noise is None and ctx.scenario.data_loss is None:
-        return ctx.scenario.sample(np.random.default_rng(seeds[0]), N, None)
+        return ctx.scenario.sample(None, N, None)
     R = len(seeds)
     noise, arrival = np.empty((R, N + 1)), np.empty((R, N + 1))
     reference = [i for name, i in ctx.index.items() if name.startswith("reference.")]
     grids: dict = {}  # y_d on the grid, per value of the reference's entries of q
+    row_scenarios = [scenarios[r] if scenarios is not None else ctx.scenario for r in range(R)]
+    references = []
     for r in range(R):
-        scenario = scenarios[r] if scenarios is not None else ctx.scenario
         yd = None
-        if scenario.noise is not None:
+        if row_scenarios[r].noise is not None:
             key = tuple(Q[r, reference])
             if key not in grids:
                 grids[key] = ctx.integ.reference_grid(N, Q[r])[0]
             yd = grids[key]
-        noise[r], arrival[r] = scenario.sample(np.random.default_rng(seeds[r]), N, yd)
+        references.append(yd)
+
+    def draw(r: int) -> None:
+        noise[r], arrival[r] = row_scenarios[r].sample(np.random.default_rng(seeds[r]), N, references[r])
+
+    workers = min(batch_threads(threads), R)
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(draw, range(R)))
+    else:
+        for r in range(R):
+            draw(r)
     return noise, arrival
 
 
 def _records(ctx: _Context, rows, row_ids, seeds, batch, wall_share: float) -> list:
-    """One table record per run: inputs, seed, the §9 metrics from the kept signals, divergence."""
-    values = metrics.grid_metrics(ctx.t, {k: batch.signals[k] for k in METRIC_SIGNALS}, ctx.run_design.dt)
-    columns = {k: values[k].tolist() for k in METRICS}
+    """One table record per run: inputs, seed, the §9 metrics of the batch, divergence."""
+    columns = {k: batch.metrics[:, GRID_METRICS.index(k)].tolist() for k in METRICS}  # computed in the batch
     out = []
     for r, (row, run_id) in enumerate(zip(rows, row_ids)):
         rec = {"run": int(run_id), **row, "seed": seeds[r]}
@@ -517,7 +534,7 @@ def run_chunk(document: Mapping, case, rows: list, row_ids: list, seed: int, sig
         Their indices in the runs table (``run``; the default seed is ``seed + run``).
     seed : int
     signals : tuple of str
-        Signals to return (the metrics' signals are kept internally either way).
+        Signals to return (the metrics are computed in the batch call either way).
     threads : int or None
         Threads of the batch call (:func:`fuzzyhinf.integrator.batch_threads`).
 
@@ -539,11 +556,11 @@ def _run_rows(ctx: _Context, rows, row_ids, seed, signals, threads) -> dict:
         Q, S0, held0, scenarios = _full_inputs(ctx, rows, row_ids)
     else:
         Q, S0, held0, scenarios = _fast_inputs(ctx, columns, rows, row_ids)
-    noise, arrival = _draws(ctx, seeds, Q, scenarios)
-    names = tuple(dict.fromkeys(METRIC_SIGNALS + tuple(signals)))
+    noise, arrival = _draws(ctx, seeds, Q, scenarios, threads)
     batch = ctx.integ.run_batch(S0, 0.0, ctx.run_design.steps, noise, arrival, held0,
-                                bound=ctx.run_design.divergence_bound, parameters=Q, signals=names, threads=threads)
-    kept = {name: np.array(batch.signals[name]) for name in signals}
+                                bound=ctx.run_design.divergence_bound, parameters=Q, signals=tuple(signals),
+                                threads=threads, metrics=True)
+    kept = dict(batch.signals)  # one contiguous (runs, N+1) block per requested signal
     records = _records(ctx, rows, row_ids, seeds, batch, (time.perf_counter() - start) / len(rows))
     return {"records": records, "signals": kept, "t": ctx.t}
 
@@ -693,11 +710,13 @@ def _assemble(design: Design, ctx: _Context, frame, inputs: tuple, signals: tupl
     import pandas as pd
 
     records = [rec for res in results for rec in res["records"]]
-    table = pd.DataFrame.from_records(records)
-    for path in inputs:  # the inputs as the runs table held them (vectors stay tuples)
-        table[path] = frame[path].to_numpy()
     order = ["run", *inputs] + (["seed"] if "seed" not in inputs else []) + list(METRICS) + [
         "settled", "diverged", "t_diverged", "diverged_state", "wall_time"]
-    arrays = {name: np.concatenate([res["signals"][name] for res in results]) for name in signals}
-    return Ensemble(design, ctx.scenario.label, ctx.t, table[order], signals, inputs, arrays)
+    # the inputs as the runs table held them (vectors stay tuples), the rest from the records
+    table = pd.DataFrame({key: frame[key].to_numpy() if key in inputs else [rec[key] for rec in records]
+                          for key in order})
+    # one chunk: its signal blocks as they are (no copy)
+    arrays = {name: results[0]["signals"][name] if len(results) == 1 else
+              np.concatenate([res["signals"][name] for res in results]) for name in signals}
+    return Ensemble(design, ctx.scenario.label, ctx.t, table, signals, inputs, arrays)
 

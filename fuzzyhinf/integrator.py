@@ -68,7 +68,10 @@ call of the library, on POSIX threads over the runs (:func:`batch_threads`,
 ``$FUZZYHINF_THREADS``), each run equal to its :meth:`RK4Integrator.run` to
 the last bit (the two share the driver's one RK4 step); it keeps the
 requested signals and the final states only, and records a diverging run
-(:class:`BatchTrajectory`) instead of raising, so the others go on.
+(:class:`BatchTrajectory`) instead of raising, so the others go on.  With
+``metrics=True`` each thread also computes its runs' §9 metrics in C right
+after the run (``fzh_metrics``: NumPy's pairwise summation addition for
+addition, so equal to :func:`fuzzyhinf.metrics.grid_metrics` bit for bit).
 """
 from __future__ import annotations
 
@@ -82,8 +85,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from . import metrics as metrics_module
 from .libcache import (DEFAULT_OPTIMIZATION_FLAGS, PORTABLE_OPTIMIZATION_FLAGS, cache_dir, cache_limit,
                        compiled_library, find_compiler, host_cpu, load_library)
+from .metrics import GRID_METRICS, GRID_SIGNALS
 
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
            "cache_limit", "host_cpu", "Trajectory", "BatchTrajectory", "batch_threads", "THREADS_ENV",
@@ -264,11 +269,14 @@ def _load(path: Path):
     lib.fzh_rk4_run.restype = ctypes.c_int
     lib.fzh_rk4_run.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, ctypes.c_double,
                                 _P, _P, _P, ctypes.c_double, _P, _P, _P, _P,
-                                ctypes.POINTER(ctypes.c_longlong)]
+                                ctypes.POINTER(ctypes.c_longlong), _I64, _P]
     lib.fzh_rk4_batch.restype = ctypes.c_int
     lib.fzh_rk4_batch.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
-                                  _P, _P, _P, _P, _P, ctypes.c_double, _I64, ctypes.c_longlong, _P, _P, _P,
-                                  ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong]
+                                  _P, _P, _P, _P, ctypes.c_longlong, _P, ctypes.c_double, _I64, ctypes.c_longlong,
+                                  _P, _I64, _P,
+                                  _P, _P, ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong]
+    lib.fzh_grid_metrics.restype = ctypes.c_int
+    lib.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_P] * 7
     if hasattr(lib, "fzh_reference_grid"):
         lib.fzh_reference_grid.restype = ctypes.c_int
         lib.fzh_reference_grid.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, _P]
@@ -312,6 +320,9 @@ class Trajectory:
         The stage input p of each grid point's first stage (virtual machine
         only): ``(ν_i, a_i, held_i)`` and, with an input delay (case J), the
         delayed actuator values.
+    metrics : ndarray, shape (8,), or None
+        With ``run(..., metrics=True)``: :data:`fuzzyhinf.metrics.GRID_METRICS`
+        of the run (Ts NaN when not settled).
 
     With a sampled-data controller (spec §14) ``states[i]`` and ``held[i]``
     at a sample are the values after the sample (what step i starts from).
@@ -322,6 +333,7 @@ class Trajectory:
     guard: np.ndarray
     signals: dict | None = None
     inputs: np.ndarray | None = None
+    metrics: np.ndarray | None = None
 
 
 #: Environment variable with the default number of threads of :meth:`RK4Integrator.run_batch`.
@@ -387,6 +399,12 @@ class BatchTrajectory:
     reason : list of str or None, length R
     bound : float
         The divergence bound in force.
+    metrics : ndarray, shape (R, 8), or None
+        With ``run_batch(..., metrics=True)``: each run's
+        :data:`fuzzyhinf.metrics.GRID_METRICS` (MSE, MSEhat, MSEtilde, J1, J2,
+        Ts, max |u|, max |v|; Ts NaN when not settled), NaN for a diverged
+        run; equal bit for bit to :func:`fuzzyhinf.metrics.grid_metrics` of
+        its signals.
     """
 
     signals: dict
@@ -398,6 +416,7 @@ class BatchTrajectory:
     state_name: list
     reason: list
     bound: float
+    metrics: np.ndarray | None = None
 
     def error(self, run: int) -> SimulationDiverged | None:
         """The :class:`SimulationDiverged` that :meth:`RK4Integrator.run` raises for ``run``, or None."""
@@ -425,10 +444,12 @@ def _empty_batch(block: np.ndarray, names, state_size: int, bound: float) -> Bat
 
 
 def _batch_rows(name: str, values, runs: int, need: int, width: int) -> np.ndarray:
-    """``values`` (runs, ≥ need) or (≥ need,) as a C-contiguous (runs, width) array (zero padded)."""
+    """``values`` (runs, ≥ need) as a C-contiguous (runs, width) array, or (≥ need,) as (1, width), one row
+    for every run (zero padded)."""
     a = np.asarray(values, float)
     if a.ndim == 1:
-        a = np.broadcast_to(a, (runs, a.size))
+        a = a[np.newaxis]
+        runs = 1
     if a.ndim != 2 or a.shape[0] != runs or a.shape[1] < need:
         raise ValueError(f"{name} has shape {np.shape(values)}, expected ({runs}, >= {need}) or (>= {need},) "
                          f"for {runs} runs of {width - 1} steps")
@@ -531,6 +552,9 @@ class RK4Integrator:
             signals = closed_loop.signals_parametric
             fused = getattr(closed_loop, "stage_signals_parametric", None)
         self._signal_names = list(signals.name_out()) if signals is not None else []
+        # where the metrics' signals are among them (the C kernel's arguments; empty without them)
+        self._metric_index = np.array([self._signal_names.index(n) for n in GRID_SIGNALS]
+                                      if set(GRID_SIGNALS) <= set(self._signal_names) else [], np.int64)
         self._default_parameters = (np.asarray(closed_loop.parameter_values(), float)
                                     if self.parameter_size else np.zeros(0))
         # spec §6 step projection (None: off, or a closed loop without a parameter column)
@@ -723,7 +747,7 @@ class RK4Integrator:
         return {k: o.reshape(-1) for k, o in zip(self._signal_names, outs)}
 
     def run(self, s0, t0: float, steps: int, noise, arrival, held0: float,
-            bound: float = 1e6, parameters=None, signals: bool = False) -> Trajectory:
+            bound: float = 1e6, parameters=None, signals: bool = False, metrics: bool = False) -> Trajectory:
         """Integrate ``steps`` RK4 steps from ``s0`` at ``t0``.
 
         Parameters
@@ -746,6 +770,10 @@ class RK4Integrator:
         signals : bool, default False
             Also return the closed loop's signals on the grid
             (:attr:`Trajectory.signals`).
+        metrics : bool, default False
+            With ``signals``, also the run's §9 metrics
+            (:attr:`Trajectory.metrics`; compiled, computed in C at the end
+            of the run, :meth:`grid_metrics` bit for bit).
 
         Raises
         ------
@@ -766,17 +794,24 @@ class RK4Integrator:
             raise ValueError(f"s0 has {s0.size} entries, expected the state size {ns}")
         _check_initial(s0, self.closed_loop.state_names, bound, t0)
         q = self._parameters(parameters)
+        if metrics and not signals:
+            raise ValueError("metrics=True needs signals=True (the metrics are computed from the signals)")
+        if metrics:
+            self._batch_signal_names(GRID_SIGNALS)  # a closed loop without them has no metrics
         if self.backend == "compiled":
-            traj = self._run_compiled(s0, float(t0), N, noise, arrival, float(held0), float(bound), q, signals)
+            traj = self._run_compiled(s0, float(t0), N, noise, arrival, float(held0), float(bound), q, signals,
+                                      metrics)
         else:
             traj = self._run_vm(s0, float(t0), N, noise, arrival, float(held0), float(bound), q)
             if signals:
                 t = t0 + self.dt * np.arange(N + 1)
                 traj.signals = self.evaluate_signals(t, traj.states, traj.inputs, parameters=q)
+            if metrics:
+                traj.metrics = self.grid_metrics(traj.signals)
         return traj
 
     def run_batch(self, s0, t0: float, steps: int, noise, arrival, held0, *, bound: float, parameters=None,
-                  signals=("y",), threads=None) -> BatchTrajectory:
+                  signals=("y",), threads=None, metrics: bool = False) -> BatchTrajectory:
         """R independent runs of ``steps`` RK4 steps from ``t0``, in one call.
 
         Run r computes what ``run(s0[r], t0, steps, noise[r], arrival[r],
@@ -810,6 +845,10 @@ class RK4Integrator:
             Threads of the compiled backend (:func:`batch_threads`: None or
             ≤ 0 means ``$FUZZYHINF_THREADS``, else ``os.cpu_count()``);
             the virtual machine runs on one.
+        metrics : bool, default False
+            Also compute every run's §9 metrics (:attr:`BatchTrajectory.metrics`);
+            compiled, each thread computes them in C right after its run, from
+            the run's own signals, which are then not kept unless requested.
 
         Returns
         -------
@@ -824,11 +863,16 @@ class RK4Integrator:
         """
         N, bound = int(steps), float(bound)
         names = self._batch_signal_names(signals)
-        s0, nu, ar, held, q = self._batch_arrays(s0, N, noise, arrival, held0, parameters, bool(names))
+        if metrics:
+            self._batch_signal_names(GRID_SIGNALS)  # a closed loop without them has no metrics
+        s0, nu, ar, held, q = self._batch_arrays(s0, N, noise, arrival, held0, parameters,
+                                                 bool(names) or metrics)
         R = s0.shape[0]
         nthreads = batch_threads(threads)
         block = np.empty((len(names), R, N + 1))  # one contiguous (R, N+1) block per signal
         out = _empty_batch(block, names, self.state_size, bound)
+        if metrics:
+            out.metrics = np.full((R, len(GRID_METRICS)), np.nan)
         skip = _out_of_bounds(s0, bound).any(axis=1)
         for r in np.flatnonzero(skip):
             out.record(r, _initial_divergence(s0[r], self.closed_loop.state_names, bound, float(t0)))
@@ -846,9 +890,10 @@ class RK4Integrator:
                              "state per row")
         R = s0.shape[0]
         need = N + 1 if with_signals else N
-        return (np.ascontiguousarray(s0), _batch_rows("noise", noise, R, need, N + 1),
-                _batch_rows("arrival", arrival, R, need, N + 1), _batch_column("held0", held0, R),
-                self._batch_parameters(parameters, R))
+        nu, ar = _batch_rows("noise", noise, R, need, N + 1), _batch_rows("arrival", arrival, R, need, N + 1)
+        if nu.shape[0] != ar.shape[0]:  # one of them per run: both per run
+            nu, ar = (np.ascontiguousarray(np.broadcast_to(a, (R, N + 1))) for a in (nu, ar))
+        return (np.ascontiguousarray(s0), nu, ar, _batch_column("held0", held0, R), self._batch_parameters(parameters, R))
 
     def _batch_signal_names(self, signals) -> tuple:
         names = (signals,) if isinstance(signals, str) else tuple(signals)
@@ -877,10 +922,16 @@ class RK4Integrator:
         status = skip.astype(np.intc)  # nonzero: not run (initial state out of bounds)
         stop = np.full(R, -1, np.int64)
         index = np.array([self._signal_names.index(n) for n in names], np.int64)
-        rc = self._lib.fzh_rk4_batch(R, N, t0, self.dt, _ptr(s0), _ptr(held), _ptr(nu), _ptr(ar),
+        with_metrics = out.metrics is not None
+        metric_index = self._metric_index
+        stride = N + 1 if nu.shape[0] > 1 else 0  # 0: one row of step inputs for every run
+        rc = self._lib.fzh_rk4_batch(R, N, t0, self.dt, _ptr(s0), _ptr(held), _ptr(nu), _ptr(ar), stride,
                                      _ptr(q) if q.size else None, bound,
                                      index.ctypes.data_as(_I64) if names else None, len(names),
-                                     _ptr(block) if names else None, _ptr(out.final_states), _ptr(last_guard),
+                                     _ptr(block) if names else None,
+                                     metric_index.ctypes.data_as(_I64) if with_metrics else None,
+                                     _ptr(out.metrics) if with_metrics else None,
+                                     _ptr(out.final_states), _ptr(last_guard),
                                      status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
                                      stop.ctypes.data_as(_I64), nthreads)
         _check_status(rc, "RK4 batch")
@@ -901,18 +952,50 @@ class RK4Integrator:
                 out.final_states[r] = s0[r]
                 block[:, r] = np.nan
                 continue
-            traj, diverged = self._vm_steps(s0[r], t0, N, nu[r], ar[r], held[r], bound, q[r])
+            i = r if nu.shape[0] > 1 else 0  # a row per run, or one for all
+            traj, diverged = self._vm_steps(s0[r], t0, N, nu[i], ar[i], held[r], bound, q[r])
             end = N + 1 if diverged is None else diverged.step + 1  # grid points with signals
             out.final_states[r] = traj.states[N if diverged is None else end]
             if diverged is not None:
                 out.record(r, diverged)
-            if names:
+            if names or out.metrics is not None:
                 values = self.evaluate_signals(t[:end], traj.states[:end], traj.inputs[:end], parameters=q[r])
                 for j, name in enumerate(names):
                     block[j, r, :end] = values[name]
                 block[:, r, end:] = np.nan
+                if out.metrics is not None and diverged is None:
+                    out.metrics[r] = self.grid_metrics(values)
 
-    def _run_compiled(self, s0, t0, N, noise, arrival, held0, bound, q, signals) -> Trajectory:
+    def grid_metrics(self, signals) -> np.ndarray:
+        """The §9 metrics of one run from its signals on the grid (``run(..., signals=True)``).
+
+        Parameters
+        ----------
+        signals : mapping of str to ndarray, shape (N+1,)
+            At least :data:`fuzzyhinf.metrics.GRID_SIGNALS`.
+
+        Returns
+        -------
+        ndarray, shape (8,)
+            :data:`fuzzyhinf.metrics.GRID_METRICS` (Ts NaN when not settled),
+            :func:`fuzzyhinf.metrics.grid_metrics` bit for bit; compiled, one
+            call of ``fzh_grid_metrics`` (the kernel the batch threads use).
+        """
+        arrays = [np.ascontiguousarray(signals[name], dtype=float) for name in GRID_SIGNALS]
+        n = arrays[0].size
+        if any(a.shape != (n,) for a in arrays):
+            raise ValueError(f"grid_metrics: expected the signals {', '.join(GRID_SIGNALS)} as arrays of one "
+                             f"shape (N+1,), got {[a.shape for a in arrays]}")
+        if self.backend != "compiled" or n == 0:
+            values = metrics_module.grid_metrics(self.dt * np.arange(n),
+                                                  {k: a[np.newaxis] for k, a in zip(GRID_SIGNALS, arrays)},
+                                                  self.dt)
+            return np.array([values[k][0] if n else np.nan for k in GRID_METRICS])
+        out = np.empty(len(GRID_METRICS))
+        self._lib.fzh_grid_metrics(1, n, self.dt, *(_ptr(a) for a in arrays), _ptr(out))
+        return out
+
+    def _run_compiled(self, s0, t0, N, noise, arrival, held0, bound, q, signals, metrics=False) -> Trajectory:
         ns = self.state_size
         states = np.empty((N + 1, ns))
         held = np.empty(N + 1)
@@ -922,16 +1005,19 @@ class RK4Integrator:
         nu = np.ascontiguousarray(noise[:N + 1] if noise.size > N else np.append(noise[:N], 0.0))
         ar = np.ascontiguousarray(arrival[:N + 1] if arrival.size > N else np.append(arrival[:N], 1.0))
         stop = ctypes.c_longlong(-1)
+        values = np.full(len(GRID_METRICS), np.nan) if metrics else None
         status = self._lib.fzh_rk4_run(N, t0, self.dt, _ptr(np.ascontiguousarray(s0)), held0, _ptr(nu), _ptr(ar),
                                        _ptr(q) if q.size else None, bound, _ptr(states), _ptr(held),
-                                       _ptr(guard), _ptr(sig), ctypes.byref(stop))
+                                       _ptr(guard), _ptr(sig), ctypes.byref(stop),
+                                       self._metric_index.ctypes.data_as(_I64) if metrics else None,
+                                       _ptr(values) if metrics else None)
         _check_status(status, "RK4 run")
         if status == 1:
             k = int(stop.value)
             block = states[k + 1:k + 2, :]
             bad = _out_of_bounds(block, bound)
             raise self._divergence(block.T, bad.T, guard[k:k + 1], ~(guard[k:k + 1] > 0), k, t0, bound)
-        traj = Trajectory(states, held, guard)
+        traj = Trajectory(states, held, guard, metrics=values)
         if signals:
             traj.signals = dict(zip(self._signal_names, sig))
         return traj

@@ -8,7 +8,14 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["mean_squared_error", "mean_square", "control_energy", "settling_time", "settling_times",
-           "grid_metrics"]
+           "grid_metrics", "GRID_SIGNALS", "GRID_METRICS"]
+
+#: The signals :func:`grid_metrics` reads, in the order of the compiled kernel's arguments.
+GRID_SIGNALS = ("y", "yd", "ehat1", "etilde1_true", "u", "v")
+
+#: What :func:`grid_metrics` returns, in the order of the compiled kernel's outputs
+#: (``fzh_metrics`` in ``rk4_driver.c``).
+GRID_METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "max_u", "max_v")
 
 
 def mean_squared_error(reference, signal) -> float:
@@ -149,16 +156,27 @@ def grid_metrics(t, signals, dt: float) -> dict:
     -------
     dict of str to ndarray, shape (R,)
         ``MSE``, ``MSEhat``, ``MSEtilde``, ``J1``, ``J2``, ``Ts`` (NaN when
-        not settled); each equal, bit for bit, to the single-run function
-        applied to that row.
+        not settled), each equal, bit for bit, to the single-run function
+        applied to that row, and ``max_u``, ``max_v``, the largest ``|u|``
+        and ``|v|`` on the grid (the limits of spec §12).
+
+    Notes
+    -----
+    This is the definition; the compiled engine computes the same numbers
+    in C while a batch runs (``fzh_metrics`` in ``rk4_driver.c``:
+    NumPy's pairwise summation, addition for addition), and the tests
+    check the two against each other bit for bit.
     """
     y, yd = np.asarray(signals["y"], float), np.asarray(signals["yd"], float)
+    u, v = np.asarray(signals["u"], float), np.asarray(signals["v"], float)
     return {"MSE": np.atleast_1d(mean_squared_error(yd, y)),
             "MSEhat": np.atleast_1d(mean_square(signals["ehat1"])),
             "MSEtilde": np.atleast_1d(mean_square(signals["etilde1_true"])),
-            "J1": np.atleast_1d(control_energy(signals["u"], dt)),
-            "J2": np.atleast_1d(control_energy(signals["v"], dt)),
-            "Ts": settling_times(t, y, yd)}
+            "J1": np.atleast_1d(control_energy(u, dt)),
+            "J2": np.atleast_1d(control_energy(v, dt)),
+            "Ts": settling_times(t, y, yd),
+            "max_u": np.atleast_1d(np.max(np.abs(u), axis=-1)),
+            "max_v": np.atleast_1d(np.max(np.abs(v), axis=-1))}
 
 
 def _scalar(value):

@@ -49,6 +49,8 @@
 #define FZH_RING 0
 #endif
 
+#define FZH_NMETRICS 8 /* outputs of fzh_metrics */
+
 #define FZH_CAT(a, b) a##b
 #define FZH_XCAT(a, b) FZH_CAT(a, b)
 
@@ -278,6 +280,104 @@ static int fzh_step(fzh_mem* m, casadi_int k, casadi_real t, casadi_real dt, cas
   return bad;
 }
 
+/* ---- the metrics of spec §9 on the grid ------------------------------------------------------ */
+
+/* Σ w_i², i < n, with NumPy's pairwise summation (pairwise_sum_DOUBLE in numpy/_core/src/umath/
+ * loops_utils.h.src: blocks of at most 128 terms summed in 8 interleaved partial sums, halves split at
+ * a multiple of 8): the same additions in the same order, so 0. + the result equals
+ * numpy.sum(w**2) of a contiguous array bit for bit (tests/test_metrics_kernel.py checks it).
+ * W(i) is the term w_i: fzh_pairwise_sq sums a_i², fzh_pairwise_sqdiff (a_i − b_i)². */
+#define FZH_PAIRWISE(NAME, PARAMS, ARGS, W)                                                 \
+  static casadi_real NAME PARAMS {                                                                  \
+    casadi_int i;                                                                                   \
+    casadi_real w;                                                                                  \
+    if (n < 8) {                                                                                    \
+      casadi_real res = 0.;                                                                         \
+      for (i = 0; i < n; ++i) res += (w = W(i), w * w);                                             \
+      return res;                                                                                   \
+    }                                                                                               \
+    if (n <= 128) {                                                                                 \
+      casadi_real r0, r1, r2, r3, r4, r5, r6, r7, res;                                              \
+      r0 = (w = W(0), w * w); r1 = (w = W(1), w * w); r2 = (w = W(2), w * w); r3 = (w = W(3), w * w); \
+      r4 = (w = W(4), w * w); r5 = (w = W(5), w * w); r6 = (w = W(6), w * w); r7 = (w = W(7), w * w); \
+      for (i = 8; i < n - (n % 8); i += 8) {                                                        \
+        r0 += (w = W(i), w * w); r1 += (w = W(i + 1), w * w);                                       \
+        r2 += (w = W(i + 2), w * w); r3 += (w = W(i + 3), w * w);                                   \
+        r4 += (w = W(i + 4), w * w); r5 += (w = W(i + 5), w * w);                                   \
+        r6 += (w = W(i + 6), w * w); r7 += (w = W(i + 7), w * w);                                   \
+      }                                                                                             \
+      res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7));                                      \
+      for (; i < n; ++i) res += (w = W(i), w * w);                                                  \
+      return res;                                                                                   \
+    }                                                                                               \
+    i = n / 2;                                                                                      \
+    i -= i % 8;                                                                                     \
+    return NAME(ARGS(0, i)) + NAME(ARGS(i, n - i));                                                 \
+  }
+#define FZH_SQ_ARGS(from, count) a + (from), count
+#define FZH_SQ_TERM(i) a[i]
+#define FZH_SQDIFF_ARGS(from, count) a + (from), b + (from), count
+#define FZH_SQDIFF_TERM(i) (a[i] - b[i])
+FZH_PAIRWISE(fzh_pairwise_sq, (const casadi_real* a, casadi_int n), FZH_SQ_ARGS, FZH_SQ_TERM)
+FZH_PAIRWISE(fzh_pairwise_sqdiff, (const casadi_real* a, const casadi_real* b, casadi_int n), FZH_SQDIFF_ARGS,
+             FZH_SQDIFF_TERM)
+
+/* max |a_i| (NaN when any a_i is NaN, as numpy.max): in 8 independent lanes (the maximum does not
+ * depend on the order) that gcc can vectorise */
+static casadi_real fzh_max_abs(const casadi_real* a, casadi_int n) {
+  casadi_real m[8] = {0., 0., 0., 0., 0., 0., 0., 0.}, v, best = 0.;
+  casadi_int i, j;
+  int nan = 0;
+  for (i = 0; i + 8 <= n; i += 8)
+    for (j = 0; j < 8; ++j) {
+      v = fabs(a[i + j]);
+      nan |= v != v;
+      m[j] = v > m[j] ? v : m[j];
+    }
+  for (; i < n; ++i) {
+    v = fabs(a[i]);
+    nan |= v != v;
+    best = v > best ? v : best;
+  }
+  for (j = 0; j < 8; ++j) best = m[j] > best ? m[j] : best;
+  return nan ? NAN : best;
+}
+
+/* The §9 metrics of one run from its n = N + 1 grid values (t_i = i dt) into out:
+ *   out[0] MSE = mean((y_d − y)²)       out[1] MSEhat = mean(ê1²)    out[2] MSEtilde = mean(ẽ1²)
+ *   out[3] J1 = dt Σ u²                 out[4] J2 = dt Σ v²
+ *   out[5] Ts: the first t_i after which |y_d − y| <= 0.02 |y_d| at every later point (NaN when the
+ *          last point is outside the band)
+ *   out[6] max |u|, out[7] max |v|
+ * Each equals what fuzzyhinf.metrics computes with NumPy from the same arrays, bit for bit. */
+static void fzh_metrics(casadi_int n, casadi_real dt, const casadi_real* y, const casadi_real* yd,
+                        const casadi_real* ehat1, const casadi_real* etilde1, const casadi_real* u,
+                        const casadi_real* v, casadi_real* out) {
+  casadi_int i = n;
+  out[0] = (0. + fzh_pairwise_sqdiff(yd, y, n)) / (casadi_real)n;
+  out[1] = (0. + fzh_pairwise_sq(ehat1, n)) / (casadi_real)n;
+  out[2] = (0. + fzh_pairwise_sq(etilde1, n)) / (casadi_real)n;
+  out[3] = dt * (0. + fzh_pairwise_sq(u, n));
+  out[4] = dt * (0. + fzh_pairwise_sq(v, n));
+  while (i > 0 && fabs(yd[i - 1] - y[i - 1]) <= 0.02 * fabs(yd[i - 1])) --i; /* i: first of the inside tail */
+  out[5] = i == n ? NAN : dt * (casadi_real)i;
+  out[6] = fzh_max_abs(u, n);
+  out[7] = fzh_max_abs(v, n);
+}
+
+/* fzh_metrics of R runs: each argument (R x n, one run per row; ehat1, etilde1 the signals ê1 = y_d − x̂1
+ * and ẽ1 = x̂1 − y), out R x FZH_NMETRICS.  Returns 0. */
+CASADI_SYMBOL_EXPORT int fzh_grid_metrics(casadi_int R, casadi_int n, casadi_real dt, const casadi_real* y,
+                                          const casadi_real* yd, const casadi_real* ehat1,
+                                          const casadi_real* etilde1, const casadi_real* u,
+                                          const casadi_real* v, casadi_real* out) {
+  casadi_int r;
+  for (r = 0; r < R; ++r)
+    fzh_metrics(n, dt, y + r * n, yd + r * n, ehat1 + r * n, etilde1 + r * n, u + r * n, v + r * n,
+                out + r * FZH_NMETRICS);
+  return 0;
+}
+
 /* the largest finite bound: |s_i| <= it fails for NaN and ±inf only */
 static casadi_real fzh_limit(casadi_real bound) {
   return bound < 1.7976931348623157e308 ? bound : 1.7976931348623157e308;
@@ -294,6 +394,9 @@ static casadi_real fzh_limit(casadi_real bound) {
  *               arrival[N] (N+1 entries then)
  * stop        : on return 1, the step k whose end state is non-finite or
  *               beyond bound, or whose guard is not > 0 (rows up to k+1 are set)
+ * metric_index, metrics : 6 indices into the signals (y, y_d, ê1, ẽ1, u, v) and FZH_NMETRICS outputs,
+ *               or NULL: with them (and signals) fzh_metrics of the run, computed after its last point
+ *               (set only on return 0)
  *
  * Returns 0 when all steps ran, 1 when stopped (see stop), -1 when a
  * generated function failed, -2 when memory could not be allocated.
@@ -302,7 +405,7 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
                                      casadi_real held0, const casadi_real* nu, const casadi_real* arrival,
                                      const casadi_real* q, casadi_real bound, casadi_real* states,
                                      casadi_real* held, casadi_real* guard, casadi_real* signals,
-                                     casadi_int* stop) {
+                                     casadi_int* stop, const casadi_int* metric_index, casadi_real* metrics) {
   fzh_mem m;
   casadi_real *cur, p[FZH_NP], hnext;
   const casadi_real limit = fzh_limit(bound);
@@ -356,6 +459,12 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
       else
         fzh_scatter(m.sig, signals, N + 1, N);
     }
+    if (status == 0 && signals && metric_index) {
+      const casadi_int n = N + 1;
+      const casadi_int* j = metric_index;
+      fzh_metrics(n, dt, signals + j[0] * n, signals + j[1] * n, signals + j[2] * n, signals + j[3] * n,
+                  signals + j[4] * n, signals + j[5] * n, metrics);
+    }
 #endif
   }
   fzh_free(&m);
@@ -367,27 +476,48 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_run(casadi_int N, casadi_real t0, casadi_real d
 /* The inputs and outputs of fzh_rk4_batch, shared by its threads (next under lock). */
 typedef struct {
   casadi_int R, N, K;
+  casadi_int input_stride; /* between the rows of nu and arrival: N + 1, or 0 (one row for all runs) */
   casadi_real t0, dt, limit;
   const casadi_real *s0, *held0, *nu, *arrival, *q;
   const casadi_int* signal_index;
+  const casadi_int* metric_index; /* 6 signal indices (y, y_d, ê1, ẽ1, u, v) for fzh_metrics, or 0 */
   casadi_real *signals, *final_state, *last_guard;
+  casadi_real* metrics; /* R x FZH_NMETRICS (when metric_index) */
   int* status;
   casadi_int* stop_step;
   casadi_int next; /* the next run nobody has claimed */
   pthread_mutex_t lock;
 } fzh_batch_job;
 
-/* the K requested signals of run r's point k (from sig), or NaN (sig == 0), into their blocks */
-static void fzh_batch_put(const fzh_batch_job* b, casadi_int r, casadi_int k, const casadi_real* sig) {
-  casadi_real* out = b->signals + r * (b->N + 1) + k;
+/* the K requested signals of run r's point k (from sig), or NaN (sig == 0), into their blocks, and
+ * the metrics' six into the thread's scratch msig (6 x (N+1)) */
+static void fzh_batch_put(const fzh_batch_job* b, casadi_real* msig, casadi_int r, casadi_int k,
+                          const casadi_real* sig) {
   casadi_int j;
-  for (j = 0; j < b->K; ++j) out[j * b->R * (b->N + 1)] = sig ? sig[b->signal_index[j]] : NAN;
+  if (b->K) {
+    casadi_real* out = b->signals + r * (b->N + 1) + k;
+    for (j = 0; j < b->K; ++j) out[j * b->R * (b->N + 1)] = sig ? sig[b->signal_index[j]] : NAN;
+  }
+  if (msig && sig)
+    for (j = 0; j < 6; ++j) msig[j * (b->N + 1) + k] = sig[b->metric_index[j]];
+}
+
+/* run r's metrics from the scratch (all N + 1 points set), or NaN (a run that stopped or was skipped) */
+static void fzh_batch_metrics(const fzh_batch_job* b, const casadi_real* msig, casadi_int r, int complete) {
+  const casadi_int n = b->N + 1;
+  casadi_int j;
+  if (!b->metric_index) return;
+  if (complete)
+    fzh_metrics(n, b->dt, msig, msig + n, msig + 2 * n, msig + 3 * n, msig + 4 * n, msig + 5 * n,
+                b->metrics + r * FZH_NMETRICS);
+  else
+    for (j = 0; j < FZH_NMETRICS; ++j) b->metrics[r * FZH_NMETRICS + j] = NAN;
 }
 
 /* run r of the batch, exactly the steps of fzh_rk4_run (without keeping the trajectory) */
-static void fzh_batch_one(fzh_mem* m, const fzh_batch_job* b, casadi_int r) {
-  const casadi_int N = b->N, K = b->K;
-  const casadi_real *nu = b->nu + r * (N + 1), *arrival = b->arrival + r * (N + 1),
+static void fzh_batch_one(fzh_mem* m, casadi_real* msig, const fzh_batch_job* b, casadi_int r) {
+  const casadi_int N = b->N, K = b->K + (msig != 0); /* K > 0: the stage's signals are needed */
+  const casadi_real *nu = b->nu + r * b->input_stride, *arrival = b->arrival + r * b->input_stride,
                     *q = FZH_NQ > 0 ? b->q + r * FZH_NQ : 0;
   casadi_real *cur = m->v + 6 * FZH_NS, p[FZH_NP], held = b->held0[r], hnext, g = NAN;
   casadi_int k = 0, nan_from;
@@ -403,7 +533,7 @@ static void fzh_batch_one(fzh_mem* m, const fzh_batch_job* b, casadi_int r) {
     bad = fzh_step(m, k, b->t0 + b->dt * (casadi_real)k, b->dt, cur, p, q, b->limit, K ? m->sig : 0, &hnext,
                    &g);
     if (bad < 0) { status = -1; break; }
-    if (K) fzh_batch_put(b, r, k, m->sig);
+    if (K) fzh_batch_put(b, msig, r, k, m->sig);
     held = hnext;
     if (bad) {
       status = 1;
@@ -423,11 +553,12 @@ static void fzh_batch_one(fzh_mem* m, const fzh_batch_job* b, casadi_int r) {
                     m->act))
         status = -1;
       else
-        fzh_batch_put(b, r, N, m->sig);
+        fzh_batch_put(b, msig, r, N, m->sig);
     }
     if (K) nan_from = status == 0 ? N + 1 : N;
   }
-  for (k = nan_from; K && k <= N; ++k) fzh_batch_put(b, r, k, 0);
+  for (k = nan_from; b->K && k <= N; ++k) fzh_batch_put(b, 0, r, k, 0);
+  fzh_batch_metrics(b, msig, r, status == 0 && nan_from == N + 1);
   memcpy(b->final_state + r * FZH_NS, cur, FZH_NS * sizeof(casadi_real));
   b->last_guard[r] = g;
   b->status[r] = status;
@@ -442,20 +573,28 @@ static casadi_int fzh_batch_claim(fzh_batch_job* b) {
   return r;
 }
 
-/* one thread: its own work memory, runs claimed one at a time (skipped runs get NaN signals) */
+/* one thread: its own work memory (and metric scratch), runs claimed one at a time (skipped runs get NaN
+ * signals and metrics) */
 static void* fzh_batch_worker(void* arg) {
   fzh_batch_job* b = (fzh_batch_job*)arg;
   fzh_mem m;
+  casadi_real* msig = 0;
   casadi_int r, k;
   if (!fzh_alloc(&m)) return 0; /* the other threads do its share */
+  if (b->metric_index && !(msig = (casadi_real*)malloc((size_t)(6 * (b->N + 1)) * sizeof(casadi_real)))) {
+    fzh_free(&m);
+    return 0;
+  }
   while ((r = fzh_batch_claim(b)) >= 0) {
     if (b->status[r] == 0) {
-      fzh_batch_one(&m, b, r);
+      fzh_batch_one(&m, msig, b, r);
     } else {
-      for (k = 0; b->K && k <= b->N; ++k) fzh_batch_put(b, r, k, 0);
+      for (k = 0; b->K && k <= b->N; ++k) fzh_batch_put(b, 0, r, k, 0);
+      fzh_batch_metrics(b, msig, r, 0);
       memcpy(b->final_state + r * FZH_NS, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
     }
   }
+  free(msig);
   fzh_free(&m);
   return 0;
 }
@@ -463,12 +602,16 @@ static void* fzh_batch_worker(void* arg) {
 /* R independent runs of N steps from t0, each the steps of fzh_rk4_run.
  *
  * s0 (R x FZH_NS), held0 (R), nu and arrival (R x (N+1), entry N read only
- * for the signals), q (R x FZH_NQ, or NULL when FZH_NQ = 0): row r is run r.
+ * for the signals; with input_stride 0 one row of N+1 for every run, else input_stride = N+1),
+ * q (R x FZH_NQ, or NULL when FZH_NQ = 0): row r is run r.
  * signal_index : K indices into the stage's FZH_NSIG signals
  * signals      : K x R x (N+1) (or NULL when K = 0): signals[j][r][k] =
  *                signal signal_index[j] of run r at grid point k (one
  *                contiguous R x (N+1) block per signal); NaN after the step
  *                at which a run stopped
+ * metric_index : 6 indices into the signals (y, y_d, ê1, ẽ1, u, v), or NULL: with them each thread keeps
+ *                its run's six on the grid (a 6 x (N+1) scratch) and writes fzh_metrics of every run
+ *                that ran all N steps to metrics (R x FZH_NMETRICS; NaN for the others)
  * final_state  : R x FZH_NS, the state after the last step run (for a
  *                stopped run, the state at the end of its stop step)
  * last_guard   : R, the guard of the last step run (NaN when none ran)
@@ -485,8 +628,9 @@ static void* fzh_batch_worker(void* arg) {
  */
 CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t0, casadi_real dt,
                                        const casadi_real* s0, const casadi_real* held0, const casadi_real* nu,
-                                       const casadi_real* arrival, const casadi_real* q, casadi_real bound,
-                                       const casadi_int* signal_index, casadi_int K, casadi_real* signals,
+                                       const casadi_real* arrival, casadi_int input_stride, const casadi_real* q,
+                                       casadi_real bound, const casadi_int* signal_index, casadi_int K, casadi_real* signals,
+                                       const casadi_int* metric_index, casadi_real* metrics,
                                        casadi_real* final_state, casadi_real* last_guard, int* status,
                                        casadi_int* stop_step, casadi_int nthreads) {
   fzh_batch_job b;
@@ -502,9 +646,12 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t
   b.held0 = held0;
   b.nu = nu;
   b.arrival = arrival;
+  b.input_stride = input_stride;
   b.q = q;
   b.signal_index = signal_index;
   b.signals = signals;
+  b.metric_index = metric_index;
+  b.metrics = metrics;
   b.final_state = final_state;
   b.last_guard = last_guard;
   b.status = status;

@@ -441,12 +441,17 @@ class Scenario:
             return design
         return sensitivity_variant(design, s.factor)
 
-    def sample(self, rng: np.random.Generator, steps: int, yd) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def draws(self) -> bool:
+        """Whether :meth:`sample` draws random numbers (noise or data loss); without, its ``rng`` may be None."""
+        return self.noise is not None or self.data_loss is not None
+
+    def sample(self, rng: np.random.Generator | None, steps: int, yd) -> tuple[np.ndarray, np.ndarray]:
         """Pre-sample the per-step random inputs.
 
         Parameters
         ----------
-        rng : numpy.random.Generator
+        rng : numpy.random.Generator, or None when nothing is drawn (:attr:`draws` false)
         steps : int
             N; N + 1 samples are drawn (the last one defines ``y_m`` at ``t_N``).
         yd : array_like, shape (N+1,), or None
@@ -463,7 +468,9 @@ class Scenario:
         nz, dl = self.noise, self.data_loss
         # The normal draws come first in the stream, then the uniform ones; a draw that no
         # component uses is skipped only where no later draw depends on its place in the stream.
-        standard = rng.standard_normal(steps + 1) if (nz is not None or dl is not None) else None
+        if self.draws and rng is None:
+            raise ValueError("Scenario.sample: this scenario draws noise or arrivals; an rng is needed")
+        standard = rng.standard_normal(steps + 1) if self.draws else None
         if nz is None:
             noise = np.zeros(steps + 1)
         else:

@@ -11,7 +11,7 @@ options), and compiled libraries on disk (see
 from __future__ import annotations
 
 import io
-import json
+import math
 import os
 import threading
 from collections import OrderedDict
@@ -20,12 +20,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from . import metrics
 from .closedloop import SIGNALS, ClosedLoop, state_layout, structure_key
 from .design import Design, DesignError, load_design
 from .files import atomic_write_bytes
 from .integrator import RK4Integrator, SimulationDiverged
-from .scenarios import Scenario, build_scenario
+from .scenarios import Scenario, build_scenario, parse_case
 
 __all__ = ["simulate", "build", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
            "cached_builds", "check_run_size", "run_memory", "max_run_memory"]
@@ -52,11 +51,11 @@ def cached_builds() -> int:
         return len(_BUILD_CACHE)
 
 
-def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> str:
+def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> tuple:
     # the design's and the scenario's structure only: gains, bounds, plant parameters, reference and
     # disturbance amplitudes (the parameter column), initial values and the horizon are run-time inputs
-    return json.dumps([structure_key(design), scenario.key(), scenario.on_loss, observer_form, int(chunk),
-                       compile, str(cache) if cache is not None else None], sort_keys=True, default=str)
+    return (structure_key(design), scenario.key(), scenario.on_loss, observer_form, int(chunk), compile,
+            str(cache) if cache is not None else None)
 
 
 def _build(design, scenario, observer_form, chunk, compile, cache):
@@ -342,21 +341,85 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     seed = _seed(seed)
     design = _with_options(design, T=T, dt=dt, observer_form=observer_form, compensation=compensation,
                            divergence_bound=divergence_bound, sample_time=sample_time)
-    scenario = build_scenario(design, case, on_loss=on_loss)
+    scenario = _scenario(design, case, on_loss)
     run_design = scenario.apply_to_design(design)
     check_run_size(run_design)
     cl, integ = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
     N = run_design.steps
-    t = run_design.dt * np.arange(N + 1)
-    q = cl.parameter_values(run_design, scenario)  # everything of the run that is not structure
+    t = _grid(N, run_design.dt)
+    q, s0 = _run_values(cl, run_design, scenario)
     if parameters:
         q = _replaced(q, cl.parameter_names, parameters)
-    yd = integ.reference_grid(N, q)[0] if scenario.noise is not None else None  # for the noise power
-    noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
-    traj = integ.run(cl.initial_state(run_design), 0.0, N, noise, arrival, float(run_design.x0[0]),
-                     bound=run_design.divergence_bound, parameters=q, signals=True)
+    if scenario.draws:
+        yd = _reference_grid(integ, run_design, N, q) if scenario.noise is not None else None  # noise power
+        noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
+    else:  # nothing is drawn: ν = 0 and every measurement arrives
+        noise, arrival = _constant_inputs(N)
+    traj = integ.run(s0, 0.0, N, noise, arrival, float(run_design.x0[0]),
+                     bound=run_design.divergence_bound, parameters=q, signals=True, metrics=True)
     traj.signals.update(noise=noise, arrival=arrival, held=traj.held)
     return _result(cl, integ, run_design, scenario, seed, t, traj)
+
+
+#: Time grids and constant step inputs of recent horizons (read-only arrays, shared by the Results).
+_GRIDS: OrderedDict = OrderedDict()
+
+
+def _shared(key, compute):
+    """``compute()`` as read-only arrays, kept for the 8 most recent keys (thread-safe)."""
+    with _BUILD_LOCK:
+        hit = _GRIDS.get(key)
+        if hit is not None:
+            _GRIDS.move_to_end(key)
+            return hit
+    value = compute()
+    for a in value:
+        a.setflags(write=False)
+    with _BUILD_LOCK:
+        value = _GRIDS.setdefault(key, value)
+        while len(_GRIDS) > 8:
+            _GRIDS.popitem(last=False)
+    return value
+
+
+def _grid(N: int, dt: float) -> np.ndarray:
+    """The time grid ``t_i = i·dt``, i = 0..N (read-only, shared)."""
+    return _shared(("t", N, dt), lambda: (dt * np.arange(N + 1),))[0]
+
+
+def _constant_inputs(N: int) -> tuple:
+    """``(ν, arrival)`` of a run without noise and data loss: N + 1 zeros and ones (read-only, shared);
+    what :meth:`Scenario.sample` returns for such a scenario."""
+    return _shared(("inputs", N), lambda: (np.zeros(N + 1), np.ones(N + 1)))
+
+
+def _reference_grid(integ: RK4Integrator, design: Design, N: int, q: np.ndarray) -> np.ndarray:
+    """y_d on the grid (for case D's noise power), kept with the design per horizon and parameter column."""
+    def compute():
+        yd = integ.reference_grid(N, q)[0]
+        yd.setflags(write=False)
+        return yd
+    return design.cached(f"simulation.reference_grid.{N}.{q.tobytes().hex()}", compute)
+
+
+def _scenario(design: Design, case, on_loss) -> Scenario:
+    """:func:`build_scenario` of ``design``, kept with the (immutable) design per case and on_loss."""
+    letters = parse_case(case)
+    if on_loss is not None and on_loss not in ("hold", "zero"):
+        raise DesignError("on_loss", on_loss, "'hold' or 'zero'")
+    return design.cached(f"simulation.scenario.{'+'.join(letters)}.{on_loss}",
+                         lambda: build_scenario(design, letters, on_loss=on_loss))
+
+
+def _run_values(cl: ClosedLoop, design: Design, scenario: Scenario) -> tuple:
+    """``(q, s0)`` of a run: the parameter column (everything of the run that is not structure) and the
+    initial state, kept with the (immutable) design per scenario, read-only."""
+    def compute():
+        q, s0 = cl.parameter_values(design, scenario), cl.initial_state(design)
+        q.setflags(write=False)
+        s0.setflags(write=False)
+        return q, s0
+    return design.cached(f"simulation.run_values.{scenario.label}.{scenario.on_loss}", compute)
 
 
 def _replaced(q: np.ndarray, names, parameters: Mapping[str, float]) -> np.ndarray:
@@ -436,15 +499,13 @@ def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scen
     sig, states, h = traj.signals, traj.states, design.dt
     y = sig["y"]
     xhat = cl.block(states, "xhat")
+    # the §9 metrics (ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals): metrics.grid_metrics bit for bit
+    mse, msehat, msetilde, j1, j2, ts = traj.metrics[:6].tolist()
     return Result(
         t=t, y=y, y_m=sig["ym"], yd=sig["yd"], x=cl.block(states, "x"), xhat=xhat,
         u=cl.block(states, "ubar"), v=sig["v"], fhat=sig["fhat"], ghat=sig["ghat"], f=sig["f"],
         g=sig["g"], theta_f=cl.block(states, "theta_f"), theta_g=cl.block(states, "theta_g"),
-        MSE=metrics.mean_squared_error(sig["yd"], y),
-        # ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals (the same subtractions, contiguous in memory)
-        MSEhat=metrics.mean_square(sig["ehat1"]), MSEtilde=metrics.mean_square(sig["etilde1_true"]),
-        J1=metrics.control_energy(sig["u"], h), J2=metrics.control_energy(sig["v"], h),
-        Ts=metrics.settling_time(t, y, sig["yd"]),
+        MSE=mse, MSEhat=msehat, MSEtilde=msetilde, J1=j1, J2=j2, Ts=None if math.isnan(ts) else ts,
         design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
         observer_form=cl.observer_form, dt=h, signals=sig, sample_time=design.sample_period,
     )

@@ -299,33 +299,26 @@ class _CaseRunner:
     def run(self, designs: Sequence[Design], threads: int | None) -> list:
         """One dict per design: the §9 metrics (``Ts = T`` when not settled), ``max_u``, ``max_v``,
         or ``{"diverged": message}``."""
-        from .ensembles import METRIC_SIGNALS
-
         start = time.perf_counter()
         rows = [self.inputs(d) for d in designs]
         Q, S0 = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
         held = np.array([r[2] for r in rows])
         middle = time.perf_counter()
         batch = self.integ.run_batch(S0, 0.0, self.steps, self.noise, self.arrival, held, bound=self.bound,
-                                     parameters=Q, signals=METRIC_SIGNALS, threads=threads)
+                                     parameters=Q, signals=(), threads=threads, metrics=True)
         self.time = {"inputs": middle - start, "simulation": time.perf_counter() - middle}
         return [self._metrics(batch, r) for r in range(len(designs))]
 
     def _metrics(self, batch, r: int) -> dict:
-        from . import metrics
+        from .metrics import GRID_METRICS
 
         if batch.diverged[r]:
             return {"diverged": f"the case {self.case} run diverged at t = {float(batch.time[r]):.6g} s "
                                 f"({batch.state_name[r]})"}
-        s = {k: batch.signals[k][r] for k in ("y", "yd", "ehat1", "etilde1_true", "u", "v")}
-        zeros = np.zeros(self.t.size)
-        Ts = metrics.settling_time(self.t, s["y"], s["yd"])
-        return {"MSE": metrics.mean_squared_error(s["yd"], s["y"]),
-                "MSEhat": metrics.mean_squared_error(s["ehat1"], zeros),
-                "MSEtilde": metrics.mean_squared_error(s["etilde1_true"], zeros),
-                "J1": metrics.control_energy(s["u"], self.dt), "J2": metrics.control_energy(s["v"], self.dt),
-                "Ts": self.T if Ts is None else float(Ts), "settled": Ts is not None,
-                "max_u": float(np.max(np.abs(s["u"]))), "max_v": float(np.max(np.abs(s["v"])))}
+        out = dict(zip(GRID_METRICS, batch.metrics[r].tolist()))  # computed in the batch call
+        settled = not math.isnan(out["Ts"])
+        out.update(Ts=out["Ts"] if settled else self.T, settled=settled)
+        return out
 
 
 class _Evaluator:
