@@ -432,10 +432,10 @@ def print_ratios(times: dict, runs: int) -> None:
     print(f"  ratio {label} / Numba:      {times[fast] / times['numba']:6.2f}   (target <= 1.0)")
     print(f"  ratio sequential / {label}: {times['sequential'] / times[fast]:6.2f}   (target >= 4)")
     if "ensemble" in times:
-        print(f"  ratio ensemble / engine alone: {times['ensemble'] / times['engine']:6.2f}; Python cost of "
-              f"ensemble above run_batch(signals=('y',)): "
-              f"{(times['ensemble'] - times['run_batch']) / runs * 1e6:.0f} µs/run (the target of <= 50 µs is "
-              "for the Python part alone; this also holds the C time of the metric signals)")
+        print(f"  ratio ensemble / engine alone: {times['ensemble'] / times['engine']:6.2f}; ensemble / a bare "
+              f"run_batch(signals=('y',)) of the same rows: {times['ensemble'] / times['run_batch']:6.2f} (the "
+              "ensemble adds its rows, draws and table, and the §9 metrics its batch threads compute; its Python "
+              "part alone: benchmarks/bench_overhead.py)")
     print(f"  ratio engine / Numba: {times['engine'] / times['numba']:6.2f};  run_batch alone / Numba: "
           f"{times['run_batch'] / times['numba']:6.2f}")
 

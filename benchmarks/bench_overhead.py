@@ -115,6 +115,17 @@ def ensemble_overhead(design, case: str, runs: int, repeat: int) -> dict:
     return {key: statistics.median(values) for key, values in samples.items()}
 
 
+def generator_time(steps: int, runs: int, repeat: int) -> float:
+    """Median (s) of drawing every run's N+1 normal numbers from its own seeded generator, as case D does."""
+    samples = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for seed in range(runs):
+            np.random.default_rng(seed).standard_normal(steps + 1)
+        samples.append(time.perf_counter() - t0)
+    return statistics.median(samples)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=101, help="interleaved repetitions of part 1 (median)")
@@ -137,6 +148,10 @@ def main() -> None:
         print(f"   case {case}: ensemble {t['ensemble'] * 1e3:.1f} ms, compiled batch {c * 1e3:.1f} ms (the runs and "
               f"their §9 metrics); Python {per(t['ensemble'] - c):.0f} µs/run = run_batch's own "
               f"{per(t['run_batch'] - c):.0f} + the rest (rows, draws, table) {per(t['ensemble'] - t['run_batch']):.0f}")
+        if build_scenario(design, case).draws:
+            g = generator_time(design.steps, args.runs, args.ensemble_repeat)
+            print(f"      of which NumPy's generator alone (default_rng(seed).standard_normal(N+1), one run after "
+                  f"the other): {per(g):.0f} µs/run")
 
 
 if __name__ == "__main__":

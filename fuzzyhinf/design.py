@@ -121,20 +121,28 @@ def design_schema() -> dict:
         return json.load(fh)
 
 
-_VALIDATOR = None
+_VALIDATORS: dict = {}
 
 
-def _validator():
-    """The (cached) jsonschema validator of :func:`design_schema`."""
+def _validator(valid: frozenset = frozenset()):
+    """The (cached) jsonschema validator of :func:`design_schema`.
+
+    ``valid`` names top-level sections already known to satisfy their part of
+    the schema: their subschemas are replaced by ``{}`` (the schema has no
+    constraint across sections, so the verdict and the errors on a document
+    are those of the full schema).
+    """
     import jsonschema
 
-    global _VALIDATOR
-    if _VALIDATOR is None:
+    if valid not in _VALIDATORS:
         schema = design_schema()
         cls = jsonschema.validators.validator_for(schema)
-        cls.check_schema(schema)
-        _VALIDATOR = cls(schema)
-    return _VALIDATOR
+        if not _VALIDATORS:
+            cls.check_schema(schema)
+        if valid:
+            schema = {**schema, "properties": {k: {} if k in valid else v for k, v in schema["properties"].items()}}
+        _VALIDATORS[valid] = cls(schema)
+    return _VALIDATORS[valid]
 
 
 def _path(parts) -> str:
@@ -499,7 +507,9 @@ class Design:
         """
         doc = copy.deepcopy(self.document)
         _merge(doc, changes)
-        return parse_design(doc, source=self.source)
+        # the sections the changes leave alone were validated with this design: only the others are
+        valid = frozenset(k for k in self.document if k not in changes and doc.get(k) == self.document[k])
+        return parse_design(doc, source=self.source, _valid_sections=valid)
 
     def to_document(self) -> dict:
         """A deep copy of the JSON document of this design."""
@@ -760,22 +770,23 @@ def _checked_cases(doc: dict) -> dict:
     return copy.deepcopy(cases)
 
 
-def _validated_document(document: Any) -> dict:
-    """A deep copy of ``document`` that satisfies the JSON Schema (else the best :class:`DesignError`)."""
+def _validated_document(document: Any, valid: frozenset = frozenset()) -> dict:
+    """A deep copy of ``document`` that satisfies the JSON Schema (else the best :class:`DesignError`);
+    the top-level sections named in ``valid`` are known to satisfy theirs (see :func:`_validator`)."""
     import jsonschema
 
     if not isinstance(document, Mapping):
         raise DesignError("", document, "a JSON object (a design document)")
     doc = copy.deepcopy(dict(document))
     _check_finite(doc, [])
-    errors = sorted(_validator().iter_errors(doc),
+    errors = sorted(_validator(valid).iter_errors(doc),
                     key=lambda e: (len(list(e.absolute_path)), list(map(str, e.absolute_path))))
     if errors:
         raise _schema_error(jsonschema.exceptions.best_match(errors))
     return doc
 
 
-def parse_design(document: Mapping, source: str | None = None) -> Design:
+def parse_design(document: Mapping, source: str | None = None, *, _valid_sections: frozenset = frozenset()) -> Design:
     """Validate a design document (a dict as read from JSON) and build a :class:`Design`.
 
     Parameters
@@ -784,6 +795,10 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
         The JSON document (format ``fuzzyhinf.design/1``).
     source : str, optional
         Where it came from, for messages.
+    _valid_sections : frozenset of str, optional
+        Internal (:meth:`Design.with_changes`): top-level sections copied
+        unchanged from a parsed design, whose part of the JSON Schema is
+        not checked again (every other check is).
 
     Raises
     ------
@@ -791,7 +806,7 @@ def parse_design(document: Mapping, source: str | None = None) -> Design:
         On the first violation found, naming the field, the value and what
         was expected.
     """
-    doc = _validated_document(document)
+    doc = _validated_document(document, _valid_sections)
     n, m = int(doc["n"]), int(doc["m"])
     ctl = _controller_fields(doc)
     fuzzy_inputs, g_inputs = _partitions(doc, ctl["kind"])

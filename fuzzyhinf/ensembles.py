@@ -458,17 +458,11 @@ def _seeds(rows, row_ids, seed: int) -> list:
     return out
 
 
-def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios, threads=None) -> tuple:
+def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> tuple:
     """Noise and arrivals per row, ``Scenario.sample(default_rng(seed), N, y_d)`` as :func:`simulate` draws them.
 
-    Without noise and data loss the draws do not enter the run: one row serves all.  Otherwise the
-    rows are drawn on ``threads`` threads (:func:`fuzzyhinf.integrator.batch_threads`): each row has its
-    own generator, and NumPy fills an array of draws without holding the GIL.
+    Without noise and data loss the draws do not enter the run: one row serves all.
     """
-    from concurrent.futures import ThreadPoolExecutor
-
-    from .integrator import batch_threads
-
     N = ctx.run_design.steps
     if ctx.scenario.noise is None and ctx.scenario.data_loss is None:
         return ctx.scenario.sample(None, N, None)
@@ -476,27 +470,15 @@ def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios, threads=None) -
     noise, arrival = np.empty((R, N + 1)), np.empty((R, N + 1))
     reference = [i for name, i in ctx.index.items() if name.startswith("reference.")]
     grids: dict = {}  # y_d on the grid, per value of the reference's entries of q
-    row_scenarios = [scenarios[r] if scenarios is not None else ctx.scenario for r in range(R)]
-    references = []
     for r in range(R):
+        scenario = scenarios[r] if scenarios is not None else ctx.scenario
         yd = None
-        if row_scenarios[r].noise is not None:
+        if scenario.noise is not None:
             key = tuple(Q[r, reference])
             if key not in grids:
                 grids[key] = ctx.integ.reference_grid(N, Q[r])[0]
             yd = grids[key]
-        references.append(yd)
-
-    def draw(r: int) -> None:
-        noise[r], arrival[r] = row_scenarios[r].sample(np.random.default_rng(seeds[r]), N, references[r])
-
-    workers = min(batch_threads(threads), R)
-    if workers > 1:
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(draw, range(R)))
-    else:
-        for r in range(R):
-            draw(r)
+        noise[r], arrival[r] = scenario.sample(np.random.default_rng(seeds[r]), N, yd)
     return noise, arrival
 
 
@@ -556,7 +538,7 @@ def _run_rows(ctx: _Context, rows, row_ids, seed, signals, threads) -> dict:
         Q, S0, held0, scenarios = _full_inputs(ctx, rows, row_ids)
     else:
         Q, S0, held0, scenarios = _fast_inputs(ctx, columns, rows, row_ids)
-    noise, arrival = _draws(ctx, seeds, Q, scenarios, threads)
+    noise, arrival = _draws(ctx, seeds, Q, scenarios)
     batch = ctx.integ.run_batch(S0, 0.0, ctx.run_design.steps, noise, arrival, held0,
                                 bound=ctx.run_design.divergence_bound, parameters=Q, signals=tuple(signals),
                                 threads=threads, metrics=True)

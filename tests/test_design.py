@@ -328,3 +328,26 @@ def test_derived_values_are_computed_once_per_design_and_not_shared():
     other = d.with_changes({"controller": {"lambda": 0.02}})
     assert other.cached("x", lambda: 7) == 7  # a derived design computes its own
     assert other == other.with_changes({}) and d.to_document() == load_design("design/trolley.json").to_document()
+
+
+#: Changes that break the schema in the changed section, or add an unknown top-level key.
+BAD_CHANGES = [{"controller": {"lambda": "x"}}, {"controller": {"gamma": [1.0]}}, {"controller": {"kind": "pid"}},
+               {"controller": {"extra": 1}}, {"adaptation": {"M_g": [1, 2]}}, {"simulation": {"T": "long"}},
+               {"simulation": {"x0": {"a": 1}}}, {"fuzzy": {"inputs": 3}}, {"cases": {"noise": {"snr_db": "x"}}},
+               {"unknown_section": {}}, {"n": "two"}, {"name": 5}]
+
+
+@pytest.mark.parametrize("changes", BAD_CHANGES, ids=range(len(BAD_CHANGES)))
+def test_with_changes_refuses_what_the_full_schema_refuses_with_the_same_message(changes):
+    design = load_design(DESIGNS / "trolley.json")
+    doc = copy.deepcopy(design.document)
+    for key, value in changes.items():  # the merge of Design.with_changes
+        if isinstance(value, dict) and isinstance(doc.get(key), dict):
+            doc[key].update(value)
+        else:
+            doc[key] = value
+    with pytest.raises(DesignError) as full:
+        parse_design(doc)
+    with pytest.raises(DesignError) as changed:
+        design.with_changes(changes)
+    assert str(changed.value) == str(full.value)
