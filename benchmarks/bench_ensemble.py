@@ -301,7 +301,7 @@ def engine_setup(design):
     scenario = build_scenario(design, "A")
     run_design = scenario.apply_to_design(design)
     cl = ClosedLoop(run_design, scenario)
-    return cl, RK4Integrator(cl, run_design.dt, compile=True), run_design
+    return cl, RK4Integrator(cl, run_design.dt, compile=True, lanes=True), run_design  # as ensemble builds it
 
 
 def engine_rows(cl, design, lambdas) -> np.ndarray:

@@ -9,8 +9,8 @@ Prints, in this one process:
 1. the calibration of the machine at this moment: the median wall time of
    one trolley case-A run (``fuzzyhinf.simulate``, 10 000 RK4 steps) and of
    a batch of 14 case-A runs on ``--workers`` threads (``fuzzyhinf.ensemble``),
-   hence the simulation floor of one trial (7 cases) and the trials/s that
-   the simulation alone allows without pruning;
+   hence the simulation time of one trial (7 cases) in batches of that size
+   and the trials/s that it allows without pruning;
 2. ``fuzzyhinf.tune(design/trolley.json, trials=N, seed=S, workers=W)``
    (default objective ``MSE + 0.1*J2``, cases A–G, TPE, in-memory study),
    timed from the call to its return with the optimiser's own cost
@@ -61,8 +61,9 @@ def main() -> None:
     cal = calibrate(design, args.workers)
     per_trial = cal["batch14"] / 2  # 14 runs = 2 trials of 7 cases
     print(f"machine now: one trolley run {cal['single'] * 1e3:.1f} ms; 14 runs on {args.workers} threads "
-          f"{cal['batch14'] * 1e3:.0f} ms -> simulation floor {per_trial * 1e3:.1f} ms per trial of 7 cases, "
-          f"at most {1 / per_trial:.1f} trials/s from the simulation alone without pruning "
+          f"{cal['batch14'] * 1e3:.0f} ms -> {per_trial * 1e3:.1f} ms of simulation per trial of 7 cases in batches "
+          f"of this size, {1 / per_trial:.1f} trials/s from the simulation alone (tune's batches of 16 trials fill "
+          "the SIMD lanes better) "
           f"(os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()[0]:.2f})")
     start = time.perf_counter()
     r = fuzzyhinf.tune(design, trials=args.trials, seed=args.seed, workers=args.workers)

@@ -179,7 +179,7 @@ def _context(design: Design, case) -> _Context:
     scenario = build_scenario(design, case)
     run_design = scenario.apply_to_design(design)
     check_run_size(run_design)
-    cl, integ = build(run_design, scenario)
+    cl, integ = build(run_design, scenario, lanes=True)  # batches: SIMD lanes
     q0 = cl.parameter_values(run_design, scenario)
     t = run_design.dt * np.arange(run_design.steps + 1)
     return _Context(design, case, scenario, run_design, cl, integ, q0, cl.initial_state(run_design), t,

@@ -72,6 +72,10 @@ requested signals and the final states only, and records a diverging run
 ``metrics=True`` each thread also computes its runs' §9 metrics in C right
 after the run (``fzh_metrics``: NumPy's pairwise summation addition for
 addition, so equal to :func:`fuzzyhinf.metrics.grid_metrics` bit for bit).
+Built with ``lanes=True``, the library also holds the stage, the held update
+and the step projection over SIMD lanes (:mod:`fuzzyhinf.lanes`), and a batch
+thread advances :data:`fuzzyhinf.lanes.LANES` runs at once, each to the last
+bit its one-at-a-time run.
 """
 from __future__ import annotations
 
@@ -88,6 +92,7 @@ import numpy as np
 from . import metrics as metrics_module
 from .libcache import (DEFAULT_OPTIMIZATION_FLAGS, PORTABLE_OPTIMIZATION_FLAGS, cache_dir, cache_limit,
                        compiled_library, find_compiler, host_cpu, load_library)
+from .lanes import LANE_PRELUDE, LANES, lane_source
 from .metrics import GRID_METRICS, GRID_SIGNALS
 
 __all__ = ["SimulationDiverged", "RK4Integrator", "rk4_step_sx", "find_compiler", "cache_dir",
@@ -213,8 +218,9 @@ _LOCK = threading.Lock()
 DRIVER_SOURCE = Path(__file__).with_name("rk4_driver.c")
 
 
-def _c_source(funs: list, defines: dict) -> bytes:
-    """One C translation unit: CasADi's code for ``funs``, then ``defines`` and the RK4 driver."""
+def _c_source(funs: list, defines: dict, extra: str = "") -> bytes:
+    """One C translation unit: CasADi's code for ``funs``, then ``defines``, ``extra`` (the lane
+    functions) and the RK4 driver."""
     with tempfile.TemporaryDirectory(prefix="fuzzyhinf-cg-") as tmp:
         cg = ca.CodeGenerator("fzh_rk4.c", {"with_header": False})
         for fun in funs:
@@ -228,7 +234,7 @@ def _c_source(funs: list, defines: dict) -> bytes:
     if not sep:
         head, tail = generated, ""
     macros = "".join(f"#define {k} {v}\n" for k, v in defines.items())
-    return (head + "\n/* ---- fuzzyhinf RK4 driver ---- */\n" + macros
+    return (head + "\n/* ---- fuzzyhinf RK4 driver ---- */\n" + macros + extra
             + DRIVER_SOURCE.read_text() + "\n" + sep + tail).encode()
 
 
@@ -237,7 +243,7 @@ _LOADED: dict = {}
 
 
 def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATION_FLAGS,
-             directory: Path | None = None) -> tuple:
+             directory: Path | None = None, extra: str = "") -> tuple:
     """Generate C for ``funs``, append the RK4 driver, compile into one (cached) library.
 
     ``defines`` are the ``FZH_*`` macros the driver needs (see
@@ -248,7 +254,7 @@ def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATIO
     :func:`_load`.  Returns ``(path of the shared library, the optimisation
     flags used)``.
     """
-    lib = compiled_library(_c_source(funs, defines), compiler, flags, directory)
+    lib = compiled_library(_c_source(funs, defines, extra), compiler, flags, directory)
     _LOADED[lib.path] = lib.handle
     return lib.path, lib.flags
 
@@ -274,7 +280,7 @@ def _load(path: Path):
     lib.fzh_rk4_batch.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
                                   _P, _P, _P, _P, ctypes.c_longlong, _P, ctypes.c_double, _I64, ctypes.c_longlong,
                                   _P, _I64, _P,
-                                  _P, _P, ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong]
+                                  _P, _P, ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong, ctypes.c_int]
     lib.fzh_grid_metrics.restype = ctypes.c_int
     lib.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_P] * 7
     if hasattr(lib, "fzh_reference_grid"):
@@ -513,6 +519,13 @@ class RK4Integrator:
         "-ffp-contract=off")`` are used (for experiments; flags that
         reassociate floating point, such as ``-ffast-math``, or allow FMA
         contraction break the equality of compiled and virtual-machine runs).
+    lanes : bool, default False
+        Also compile the stage, the held update and the step projection over
+        SIMD lanes (:mod:`fuzzyhinf.lanes`), so that :meth:`run_batch`
+        advances blocks of :data:`fuzzyhinf.lanes.LANES` runs at once (about
+        1.5 times the runs per second, the same numbers to the last bit); it
+        about doubles the compile time, hence off for single runs.  Ignored
+        for the virtual machine, a sampled-data controller and an input delay.
 
     Attributes
     ----------
@@ -532,10 +545,13 @@ class RK4Integrator:
         The shared library in use.
     compile_flags : tuple of str or None
         The optimisation flags the library was compiled with.
+    lanes : int
+        Runs per SIMD block of :meth:`run_batch` (0: the library has no lane
+        functions, every run goes alone).
     """
 
     def __init__(self, closed_loop, dt: float, chunk: int = 1000, compile: bool | None = None,
-                 cache=None, optimization_flags=DEFAULT_OPTIMIZATION_FLAGS):
+                 cache=None, optimization_flags=DEFAULT_OPTIMIZATION_FLAGS, lanes: bool = False):
         if int(chunk) < 1:
             raise ValueError(f"chunk = {chunk}: expected a positive number of steps")
         self.closed_loop = closed_loop
@@ -552,6 +568,7 @@ class RK4Integrator:
             signals = closed_loop.signals_parametric
             fused = getattr(closed_loop, "stage_signals_parametric", None)
         self._signal_names = list(signals.name_out()) if signals is not None else []
+        self.lanes = 0  # runs per SIMD block of a batch (set when compiled with lane functions)
         # where the metrics' signals are among them (the C kernel's arguments; empty without them)
         self._metric_index = np.array([self._signal_names.index(n) for n in GRID_SIGNALS]
                                       if set(GRID_SIGNALS) <= set(self._signal_names) else [], np.int64)
@@ -573,7 +590,7 @@ class RK4Integrator:
         if compile is None:
             compile = compiler is not None
         if compile:
-            self._build_compiled(stage, fused, signals, compiler, optimization_flags, cache)
+            self._build_compiled(stage, fused, signals, compiler, optimization_flags, cache, bool(lanes))
             self.backend = "compiled"
         else:
             self._build_vm(signals)
@@ -601,7 +618,7 @@ class RK4Integrator:
         return np.tile(a0, 4 * self.delay_steps)
 
     # -- the compiled backend ------------------------------------------------------------------
-    def _build_compiled(self, stage, fused, signals, compiler, optimization_flags, cache):
+    def _build_compiled(self, stage, fused, signals, compiler, optimization_flags, cache, lanes=False):
         if fused is None and signals is not None:  # fuse the two Functions (shared subexpressions kept)
             args = stage.sx_in() if stage.is_a("SXFunction") else stage.mx_in()
             sig = signals.call(args)
@@ -629,10 +646,29 @@ class RK4Integrator:
                    "FZH_DELAY_INIT": "fzh_cl_delay_init"}
         if reference is not None:
             defines.update(FZH_REFERENCE="fzh_cl_reference", FZH_NR=reference.numel_out(0))
+        extra = self._lane_functions(the_stage) if lanes else ""
+        if extra:
+            defines.update(FZH_LANES=1, FZH_LSTAGE="fzh_lane_cl_stage", FZH_LHELD="fzh_lane_cl_held",
+                           FZH_LPROJECT="fzh_lane_cl_project")
+        self.lanes = LANES if extra else 0
         with _LOCK:
             self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
-                                                        directory=cache)
+                                                        directory=cache, extra=extra)
         self._lib = _load(self.library)
+
+    def _lane_functions(self, stage) -> str:
+        """C of the stage, the held update and the step projection over SIMD lanes
+        (:mod:`fuzzyhinf.lanes`), or "" when a batch cannot use them (sampling, an input delay, an
+        operation the lanes do not have)."""
+        if self.sample_function is not None or self.delay_initial is not None or stage.n_out() > 3:
+            return ""
+        parts = [(stage, "fzh_lane_cl_stage"), (self.closed_loop.held_update, "fzh_lane_cl_held")]
+        if self.projection is not None:
+            parts.append((self.projection, "fzh_lane_cl_project"))
+        sources = [lane_source(fun, name) for fun, name in parts]
+        if any(src is None for src in sources):
+            return ""
+        return LANE_PRELUDE + "\n".join(sources) + "\n"
 
     # -- the virtual-machine backend -----------------------------------------------------------
     def _build_vm(self, signals):
@@ -811,7 +847,7 @@ class RK4Integrator:
         return traj
 
     def run_batch(self, s0, t0: float, steps: int, noise, arrival, held0, *, bound: float, parameters=None,
-                  signals=("y",), threads=None, metrics: bool = False) -> BatchTrajectory:
+                  signals=("y",), threads=None, metrics: bool = False, lanes: bool = True) -> BatchTrajectory:
         """R independent runs of ``steps`` RK4 steps from ``t0``, in one call.
 
         Run r computes what ``run(s0[r], t0, steps, noise[r], arrival[r],
@@ -849,6 +885,11 @@ class RK4Integrator:
             Also compute every run's §9 metrics (:attr:`BatchTrajectory.metrics`);
             compiled, each thread computes them in C right after its run, from
             the run's own signals, which are then not kept unless requested.
+        lanes : bool, default True
+            Let a thread advance blocks of :attr:`lanes` runs at once in SIMD
+            lanes (:mod:`fuzzyhinf.lanes`; the same numbers to the last bit)
+            when the library has lane functions (:attr:`lanes` > 0: compiled,
+            no sampling and no input delay); False runs one run at a time.
 
         Returns
         -------
@@ -877,7 +918,8 @@ class RK4Integrator:
         for r in np.flatnonzero(skip):
             out.record(r, _initial_divergence(s0[r], self.closed_loop.state_names, bound, float(t0)))
         if self.backend == "compiled":
-            self._batch_compiled(out, block, s0, float(t0), N, nu, ar, held, bound, q, names, skip, nthreads)
+            self._batch_compiled(out, block, s0, float(t0), N, nu, ar, held, bound, q, names, skip, nthreads,
+                                 bool(lanes) and self.lanes > 0)
         else:
             self._batch_vm(out, block, s0, float(t0), N, nu, ar, held, bound, q, names, skip)
         return out
@@ -915,7 +957,7 @@ class RK4Integrator:
                              f"({', '.join(getattr(self.closed_loop, 'parameter_names', ()))})")
         return np.ascontiguousarray(q)
 
-    def _batch_compiled(self, out, block, s0, t0, N, nu, ar, held, bound, q, names, skip, nthreads):
+    def _batch_compiled(self, out, block, s0, t0, N, nu, ar, held, bound, q, names, skip, nthreads, lanes):
         """One ``fzh_rk4_batch`` call; fills ``out`` (and ``block``, its signals)."""
         R = s0.shape[0]
         last_guard = np.empty(R)
@@ -933,7 +975,7 @@ class RK4Integrator:
                                      _ptr(out.metrics) if with_metrics else None,
                                      _ptr(out.final_states), _ptr(last_guard),
                                      status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
-                                     stop.ctypes.data_as(_I64), nthreads)
+                                     stop.ctypes.data_as(_I64), nthreads, int(lanes))
         _check_status(rc, "RK4 batch")
         failed = np.flatnonzero(status < 0)
         if failed.size:

@@ -50,6 +50,12 @@
 #endif
 
 #define FZH_NMETRICS 8 /* outputs of fzh_metrics */
+#ifdef FZH_LANES
+#define FZH_BLOCK FZH_L /* runs a batch thread claims at a time, at most */
+#define FZH_LANE_MIN 3  /* fewer runs than this go one at a time */
+#else
+#define FZH_BLOCK 1
+#endif
 
 #define FZH_CAT(a, b) a##b
 #define FZH_XCAT(a, b) FZH_CAT(a, b)
@@ -486,6 +492,7 @@ typedef struct {
   int* status;
   casadi_int* stop_step;
   casadi_int next; /* the next run nobody has claimed */
+  int lanes;          /* run blocks of runs in SIMD lanes (FZH_LANES compiled) */
   pthread_mutex_t lock;
 } fzh_batch_job;
 
@@ -564,38 +571,261 @@ static void fzh_batch_one(fzh_mem* m, casadi_real* msig, const fzh_batch_job* b,
   b->status[r] = status;
 }
 
-/* a run nobody has claimed yet, or -1 */
-static casadi_int fzh_batch_claim(fzh_batch_job* b) {
-  casadi_int r;
-  pthread_mutex_lock(&b->lock);
-  r = b->next < b->R ? b->next++ : -1;
-  pthread_mutex_unlock(&b->lock);
-  return r;
+#ifdef FZH_LANES
+/* ---- blocks of FZH_L runs in SIMD lanes ------------------------------------------------------
+ *
+ * integrator.py puts before this file, with fuzzyhinf.lanes.LANE_PRELUDE, the lane versions of the
+ * stage (FZH_LSTAGE), the held update (FZH_LHELD) and the step projection (FZH_LPROJECT): every
+ * operation of CasADi's scalar code on a vector of FZH_L doubles, one run per lane, so a lane's
+ * numbers are its scalar run's to the last bit.  Only for loops without sampling and input delay. */
+
+typedef struct {
+  fzh_v* v;   /* 7 x FZH_NS: k1, k2, k3, k4, tmp, acc, cur */
+  fzh_v* sig; /* FZH_NSIG + 1 */
+  fzh_v* q;   /* FZH_NQ + 1 */
+} fzh_lane_mem;
+
+static int fzh_lane_alloc(fzh_lane_mem* m) {
+  void *v = 0, *sig = 0, *q = 0;
+  if (posix_memalign(&v, 64, (size_t)(7 * FZH_NS) * sizeof(fzh_v)) ||
+      posix_memalign(&sig, 64, (size_t)(FZH_NSIG + 1) * sizeof(fzh_v)) ||
+      posix_memalign(&q, 64, (size_t)(FZH_NQ + 1) * sizeof(fzh_v))) {
+    free(v);
+    free(sig);
+    free(q);
+    return 0;
+  }
+  m->v = (fzh_v*)v;
+  m->sig = (fzh_v*)sig;
+  m->q = (fzh_v*)q;
+  return 1;
 }
 
-/* one thread: its own work memory (and metric scratch), runs claimed one at a time (skipped runs get NaN
- * signals and metrics) */
+static void fzh_lane_free(fzh_lane_mem* m) {
+  free(m->v);
+  free(m->sig);
+  free(m->q);
+}
+
+static void fzh_lane_stage(fzh_lane_mem* m, casadi_real t, const fzh_v* s, const fzh_v* p, fzh_v* ds,
+                           fzh_v* guard, int with_signals) {
+  const fzh_v tv = fzh_splat(t);
+  const fzh_vm* arg[4];
+  fzh_vm* res[3];
+  arg[0] = (const fzh_vm*)&tv;
+  arg[1] = (const fzh_vm*)s;
+  arg[2] = (const fzh_vm*)p;
+  arg[3] = (const fzh_vm*)m->q;
+  res[0] = (fzh_vm*)ds;
+  res[1] = (fzh_vm*)guard;
+  res[2] = with_signals && FZH_NSIG > 0 ? (fzh_vm*)m->sig : 0;
+  FZH_LSTAGE(arg, res);
+}
+
+/* fzh_step on every lane (its operations in the same order); bad[l] as fzh_step's return 1 */
+static void fzh_lane_step(fzh_lane_mem* m, casadi_real t, casadi_real dt, const fzh_v* p, casadi_real limit,
+                          int with_signals, fzh_v* hnext, fzh_v* guard, int* bad) {
+  fzh_v *k1 = m->v, *k2 = k1 + FZH_NS, *k3 = k2 + FZH_NS, *k4 = k3 + FZH_NS, *tmp = k4 + FZH_NS,
+        *acc = tmp + FZH_NS, *cur = acc + FZH_NS;
+  fzh_v g1, g2, g3, g4;
+  const casadi_real h2 = dt / 2, h6 = dt / 6;
+  const fzh_v h2v = fzh_splat(h2), h6v = fzh_splat(h6), dtv = fzh_splat(dt), two = fzh_splat(2.);
+  const fzh_vm* arg[2];
+  fzh_vm* res[1];
+  casadi_int i;
+  int l;
+  fzh_lane_stage(m, t, cur, p, k1, &g1, with_signals);
+  for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h2v * k1[i];
+  fzh_lane_stage(m, h2 + t, tmp, p, k2, &g2, 0);
+  for (i = 0; i < FZH_NS; ++i) {
+    acc[i] = k1[i] + two * k2[i];
+    tmp[i] = cur[i] + h2v * k2[i];
+  }
+  fzh_lane_stage(m, h2 + t, tmp, p, k3, &g3, 0);
+  for (i = 0; i < FZH_NS; ++i) {
+    acc[i] = acc[i] + two * k3[i];
+    tmp[i] = cur[i] + dtv * k3[i];
+  }
+  fzh_lane_stage(m, dt + t, tmp, p, k4, &g4, 0);
+  arg[0] = (const fzh_vm*)cur;
+  arg[1] = (const fzh_vm*)p;
+  res[0] = (fzh_vm*)hnext;
+  FZH_LHELD(arg, res);
+#if FZH_PROJECT_ON
+  for (i = 0; i < FZH_NS; ++i) tmp[i] = cur[i] + h6v * (acc[i] + k4[i]);
+  arg[0] = (const fzh_vm*)tmp;
+  arg[1] = (const fzh_vm*)m->q;
+  res[0] = (fzh_vm*)cur;
+  FZH_LPROJECT(arg, res);
+#else
+  for (i = 0; i < FZH_NS; ++i) cur[i] = cur[i] + h6v * (acc[i] + k4[i]);
+#endif
+  for (l = 0; l < FZH_L; ++l) {
+    (*guard)[l] = fmin(fmin(g1[l], g2[l]), fmin(g3[l], g4[l]));
+    bad[l] = !((*guard)[l] > 0);
+  }
+  for (i = 0; i < FZH_NS; ++i)
+    for (l = 0; l < FZH_L; ++l) bad[l] |= !(fabs(cur[i][l]) <= limit);
+}
+
+/* lane l of the block takes over what lane from holds (a stopped run's lane then repeats a live one) */
+static void fzh_lane_copy(fzh_lane_mem* m, fzh_v* p, const casadi_real** nu, const casadi_real** ar, int l,
+                          int from) {
+  fzh_v* cur = m->v + 6 * FZH_NS;
+  casadi_int i;
+  for (i = 0; i < FZH_NS; ++i) cur[i][l] = cur[i][from];
+  for (i = 0; i < FZH_NQ; ++i) m->q[i][l] = m->q[i][from];
+  p[2][l] = p[2][from];
+  nu[l] = nu[from];
+  ar[l] = ar[from];
+}
+
+/* the signals (and metric scratch) of lane l's run r at point k, from the lanes' signals */
+static void fzh_lane_put(const fzh_batch_job* b, const fzh_lane_mem* m, casadi_real* msig, casadi_int r,
+                         casadi_int k, int l) {
+  casadi_real sig[FZH_NSIG + 1];
+  casadi_int j;
+  for (j = 0; j < FZH_NSIG; ++j) sig[j] = m->sig[j][l];
+  fzh_batch_put(b, msig, r, k, sig);
+}
+
+/* runs[0..nl-1] (2 <= nl <= FZH_L, all to be run) as one block: what fzh_batch_one does for each;
+ * msig holds FZH_L scratches of 6 x (N+1) (or is 0) */
+static void fzh_lane_block(fzh_lane_mem* m, casadi_real* msig, const fzh_batch_job* b, const casadi_int* runs,
+                           int nl) {
+  const casadi_int N = b->N, n6 = 6 * (N + 1);
+  const int want = b->K > 0 || msig != 0;
+  fzh_v p[FZH_NP], hnext, g = fzh_splat(NAN), *cur = m->v + 6 * FZH_NS;
+  const casadi_real *nu[FZH_L], *ar[FZH_L];
+  casadi_int i, k, nan_from[FZH_L];
+  int l, bad[FZH_L], live[FZH_L], source[FZH_L], n_live = nl, stopped;
+  for (l = 0; l < FZH_L; ++l) { /* lanes beyond nl repeat lane 0 */
+    const casadi_int r = runs[l < nl ? l : 0];
+    for (i = 0; i < FZH_NS; ++i) cur[i][l] = b->s0[r * FZH_NS + i];
+    for (i = 0; i < FZH_NQ; ++i) m->q[i][l] = b->q[r * FZH_NQ + i];
+    p[2][l] = b->held0[r];
+    nu[l] = b->nu + r * b->input_stride;
+    ar[l] = b->arrival + r * b->input_stride;
+    live[l] = l < nl;
+    source[l] = l < nl ? l : 0; /* the lane whose numbers lane l computes */
+    nan_from[l] = N + 1;
+  }
+  for (k = 0; k < N && n_live > 0; ++k) {
+    for (l = 0; l < FZH_L; ++l) {
+      p[0][l] = nu[l][k];
+      p[1][l] = ar[l][k];
+    }
+    fzh_lane_step(m, b->t0 + b->dt * (casadi_real)k, b->dt, p, b->limit, want, &hnext, &g, bad);
+    for (l = stopped = 0; l < nl; ++l) {
+      if (!live[l]) continue;
+      if (want) fzh_lane_put(b, m, msig ? msig + l * n6 : 0, runs[l], k, l);
+      if (!bad[l]) continue;
+      stopped = 1;
+      b->status[runs[l]] = 1;
+      b->stop_step[runs[l]] = k;
+      for (i = 0; i < FZH_NS; ++i) b->final_state[runs[l] * FZH_NS + i] = cur[i][l];
+      b->last_guard[runs[l]] = g[l];
+      live[l] = 0;
+      nan_from[l] = k + 1;
+      --n_live;
+    }
+    for (l = 0; l < FZH_L; ++l) p[2][l] = hnext[l];
+    for (l = 0; stopped && n_live > 0 && l < FZH_L; ++l) /* lanes of stopped runs repeat a live run */
+      if (!live[source[l]]) {
+        int from = 0;
+        while (!live[from]) ++from;
+        fzh_lane_copy(m, p, nu, ar, l, from);
+        source[l] = from;
+      }
+  }
+  if (n_live > 0 && want) { /* the last grid point's signals */
+    for (l = 0; l < FZH_L; ++l) {
+      p[0][l] = nu[l][N];
+      p[1][l] = ar[l][N];
+    }
+    fzh_lane_stage(m, b->t0 + b->dt * (casadi_real)N, cur, p, m->v, &hnext /* unused guard */, 1);
+    for (l = 0; l < nl; ++l)
+      if (live[l]) fzh_lane_put(b, m, msig ? msig + l * n6 : 0, runs[l], N, l);
+  }
+  for (l = 0; l < nl; ++l) {
+    const casadi_int r = runs[l];
+    for (k = nan_from[l]; b->K && k <= N; ++k) fzh_batch_put(b, 0, r, k, 0);
+    if (!live[l]) {
+      fzh_batch_metrics(b, msig ? msig + l * n6 : 0, r, 0);
+      continue;
+    }
+    fzh_batch_metrics(b, msig ? msig + l * n6 : 0, r, want);
+    for (i = 0; i < FZH_NS; ++i) b->final_state[r * FZH_NS + i] = cur[i][l];
+    b->last_guard[r] = g[l];
+    b->status[r] = 0;
+  }
+}
+#endif
+
+/* runs claimed together: up to FZH_L with lanes, else one; returns how many were put in runs (0: none
+ * left) */
+static casadi_int fzh_batch_claim_block(fzh_batch_job* b, casadi_int* runs) {
+  casadi_int c = 0, want = 1;
+  pthread_mutex_lock(&b->lock);
+#ifdef FZH_LANES
+  if (b->lanes) want = FZH_L;
+#endif
+  while (c < want && b->next < b->R) runs[c++] = b->next++;
+  pthread_mutex_unlock(&b->lock);
+  return c;
+}
+
+/* the outputs of a run that is skipped (status != 0 on entry): NaN signals and metrics, final state s0 */
+static void fzh_batch_skip(const fzh_batch_job* b, casadi_int r) {
+  casadi_int k;
+  for (k = 0; b->K && k <= b->N; ++k) fzh_batch_put(b, 0, r, k, 0);
+  fzh_batch_metrics(b, 0, r, 0);
+  memcpy(b->final_state + r * FZH_NS, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
+}
+
+/* one thread: its own work memory (and metric scratch), blocks of runs claimed one after the other */
 static void* fzh_batch_worker(void* arg) {
   fzh_batch_job* b = (fzh_batch_job*)arg;
   fzh_mem m;
   casadi_real* msig = 0;
-  casadi_int r, k;
-  if (!fzh_alloc(&m)) return 0; /* the other threads do its share */
-  if (b->metric_index && !(msig = (casadi_real*)malloc((size_t)(6 * (b->N + 1)) * sizeof(casadi_real)))) {
+  casadi_int runs[FZH_BLOCK], todo[FZH_BLOCK], c, i, n;
+  int ok = fzh_alloc(&m);
+#ifdef FZH_LANES
+  fzh_lane_mem lm;
+  if (ok && b->lanes && !fzh_lane_alloc(&lm)) {
     fzh_free(&m);
+    ok = 0;
+  }
+#endif
+  if (!ok) return 0; /* the other threads do its share */
+  if (b->metric_index &&
+      !(msig = (casadi_real*)malloc((size_t)(FZH_BLOCK * 6 * (b->N + 1)) * sizeof(casadi_real)))) {
+    fzh_free(&m);
+#ifdef FZH_LANES
+    if (b->lanes) fzh_lane_free(&lm);
+#endif
     return 0;
   }
-  while ((r = fzh_batch_claim(b)) >= 0) {
-    if (b->status[r] == 0) {
-      fzh_batch_one(&m, msig, b, r);
-    } else {
-      for (k = 0; b->K && k <= b->N; ++k) fzh_batch_put(b, 0, r, k, 0);
-      fzh_batch_metrics(b, msig, r, 0);
-      memcpy(b->final_state + r * FZH_NS, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
+  while ((c = fzh_batch_claim_block(b, runs)) > 0) {
+    for (i = n = 0; i < c; ++i) {
+      if (b->status[runs[i]] == 0)
+        todo[n++] = runs[i];
+      else
+        fzh_batch_skip(b, runs[i]);
     }
+#ifdef FZH_LANES
+    if (n >= FZH_LANE_MIN) { /* a block costs about 2.7 single runs, however many lanes it fills */
+      fzh_lane_block(&lm, msig, b, todo, (int)n);
+      continue;
+    }
+#endif
+    for (i = 0; i < n; ++i) fzh_batch_one(&m, msig, b, todo[i]);
   }
   free(msig);
   fzh_free(&m);
+#ifdef FZH_LANES
+  if (b->lanes) fzh_lane_free(&lm);
+#endif
   return 0;
 }
 
@@ -632,7 +862,7 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t
                                        casadi_real bound, const casadi_int* signal_index, casadi_int K, casadi_real* signals,
                                        const casadi_int* metric_index, casadi_real* metrics,
                                        casadi_real* final_state, casadi_real* last_guard, int* status,
-                                       casadi_int* stop_step, casadi_int nthreads) {
+                                       casadi_int* stop_step, casadi_int nthreads, int lanes) {
   fzh_batch_job b;
   pthread_t* threads;
   casadi_int i, started = 0;
@@ -660,6 +890,12 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t
   if (pthread_mutex_init(&b.lock, 0)) return -2;
   if (nthreads > R) nthreads = R;
   if (nthreads < 1) nthreads = 1;
+#ifdef FZH_LANES
+  b.lanes = lanes != 0;
+#else
+  b.lanes = 0;
+  (void)lanes;
+#endif
   threads = nthreads > 1 ? (pthread_t*)malloc((size_t)(nthreads - 1) * sizeof(pthread_t)) : 0;
   for (i = 0; threads && i < nthreads - 1; ++i) /* a thread that cannot start leaves its share to the others */
     if (pthread_create(threads + started, 0, fzh_batch_worker, &b) == 0) ++started;

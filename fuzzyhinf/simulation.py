@@ -51,27 +51,27 @@ def cached_builds() -> int:
         return len(_BUILD_CACHE)
 
 
-def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache) -> tuple:
+def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache, lanes=False) -> tuple:
     # the design's and the scenario's structure only: gains, bounds, plant parameters, reference and
     # disturbance amplitudes (the parameter column), initial values and the horizon are run-time inputs
     return (structure_key(design), scenario.key(), scenario.on_loss, observer_form, int(chunk), compile,
-            str(cache) if cache is not None else None)
+            str(cache) if cache is not None else None, bool(lanes))
 
 
-def _build(design, scenario, observer_form, chunk, compile, cache):
+def _build(design, scenario, observer_form, chunk, compile, cache, lanes=False):
     """The (closed loop, integrator) of a structure, from the in-process memo (thread-safe).
 
     Two threads asking for the same new structure may both build it; the first
     one stored is kept and returned to both (builds are deterministic).
     """
-    key = _build_key(design, scenario, observer_form, chunk, compile, cache)
+    key = _build_key(design, scenario, observer_form, chunk, compile, cache, lanes)
     with _BUILD_LOCK:
         hit = _BUILD_CACHE.get(key)
         if hit is not None:
             _BUILD_CACHE.move_to_end(key)
             return hit
     cl = ClosedLoop(design, scenario, observer_form=observer_form)
-    integ = RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache)
+    integ = RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache, lanes=lanes)
     with _BUILD_LOCK:
         hit = _BUILD_CACHE.setdefault(key, (cl, integ))
         _BUILD_CACHE.move_to_end(key)
@@ -81,15 +81,17 @@ def _build(design, scenario, observer_form, chunk, compile, cache):
 
 
 def build(design: Design, scenario: Scenario, observer_form: str | None = None, *, chunk: int = 1000,
-          compile: bool | None = None, cache=None) -> tuple[ClosedLoop, RK4Integrator]:
+          compile: bool | None = None, cache=None, lanes: bool = False) -> tuple[ClosedLoop, RK4Integrator]:
     """The (closed loop, integrator) :func:`simulate` uses for a run design and its scenario.
 
     From the in-process memo (one build per structure, :func:`structure_key`;
     thread-safe), built and compiled on the first request.  ``design`` is the
     design the run uses (``scenario.apply_to_design`` applied, as in
-    :func:`simulate`); the options are :func:`simulate`'s.
+    :func:`simulate`); the options are :func:`simulate`'s, and ``lanes``
+    :class:`~fuzzyhinf.integrator.RK4Integrator`'s (SIMD lanes for batches:
+    what ensembles and tuning ask for; a separate build of the structure).
     """
-    return _build(design, scenario, observer_form or design.observer_form, chunk, compile, cache)
+    return _build(design, scenario, observer_form or design.observer_form, chunk, compile, cache, lanes)
 
 
 #: Default largest memory (bytes) one run may allocate for its trajectory (``$FUZZYHINF_MAX_RUN_MEMORY``

@@ -281,7 +281,7 @@ class _CaseRunner:
         self.scenario = build_scenario(design, case)
         run_design = self.scenario.apply_to_design(design)
         check_run_size(run_design)
-        self.cl, self.integ = build(run_design, self.scenario)
+        self.cl, self.integ = build(run_design, self.scenario, lanes=True)  # batches: SIMD lanes
         self.steps, self.dt, self.T = run_design.steps, run_design.dt, run_design.T
         self.bound = run_design.divergence_bound
         self.t = run_design.dt * np.arange(self.steps + 1)

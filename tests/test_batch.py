@@ -33,7 +33,7 @@ def trolley():
 def compiled(trolley):
     if not HAS_CC:
         pytest.skip("no C compiler")
-    return RK4Integrator(trolley[0], trolley[1].dt, compile=True)
+    return RK4Integrator(trolley[0], trolley[1].dt, compile=True, lanes=True)  # blocks of runs in SIMD lanes
 
 
 def batch_inputs(cl, design, changes, seed=3):
