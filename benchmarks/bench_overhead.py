@@ -150,8 +150,9 @@ def main() -> None:
               f"{per(t['run_batch'] - c):.0f} + the rest (rows, draws, table) {per(t['ensemble'] - t['run_batch']):.0f}")
         if build_scenario(design, case).draws:
             g = generator_time(design.steps, args.runs, args.ensemble_repeat)
-            print(f"      of which NumPy's generator alone (default_rng(seed).standard_normal(N+1), one run after "
-                  f"the other): {per(g):.0f} µs/run")
+            print(f"      (for comparison: NumPy's generator in Python, default_rng(seed).standard_normal(N+1) one run "
+                  f"after the other, takes {per(g):.0f} µs/run; the batch draws in its threads when the library has "
+                  "NumPy's distributions)")
 
 
 if __name__ == "__main__":

@@ -458,28 +458,45 @@ def _seeds(rows, row_ids, seed: int) -> list:
     return out
 
 
-def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> tuple:
-    """Noise and arrivals per row, ``Scenario.sample(default_rng(seed), N, y_d)`` as :func:`simulate` draws them.
+def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> dict:
+    """The step inputs of the rows as ``run_batch`` arguments: what ``Scenario.sample(default_rng(seed), N,
+    y_d)`` draws for each, as :func:`simulate` draws them.
 
-    Without noise and data loss the draws do not enter the run: one row serves all.
+    Without noise and data loss the draws do not enter the run: one row serves all.  With them, a compiled
+    integrator that has NumPy's distributions (``batch_draws``) gets each row's generator, σ and arrival
+    probability and draws in its threads; otherwise the rows are drawn here.
     """
     N = ctx.run_design.steps
     if ctx.scenario.noise is None and ctx.scenario.data_loss is None:
-        return ctx.scenario.sample(None, N, None)
+        noise, arrival = ctx.scenario.sample(None, N, None)
+        return {"noise": noise, "arrival": arrival}
     R = len(seeds)
-    noise, arrival = np.empty((R, N + 1)), np.empty((R, N + 1))
     reference = [i for name, i in ctx.index.items() if name.startswith("reference.")]
     grids: dict = {}  # y_d on the grid, per value of the reference's entries of q
+    rows, keys = [], []
     for r in range(R):
         scenario = scenarios[r] if scenarios is not None else ctx.scenario
-        yd = None
+        yd, key = None, None
         if scenario.noise is not None:
             key = tuple(Q[r, reference])
             if key not in grids:
                 grids[key] = ctx.integ.reference_grid(N, Q[r])[0]
             yd = grids[key]
+        rows.append((scenario, yd))
+        keys.append((r if scenarios is not None else -1, key))
+    if ctx.integ.batch_draws:
+        known: dict = {}  # (σ, p) per scenario and y_d grid
+        plans = [known[k] if k in known else known.setdefault(k, scenario.draw_parameters(yd))
+                 for k, (scenario, yd) in zip(keys, rows)]
+        nan = math.nan
+        return {"noise": None, "arrival": None,
+                "draws": ([np.random.default_rng(s).bit_generator for s in seeds],
+                          [nan if sigma is None else sigma for sigma, _ in plans],
+                          [nan if p is None else p for _, p in plans])}
+    noise, arrival = np.empty((R, N + 1)), np.empty((R, N + 1))
+    for r, (scenario, yd) in enumerate(rows):
         noise[r], arrival[r] = scenario.sample(np.random.default_rng(seeds[r]), N, yd)
-    return noise, arrival
+    return {"noise": noise, "arrival": arrival}
 
 
 def _records(ctx: _Context, rows, row_ids, seeds, batch, wall_share: float) -> list:
@@ -538,10 +555,10 @@ def _run_rows(ctx: _Context, rows, row_ids, seed, signals, threads) -> dict:
         Q, S0, held0, scenarios = _full_inputs(ctx, rows, row_ids)
     else:
         Q, S0, held0, scenarios = _fast_inputs(ctx, columns, rows, row_ids)
-    noise, arrival = _draws(ctx, seeds, Q, scenarios)
-    batch = ctx.integ.run_batch(S0, 0.0, ctx.run_design.steps, noise, arrival, held0,
+    inputs = _draws(ctx, seeds, Q, scenarios)
+    batch = ctx.integ.run_batch(S0, 0.0, ctx.run_design.steps, inputs.pop("noise"), inputs.pop("arrival"), held0,
                                 bound=ctx.run_design.divergence_bound, parameters=Q, signals=tuple(signals),
-                                threads=threads, metrics=True)
+                                threads=threads, metrics=True, **inputs)
     kept = dict(batch.signals)  # one contiguous (runs, N+1) block per requested signal
     records = _records(ctx, rows, row_ids, seeds, batch, (time.perf_counter() - start) / len(rows))
     return {"records": records, "signals": kept, "t": ctx.t}

@@ -243,7 +243,7 @@ _LOADED: dict = {}
 
 
 def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATION_FLAGS,
-             directory: Path | None = None, extra: str = "") -> tuple:
+             directory: Path | None = None, extra: str = "", libraries=()) -> tuple:
     """Generate C for ``funs``, append the RK4 driver, compile into one (cached) library.
 
     ``defines`` are the ``FZH_*`` macros the driver needs (see
@@ -254,7 +254,7 @@ def _compile(funs: list, defines: dict, compiler: str, flags=DEFAULT_OPTIMIZATIO
     :func:`_load`.  Returns ``(path of the shared library, the optimisation
     flags used)``.
     """
-    lib = compiled_library(_c_source(funs, defines, extra), compiler, flags, directory)
+    lib = compiled_library(_c_source(funs, defines, extra), compiler, flags, directory, libraries=libraries)
     _LOADED[lib.path] = lib.handle
     return lib.path, lib.flags
 
@@ -269,6 +269,17 @@ _P = ctypes.POINTER(ctypes.c_double)
 _I64 = ctypes.POINTER(ctypes.c_longlong)
 
 
+def numpy_random_library() -> Path | None:
+    """NumPy's static library of its random distributions (``numpy/random/lib/libnpyrandom.a``), or None.
+
+    Linked into a compiled closed loop, it lets the threads of a batch draw each run's noise and
+    arrivals with the very C functions ``numpy.random.Generator`` uses
+    (:meth:`RK4Integrator.run_batch`'s ``draws``).
+    """
+    path = Path(np.__file__).resolve().parent / "random" / "lib" / "libnpyrandom.a"
+    return path if path.is_file() else None
+
+
 def _load(path: Path):
     """The library at ``path`` (loaded by :func:`_compile`, else checked and loaded) with its C signatures."""
     lib = _LOADED.get(Path(path)) or load_library(path)
@@ -280,7 +291,8 @@ def _load(path: Path):
     lib.fzh_rk4_batch.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
                                   _P, _P, _P, _P, ctypes.c_longlong, _P, ctypes.c_double, _I64, ctypes.c_longlong,
                                   _P, _I64, _P,
-                                  _P, _P, ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong, ctypes.c_int]
+                                  _P, _P, ctypes.POINTER(ctypes.c_int), _I64, ctypes.c_longlong, ctypes.c_int,
+                                  _I64, _P, _P]
     lib.fzh_grid_metrics.restype = ctypes.c_int
     lib.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_P] * 7
     if hasattr(lib, "fzh_reference_grid"):
@@ -569,6 +581,7 @@ class RK4Integrator:
             fused = getattr(closed_loop, "stage_signals_parametric", None)
         self._signal_names = list(signals.name_out()) if signals is not None else []
         self.lanes = 0  # runs per SIMD block of a batch (set when compiled with lane functions)
+        self.batch_draws = False  # run_batch(draws=...) available (compiled with NumPy's distributions)
         # where the metrics' signals are among them (the C kernel's arguments; empty without them)
         self._metric_index = np.array([self._signal_names.index(n) for n in GRID_SIGNALS]
                                       if set(GRID_SIGNALS) <= set(self._signal_names) else [], np.int64)
@@ -651,10 +664,15 @@ class RK4Integrator:
             defines.update(FZH_LANES=1, FZH_LSTAGE="fzh_lane_cl_stage", FZH_LHELD="fzh_lane_cl_held",
                            FZH_LPROJECT="fzh_lane_cl_project")
         self.lanes = LANES if extra else 0
+        random_lib = numpy_random_library()
+        if random_lib is not None:  # NumPy's version in the source: a new NumPy gets a new library
+            defines.update(FZH_NPYRANDOM=1, FZH_NUMPY_VERSION=f'"{np.__version__}"')
         with _LOCK:
             self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
-                                                        directory=cache, extra=extra)
+                                                        directory=cache, extra=extra,
+                                                        libraries=(random_lib,) if random_lib else ())
         self._lib = _load(self.library)
+        self.batch_draws = random_lib is not None
 
     def _lane_functions(self, stage) -> str:
         """C of the stage, the held update and the step projection over SIMD lanes
@@ -847,7 +865,8 @@ class RK4Integrator:
         return traj
 
     def run_batch(self, s0, t0: float, steps: int, noise, arrival, held0, *, bound: float, parameters=None,
-                  signals=("y",), threads=None, metrics: bool = False, lanes: bool = True) -> BatchTrajectory:
+                  signals=("y",), threads=None, metrics: bool = False, lanes: bool = True,
+                  draws=None) -> BatchTrajectory:
         """R independent runs of ``steps`` RK4 steps from ``t0``, in one call.
 
         Run r computes what ``run(s0[r], t0, steps, noise[r], arrival[r],
@@ -890,6 +909,15 @@ class RK4Integrator:
             lanes (:mod:`fuzzyhinf.lanes`; the same numbers to the last bit)
             when the library has lane functions (:attr:`lanes` > 0: compiled,
             no sampling and no input delay); False runs one run at a time.
+        draws : tuple, optional
+            ``(bit_generators, sigma, probability)``: R NumPy bit generators
+            (``numpy.random.default_rng(seed).bit_generator``, not used for
+            anything else meanwhile) and per run σ of the noise and the arrival
+            probability (NaN: no noise / no data loss).  Each run then draws
+            its own ν and arrival flags in its thread, the numbers
+            :meth:`fuzzyhinf.scenarios.Scenario.sample` draws from that
+            generator, with NumPy's own C functions; ``noise`` and ``arrival``
+            are then not read (pass None).  Needs :attr:`batch_draws`.
 
         Returns
         -------
@@ -904,6 +932,9 @@ class RK4Integrator:
         """
         N, bound = int(steps), float(bound)
         names = self._batch_signal_names(signals)
+        drawn = self._batch_draws(draws, np.shape(s0)[0] if np.ndim(s0) == 2 else -1)
+        if drawn is not None:  # not read: each run draws its own
+            noise, arrival = np.zeros(N + 1), np.ones(N + 1)
         if metrics:
             self._batch_signal_names(GRID_SIGNALS)  # a closed loop without them has no metrics
         s0, nu, ar, held, q = self._batch_arrays(s0, N, noise, arrival, held0, parameters,
@@ -919,7 +950,7 @@ class RK4Integrator:
             out.record(r, _initial_divergence(s0[r], self.closed_loop.state_names, bound, float(t0)))
         if self.backend == "compiled":
             self._batch_compiled(out, block, s0, float(t0), N, nu, ar, held, bound, q, names, skip, nthreads,
-                                 bool(lanes) and self.lanes > 0)
+                                 bool(lanes) and self.lanes > 0, drawn)
         else:
             self._batch_vm(out, block, s0, float(t0), N, nu, ar, held, bound, q, names, skip)
         return out
@@ -957,7 +988,23 @@ class RK4Integrator:
                              f"({', '.join(getattr(self.closed_loop, 'parameter_names', ()))})")
         return np.ascontiguousarray(q)
 
-    def _batch_compiled(self, out, block, s0, t0, N, nu, ar, held, bound, q, names, skip, nthreads, lanes):
+    def _batch_draws(self, draws, runs: int):
+        """``(addresses, sigma, probability)`` arrays of ``run_batch``'s ``draws`` (checked), or None."""
+        if draws is None:
+            return None
+        if not self.batch_draws:
+            raise ValueError("draws: this integrator cannot draw in its batch threads (compiled without NumPy's "
+                             "random library; pass noise and arrival instead)")
+        generators, sigma, prob = draws
+        sigma, prob = (np.ascontiguousarray(np.asarray(a, float).reshape(-1)) for a in (sigma, prob))
+        if not (len(generators) == sigma.size == prob.size == runs):
+            raise ValueError(f"draws: expected {runs} bit generators, sigmas and probabilities, got "
+                             f"{len(generators)}, {sigma.size}, {prob.size}")
+        addresses = np.array([g.ctypes.bit_generator.value for g in generators], np.int64)
+        return addresses, sigma, prob, list(generators)  # the generators stay alive during the call
+
+    def _batch_compiled(self, out, block, s0, t0, N, nu, ar, held, bound, q, names, skip, nthreads, lanes,
+                        drawn=None):
         """One ``fzh_rk4_batch`` call; fills ``out`` (and ``block``, its signals)."""
         R = s0.shape[0]
         last_guard = np.empty(R)
@@ -975,7 +1022,9 @@ class RK4Integrator:
                                      _ptr(out.metrics) if with_metrics else None,
                                      _ptr(out.final_states), _ptr(last_guard),
                                      status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
-                                     stop.ctypes.data_as(_I64), nthreads, int(lanes))
+                                     stop.ctypes.data_as(_I64), nthreads, int(lanes),
+                                     drawn[0].ctypes.data_as(_I64) if drawn else None,
+                                     _ptr(drawn[1]) if drawn else None, _ptr(drawn[2]) if drawn else None)
         _check_status(rc, "RK4 batch")
         failed = np.flatnonzero(status < 0)
         if failed.size:

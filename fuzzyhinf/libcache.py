@@ -187,9 +187,10 @@ def host_cpu() -> str:
     return platform.machine() + ";" + ";".join(f"{k}={v}" for k, v in sorted(fields.items()))
 
 
-def library_name(source: bytes, compiler: str, flags, prefix: str = "fzh_rk4") -> str:
-    """``PREFIX-<24 hex>.so``: the cache name of ``source`` compiled by ``compiler`` with ``flags``."""
-    command = (os.path.basename(compiler),) + tuple(flags) + LINK_FLAGS
+def library_name(source: bytes, compiler: str, flags, prefix: str = "fzh_rk4", libraries=()) -> str:
+    """``PREFIX-<24 hex>.so``: the cache name of ``source`` compiled by ``compiler`` with ``flags``
+    (and linked with the static ``libraries``, paths)."""
+    command = (os.path.basename(compiler),) + tuple(flags) + LINK_FLAGS + tuple(str(x) for x in libraries)
     key = " ".join(command) + ("\0" + host_cpu() if "-march=native" in flags else "")
     digest = hashlib.sha256(_LAYOUT + b"\0" + source + b"\0" + key.encode())
     return f"{prefix}-{digest.hexdigest()[:24]}.so"
@@ -381,7 +382,7 @@ def _touch(path: Path) -> None:
         pass
 
 
-def _build(path: Path, source: bytes, compiler: str, flags: tuple) -> str | None:
+def _build(path: Path, source: bytes, compiler: str, flags: tuple, libraries=()) -> str | None:
     """Compile ``source`` into ``path`` with its ``.sha256``; None, or the compiler's complaint.
 
     The compiler writes into a private build folder next to ``path`` (so the
@@ -393,7 +394,7 @@ def _build(path: Path, source: bytes, compiler: str, flags: tuple) -> str | None
         src = Path(tmp, path.stem + ".c")
         src.write_bytes(source)
         out = Path(tmp, path.name)
-        proc = run_compiler([compiler, *flags, *LINK_FLAGS, str(src), "-o", str(out), "-lm"])
+        proc = run_compiler([compiler, *flags, *LINK_FLAGS, str(src), *map(str, libraries), "-o", str(out), "-lm"])
         if proc.returncode != 0 or not out.is_file():
             return proc.stderr[-2000:] or f"exit status {proc.returncode}"
         mode = stat.S_IMODE(out.stat().st_mode) & ~0o022
@@ -403,7 +404,7 @@ def _build(path: Path, source: bytes, compiler: str, flags: tuple) -> str | None
     return None
 
 
-def _cached_or_built(path: Path, source: bytes, compiler: str, flags: tuple, may_build: bool):
+def _cached_or_built(path: Path, source: bytes, compiler: str, flags: tuple, may_build: bool, libraries=()):
     """``(handle, built, error)``: the library at ``path``, loaded, compiled first when needed.
 
     ``handle`` is None when compiling failed (``error`` says why) or, with
@@ -420,7 +421,7 @@ def _cached_or_built(path: Path, source: bytes, compiler: str, flags: tuple, may
         handle = _load_checked(path, warn=False)  # another process may have built it meanwhile
         if handle is not None:
             return handle, False, ""
-        error = _build(path, source, compiler, flags)
+        error = _build(path, source, compiler, flags, libraries)
         if error is not None:
             return None, False, error
         handle = _load_checked(path, warn=False)
@@ -428,7 +429,7 @@ def _cached_or_built(path: Path, source: bytes, compiler: str, flags: tuple, may
 
 
 def compiled_library(source: bytes, compiler: str, flags=DEFAULT_OPTIMIZATION_FLAGS, directory=None,
-                     prefix: str = "fzh_rk4") -> CompiledLibrary:
+                     prefix: str = "fzh_rk4", libraries=()) -> CompiledLibrary:
     """``source`` compiled into a shared library of the cache, verified and loaded.
 
     Parameters
@@ -445,6 +446,10 @@ def compiled_library(source: bytes, compiler: str, flags=DEFAULT_OPTIMIZATION_FL
         replaced by a private temporary folder, with a :class:`CacheWarning`.
     prefix : str, default "fzh_rk4"
         Start of the library's file name.
+    libraries : sequence of path-like, default ()
+        Static libraries linked in after the source (part of the cache key; a
+        library whose contents change with a package version needs that
+        version in ``source`` too).
 
     Raises
     ------
@@ -458,12 +463,13 @@ def compiled_library(source: bytes, compiler: str, flags=DEFAULT_OPTIMIZATION_FL
     attempts = [tuple(flags)] + ([PORTABLE_OPTIMIZATION_FLAGS] if tuple(flags) != PORTABLE_OPTIMIZATION_FLAGS else [])
     errors = []
     for opt in attempts:
-        path = folder / library_name(source, compiler, opt, prefix)
-        handle, built, error = _cached_or_built(path, source, compiler, opt, os.access(folder, os.W_OK | os.X_OK))
+        path = folder / library_name(source, compiler, opt, prefix, libraries)
+        handle, built, error = _cached_or_built(path, source, compiler, opt, os.access(folder, os.W_OK | os.X_OK),
+                                                libraries)
         if handle is None and not error:  # a read-only folder without this library
             folder = _refuse_folder(folder, "not writable")
             path = folder / path.name
-            handle, built, error = _cached_or_built(path, source, compiler, opt, True)
+            handle, built, error = _cached_or_built(path, source, compiler, opt, True, libraries)
         if handle is not None:
             if built:
                 prune_cache(folder, limit, keep=path)

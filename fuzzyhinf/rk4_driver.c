@@ -29,8 +29,17 @@
  */
 #include <math.h>
 #include <pthread.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+
+#ifdef FZH_NPYRANDOM
+/* NumPy's C distributions (numpy/random/lib/libnpyrandom.a, linked into the library): the functions
+ * behind Generator.standard_normal and Generator.random, on a bit generator's bitgen_t */
+struct bitgen;
+extern void random_standard_normal_fill(struct bitgen* state, intptr_t cnt, double* out);
+extern void random_standard_uniform_fill(struct bitgen* state, intptr_t cnt, double* out);
+#endif
 
 #ifndef FZH_NP
 #define FZH_NP 3
@@ -489,6 +498,8 @@ typedef struct {
   const casadi_int* metric_index; /* 6 signal indices (y, y_d, ê1, ẽ1, u, v) for fzh_metrics, or 0 */
   casadi_real *signals, *final_state, *last_guard;
   casadi_real* metrics; /* R x FZH_NMETRICS (when metric_index) */
+  const int64_t* bitgen;     /* R addresses of bitgen_t: each run draws its own step inputs (or 0) */
+  const casadi_real *sigma, *prob; /* R: σ of the noise, arrival probability (NaN: component absent) */
   int* status;
   casadi_int* stop_step;
   casadi_int next; /* the next run nobody has claimed */
@@ -521,14 +532,46 @@ static void fzh_batch_metrics(const fzh_batch_job* b, const casadi_real* msig, c
     for (j = 0; j < FZH_NMETRICS; ++j) b->metrics[r * FZH_NMETRICS + j] = NAN;
 }
 
-/* run r of the batch, exactly the steps of fzh_rk4_run (without keeping the trajectory) */
-static void fzh_batch_one(fzh_mem* m, casadi_real* msig, const fzh_batch_job* b, casadi_int r) {
+/* the step inputs of run r: its rows of nu and arrival, or, with bit generators, drawn into buf (2 x (N+1))
+ * as Scenario.sample draws them: N + 1 standard normal z, then with data loss N + 1 uniform u, from the
+ * run's generator; nu = σ z (0 without noise), arrival = u < p ? 1 : 0 (1 without data loss) */
+static void fzh_batch_inputs(const fzh_batch_job* b, casadi_int r, casadi_real* buf, const casadi_real** nu,
+                             const casadi_real** arrival) {
+#ifdef FZH_NPYRANDOM
+  if (b->bitgen) {
+    const casadi_int n = b->N + 1;
+    const casadi_real sigma = b->sigma[r], prob = b->prob[r];
+    struct bitgen* g = (struct bitgen*)(intptr_t)b->bitgen[r];
+    casadi_real *z = buf, *a = buf + n;
+    casadi_int k;
+    random_standard_normal_fill(g, (intptr_t)n, z);
+    for (k = 0; k < n; ++k) z[k] = sigma == sigma ? sigma * z[k] : 0.;
+    if (prob == prob) {
+      random_standard_uniform_fill(g, (intptr_t)n, a);
+      for (k = 0; k < n; ++k) a[k] = a[k] < prob ? 1. : 0.;
+    } else {
+      for (k = 0; k < n; ++k) a[k] = 1.;
+    }
+    *nu = z;
+    *arrival = a;
+    return;
+  }
+#endif
+  (void)buf;
+  *nu = b->nu + r * b->input_stride;
+  *arrival = b->arrival + r * b->input_stride;
+}
+
+/* run r of the batch, exactly the steps of fzh_rk4_run (without keeping the trajectory); dbuf: the
+ * thread's buffer for drawn step inputs */
+static void fzh_batch_one(fzh_mem* m, casadi_real* msig, casadi_real* dbuf, const fzh_batch_job* b,
+                          casadi_int r) {
   const casadi_int N = b->N, K = b->K + (msig != 0); /* K > 0: the stage's signals are needed */
-  const casadi_real *nu = b->nu + r * b->input_stride, *arrival = b->arrival + r * b->input_stride,
-                    *q = FZH_NQ > 0 ? b->q + r * FZH_NQ : 0;
+  const casadi_real *nu, *arrival, *q = FZH_NQ > 0 ? b->q + r * FZH_NQ : 0;
   casadi_real *cur = m->v + 6 * FZH_NS, p[FZH_NP], held = b->held0[r], hnext, g = NAN;
   casadi_int k = 0, nan_from;
   int status = 0;
+  fzh_batch_inputs(b, r, dbuf, &nu, &arrival);
   memcpy(cur, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
   if (fzh_delay_init(m, cur, q)) status = -1;
   for (; k < N && status == 0; ++k) {
@@ -689,10 +732,30 @@ static void fzh_lane_put(const fzh_batch_job* b, const fzh_lane_mem* m, casadi_r
   fzh_batch_put(b, msig, r, k, sig);
 }
 
+/* after a block: NaN signals after each stopped run's stop step, the metrics, final states and guards of
+ * the runs that ran all steps (a stopped run's were set when it stopped) */
+static void fzh_lane_finish(const fzh_lane_mem* m, casadi_real* msig, const fzh_batch_job* b,
+                            const casadi_int* runs, int nl, const int* live, const casadi_int* nan_from,
+                            const fzh_v* g, int want) {
+  const casadi_int N = b->N, n6 = 6 * (N + 1);
+  const fzh_v* cur = m->v + 6 * FZH_NS;
+  casadi_int i, k;
+  int l;
+  for (l = 0; l < nl; ++l) {
+    const casadi_int r = runs[l];
+    for (k = nan_from[l]; b->K && k <= N; ++k) fzh_batch_put(b, 0, r, k, 0);
+    fzh_batch_metrics(b, msig ? msig + l * n6 : 0, r, live[l] && want);
+    if (!live[l]) continue;
+    for (i = 0; i < FZH_NS; ++i) b->final_state[r * FZH_NS + i] = cur[i][l];
+    b->last_guard[r] = (*g)[l];
+    b->status[r] = 0;
+  }
+}
+
 /* runs[0..nl-1] (2 <= nl <= FZH_L, all to be run) as one block: what fzh_batch_one does for each;
- * msig holds FZH_L scratches of 6 x (N+1) (or is 0) */
-static void fzh_lane_block(fzh_lane_mem* m, casadi_real* msig, const fzh_batch_job* b, const casadi_int* runs,
-                           int nl) {
+ * msig holds FZH_L scratches of 6 x (N+1) (or is 0), dbuf FZH_L buffers of drawn inputs (or is 0) */
+static void fzh_lane_block(fzh_lane_mem* m, casadi_real* msig, casadi_real* dbuf, const fzh_batch_job* b,
+                           const casadi_int* runs, int nl) {
   const casadi_int N = b->N, n6 = 6 * (N + 1);
   const int want = b->K > 0 || msig != 0;
   fzh_v p[FZH_NP], hnext, g = fzh_splat(NAN), *cur = m->v + 6 * FZH_NS;
@@ -704,8 +767,12 @@ static void fzh_lane_block(fzh_lane_mem* m, casadi_real* msig, const fzh_batch_j
     for (i = 0; i < FZH_NS; ++i) cur[i][l] = b->s0[r * FZH_NS + i];
     for (i = 0; i < FZH_NQ; ++i) m->q[i][l] = b->q[r * FZH_NQ + i];
     p[2][l] = b->held0[r];
-    nu[l] = b->nu + r * b->input_stride;
-    ar[l] = b->arrival + r * b->input_stride;
+    if (l < nl)
+      fzh_batch_inputs(b, r, dbuf ? dbuf + l * 2 * (N + 1) : 0, nu + l, ar + l);
+    else { /* (drawing again would advance run 0's generator) */
+      nu[l] = nu[0];
+      ar[l] = ar[0];
+    }
     live[l] = l < nl;
     source[l] = l < nl ? l : 0; /* the lane whose numbers lane l computes */
     nan_from[l] = N + 1;
@@ -747,18 +814,7 @@ static void fzh_lane_block(fzh_lane_mem* m, casadi_real* msig, const fzh_batch_j
     for (l = 0; l < nl; ++l)
       if (live[l]) fzh_lane_put(b, m, msig ? msig + l * n6 : 0, runs[l], N, l);
   }
-  for (l = 0; l < nl; ++l) {
-    const casadi_int r = runs[l];
-    for (k = nan_from[l]; b->K && k <= N; ++k) fzh_batch_put(b, 0, r, k, 0);
-    if (!live[l]) {
-      fzh_batch_metrics(b, msig ? msig + l * n6 : 0, r, 0);
-      continue;
-    }
-    fzh_batch_metrics(b, msig ? msig + l * n6 : 0, r, want);
-    for (i = 0; i < FZH_NS; ++i) b->final_state[r * FZH_NS + i] = cur[i][l];
-    b->last_guard[r] = g[l];
-    b->status[r] = 0;
-  }
+  fzh_lane_finish(m, msig, b, runs, nl, live, nan_from, &g, want);
 }
 #endif
 
@@ -787,7 +843,7 @@ static void fzh_batch_skip(const fzh_batch_job* b, casadi_int r) {
 static void* fzh_batch_worker(void* arg) {
   fzh_batch_job* b = (fzh_batch_job*)arg;
   fzh_mem m;
-  casadi_real* msig = 0;
+  casadi_real *msig = 0, *dbuf = 0;
   casadi_int runs[FZH_BLOCK], todo[FZH_BLOCK], c, i, n;
   int ok = fzh_alloc(&m);
 #ifdef FZH_LANES
@@ -798,8 +854,10 @@ static void* fzh_batch_worker(void* arg) {
   }
 #endif
   if (!ok) return 0; /* the other threads do its share */
-  if (b->metric_index &&
-      !(msig = (casadi_real*)malloc((size_t)(FZH_BLOCK * 6 * (b->N + 1)) * sizeof(casadi_real)))) {
+  if ((b->metric_index &&
+       !(msig = (casadi_real*)malloc((size_t)(FZH_BLOCK * 6 * (b->N + 1)) * sizeof(casadi_real)))) ||
+      (b->bitgen && !(dbuf = (casadi_real*)malloc((size_t)(FZH_BLOCK * 2 * (b->N + 1)) * sizeof(casadi_real))))) {
+    free(msig);
     fzh_free(&m);
 #ifdef FZH_LANES
     if (b->lanes) fzh_lane_free(&lm);
@@ -815,13 +873,14 @@ static void* fzh_batch_worker(void* arg) {
     }
 #ifdef FZH_LANES
     if (n >= FZH_LANE_MIN) { /* a block costs about 2.7 single runs, however many lanes it fills */
-      fzh_lane_block(&lm, msig, b, todo, (int)n);
+      fzh_lane_block(&lm, msig, dbuf, b, todo, (int)n);
       continue;
     }
 #endif
-    for (i = 0; i < n; ++i) fzh_batch_one(&m, msig, b, todo[i]);
+    for (i = 0; i < n; ++i) fzh_batch_one(&m, msig, dbuf, b, todo[i]);
   }
   free(msig);
+  free(dbuf);
   fzh_free(&m);
 #ifdef FZH_LANES
   if (b->lanes) fzh_lane_free(&lm);
@@ -852,6 +911,10 @@ static void* fzh_batch_worker(void* arg) {
  * stop_step    : R; for status 1 the step as in fzh_rk4_run's stop
  * nthreads     : threads to use (the calling thread is one of them), at
  *                least 1, at most R
+ * lanes        : nonzero: blocks of FZH_L runs in SIMD lanes (when compiled with FZH_LANES)
+ * bitgen, sigma, prob : NULL, or R addresses of NumPy bitgen_t and R values each: run r then draws
+ *                its step inputs itself (fzh_batch_inputs; nu and arrival are not read), in its thread
+ *                (needs FZH_NPYRANDOM, else -3 is returned)
  *
  * Returns 0, or -2 when no thread could allocate its work memory (some runs
  * not run).
@@ -862,7 +925,8 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t
                                        casadi_real bound, const casadi_int* signal_index, casadi_int K, casadi_real* signals,
                                        const casadi_int* metric_index, casadi_real* metrics,
                                        casadi_real* final_state, casadi_real* last_guard, int* status,
-                                       casadi_int* stop_step, casadi_int nthreads, int lanes) {
+                                       casadi_int* stop_step, casadi_int nthreads, int lanes, const int64_t* bitgen,
+                                       const casadi_real* sigma, const casadi_real* prob) {
   fzh_batch_job b;
   pthread_t* threads;
   casadi_int i, started = 0;
@@ -882,6 +946,14 @@ CASADI_SYMBOL_EXPORT int fzh_rk4_batch(casadi_int R, casadi_int N, casadi_real t
   b.signals = signals;
   b.metric_index = metric_index;
   b.metrics = metrics;
+#ifdef FZH_NPYRANDOM
+  b.bitgen = bitgen;
+#else
+  b.bitgen = 0;
+  if (bitgen) return -3; /* no NumPy distributions in this library */
+#endif
+  b.sigma = sigma;
+  b.prob = prob;
   b.final_state = final_state;
   b.last_guard = last_guard;
   b.status = status;

@@ -446,8 +446,27 @@ class Scenario:
         """Whether :meth:`sample` draws random numbers (noise or data loss); without, its ``rng`` may be None."""
         return self.noise is not None or self.data_loss is not None
 
+    def draw_parameters(self, yd) -> tuple:
+        """``(σ, p)`` of :meth:`sample`: the noise's standard deviation and the arrival probability.
+
+        Each is None when its component is absent.  :meth:`sample` draws, from
+        one generator, N + 1 standard normal numbers z (whenever :attr:`draws`)
+        and then, with data loss, N + 1 uniform numbers u, and returns
+        ``ν = σ·z`` (zeros without noise) and ``arrival = 1.0 if u < p else 0.0``
+        (ones without data loss).  The compiled batch draws the same numbers
+        with NumPy's own C functions (``RK4Integrator.run_batch(..., draws=)``).
+
+        Parameters
+        ----------
+        yd : array_like, shape (N+1,), or None
+            Reference on the grid (for the noise power); may be None without noise.
+        """
+        nz, dl = self.noise, self.data_loss
+        sigma = noise_standard_deviation(nz.snr_db, yd) if nz is not None else None
+        return sigma, (float(dl.arrival_probability) if dl is not None else None)
+
     def sample(self, rng: np.random.Generator | None, steps: int, yd) -> tuple[np.ndarray, np.ndarray]:
-        """Pre-sample the per-step random inputs.
+        """Pre-sample the per-step random inputs (see :meth:`draw_parameters`).
 
         Parameters
         ----------
@@ -465,20 +484,14 @@ class Scenario:
         arrival : ndarray of float, shape (N+1,)
             1.0 when step k's measurement arrives, 0.0 when it is lost.
         """
-        nz, dl = self.noise, self.data_loss
         # The normal draws come first in the stream, then the uniform ones; a draw that no
         # component uses is skipped only where no later draw depends on its place in the stream.
         if self.draws and rng is None:
             raise ValueError("Scenario.sample: this scenario draws noise or arrivals; an rng is needed")
+        sigma, p = self.draw_parameters(yd)
         standard = rng.standard_normal(steps + 1) if self.draws else None
-        if nz is None:
-            noise = np.zeros(steps + 1)
-        else:
-            noise = noise_standard_deviation(nz.snr_db, yd) * standard
-        if dl is None:
-            arrival = np.ones(steps + 1)
-        else:
-            arrival = (rng.random(steps + 1) < dl.arrival_probability).astype(float)
+        noise = np.zeros(steps + 1) if sigma is None else sigma * standard
+        arrival = np.ones(steps + 1) if p is None else (rng.random(steps + 1) < p).astype(float)
         return noise, arrival
 
     def key(self) -> tuple:

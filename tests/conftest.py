@@ -20,6 +20,19 @@ def third_doc():
     return json.loads((DESIGNS / "third_order.json").read_text())
 
 
+@pytest.fixture(scope="module")
+def short_trolley():
+    """The trolley's case-A closed loop over 0.05 s (500 steps) and its run design."""
+    from fuzzyhinf.closedloop import ClosedLoop
+    from fuzzyhinf.design import load_design
+    from fuzzyhinf.scenarios import build_scenario
+
+    design = load_design(DESIGNS / "trolley.json").with_changes({"simulation": {"T": 0.05}})
+    scenario = build_scenario(design, "A")
+    run_design = scenario.apply_to_design(design)
+    return ClosedLoop(run_design, scenario), run_design
+
+
 @pytest.fixture
 def write_doc(tmp_path):
     """Write a document (dict or raw text) to a temporary file and return its path."""

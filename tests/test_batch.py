@@ -5,10 +5,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fuzzyhinf.closedloop import ClosedLoop
-from fuzzyhinf.design import load_design
 from fuzzyhinf.integrator import THREADS_ENV, RK4Integrator, SimulationDiverged, batch_threads, find_compiler
-from fuzzyhinf.scenarios import build_scenario
 
 HAS_CC = find_compiler() is not None
 needs_cc = pytest.mark.skipif(not HAS_CC, reason="no C compiler")
@@ -21,12 +18,8 @@ CHANGES = [{}, {"controller": {"lambda": 0.005}}, {"controller": {"gamma": [3, 0
 
 
 @pytest.fixture(scope="module")
-def trolley():
-    """The trolley's case-A closed loop over 0.05 s (500 steps) and its design."""
-    design = load_design("design/trolley.json").with_changes({"simulation": {"T": 0.05}})
-    scenario = build_scenario(design, "A")
-    run_design = scenario.apply_to_design(design)
-    return ClosedLoop(run_design, scenario), run_design
+def trolley(short_trolley):
+    return short_trolley
 
 
 @pytest.fixture(scope="module")

@@ -141,3 +141,44 @@ void run(long n, const double* a, const double* b, double* out) {{  /* n a multi
 
 def test_grid_signals_are_what_the_batch_metrics_read():
     assert GRID_SIGNALS == ("y", "yd", "ehat1", "etilde1_true", "u", "v")
+
+
+@needs_cc
+@pytest.mark.parametrize("case", ["D", "E", "D+E", "D+F"])
+def test_draws_in_the_batch_threads_are_scenario_sample_s(case, tmp_path_factory):
+    """run_batch(draws=...): each run draws its ν and arrivals with NumPy's C functions, as Scenario.sample."""
+    cl, design = loop("trolley", case, T=0.02)
+    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True, cache=tmp_path_factory.getbasetemp() / "lanes")
+    if not integ.batch_draws:
+        pytest.skip("NumPy's random library (libnpyrandom.a) is not installed")
+    N, R, seeds = design.steps, 6, [7, 8, 9, 10, 11, 12]
+    s0, _, _, held0, q = inputs(cl, design, R, seed=4)
+    scenario = build_scenario(design, case)
+    yd = integ.reference_grid(N, q[0])[0]
+    drawn = [scenario.sample(np.random.default_rng(s), N, yd) for s in seeds]
+    sigma, p = scenario.draw_parameters(yd)
+    assert (sigma is not None) == ("D" in case) and (p is not None) == ("E" in case)
+    nan = float("nan")
+    for lanes in (True, False):
+        kwargs = dict(bound=1e6, parameters=q, signals=SIGNALS + ("ym",), metrics=True, threads=2, lanes=lanes)
+        given = integ.run_batch(s0, 0.0, N, np.array([d[0] for d in drawn]), np.array([d[1] for d in drawn]), held0,
+                                **kwargs)
+        generators = [np.random.default_rng(s).bit_generator for s in seeds]
+        own = integ.run_batch(s0, 0.0, N, None, None, held0, **kwargs,
+                              draws=(generators, [nan if sigma is None else sigma] * R, [nan if p is None else p] * R))
+        same_batches(given, own)
+
+
+@needs_cc
+def test_draws_are_refused_where_they_cannot_be_made(tmp_path):
+    cl, design = loop("trolley", "D", T=0.01)
+    vm = RK4Integrator(cl, design.dt, compile=False)
+    s0 = np.tile(cl.initial_state(design), (2, 1))
+    generators = [np.random.default_rng(s).bit_generator for s in (1, 2)]
+    with pytest.raises(ValueError, match="cannot draw"):
+        vm.run_batch(s0, 0.0, design.steps, None, None, s0[:, 0], bound=1e6, draws=(generators, [0.1] * 2, [0.9] * 2))
+    integ = RK4Integrator(cl, design.dt, compile=True, cache=tmp_path)
+    if integ.batch_draws:
+        with pytest.raises(ValueError, match="expected 2 bit generators"):
+            integ.run_batch(s0, 0.0, design.steps, None, None, s0[:, 0], bound=1e6,
+                            draws=(generators[:1], [0.1] * 2, [0.9] * 2))

@@ -6,23 +6,16 @@ settling time and a few small cases, values computed by hand.
 import numpy as np
 import pytest
 
-from fuzzyhinf.closedloop import ClosedLoop
-from fuzzyhinf.design import load_design
 from fuzzyhinf.integrator import RK4Integrator, find_compiler
 from fuzzyhinf.metrics import GRID_METRICS, GRID_SIGNALS, grid_metrics
-from fuzzyhinf.scenarios import build_scenario
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
 DT = 1e-4
 
 
 @pytest.fixture(scope="module")
-def loop():
-    """The trolley's case-A closed loop over 0.05 s (500 steps) and its design."""
-    design = load_design("design/trolley.json").with_changes({"simulation": {"T": 0.05}})
-    scenario = build_scenario(design, "A")
-    run_design = scenario.apply_to_design(design)
-    return ClosedLoop(run_design, scenario), run_design
+def loop(short_trolley):
+    return short_trolley
 
 
 @pytest.fixture(scope="module")
