@@ -665,14 +665,19 @@ class RK4Integrator:
                            FZH_LPROJECT="fzh_lane_cl_project")
         self.lanes = LANES if extra else 0
         random_lib = numpy_random_library()
-        if random_lib is not None:  # NumPy's version in the source: a new NumPy gets a new library
-            defines.update(FZH_NPYRANDOM=1, FZH_NUMPY_VERSION=f'"{np.__version__}"')
         with _LOCK:
-            self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
-                                                        directory=cache, extra=extra,
-                                                        libraries=(random_lib,) if random_lib else ())
+            try:
+                if random_lib is None:
+                    raise RuntimeError("no NumPy random library")
+                # NumPy's version in the source: a new NumPy gets a new library
+                with_random = dict(defines, FZH_NPYRANDOM=1, FZH_NUMPY_VERSION=f'"{np.__version__}"')
+                self.library, self.compile_flags = _compile(funs, with_random, compiler, tuple(optimization_flags),
+                                                            directory=cache, extra=extra, libraries=(random_lib,))
+                self.batch_draws = True
+            except RuntimeError:  # not installed, or it does not link here: batches get their draws from Python
+                self.library, self.compile_flags = _compile(funs, defines, compiler, tuple(optimization_flags),
+                                                            directory=cache, extra=extra)
         self._lib = _load(self.library)
-        self.batch_draws = random_lib is not None
 
     def _lane_functions(self, stage) -> str:
         """C of the stage, the held update and the step projection over SIMD lanes

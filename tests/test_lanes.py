@@ -182,3 +182,15 @@ def test_draws_are_refused_where_they_cannot_be_made(tmp_path):
         with pytest.raises(ValueError, match="expected 2 bit generators"):
             integ.run_batch(s0, 0.0, design.steps, None, None, s0[:, 0], bound=1e6,
                             draws=(generators[:1], [0.1] * 2, [0.9] * 2))
+
+
+@needs_cc
+def test_a_random_library_that_does_not_link_leaves_the_draws_to_python(tmp_path, monkeypatch):
+    from fuzzyhinf import integrator
+
+    bogus = tmp_path / "libnpyrandom.a"
+    bogus.write_bytes(b"not an archive")
+    monkeypatch.setattr(integrator, "numpy_random_library", lambda: bogus)
+    cl, design = loop("trolley", "D", T=0.01)
+    integ = RK4Integrator(cl, design.dt, compile=True, cache=tmp_path / "cache")
+    assert integ.backend == "compiled" and not integ.batch_draws
