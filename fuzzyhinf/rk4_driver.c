@@ -839,32 +839,25 @@ static void fzh_batch_skip(const fzh_batch_job* b, casadi_int r) {
   memcpy(b->final_state + r * FZH_NS, b->s0 + r * FZH_NS, FZH_NS * sizeof(casadi_real));
 }
 
-/* one thread: its own work memory (and metric scratch), blocks of runs claimed one after the other */
+/* one thread: its own work memory (and metric scratch, draw buffers), blocks of runs claimed one after the
+ * other; a thread that cannot allocate them leaves the runs to the others */
 static void* fzh_batch_worker(void* arg) {
   fzh_batch_job* b = (fzh_batch_job*)arg;
   fzh_mem m;
   casadi_real *msig = 0, *dbuf = 0;
   casadi_int runs[FZH_BLOCK], todo[FZH_BLOCK], c, i, n;
-  int ok = fzh_alloc(&m);
+  const int have_m = fzh_alloc(&m);
+  int ok = have_m;
 #ifdef FZH_LANES
   fzh_lane_mem lm;
-  if (ok && b->lanes && !fzh_lane_alloc(&lm)) {
-    fzh_free(&m);
-    ok = 0;
-  }
+  const int have_lanes = ok && b->lanes && fzh_lane_alloc(&lm);
+  if (b->lanes && !have_lanes) ok = 0;
 #endif
-  if (!ok) return 0; /* the other threads do its share */
-  if ((b->metric_index &&
-       !(msig = (casadi_real*)malloc((size_t)(FZH_BLOCK * 6 * (b->N + 1)) * sizeof(casadi_real)))) ||
-      (b->bitgen && !(dbuf = (casadi_real*)malloc((size_t)(FZH_BLOCK * 2 * (b->N + 1)) * sizeof(casadi_real))))) {
-    free(msig);
-    fzh_free(&m);
-#ifdef FZH_LANES
-    if (b->lanes) fzh_lane_free(&lm);
-#endif
-    return 0;
-  }
-  while ((c = fzh_batch_claim_block(b, runs)) > 0) {
+  if (ok && b->metric_index)
+    ok = (msig = (casadi_real*)malloc((size_t)(FZH_BLOCK * 6 * (b->N + 1)) * sizeof(casadi_real))) != 0;
+  if (ok && b->bitgen)
+    ok = (dbuf = (casadi_real*)malloc((size_t)(FZH_BLOCK * 2 * (b->N + 1)) * sizeof(casadi_real))) != 0;
+  while (ok && (c = fzh_batch_claim_block(b, runs)) > 0) {
     for (i = n = 0; i < c; ++i) {
       if (b->status[runs[i]] == 0)
         todo[n++] = runs[i];
@@ -881,9 +874,9 @@ static void* fzh_batch_worker(void* arg) {
   }
   free(msig);
   free(dbuf);
-  fzh_free(&m);
+  if (have_m) fzh_free(&m);
 #ifdef FZH_LANES
-  if (b->lanes) fzh_lane_free(&lm);
+  if (have_lanes) fzh_lane_free(&lm);
 #endif
   return 0;
 }
