@@ -170,6 +170,9 @@ class Result:
         Every output of :data:`fuzzyhinf.closedloop.SIGNALS` (``uh``, ``us``,
         ``d``, ``u_plant`` ...) and the step inputs ``noise`` (ν_k),
         ``arrival`` (1/0) and ``held`` (held measurement at the start of step k).
+        ``t``, and ``noise`` and ``arrival`` of a case without draws, are
+        read-only arrays shared by the Results of the same horizon (copy them
+        to modify them).
     MSE, MSEhat, MSEtilde, J1, J2 : float
         Metrics of spec §9.
     Ts : float or None
