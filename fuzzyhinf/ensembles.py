@@ -386,7 +386,7 @@ def _row_scenarios(scenario, sampling: Mapping, R: int):
     """One scenario per row with the varied snr_db / arrival probability, or None when nothing varies."""
     from .scenarios import DataLoss, MeasurementNoise
 
-    if not sampling or (scenario.noise is None and scenario.data_loss is None):
+    if not sampling or not scenario.draws:
         return None
     out = []
     for r in range(R):
@@ -467,7 +467,7 @@ def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> dict:
     probability and draws in its threads; otherwise the rows are drawn here.
     """
     N = ctx.run_design.steps
-    if ctx.scenario.noise is None and ctx.scenario.data_loss is None:
+    if not ctx.scenario.draws:
         noise, arrival = ctx.scenario.sample(None, N, None)
         return {"noise": noise, "arrival": arrival}
     R = len(seeds)

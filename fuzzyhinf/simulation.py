@@ -409,9 +409,7 @@ def _reference_grid(integ: RK4Integrator, design: Design, N: int, q: np.ndarray)
 
 def _scenario(design: Design, case, on_loss) -> Scenario:
     """:func:`build_scenario` of ``design``, kept with the (immutable) design per case and on_loss."""
-    letters = parse_case(case)
-    if on_loss is not None and on_loss not in ("hold", "zero"):
-        raise DesignError("on_loss", on_loss, "'hold' or 'zero'")
+    letters = parse_case(case)  # a bad on_loss is build_scenario's DesignError (nothing is kept then)
     return design.cached(f"simulation.scenario.{'+'.join(letters)}.{on_loss}",
                          lambda: build_scenario(design, letters, on_loss=on_loss))
 
