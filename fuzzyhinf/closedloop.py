@@ -11,8 +11,7 @@ Where each equation lives (one function per spec section)
 and :func:`input_chain_rhs` · §2 errors: :func:`tracking_errors` · §3 / §11
 fuzzy systems: :func:`fuzzy_regressors` (basis in :mod:`fuzzyhinf.fuzzy`) ·
 §4 / §11 control law, H∞ and compensation terms: :func:`control_law` · §5
-observer: :func:`observer_rhs` · §6 filters L⁻¹(s): :func:`filter_realization`,
-:func:`filter_bank_rhs`; adaptive laws: :func:`adaptive_laws` with
+observer: :func:`observer_rhs` · §6 filters L⁻¹(s): :func:`filter_bank_rhs`; adaptive laws: :func:`adaptive_laws` with
 :func:`wang_projection` (θ_f and θ_g) and :func:`epsilon_rule`; the step
 projection after every integration step: :func:`step_projection` · §8
 measurement, noise and data loss: :func:`measured_output` (actuator and
@@ -55,6 +54,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import casadi as ca
 import control
@@ -67,7 +67,7 @@ from .linear import (compensation_matrix, filter_vector, input_vector, shift_mat
 from .plants import Plant, accepts_symbols, get_plant, plant_defaults, plant_values, symbolic_plant
 from .scenarios import Scenario, build_scenario
 
-__all__ = ["ClosedLoop", "filter_realization", "reference_sx", "structure_key", "structure_view",
+__all__ = ["ClosedLoop", "reference_sx", "structure_key", "structure_view", "is_value_path",
            "structure_difference", "SIGNALS", "VALUE_FIELDS", "REFERENCE_VALUES", "state_layout",
            "parameter_names", "unpack_parameters", "measured_output", "tracking_errors",
            "fuzzy_regressors", "control_law", "observer_rhs", "input_chain_rhs", "filter_bank_rhs",
@@ -97,29 +97,34 @@ SIGNALS = (
 
 
 #: Design fields that enter the closed loop only as numbers — through the
-#: parameter column ``q`` (:meth:`ClosedLoop.parameter_values`: gains,
-#: adaptation values, plant parameters, the reference's amplitude and offset,
-#: the disturbance amplitudes of cases B and C), the initial state, the
-#: horizon, the divergence check or the sampling of cases D and E — so that
-#: designs differing only in them share one built (and compiled) closed loop.
-#: A dotted entry (``"reference.value"``) names a field inside a sub-section.
-#: ``plant.params`` is a value only for a plant whose factory accepts CasADi
-#: symbols (:func:`fuzzyhinf.plants.accepts_symbols`, both built-in plants);
-#: for another plant it stays in the structure key.
+#: parameter column ``q`` (:meth:`ClosedLoop.parameter_values`: gains, α,
+#: adaptation values, the fuzzy systems' universes and widths, plant
+#: parameters, the reference's values, the disturbances, dead-zone,
+#: saturation and backlash parameters), the initial state, the horizon, the
+#: divergence check or the sampling of cases D and E — so that designs
+#: differing only in them share one built (and compiled) closed loop (spec
+#: §13: everything but the equations' shape is a run-time value).  A dotted
+#: entry (``"reference.value"``) names a field inside a sub-section;
+#: ``"inputs[].width"`` the field of every item of a list.  ``plant.params``
+#: is a value only for a plant whose factory accepts CasADi symbols
+#: (:func:`fuzzyhinf.plants.accepts_symbols`, the built-in plants); for
+#: another plant it stays in the structure key.
 VALUE_FIELDS = {
     "": ("name", "description", "notes", "tuning"),
     "plant": ("params",),
-    "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0"),
+    "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0", "alpha"),
     "adaptation": ("theta_f0", "theta_g0", "M_f", "M_g", "epsilon"),
+    "fuzzy": ("inputs[].range", "inputs[].width", "g_inputs[].range", "g_inputs[].width"),
     "simulation": ("T", "x0", "xhat0", "u0", "divergence_bound",
-                   "reference.value", "reference.amplitude", "reference.offset"),
-    "cases": ("sine_disturbance.amplitude", "pulse_disturbance.amplitude", "noise.snr_db",
-              "data_loss.arrival_probability"),
+                   "reference.value", "reference.amplitude", "reference.offset", "reference.omega"),
+    "cases": ("sine_disturbance.amplitude", "sine_disturbance.omega", "pulse_disturbance.amplitude",
+              "pulse_disturbance.start", "pulse_disturbance.end", "noise.snr_db",
+              "data_loss.arrival_probability", "dead_zone.m_r", "dead_zone.m_l", "dead_zone.b_r",
+              "dead_zone.b_l", "saturation.u_min", "saturation.u_max", "backlash.h", "sensitivity.factor"),
 }
 
 #: Entries of a reference that are run-time values, by kind (``reference.<key>`` in ``q``).
-#: ω of a sine stays structural: its powers ω^k are constants of the expressions.
-REFERENCE_VALUES = {"step": ("value",), "sine": ("amplitude", "offset")}
+REFERENCE_VALUES = {"step": ("value",), "sine": ("amplitude", "omega", "offset")}
 
 
 def structure_view(design: Design) -> dict:
@@ -139,15 +144,35 @@ def structure_view(design: Design) -> dict:
 
 
 def _without(section: dict, paths) -> dict:
-    """A copy of ``section`` without the dotted ``paths`` (only the dicts along a path are copied)."""
+    """A copy of ``section`` without the dotted ``paths`` (only the dicts and lists along a path are
+    copied; ``"key[]"`` stands for every item of the list ``key``)."""
     out = dict(section)
     for path in paths:
         head, _, rest = path.partition(".")
-        if head in out and not rest:
-            del out[head]
-        elif head in out and isinstance(out[head], dict):
-            out[head] = _without(out[head], [rest])
+        key = head[:-2] if head.endswith("[]") else head
+        if key not in out:
+            continue
+        if head.endswith("[]") and isinstance(out[key], list):
+            out[key] = [_without(item, [rest]) if isinstance(item, dict) else item for item in out[key]]
+        elif not rest:
+            del out[key]
+        elif isinstance(out[key], dict):
+            out[key] = _without(out[key], [rest])
     return out
+
+
+def is_value_path(design: Design, path: str) -> bool:
+    """Whether a dotted design path (``"controller.alpha"``, ``"fuzzy.inputs[1].width"``,
+    ``"controller.K[0]"``) lies inside a field of :data:`VALUE_FIELDS`: a run-time value, which an
+    ensemble may vary without another build of the closed loop."""
+    keys = re.sub(r"\[\d+\]", "[]", path).split(".")
+    if len(keys) == 1:
+        return keys[0] in VALUE_FIELDS[""]
+    section, rest = keys[0], ".".join(keys[1:])
+    if section == "plant" and not accepts_symbols(design.plant_model):
+        return False
+    return any(rest == f or rest.startswith(f + ".") or rest.startswith(f + "[")
+               for f in VALUE_FIELDS.get(section, ()))
 
 
 def structure_key(design: Design) -> str:
@@ -155,9 +180,10 @@ def structure_key(design: Design) -> str:
 
     :func:`structure_view` as JSON: two designs with the same key have the
     same SX expressions and differ only in the parameter column ``q`` and
-    the initial state (plant model, n, m, kind, observer form, α,
-    compensation on/off, the fuzzy partitions, dt, the reference's kind and
-    ω, the cases' other fields stay in the key).
+    the initial state (plant model, n, m, kind, observer form, compensation
+    on/off, the θ_g regressor and step projection, the fuzzy inputs and
+    their numbers of sets, dt, the reference's kind, the delay and the
+    loss rule of the cases stay in the key).
     """
     return design.cached("closedloop.structure_key",
                          lambda: json.dumps(structure_view(design), sort_keys=True, default=str))
@@ -189,38 +215,14 @@ def _first_difference(a, b, path: str) -> str | None:
     return None if same else (path or "(the document)")
 
 
-def filter_realization(alpha: float, n: int):
-    """State-space realisation of ``1/L(s) = 1/(s + α)^(n−1)`` (python-control).
-
-    Parameters
-    ----------
-    alpha : exact number or float
-        Filter pole ``−α`` (rad/s).
-    n : int
-        Plant order; the filter has order n − 1.
-
-    Returns
-    -------
-    A, B, C, D : ndarray or None
-        Shapes (n−1, n−1), (n−1, 1), (1, n−1), (1, 1); ``None`` when n = 1
-        (no filter).
-    """
-    if n < 2:
-        return None
-    den = filter_vector(alpha, n).ravel()  # L(s)'s coefficients, B_c (their one definition)
-    sys = control.tf2ss(control.tf([1.0], den))
-    return (np.asarray(sys.A, float), np.asarray(sys.B, float),
-            np.asarray(sys.C, float), np.asarray(sys.D, float))
-
-
 def reference_sx(reference: dict, t, n: int, values: dict | None = None) -> list:
     """``(y_d, y_d', ..., y_d^(n))`` of the design's reference as SX expressions of t.
 
     ``{"kind": "step", "value": a}``: ``y_d = a``, derivatives 0 (for t ≥ 0).
     ``{"kind": "sine", "amplitude": a, "omega": ω, "offset": c}``:
     ``y_d = a sin(ω t) + c`` with ``ω`` in rad/s, so
-    ``y_d^(k) = a ω^k sin(ω t + kπ/2)``.  ``values`` may give ``a`` (and
-    ``c``) as SX symbols (:data:`REFERENCE_VALUES`); the numbers of
+    ``y_d^(k) = a ω^k sin(ω t + kπ/2)``.  ``values`` may give ``a``, ``ω``
+    and ``c`` as SX symbols (:data:`REFERENCE_VALUES`); the numbers of
     ``reference`` are used otherwise.
     """
     values = values or {}
@@ -229,7 +231,7 @@ def reference_sx(reference: dict, t, n: int, values: dict | None = None) -> list
         return [ca.SX(values.get("value", float(reference.get("value", 1.0))))] + [ca.SX(0.0)] * n
     if kind == "sine":
         a = values.get("amplitude", float(reference["amplitude"]))
-        w = float(reference["omega"])
+        w = values.get("omega", float(reference["omega"]))
         c = values.get("offset", float(reference.get("offset", 0.0)))
         out = [a * ca.sin(w * t) + c]
         for k in range(1, n + 1):
@@ -284,48 +286,88 @@ def _own_g_bank(design: Design) -> bool:
     return design.g_inputs is not None or design.g_regressor == "filtered_product"
 
 
-def parameter_names(n: int, plant=(), reference_kind: str | None = None, amplitudes=()) -> tuple:
-    """Entries of the parameter column ``q``, in order (the one definition of its layout).
+#: The controller's scalar entries of ``q`` after ``K``, ``K0`` and ``P0K0`` (spec §4–§6).
+CONTROLLER_SCALARS = ("lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon", "alpha")
 
-    ``K[i]``, ``K0[i]``, ``P0K0[i]`` (i < n), ``lambda``, ``gamma[0]``,
-    ``gamma[1]``, ``M_f``, ``M_g``, ``epsilon``; then ``plant.<key>`` for
-    each name in ``plant``; ``reference.<key>`` for the run-time entries of
-    a reference of ``reference_kind`` (:data:`REFERENCE_VALUES`); then the
-    disturbance amplitudes ``amplitudes``
-    (:meth:`fuzzyhinf.scenarios.Scenario.amplitude_names`).
+
+def _partitions(design: Design) -> tuple:
+    """``(("inputs", f̂'s partition), ("g_inputs", ĝ's own partition))``, the second only when given."""
+    parts = [("inputs", design.fuzzy_inputs)]
+    if design.g_inputs is not None:
+        parts.append(("g_inputs", design.g_inputs))
+    return tuple(parts)
+
+
+def fuzzy_parameter_names(design: Design) -> tuple:
+    """The fuzzy systems' entries of ``q``: per input its set centres and its width (spec §3, §13).
+
+    ``fuzzy.inputs[j].centre[k]`` (k < q_j) and ``fuzzy.inputs[j].width`` for
+    every input j of f̂'s partition, then the same for ``fuzzy.g_inputs`` when
+    ĝ has its own partition.  The universes and widths are run-time values:
+    only the number of sets per input is structure.
     """
+    names = []
+    for key, inputs in _partitions(design):
+        for j, fi in enumerate(inputs):
+            names += [f"fuzzy.{key}[{j}].centre[{k}]" for k in range(int(fi.sets))]
+            names.append(f"fuzzy.{key}[{j}].width")
+    return tuple(names)
+
+
+def controller_parameter_names(design: Design) -> tuple:
+    """The controller's entries of ``q`` (spec §2–§6), in order (:func:`controller_parameter_values`).
+
+    ``K[i]``, ``K0[i]``, ``P0K0[i]`` (i < n), :data:`CONTROLLER_SCALARS`
+    (``lambda``, ``gamma[0]``, ``gamma[1]``, ``M_f``, ``M_g``, ``epsilon``,
+    ``alpha``), then :func:`fuzzy_parameter_names`.  The exported controller
+    and :class:`fuzzyhinf.controller_part.ControllerPart` have exactly these.
+    """
+    n = design.n
     return tuple([f"K[{i}]" for i in range(n)] + [f"K0[{i}]" for i in range(n)]
-                 + [f"P0K0[{i}]" for i in range(n)]
-                 + ["lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon"]
-                 + [f"plant.{key}" for key in plant]
-                 + [f"reference.{key}" for key in REFERENCE_VALUES.get(reference_kind, ())]
-                 + list(amplitudes))
+                 + [f"P0K0[{i}]" for i in range(n)] + list(CONTROLLER_SCALARS)) + fuzzy_parameter_names(design)
+
+
+def parameter_names(design: Design, plant=(), reference_kind: str | None = None, scenario=()) -> tuple:
+    """Entries of the closed loop's parameter column ``q``, in order (the one definition of its layout).
+
+    :func:`controller_parameter_names`; then ``plant.<key>`` for each name in
+    ``plant``; ``reference.<key>`` for the run-time entries of a reference
+    of ``reference_kind`` (:data:`REFERENCE_VALUES`); then the scenario's
+    values ``scenario`` (:meth:`fuzzyhinf.scenarios.Scenario.value_names`:
+    disturbance amplitudes and times, dead-zone, saturation and backlash
+    parameters).
+    """
+    return (controller_parameter_names(design) + tuple(f"plant.{key}" for key in plant)
+            + tuple(f"reference.{key}" for key in REFERENCE_VALUES.get(reference_kind, ())) + tuple(scenario))
 
 
 #: Design paths whose values are entries of ``q`` (vector paths: one name per entry).
 _PATH_ENTRIES = {"controller.lambda": ("lambda",), "controller.gamma": ("gamma[0]", "gamma[1]"),
-                 "adaptation.M_f": ("M_f",), "adaptation.M_g": ("M_g",), "adaptation.epsilon": ("epsilon",)}
+                 "controller.alpha": ("alpha",), "adaptation.M_f": ("M_f",), "adaptation.M_g": ("M_g",),
+                 "adaptation.epsilon": ("epsilon",)}
 
 
 def parameter_entries(path: str, names) -> tuple:
-    """The entries of the parameter column ``q`` that a (non-indexed) design path sets.
+    """The entries of the parameter column ``q`` that a design path sets one to one.
 
     Parameters
     ----------
     path : str
         A dotted design path: ``"controller.lambda"``, ``"controller.gamma"``,
-        ``"adaptation.M_g"``, ``"plant.params.m"``,
-        ``"simulation.reference.value"``, ``"cases.sine_disturbance.amplitude"``.
+        ``"controller.alpha"``, ``"adaptation.M_g"``, ``"plant.params.m"``,
+        ``"simulation.reference.value"``, ``"cases.sine_disturbance.amplitude"``,
+        ``"cases.dead_zone.b_r"``, ``"fuzzy.inputs[1].width"``.
     names : collection of str
         :func:`parameter_names` of the closed loop (plant, reference and
-        amplitude entries exist only where the loop has them).
+        scenario entries exist only where the loop has them).
 
     Returns
     -------
     tuple of str
         The entry names (``("gamma[0]", "gamma[1]")`` for a vector), or ()
-        when the path is not an entry of this ``q`` (K and K0 enter through
-        the controller entries computed from the design, not one to one).
+        when the path is not one entry of this ``q`` (K and K0 enter through
+        the controller entries computed from the design, a universe through
+        the set centres computed from it).
     """
     if path in _PATH_ENTRIES:
         return _PATH_ENTRIES[path]
@@ -334,8 +376,10 @@ def parameter_entries(path: str, names) -> tuple:
         name = f"plant.{keys[2]}"
     elif path.startswith("simulation.reference.") and len(keys) == 3:
         name = f"reference.{keys[2]}"
-    elif path.startswith("cases.") and len(keys) == 3 and keys[2] == "amplitude":
-        name = f"{keys[1]}.amplitude"
+    elif path.startswith("cases.") and len(keys) == 3:
+        name = f"{keys[1]}.{keys[2]}"
+    elif path.startswith("fuzzy.") and path.endswith(".width"):
+        name = path
     else:
         return ()
     return (name,) if name in names else ()
@@ -347,39 +391,56 @@ def unpack_parameters(q, names) -> dict:
     Parameters
     ----------
     q : SX column
-    names : tuple of str or int
-        :func:`parameter_names` of the column (an int n: ``parameter_names(n)``).
+    names : tuple of str
+        :func:`parameter_names` (or :func:`controller_parameter_names`) of the column.
 
     Returns
     -------
     dict
         ``K``, ``K0``, ``P0K0`` (SX columns of length n), ``lambda``,
-        ``gamma1``, ``gamma2``, ``M_f``, ``M_g``, ``epsilon``; ``plant`` and
-        ``reference`` (dicts key -> SX) and ``amplitudes`` (list of SX).
+        ``gamma1``, ``gamma2``, ``M_f``, ``M_g``, ``epsilon``, ``alpha``;
+        ``fuzzy`` (partition key -> per input ``(centres, width)``, what
+        :func:`fuzzyhinf.fuzzy.basis_sx` takes), ``plant`` and ``reference``
+        (dicts key -> SX) and ``scenario`` (list of SX, in the order of
+        :meth:`fuzzyhinf.scenarios.Scenario.value_names`).
     """
-    names = parameter_names(names) if isinstance(names, int) else tuple(names)
+    names = tuple(names)
+    at = {name: q[i] for i, name in enumerate(names)}
     n = sum(name.startswith("K[") for name in names)
-    lam, g1, g2, Mf, Mg, eps = (q[3 * n + i] for i in range(6))
-    out = {"K": q[0:n], "K0": q[n:2 * n], "P0K0": q[2 * n:3 * n], "lambda": lam,
-           "gamma1": g1, "gamma2": g2, "M_f": Mf, "M_g": Mg, "epsilon": eps,
-           "plant": {}, "reference": {}, "amplitudes": []}
-    for i in range(3 * n + 6, len(names)):
-        head, _, key = names[i].partition(".")
+    out = {key: ca.vertcat(*[at[f"{key}[{i}]"] for i in range(n)]) for key in ("K", "K0", "P0K0")}
+    out.update({"lambda": at["lambda"], "gamma1": at["gamma[0]"], "gamma2": at["gamma[1]"], "M_f": at["M_f"],
+                "M_g": at["M_g"], "epsilon": at["epsilon"], "alpha": at["alpha"]})
+    out.update(fuzzy=_unpack_fuzzy(names, at), plant={}, reference={}, scenario=[])
+    for name in names[names.index("alpha") + 1:]:
+        head, _, key = name.partition(".")
         if head in ("plant", "reference"):
-            out[head][key] = q[i]
-        else:
-            out["amplitudes"].append(q[i])
+            out[head][key] = at[name]
+        elif head != "fuzzy":
+            out["scenario"].append(at[name])
+    return out
+
+
+def _unpack_fuzzy(names: tuple, at: dict) -> dict:
+    """``{"inputs": [(centres, width), ...], "g_inputs": [...]}`` from the ``fuzzy.*`` entries of ``q``."""
+    out = {}
+    for name in names:
+        if not (name.startswith("fuzzy.") and name.endswith(".width")):
+            continue
+        head = name[:-len(".width")]  # "fuzzy.inputs[j]"
+        key = head[len("fuzzy."):head.index("[")]
+        centres = [at[c] for c in names if c.startswith(head + ".centre[")]
+        out.setdefault(key, []).append((centres, at[name]))
     return out
 
 
 def controller_parameter_values(design: Design) -> np.ndarray:
-    """``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` of a design, shape (3n + 6,).
+    """The controller's entries of ``q`` for a design (:func:`controller_parameter_names`).
 
-    The controller entries of the parameter column (:func:`parameter_names`
-    with no plant, reference or amplitude entries): K0 the realisable gain,
-    ``P0 K0`` with ``A1ᵀP0 + P0A1 = −Q0`` (0 when the compensation term is
-    off or for the competitor).  Computed once per (immutable) design: P0 is
-    a Lyapunov solve.
+    ``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε, α)``, then the set centres and
+    widths of the fuzzy systems: K0 the realisable gain, ``P0 K0`` with
+    ``A1ᵀP0 + P0A1 = −Q0`` (0 when the compensation term is off or for the
+    competitor).  Computed once per (immutable) design: P0 is a Lyapunov
+    solve.
     """
     d = design
 
@@ -389,8 +450,10 @@ def controller_parameter_values(design: Design) -> np.ndarray:
             pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
         else:
             pk = np.zeros(d.n)
+        fuzzy_values = [v for _, inputs in _partitions(d) for centres, width in fuzzy.set_parameters(inputs)
+                        for v in (*centres, width)]
         return np.concatenate([d.K_array, K0, pk, [float(d.lam), float(d.gamma[0]), float(d.gamma[1]),
-                                                   d.M_f, d.M_g, d.epsilon]])
+                                                   d.M_f, d.M_g, d.epsilon, float(d.alpha)], fuzzy_values])
     return d.cached(f"closedloop.controller_values.{d.kind}", compute).copy()
 
 
@@ -425,23 +488,28 @@ def tracking_errors(Yd: list, xhat, ym):
     return ehat, xhat[0] - ym
 
 
-def fuzzy_regressors(design: Design, xhat, ubar):
+def fuzzy_regressors(design: Design, xhat, ubar, par: dict | None = None):
     """Spec §3 (zero-order TS basis ξ(z), z = (x̂, ū)) or §11 (first-order regressor).
+
+    ``par`` is :func:`unpack_parameters` of the parameter column: the set
+    centres and widths are its entries (``par["fuzzy"]``); without it, the
+    numbers of the design.
 
     Returns
     -------
     xi_f, xi_g : SX columns
         Regressors of f̂ and ĝ; the same object when ĝ shares f̂'s partition.
     """
-    inputs_f = design.fuzzy_inputs
-    inputs_g = design.g_inputs
+    values = (par or {}).get("fuzzy", {})
+    inputs_f, inputs_g = design.fuzzy_inputs, design.g_inputs
     if design.kind == "oiaftsfc":
-        xi_f = fuzzy.first_order_regressor_sx(xhat, ubar, inputs_f)
-        xi_g = xi_f if inputs_g is None else fuzzy.first_order_regressor_sx(xhat, ubar, inputs_g)
+        xi_f = fuzzy.first_order_regressor_sx(xhat, ubar, inputs_f, values.get("inputs"))
+        xi_g = xi_f if inputs_g is None else fuzzy.first_order_regressor_sx(xhat, ubar, inputs_g,
+                                                                             values.get("g_inputs"))
     else:
         z = ca.vertcat(xhat, ubar)
-        xi_f = fuzzy.basis_sx(z, inputs_f)
-        xi_g = xi_f if inputs_g is None else fuzzy.basis_sx(z, inputs_g)
+        xi_f = fuzzy.basis_sx(z, inputs_f, values.get("inputs"))
+        xi_g = xi_f if inputs_g is None else fuzzy.basis_sx(z, inputs_g, values.get("g_inputs"))
     return xi_f, xi_g
 
 
@@ -490,32 +558,46 @@ def input_chain_rhs(ubar, v):
     return ca.vertcat(*[ubar[k] for k in range(1, m)], v) if m > 1 else ca.vertcat(v)
 
 
-def filter_bank_rhs(states, regressor, realization):
-    """Spec §6: every component of ``regressor`` through ``1/L(s)`` (state space).
+def filter_bank_rhs(states, regressor, alpha, order: int):
+    """Spec §6: every component of ``regressor`` through ``1/L(s) = 1/(s + α)^order`` (state space).
+
+    The realisation is the cascade of ``order`` first-order lags ``1/(s + α)``:
+
+        z_1' = −α z_1 + ξ,    z_k' = −α z_k + z_{k−1} (k = 2..order),    L⁻¹(s) ξ = z_order,
+
+    so state ``z_k`` is ``ξ`` filtered k times.  α enters each state once and
+    linearly (no binomial coefficients, no powers of α: every α is exact, and
+    the states are scaled alike for a large α), and α is a run-time entry of
+    the parameter column (spec §13); the realisation is the same
+    ``1/(s + α)^order`` as any other (RK4 is invariant under a linear change
+    of the state coordinates, so another realisation differs in rounding only).
 
     Parameters
     ----------
-    states : SX, shape ((n−1)·M,)
-        Filter states, component by component (column j of the (n−1)×M
-        reshape belongs to component j).
+    states : SX, shape (order·M,)
+        Filter states, component by component: entries ``j·order .. j·order
+        + order − 1`` are ``z_1 .. z_order`` of regressor component j.
     regressor : SX, shape (M,)
-    realization : tuple or None
-        ``(A, B, C, D)`` of :func:`filter_realization`; None when n = 1.
+    alpha : SX or float
+        The filter pole −α (rad/s).
+    order : int
+        n − 1; 0 means no filter (n = 1).
 
     Returns
     -------
     filtered, dstates : SX
         ``L⁻¹(s) regressor`` (shape (M,)) and the filter states' derivative.
     """
-    if realization is None:
+    if order == 0:
         return regressor, ca.SX(0, 1)
-    Af, Bf, Cf, _ = realization
-    size = regressor.numel()
-    order = Af.shape[0]
-    Z = ca.reshape(states, order, size)
-    dZ = ca.mtimes(ca.DM(Af), Z) + ca.mtimes(ca.DM(Bf), ca.transpose(regressor))
-    filtered = ca.transpose(ca.mtimes(ca.DM(Cf), Z))
-    return filtered, ca.reshape(dZ, order * size, 1)
+    gain = -alpha
+    filtered, rates = [], []
+    for j in range(regressor.numel()):
+        z = [states[j * order + k] for k in range(order)]
+        drive = [regressor[j]] + z[:-1]
+        rates += [gain * z[k] + drive[k] for k in range(order)]
+        filtered.append(z[-1])
+    return ca.vertcat(*filtered), ca.vertcat(*rates)
 
 
 #: Relative band ``|θ|² ≥ M²(1 − SPHERE_TOLERANCE)`` in which the norm rules treat θ as on the
@@ -601,7 +683,7 @@ def step_projection(theta_f, theta_g, eps_indices, par: dict):
 
 
 def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd: list, par: dict,
-                        realization, v_held=None) -> dict:
+                        v_held=None) -> dict:
     """The controller part of the loop (spec §2–§6) wired once: its law and its states' derivative.
 
     Parameters
@@ -616,9 +698,8 @@ def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd:
     Yd : list of SX, length n + 1
         ``(y_d, ..., y_d^(n))``.
     par : dict
-        :func:`unpack_parameters` of the parameter column.
-    realization : tuple or None
-        :func:`filter_realization` of ``1/L(s)``.
+        :func:`unpack_parameters` of the parameter column (gains, α, the fuzzy
+        systems' centres and widths ...).
     v_held : SX, optional
         The v the states are integrated with; default the law's own v (the
         continuous loop).  A sampled-data controller (spec §14) holds the v of
@@ -634,15 +715,15 @@ def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd:
     n = design.n
     xh, ub, thf, thg = (block[k] for k in ("xhat", "ubar", "theta_f", "theta_g"))
     ehat, et1 = tracking_errors(Yd, xh, ym)
-    xi_f, xi_g = fuzzy_regressors(design, xh, ub)
+    xi_f, xi_g = fuzzy_regressors(design, xh, ub, par)
     fhat, ghat = ca.dot(thf, xi_f), ca.dot(thg, xi_g)
     law = control_law(design, fhat, ghat, Yd[n], ehat, et1, par)
     v = law["v"] if v_held is None else v_held
     dxh = observer_rhs(observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
-    xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, realization)
+    xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, par["alpha"], n - 1)
     if _own_g_bank(design):  # with g_regressor "filtered_product" this bank filters ξ_g·v
         product = design.g_regressor == "filtered_product"
-        phi_g, dzg = filter_bank_rhs(block["zg"], xi_g * v if product else xi_g, realization)
+        phi_g, dzg = filter_bank_rhs(block["zg"], xi_g * v if product else xi_g, par["alpha"], n - 1)
     else:
         phi_g, dzg = xif_filt, ca.SX(0, 1)
     dthf, dthg = adaptive_laws(design, thf, thg, xif_filt, phi_g, et1, v, par)
@@ -758,8 +839,8 @@ class ClosedLoop:
         self.rules_f = fuzzy.rule_count(d.fuzzy_inputs)
         self.rules_g = fuzzy.rule_count(d.g_inputs if d.g_inputs is not None else d.fuzzy_inputs)
         self.theta_f_size, self.theta_g_size = d.regressor_size, d.theta_g_size
-        self.parameter_names = parameter_names(n, self.plant_parameters, d.reference["kind"],
-                                               self.scenario.amplitude_names())
+        self.parameter_names = parameter_names(d, self.plant_parameters, d.reference["kind"],
+                                               self.scenario.value_names())
         # spec §14 sampled-data controller (RK4 steps per period, 0: continuous) and case J delay
         self.sample_steps, self.delay_steps = d.sample_steps, self.scenario.delay_steps
         self.actuator_size = self.m + 1  # (u, ..., u^(m-1), v) as the plant sees them
@@ -773,17 +854,16 @@ class ClosedLoop:
         x, xh, ub = (block[k] for k in ("x", "xhat", "ubar"))
         # the plant, the reference and the disturbances with q entries in place of their numbers
         plant = symbolic_plant(d.plant_model, par["plant"]) if self.plant_parameters else self.plant
-        scenario = self.scenario.with_amplitudes(par["amplitudes"]) if par["amplitudes"] else self.scenario
+        scenario = self.scenario.with_values(par["scenario"]) if par["scenario"] else self.scenario
 
         Yd = reference_sx(d.reference, t, n, par["reference"])
         ym, held_next = measured_output(x[0], p, self.scenario.on_loss)
-        self.filter = filter_realization(d.alpha, n)
         Yd_c, v_held = Yd, None
         if self.sample_steps:  # the controller sees what it read at the last sample (sample_update)
             held_block = block["sampled"]
             ym, v_held, Yd_c = held_block[0], held_block[1], [held_block[2 + i] for i in range(n + 1)]
             held_next = p[2]  # the held measurement of case E changes only at a sample
-        ctl = controller_dynamics(d, self.observer_form, block, ym, Yd_c, par, self.filter, v_held)
+        ctl = controller_dynamics(d, self.observer_form, block, ym, Yd_c, par, v_held)
         law, v, fhat, ghat = ctl["law"], ctl["v"], ctl["fhat"], ctl["ghat"]
         ehat, et1 = ctl["ehat"], ctl["et1"]
         w = block.get("w")  # the play operator's output (case I), else None
@@ -813,7 +893,7 @@ class ClosedLoop:
         self.sample_update_parametric = self.delay_initial_parametric = None
         if self.sample_steps:
             ym_k, held_k = measured_output(block["x"][0], p, self.scenario.on_loss)
-            v_k = controller_dynamics(self.design, self.observer_form, block, ym_k, Yd, par, self.filter)["v"]
+            v_k = controller_dynamics(self.design, self.observer_form, block, ym_k, Yd, par)["v"]
             sl = self.slices["sampled"]
             s_new = ca.vertcat(s[:sl.start], ym_k, v_k, *Yd, s[sl.stop:])
             self.sample_update_parametric = ca.Function("sample_q", [t, s, p, q], [s_new, held_k],
@@ -898,7 +978,7 @@ class ClosedLoop:
         for key in REFERENCE_VALUES.get(d.reference["kind"], ()):
             values[f"reference.{key}"] = float(d.reference.get(key, defaults.get(key)))
         scenario = self._scenario_of(d, scenario)
-        values.update(zip(scenario.amplitude_names(), (float(a) for a in scenario.amplitudes())))
+        values.update(zip(scenario.value_names(), scenario.values()))
         return np.array([values[name] for name in self.parameter_names], float)
 
     def _controller_values(self, d: Design) -> np.ndarray:
@@ -906,15 +986,15 @@ class ClosedLoop:
         return controller_parameter_values(d)
 
     def _scenario_of(self, design: Design, scenario: Scenario | None) -> Scenario:
-        """The scenario whose disturbance amplitudes go into ``q`` (see :meth:`parameter_values`)."""
+        """The scenario whose values go into ``q`` (see :meth:`parameter_values`)."""
         if scenario is None:
-            own = design is self.design or not self.scenario.amplitude_names()
+            own = design is self.design or not self.scenario.value_names()
             scenario = self.scenario if own else build_scenario(design, self.scenario.letters,
                                                                  on_loss=self.scenario.on_loss)
-        if scenario.amplitude_names() != self.scenario.amplitude_names():
-            raise ValueError(f"scenario {scenario.label!r} has the disturbances "
-                             f"{list(scenario.amplitude_names())}, the closed loop "
-                             f"{list(self.scenario.amplitude_names())}; pass the scenario it was built for")
+        if scenario.value_names() != self.scenario.value_names():
+            raise ValueError(f"scenario {scenario.label!r} has the values "
+                             f"{list(scenario.value_names())}, the closed loop "
+                             f"{list(self.scenario.value_names())}; pass the scenario it was built for")
         return scenario
 
     def reference_grid(self, t, parameters=None) -> np.ndarray:

@@ -94,7 +94,10 @@ class ControllerPart:
         ``"xhat[0]"``, ``"theta_g[3]"`` ..., as in the closed loop.
     slices : dict of str to slice
         Where each block lives in ``x_c``.
-    parameters : ndarray, shape (3n + 6,)
+    parameter_names : tuple of str
+        :func:`~fuzzyhinf.closedloop.controller_parameter_names`: gains, α, λ,
+        γ, the projection bounds and the fuzzy systems' centres and widths.
+    parameters : ndarray, shape (len(parameter_names),)
         The controller's numbers (:func:`~fuzzyhinf.closedloop.controller_parameter_values`),
         the ``q`` input of the Functions below.
     sample_time : float
@@ -137,7 +140,7 @@ class ControllerPart:
         self.slices = {k: slice(slices[k].start - offset, slices[k].stop - offset) for k in CONTROLLER_BLOCKS}
         self.state_size = self.slices["zg"].stop
         self.state_names = names[offset:offset + self.state_size]
-        self.parameter_names = closedloop.parameter_names(self.n)
+        self.parameter_names = closedloop.controller_parameter_names(design)
         self.parameters = closedloop.controller_parameter_values(design)
         self._build(closedloop)
 
@@ -151,9 +154,8 @@ class ControllerPart:
         par = closedloop.unpack_parameters(q, self.parameter_names)
         block = {k: xc[sl] for k, sl in self.slices.items()}
         Yd = [r[i] for i in range(n + 1)]
-        realization = closedloop.filter_realization(d.alpha, n)
-        own = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par, realization)
-        held = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par, realization, v_held=v)
+        own = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par)
+        held = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par, v_held=v)
         law = own["law"]
         self.law = ca.Function("controller_law", [xc, y, r, q],
                                [own["v"], law["guard"], block["ubar"][0], own["fhat"], own["ghat"]],

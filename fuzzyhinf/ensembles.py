@@ -224,17 +224,9 @@ class _Column:
 
 
 def _is_value_path(design: Design, base: str) -> bool:
-    """Whether a dotted path lies inside a field of :data:`fuzzyhinf.closedloop.VALUE_FIELDS`."""
-    from .closedloop import VALUE_FIELDS
-    from .plants import accepts_symbols
-
-    keys = base.split(".")
-    if len(keys) == 1:
-        return keys[0] in VALUE_FIELDS[""]
-    section, rest = keys[0], ".".join(keys[1:])
-    if section == "plant" and not accepts_symbols(design.plant_model):
-        return False
-    return any(rest == f or rest.startswith(f + ".") for f in VALUE_FIELDS.get(section, ()))
+    """Whether a dotted path is a run-time value (:func:`fuzzyhinf.closedloop.is_value_path`)."""
+    from .closedloop import is_value_path
+    return is_value_path(design, base)
 
 
 def _q_names(ctx: _Context, base: str) -> tuple:

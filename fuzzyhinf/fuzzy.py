@@ -44,6 +44,7 @@ __all__ = [
     "rule_centres",
     "rule_count",
     "basis_sx",
+    "set_parameters",
     "basis_function",
     "evaluate_basis",
     "first_order_regressor_sx",
@@ -98,7 +99,7 @@ def rule_centres(inputs: Sequence) -> np.ndarray:
     return np.array(list(itertools.product(*lists)), dtype=float).reshape(-1, len(inputs))
 
 
-def basis_sx(z, inputs: Sequence) -> ca.SX:
+def basis_sx(z, inputs: Sequence, values: Sequence | None = None) -> ca.SX:
     """Fuzzy basis functions ``ξ(z)`` as a CasADi SX column, shape (M, 1).
 
     Parameters
@@ -106,8 +107,14 @@ def basis_sx(z, inputs: Sequence) -> ca.SX:
     z : casadi.SX, shape (d, 1)
         Fuzzy inputs (``(x̂1..x̂n, u, ..., u^(m−1))`` in the paper).
     inputs : sequence of FuzzyInput, length d
-        The partition: universe ``[lo, hi]``, number of sets ``q_j`` and
-        Gaussian width ``δ_j`` of each input.
+        The partition: number of sets ``q_j`` of each input (structure), and
+        its universe ``[lo, hi]`` and Gaussian width ``δ_j`` (used when
+        ``values`` is not given).
+    values : sequence of (centres, width), length d, optional
+        Per input its ``q_j`` set centres ``c_{j,k}`` and its width ``δ_j``
+        as numbers or SX symbols (the run-time entries of the closed loop's
+        parameter column, :func:`set_parameters`); default the numbers of
+        ``inputs`` (:func:`set_centres`, ``width``).
 
     Returns
     -------
@@ -120,11 +127,10 @@ def basis_sx(z, inputs: Sequence) -> ca.SX:
     z = ca.SX(z)
     if z.numel() != len(inputs):
         raise ValueError(f"z has {z.numel()} entries, the partition has {len(inputs)} inputs")
+    values = set_parameters(inputs) if values is None else values
     per_input = []
-    for j, fi in enumerate(inputs):
-        c = set_centres(fi)
-        width = float(fi.width)
-        a = [-((z[j] - ck) / width) ** 2 for ck in c]
+    for j, (centres, width) in enumerate(values):
+        a = [-((z[j] - ck) / width) ** 2 for ck in centres]
         amax = a[0]
         for ak in a[1:]:
             amax = ca.fmax(amax, ak)
@@ -142,6 +148,16 @@ def basis_sx(z, inputs: Sequence) -> ca.SX:
             term = term * factor
         xi.append(term)
     return ca.vertcat(*xi)
+
+
+def set_parameters(inputs: Sequence) -> list:
+    """``[(centres, width), ...]`` of a partition as numbers: what :func:`basis_sx` evaluates.
+
+    The run-time values of the fuzzy system (spec §13: the universes and
+    widths are not structure): per input its :func:`set_centres` (floats)
+    and its width ``δ_j``.
+    """
+    return [([float(c) for c in set_centres(fi)], float(fi.width)) for fi in inputs]
 
 
 def basis_function(inputs: Sequence, name: str = "xi") -> ca.Function:
@@ -183,7 +199,7 @@ def evaluate_basis(inputs: Sequence, z) -> np.ndarray:
     return _evaluate(basis_function(inputs), z)
 
 
-def first_order_regressor_sx(xhat, ubar, inputs: Sequence) -> ca.SX:
+def first_order_regressor_sx(xhat, ubar, inputs: Sequence, values: Sequence | None = None) -> ca.SX:
     """Regressor of the first-order TS competitor (spec §11), shape (3^n (n+m+1), 1).
 
     Antecedents over ``x̂`` only; each rule's consequent is affine in
@@ -198,12 +214,14 @@ def first_order_regressor_sx(xhat, ubar, inputs: Sequence) -> ca.SX:
         ``(u, ..., u^(m−1))``.
     inputs : sequence of FuzzyInput, length n
         Partition of the x̂ antecedents.
+    values : sequence of (centres, width), optional
+        Run-time centres and widths of the antecedents (see :func:`basis_sx`).
     """
     import casadi as ca
 
     xhat = ca.SX(xhat)
     ubar = ca.SX(ubar)
-    xi = basis_sx(xhat, inputs)
+    xi = basis_sx(xhat, inputs, values)
     affine = ca.vertcat(ca.SX(1.0), xhat, ubar)
     blocks = [xi[l] * affine for l in range(xi.numel())]
     return ca.vertcat(*blocks)

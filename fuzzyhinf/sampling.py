@@ -23,6 +23,7 @@ line takes; parsed by a small grammar, never evaluated) or as a tuple
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 import re
@@ -33,9 +34,11 @@ import numpy as np
 
 from .design import Design, DesignError
 
-__all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "sample", "apply_run"]
+__all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "path_keys", "sample",
+           "apply_run"]
 
-_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*(\[\d+\])?$")
+_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*$")
+_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 _CALL = re.compile(r"^\s*([a-z]+)\s*\((.*)\)\s*$", re.S)
 _KINDS = {"uniform": (2, 2), "loguniform": (2, 2), "normal": (2, 4), "list": (1, None)}
 
@@ -164,58 +167,65 @@ def _check_arguments(kind: str, args: tuple, option: str, spec) -> None:
 
 
 def split_path(path: str) -> tuple[str, int | None]:
-    """``"a.b[2]"`` -> ``("a.b", 2)``; ``"a.b"`` -> ``("a.b", None)``."""
+    """``"a.b[2]"`` -> ``("a.b", 2)``; ``"a.b"`` -> ``("a.b", None)``; only a final index is split off
+    (``"fuzzy.inputs[0].range[1]"`` -> ``("fuzzy.inputs[0].range", 1)``)."""
     if path.endswith("]") and "[" in path:
-        base, _, idx = path[:-1].partition("[")
+        base, _, idx = path[:-1].rpartition("[")
         return base, int(idx)
     return path, None
 
 
-def _split(path: str) -> tuple[list, int | None]:
-    """``"a.b[2]"`` -> (["a", "b"], 2)."""
-    base, index = split_path(path)
-    return base.split("."), index
+def path_keys(path: str) -> list:
+    """The keys of a dotted design path, field names and list indices in order:
+    ``"fuzzy.inputs[0].width"`` -> ``["fuzzy", "inputs", 0, "width"]``."""
+    return [name if name else int(index) for name, index in _TOKEN.findall(path)]
 
 
 def resolve_path(document: Mapping, path: str) -> Any:
-    """The value at a dotted ``path`` of a design document (DesignError naming the path if absent)."""
+    """The value at a dotted ``path`` of a design document (DesignError naming the path if absent).
+
+    A path names fields with dots and list items with ``[i]``: ``"controller.lambda"``,
+    ``"plant.params.m"``, ``"controller.K[0]"``, ``"fuzzy.inputs[1].width"``.
+    """
     if path == "seed":
         return 0
     if not isinstance(path, str) or not _PATH.match(path):
-        raise DesignError(path, path, "a dotted design path such as 'controller.lambda', 'plant.params.m' "
-                                      "or 'controller.K[0]'")
-    keys, index = _split(path)
+        raise DesignError(path, path, "a dotted design path such as 'controller.lambda', 'plant.params.m', "
+                                      "'controller.K[0]' or 'fuzzy.inputs[1].width'")
     value: Any = document
+    keys = path_keys(path)
     for i, key in enumerate(keys):
-        if not isinstance(value, Mapping) or key not in value:
-            where = ".".join(keys[:i]) or "the design"
+        where = _path_text(keys[:i]) or "the design"
+        if isinstance(key, int):
+            if not isinstance(value, list) or key >= len(value):
+                raise DesignError(path, path, f"an index into a vector of the design (field {where} has "
+                                              f"{len(value) if isinstance(value, list) else 'no'} entries)")
+        elif not isinstance(value, Mapping) or key not in value:
             raise DesignError(path, path, f"a path of the design ({key!r} is not a field of {where})")
         value = value[key]
-    if index is not None:
-        if not isinstance(value, list) or index >= len(value):
-            raise DesignError(path, path, f"an index into a vector of the design (field {'.'.join(keys)} "
-                                          f"has {len(value) if isinstance(value, list) else 'no'} entries)")
-        value = value[index]
     return value
+
+
+def _path_text(keys: list) -> str:
+    """``["fuzzy", "inputs", 0]`` -> ``"fuzzy.inputs[0]"``."""
+    return "".join(f"[{k}]" if isinstance(k, int) else (f".{k}" if i else k) for i, k in enumerate(keys))
 
 
 def set_path(changes: dict, document: Mapping, path: str, value: Any) -> None:
     """Write ``value`` at ``path`` into the nested ``changes`` mapping (for :meth:`Design.with_changes`).
 
-    An indexed path copies the document's vector once and sets one entry.
+    A list on the way (``controller.K``, ``fuzzy.inputs``) is copied from the
+    document once (a list replaces, it does not merge) and the entry set in the copy.
     """
-    keys, index = _split(path)
-    node = changes
+    keys = path_keys(path)
+    node: Any = changes
+    source: Any = document
     for key in keys[:-1]:
-        node = node.setdefault(key, {})
-    if index is None:
-        node[keys[-1]] = list(value) if isinstance(value, tuple) else value
-        return
-    vector = node.get(keys[-1])
-    if vector is None:
-        vector = list(resolve_path(document, ".".join(keys)))
-        node[keys[-1]] = vector
-    vector[index] = value
+        source = source[key]
+        if isinstance(node, dict) and key not in node:  # a list enters whole, a mapping merges
+            node[key] = copy.deepcopy(source) if isinstance(source, list) else {}
+        node = node[key]
+    node[keys[-1]] = list(value) if isinstance(value, tuple) else value
 
 
 def apply_run(design: Design, run: Mapping) -> tuple[Design, int | None]:

@@ -62,7 +62,8 @@ __all__ = [
     "build_scenario",
     "noise_standard_deviation",
     "backlash_half_width",
-    "AMPLITUDE_SECTIONS",
+    "SECTIONS",
+    "PARAMETER_FIELDS",
     "RUN_TIME_FIELDS",
 ]
 
@@ -170,7 +171,7 @@ class DeadZone:
     b_l: float
 
     def __post_init__(self):
-        if not self.b_l < self.b_r:
+        if _numbers(self.b_l, self.b_r) and not self.b_l < self.b_r:
             raise DesignError("cases.dead_zone.b_l", self.b_l, f"a left breakpoint b_l < b_r = {self.b_r}")
 
     def output(self, u) -> ca.SX:
@@ -202,7 +203,7 @@ class Saturation:
     u_max: float
 
     def __post_init__(self):
-        if not self.u_min < self.u_max:
+        if _numbers(self.u_min, self.u_max) and not self.u_min < self.u_max:
             raise DesignError("cases.saturation.u_max", self.u_max, f"a bound u_max > u_min = {self.u_min}")
 
     def output(self, u) -> ca.SX:
@@ -228,7 +229,7 @@ class Backlash:
     h: float
 
     def __post_init__(self):
-        if not self.h > 0:
+        if _numbers(self.h) and not self.h > 0:
             raise DesignError("cases.backlash.h", self.h, "a half-width h > 0")
 
     def gate(self, u, w, du) -> ca.SX:
@@ -275,12 +276,23 @@ class Sensitivity:
     factor: str
 
 
-#: Design section of each disturbance component whose amplitude is a run-time value.
-AMPLITUDE_SECTIONS = {SineDisturbance: "sine_disturbance", PulseDisturbance: "pulse_disturbance"}
+#: Design section (``cases.<section>``) of each component that enters the closed loop's equations.
+SECTIONS = {SineDisturbance: "sine_disturbance", PulseDisturbance: "pulse_disturbance", DeadZone: "dead_zone",
+            Saturation: "saturation", Backlash: "backlash"}
 
-#: Component fields that are run-time values (not part of :meth:`Scenario.key`).
-RUN_TIME_FIELDS = {SineDisturbance: ("amplitude",), PulseDisturbance: ("amplitude",),
-                   DataLoss: ("arrival_probability",)}
+#: Component fields that are entries of the closed loop's parameter column ``q`` (spec §13: run-time
+#: values, named ``<section>.<field>``, :meth:`Scenario.value_names`).
+PARAMETER_FIELDS = {SineDisturbance: ("amplitude", "omega"), PulseDisturbance: ("amplitude", "start", "end"),
+                    DeadZone: ("m_r", "m_l", "b_r", "b_l"), Saturation: ("u_min", "u_max"), Backlash: ("h",)}
+
+#: Component fields that are run-time values (not part of :meth:`Scenario.key`): the parameter
+#: column's, and the arrival probability (used only when the arrivals are drawn).
+RUN_TIME_FIELDS = {**PARAMETER_FIELDS, DataLoss: ("arrival_probability",)}
+
+
+def _numbers(*values) -> bool:
+    """Whether every value is a plain number (not a CasADi symbol of the parameter column)."""
+    return all(isinstance(v, (int, float)) for v in values)
 
 
 def noise_standard_deviation(snr_db: float, yd) -> float:
@@ -498,41 +510,47 @@ class Scenario:
         """Hashable description of what the compiled step depends on.
 
         The components without their run-time values (:data:`RUN_TIME_FIELDS`:
-        the disturbance amplitudes, entries of the parameter column, and the
-        arrival probability, used only when sampling); noise and sensitivity
-        components do not enter the step.
+        the entries of the parameter column, and the arrival probability, used
+        only when sampling): which components are present, and the delay's
+        length; noise and sensitivity components do not enter the step.
         """
         return tuple(sorted((type(c).__name__, tuple(sorted((k, v) for k, v in vars(c).items()
                                                             if k not in RUN_TIME_FIELDS.get(type(c), ()))))
                             for c in self.components if not isinstance(c, (MeasurementNoise, Sensitivity))))
 
-    def amplitude_names(self) -> tuple:
-        """Names of the disturbance amplitudes in the parameter column, one per disturbance component.
+    def value_names(self) -> tuple:
+        """Names of the component values in the parameter column, in component order.
 
-        ``"sine_disturbance.amplitude"`` (case B), ``"pulse_disturbance.amplitude"``
-        (case C), in component order; a second component of the same kind is
-        ``"sine_disturbance[1].amplitude"``.
+        ``"<section>.<field>"`` for the fields of :data:`PARAMETER_FIELDS`
+        (``"sine_disturbance.amplitude"``, ``"sine_disturbance.omega"``,
+        ``"dead_zone.b_r"``, ``"backlash.h"`` ...); a second component of the
+        same kind is ``"sine_disturbance[1].amplitude"``.
         """
         names, seen = [], {}
         for c in self.components:
-            section = AMPLITUDE_SECTIONS.get(type(c))
-            if section is not None:
-                count = seen[section] = seen.get(section, -1) + 1
-                names.append(f"{section}.amplitude" if count == 0 else f"{section}[{count}].amplitude")
+            section = SECTIONS.get(type(c))
+            if section is None:
+                continue
+            count = seen[section] = seen.get(section, -1) + 1
+            head = section if count == 0 else f"{section}[{count}]"
+            names += [f"{head}.{key}" for key in PARAMETER_FIELDS[type(c)]]
         return tuple(names)
 
-    def amplitudes(self) -> tuple:
-        """The disturbance amplitudes, in the order of :meth:`amplitude_names`."""
-        return tuple(c.amplitude for c in self.components if type(c) in AMPLITUDE_SECTIONS)
+    def values(self) -> tuple:
+        """The component values, in the order of :meth:`value_names` (floats)."""
+        return tuple(float(getattr(c, key)) for c in self.components if type(c) in PARAMETER_FIELDS
+                     for key in PARAMETER_FIELDS[type(c)])
 
-    def with_amplitudes(self, values) -> "Scenario":
-        """The scenario with the disturbance amplitudes replaced (numbers or SX symbols, in order)."""
+    def with_values(self, values) -> "Scenario":
+        """The scenario with the component values replaced (numbers or SX symbols, in the order of
+        :meth:`value_names`)."""
         values = list(values)
-        if len(values) != len(self.amplitudes()):
-            raise ValueError(f"{len(values)} amplitudes given, the scenario has {len(self.amplitudes())}")
+        if len(values) != len(self.value_names()):
+            raise ValueError(f"{len(values)} values given, the scenario has {len(self.value_names())} "
+                             f"({', '.join(self.value_names()) or 'none'})")
         it = iter(values)
-        comps = tuple(replace(c, amplitude=next(it)) if type(c) in AMPLITUDE_SECTIONS else c
-                      for c in self.components)
+        comps = tuple(replace(c, **{key: next(it) for key in PARAMETER_FIELDS[type(c)]})
+                      if type(c) in PARAMETER_FIELDS else c for c in self.components)
         return Scenario(comps, self.letters)
 
 

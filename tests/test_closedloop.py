@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from fuzzyhinf.closedloop import SIGNALS, ClosedLoop, filter_realization
+from fuzzyhinf.closedloop import SIGNALS, ClosedLoop, filter_bank_rhs
 from fuzzyhinf.design import load_design, parse_design
 from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
 from fuzzyhinf.plants import Plant, register_plant
@@ -28,18 +28,41 @@ def naive_xi(inputs, z):
     return mu / mu.sum()
 
 
-@pytest.mark.parametrize("alpha", [7.0, 20.0])
+def filter_matrices(alpha, n):
+    """(A, B, C) of one regressor component's filter, read off filter_bank_rhs by differentiation,
+    with α a symbol given its value only at evaluation (the run-time entry of q)."""
+    import casadi as ca
+    order = n - 1
+    z, xi, a = ca.SX.sym("z", order), ca.SX.sym("xi"), ca.SX.sym("a")
+    out, dz = filter_bank_rhs(z, xi, a, order)
+    f = ca.Function("f", [z, xi, a], [ca.jacobian(dz, z), ca.jacobian(dz, xi), ca.jacobian(out, z)])
+    return tuple(np.array(m) for m in f(np.zeros(order), 0.0, alpha))
+
+
+@pytest.mark.parametrize("alpha", [7.0, 20.0, 0.35])
 def test_filter_step_response_is_analytic(alpha):
-    A, B, C, D = filter_realization(alpha, 3)
-    assert A.shape == (2, 2) and float(D[0, 0]) == 0.0
+    # 1/(s+α)²: step response (1 − e^{−αt}(1 + αt))/α²; 1/(s+α): (1 − e^{−αt})/α
+    A, B, C = filter_matrices(alpha, 3)
+    assert A.shape == (2, 2)
     for t in [0.01, 0.1, 0.3, 1.0]:
         y = (C @ np.linalg.solve(A, (scipy.linalg.expm(A * t) - np.eye(2)) @ B)).item()
         assert y == pytest.approx((1 - math.exp(-alpha * t) * (1 + alpha * t)) / alpha ** 2, rel=1e-10)
-    A1, B1, C1, _ = filter_realization(alpha, 2)
+    A1, B1, C1 = filter_matrices(alpha, 2)
     for t in [0.01, 0.2]:
         y = (C1 @ np.linalg.solve(A1, (scipy.linalg.expm(A1 * t) - np.eye(1)) @ B1)).item()
         assert y == pytest.approx((1 - math.exp(-alpha * t)) / alpha, rel=1e-12)
-    assert filter_realization(alpha, 1) is None
+
+
+def test_filter_is_the_cascade_of_first_order_lags():
+    # z1' = −α z1 + ξ, z2' = −α z2 + z1, output z2: every entry of A is −α or 1, B = e1, C = e_last
+    A, B, C = filter_matrices(7.0, 4)
+    np.testing.assert_array_equal(A, [[-7, 0, 0], [1, -7, 0], [0, 1, -7]])
+    np.testing.assert_array_equal(B.ravel(), [1, 0, 0])
+    np.testing.assert_array_equal(C.ravel(), [0, 0, 1])
+    import casadi as ca
+    xi = ca.SX.sym("xi", 3)
+    out, dz = filter_bank_rhs(ca.SX(0, 1), xi, 7.0, 0)  # n = 1: no filter, ξ passes unchanged
+    assert dz.numel() == 0 and out.numel() == 3
 
 
 def random_state(cl, rng):
@@ -76,14 +99,13 @@ def test_trolley_rhs_against_hand_formulas(trolley, form):
     us = -(P0 @ K0) @ ehat
     v = (-fhat + K @ ehat - uh - us) / ghat
     f_true = -10 * x[0] - 200 * x[1] + 10 * ub[0]
-    Af, Bf, Cf, _ = cl.filter
-    xif = (Cf @ zf.reshape(1, -1)).ravel()  # first-order filter: one state per component
+    xif = zf  # 1/(s + 20): one state per component, the filtered regressor itself
     if form == "error":
         dxh = [xh[1] - K0[0] * et1, K @ ehat - K0[1] * et1]
     else:
         dxh = [xh[1] - K0[0] * et1, fhat + ghat * v - K0[1] * et1]
     expected = np.concatenate([[x[1], f_true + 200 * v], dxh, [v], -g1 * et1 * xif, -g2 * et1 * xif * v,
-                               (Af @ zf.reshape(1, -1) + Bf @ xi.reshape(1, -1)).ravel()])
+                               -20.0 * zf + xi])
     np.testing.assert_allclose(ds, expected, rtol=1e-11, atol=1e-9)
     sig = dict(zip(["v", "fhat", "ghat", "uh", "us", "ym"],
                    [float(cl.signals(0.3, s, [nu, 1, 0])[i]) for i in (8, 9, 10, 15, 16, 1)]))
@@ -218,7 +240,6 @@ def test_first_order_plant_has_no_filter(trolley):
     doc["simulation"].update({"x0": [0.0], "xhat0": [0.0]})
     d = parse_design(doc)
     cl = ClosedLoop(d)
-    assert cl.filter is None
     assert cl.slices["zf"].stop == cl.slices["zf"].start
     assert cl.state_size == 1 + 1 + 1 + 9 + 9
 
@@ -246,16 +267,23 @@ def test_projection_theta_g_norm_rule(trolley):
 def test_parametric_stage_with_another_designs_values_is_that_designs_loop(trolley):
     # one build serves designs that differ only in values (closedloop.VALUE_FIELDS)
     from fuzzyhinf.closedloop import structure_key
-    other = trolley.with_changes({"controller": {"K": [800, 50], "K0": [3, 1], "lambda": 0.05,
+    inputs = trolley.document["fuzzy"]["inputs"]
+    moved = [dict(inputs[0], range=[-0.5, 2.5], width=0.35)] + inputs[1:2] + [dict(inputs[2], width=0.8)]
+    # spec §13: gains, α, the adaptation values and the universes and widths are run-time values
+    other = trolley.with_changes({"controller": {"K": [800, 50], "K0": [3, 1], "lambda": 0.05, "alpha": 7.5,
                                                  "gamma": [4, 5], "Q0": [[3, 1], [1, 2]]},
-                                  "adaptation": {"M_f": 0.2, "M_g": 900, "epsilon": 100}})
+                                  "adaptation": {"M_f": 0.2, "M_g": 900, "epsilon": 100},
+                                  "fuzzy": {"inputs": moved}})
     assert structure_key(other) == structure_key(trolley)
-    assert structure_key(trolley.with_changes({"controller": {"alpha": 10}})) != structure_key(trolley)
+    fewer = [dict(inputs[0], sets=2)] + inputs[1:]
+    assert structure_key(trolley.with_changes({"fuzzy": {"inputs": fewer}})) != structure_key(trolley)
     cl, cl_other = ClosedLoop(trolley), ClosedLoop(other)
     q_other = cl.parameter_values(other)
     np.testing.assert_array_equal(q_other, cl_other.parameter_values())
     names = cl.parameter_names
     assert q_other[names.index("lambda")] == 0.05 and q_other[names.index("K0[0]")] == other.observer_gain_array[0]
+    assert q_other[names.index("alpha")] == 7.5 and q_other[names.index("fuzzy.inputs[0].width")] == 0.35
+    assert [q_other[names.index(f"fuzzy.inputs[0].centre[{k}]")] for k in range(3)] == [-0.5, 1.0, 2.5]
     rng = np.random.default_rng(3)
     for _ in range(5):
         s = cl.initial_state() + rng.normal(size=cl.state_size)
@@ -264,7 +292,7 @@ def test_parametric_stage_with_another_designs_values_is_that_designs_loop(troll
         p = [0.01, 1, 0.3]
         ds_q, g_q = cl.stage_parametric(0.2, s, p, q_other)
         ds_o, g_o = cl_other.stage(0.2, s, p)
-        np.testing.assert_allclose(np.array(ds_q).ravel(), np.array(ds_o).ravel(), rtol=1e-14, atol=1e-12)
+        np.testing.assert_array_equal(np.array(ds_q).ravel(), np.array(ds_o).ravel())
         assert float(g_q) == float(g_o)
         ds_own = np.array(cl.stage_parametric(0.2, s, p, cl.parameter_values())[0]).ravel()
         np.testing.assert_array_equal(ds_own, np.array(cl.rhs(0.2, s, p)).ravel())
@@ -273,10 +301,10 @@ def test_parametric_stage_with_another_designs_values_is_that_designs_loop(troll
 def test_values_of_a_design_of_another_structure_are_refused(trolley):
     cl = ClosedLoop(trolley)
     with pytest.raises(ValueError, match="another structure"):
-        cl.parameter_values(trolley.with_changes({"controller": {"alpha": 10}}))
+        cl.parameter_values(trolley.with_changes({"controller": {"observer_form": "model"}}))
     with pytest.raises(ValueError, match="another structure"):
         cl.initial_state(trolley.with_changes({"fuzzy": {"inputs": [
-            {"name": "xhat1", "range": [0, 2], "sets": 3, "width": 0.4}] + trolley.document["fuzzy"]["inputs"][1:]}}))
+            {"name": "xhat1", "range": [0, 2], "sets": 2, "width": 0.4}] + trolley.document["fuzzy"]["inputs"][1:]}}))
 
 
 def test_why_the_theta_g_regressor_should_be_the_filtered_product():
@@ -319,11 +347,11 @@ def test_filtered_product_regressor_in_the_loop(trolley):
     v, et1 = float(sig[8]), float(sig[5])
     xhat, ubar = s[sl["xhat"]], s[sl["ubar"]]
     xi = naive_xi(d.fuzzy_inputs, np.concatenate([xhat, ubar]))
-    Af, Bf, Cf, _ = filter_realization(20.0, 2)
-    np.testing.assert_allclose(ds[sl["zg"]], Af[0, 0] * s[sl["zg"]] + Bf[0, 0] * xi * v, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(ds[sl["zf"]], Af[0, 0] * s[sl["zf"]] + Bf[0, 0] * xi, rtol=1e-12, atol=1e-12)
-    # inside the bounds: θ_g' = −γ2 ẽ1 φ_g with φ_g = C_f z_g (no further factor v)
-    np.testing.assert_allclose(ds[sl["theta_g"]], -2.0 * et1 * Cf[0, 0] * s[sl["zg"]], rtol=1e-12, atol=1e-12)
+    # 1/(s + 20): z' = −20 z + input, output z
+    np.testing.assert_allclose(ds[sl["zg"]], -20.0 * s[sl["zg"]] + xi * v, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ds[sl["zf"]], -20.0 * s[sl["zf"]] + xi, rtol=1e-12, atol=1e-12)
+    # inside the bounds: θ_g' = −γ2 ẽ1 φ_g with φ_g = z_g (no further factor v)
+    np.testing.assert_allclose(ds[sl["theta_g"]], -2.0 * et1 * s[sl["zg"]], rtol=1e-12, atol=1e-12)
 
 
 def test_step_projection_retraction_against_hand_values():
@@ -359,15 +387,16 @@ def test_plant_reference_and_disturbance_values_are_entries_of_q(trolley):
     from fuzzyhinf.closedloop import structure_key
     other = trolley.with_changes({"plant": {"params": {"m": 1.7, "k": 6.0, "f": 120.0}},
                                   "simulation": {"reference": {"kind": "step", "value": 0.4}},
-                                  "cases": {"sine_disturbance": {"amplitude": 1.5},
-                                            "pulse_disturbance": {"amplitude": -2.0}}})
+                                  "cases": {"sine_disturbance": {"amplitude": 1.5, "omega": 7.0},
+                                            "pulse_disturbance": {"amplitude": -2.0, "start": 0.35}}})
     assert structure_key(other) == structure_key(trolley)
     cl = ClosedLoop(trolley, build_scenario(trolley, "B+C"))
     names = cl.parameter_names
-    assert names[-6:] == ("plant.m", "plant.k", "plant.f", "reference.value",
-                          "sine_disturbance.amplitude", "pulse_disturbance.amplitude")
-    q = cl.parameter_values(other)  # the amplitudes from other's cases, for the closed loop's letters
-    assert list(q[-6:]) == [1.7, 6.0, 120.0, 0.4, 1.5, -2.0]
+    assert names[-9:] == ("plant.m", "plant.k", "plant.f", "reference.value",
+                          "sine_disturbance.amplitude", "sine_disturbance.omega", "pulse_disturbance.amplitude",
+                          "pulse_disturbance.start", "pulse_disturbance.end")
+    q = cl.parameter_values(other)  # the case values from other's cases, for the closed loop's letters
+    assert list(q[-9:]) == [1.7, 6.0, 120.0, 0.4, 1.5, 7.0, -2.0, 0.35, 0.6]
     np.testing.assert_array_equal(q, cl.parameter_values(other, build_scenario(other, "B+C")))
     s = cl.initial_state(other)
     t = 0.4  # inside the pulse [0.3, 0.6]
@@ -376,29 +405,31 @@ def test_plant_reference_and_disturbance_values_are_entries_of_q(trolley):
     assert sig["f"] == pytest.approx(-(6 / 1.7) * x1 - (120 / 1.7) * x2 + (6 / 1.7) * u, rel=1e-14)
     assert sig["g"] == pytest.approx(120 / 1.7, rel=1e-15)
     assert sig["yd"] == 0.4
-    assert sig["d"] == pytest.approx(1.5 * math.sin(20 * t) - 2.0, rel=1e-14)
+    assert sig["d"] == pytest.approx(1.5 * math.sin(7 * t) - 2.0, rel=1e-14)
+    early = dict(zip(SIGNALS, (float(v) for v in cl.signals_parametric(0.32, s, [0, 1, 0], q))))
+    assert early["d"] == pytest.approx(1.5 * math.sin(7 * 0.32), rel=1e-14)  # before other's pulse start 0.35
     ds = np.array(cl.stage_parametric(t, s, [0, 1, 0], q)[0]).ravel()
     assert ds[1] == pytest.approx(sig["f"] + sig["g"] * sig["v"] + sig["d"], rel=1e-13)
 
 
-def test_sine_reference_amplitude_and_offset_are_values_omega_is_structure(trolley):
+def test_sine_reference_amplitude_omega_and_offset_are_values(trolley):
     from fuzzyhinf.closedloop import structure_key
     sine = {"kind": "sine", "amplitude": 2, "omega": 3.0, "offset": 0.3}
     d = trolley.with_changes({"simulation": {"reference": sine}})
-    other = d.with_changes({"simulation": {"reference": {"amplitude": 0.5, "offset": -1}}})
+    other = d.with_changes({"simulation": {"reference": {"amplitude": 0.5, "offset": -1, "omega": 4.0}}})
     assert structure_key(other) == structure_key(d)
-    assert structure_key(d.with_changes({"simulation": {"reference": {"omega": 4.0}}})) != structure_key(d)
+    assert structure_key(d.with_changes({"simulation": {"reference": {"kind": "step", "value": 1}}})) != structure_key(d)
     cl = ClosedLoop(d)
     t = np.array([0.1, 0.37])
     Yd = cl.reference_grid(t, cl.parameter_values(other))
-    np.testing.assert_allclose(Yd[0], 0.5 * np.sin(3 * t) - 1, rtol=1e-14)
-    np.testing.assert_allclose(Yd[2], -0.5 * 9 * np.sin(3 * t), rtol=1e-13)
+    np.testing.assert_allclose(Yd[0], 0.5 * np.sin(4 * t) - 1, rtol=1e-14)
+    np.testing.assert_allclose(Yd[2], -0.5 * 16 * np.sin(4 * t), rtol=1e-13)
 
 
 def test_another_structure_is_refused_naming_the_first_differing_key(trolley):
     cl = ClosedLoop(trolley)
-    with pytest.raises(ValueError, match=r"another structure.*'controller\.alpha' differs"):
-        cl.parameter_values(trolley.with_changes({"controller": {"alpha": 10}}))
+    with pytest.raises(ValueError, match=r"another structure.*'controller\.compensation' differs"):
+        cl.parameter_values(trolley.with_changes({"controller": {"compensation": False}}))
     inputs = trolley.document["fuzzy"]["inputs"]
     fewer = [dict(inputs[0], sets=2)] + inputs[1:]
     with pytest.raises(ValueError, match=r"'fuzzy\.inputs\[0\]\.sets' differs"):

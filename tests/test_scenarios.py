@@ -128,18 +128,27 @@ def test_case_g_scales_as_written(trolley):
     assert build_scenario(trolley, "A").apply_to_design(trolley) is trolley
 
 
-def test_amplitudes_and_arrival_probability_are_not_part_of_the_key(trolley):
-    # run-time values (issue #8): one compiled step serves every amplitude and arrival probability
-    other = trolley.with_changes({"cases": {"sine_disturbance": {"amplitude": 0.5},
-                                            "pulse_disturbance": {"amplitude": 4},
-                                            "data_loss": {"arrival_probability": 0.3}}})
+def test_case_values_and_arrival_probability_are_not_part_of_the_key(trolley):
+    # spec §13: one compiled step serves every disturbance, dead-zone, saturation and backlash value
+    # and every arrival probability; which blocks are present is structure
+    other = trolley.with_changes({"cases": {"sine_disturbance": {"amplitude": 0.5, "omega": 10},
+                                            "pulse_disturbance": {"amplitude": 4, "end": 0.9},
+                                            "data_loss": {"arrival_probability": 0.3},
+                                            "dead_zone": {"b_r": 0.7, "m_l": 0.2},
+                                            "saturation": {"u_max": 0.9}, "backlash": {"h": 0.3}}})
+    for case in ("B+C+E", "F+H+I"):
+        assert build_scenario(trolley, case).key() == build_scenario(other, case).key()
+    assert build_scenario(trolley, "B").key() != build_scenario(trolley, "C").key()
     a, b = build_scenario(trolley, "B+C+E"), build_scenario(other, "B+C+E")
-    assert a.key() == b.key()
-    assert a.amplitude_names() == ("sine_disturbance.amplitude", "pulse_disturbance.amplitude")
-    assert b.amplitudes() == (0.5, 4.0)
-    omega = trolley.with_changes({"cases": {"sine_disturbance": {"omega": 10}}})
-    assert build_scenario(omega, "B").key() != build_scenario(trolley, "B").key()
+    assert a.value_names() == ("sine_disturbance.amplitude", "sine_disturbance.omega",
+                               "pulse_disturbance.amplitude", "pulse_disturbance.start", "pulse_disturbance.end")
+    assert b.values() == (0.5, 10.0, 4.0, 0.3, 0.9)
+    f = build_scenario(other, "F+H+I")
+    assert f.value_names() == ("dead_zone.m_r", "dead_zone.m_l", "dead_zone.b_r", "dead_zone.b_l",
+                               "saturation.u_min", "saturation.u_max", "backlash.h")
+    assert f.values() == (0.4, 0.2, 0.7, -0.9, -0.6, 0.9, 0.3)
     twice = build_scenario(trolley, "B") + build_scenario(other, "B")
-    assert twice.amplitude_names() == ("sine_disturbance.amplitude", "sine_disturbance[1].amplitude")
-    moved = a.with_amplitudes([7.0, 8.0])
-    assert moved.amplitudes() == (7.0, 8.0) and moved.key() == a.key() and moved.letters == a.letters
+    assert twice.value_names() == ("sine_disturbance.amplitude", "sine_disturbance.omega",
+                                   "sine_disturbance[1].amplitude", "sine_disturbance[1].omega")
+    moved = a.with_values([7.0, 1.0, 8.0, 0.1, 0.2])
+    assert moved.values() == (7.0, 1.0, 8.0, 0.1, 0.2) and moved.key() == a.key() and moved.letters == a.letters
