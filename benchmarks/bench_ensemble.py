@@ -64,10 +64,10 @@ except ImportError:  # pragma: no cover - a message instead of a traceback
     raise SystemExit("bench_ensemble.py needs numba: pip install -e .[bench]  (or: pip install numba)")
 
 import fuzzyhinf
-from fuzzyhinf.closedloop import ClosedLoop, filter_realization
+from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
 from fuzzyhinf.fuzzy import set_centres
-from fuzzyhinf.integrator import RK4Integrator
+from fuzzyhinf.engine import RK4Integrator
 from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
 from fuzzyhinf.scenarios import build_scenario
 from fuzzyhinf.simulation import simulate
@@ -270,7 +270,7 @@ def numba_inputs(design, lambdas):
     pars[:, 6] = lambdas
     centres = np.array([set_centres(fi) for fi in design.fuzzy_inputs])
     widths = np.array([float(fi.width) for fi in design.fuzzy_inputs])
-    af, bf, cf, _ = (float(a[0, 0]) for a in filter_realization(design.alpha, design.n))  # 1/(s + α)
+    af, bf, cf = -float(design.alpha), 1.0, 1.0  # 1/(s + α): z' = −α z + ξ, output z
     s0 = np.concatenate([design.x0, design.xhat0, design.u0, np.full(M_RULES, float(design.theta_f0)),
                          np.full(M_RULES, float(design.theta_g0)), np.zeros(2 * M_RULES)]).astype(float)
     return (s0, pars, design.steps, design.dt, float(design.divergence_bound), centres, widths,

@@ -26,7 +26,7 @@ from pathlib import Path
 from . import __version__, commands
 from .design import DesignError
 from .files import OutputError
-from .libcache import cache_limit
+from .engine.libcache import cache_limit
 
 EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 

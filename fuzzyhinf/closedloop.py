@@ -38,7 +38,7 @@ and held are constant over an integration step (see
 :mod:`fuzzyhinf.integrator`).  With an input delay (case J) ``p`` has m + 1
 more entries, the actuator values ``(u, ..., u^(m−1), v)`` (after the other
 actuator blocks) that the plant sees at this stage: those of the same RK4
-stage ``delay_steps`` steps earlier, which the integrator keeps in a ring
+stage ``delay.steps`` (an entry of ``q``) steps earlier, which the engine keeps in a ring
 buffer (the stage function returns the current ones as its last output).
 
 Sampled-data controller (spec §14)
@@ -115,12 +115,13 @@ VALUE_FIELDS = {
     "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0", "alpha"),
     "adaptation": ("theta_f0", "theta_g0", "M_f", "M_g", "epsilon"),
     "fuzzy": ("inputs[].range", "inputs[].width", "g_inputs[].range", "g_inputs[].width"),
-    "simulation": ("T", "x0", "xhat0", "u0", "divergence_bound",
+    "simulation": ("T", "dt", "x0", "xhat0", "u0", "divergence_bound",
                    "reference.value", "reference.amplitude", "reference.offset", "reference.omega"),
     "cases": ("sine_disturbance.amplitude", "sine_disturbance.omega", "pulse_disturbance.amplitude",
               "pulse_disturbance.start", "pulse_disturbance.end", "noise.snr_db",
               "data_loss.arrival_probability", "dead_zone.m_r", "dead_zone.m_l", "dead_zone.b_r",
-              "dead_zone.b_l", "saturation.u_min", "saturation.u_max", "backlash.h", "sensitivity.factor"),
+              "dead_zone.b_l", "saturation.u_min", "saturation.u_max", "backlash.h", "sensitivity.factor",
+              "delay.tau"),
 }
 
 #: Entries of a reference that are run-time values, by kind (``reference.<key>`` in ``q``).
@@ -140,6 +141,7 @@ def structure_view(design: Design) -> dict:
         if key == "plant" and not accepts_symbols(design.plant_model):
             drop = ()  # a factory that needs numbers: its parameters are baked into the loop
         view[key] = _without(value, drop) if drop and isinstance(value, dict) else value
+    view["sample_steps"] = design.sample_steps  # dt is a value; the steps per sample period are structure
     return view
 
 
@@ -796,8 +798,9 @@ class ClosedLoop:
         ``(t, s, p, q) -> (s', held')``: the sample at t: the controller reads
         ``y_m`` (noise, loss) and ``y_d, ..., y_d^(n)`` and computes ``v_k``
         from its state; ``s'`` is ``s`` with the ``sampled`` block replaced.
-    delay_steps : int
-        Input delay of case J in RK4 steps, 0 without one.
+    delay_max : int
+        Case J: the ring's length in steps, the largest delay (``delay.steps``
+        in ``q``) this closed loop serves; 0 without a delay.
     input_size : int
         Length of the stage input ``p``: 3, or 3 + m + 1 with a delay.
     actuator_size : int
@@ -842,9 +845,10 @@ class ClosedLoop:
         self.parameter_names = parameter_names(d, self.plant_parameters, d.reference["kind"],
                                                self.scenario.value_names())
         # spec §14 sampled-data controller (RK4 steps per period, 0: continuous) and case J delay
-        self.sample_steps, self.delay_steps = d.sample_steps, self.scenario.delay_steps
+        self.sample_steps, self.delay_max = d.sample_steps, self.scenario.delay_max
         self.actuator_size = self.m + 1  # (u, ..., u^(m-1), v) as the plant sees them
-        self.input_size = 3 + (self.actuator_size if self.delay_steps else 0)
+        self.input_size = 3 + (self.actuator_size if self.delay_max else 0)
+        self.signal_names = SIGNALS
         t = ca.SX.sym("t")
         s = ca.SX.sym("s", self.state_size)
         p = ca.SX.sym("p", self.input_size)
@@ -869,7 +873,7 @@ class ClosedLoop:
         w = block.get("w")  # the play operator's output (case I), else None
         ub_p, v_p = scenario.actuator(ub, v, w)  # the plant behind the actuator (cases F, H, I)
         act = None
-        if self.delay_steps:  # case J: the plant sees the actuator values of delay_steps steps ago (p)
+        if self.delay_max:  # case J: the plant sees the actuator values of delay.steps steps ago (p)
             act = ca.vertcat(ub_p, v_p)
             ub_p, v_p = p[3:3 + self.m], p[3 + self.m]
         dist = scenario.disturbance(t)
@@ -898,7 +902,7 @@ class ClosedLoop:
             s_new = ca.vertcat(s[:sl.start], ym_k, v_k, *Yd, s[sl.stop:])
             self.sample_update_parametric = ca.Function("sample_q", [t, s, p, q], [s_new, held_k],
                                                         ["t", "s", "p", "q"], ["s_sampled", "held"])
-        if self.delay_steps:
+        if self.delay_max:
             ub = block["ubar"]
             ub0 = ca.vertcat(ub[0], ca.SX.zeros(self.m - 1))  # u(0) held: zero derivatives
             extra = {"w": block["w"]} if getattr(scenario, "backlash", None) is not None else {}
@@ -979,6 +983,10 @@ class ClosedLoop:
             values[f"reference.{key}"] = float(d.reference.get(key, defaults.get(key)))
         scenario = self._scenario_of(d, scenario)
         values.update(zip(scenario.value_names(), scenario.values()))
+        if self.delay_max and not 1 <= values["delay.steps"] <= self.delay_max:
+            raise DesignError("cases.delay.tau", values["delay.steps"] * d.dt,
+                              f"a delay of at most {self.delay_max} steps dt (cases.delay.max_tau of the build); "
+                              "declare a larger max_tau")
         return np.array([values[name] for name in self.parameter_names], float)
 
     def _controller_values(self, d: Design) -> np.ndarray:

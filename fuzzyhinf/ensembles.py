@@ -8,13 +8,13 @@ case.  Run ``i`` of the table (0-based) uses its ``"seed"`` when the table
 has that column, else ``seed + i``.  Every row is what
 ``fuzzyhinf.simulate(apply_run(design, row)[0], case, seed=row seed)``
 computes, to the last bit, but the rows go through the compiled driver in
-batches (:meth:`~fuzzyhinf.integrator.RK4Integrator.run_batch`), ``chunk_size``
+batches (:meth:`~fuzzyhinf.engine.RK4Integrator.run_batch`), ``chunk_size``
 rows per call, on one build of the closed loop.
 
 Only run-time values may vary (:data:`fuzzyhinf.closedloop.VALUE_FIELDS`):
 a row whose design has another structure (number of sets, observer form,
-α, dt ...) is refused, naming the key.  The horizon ``simulation.T`` and the
-``divergence_bound`` are the same for every run.
+sampling period ...) is refused, naming the key.  The horizon ``simulation.T``,
+the step ``simulation.dt`` and the ``divergence_bound`` are the same for every run.
 
 How a row becomes its inputs
 ----------------------------
@@ -430,6 +430,9 @@ def _row_design(ctx: _Context, row: Mapping, run_id: int) -> tuple:
     if run_design.steps != nominal.steps:
         raise DesignError("simulation.T", run_design.T, f"the ensemble's horizon T = {nominal.T:g} s in every run "
                           f"(run {run_id}); run ensembles of other horizons separately")
+    if run_design.dt != nominal.dt:
+        raise DesignError("simulation.dt", run_design.dt, f"the ensemble's step dt = {nominal.dt:g} s in every run "
+                          f"(run {run_id}); run ensembles of other steps separately")
     if run_design.divergence_bound != nominal.divergence_bound:
         raise DesignError("simulation.divergence_bound", run_design.divergence_bound,
                           f"the ensemble's bound {nominal.divergence_bound:g} in every run (run {run_id})")
@@ -472,7 +475,7 @@ def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> dict:
         if scenario.noise is not None:
             key = tuple(Q[r, reference])
             if key not in grids:
-                grids[key] = ctx.integ.reference_grid(N, Q[r])[0]
+                grids[key] = ctx.integ.reference_grid(N, Q[r], dt=ctx.run_design.dt)[0]
             yd = grids[key]
         rows.append((scenario, yd))
         keys.append((r if scenarios is not None else -1, key))
@@ -549,7 +552,8 @@ def _run_rows(ctx: _Context, rows, row_ids, seed, signals, threads) -> dict:
         Q, S0, held0, scenarios = _fast_inputs(ctx, columns, rows, row_ids)
     inputs = _draws(ctx, seeds, Q, scenarios)
     batch = ctx.integ.run_batch(S0, 0.0, ctx.run_design.steps, inputs.pop("noise"), inputs.pop("arrival"), held0,
-                                bound=ctx.run_design.divergence_bound, parameters=Q, signals=tuple(signals),
+                                bound=ctx.run_design.divergence_bound, dt=ctx.run_design.dt, parameters=Q,
+                                signals=tuple(signals),
                                 threads=threads, metrics=True, **inputs)
     kept = dict(batch.signals)  # one contiguous (runs, N+1) block per requested signal
     records = _records(ctx, rows, row_ids, seeds, batch, (time.perf_counter() - start) / len(rows))

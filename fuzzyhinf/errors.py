@@ -1,14 +1,17 @@
-"""The error every bad input of a design or an option becomes (exit 2 on the command line).
+"""The errors bad input becomes (exit 2 on the command line).
 
-Kept apart from :mod:`fuzzyhinf.design` so that the modules the design loader
-uses (plants, the expression parser) can raise it without importing the loader.
+:class:`DesignError` for the content of a design; :class:`OptionError` for a
+command-line option, a function argument that plays the same part, or an
+environment variable.  Kept apart from :mod:`fuzzyhinf.design` so that the
+modules the design loader uses (plants, the expression parser) can raise them
+without importing the loader.
 """
 from __future__ import annotations
 
 import json
 from typing import Any
 
-__all__ = ["DesignError", "short_repr"]
+__all__ = ["DesignError", "OptionError", "short_repr"]
 
 
 class DesignError(ValueError):
@@ -32,6 +35,28 @@ class DesignError(ValueError):
         where = f"field '{field}'" if field else "design"
         shown = short_repr(value)
         super().__init__(f"{where}: got {shown}; expected {expected}")
+
+
+class OptionError(ValueError):
+    """A command-line option, an option-like argument or an environment variable with a bad value.
+
+    Attributes
+    ----------
+    option : str
+        ``"--runs"``, ``"threads"``, or ``"$FUZZYHINF_THREADS"`` for an environment variable.
+    value : object
+        The offending value as it was given.
+    expected : str
+        What the option should hold.
+    """
+
+    def __init__(self, option: str, value: Any, expected: str):
+        self.option = option
+        self.value = value
+        self.expected = expected
+        kind = "environment variable" if option.startswith("$") else "option"
+        super().__init__(f"{kind} {option.lstrip('$') if kind != 'option' else option}: got {short_repr(value)}; "
+                         f"expected {expected}")
 
 
 def short_repr(value: Any) -> str:

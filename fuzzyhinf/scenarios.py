@@ -86,6 +86,9 @@ CASE_LETTERS = {
 
 #: Default input delay of case J in RK4 steps when the design has no ``cases.delay`` section (spec §8 J).
 DELAY_STEPS_DEFAULT = 10
+#: Default length in steps of case J's ring (the largest delay a compiled loop serves) when the design
+#: declares no ``cases.delay.max_tau``: runs of one build may have any delay up to it.
+DELAY_MAX_STEPS_DEFAULT = 100
 
 #: Default backlash half-width h as a fraction of the u universe's half-width (spec §8 I).
 BACKLASH_FRACTION = 0.05
@@ -249,9 +252,11 @@ class Delay:
 
     ``τ = steps · dt``; stage j of step k sees the actuator values (u, its
     derivatives, v, after the other actuator blocks) of stage j of step
-    k − steps, kept in a ring buffer by the integrator (exact, no Padé
-    approximation); before t = τ the plant sees the initial input held
-    (the actuator output of u(0) with zero derivatives).
+    k − steps, kept in a ring buffer of the last ``max_steps`` steps by the
+    engine (exact, no Padé approximation); before t = τ the plant sees the
+    initial input held (the actuator output of u(0) with zero derivatives).
+    ``steps`` is a run-time value (an entry of the parameter column, any
+    1 ≤ steps ≤ max_steps); ``max_steps`` is structure (the ring's length).
 
     Attributes
     ----------
@@ -259,14 +264,23 @@ class Delay:
         q ≥ 1.
     tau : float
         ``q · dt``, s (informative).
+    max_steps : int
+        The declared largest delay in steps (``cases.delay.max_tau / dt``,
+        default the larger of q and :data:`DELAY_MAX_STEPS_DEFAULT`).
     """
 
     steps: int
     tau: float
+    max_steps: int = 0
 
     def __post_init__(self):
+        if not _numbers(self.steps):
+            return
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
             raise DesignError("cases.delay.tau", self.tau, "a delay of at least one step dt")
+        if self.max_steps and self.steps > self.max_steps:
+            raise DesignError("cases.delay.tau", self.tau, f"a delay of at most cases.delay.max_tau "
+                              f"({self.max_steps} steps dt); declare a larger max_tau")
 
 
 @dataclass(frozen=True)
@@ -278,16 +292,17 @@ class Sensitivity:
 
 #: Design section (``cases.<section>``) of each component that enters the closed loop's equations.
 SECTIONS = {SineDisturbance: "sine_disturbance", PulseDisturbance: "pulse_disturbance", DeadZone: "dead_zone",
-            Saturation: "saturation", Backlash: "backlash"}
+            Saturation: "saturation", Backlash: "backlash", Delay: "delay"}
 
 #: Component fields that are entries of the closed loop's parameter column ``q`` (spec §13: run-time
 #: values, named ``<section>.<field>``, :meth:`Scenario.value_names`).
 PARAMETER_FIELDS = {SineDisturbance: ("amplitude", "omega"), PulseDisturbance: ("amplitude", "start", "end"),
-                    DeadZone: ("m_r", "m_l", "b_r", "b_l"), Saturation: ("u_min", "u_max"), Backlash: ("h",)}
+                    DeadZone: ("m_r", "m_l", "b_r", "b_l"), Saturation: ("u_min", "u_max"), Backlash: ("h",),
+                    Delay: ("steps",)}
 
 #: Component fields that are run-time values (not part of :meth:`Scenario.key`): the parameter
 #: column's, and the arrival probability (used only when the arrivals are drawn).
-RUN_TIME_FIELDS = {**PARAMETER_FIELDS, DataLoss: ("arrival_probability",)}
+RUN_TIME_FIELDS = {**PARAMETER_FIELDS, Delay: ("steps", "tau"), DataLoss: ("arrival_probability",)}
 
 
 def _numbers(*values) -> bool:
@@ -379,6 +394,12 @@ class Scenario:
         """The input delay in RK4 steps (case J), 0 without one."""
         d = self.delay
         return int(d.steps) if d is not None else 0
+
+    @property
+    def delay_max(self) -> int:
+        """The length in steps of case J's ring (the largest delay of the build), 0 without a delay."""
+        d = self.delay
+        return int(d.max_steps) if d is not None else 0
 
     @property
     def has_actuator(self) -> bool:
@@ -633,12 +654,14 @@ def backlash_half_width(design: Design) -> float:
 
 
 def _delay(design: Design) -> Delay:
-    """Case J from ``cases.delay.tau`` (an integer multiple of dt), default :data:`DELAY_STEPS_DEFAULT` steps."""
+    """Case J from ``cases.delay.tau`` (an integer multiple of dt, default :data:`DELAY_STEPS_DEFAULT`
+    steps) and ``cases.delay.max_tau`` (default the larger of τ and :data:`DELAY_MAX_STEPS_DEFAULT` steps)."""
     sec = (design.cases or {}).get("delay", {})
-    if "tau" not in sec:
-        return Delay(DELAY_STEPS_DEFAULT, DELAY_STEPS_DEFAULT * design.dt)
-    steps = whole_steps(sec["tau"], design.dt, "cases.delay.tau", "an input delay")
-    return Delay(steps, steps * design.dt)
+    steps = (whole_steps(sec["tau"], design.dt, "cases.delay.tau", "an input delay") if "tau" in sec
+             else DELAY_STEPS_DEFAULT)
+    top = (whole_steps(sec["max_tau"], design.dt, "cases.delay.max_tau", "the largest input delay")
+           if "max_tau" in sec else max(steps, DELAY_MAX_STEPS_DEFAULT))
+    return Delay(steps, steps * design.dt, top)
 
 
 def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str | None = None) -> Scenario:

@@ -22,8 +22,9 @@ import numpy as np
 
 from .closedloop import SIGNALS, ClosedLoop, state_layout, structure_key
 from .design import Design, DesignError, load_design
+from .environment import env_int
 from .files import atomic_write_bytes
-from .integrator import RK4Integrator, SimulationDiverged
+from .engine import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario, parse_case
 
 __all__ = ["simulate", "build", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
@@ -100,17 +101,8 @@ MAX_RUN_MEMORY_DEFAULT = 4 * 2 ** 30
 
 
 def max_run_memory() -> int:
-    """The memory limit of one run, bytes: ``$FUZZYHINF_MAX_RUN_MEMORY`` or 4 GiB."""
-    raw = os.environ.get("FUZZYHINF_MAX_RUN_MEMORY", "").strip()
-    if not raw:
-        return MAX_RUN_MEMORY_DEFAULT
-    try:
-        value = int(raw)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise DesignError("FUZZYHINF_MAX_RUN_MEMORY", raw, "a positive number of bytes")
-    return value
+    """The memory limit of one run, bytes: ``$FUZZYHINF_MAX_RUN_MEMORY`` or 4 GiB (OptionError when bad)."""
+    return env_int("FUZZYHINF_MAX_RUN_MEMORY", MAX_RUN_MEMORY_DEFAULT, "a positive number of bytes")
 
 
 def run_memory(design: Design) -> tuple[int, int]:
@@ -360,8 +352,8 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
     else:  # nothing is drawn: ν = 0 and every measurement arrives
         noise, arrival = _constant_inputs(N)
-    traj = integ.run(s0, 0.0, N, noise, arrival, float(run_design.x0[0]),
-                     bound=run_design.divergence_bound, parameters=q, signals=True, metrics=True)
+    traj = integ.run(s0, 0.0, N, noise, arrival, float(run_design.x0[0]), bound=run_design.divergence_bound,
+                     parameters=q, signals=True, metrics=True, dt=run_design.dt)
     traj.signals.update(noise=noise, arrival=arrival, held=traj.held)
     return _result(cl, integ, run_design, scenario, seed, t, traj)
 
@@ -401,7 +393,7 @@ def _constant_inputs(N: int) -> tuple:
 def _reference_grid(integ: RK4Integrator, design: Design, N: int, q: np.ndarray) -> np.ndarray:
     """y_d on the grid (for case D's noise power), kept with the design per horizon and parameter column."""
     def compute():
-        yd = integ.reference_grid(N, q)[0]
+        yd = integ.reference_grid(N, q, dt=design.dt)[0]
         yd.setflags(write=False)
         return yd
     return design.cached(f"simulation.reference_grid.{N}.{q.tobytes().hex()}", compute)

@@ -37,7 +37,7 @@ Evaluation
 ----------
 Trials are asked in batches of ``batch`` (16); per case, the batch's
 feasible candidates of one structure (α) go through one compiled batch call
-(:meth:`fuzzyhinf.integrator.RK4Integrator.run_batch`, the rows as
+(:meth:`fuzzyhinf.engine.RK4Integrator.run_batch`, the rows as
 :func:`fuzzyhinf.simulate` computes them, to the bit), on ``workers``
 threads.  Every run uses the noise and arrival draws of ``seed`` (common
 random numbers; the starting design is evaluated the same way).  A
@@ -286,7 +286,7 @@ class _CaseRunner:
         self.bound = run_design.divergence_bound
         self.t = run_design.dt * np.arange(self.steps + 1)
         q = self.cl.parameter_values(run_design, self.scenario)
-        yd = self.integ.reference_grid(self.steps, q)[0] if self.scenario.noise is not None else None
+        yd = self.integ.reference_grid(self.steps, q, dt=self.dt)[0] if self.scenario.noise is not None else None
         # as fuzzyhinf.simulate draws them: the same noise and arrivals for every row
         self.noise, self.arrival = self.scenario.sample(np.random.default_rng(seed), self.steps, yd)
 
@@ -304,7 +304,7 @@ class _CaseRunner:
         Q, S0 = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
         held = np.array([r[2] for r in rows])
         middle = time.perf_counter()
-        batch = self.integ.run_batch(S0, 0.0, self.steps, self.noise, self.arrival, held, bound=self.bound,
+        batch = self.integ.run_batch(S0, 0.0, self.steps, self.noise, self.arrival, held, bound=self.bound, dt=self.dt,
                                      parameters=Q, signals=(), threads=threads, metrics=True)
         self.time = {"inputs": middle - start, "simulation": time.perf_counter() - middle}
         return [self._metrics(batch, r) for r in range(len(designs))]

@@ -14,7 +14,7 @@ import fuzzyhinf
 from fuzzyhinf.closedloop import ClosedLoop, state_layout
 from fuzzyhinf.comparison import competitor_of
 from fuzzyhinf.design import DesignError, load_design
-from fuzzyhinf.integrator import find_compiler
+from fuzzyhinf.engine import find_compiler
 from fuzzyhinf.scenarios import Backlash, Saturation, Scenario, build_scenario
 
 from conftest import DESIGNS

@@ -9,7 +9,7 @@ import pytest
 import fuzzyhinf
 from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.ensembles import METRICS, ensemble, run_chunk
-from fuzzyhinf.integrator import SimulationDiverged, find_compiler
+from fuzzyhinf.engine import SimulationDiverged, find_compiler
 from fuzzyhinf.sampling import apply_run
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from fuzzyhinf.integrator import RK4Integrator, SimulationDiverged, find_compiler
+from fuzzyhinf.engine import RK4Integrator, SimulationDiverged, find_compiler
 from fuzzyhinf.simulation import simulate
 
 HAS_CC = find_compiler() is not None
@@ -176,7 +176,7 @@ def test_run_refuses_short_inputs():
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")
 def test_refused_flags_fall_back_to_the_portable_ones(tmp_path):
-    from fuzzyhinf.integrator import PORTABLE_OPTIMIZATION_FLAGS
+    from fuzzyhinf.engine.compiler import PORTABLE_OPTIMIZATION_FLAGS
 
     integ = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path,
                           optimization_flags=("-O2", "--no-such-flag-for-fuzzyhinf"))

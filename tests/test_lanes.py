@@ -1,4 +1,12 @@
-"""Batches in SIMD lanes (fuzzyhinf.lanes): every run's numbers equal its one-at-a-time run, bit for bit."""
+"""Batches in SIMD lanes: every run's numbers equal its one-at-a-time run, bit for bit.
+
+The scalar and the lane C come from one generator (fuzzyhinf.engine.csource) and one step description
+(fuzzyhinf.engine.step); here each lane's run is compared with the same run alone and with CasADi's own
+evaluation of the closed loop's Functions.
+"""
+import ctypes
+import subprocess
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -6,8 +14,8 @@ import pytest
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.comparison import competitor_of
 from fuzzyhinf.design import load_design
-from fuzzyhinf.integrator import RK4Integrator, find_compiler
-from fuzzyhinf.lanes import LANES, lane_source
+from fuzzyhinf.engine import RK4Integrator, find_compiler
+from fuzzyhinf.engine.csource import LANE_PRELUDE, LANES, SCALAR_PRELUDE, UnsupportedOperation, sx_function
 from fuzzyhinf.metrics import GRID_SIGNALS
 from fuzzyhinf.scenarios import build_scenario
 
@@ -52,7 +60,8 @@ def same_batches(a, b):
 @needs_cc
 @pytest.mark.parametrize("name, case, competitor", [("trolley", "D+F", False), ("third_order", "E", False),
                                                     ("rate_actuator", "H", False), ("trolley", "G", True),
-                                                    ("third_order", "I", False)])
+                                                    ("third_order", "I", False), ("trolley", "J", False),
+                                                    ("rate_actuator", "B+J", False)])
 @pytest.mark.parametrize("R", [3, 5, 9])
 def test_lane_blocks_equal_one_run_at_a_time(name, case, competitor, R, tmp_path_factory):
     cl, design = loop(name, case, competitor=competitor)
@@ -72,71 +81,83 @@ def test_lane_blocks_equal_one_run_at_a_time(name, case, competitor, R, tmp_path
 
 
 @needs_cc
-def test_no_lane_functions_for_a_sampled_controller_or_without_the_option(tmp_path):
+def test_lanes_are_off_by_default_and_serve_a_sampled_controller(tmp_path):
     cl, design = loop("trolley", "A")
     assert RK4Integrator(cl, design.dt, compile=True, cache=tmp_path).lanes == 0  # the default: off
-    sampled = design.with_changes({"simulation": {"sampling": {"period": 10 * design.dt}}})
-    cl_s = ClosedLoop(sampled, build_scenario(sampled, "A"))
-    assert RK4Integrator(cl_s, design.dt, compile=True, cache=tmp_path, lanes=True).lanes == 0
+    sampled = design.with_changes({"simulation": {"sampling": {"period": 4 * design.dt}}})
+    scenario = build_scenario(sampled, "E")
+    cl_s = ClosedLoop(sampled, scenario)
+    integ = RK4Integrator(cl_s, design.dt, compile=True, cache=tmp_path, lanes=True)
+    assert integ.lanes == LANES
+    s0, noise, arrival, held0, q = inputs(cl_s, sampled, 4, seed=1)
+    kwargs = dict(bound=1e6, parameters=q, signals=SIGNALS, metrics=True)
+    same_batches(integ.run_batch(s0, 0.0, sampled.steps, noise, arrival, held0, threads=1, **kwargs),
+                 integ.run_batch(s0, 0.0, sampled.steps, noise, arrival, held0, threads=1, lanes=False, **kwargs))
 
 
-def test_lane_source_writes_each_operation_and_refuses_what_it_lacks():
+def test_one_generator_writes_the_scalar_and_the_lane_c():
     x, y = ca.SX.sym("x", 2), ca.SX.sym("y")
     f = ca.Function("f", [x, y], [ca.vertcat(x[0] * y + 3.0, ca.exp(x[1])), ca.if_else(x[0] < y, x[1], 0)])
-    src = lane_source(f, "lane_f")
-    assert src.startswith("static __attribute__((noinline)) void lane_f(")
-    assert "a2 = a0 * a1;" in src and "fzh_splat(0x1.8000000000000p+1)" in src  # 3.0 exactly
-    assert "= exp(a2[l]);" in src and "fzh_bool(a0 < a1)" in src and "fzh_mask(a0 != fzh_splat(0.), a2)" in src
-    assert "if (res[1]) res[1][0] = a0;" in src
-    assert lane_source(ca.Function("g", [y], [ca.sign(y)]), "lane_g") is None  # no lane version of sign
-    mx = ca.MX.sym("m")
-    assert lane_source(ca.Function("h", [mx], [2 * mx]), "lane_h") is None  # not an SX Function
+    scalar, lane = sx_function(f, "f_s"), sx_function(f, "f_l", lanes=True)
+    assert scalar.startswith("static void f_s(const double* restrict i0, const double* restrict i1, ")
+    assert lane.startswith("static void f_l(const fzh_vu* restrict i0, const fzh_vu* restrict i1, ")
+    for src in (scalar, lane):
+        assert "0x1.8000000000000p+1" in src  # 3.0 exactly
+    assert "= exp(v" in scalar and "[l] = exp(v" in lane
+    assert "const int v" in scalar and "const fzh_iv v" in lane  # truth values stay ints / lane masks
+    assert "? v" in scalar and "fzh_mask(" in lane
+    with pytest.raises(UnsupportedOperation, match="not an SX Function"):
+        mx = ca.MX.sym("m")
+        sx_function(ca.Function("h", [mx], [2 * mx]), "h")
+    with pytest.raises(UnsupportedOperation, match="OP_ERFINV"):
+        sx_function(ca.Function("g", [y], [ca.erfinv(y)]), "g")
+
+
+def _bits_equal(a, b) -> bool:
+    """Equal to the last bit (−0.0 is not +0.0), NaN equal to NaN whatever its payload."""
+    nan = np.isnan(a)
+    return bool(np.array_equal(nan, np.isnan(b)) and np.array_equal(a[~nan].view(np.int64), b[~nan].view(np.int64)))
 
 
 @needs_cc
-def test_lane_arithmetic_keeps_casadi_s_semantics_on_special_values(tmp_path):
-    """NaN counts as true in if_else_zero, AND and OR; comparisons give 1.0/0.0; 0 is +0.0."""
+def test_scalar_and_lane_arithmetic_keep_casadi_s_semantics_on_special_values(tmp_path):
+    """NaN counts as true in if_else_zero, AND, OR and NOT; comparisons give 1.0/0.0; if_else's 0 is +0.0;
+    sign keeps ±0 and NaN; each against CasADi's own evaluation, bit for bit."""
     a, b = ca.SX.sym("a"), ca.SX.sym("b")
     outs = [ca.if_else(a, b, 0), ca.logic_and(a, b), ca.logic_or(a, b), ca.logic_not(a), a <= b, ca.fmax(a, b),
-            ca.fmin(a, b), ca.sqrt(b), 1 / a, a ** b]
+            ca.fmin(a, b), ca.sqrt(b), 1 / a, a ** b, ca.sign(a), 2 * a, ca.if_else(a < b, 1.0, 0.0) * b,
+            ca.atan2(a, b), ca.fmod(a, b), ca.copysign(a, b)]
     f = ca.Function("special", [a, b], [ca.vertcat(*outs)])
-    values = [np.nan, 0.0, -0.0, 1.0, -2.5, np.inf]
-    pairs = [(u, v) for u in values for v in values]
-    src = lane_source(f, "lane_special")
-    assert src is not None
-    import ctypes
-    import subprocess
-    from fuzzyhinf.lanes import LANE_PRELUDE
     n_out = len(outs)
-    harness = LANE_PRELUDE + src + f"""
-void run(long n, const double* a, const double* b, double* out) {{  /* n a multiple of FZH_L */
-  long i; int l;
+    harness = SCALAR_PRELUDE + LANE_PRELUDE + sx_function(f, "f_s") + sx_function(f, "f_l", lanes=True) + f"""
+void run(long n, const double* a, const double* b, double* out, double* out_l) {{  /* n a multiple of FZH_L */
+  long i; int l, j;
+  for (i = 0; i < n; ++i) f_s(a + i, b + i, out + i * {n_out});
   for (i = 0; i < n; i += FZH_L) {{
-    fzh_vm A, B, O[{n_out}];
-    const fzh_vm* arg[2] = {{&A, &B}};
-    fzh_vm* res[1] = {{O}};
+    fzh_vu A, B, O[{n_out}];
     for (l = 0; l < FZH_L; ++l) {{ A[l] = a[i + l]; B[l] = b[i + l]; }}
-    lane_special(arg, res);
-    for (l = 0; l < FZH_L; ++l) {{ int j; for (j = 0; j < {n_out}; ++j) out[(i + l) * {n_out} + j] = O[j][l]; }}
+    f_l(&A, &B, O);
+    for (l = 0; l < FZH_L; ++l) for (j = 0; j < {n_out}; ++j) out_l[(i + l) * {n_out} + j] = O[j][l];
   }}
 }}
 """
     c, so = tmp_path / "special.c", tmp_path / "special.so"
-    c.write_text("#include <math.h>\n" + harness)
-    subprocess.run([find_compiler(), "-O3", "-ffp-contract=off", "-march=native", "-fPIC", "-shared", "-o",
-                    str(so), str(c), "-lm"], check=True)
+    c.write_text(harness)
+    subprocess.run([find_compiler(), "-O3", "-fno-tree-slp-vectorize", "-ffp-contract=off", "-march=native",
+                    "-fPIC", "-shared", "-o", str(so), str(c), "-lm"], check=True)
     lib = ctypes.CDLL(str(so))
+    values = [np.nan, 0.0, -0.0, 1.0, -2.5, np.inf, -np.inf]
+    pairs = [(u, v) for u in values for v in values]
     while len(pairs) % LANES:
         pairs.append(pairs[0])
-    A = np.array([p[0] for p in pairs])
-    B = np.array([p[1] for p in pairs])
-    out = np.zeros((len(pairs), n_out))
+    A, B = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+    out, out_l = np.zeros((len(pairs), n_out)), np.zeros((len(pairs), n_out))
     P = ctypes.c_void_p
-    lib.run(ctypes.c_long(len(pairs)), P(A.ctypes.data), P(B.ctypes.data), P(out.ctypes.data))
+    lib.run(ctypes.c_long(len(pairs)), P(A.ctypes.data), P(B.ctypes.data), P(out.ctypes.data), P(out_l.ctypes.data))
     for k, (u, v) in enumerate(pairs):
         ref = np.array(f(u, v)).ravel()  # CasADi's own evaluation
-        assert np.array_equal(out[k].view(np.int64), ref.view(np.int64)) or \
-            np.array_equal(out[k], ref, equal_nan=True), (u, v, out[k], ref)
+        assert _bits_equal(out[k], ref), ("scalar", u, v, out[k], ref)
+        assert _bits_equal(out_l[k], ref), ("lanes", u, v, out_l[k], ref)
 
 
 def test_grid_signals_are_what_the_batch_metrics_read():
@@ -186,11 +207,11 @@ def test_draws_are_refused_where_they_cannot_be_made(tmp_path):
 
 @needs_cc
 def test_a_random_library_that_does_not_link_leaves_the_draws_to_python(tmp_path, monkeypatch):
-    from fuzzyhinf import integrator
+    from fuzzyhinf.engine import native
 
     bogus = tmp_path / "libnpyrandom.a"
     bogus.write_bytes(b"not an archive")
-    monkeypatch.setattr(integrator, "numpy_random_library", lambda: bogus)
+    monkeypatch.setattr(native, "numpy_random_library", lambda: bogus)
     cl, design = loop("trolley", "D", T=0.01)
     integ = RK4Integrator(cl, design.dt, compile=True, cache=tmp_path / "cache")
     assert integ.backend == "compiled" and not integ.batch_draws

@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fuzzyhinf.integrator import RK4Integrator, find_compiler
+from fuzzyhinf.engine import RK4Integrator, find_compiler
 
 HAS_CC = find_compiler() is not None
 pytestmark = pytest.mark.skipif(not HAS_CC, reason="no C compiler")
@@ -190,7 +190,7 @@ def test_a_folder_writable_by_others_is_not_used(tmp_path, two_libraries, monkey
 
 
 def test_load_library_names_the_path_and_the_problem(tmp_path):
-    from fuzzyhinf.libcache import load_library
+    from fuzzyhinf.engine.libcache import load_library
 
     lib = build(-1.0, tmp_path).library
     copy = private_dir(tmp_path / "copy") / lib.name
@@ -249,7 +249,7 @@ def test_pruning_skips_a_library_another_process_is_loading(tmp_path, monkeypatc
 
 # -- threads ----------------------------------------------------------------------------------
 def test_threads_compiling_the_same_source_share_one_intact_library(tmp_path):
-    from fuzzyhinf.libcache import compiled_library
+    from fuzzyhinf.engine.libcache import compiled_library
 
     source = b"double fzh_answer(void) { return 42.0; }\n"
     results, errors = [], []
@@ -319,7 +319,7 @@ def test_the_compiler_dies_with_the_command(tmp_path, sig):
             import sys
             sys.path.insert(0, {str(Path(__file__).parent)!r})
             from test_libcache import ScalarLoop, H
-            from fuzzyhinf.integrator import RK4Integrator
+            from fuzzyhinf.engine import RK4Integrator
             RK4Integrator(ScalarLoop(-1.0), H, compile=True, cache={str(tmp_path / 'cache')!r})
         """)], env={**os.environ, "CC": str(fake)}, cwd=tmp_path,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -6,7 +6,7 @@ settling time and a few small cases, values computed by hand.
 import numpy as np
 import pytest
 
-from fuzzyhinf.integrator import RK4Integrator, find_compiler
+from fuzzyhinf.engine import RK4Integrator, find_compiler
 from fuzzyhinf.metrics import GRID_METRICS, GRID_SIGNALS, grid_metrics
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fuzzyhinf.design import DesignError, load_design, parse_design
-from fuzzyhinf.integrator import SimulationDiverged
+from fuzzyhinf.engine import SimulationDiverged
 from fuzzyhinf.simulation import Result, simulate
 
 TROLLEY = "design/trolley.json"
@@ -338,7 +338,7 @@ def test_a_sine_reference_sweep_over_amplitude_and_offset_shares_one_build_with_
 def test_designs_differing_only_in_plant_parameters_share_one_compiled_library(tmp_path):
     # the library's cache key is its C source: no value of the design may be written into it
     from fuzzyhinf.closedloop import ClosedLoop
-    from fuzzyhinf.integrator import RK4Integrator, find_compiler
+    from fuzzyhinf.engine import RK4Integrator, find_compiler
     if find_compiler() is None:
         pytest.skip("no C compiler")
     base = load_design(TROLLEY)

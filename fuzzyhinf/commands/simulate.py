@@ -73,7 +73,7 @@ def _sample_sweep(args, design, case, label) -> int:
 
 def handler(args) -> int:
     """Run ``simulate``; 0 on success, 1 when the run diverged (DesignError propagates, exit 2)."""
-    from ..integrator import SimulationDiverged
+    from ..engine import SimulationDiverged
     from ..scenarios import parse_case
     from ..simulation import simulate
 

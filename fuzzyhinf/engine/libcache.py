@@ -62,12 +62,10 @@ mapping when the file is deleted.
 
 The compiler
 ------------
-:func:`run_compiler` runs the compiler in its own process group and kills
-the group on any exception, KeyboardInterrupt included.  On Linux it runs
-under a ``/bin/sh`` supervisor that gets SIGTERM when the Python thread that
-started it dies (``PR_SET_PDEATHSIG``) and then kills the whole group, so a
-killed Python (even with SIGKILL) takes the compiler and its subprocesses
-(``cc1``, ``as``, ``ld``) with it.
+:func:`fuzzyhinf.engine.compiler.run_compiler` runs it (in its own process
+group, under a time limit, killed with Python), so a killed Python (even with
+SIGKILL) takes the compiler and its subprocesses (``cc1``, ``as``, ``ld``)
+with it.
 """
 from __future__ import annotations
 
@@ -75,13 +73,9 @@ import atexit
 import ctypes
 import hashlib
 import os
-import platform
 import re
 import shutil
-import signal
 import stat
-import subprocess
-import sys
 import tempfile
 import threading
 import warnings
@@ -94,20 +88,13 @@ try:
 except ImportError:  # not POSIX: no cross-process locks
     fcntl = None
 
-from .files import atomic_write_bytes, file_sha256
+from ..environment import env_int
+from ..files import atomic_write_bytes, file_sha256
+from .compiler import DEFAULT_OPTIMIZATION_FLAGS, LINK_FLAGS, PORTABLE_OPTIMIZATION_FLAGS, host_cpu, run_compiler
 
-__all__ = ["cache_dir", "cache_limit", "find_compiler", "host_cpu", "compiled_library", "load_library",
-           "prune_cache", "run_compiler", "unsafe_reason", "library_name", "lock_path", "hash_path",
-           "CompiledLibrary", "CacheWarning", "CACHE_MAX_DEFAULT", "DEFAULT_OPTIMIZATION_FLAGS",
-           "PORTABLE_OPTIMIZATION_FLAGS", "LINK_FLAGS"]
+__all__ = ["cache_dir", "cache_limit", "compiled_library", "load_library", "prune_cache", "unsafe_reason",
+           "library_name", "lock_path", "hash_path", "CompiledLibrary", "CacheWarning", "CACHE_MAX_DEFAULT"]
 
-#: Optimisation flags of the generated C.  No FMA contraction (so the numbers equal the
-#: CasADi virtual machine's), direct calls inside the library, code for the host CPU.
-DEFAULT_OPTIMIZATION_FLAGS = ("-O3", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
-#: What is tried when the compiler refuses the default flags.
-PORTABLE_OPTIMIZATION_FLAGS = ("-O2", "-ffp-contract=off")
-#: Flags that make a shared library (``-pthread``: the batch driver runs threads, POSIX only).
-LINK_FLAGS = ("-fPIC", "-shared", "-pthread")
 #: Default number of compiled libraries the cache folder keeps (``$FUZZYHINF_CACHE_MAX``).
 CACHE_MAX_DEFAULT = 256
 #: Part of every library's name hash: libraries of the cache layout before the
@@ -140,51 +127,14 @@ def cache_dir() -> Path:
 
 
 def cache_limit() -> int:
-    """How many libraries the cache keeps: ``$FUZZYHINF_CACHE_MAX``, default 256."""
-    raw = os.environ.get("FUZZYHINF_CACHE_MAX")
-    if raw is None or not raw.strip():
-        return CACHE_MAX_DEFAULT
-    try:
-        value = int(raw)
-    except ValueError:
-        raise ValueError(f"FUZZYHINF_CACHE_MAX = {raw!r}: expected a positive integer") from None
-    if value < 1:
-        raise ValueError(f"FUZZYHINF_CACHE_MAX = {raw!r}: expected a positive integer")
-    return value
+    """How many libraries the cache keeps: ``$FUZZYHINF_CACHE_MAX``, default 256.
 
-
-def find_compiler() -> str | None:
-    """The C compiler to use: ``$CC``, else ``gcc``, else ``cc``; None when there is none."""
-    cc = os.environ.get("CC")
-    if cc and shutil.which(cc):
-        return shutil.which(cc)
-    for name in ("gcc", "cc"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
-def host_cpu() -> str:
-    """A fingerprint of the host CPU (model and instruction-set flags).
-
-    Part of a library's cache name when it is compiled with ``-march=native``,
-    so that a cache folder shared between machines never hands one machine
-    code for another's CPU.
+    Raises
+    ------
+    OptionError
+        ``$FUZZYHINF_CACHE_MAX`` is not a positive integer.
     """
-    fields = {}
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
-            for line in fh:
-                key, _, value = line.partition(":")
-                key = key.strip()
-                if key in ("vendor_id", "model name", "flags", "Features", "CPU part") and key not in fields:
-                    fields[key] = value.strip()
-    except OSError:
-        pass
-    if not fields:
-        fields = {"processor": platform.processor(), "machine": platform.machine()}
-    return platform.machine() + ";" + ";".join(f"{k}={v}" for k, v in sorted(fields.items()))
+    return env_int("FUZZYHINF_CACHE_MAX", CACHE_MAX_DEFAULT, "a positive integer number of libraries")
 
 
 def library_name(source: bytes, compiler: str, flags, prefix: str = "fzh_rk4", libraries=()) -> str:
@@ -453,7 +403,7 @@ def compiled_library(source: bytes, compiler: str, flags=DEFAULT_OPTIMIZATION_FL
 
     Raises
     ------
-    ValueError
+    OptionError
         ``$FUZZYHINF_CACHE_MAX`` is not a positive integer (before compiling).
     RuntimeError
         The compiler failed with every set of flags (its messages attached).
@@ -533,53 +483,3 @@ def prune_cache(directory, limit: int, keep=None) -> list[Path]:
                and _delete_unlocked(path, [path, hash_path(path), lock_path(path)])]
     _remove_leftovers(folder)
     return removed
-
-
-# -- the compiler -------------------------------------------------------------------------------
-#: The Linux supervisor: on SIGTERM (sent by the kernel when the Python thread that
-#: started it dies) it kills its whole process group, the compiler's subprocesses included.
-_SUPERVISOR = 'trap "trap - TERM; kill -9 0" TERM\n"$@" &\nwait $!\n'
-
-
-def _parent_death_signal():
-    """A ``preexec_fn`` asking Linux for SIGTERM when the parent dies; None elsewhere."""
-    if not sys.platform.startswith("linux") or not os.path.exists("/bin/sh"):
-        return None
-    try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-    parent, sigterm = os.getpid(), int(signal.SIGTERM)
-
-    def preexec():
-        prctl(1, sigterm, 0, 0, 0)  # PR_SET_PDEATHSIG
-        if os.getppid() != parent:  # the parent died before the prctl
-            os._exit(1)
-
-    return preexec
-
-
-def run_compiler(command, cwd=None) -> subprocess.CompletedProcess:
-    """Run ``command`` (a compiler) so that it never outlives the caller.
-
-    Own process group (session), killed as a group on any exception
-    (KeyboardInterrupt included); on Linux under a ``/bin/sh`` supervisor with
-    ``PR_SET_PDEATHSIG`` that kills the group when Python dies.  Returns the
-    completed process (stdout and stderr as text).
-    """
-    preexec = _parent_death_signal()
-    argv = ["/bin/sh", "-c", _SUPERVISOR, "fuzzyhinf-compiler", *command] if preexec else list(command)
-    posix = os.name == "posix"
-    with subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                          text=True, errors="replace", cwd=cwd, start_new_session=posix,
-                          preexec_fn=preexec) as proc:
-        try:
-            out, err = proc.communicate()
-        except BaseException:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL) if posix else proc.kill()
-            except ProcessLookupError:
-                pass
-            proc.wait()
-            raise
-    return subprocess.CompletedProcess(list(command), proc.returncode, out, err)

@@ -1,0 +1,268 @@
+"""C source of CasADi SX Functions, one generator for the scalar and the SIMD-lane code.
+
+:func:`sx_function` turns an SX Function into a C function over an element
+type ``R``: ``double`` for one run at a time, or :data:`LANES` runs at once
+(``R`` a GCC vector of :data:`LANES` doubles, one lane per run, so that gcc
+emits SIMD instructions for the arithmetic).  Both variants are printed from
+the same instruction list with the same operation table (:data:`OPERATIONS`),
+so they cannot drift apart.
+
+Each operation is the very IEEE operation CasADi's virtual machine and its
+own code generator perform (``casadi/core/calculus.hpp``), in the same order
+(the code is compiled without FMA contraction), so the numbers equal the
+virtual machine's to the last bit:
+
+* a comparison or a logical operation gives 1.0 or 0.0 (NaN counts as true
+  in ``&&``, ``||``, ``!`` and ``if_else_zero``); the generated code keeps such
+  a truth value as an ``int`` (a lane mask) and turns it into 1.0/0.0 only
+  where it is used as a number;
+* ``2·x`` is written ``x + x`` (the same double: doubling is exact);
+* ``if_else_zero(c, x)`` is ``c ? x : 0`` (+0.0 where c is 0);
+* ``sign(x)`` is ``x < 0 ? -1 : x > 0 ? 1 : x``;
+* ``fmax``/``fmin`` are the virtual machine's (:data:`SCALAR_PRELUDE`: the
+  first operand on a tie, where glibc's would give the second);
+* the other functions of ``math.h`` (``exp``, ``pow``, ``atan2`` ...) are called
+  as they are (lane by lane in the vector code: the same libm calls).
+
+A Function with an operation outside :data:`OPERATIONS` raises
+:class:`UnsupportedOperation`; the engine then runs in CasADi's virtual machine.
+
+Layout of the generated function::
+
+    static void NAME(const R* restrict i0, ..., R* restrict o0, ...)
+
+``i<k>[j]`` is entry j of input k (one value, or one vector of lanes: ``R``
+is ``double`` or ``fzh_vu``, a lane vector at any double's alignment),
+``o<k>[j]`` entry j of output k.  Outputs listed as optional may be passed
+as NULL: the instructions only they need are printed in an ``if (o<k>)``
+block after the others (every value has its own variable, so the order of
+the instructions can change without changing any value).
+"""
+from __future__ import annotations
+
+import math
+
+__all__ = ["sx_function", "literal", "UnsupportedOperation", "OPERATIONS", "LANES", "LANE_PRELUDE",
+           "SCALAR_PRELUDE", "element_type"]
+
+#: Runs per SIMD block (the vector width: 4 doubles, one AVX register).
+LANES = 4
+
+
+class UnsupportedOperation(ValueError):
+    """An SX Function holds an operation :func:`sx_function` does not print."""
+
+
+#: Operations whose result is a truth value: kept as an ``int`` (scalar code) or a lane mask
+#: (``fzh_iv``, -1/0) and turned into 1.0/0.0 only where a number is needed.
+LOGICAL = {"OP_LT": "<", "OP_LE": "<=", "OP_EQ": "==", "OP_NE": "!=", "OP_AND": "&", "OP_OR": "|", "OP_NOT": "!"}
+
+#: Arithmetic -> C expression (the same text for both element types); ``{0}``, ``{1}`` are the operands.
+ARITHMETIC = {"OP_ADD": "({0}+{1})", "OP_SUB": "({0}-{1})", "OP_MUL": "({0}*{1})", "OP_DIV": "({0}/{1})",
+              "OP_NEG": "(-{0})", "OP_SQ": "({0}*{0})", "OP_TWICE": "({0}+{0})", "OP_INV": "(1./{0})"}
+
+#: Operations that call a libm function (lane by lane in the vector code).
+CALLS = {"OP_EXP": "exp", "OP_LOG": "log", "OP_SQRT": "sqrt", "OP_SIN": "sin", "OP_COS": "cos", "OP_TAN": "tan",
+         "OP_ASIN": "asin", "OP_ACOS": "acos", "OP_ATAN": "atan", "OP_SINH": "sinh", "OP_COSH": "cosh",
+         "OP_TANH": "tanh", "OP_ASINH": "asinh", "OP_ACOSH": "acosh", "OP_ATANH": "atanh", "OP_FABS": "fabs",
+         "OP_FLOOR": "floor", "OP_CEIL": "ceil", "OP_ERF": "erf", "OP_LOG1P": "log1p", "OP_EXPM1": "expm1",
+         "OP_FMAX": "fzh_fmax", "OP_FMIN": "fzh_fmin", "OP_POW": "pow", "OP_CONSTPOW": "pow", "OP_ATAN2": "atan2",
+         "OP_FMOD": "fmod", "OP_REMAINDER": "remainder", "OP_COPYSIGN": "copysign", "OP_HYPOT": "hypot",
+         "OP_SIGN": "fzh_sign"}
+
+#: Every operation a Function may hold (besides inputs, outputs and constants).
+OPERATIONS = frozenset(LOGICAL) | frozenset(ARITHMETIC) | frozenset(CALLS) | {"OP_IF_ELSE_ZERO"}
+
+#: Helpers of the scalar code (before the generated functions).  ``fzh_fmax``/``fzh_fmin`` are the
+#: virtual machine's fmax and fmin (std::fmax, std::fmin as CasADi's library evaluates them): the other
+#: operand when one is NaN, else the larger (smaller), the *first* operand on a tie (fmax(+0, −0) is
+#: +0; glibc's fmax would give −0).
+SCALAR_PRELUDE = """
+#include <math.h>
+static inline double fzh_sign(double x) { return x < 0 ? -1. : (x > 0 ? 1. : x); }
+static inline double fzh_fmax(double x, double y) { return x != x ? y : (x < y ? y : x); }
+static inline double fzh_fmin(double x, double y) { return x != x ? y : (y < x ? y : x); }
+"""
+
+#: The vector type and helpers of the lane code (after :data:`SCALAR_PRELUDE`, before the generated functions).
+LANE_PRELUDE = f"""
+#include <math.h>
+#define FZH_L {LANES}
+typedef double fzh_v __attribute__((vector_size(8 * FZH_L)));
+typedef long long fzh_iv __attribute__((vector_size(8 * FZH_L)));
+/* the same vector at any double's alignment: the type of the generated functions' arrays */
+typedef double fzh_vu __attribute__((vector_size(8 * FZH_L), aligned(8)));
+static inline fzh_v fzh_splat(double x) {{
+  fzh_v v;
+  int l;
+  for (l = 0; l < FZH_L; ++l) v[l] = x;
+  return v;
+}}
+/* a comparison's -1/0 lanes as 1.0/0.0 (C's value of a comparison) */
+static inline fzh_v fzh_bool(fzh_iv m) {{ return __builtin_convertvector(-m, fzh_v); }}
+/* c ? x : 0 lane by lane: x where the mask is set, +0.0 elsewhere */
+static inline fzh_v fzh_mask(fzh_iv m, fzh_v x) {{ return (fzh_v)((fzh_iv)x & m); }}
+"""
+
+
+def element_type(lanes: bool) -> str:
+    """``"double"`` or ``"fzh_v"``: the C type of one value of the generated code."""
+    return "fzh_v" if lanes else "double"
+
+
+def literal(x: float, lanes: bool = False) -> str:
+    """A C literal of exactly the double ``x`` (a lane vector of it with ``lanes``)."""
+    if math.isnan(x):
+        text = "NAN"
+    elif math.isinf(x):
+        text = "INFINITY" if x > 0 else "-INFINITY"
+    else:
+        text = float(x).hex()
+    return f"fzh_splat({text})" if lanes else text
+
+
+def _op_names() -> dict:
+    import casadi as ca
+    return {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+
+
+def _instructions(fun) -> list:
+    """``[(op, inputs, outputs, constant), ...]`` of an SX Function, operands as SSA value ids.
+
+    CasADi reuses work slots; here every instruction's result is value id k
+    (its index), and an operand is the id the slot held when it was read.
+    """
+    ops = _op_names()
+    slot, out = {}, []
+    for k in range(fun.n_instructions()):
+        op = ops.get(fun.instruction_id(k), "?")
+        i, o = fun.instruction_input(k), fun.instruction_output(k)
+        if op == "OP_INPUT":
+            out.append((op, tuple(i), k, None))
+            slot[o[0]] = k
+        elif op == "OP_OUTPUT":
+            out.append((op, (slot[i[0]],), tuple(o), None))
+        elif op == "OP_CONST":
+            out.append((op, (), k, float(fun.instruction_constant(k))))
+            slot[o[0]] = k
+        else:
+            if op not in OPERATIONS:
+                raise UnsupportedOperation(f"operation {op} of {fun.name()!r} has no C form in fuzzyhinf.engine")
+            out.append((op, tuple(slot[j] for j in i), k, None))
+            slot[o[0]] = k
+    return out
+
+
+def _needed(instructions: list, outputs) -> set:
+    """Value ids the OP_OUTPUT instructions of ``outputs`` (output indices) depend on."""
+    deps = {k: (() if op in ("OP_INPUT", "OP_CONST") else args)
+            for op, args, k, _ in instructions if op != "OP_OUTPUT"}
+    todo = [args[0] for op, args, o, _ in instructions if op == "OP_OUTPUT" and o[0] in outputs]
+    seen = set()
+    while todo:
+        k = todo.pop()
+        if k not in seen:
+            seen.add(k)
+            todo.extend(deps[k])
+    return seen
+
+
+class _Printer:
+    """C text of instructions, with the kind of each value: a number or a truth value."""
+
+    def __init__(self, lanes: bool):
+        self.lanes = lanes
+        self.truth: set = set()  # value ids holding a truth value (int or lane mask)
+
+    def real(self, k: int) -> str:
+        """Value k as a number (a truth value as 1.0/0.0)."""
+        if k not in self.truth:
+            return f"v{k}"
+        return f"fzh_bool(v{k})" if self.lanes else f"((double)v{k})"
+
+    def cond(self, k: int) -> str:
+        """Value k as a truth value (a number is true unless it is 0; NaN is true, as in C)."""
+        if k in self.truth:
+            return f"v{k}"
+        return f"(v{k} != fzh_splat(0.))" if self.lanes else f"(v{k} != 0)"
+
+    def statement(self, op: str, args: tuple, k: int, constant) -> str:
+        R = "fzh_v" if self.lanes else "double"
+        if op == "OP_INPUT":
+            return f"  const {R} v{k} = i{args[0]}[{args[1]}];"
+        if op == "OP_CONST":
+            return f"  const {R} v{k} = {literal(constant, self.lanes)};"
+        if op in LOGICAL:
+            self.truth.add(k)
+            return f"  const {'fzh_iv' if self.lanes else 'int'} v{k} = {self._logical(op, args)};"
+        if op == "OP_IF_ELSE_ZERO":
+            c, x = self.cond(args[0]), self.real(args[1])
+            return f"  const {R} v{k} = " + (f"fzh_mask({c}, {x});" if self.lanes else f"({c} ? {x} : 0);")
+        if op in ARITHMETIC:
+            return f"  const {R} v{k} = {ARITHMETIC[op].format(*(self.real(a) for a in args))};"
+        names = [self.real(a) for a in args]
+        if self.lanes:  # a libm call, lane by lane
+            call = ", ".join(f"{n}[l]" for n in names)
+            return f"  {R} v{k};\n  for (l = 0; l < FZH_L; ++l) v{k}[l] = {CALLS[op]}({call});"
+        return f"  const {R} v{k} = {CALLS[op]}({', '.join(names)});"
+
+    def _logical(self, op: str, args: tuple) -> str:
+        if op == "OP_NOT":
+            return f"(~{self.cond(args[0])})" if self.lanes else f"(!{self.cond(args[0])})"
+        if op in ("OP_AND", "OP_OR"):
+            return f"({self.cond(args[0])} {LOGICAL[op]} {self.cond(args[1])})"
+        return f"({self.real(args[0])} {LOGICAL[op]} {self.real(args[1])})"
+
+
+def sx_function(fun, name: str, lanes: bool = False, optional=()) -> str:
+    """C of an SX Function (see the module docstring).
+
+    Parameters
+    ----------
+    fun : casadi.Function
+        An SX Function with dense inputs and outputs.
+    name : str
+        The C name (``static``, so several translation units may use it).
+    lanes : bool, default False
+        Print the :data:`LANES`-run vector code (needs :data:`LANE_PRELUDE`)
+        instead of the scalar code (needs :data:`SCALAR_PRELUDE`).
+    optional : sequence of int
+        Outputs that may be NULL (their own instructions are skipped then).
+
+    Raises
+    ------
+    UnsupportedOperation
+        ``fun`` holds an operation outside :data:`OPERATIONS`, or is not an SX Function.
+    """
+    if not fun.is_a("SXFunction"):
+        raise UnsupportedOperation(f"{fun.name()!r} is not an SX Function")
+    code = _instructions(fun)
+    R = "fzh_vu" if lanes else "double"
+    mandatory = [k for k in range(fun.n_out()) if k not in set(optional)]
+    first = _needed(code, mandatory)
+    params = [f"const {R}* restrict i{k}" for k in range(fun.n_in())]
+    params += [f"{R}* restrict o{k}" for k in range(fun.n_out())]
+    lines = [f"static void {name}({', '.join(params)}) {{"]
+    if lanes:
+        lines.append("  int l;")
+    printer, later = _Printer(lanes), []
+    for op, args, k, constant in code:
+        if op == "OP_OUTPUT":
+            value = printer.real(args[0])
+            if k[0] in mandatory:
+                lines.append(f"  o{k[0]}[{k[1]}] = {value};")
+            else:
+                later.append(f"  if (o{k[0]}) o{k[0]}[{k[1]}] = {value};")
+        elif k in first:
+            lines.append(printer.statement(op, args, k, constant))
+        else:
+            later.append(printer.statement(op, args, k, constant))
+    if later:
+        lines.append(f"  if ({' || '.join(f'o{k}' for k in optional)}) {{")
+        lines += ["  " + line.replace("\n", "\n  ") for line in later]
+        lines.append("  }")
+    if lanes:
+        lines.append("  (void)l;")
+    lines += [f"  (void)i{k};" for k in range(fun.n_in())]
+    lines.append("}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,154 @@
+"""The compiled engine: one driver library, one model library per closed-loop structure.
+
+The *driver* (``driver.c``) is compiled once per machine and kept in the
+library cache (:mod:`fuzzyhinf.engine.libcache`); it links NumPy's random
+distributions when they are there (``numpy/random/lib/libnpyrandom.a``), so
+that batch threads draw noise and arrivals with NumPy's own C functions.
+A *model library* holds the C of one closed-loop structure
+(:func:`fuzzyhinf.engine.cstep.model_source`), scalar and, when a batch asks
+for them, lane functions; it is compiled on first use and cached by the
+SHA-256 of its source.  The two meet through ``abi.h``: the model library's
+``fzh_model_descriptor()`` and the driver's entry points, each of which takes
+one struct (:class:`Job`, the mirror of ``fzh_job``).
+"""
+from __future__ import annotations
+
+import ctypes
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from .compiler import DEFAULT_OPTIMIZATION_FLAGS
+from .libcache import compiled_library, load_library
+
+__all__ = ["Job", "driver", "load_model", "compile_model", "ptr", "i64", "numpy_random_library",
+           "DRIVER_SOURCE", "MODEL_FLAGS"]
+
+DRIVER_SOURCE = Path(__file__).with_name("driver.c")
+ABI_SOURCE = Path(__file__).with_name("abi.h")
+
+#: Optimisation flags of the model libraries: no FMA contraction (the numbers equal the virtual
+#: machine's), code for the host CPU; ``-O2`` (``-O3`` costs about 1.5 times the compile time of a
+#: generated stage and gains nothing measurable on it, benchmarks/bench_compile.py).
+MODEL_FLAGS = ("-O3", "-fno-tree-slp-vectorize", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
+
+_P = ctypes.POINTER(ctypes.c_double)
+_I64 = ctypes.POINTER(ctypes.c_longlong)
+
+
+class Job(ctypes.Structure):
+    """The ``fzh_job`` of ``driver.c`` (same fields, same order; see its comments)."""
+
+    _fields_ = [("model", ctypes.c_void_p), ("runs", ctypes.c_longlong), ("steps", ctypes.c_longlong),
+                ("t0", ctypes.c_double), ("dt", ctypes.c_double), ("bound", ctypes.c_double),
+                ("s0", _P), ("held0", _P), ("nu", _P), ("arrival", _P), ("input_stride", ctypes.c_longlong),
+                ("q", _P), ("signal_index", _I64), ("signal_count", ctypes.c_longlong), ("signals", _P),
+                ("metric_index", _I64), ("metrics", _P), ("states", _P), ("held", _P), ("guards", _P),
+                ("final_state", _P), ("last_guard", _P), ("status", ctypes.POINTER(ctypes.c_int)),
+                ("stop_step", _I64), ("threads", ctypes.c_longlong), ("lanes", ctypes.c_int),
+                ("bitgen", _I64), ("sigma", _P), ("prob", _P)]
+
+
+class ModelDescriptor(ctypes.Structure):
+    """The leading size fields of ``fzh_model`` (``abi.h``); the function pointers follow them."""
+
+    _fields_ = [("abi", ctypes.c_int), ("lanes", ctypes.c_int), ("ns", ctypes.c_longlong),
+                ("nq", ctypes.c_longlong), ("nsig", ctypes.c_longlong), ("np", ctypes.c_longlong),
+                ("nr", ctypes.c_longlong), ("ring", ctypes.c_longlong), ("work", ctypes.c_longlong),
+                ("lane_work", ctypes.c_longlong), ("sample_steps", ctypes.c_longlong)]
+
+
+def ptr(a: np.ndarray | None):
+    """A double pointer to a C-contiguous float64 array (None: NULL)."""
+    if a is None:
+        return None
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+        raise TypeError(f"internal: expected a C-contiguous float64 array, got {a.dtype} {a.flags}")
+    return a.ctypes.data_as(_P)
+
+
+def i64(a: np.ndarray | None):
+    """A long long pointer to a C-contiguous int64 array (None: NULL)."""
+    if a is None:
+        return None
+    if a.dtype != np.int64 or not a.flags.c_contiguous:
+        raise TypeError(f"internal: expected a C-contiguous int64 array, got {a.dtype} {a.flags}")
+    return a.ctypes.data_as(_I64)
+
+
+def numpy_random_library() -> Path | None:
+    """NumPy's static library of its random distributions (``numpy/random/lib/libnpyrandom.a``), or None."""
+    path = Path(np.__file__).resolve().parent / "random" / "lib" / "libnpyrandom.a"
+    return path if path.is_file() else None
+
+
+def _source(path: Path, **parts) -> bytes:
+    text = path.read_text()
+    return text.replace("/* @ABI@ */", ABI_SOURCE.read_text()).encode() if "@ABI@" in text else text.encode()
+
+
+_DRIVERS: dict = {}
+_LOCK = threading.Lock()
+
+
+def driver(compiler: str, cache=None):
+    """The driver library (compiled on first use, then from the cache), with its C signatures.
+
+    Linked with NumPy's random distributions when they link here (then
+    ``draws`` is true), else without them.  Kept per process and cache folder.
+    """
+    key = (compiler, str(cache))
+    with _LOCK:
+        if key in _DRIVERS:
+            return _DRIVERS[key]
+        source = _source(DRIVER_SOURCE)
+        random_lib = numpy_random_library()
+        lib = None
+        if random_lib is not None:
+            try:  # NumPy's version is in the source: a new NumPy gets a new library
+                with_random = (f"#define FZH_NPYRANDOM 1\n/* numpy {np.__version__} */\n").encode() + source
+                lib = compiled_library(with_random, compiler, DEFAULT_OPTIMIZATION_FLAGS, cache, prefix="fzh_driver",
+                                       libraries=(random_lib,))
+            except RuntimeError:  # it does not link here: batches get their draws from Python
+                lib = None
+        if lib is None:
+            lib = compiled_library(source, compiler, DEFAULT_OPTIMIZATION_FLAGS, cache, prefix="fzh_driver")
+        handle = lib.handle
+        handle.fzh_run.restype = ctypes.c_int
+        handle.fzh_run.argtypes = [ctypes.POINTER(Job)]
+        handle.fzh_draws.restype = ctypes.c_int
+        handle.fzh_signals_at.restype = ctypes.c_int
+        handle.fzh_signals_at.argtypes = [ctypes.c_void_p, ctypes.c_longlong, _P, _P, _P, _P, _P]
+        handle.fzh_reference_grid.restype = ctypes.c_int
+        handle.fzh_reference_grid.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
+                                              _P, _P]
+        handle.fzh_grid_metrics.restype = ctypes.c_int
+        handle.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_P] * 7
+        _DRIVERS[key] = handle
+        return handle
+
+
+def compile_model(source: str, compiler: str, cache=None, flags=MODEL_FLAGS):
+    """A model library compiled from ``source`` (or taken from the cache); ``(CompiledLibrary, descriptor)``."""
+    lib = compiled_library(source.encode(), compiler, tuple(flags), cache, prefix="fzh_model")
+    return lib, _descriptor(lib.handle)
+
+
+def load_model(path) -> tuple:
+    """A model library of the cache by its path (checked as :func:`~fuzzyhinf.engine.libcache.load_library`)."""
+    handle = load_library(path)
+    return handle, _descriptor(handle)
+
+
+def _descriptor(handle) -> int:
+    """The address of the library's ``fzh_model``."""
+    fn = handle.fzh_model_descriptor
+    fn.restype = ctypes.c_void_p
+    fn.argtypes = []
+    return fn()
+
+
+def sizes(descriptor: int) -> ModelDescriptor:
+    """The size fields of a model descriptor (a copy)."""
+    return ModelDescriptor.from_address(descriptor)

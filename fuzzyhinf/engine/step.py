@@ -1,0 +1,178 @@
+"""One integration step, described once.
+
+Everything the engine computes in a step is written here, once, as Python
+over an abstract backend ``ops``:
+
+* :func:`rk4_step` — the classical fourth-order Runge–Kutta step, the one
+  RK4 of the package (the closed loop, the exported controller's substeps and
+  the exported plant use it);
+* :func:`closed_loop_step` — one step of a closed loop (spec §6, §8, §14): the
+  sample of a sampled-data controller at ``k % sample_steps == 0``, the stage
+  inputs ``p = (ν, arrival, held, delayed actuator values)``, the four RK4
+  stages of the closed loop's stage Function (the signals of the grid point
+  from the first), the held measurement after the step, the step projection
+  of spec §6, and the delay ring of case J (this step's actuator values in,
+  those of ``delay`` steps ago out).
+
+The backends interpret the same description:
+:class:`fuzzyhinf.engine.vm.MXOps` builds a CasADi MX Function (CasADi's
+virtual machine, the exported controller), :mod:`fuzzyhinf.engine.cstep`
+prints C over one run (``double``) or over SIMD lanes of runs.  Arithmetic is
+written with Python operators, so it is the backend's own (MX arithmetic, or
+C expressions in the same order); ``ops`` supplies what is not arithmetic:
+calls of the closed loop's SX Functions, ``fmin``, vectors, the sample and
+the delay ring.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["rk4_step", "closed_loop_step", "grid_point", "StepModel", "StepOutput"]
+
+
+def rk4_step(stage, t, x, h, fmin=None):
+    """One classical RK4 step ``x(t) -> x(t + h)`` of ``x' = f(t, x)``.
+
+    ``stage(j, t_j, x_j)`` returns ``(k_j, g_j)``: the derivative at stage j
+    (0..3) and a guard value (None when there is none); the guard of the step
+    is the smallest stage guard (``fmin`` of the backend).  The arithmetic, in
+    this order, is what every backend computes (no fused multiply-add):
+    ``x + (h/2) k1``, ``k1 + 2 k2``, ``x + (h/2) k2``, ``acc + 2 k3``,
+    ``x + h k3``, ``x + (h/6)(acc + k4)``.
+
+    Returns
+    -------
+    x_next, guard
+        The state after the step, and the smallest guard (None without guards).
+    """
+    h2, h6 = h / 2, h / 6
+    k1, g1 = stage(0, t, x)
+    k2, g2 = stage(1, t + h2, x + h2 * k1)
+    acc = k1 + 2. * k2
+    k3, g3 = stage(2, t + h2, x + h2 * k2)
+    acc = acc + 2. * k3
+    k4, g4 = stage(3, t + h, x + h * k3)
+    x_next = x + h6 * (acc + k4)
+    if g1 is None:
+        return x_next, None
+    return x_next, fmin(fmin(g1, g2), fmin(g3, g4))
+
+
+@dataclass(frozen=True)
+class StepModel:
+    """What :func:`closed_loop_step` needs of a closed loop (its Functions and sizes).
+
+    Attributes
+    ----------
+    state_size, parameter_size : int
+    signal_names : tuple of str
+        The stage's signals (its third output), in order.
+    stage : casadi.Function
+        ``(t, s, p, q) -> (ds, guard, signals[, actuator])``, SX.
+    held : casadi.Function
+        ``(s, p) -> held'``: the held measurement after a step starting at s.
+    project : casadi.Function or None
+        ``(s, q) -> s'``, the step projection of spec §6.
+    sample : casadi.Function or None
+        ``(t, s, p, q) -> (s', held')``, the sample of a sampled-data controller (spec §14).
+    sample_steps : int
+        RK4 steps per sample period (0: continuous).
+    reference : casadi.Function or None
+        ``(t, q) -> (y_d, ..., y_d^(n))``.
+    delay_max : int
+        Case J: the ring keeps the actuator values of the last ``delay_max``
+        steps (0: no delay).
+    delay_entry : int
+        Case J: the entry of q that holds the delay in steps (1 ≤ delay ≤ delay_max).
+    actuator_size : int
+        Actuator values per stage (m + 1) with a delay, else 0.
+    delay_initial : casadi.Function or None
+        ``(s, q) -> actuator values`` the plant sees before t = τ (u(0) held).
+    """
+
+    state_size: int
+    parameter_size: int
+    signal_names: tuple
+    stage: object
+    held: object
+    project: object = None
+    sample: object = None
+    sample_steps: int = 0
+    reference: object = None
+    delay_max: int = 0
+    delay_entry: int = -1
+    actuator_size: int = 0
+    delay_initial: object = None
+
+    @property
+    def input_size(self) -> int:
+        """Length of the stage input p: 3, or 3 + actuator_size with a delay."""
+        return 3 + (self.actuator_size if self.delay_max else 0)
+
+    @property
+    def ring_size(self) -> int:
+        """Values the delay ring keeps: 4 stages × actuator_size × delay_max."""
+        return 4 * self.actuator_size * self.delay_max
+
+
+@dataclass
+class StepOutput:
+    """What one step computes (backend values).
+
+    ``s``/``held``: the state and held measurement the step started from
+    (after the sample); ``s_next``/``held_next`` after the step; ``guard`` the
+    smallest stage guard; ``signals`` the grid point's signals (first stage).
+    """
+
+    s: object
+    held: object
+    s_next: object
+    held_next: object
+    guard: object
+    signals: object
+
+
+def closed_loop_step(ops, model: StepModel, t, h, k, s, held, nu, arrival, q) -> StepOutput:
+    """One step of the closed loop from grid point k (see the module docstring).
+
+    Parameters
+    ----------
+    ops : backend
+        :class:`fuzzyhinf.engine.vm.MXOps` or :class:`fuzzyhinf.engine.cstep.COps`.
+    model : StepModel
+    t, h, k : backend values
+        Start time t_k = t0 + k·dt (s), the step dt (s), and k (for the sample and the ring).
+    s, held, nu, arrival, q : backend values
+        State, held measurement, noise and arrival flag of the step, parameter column.
+    """
+    if model.sample is not None:  # spec §14: read y_m and y_d, compute v_k, hold them over the period
+        s, held = ops.sample(model, k, t, s, ops.vector([nu, arrival, held, *ops.delayed(0)]), q)
+    p = [ops.vector([nu, arrival, held, *ops.delayed(j)]) for j in range(4)]
+    signals, actuators = [], []
+
+    def stage(j, t_j, s_j):
+        outs = ops.call(model.stage, [t_j, s_j, p[j], q], optional=() if j == 0 else (2,))
+        if j == 0:
+            signals.append(outs[2])
+        if model.delay_max:
+            actuators.append(outs[3])
+        return outs[0], outs[1]
+
+    s_raw, guard = rk4_step(stage, t, s, h, ops.fmin)
+    held_next = ops.call(model.held, [s, p[0]])[0]
+    s_next = ops.call(model.project, [s_raw, q])[0] if model.project is not None else s_raw
+    if model.delay_max:
+        ops.record(actuators)
+    return StepOutput(s, held, s_next, held_next, guard, signals[0])
+
+
+def grid_point(ops, model: StepModel, t, k, s, held, nu, arrival, q):
+    """Grid point k without a step (the last one, t_N): its sample when due and its signals.
+
+    Returns ``(s, held, signals)``: the state and held measurement after the
+    sample, and the signals of the first stage of a step that would start there.
+    """
+    if model.sample is not None:
+        s, held = ops.sample(model, k, t, s, ops.vector([nu, arrival, held, *ops.delayed(0)]), q)
+    p = ops.vector([nu, arrival, held, *ops.delayed(0)])
+    return s, held, ops.call(model.stage, [t, s, p, q], optional=())[2]
