@@ -11,16 +11,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import linear, spr
 
-# python-control loads when check_design builds the systems (annotations below are text only).
 from .design import Design, DesignError, to_json_number
 
-__all__ = ["DesignCheck", "check_design", "hurwitz_exact"]
+if TYPE_CHECKING:  # annotations only; loaded on first use
+    import control
+
+__all__ = ["DesignCheck", "check_design", "Verdict", "verdict", "hurwitz_exact"]
 
 
 def hurwitz_exact(coefficients) -> bool:
@@ -117,16 +119,7 @@ class DesignCheck:
 
     def failures(self) -> list[str]:
         """Human-readable list of the checks that failed (empty when :attr:`passed`)."""
-        out = []
-        if not self.A1_hurwitz:
-            out.append("A1 = A0 - B K^T is not Hurwitz")
-        if not self.A2_hurwitz:
-            out.append("A2 = A0 - K0 C^T is not Hurwitz")
-        if not self.spr:
-            out.append("H(s)L(s) is not SPR: " + "; ".join(self.proof.reasons))
-        if not self.error_loop_stable:
-            out.append(f"the linearised {self.error_loop_form}-form error loop is unstable")
-        return out
+        return _failures(self.A1_hurwitz, self.A2_hurwitz, self.proof, self.error_loop_stable, self.error_loop_form)
 
     def to_dict(self) -> dict:
         """JSON-ready summary (keys of ``fuzzyhinf check-spr --json``)."""
@@ -205,23 +198,75 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     if convention is not None and convention != design.observer_convention:
         design = design.with_changes({"controller": {"observer_convention": convention}})
     K, K0 = design.K, design.observer_gain
-
-    A1 = linear.state_feedback_matrix(K)
-    A2 = linear.observer_matrix(K0)
-    A1_hurwitz = hurwitz_exact(_charpoly_feedback(K))
-    A2_hurwitz = hurwitz_exact(K0)
+    v = verdict(design)
     paper_eigs = paper_ok = None
     if design.observer_convention == "paper":
-        Ap = linear.paper_observer_matrix(K, design.K0_written)
-        paper_eigs = np.linalg.eigvals(Ap)
-        paper_ok = A2_hurwitz  # same characteristic polynomial by construction (spec §5)
-
-    proof = spr.spr_proof(K0, design.alpha)
+        paper_eigs = np.linalg.eigvals(linear.paper_observer_matrix(K, design.K0_written))
+        paper_ok = v.A2_hurwitz  # same characteristic polynomial by construction (spec §5)
     sweep = spr.spr_frequency_sweep(K0, design.alpha)
-    cert = spr.kyp_certificate_for(K0, design.alpha) if (kyp and proof.spr) else None
+    cert = spr.kyp_certificate_for(K0, design.alpha) if (kyp and v.proof.spr) else None
+    return DesignCheck(
+        design=design, convention=design.observer_convention, K0_written=design.K0_written,
+        K0_realizable=tuple(K0), A1=linear.closed_loop_system(K), A2=linear.observer_error_system(K0),
+        A1_eigenvalues=np.linalg.eigvals(linear.state_feedback_matrix(K)),
+        A2_eigenvalues=np.linalg.eigvals(linear.observer_matrix(K0)), A1_hurwitz=v.A1_hurwitz,
+        A2_hurwitz=v.A2_hurwitz, paper_A2_eigenvalues=paper_eigs, paper_A2_hurwitz=paper_ok,
+        HL=spr.filtered_transfer_function(K0, design.alpha), proof=v.proof, sweep=sweep, kyp=cert, P0=v.P0,
+        error_loop_form=design.observer_form, error_loop_eigenvalues=v.error_loop_eigenvalues,
+        error_loop_stable=v.error_loop_stable,
+    )
 
+
+@dataclass(frozen=True)
+class Verdict:
+    """The pass/fail part of spec §7 (what :func:`check_design` decides :attr:`DesignCheck.passed` by).
+
+    Attributes
+    ----------
+    A1_hurwitz, A2_hurwitz : bool
+        Exact Routh–Hurwitz on the rational characteristic polynomials.
+    proof : spr.SPRProof
+        The exact SPR proof of ``H(s)L(s)``.
+    P0 : ndarray or None
+        ``A1ᵀP0 + P0A1 = −Q0`` (None when A1 is not Hurwitz).
+    error_loop_eigenvalues : dict of str to ndarray
+        The linearised error loop's eigenvalues for both observer forms (empty without P0).
+    error_loop_form : str
+        The design's observer form.
+    error_loop_stable : bool
+        For the design's own form.
+    """
+
+    A1_hurwitz: bool
+    A2_hurwitz: bool
+    proof: Any
+    P0: np.ndarray | None
+    error_loop_eigenvalues: dict
+    error_loop_form: str
+    error_loop_stable: bool
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.proof.spr and self.A1_hurwitz and self.A2_hurwitz and self.error_loop_stable)
+
+    def failures(self) -> list[str]:
+        """The checks that failed, in the order of spec §7 (empty when :attr:`passed`)."""
+        return _failures(self.A1_hurwitz, self.A2_hurwitz, self.proof, self.error_loop_stable, self.error_loop_form)
+
+
+def verdict(design: Design) -> Verdict:
+    """Spec §7's hard checks of a design: A1, A2 Hurwitz, H(s)L(s) SPR (exact), error loop stable.
+
+    The one definition of the verdict: :func:`check_design` reports it with
+    the numerical cross-checks, and the tuner screens its candidates with it.
+    For the competitor (``kind = "oiaftsfc"``), which has neither u_h nor u_s,
+    the loop is §7's with ``1/λ = 0`` and ``P0K0 = 0`` (spec §11).
+    """
+    K, K0 = design.K, design.observer_gain
+    A1, A2 = linear.state_feedback_matrix(K), linear.observer_matrix(K0)
+    A1_hurwitz = hurwitz_exact(_charpoly_feedback(K))
+    proof = spr.spr_proof(K0, design.alpha)
     P0 = linear.compensation_matrix(A1, design.Q0) if A1_hurwitz else None
-    # the competitor's law (spec §11) has neither u_h (1/λ → 0) nor u_s
     competitor = design.kind == "oiaftsfc"
     lam = math.inf if competitor else float(design.lam)
     loops = {}
@@ -231,15 +276,20 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
                                          compensation=design.compensation and not competitor)
             loops[form] = np.linalg.eigvals(M)
     stable = bool(P0 is not None and np.all(loops[design.observer_form].real < 0))
+    return Verdict(A1_hurwitz, hurwitz_exact(K0), proof, P0, loops, design.observer_form, stable)
 
-    return DesignCheck(
-        design=design, convention=design.observer_convention, K0_written=design.K0_written,
-        K0_realizable=tuple(K0), A1=linear.closed_loop_system(K), A2=linear.observer_error_system(K0),
-        A1_eigenvalues=np.linalg.eigvals(A1), A2_eigenvalues=np.linalg.eigvals(A2),
-        A1_hurwitz=A1_hurwitz, A2_hurwitz=A2_hurwitz, paper_A2_eigenvalues=paper_eigs, paper_A2_hurwitz=paper_ok,
-        HL=spr.filtered_transfer_function(K0, design.alpha), proof=proof, sweep=sweep, kyp=cert, P0=P0,
-        error_loop_form=design.observer_form, error_loop_eigenvalues=loops, error_loop_stable=stable,
-    )
+
+def _failures(A1_hurwitz, A2_hurwitz, proof, stable, form) -> list[str]:
+    out = []
+    if not A1_hurwitz:
+        out.append("A1 = A0 - B K^T is not Hurwitz")
+    if not A2_hurwitz:
+        out.append("A2 = A0 - K0 C^T is not Hurwitz")
+    if not proof.spr:
+        out.append("H(s)L(s) is not SPR: " + "; ".join(proof.reasons))
+    if not stable:
+        out.append(f"the linearised {form}-form error loop is unstable")
+    return out
 
 
 def _charpoly_feedback(K) -> tuple:

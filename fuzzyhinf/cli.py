@@ -25,6 +25,7 @@ from pathlib import Path
 
 from . import __version__, commands
 from .design import DesignError
+from .errors import OptionError
 from .files import OutputError
 from .engine.libcache import cache_limit
 
@@ -67,7 +68,7 @@ def load_plugin(spec: str):
         if spec.endswith(".py") or os.sep in spec or "/" in spec:
             path = Path(spec)
             if not path.is_file():
-                raise DesignError("--plugin", spec, "an existing .py file or an importable module name")
+                raise OptionError("--plugin", spec, "an existing .py file or an importable module name")
             name = "fuzzyhinf_plugin_" + path.stem
             module_spec = importlib.util.spec_from_file_location(name, path)
             module = importlib.util.module_from_spec(module_spec)
@@ -75,10 +76,10 @@ def load_plugin(spec: str):
             module_spec.loader.exec_module(module)
             return module
         return importlib.import_module(spec)
-    except DesignError:
+    except (DesignError, OptionError):
         raise
     except Exception as exc:  # the plugin's own error, reported with its type
-        raise DesignError("--plugin", spec, f"a module that imports cleanly "
+        raise OptionError("--plugin", spec, f"a module that imports cleanly "
                           f"(import failed: {type(exc).__name__}: {exc})") from exc
 
 
@@ -91,7 +92,7 @@ def _say(command, text: str) -> None:
 def _exit_code(exc: BaseException, command) -> int:
     """The exit code and the one-line message for an exception that reached :func:`main`.
 
-    Bad input of every kind (DesignError, OutputError, other ValueErrors from
+    Bad input of every kind (DesignError, OptionError, OutputError, other ValueErrors from
     option values, OSError on inputs and outputs, MemoryError of a too large
     run) is exit 2 with the message; an unexpected exception (a bug, or bad
     input the checks missed) is also exit 2, with its type, the hint
@@ -101,7 +102,7 @@ def _exit_code(exc: BaseException, command) -> int:
     if isinstance(exc, KeyboardInterrupt):
         print(f"fuzzyhinf{' ' + command if command else ''}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    if isinstance(exc, (DesignError, OutputError)):
+    if isinstance(exc, (DesignError, OptionError, OutputError)):
         _say(command, exc)
     elif isinstance(exc, MemoryError):
         _say(command, "out of memory (a shorter --T, a larger --dt or fewer fuzzy sets need less)")
@@ -159,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     except BaseException as exc:  # noqa: B036 -- every exception ends in an exit code
         if isinstance(exc, SystemExit):
             return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
-        if os.environ.get("FUZZYHINF_DEBUG") and not isinstance(exc, (DesignError, OutputError,
+        if os.environ.get("FUZZYHINF_DEBUG") and not isinstance(exc, (DesignError, OptionError, OutputError,
                                                                        KeyboardInterrupt)):
             raise
         return _exit_code(exc, command)

@@ -57,13 +57,14 @@ import math
 import re
 
 import casadi as ca
-import control
 import numpy as np
 
 from . import fuzzy
 from .design import Design, DesignError
-from .linear import (compensation_matrix, filter_vector, input_vector, shift_matrix,
+from .linear import (compensation_matrix, input_vector, shift_matrix,
                      state_feedback_matrix)
+from .layout import state_blocks
+from .memo import LRU
 from .plants import Plant, accepts_symbols, get_plant, plant_defaults, plant_values, symbolic_plant
 from .scenarios import Scenario, build_scenario
 
@@ -268,24 +269,14 @@ def state_layout(design: Design, scenario: Scenario | None = None) -> tuple[dict
     size : int
         Length of the state column.
     """
-    n, m = design.n, design.m
-    size_f, size_g = design.regressor_size, design.theta_g_size
-    sizes = [("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
-             ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if _own_g_bank(design) else 0),
-             ("sampled", n + 3 if design.sample_steps else 0)]
-    if scenario is not None and scenario.backlash is not None:
-        sizes.append(("w", 1))  # last, so that no other block moves (spec §8 I)
+    sizes = state_blocks(design.n, design.m, design.regressor_size, design.theta_g_size, design.own_g_bank,
+                         bool(design.sample_steps), scenario is not None and scenario.backlash is not None)
     slices, names, start = {}, [], 0
     for key, size in sizes:
         slices[key] = slice(start, start + size)
         names += [f"{key}[{i}]" for i in range(size)]
         start += size
     return slices, names, start
-
-
-def _own_g_bank(design: Design) -> bool:
-    """Whether θ_g has a filter bank of its own (own partition, or the v2 regressor L⁻¹(ξ_g v))."""
-    return design.g_inputs is not None or design.g_regressor == "filtered_product"
 
 
 #: The controller's scalar entries of ``q`` after ``K``, ``K0`` and ``P0K0`` (spec §4–§6).
@@ -723,7 +714,7 @@ def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd:
     v = law["v"] if v_held is None else v_held
     dxh = observer_rhs(observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
     xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, par["alpha"], n - 1)
-    if _own_g_bank(design):  # with g_regressor "filtered_product" this bank filters ξ_g·v
+    if design.own_g_bank:  # with g_regressor "filtered_product" this bank filters ξ_g·v
         product = design.g_regressor == "filtered_product"
         phi_g, dzg = filter_bank_rhs(block["zg"], xi_g * v if product else xi_g, par["alpha"], n - 1)
     else:
@@ -1019,26 +1010,16 @@ class ClosedLoop:
         q = self.parameter_values() if parameters is None else np.asarray(parameters, float).reshape(-1, 1)
         return np.array(self._mapped_reference(t.shape[1])(t, q))
 
-    #: Grid lengths whose mapped reference Function a closed loop keeps (:meth:`_mapped_reference`).
-    _REFERENCE_MAPS_KEPT = 8
-
     def _mapped_reference(self, count: int):
-        """``reference_parametric`` mapped over ``count`` points, kept for the last few counts.
+        """``reference_parametric`` mapped over ``count`` points, kept for the last 8 counts.
 
-        Building the map costs about 10 ms, more than evaluating it over
-        10 000 points; a simulation of case D needs it at every call (the noise
-        power is a mean over the reference), so it is built once per length.
+        Building the map costs about 10 ms, more than evaluating it over 10 000
+        points: it is built once per length.
         """
         if count <= 1:
             return self.reference_parametric
-        maps = self.__dict__.setdefault("_reference_maps", {})
-        fun = maps.get(count)
-        if fun is None:
-            fun = self.reference_parametric.map(count)
-            maps[count] = fun
-            for old in list(maps)[:-self._REFERENCE_MAPS_KEPT]:
-                maps.pop(old, None)
-        return fun
+        maps = self.__dict__.setdefault("_reference_maps", LRU(8))
+        return maps.get(count, lambda: self.reference_parametric.map(count))
 
     # ------------------------------------------------------------------
     def initial_state(self, design: Design | None = None) -> np.ndarray:

@@ -17,7 +17,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
-from .design import Design, DesignError
+from .design import Design
+from .errors import OptionError
 from .progress import ProgressBar
 from .scenarios import PAPER_CASES
 
@@ -193,7 +194,7 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
     from .simulation import SimulationDiverged, simulate
 
     if ablation and design.kind != "ohinf":
-        raise DesignError("--ablation", design.kind, "a design of the proposed controller (controller.kind 'ohinf'); "
+        raise OptionError("--ablation", design.kind, "a design of the proposed controller (controller.kind 'ohinf'); "
                           "the ablation takes terms away from its law")
     cases = tuple(cases)
     rival = competitor_of(design) if rival is None else rival

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .design import Design, DesignError
+from .engine.step import rk4_step
 
 #: Blocks of the controller state, in order.
 CONTROLLER_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
@@ -51,24 +52,6 @@ def substep_count(design: Design, sample_time: float, substeps: int | None = Non
                           f"an integer multiple of dt = {design.dt:g} s (nearest: {lower * design.dt:g} s "
                           f"or {upper * design.dt:g} s), or give substeps")
     return q
-
-
-def rk4_step(f, t, x, h: float):
-    """One classical RK4 step ``x(t) -> x(t + h)`` of ``x' = f(t, x)``, SX or MX.
-
-    The arithmetic of the compiled driver (``rk4_driver.c``, ``fzh_step``):
-    stage states ``x + (h/2) k``, ``acc = k1 + 2 k2``, ``acc + 2 k3``, then
-    ``x + (h/6)(acc + k4)``, so that a step built here and the simulator's
-    agree to the last bit.  ``t`` may be a number when ``f`` ignores it.
-    """
-    h2, h6 = h / 2, h / 6
-    k1 = f(t, x)
-    k2 = f(t + h2, x + h2 * k1)
-    acc = k1 + 2. * k2
-    k3 = f(t + h2, x + h2 * k2)
-    acc = acc + 2. * k3
-    k4 = f(t + h, x + h * k3)
-    return x + h6 * (acc + k4)
 
 
 class ControllerPart:
@@ -191,8 +174,9 @@ class ControllerPart:
     def _rk4_substep(self, ca):
         """One RK4 step of ``h = T_s / substeps`` with held inputs, then the step projection.
 
-        The arithmetic is the compiled driver's (``rk4_driver.c``, ``fzh_step``):
-        ``k1 + 2 k2``, ``+ 2 k3``, ``x + h/6 (acc + k4)``.  With ``adapt = 0``
+        The RK4 of the engine (:func:`fuzzyhinf.engine.step.rk4_step`, the one
+        RK4 of the package), so a period here and the simulator's agree to the
+        last bit.  With ``adapt = 0``
         the θ derivatives are 0 and the projection is skipped (θ frozen).  An
         MX Function calling the SX right-hand side four times (generated C
         holds the right-hand side once).
@@ -200,7 +184,7 @@ class ControllerPart:
         xc, y, r, v = ca.MX.sym("xc", self.state_size), ca.MX.sym("y"), ca.MX.sym("r", self.n + 1), ca.MX.sym("v")
         q, adapt = ca.MX.sym("q", len(self.parameter_names)), ca.MX.sym("adapt")
         h = self.sample_time / self.substeps
-        nxt = rk4_step(lambda _, z: self._rhs_adapt(z, y, r, v, q, adapt), 0.0, xc, h)
+        nxt, _ = rk4_step(lambda j, _, z: (self._rhs_adapt(z, y, r, v, q, adapt), None), 0.0, xc, h)
         if self.project is not None:
             nxt = self._select(nxt, q, adapt)
         return ca.Function("controller_substep_adapt", [xc, y, r, v, q, adapt], [nxt],

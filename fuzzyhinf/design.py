@@ -28,6 +28,7 @@ import numpy as np
 from .errors import DesignError, short_repr
 from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices, rule_count
+from .layout import state_count
 
 # jsonschema, sympy (exact numbers, via fuzzyhinf.spr) and fuzzyhinf.linear load on first use,
 # so that ``import fuzzyhinf`` stays light (issue 12, item 4).
@@ -46,6 +47,8 @@ __all__ = [
 ]
 
 FORMAT = "fuzzyhinf.design/1"
+#: ``adaptation.g_regressor`` when the file does not say (spec v2 §6: the filtered product L⁻¹(s)(ξ_g v)).
+G_REGRESSOR_DEFAULT = "filtered_product"
 
 
 _show = short_repr  # the value as an error message shows it (placement, repair use it too)
@@ -422,19 +425,17 @@ class Design:
         return self.rules_g * self._entries_per_rule
 
     @property
-    def state_count(self) -> int:
-        """Length of the closed loop's state column (the layout of ``fuzzyhinf.closedloop.ClosedLoop``).
+    def own_g_bank(self) -> bool:
+        """Whether θ_g's regressor has a filter bank of its own: a separate ``fuzzy.g_inputs``, or
+        ``g_regressor = "filtered_product"`` (its regressor ``L⁻¹(s)(ξ_g v)``, spec §6)."""
+        return self.g_inputs is not None or self.g_regressor == "filtered_product"
 
-        ``x`` (n), ``x̂`` (n), ``ū`` (m), ``θ_f``, ``θ_g``, and the ``n − 1``
-        states of ``1/L(s)`` per component of ``ξ_f``, plus per component of
-        the ĝ regressor when it has its own filter bank (a separate
-        ``fuzzy.g_inputs`` or ``g_regressor = "filtered_product"``, spec §6),
-        plus n + 3 held values with ``simulation.sampling`` (spec §14).
-        """
-        own_g_bank = self.g_inputs is not None or self.g_regressor == "filtered_product"
-        filters = (self.n - 1) * (self.regressor_size + (self.theta_g_size if own_g_bank else 0))
-        held = self.n + 3 if self.sample_steps else 0  # a sampled-data controller's held values (spec §14)
-        return 2 * self.n + self.m + self.regressor_size + self.theta_g_size + filters + held
+    @property
+    def state_count(self) -> int:
+        """Length of the closed loop's state column (:func:`fuzzyhinf.layout.state_blocks`), without
+        case I's play operator state (one more)."""
+        return state_count(self.n, self.m, self.regressor_size, self.theta_g_size, self.own_g_bank,
+                           bool(self.sample_steps), backlash=False)
 
     def _constant_entries(self, size: int) -> np.ndarray:
         """Indices of the constant-term entries of a θ of length ``size`` (every entry for the
@@ -605,21 +606,15 @@ def _partitions(doc: dict, kind: str) -> tuple:
     return tuple(out)
 
 
-def _state_count(n: int, m: int, entries_per_rule: int, rules_f: int, rules_g: int,
-                 own_g_bank: bool) -> int:
-    """Closed-loop state count (see :attr:`Design.state_count`), exact for any rule counts."""
-    size_f, size_g = rules_f * entries_per_rule, rules_g * entries_per_rule
-    return 2 * n + m + size_f + size_g + (n - 1) * (size_f + (size_g if own_g_bank else 0))
-
-
 def _check_rule_count(doc: dict, kind: str, fuzzy_inputs: tuple, g_inputs: tuple | None) -> None:
     """Refuse a partition of more than :data:`MAX_RULES` rules, before anything is allocated."""
     n, m = int(doc["n"]), int(doc["m"])
     rules_f = rule_count(fuzzy_inputs)
     rules_g = rule_count(g_inputs) if g_inputs is not None else rules_f
-    product = doc["adaptation"].get("g_regressor", "filtered_product") == "filtered_product"
-    states = _state_count(n, m, (n + m + 1) if kind == "oiaftsfc" else 1, rules_f, rules_g,
-                          g_inputs is not None or product)
+    per_rule = (n + m + 1) if kind == "oiaftsfc" else 1
+    own_bank = g_inputs is not None or doc["adaptation"].get("g_regressor", G_REGRESSOR_DEFAULT) == "filtered_product"
+    sampled = "sampling" in doc.get("simulation", {})
+    states = state_count(n, m, rules_f * per_rule, rules_g * per_rule, own_bank, sampled, backlash=True)
     if max(rules_f, rules_g) <= MAX_RULES and states <= MAX_STATES:
         return
     key = "g_inputs" if g_inputs is not None and rules_g >= rules_f else "inputs"
@@ -680,7 +675,7 @@ def _adaptation_fields(ad: dict, size_f: int, size_g: int) -> dict:
         theta_g0=_theta0(ad["theta_g0"], size_g, "adaptation.theta_g0"),
         M_f=_positive_float(ad["M_f"], "adaptation.M_f"), M_g=_positive_float(ad["M_g"], "adaptation.M_g"),
         epsilon=_positive_float(ad["epsilon"], "adaptation.epsilon"),
-        g_regressor=ad.get("g_regressor", "filtered_product"),
+        g_regressor=ad.get("g_regressor", G_REGRESSOR_DEFAULT),
         step_projection=bool(ad.get("step_projection", True)),
     )
 
@@ -822,8 +817,7 @@ def parse_design(document: Mapping, source: str | None = None, *, _valid_section
         **_adaptation_fields(doc["adaptation"], size_f, size_g), **sim,
         cases=_checked_cases(doc), document=doc, source=source,
     )
-    _check_epsilon_inside_ball(design, doc["adaptation"])
-    _check_initial_parameters(design, doc["adaptation"])
+    _check_projection_sets(design, doc["adaptation"])
     return design
 
 
@@ -877,47 +871,64 @@ def _plant_model(doc: dict, kind: str, fuzzy_inputs: tuple, g_inputs: tuple | No
     return _EXPRESSION_PLANTS[memo]
 
 
-def _check_epsilon_inside_ball(design: Design, ad: Mapping) -> None:
-    """The set ``{θ_g : θ_g,i ≥ ε on the ε components, |θ_g| ≤ M_g}`` must have an interior (spec §6).
+def projection_set_violation(epsilon, M_f, M_g, theta_f0, theta_g0, eps_indices) -> tuple | None:
+    """The first rule of the projection sets of spec §6 that the values break, or None.
 
-    With ``b`` holding ε on the components the ε rule applies to
-    (:meth:`Design.epsilon_indices`) and 0 elsewhere, the step projection
-    needs ``|b| = ε·sqrt(count) < M_g``; compared exactly, as
-    ``ε² · count < M_g²`` on the numbers as written.
+    The one definition of the rules (the design loader checks a design with
+    it, an ensemble every row of its runs table):
+
+    1. ``|θ_f(0)| ≤ M_f`` and 2. ``|θ_g(0)| ≤ M_g`` — the projection keeps the
+       parameters in their balls only when they start there;
+    3. ``θ_g,i(0) ≥ ε`` on the components the ε rule applies to — ĝ(0) above
+       the lower bound;
+    4. ``|b| = ε·sqrt(count) < M_g``, ``b`` holding ε on those ``count``
+       components — the set has an interior and the step projection is
+       defined; compared exactly, as ``ε²·count < M_g²`` on the numbers as
+       given (a float is the rational it holds).
+
+    Parameters
+    ----------
+    epsilon, M_f, M_g : number (float, Fraction or sympy Rational)
+    theta_f0, theta_g0 : ndarray
+        θ_f(0) and θ_g(0).
+    eps_indices : ndarray of int
+        The components of θ_g the ε rule applies to (:meth:`Design.epsilon_indices`).
+
+    Returns
+    -------
+    (field, expected) or None
+        The design field at fault (``"adaptation.theta_f0"``,
+        ``"adaptation.theta_g0"``, ``"adaptation.epsilon"``) and what it should be.
     """
-    count = int(design.epsilon_indices().size)
-    eps, M_g = _exact(ad["epsilon"], "adaptation.epsilon"), _exact(ad["M_g"], "adaptation.M_g")
-    if eps * eps * count < M_g * M_g:
-        return
-    raise DesignError("adaptation.epsilon", ad["epsilon"],
-                      f"ε·sqrt({count}) < adaptation.M_g = {design.M_g:g}: the vector b holding ε on the "
-                      f"{count} components of θ_g the ε rule applies to has |b| = "
-                      f"{design.epsilon * math.sqrt(count):.6g}, which must lie strictly inside the M_g ball "
-                      "(spec §6); lower epsilon or raise M_g")
+    nf, ng = float(np.linalg.norm(theta_f0)), float(np.linalg.norm(theta_g0))
+    if nf > float(M_f):
+        return ("adaptation.theta_f0", f"θ_f(0) inside the projection ball |θ_f| ≤ M_f = {float(M_f):g} "
+                f"(|θ_f(0)| = {nf:.6g} over {np.size(theta_f0)} components); lower theta_f0 or raise M_f")
+    if ng > float(M_g):
+        return ("adaptation.theta_g0", f"θ_g(0) inside the projection ball |θ_g| ≤ M_g = {float(M_g):g} "
+                f"(|θ_g(0)| = {ng:.6g} over {np.size(theta_g0)} components); lower theta_g0 or raise M_g")
+    low = np.asarray(theta_g0)[np.asarray(eps_indices, int)]
+    if low.size and low.min() < float(epsilon):
+        return ("adaptation.theta_g0", f"every θ_g,i(0) ≥ ε = {float(epsilon):g} (smallest is {low.min():g}): "
+                "ĝ(0) must start positive, above the projection's lower bound")
+    count = int(np.size(eps_indices))
+    e, m = Fraction(epsilon), Fraction(M_g)
+    if not e * e * count < m * m:
+        return ("adaptation.epsilon", f"ε·sqrt({count}) < adaptation.M_g = {float(M_g):g}: the vector b holding ε "
+                f"on the {count} components of θ_g the ε rule applies to has |b| = "
+                f"{float(epsilon) * math.sqrt(count):.6g}, which must lie strictly inside the M_g ball (spec §6); "
+                "lower epsilon or raise M_g")
+    return None
 
 
-def _check_initial_parameters(design: Design, ad: Mapping) -> None:
-    """θ_f(0) and θ_g(0) must start inside the projection sets of spec §6.
-
-    The projection keeps the parameters in ``|θ_f| ≤ M_f``, ``|θ_g| ≤ M_g``,
-    ``θ_g,i ≥ ε`` only when they start there (Wang's projection argument);
-    a start outside is refused rather than silently pulled in.
-    """
-    thf, thg = design.initial_theta_f(), design.initial_theta_g()
-    nf, ng = float(np.linalg.norm(thf)), float(np.linalg.norm(thg))
-    if nf > design.M_f:
-        raise DesignError("adaptation.theta_f0", ad["theta_f0"],
-                          f"θ_f(0) inside the projection ball |θ_f| ≤ M_f = {design.M_f:g} "
-                          f"(|θ_f(0)| = {nf:.6g} over {thf.size} components); lower theta_f0 or raise M_f")
-    if ng > design.M_g:
-        raise DesignError("adaptation.theta_g0", ad["theta_g0"],
-                          f"θ_g(0) inside the projection ball |θ_g| ≤ M_g = {design.M_g:g} "
-                          f"(|θ_g(0)| = {ng:.6g} over {thg.size} components); lower theta_g0 or raise M_g")
-    low = thg[design.epsilon_indices()]
-    if low.size and low.min() < design.epsilon:
-        raise DesignError("adaptation.theta_g0", ad["theta_g0"],
-                          f"every θ_g,i(0) ≥ ε = {design.epsilon:g} (smallest is {low.min():g}): "
-                          "ĝ(0) must start positive, above the projection's lower bound")
+def _check_projection_sets(design: Design, ad: Mapping) -> None:
+    """:func:`projection_set_violation` of a design (ε and M_g exactly as written)."""
+    found = projection_set_violation(_exact(ad["epsilon"], "adaptation.epsilon"), design.M_f,
+                                     _exact(ad["M_g"], "adaptation.M_g"), design.initial_theta_f(),
+                                     design.initial_theta_g(), design.epsilon_indices())
+    if found is not None:
+        field, expected = found
+        raise DesignError(field, ad[field.split(".")[1]], expected)
 
 
 def _check_finite(value: Any, path: list) -> None:

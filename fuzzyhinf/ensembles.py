@@ -40,15 +40,14 @@ from __future__ import annotations
 
 import json
 import math
-import threading
 import time
-from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from .design import Design, DesignError, load_design, parse_design
+from .memo import LRU
 from .metrics import GRID_METRICS, GRID_SIGNALS
 from .sampling import apply_run, resolve_path, split_path
 
@@ -166,8 +165,8 @@ class _Context:
     index: dict  # parameter name -> entry of q
 
 
-_CONTEXTS: "OrderedDict[str, _Context]" = OrderedDict()
-_CONTEXT_LOCK = threading.Lock()
+#: Built contexts of design documents, per process (a Dask worker parses and builds a design once).
+_CONTEXTS = LRU(8)
 
 
 def _context(design: Design, case) -> _Context:
@@ -189,17 +188,7 @@ def _context(design: Design, case) -> _Context:
 def _context_of_document(document: Mapping, case) -> _Context:
     """:func:`_context` of a design document, memoised in the process (a worker parses a design once)."""
     key = json.dumps([document, case], sort_keys=True, default=str)
-    with _CONTEXT_LOCK:
-        hit = _CONTEXTS.get(key)
-        if hit is not None:
-            _CONTEXTS.move_to_end(key)
-            return hit
-    ctx = _context(parse_design(document), case)
-    with _CONTEXT_LOCK:
-        _CONTEXTS[key] = ctx
-        while len(_CONTEXTS) > 8:
-            _CONTEXTS.popitem(last=False)
-    return ctx
+    return _CONTEXTS.get(key, lambda: _context(parse_design(document), case))
 
 
 # ---------------------------------------------------------------------------
@@ -331,32 +320,29 @@ def _fast_inputs(ctx: _Context, columns: list, rows, row_ids) -> tuple:
 
 
 def _check_projection_sets(ctx: _Context, columns: list, Q: np.ndarray, row_ids) -> None:
-    """The rules of spec §6 that parse_design checks, on varied M_f, M_g, ε (θ(0) as designed)."""
+    """Every row's M_f, M_g, ε (θ(0) as designed) against the rules of spec §6
+    (:func:`fuzzyhinf.design.projection_set_violation`, the loader's own rules)."""
+    from .design import projection_set_violation
+
     varied = {n: c.path for c in columns if c.kind == "q" for n in c.target if n in ("M_f", "M_g", "epsilon")}
     if not varied:
         return
     sl = ctx.cl.slices
-    theta_f, theta_g = ctx.s0[sl["theta_f"]], ctx.s0[sl["theta_g"]]
-    low_index = ctx.run_design.epsilon_indices()
+    theta_f, theta_g, low = ctx.s0[sl["theta_f"]], ctx.s0[sl["theta_g"]], ctx.run_design.epsilon_indices()
     Mf, Mg, eps = (Q[:, ctx.index[n]] for n in ("M_f", "M_g", "epsilon"))
-    path = lambda *names: next(varied[n] for n in names if n in varied)  # noqa: E731
-    nf, ng = float(np.linalg.norm(theta_f)), float(np.linalg.norm(theta_g))
-    if "M_f" in varied:
-        _refuse_row(varied["M_f"], Mf, Mf < nf, row_ids, f"M_f >= |θ_f(0)| = {nf:.6g}")
-    if "M_g" in varied:
-        _refuse_row(varied["M_g"], Mg, Mg < ng, row_ids, f"M_g >= |θ_g(0)| = {ng:.6g}")
-    if "epsilon" in varied and low_index.size:
-        low = float(theta_g[low_index].min())
-        _refuse_row(varied["epsilon"], eps, eps > low, row_ids, f"epsilon <= min θ_g(0) = {low:g}")
-    count = low_index.size
-    if "epsilon" in varied or "M_g" in varied:
-        _refuse_row(path("epsilon", "M_g"), eps if "epsilon" in varied else Mg, ~(eps * eps * count < Mg * Mg),
-                    row_ids, f"ε·sqrt({count}) < M_g (the ε-vector strictly inside the M_g ball, spec §6)")
+    rule_inputs = {"adaptation.theta_f0": ("M_f",), "adaptation.theta_g0": ("M_g", "epsilon"),
+                   "adaptation.epsilon": ("epsilon", "M_g")}
+    for r in range(Q.shape[0]):
+        found = projection_set_violation(eps[r], Mf[r], Mg[r], theta_f, theta_g, low)
+        if found is not None:
+            field, expected = found
+            column = next((varied[n] for n in rule_inputs[field] if n in varied), field)
+            value = Q[r, ctx.index[column.split(".")[1]]] if column in varied.values() else None
+            raise DesignError(column, value, f"{expected} (run {row_ids[r]} of the runs table)")
 
 
 def _check_plant(ctx: _Context, columns: list, Q: np.ndarray, row_ids) -> None:
-    """The plant's own checks (:func:`fuzzyhinf.plants.plant_values`) on the rows holding each varied
-    parameter's smallest and largest value (every row's other parameters as they are in that row)."""
+    """The plant's own checks (:func:`fuzzyhinf.plants.plant_values`) on every row with a varied plant parameter."""
     from .plants import plant_values
 
     varied = [(c.path, c.target[0]) for c in columns if c.kind == "q" and c.target[0].startswith("plant.")]
@@ -364,11 +350,14 @@ def _check_plant(ctx: _Context, columns: list, Q: np.ndarray, row_ids) -> None:
         return
     keys = [name for name in ctx.cl.parameter_names if name.startswith("plant.")]
     cols = [ctx.index[k] for k in keys]
-    extremes = {int(f(Q[:, ctx.index[name]])) for _, name in varied for f in (np.argmin, np.argmax)}
-    for row in sorted(extremes):
-        params = dict(zip((k[len("plant."):] for k in keys), Q[row, cols]))
+    seen = set()
+    for row in range(Q.shape[0]):
+        values = tuple(Q[row, cols])
+        if values in seen:
+            continue
+        seen.add(values)
         try:
-            plant_values(ctx.design.plant_model, params)
+            plant_values(ctx.design.plant_model, dict(zip((k[len("plant."):] for k in keys), values)))
         except DesignError as exc:
             raise DesignError(exc.field or varied[0][0], exc.value,
                               f"{exc.expected} (run {row_ids[row]} of the runs table)") from None

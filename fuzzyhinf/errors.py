@@ -40,6 +40,9 @@ class DesignError(ValueError):
 class OptionError(ValueError):
     """A command-line option, an option-like argument or an environment variable with a bad value.
 
+    Kept apart from :class:`DesignError` (the content of a design); the
+    command line reports both the same way (exit 2, one line).
+
     Attributes
     ----------
     option : str
@@ -54,9 +57,16 @@ class OptionError(ValueError):
         self.option = option
         self.value = value
         self.expected = expected
-        kind = "environment variable" if option.startswith("$") else "option"
-        super().__init__(f"{kind} {option.lstrip('$') if kind != 'option' else option}: got {short_repr(value)}; "
-                         f"expected {expected}")
+        if option.startswith("$"):
+            text = f"{option[1:]} = {value!r}: expected {expected}"
+        else:
+            text = f"field '{option}': got {short_repr(value)}; expected {expected}"
+        super().__init__(text)
+
+    @property
+    def field(self) -> str:
+        """The option, as :attr:`DesignError.field` names a field (for code that reports either)."""
+        return self.option
 
 
 def short_repr(value: Any) -> str:

@@ -35,9 +35,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:  # annotations only; loaded on first use
+    import casadi as ca
 
 __all__ = [
     "set_centres",

@@ -227,12 +227,13 @@ def _plant_period(design: Design, rhs, sample_time: float, substeps: int | None)
     The input chain ``ū' = (u', ..., u^(m−1), v_k)`` is integrated with the
     plant (from the controller's ``ū(t_k)``), so the plant sees the ū of the
     sampled-data controller inside the period; stage times ``t + h/2``,
-    ``t + h`` for d(t).  RK4 arithmetic of :func:`fuzzyhinf.controller_part.rk4_step`.
+    ``t + h`` for d(t).  The RK4 of :func:`fuzzyhinf.engine.step.rk4_step`.
     """
     import casadi as ca
 
     from .closedloop import input_chain_rhs
-    from .controller_part import rk4_step, substep_count
+    from .controller_part import substep_count
+    from .engine.step import rk4_step
     q = substep_count(design, sample_time, substeps)
     n, m = design.n, design.m
     h = sample_time / q
@@ -243,7 +244,7 @@ def _plant_period(design: Design, rhs, sample_time: float, substeps: int | None)
 
     z = ca.vertcat(x, ub)
     for i in range(q):
-        z = rk4_step(f, t + i * h, z, h)
+        z, _ = rk4_step(lambda j, tt, zz: (f(tt, zz), None), t + i * h, z, h)
     return ca.Function("plant_period", [t, x, ub, v], [z[:n]], ["t", "x", "ubar", "v"], ["x_next"])
 
 

@@ -13,72 +13,52 @@ from __future__ import annotations
 import io
 import math
 import os
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 
-from .closedloop import SIGNALS, ClosedLoop, state_layout, structure_key
+from .closedloop import SIGNALS, ClosedLoop, structure_key
 from .design import Design, DesignError, load_design
 from .environment import env_int
 from .files import atomic_write_bytes
+from .memo import LRU
 from .engine import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario, parse_case
 
 __all__ = ["simulate", "build", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
            "cached_builds", "check_run_size", "run_memory", "max_run_memory"]
 
-#: Closed loops and integrators built in this process, most recently used last.
-_BUILD_CACHE: "OrderedDict[str, tuple]" = OrderedDict()
 #: How many builds :func:`simulate` keeps in memory (a sweep over many designs
 #: evicts the least recently used; the compiled libraries stay on disk).
 BUILD_CACHE_SIZE = 32
-
-
-_BUILD_LOCK = threading.Lock()
+#: Closed loops and integrators built in this process, by structure.
+_BUILDS = LRU(BUILD_CACHE_SIZE)
 
 
 def clear_build_cache() -> None:
     """Forget the closed loops and integrators built in this process."""
-    with _BUILD_LOCK:
-        _BUILD_CACHE.clear()
+    _BUILDS.clear()
 
 
 def cached_builds() -> int:
     """How many (closed loop, integrator) builds the process keeps in memory now."""
-    with _BUILD_LOCK:
-        return len(_BUILD_CACHE)
+    return len(_BUILDS)
 
 
 def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile, cache, lanes=False) -> tuple:
     # the design's and the scenario's structure only: gains, bounds, plant parameters, reference and
-    # disturbance amplitudes (the parameter column), initial values and the horizon are run-time inputs
+    # disturbance amplitudes (the parameter column), initial values, dt and the horizon are run-time inputs
     return (structure_key(design), scenario.key(), scenario.on_loss, observer_form, int(chunk), compile,
             str(cache) if cache is not None else None, bool(lanes))
 
 
 def _build(design, scenario, observer_form, chunk, compile, cache, lanes=False):
-    """The (closed loop, integrator) of a structure, from the in-process memo (thread-safe).
-
-    Two threads asking for the same new structure may both build it; the first
-    one stored is kept and returned to both (builds are deterministic).
-    """
-    key = _build_key(design, scenario, observer_form, chunk, compile, cache, lanes)
-    with _BUILD_LOCK:
-        hit = _BUILD_CACHE.get(key)
-        if hit is not None:
-            _BUILD_CACHE.move_to_end(key)
-            return hit
-    cl = ClosedLoop(design, scenario, observer_form=observer_form)
-    integ = RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache, lanes=lanes)
-    with _BUILD_LOCK:
-        hit = _BUILD_CACHE.setdefault(key, (cl, integ))
-        _BUILD_CACHE.move_to_end(key)
-        while len(_BUILD_CACHE) > BUILD_CACHE_SIZE:
-            _BUILD_CACHE.popitem(last=False)
-    return hit
+    """The (closed loop, integrator) of a structure, from the in-process memo (thread-safe)."""
+    def make():
+        cl = ClosedLoop(design, scenario, observer_form=observer_form)
+        return cl, RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache, lanes=lanes)
+    return _BUILDS.get(_build_key(design, scenario, observer_form, chunk, compile, cache, lanes), make)
 
 
 def build(design: Design, scenario: Scenario, observer_form: str | None = None, *, chunk: int = 1000,
@@ -112,7 +92,7 @@ def run_memory(design: Design) -> tuple[int, int]:
     inputs, 8 bytes each (the closed loop's layout, :func:`state_layout`).
     """
     points = design.steps + 1
-    per_point = design.cached("simulation.state_size", lambda: state_layout(design)[2]) + len(SIGNALS) + 6
+    per_point = design.state_count + 1 + len(SIGNALS) + 6  # (+1: case I's play state)
     return points, points * per_point * 8
 
 
@@ -359,24 +339,17 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
 
 
 #: Time grids and constant step inputs of recent horizons (read-only arrays, shared by the Results).
-_GRIDS: OrderedDict = OrderedDict()
+_GRIDS = LRU(8)
 
 
 def _shared(key, compute):
     """``compute()`` as read-only arrays, kept for the 8 most recent keys (thread-safe)."""
-    with _BUILD_LOCK:
-        hit = _GRIDS.get(key)
-        if hit is not None:
-            _GRIDS.move_to_end(key)
-            return hit
-    value = compute()
-    for a in value:
-        a.setflags(write=False)
-    with _BUILD_LOCK:
-        value = _GRIDS.setdefault(key, value)
-        while len(_GRIDS) > 8:
-            _GRIDS.popitem(last=False)
-    return value
+    def frozen():
+        value = compute()
+        for a in value:
+            a.setflags(write=False)
+        return value
+    return _GRIDS.get(key, frozen)
 
 
 def _grid(N: int, dt: float) -> np.ndarray:

@@ -62,6 +62,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError, load_design, parse_design, to_json_number
+from .errors import OptionError
 from .objective import METRICS, Objective, parse_objective, parse_pareto
 
 __all__ = ["tune", "Tuning", "design_space", "screen", "candidate_design", "evaluate", "DEFAULT_OBJECTIVE",
@@ -235,35 +236,14 @@ def candidate_design(start: Design, params: Mapping, space: dict) -> Design:
 def screen(design: Design) -> str | None:
     """The first hard constraint of spec §12 a design violates before any run, or None.
 
-    In order: A1 Hurwitz, A2 Hurwitz (exact Routh–Hurwitz on the gains'
-    rationals), H(s)L(s) SPR (the exact proof :func:`fuzzyhinf.spr.spr_proof`),
-    the linearised error loop of the design's observer form stable (as
-    :func:`fuzzyhinf.checks.check_design` decides them; the messages are its
-    :meth:`~fuzzyhinf.checks.DesignCheck.failures`).  For the competitor
-    (``kind = "oiaftsfc"``), which has no H∞ and no compensation term, the
-    loop is §7's with ``1/λ = 0`` and ``P0K0 = 0`` (block triangular: stable
-    when A1 and A2 are Hurwitz), as :func:`~fuzzyhinf.checks.check_design`
-    judges it.
+    :func:`fuzzyhinf.checks.verdict` — the one definition of spec §7's verdict
+    (A1 Hurwitz, A2 Hurwitz, H(s)L(s) SPR by the exact proof, the linearised
+    error loop of the design's observer form stable; for the competitor the
+    loop without u_h and u_s) — and its first failure's message.
     """
-    from . import linear, spr
-    from .checks import _charpoly_feedback, hurwitz_exact
-
-    if not hurwitz_exact(_charpoly_feedback(design.K)):
-        return "A1 = A0 - B K^T is not Hurwitz"
-    if not hurwitz_exact(design.observer_gain):
-        return "A2 = A0 - K0 C^T is not Hurwitz"
-    proof = spr.spr_proof(design.observer_gain, design.alpha)
-    if not proof.spr:
-        return "H(s)L(s) is not SPR: " + "; ".join(proof.reasons)
-    A1, A2 = linear.state_feedback_matrix(design.K), linear.observer_matrix(design.observer_gain)
-    P0 = linear.compensation_matrix(A1, design.Q0)
-    # the competitor has neither u_h nor u_s (spec §11): its loop is §7's with 1/λ = 0 and P0K0 = 0
-    proposed = design.kind == "ohinf"
-    M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, float(design.lam) if proposed else math.inf,
-                                 design.observer_form, compensation=design.compensation and proposed)
-    if not np.all(np.linalg.eigvals(M).real < 0):
-        return f"the linearised {design.observer_form}-form error loop is unstable"
-    return None
+    from .checks import verdict
+    failures = verdict(design).failures()
+    return failures[0] if failures else None
 
 
 # ---------------------------------------------------------------------------
@@ -503,13 +483,13 @@ def _open_study(path, directions: list, settings: dict):
                                     load_if_exists=True)
     except Exception as exc:  # a file that is not an Optuna SQLite database
         reason = str(getattr(exc, "orig", None) or exc).splitlines()[0]
-        raise DesignError("--study", str(path), f"an Optuna SQLite study file or a new path ({reason})") from None
+        raise OptionError("--study", str(path), f"an Optuna SQLite study file or a new path ({reason})") from None
     saved = study.user_attrs.get("fuzzyhinf.settings")
     if saved is None:
         study.set_user_attr("fuzzyhinf.settings", settings)
     elif saved != settings:
         diff = next(k for k in settings if saved.get(k) != settings[k])
-        raise DesignError("--study", str(path), f"a study of the same tuning: it holds {diff} = "
+        raise OptionError("--study", str(path), f"a study of the same tuning: it holds {diff} = "
                           f"{json.dumps(saved.get(diff))}, this command asks {json.dumps(settings[diff])}")
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):  # left by a killed process
         optuna.trial.Trial(study, t._trial_id).set_user_attr("fuzzyhinf", {"interrupted": True})
@@ -702,7 +682,7 @@ def _checked_options(trials, seed, workers, sampler, pareto, bounds, batch) -> t
         if value is None:
             continue
         if not _positive(value):
-            raise DesignError(f"--{key.replace('_', '-')}", value, "a finite number > 0")
+            raise OptionError(f"--{key.replace('_', '-')}", value, "a finite number > 0")
         out[key] = float(value)
     return trials, seed, workers, sampler, out, batch
 

@@ -31,7 +31,6 @@ def naive_xi(inputs, z):
 def filter_matrices(alpha, n):
     """(A, B, C) of one regressor component's filter, read off filter_bank_rhs by differentiation,
     with α a symbol given its value only at evaluation (the run-time entry of q)."""
-    import casadi as ca
     order = n - 1
     z, xi, a = ca.SX.sym("z", order), ca.SX.sym("xi"), ca.SX.sym("a")
     out, dz = filter_bank_rhs(z, xi, a, order)
@@ -59,7 +58,6 @@ def test_filter_is_the_cascade_of_first_order_lags():
     np.testing.assert_array_equal(A, [[-7, 0, 0], [1, -7, 0], [0, 1, -7]])
     np.testing.assert_array_equal(B.ravel(), [1, 0, 0])
     np.testing.assert_array_equal(C.ravel(), [0, 0, 1])
-    import casadi as ca
     xi = ca.SX.sym("xi", 3)
     out, dz = filter_bank_rhs(ca.SX(0, 1), xi, 7.0, 0)  # n = 1: no filter, ξ passes unchanged
     assert dz.numel() == 0 and out.numel() == 3
@@ -359,7 +357,6 @@ def test_step_projection_retraction_against_hand_values():
     # θ_f = (6, 8), M_f = 5 -> (3, 4); θ_g = (3, 4, 0.1), ε = 0.5 on all, M_g = 5:
     # floor -> (3, 4, 0.5), |.|² = 25.25 > 25; b = (.5, .5, .5), w = (2.5, 3.5, 0),
     # |b + r w|² = 25  <=>  18.5 r² + 6 r − 24.25 = 0, larger root r = (−6 + √1830.5)/37
-    import casadi as ca
     import sympy
     from fuzzyhinf.closedloop import step_projection
     thf, thg = ca.SX.sym("thf", 2), ca.SX.sym("thg", 3)

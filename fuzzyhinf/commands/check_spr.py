@@ -5,7 +5,8 @@ import argparse
 import json
 
 from ..check_report import format_report
-from ..design import DesignError, load_design, save_design
+from ..design import load_design, save_design
+from ..errors import OptionError
 from ..files import check_output_file
 from . import options
 
@@ -51,9 +52,9 @@ def repair_handler(args: argparse.Namespace, design) -> int:
     from ..repair import repair_design
 
     if not args.repair:
-        raise DesignError("--output", args.output, "no -o without --repair (check-spr writes only a repaired design)")
+        raise OptionError("--output", args.output, "no -o without --repair (check-spr writes only a repaired design)")
     if args.output is None:
-        raise DesignError("--output", None, "a file for the repaired design with --repair (-o FIXED.json)")
+        raise OptionError("--output", None, "a file for the repaired design with --repair (-o FIXED.json)")
     check_output_file(args.output, "--output", inputs=[args.design], force=args.force)
     result = repair_design(design, convention=args.convention, kyp=not args.no_kyp)
     if result.repaired:

@@ -7,6 +7,7 @@ import json
 import sys
 
 from ..design import DesignError, load_design
+from ..errors import OptionError
 from ..files import OutputFolder, atomic_write_text
 from . import options
 
@@ -25,7 +26,7 @@ def parse_cases(values, design) -> tuple:
         try:
             build_scenario(design, t)
         except DesignError as exc:
-            raise DesignError("--cases", t, exc.expected) from None
+            raise OptionError("--cases", t, exc.expected) from None
     return tuple(dict.fromkeys(t.upper() for t in tokens))
 
 
@@ -53,8 +54,8 @@ def register(subparsers) -> None:
     p.add_argument("--tune-both", action="store_true",
                    help="also tune both controllers (fuzzyhinf tune: same default objective, cases, --trials and "
                         "--seed) and print the tuned pair's table after the untuned one")
-    p.add_argument("--trials", type=_trials, default=200, help="trials of each tuning with --tune-both (default 200)")
-    p.add_argument("--workers", type=_trials, default=1, help="threads of the tuning's batch runs (default 1)")
+    p.add_argument("--trials", type=options.positive_int, default=200, help="trials of each tuning with --tune-both (default 200)")
+    p.add_argument("--workers", type=options.positive_int, default=1, help="threads of the tuning's batch runs (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.add_argument("--out", default=None, metavar="DIR",
@@ -62,13 +63,6 @@ def register(subparsers) -> None:
     options.add_force(p, "existing comparison.* files in DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=handler)
-
-
-def _trials(text: str) -> int:
-    value = str(text).strip()
-    if not value.isdigit() or int(value) < 1:
-        raise argparse.ArgumentTypeError(f"got {text!r}; expected an integer >= 1")
-    return int(value)
 
 
 TUNED_NAMES = ("comparison_tuned.json", "comparison_tuned.md", "comparison_tuned.txt")
@@ -84,7 +78,7 @@ def tuned_comparison(args, design, cases, opts) -> tuple:
     pair = tune_both(start, cases, trials=args.trials, seed=args.seed, workers=args.workers,
                      progress=not args.no_progress)
     if pair[0].design is None or pair[1].design is None:
-        raise DesignError("--tune-both", args.trials, "a budget with a feasible trial for both controllers")
+        raise OptionError("--tune-both", args.trials, "a budget with a feasible trial for both controllers")
     result = compare(pair[0].design, cases, seed=args.seed, progress=not args.no_progress,
                      rival=pair[1].design, ablation=args.ablation, **opts)
     return result, pair
@@ -115,7 +109,7 @@ def handler(args: argparse.Namespace) -> int:
     design = options.with_sample_time(load_design(args.design), args)
     cases = parse_cases(args.cases, design)
     if args.tune_both and args.json:
-        raise DesignError("--json", True, "no --json with --tune-both (--out DIR writes comparison_tuned.json)")
+        raise OptionError("--json", True, "no --json with --tune-both (--out DIR writes comparison_tuned.json)")
     names = OUTPUT_NAMES + (TUNED_NAMES if args.tune_both else ())
     folder = None if not args.out else OutputFolder(args.out, "--out", names, inputs=[args.design],
                                                     force=args.force)  # checked before any run
@@ -124,7 +118,7 @@ def handler(args: argparse.Namespace) -> int:
     if args.rival:
         rival = options.with_sample_time(load_design(args.rival), args)
         if rival.kind != "oiaftsfc" or args.tune_both:
-            raise DesignError("--rival", args.rival, "a competitor design (controller.kind 'oiaftsfc'), and "
+            raise OptionError("--rival", args.rival, "a competitor design (controller.kind 'oiaftsfc'), and "
                               "not with --tune-both")
     result = compare(design, cases, seed=args.seed, progress=not args.no_progress, ablation=args.ablation,
                      rival=rival, **opts)

@@ -11,7 +11,8 @@ import json
 import re
 from pathlib import Path
 
-from ..design import DesignError, load_design
+from ..design import load_design
+from ..errors import OptionError
 from ..files import OutputFolder
 from . import options
 
@@ -29,7 +30,7 @@ def shipped_designs() -> list[Path]:
     for folder in (Path.cwd() / "design", Path(__file__).resolve().parents[2] / "design"):
         if all((folder / n).is_file() for n in names):
             return [folder / n for n in names]
-    raise DesignError("--designs", None, "design files: the shipped examples were not found in ./design "
+    raise OptionError("--designs", None, "design files: the shipped examples were not found in ./design "
                       "or next to the installed package; pass --designs FILE ...")
 
 

@@ -5,7 +5,8 @@ import argparse
 import json
 import re
 
-from ..design import DesignError, load_design, save_design, to_json_number
+from ..design import load_design, save_design, to_json_number
+from ..errors import OptionError
 from ..files import check_output_file
 from . import options
 
@@ -65,9 +66,9 @@ def _alpha(args, base):
     try:
         alpha = as_rational(args.alpha, "--alpha")
     except ValueError:
-        raise DesignError("--alpha", args.alpha, "a number > 0") from None
+        raise OptionError("--alpha", args.alpha, "a number > 0") from None
     if alpha <= 0:
-        raise DesignError("--alpha", args.alpha, "a number > 0")
+        raise OptionError("--alpha", args.alpha, "a number > 0")
     return alpha
 
 
@@ -76,19 +77,19 @@ def _gains(args, n: int, alpha) -> tuple:
     from ..placement import feedback_gain, observer_gain, spr_observer_poles
 
     if len(args.poles) != n:
-        raise DesignError("--poles", args.poles, f"{n} poles (the plant order n of {args.base})")
+        raise OptionError("--poles", args.poles, f"{n} poles (the plant order n of {args.base})")
     try:
         K = feedback_gain(args.poles)
     except ValueError as exc:
-        raise DesignError("--poles", args.poles, str(exc)) from None
+        raise OptionError("--poles", args.poles, str(exc)) from None
     if args.observer_poles is None:  # --spr-observer is > 0 (its option type), alpha > 0 (the design's or checked)
         return K, observer_gain(spr_observer_poles(float(alpha), n, args.spr_observer))
     if len(args.observer_poles) != n:
-        raise DesignError("--observer-poles", args.observer_poles, f"{n} poles (the plant order n)")
+        raise OptionError("--observer-poles", args.observer_poles, f"{n} poles (the plant order n)")
     try:
         return K, observer_gain(args.observer_poles)
     except ValueError as exc:
-        raise DesignError("--observer-poles", args.observer_poles, str(exc)) from None
+        raise OptionError("--observer-poles", args.observer_poles, str(exc)) from None
 
 
 def place_handler(args: argparse.Namespace) -> int:

@@ -7,6 +7,7 @@ import zipfile
 from pathlib import Path
 
 from ..design import load_design
+from ..errors import OptionError
 from ..files import OutputFolder, check_output_file
 from . import options
 
@@ -64,7 +65,7 @@ def _checked_part_options(design, args) -> None:
             substep_count(design, args.sample_time, args.substeps)
         except DesignError as exc:
             if exc.field == "sample_time":
-                raise DesignError("--sample-time", args.sample_time, exc.expected) from None
+                raise OptionError("--sample-time", args.sample_time, exc.expected) from None
             raise
 
 
@@ -97,17 +98,16 @@ def is_fuzzyhinf_fmu(path: Path) -> bool:
 
 def handle_fmu(args) -> int:
     """Run ``export fmu``; 0 when written (bad input raises, exit 2)."""
-    from ..design import DesignError
     from ..export.ccode import check_prefix
     from ..export.fmu import export_fmu
     design = load_design(args.design)
     target = Path(args.out)
     if target.suffix != ".fmu":
-        raise DesignError("-o", args.out, "a file name ending in .fmu")
+        raise OptionError("-o", args.out, "a file name ending in .fmu")
     try:
         check_prefix(target.stem)
-    except DesignError:
-        raise DesignError("-o", args.out, "NAME.fmu with NAME a C identifier (letters, digits, '_', not "
+    except OptionError:
+        raise OptionError("-o", args.out, "NAME.fmu with NAME a C identifier (letters, digits, '_', not "
                           "starting with a digit): the FMU's model identifier") from None
     _checked_part_options(design, args)
     check_output_file(args.out, "-o", inputs=[args.design], force=args.force, written_by_fuzzyhinf=is_fuzzyhinf_fmu)

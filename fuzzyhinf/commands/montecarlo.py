@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..design import DesignError, load_design
+from ..errors import OptionError
 from ..files import OutputError, OutputFolder, atomic_write_bytes, atomic_write_text
 from . import options
 
@@ -109,13 +110,13 @@ def parse_vary(values) -> dict:
         path, sep, dist = str(value).partition("=")
         path, dist = path.strip(), dist.strip()
         if not sep or not path or not dist:
-            raise DesignError("--vary", value, "PATH=DISTRIBUTION, e.g. 'plant.params.m=uniform(0.8,1.2)'")
+            raise OptionError("--vary", value, "PATH=DISTRIBUTION, e.g. 'plant.params.m=uniform(0.8,1.2)'")
         if path in vary:
-            raise DesignError("--vary", value, f"each path once ({path} is given twice)")
+            raise OptionError("--vary", value, f"each path once ({path} is given twice)")
         try:
             parse_distribution(dist, "--vary")
         except DesignError as exc:
-            raise DesignError("--vary", value, exc.expected) from None
+            raise OptionError("--vary", value, exc.expected) from None
         vary[path] = dist
     return vary
 
@@ -135,11 +136,11 @@ def draw_runs(design, vary: dict, n: int, method: str, seed: int):
         try:
             sample(design, {path: dist}, 1, method, seed)
         except DesignError as exc:
-            raise DesignError("--vary", f"{path}={dist}", exc.expected) from None
+            raise OptionError("--vary", f"{path}={dist}", exc.expected) from None
     table = sample(design, vary, n, method, seed)
     if "seed" not in table.columns:
         if seed + n - 1 > options.SEED_MAX:
-            raise DesignError("--seed", seed, f"a seed <= 2**63 - {n} (run i uses the noise seed S + i)")
+            raise OptionError("--seed", seed, f"a seed <= 2**63 - {n} (run i uses the noise seed S + i)")
         table["seed"] = [seed + i for i in range(n)]
     return table
 

@@ -10,6 +10,7 @@ import math
 import re
 import zipfile
 from pathlib import Path
+from ..errors import OptionError
 
 SEED_MAX = 2**63 - 1
 """Largest seed: the seed is stored in result files as a 64-bit integer."""
@@ -61,7 +62,7 @@ def with_sample_time(design, args):
     except DesignError as err:
         if err.field != "sample_time":
             raise
-        raise DesignError("--sample-time", ts, err.expected) from None
+        raise OptionError("--sample-time", ts, err.expected) from None
 
 
 def add_force(parser: argparse.ArgumentParser, what: str) -> None:

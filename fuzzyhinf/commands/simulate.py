@@ -5,6 +5,7 @@ import json
 import math
 
 from ..design import DesignError, load_design
+from ..errors import OptionError
 from ..files import check_output_file
 from . import options
 
@@ -93,7 +94,7 @@ def handler(args) -> int:
     except DesignError as err:  # the period is checked against the run's dt (after --dt)
         if err.field != "sample_time":
             raise
-        raise DesignError("--sample-time", args.sample_time, err.expected) from None
+        raise OptionError("--sample-time", args.sample_time, err.expected) from None
     except SimulationDiverged as exc:
         info = {"design": design.name, "case": label, "seed": args.seed, "diverged": True,
                 "time": exc.time, "state": exc.state_name, "value": _number(exc.value),

@@ -8,7 +8,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..design import DesignError, load_design
+from ..design import load_design
+from ..errors import OptionError
 from ..files import OutputFolder, check_output_file
 from . import options
 
@@ -72,11 +73,11 @@ def _space(path):
     try:
         value = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise DesignError("--space", path, "an existing JSON file") from None
+        raise OptionError("--space", path, "an existing JSON file") from None
     except (OSError, ValueError, UnicodeDecodeError) as exc:
-        raise DesignError("--space", path, f"a readable JSON file ({exc})") from None
+        raise OptionError("--space", path, f"a readable JSON file ({exc})") from None
     if not isinstance(value, dict):
-        raise DesignError("--space", path, "a JSON object (parameter name -> [low, high] or a number)")
+        raise OptionError("--space", path, "a JSON object (parameter name -> [low, high] or a number)")
     return value
 
 
@@ -96,7 +97,7 @@ def _inputs(args) -> tuple:
     else:
         parse_objective(args.objective or "MSE + 0.1*J2", "--objective")
     if args.pareto and args.sampler == "cmaes":
-        raise DesignError("--sampler", "cmaes", "tpe or nsga2 with --pareto (CMA-ES has one objective)")
+        raise OptionError("--sampler", "cmaes", "tpe or nsga2 with --pareto (CMA-ES has one objective)")
     return design, cases, _space(args.space), {"max_u": args.max_u, "max_v": args.max_v}
 
 

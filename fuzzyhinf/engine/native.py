@@ -14,11 +14,11 @@ one struct (:class:`Job`, the mirror of ``fzh_job``).
 from __future__ import annotations
 
 import ctypes
-import threading
 from pathlib import Path
 
 import numpy as np
 
+from ..memo import LRU
 from .compiler import DEFAULT_OPTIMIZATION_FLAGS
 from .libcache import compiled_library, load_library
 
@@ -83,50 +83,50 @@ def numpy_random_library() -> Path | None:
     return path if path.is_file() else None
 
 
-def _source(path: Path, **parts) -> bytes:
+def _source(path: Path) -> bytes:
+    """A C source of the engine with ``abi.h`` put in at its ``@ABI@`` mark."""
     text = path.read_text()
     return text.replace("/* @ABI@ */", ABI_SOURCE.read_text()).encode() if "@ABI@" in text else text.encode()
 
 
-_DRIVERS: dict = {}
-_LOCK = threading.Lock()
+#: The driver library per compiler and cache folder (loaded once per process).
+_DRIVERS = LRU(4)
 
 
 def driver(compiler: str, cache=None):
     """The driver library (compiled on first use, then from the cache), with its C signatures.
 
-    Linked with NumPy's random distributions when they link here (then
-    ``draws`` is true), else without them.  Kept per process and cache folder.
+    Linked with NumPy's random distributions when they link here (then its
+    ``fzh_draws()`` is 1), else without them.
     """
-    key = (compiler, str(cache))
-    with _LOCK:
-        if key in _DRIVERS:
-            return _DRIVERS[key]
-        source = _source(DRIVER_SOURCE)
-        random_lib = numpy_random_library()
-        lib = None
-        if random_lib is not None:
-            try:  # NumPy's version is in the source: a new NumPy gets a new library
-                with_random = (f"#define FZH_NPYRANDOM 1\n/* numpy {np.__version__} */\n").encode() + source
-                lib = compiled_library(with_random, compiler, DEFAULT_OPTIMIZATION_FLAGS, cache, prefix="fzh_driver",
-                                       libraries=(random_lib,))
-            except RuntimeError:  # it does not link here: batches get their draws from Python
-                lib = None
-        if lib is None:
-            lib = compiled_library(source, compiler, DEFAULT_OPTIMIZATION_FLAGS, cache, prefix="fzh_driver")
-        handle = lib.handle
-        handle.fzh_run.restype = ctypes.c_int
-        handle.fzh_run.argtypes = [ctypes.POINTER(Job)]
-        handle.fzh_draws.restype = ctypes.c_int
-        handle.fzh_signals_at.restype = ctypes.c_int
-        handle.fzh_signals_at.argtypes = [ctypes.c_void_p, ctypes.c_longlong, _P, _P, _P, _P, _P]
-        handle.fzh_reference_grid.restype = ctypes.c_int
-        handle.fzh_reference_grid.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
-                                              _P, _P]
-        handle.fzh_grid_metrics.restype = ctypes.c_int
-        handle.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_P] * 7
-        _DRIVERS[key] = handle
-        return handle
+    return _DRIVERS.get((compiler, str(cache)), lambda: _load_driver(compiler, cache))
+
+
+def _load_driver(compiler: str, cache):
+    source = _source(DRIVER_SOURCE)
+    random_lib = numpy_random_library()
+    lib = None
+    if random_lib is not None:
+        try:  # NumPy's version is in the source: a new NumPy gets a new library
+            with_random = (f"#define FZH_NPYRANDOM 1\n/* numpy {np.__version__} */\n").encode() + source
+            lib = compiled_library(with_random, compiler, DEFAULT_OPTIMIZATION_FLAGS, cache, prefix="fzh_driver",
+                                   libraries=(random_lib,))
+        except RuntimeError:  # it does not link here: batches get their draws from Python
+            lib = None
+    if lib is None:
+        lib = compiled_library(source, compiler, DEFAULT_OPTIMIZATION_FLAGS, cache, prefix="fzh_driver")
+    handle = lib.handle
+    handle.fzh_run.restype = ctypes.c_int
+    handle.fzh_run.argtypes = [ctypes.POINTER(Job)]
+    handle.fzh_draws.restype = ctypes.c_int
+    handle.fzh_signals_at.restype = ctypes.c_int
+    handle.fzh_signals_at.argtypes = [ctypes.c_void_p, ctypes.c_longlong, _P, _P, _P, _P, _P]
+    handle.fzh_reference_grid.restype = ctypes.c_int
+    handle.fzh_reference_grid.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
+                                          _P, _P]
+    handle.fzh_grid_metrics.restype = ctypes.c_int
+    handle.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_P] * 7
+    return handle
 
 
 def compile_model(source: str, compiler: str, cache=None, flags=MODEL_FLAGS):

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..design import Design, DesignError
+from ..errors import OptionError
 
 TEMPLATES = Path(__file__).with_name("templates")
 PREFIX_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,62}")
@@ -45,7 +46,7 @@ def check_prefix(prefix: str) -> str:
     text = str(prefix)
     if (not PREFIX_PATTERN.fullmatch(text) or text in RESERVED or text.startswith("__")
             or re.match(r"_[A-Z]", text)):
-        raise DesignError("--prefix", prefix, "a C identifier: letters, digits and '_', not starting with a digit "
+        raise OptionError("--prefix", prefix, "a C identifier: letters, digits and '_', not starting with a digit "
                           "or a reserved '__'/'_X', at most 63 characters, not a C keyword")
     return text
 
@@ -140,16 +141,11 @@ def plant_period_function(part):
     xp, v = ca.SX.sym("xp", d.n + d.m), ca.SX.sym("v")
     x, ub = xp[:d.n], xp[d.n:]
     rhs = ca.Function("rhs", [xp, v], [ca.vertcat(plant.dynamics(x, ub, v), closedloop.input_chain_rhs(ub, v))])
+    from ..engine.step import rk4_step
     h = part.sample_time / part.substeps
     nxt = xp
-    for _ in range(part.substeps):  # the RK4 of ControllerPart._rk4_substep (and of the simulator)
-        k1 = rhs(nxt, v)
-        k2 = rhs(nxt + h / 2 * k1, v)
-        acc = k1 + 2. * k2
-        k3 = rhs(nxt + h / 2 * k2, v)
-        acc = acc + 2. * k3
-        k4 = rhs(nxt + h * k3, v)
-        nxt = nxt + h / 6 * (acc + k4)
+    for _ in range(part.substeps):  # the one RK4 of the package (the simulator's and the controller's)
+        nxt, _ = rk4_step(lambda j, _, z: (rhs(z, v), None), 0.0, nxt, h)
     return ca.Function("example_plant_period", [xp, v], [nxt], ["xp", "v"], ["xp_next"])
 
 

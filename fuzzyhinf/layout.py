@@ -1,0 +1,45 @@
+"""The closed loop's state column: its blocks, in order (the one definition of the layout).
+
+Written apart from :mod:`fuzzyhinf.closedloop` so that the design loader can
+count a design's states (and refuse one too large to compile) before anything
+is built.
+
+``x`` (n) plant state · ``xhat`` (n) observer · ``ubar`` (m) the controller's
+input chain ``(u, ..., u^(m−1))`` · ``theta_f`` · ``theta_g`` · ``zf``
+((n−1)·|θ_f|) the filter states of ``L⁻¹(s) ξ_f`` · ``zg`` ((n−1)·|θ_g|) only
+when θ_g has a filter bank of its own (its own partition, or the v2 regressor
+``L⁻¹(s)(ξ_g v)``) · ``sampled`` (n + 3: ``(y_m,k, v_k, y_d(t_k), ...,
+y_d^(n)(t_k))``) only for a sampled-data controller · ``w`` (1) the play
+operator's output, only with backlash (case I), last so that no other block moves.
+"""
+from __future__ import annotations
+
+__all__ = ["state_blocks", "state_count"]
+
+
+def state_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool, sampled: bool,
+                 backlash: bool) -> tuple:
+    """``((name, size), ...)`` of the state column, in order (see the module docstring).
+
+    Parameters
+    ----------
+    n, m : int
+        Plant order and order of the highest input derivative.
+    size_f, size_g : int
+        Lengths of θ_f and θ_g.
+    own_g_bank : bool
+        θ_g's regressor has a filter bank of its own.
+    sampled : bool
+        A sampled-data controller (spec §14).
+    backlash : bool
+        Case I's play operator.
+    """
+    blocks = (("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
+              ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if own_g_bank else 0),
+              ("sampled", n + 3 if sampled else 0))
+    return blocks + ((("w", 1),) if backlash else ())
+
+
+def state_count(*args, **kwargs) -> int:
+    """Length of the state column (the arguments of :func:`state_blocks`)."""
+    return sum(size for _, size in state_blocks(*args, **kwargs))
