@@ -122,8 +122,9 @@ def nb_basis(z0, z1, z2, centres, widths, xi, mu):
 
 
 @numba.njit(cache=False, inline="always")
-def nb_norm_rule(theta, off, rate, reg, bound, out, out_off):
-    """Wang's norm rule: ``(−rate)·reg + coef·θ``, coef ≠ 0 only on the sphere with the law outward."""
+def nb_norm_rule(theta, off, rate, reg, bound, out, out_off, tol):
+    """Wang's norm rule: ``(−rate)·reg + coef·θ``, coef ≠ 0 only on the sphere (|θ|² ≥ M²(1 − tol)) with
+    the law outward."""
     norm2 = theta[off] * theta[off]
     along = theta[off] * reg[0]
     for i in range(1, M_RULES):
@@ -131,7 +132,7 @@ def nb_norm_rule(theta, off, rate, reg, bound, out, out_off):
         along += theta[off + i] * reg[i]
     coef = 0.0
     ra = rate * along
-    if norm2 >= (bound * bound) * (1.0 - SPHERE_TOLERANCE) and ra < 0:
+    if norm2 >= (bound * bound) * (1.0 - tol) and ra < 0:
         coef = ra / max(norm2, 1e-300)
     for i in range(M_RULES):
         out[out_off + i] = (-rate) * reg[i] + coef * theta[off + i]
@@ -167,8 +168,8 @@ def nb_stage(s, par, centres, widths, af, bf, cf, ds, xi, xif, phig, mu):
         phig[i] = cf * zg
         ds[5 + 2 * M + i] = af * zf + bf * xi[i]
         ds[5 + 3 * M + i] = af * zg + bf * (xi[i] * v)
-    nb_norm_rule(s, 5, g1 * et1, xif, Mf, ds, 5)
-    nb_norm_rule(s, 5 + M, g2 * et1, phig, Mg, ds, 5 + M)
+    nb_norm_rule(s, 5, g1 * et1, xif, Mf, ds, 5, SPHERE_TOLERANCE)
+    nb_norm_rule(s, 5 + M, g2 * et1, phig, Mg, ds, 5 + M, SPHERE_TOLERANCE)
     for i in range(M):  # ε rule on every θ_g entry
         j = 5 + M + i
         if not (s[j] > eps or ds[j] >= 0):
@@ -238,6 +239,82 @@ def nb_run(s0, par, N, dt, bound, centres, widths, af, bf, cf, y, final):
             cur[i] = cur[i] + h6 * (acc[i] + k4[i])
         nb_project(cur, par)
         for i in range(n):
+            bad = bad or not (abs(cur[i]) <= bound)
+        if bad:
+            y[k + 1:] = np.nan
+            diverged = True
+            break
+    if not diverged:
+        y[N] = cur[0]
+    final[:] = cur
+
+
+@numba.njit(cache=False, inline="always")
+def nb_stage_v1(s, par, centres, widths, af, bf, cf, ds, xi, xif, mu):
+    """:func:`nb_stage` with the v1 θ_g law (``adaptation.g_regressor = "spec"``): one shared filter bank,
+    θ_g' = −γ2 ẽ1 v ξ_f' (state (x, x̂, u, θ_f, θ_g, z_f), 86 entries); returns ĝ."""
+    M = M_RULES
+    x0, x1, xh0, xh1, u = s[0], s[1], s[2], s[3], s[4]
+    lam, g1, g2, Mf, Mg, eps = par[6], par[7], par[8], par[9], par[10], par[11]
+    pm, pk, pf, yd = par[12], par[13], par[14], par[15]
+    nb_basis(xh0, xh1, u, centres, widths, xi, mu)
+    fhat = s[5] * xi[0]
+    ghat = s[5 + M] * xi[0]
+    for i in range(1, M):
+        fhat += s[5 + i] * xi[i]
+        ghat += s[5 + M + i] * xi[i]
+    et1 = xh0 - x0
+    e0, e1 = yd - xh0, -xh1
+    kte = par[0] * e0 + par[1] * e1
+    uh = (-et1) / lam
+    us = -(par[4] * e0 + par[5] * e1)
+    v = (((-fhat + kte) - uh) - us) / ghat if ghat > 0 else np.nan
+    ds[0] = x1
+    ds[1] = (((-(pk / pm)) * x0 - (pf / pm) * x1) + (pk / pm) * u) + (pf / pm) * v
+    ds[2] = xh1 - par[2] * et1
+    ds[3] = kte - par[3] * et1
+    ds[4] = v
+    for i in range(M):
+        zf = s[5 + 2 * M + i]
+        xif[i] = cf * zf
+        ds[5 + 2 * M + i] = af * zf + bf * xi[i]
+    nb_norm_rule(s, 5, g1 * et1, xif, Mf, ds, 5, 0.0)  # v1: the literal rule, |θ|² ≥ M²
+    nb_norm_rule(s, 5 + M, (g2 * et1) * v, xif, Mg, ds, 5 + M, 0.0)
+    for i in range(M):
+        j = 5 + M + i
+        if not (s[j] > eps or ds[j] >= 0):
+            ds[j] = 0.0
+    return ghat
+
+
+@numba.njit(cache=False)
+def nb_run_v1(s0, par, N, dt, bound, centres, widths, af, bf, cf, y, final):
+    """:func:`nb_run` with the v1 laws: the v1 θ_g regressor (:func:`nb_stage_v1`), no step projection."""
+    n = s0.size
+    cur = s0.copy()
+    par, centres, widths = par.copy(), centres.copy(), widths.copy()
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    tmp, acc = np.empty(n), np.empty(n)
+    xi, xif, mu = np.empty(M_RULES), np.empty(M_RULES), np.empty(9)
+    h2, h6 = dt / 2, dt / 6
+    diverged = False
+    for k in range(N):
+        y[k] = cur[0]
+        g = nb_stage_v1(cur, par, centres, widths, af, bf, cf, k1, xi, xif, mu)
+        for i in range(n):
+            tmp[i] = cur[i] + h2 * k1[i]
+        g = min(g, nb_stage_v1(tmp, par, centres, widths, af, bf, cf, k2, xi, xif, mu))
+        for i in range(n):
+            acc[i] = k1[i] + 2.0 * k2[i]
+            tmp[i] = cur[i] + h2 * k2[i]
+        g = min(g, nb_stage_v1(tmp, par, centres, widths, af, bf, cf, k3, xi, xif, mu))
+        for i in range(n):
+            acc[i] = acc[i] + 2.0 * k3[i]
+            tmp[i] = cur[i] + dt * k3[i]
+        g = min(g, nb_stage_v1(tmp, par, centres, widths, af, bf, cf, k4, xi, xif, mu))
+        bad = not (g > 0)
+        for i in range(n):
+            cur[i] = cur[i] + h6 * (acc[i] + k4[i])
             bad = bad or not (abs(cur[i]) <= bound)
         if bad:
             y[k + 1:] = np.nan

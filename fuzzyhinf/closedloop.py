@@ -660,7 +660,7 @@ def step_projection(theta_f, theta_g, eps_indices, par: dict):
     """
     Mf, Mg, eps = par["M_f"], par["M_g"], par["epsilon"]
     nf = ca.norm_2(theta_f)
-    thf = ca.if_else(nf > Mf, theta_f * (Mf / nf), theta_f)
+    thf = theta_f * ca.if_else(nf > Mf, Mf / nf, 1.0)  # θ_f · 1.0 = θ_f: one scale for every component
     mask = np.zeros(theta_g.numel())
     mask[np.asarray(eps_indices, int)] = 1.0
     rows = [ca.fmax(theta_g[i], eps) if mask[i] else theta_g[i] for i in range(theta_g.numel())]
@@ -914,11 +914,13 @@ class ClosedLoop:
                                                     [ds, guard, ca.vertcat(*sig)] + extra, names,
                                                     ["ds", "guard", "signals"] + extra_names)
         self.step_projection_parametric = None
-        if self.design.step_projection:
-            thf, thg = step_projection(s[self.slices["theta_f"]], s[self.slices["theta_g"]],
-                                       self.design.epsilon_indices(), par)
-            s_proj = ca.vertcat(s[:self.slices["theta_f"].start], thf, thg, s[self.slices["theta_g"].stop:])
-            self.step_projection_parametric = ca.Function("project_q", [s, q], [s_proj], ["s", "q"], ["s_projected"])
+        lo, mid, hi = self.slices["theta_f"].start, self.slices["theta_g"].start, self.slices["theta_g"].stop
+        self.projection_block = (lo, hi)
+        if self.design.step_projection:  # on the (θ_f, θ_g) block of the state only
+            theta = ca.SX.sym("theta", hi - lo)
+            thf, thg = step_projection(theta[:mid - lo], theta[mid - lo:], self.design.epsilon_indices(), par)
+            self.step_projection_parametric = ca.Function("project_q", [theta, q], [ca.vertcat(thf, thg)],
+                                                          ["theta", "q"], ["theta_projected"])
         # the same expressions with this design's numbers in place of q
         q0 = ca.DM(self.parameter_values())
         ds0, guard0 = (ca.substitute(e, q, q0) for e in (ds, guard))

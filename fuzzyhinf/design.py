@@ -30,7 +30,7 @@ from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices, rule_count
 from .layout import state_count
 
-# jsonschema, sympy (exact numbers, via fuzzyhinf.spr) and fuzzyhinf.linear load on first use,
+# jsonschema and fuzzyhinf.linear load on first use,
 # so that ``import fuzzyhinf`` stays light (issue 12, item 4).
 
 __all__ = [
@@ -190,7 +190,7 @@ def _schema_error(err) -> DesignError:
 
 
 def _exact(value: Any, field: str):
-    """The exact value (sympy Rational) of a design number, read by :func:`fuzzyhinf.exact.as_rational`.
+    """The exact value (a Fraction) of a design number, read by :func:`fuzzyhinf.exact.as_rational`.
 
     A JSON number is read from the decimal text it was written as; a value
     that is not a number is a :class:`DesignError` naming ``field``.
@@ -225,21 +225,21 @@ def to_json_number(value: Any):
         return int(value)
     if isinstance(value, (float, np.floating)):
         return int(value) if float(value).is_integer() and abs(value) < 2**53 else float(value)
-    import sympy
+    from .exact import as_rational
 
-    r = sympy.Rational(value) if not isinstance(value, Fraction) else sympy.Rational(value.numerator, value.denominator)
-    if r.q == 1:
-        return int(r.p)
-    q = int(r.q)
+    r = as_rational(value)
+    if r.denominator == 1:
+        return int(r.numerator)
+    q = r.denominator
     while q % 2 == 0:
         q //= 2
     while q % 5 == 0:
         q //= 5
     if q == 1:
         f = float(r)
-        if sympy.Rational(repr(f)) == r:
+        if Fraction(repr(f)) == r:
             return f
-    return f"{r.p}/{r.q}"
+    return f"{r.numerator}/{r.denominator}"
 
 
 @dataclass(frozen=True)
@@ -277,7 +277,7 @@ class FuzzyInput:
 class Design:
     """A validated design (spec §4–§10).  Build it with :func:`load_design`.
 
-    Exact gains are sympy Rationals read from the decimal text of the file;
+    Exact gains are Fractions read from the decimal text of the file;
     the ``*_array`` properties give float64 arrays for simulation.
 
     Attributes
@@ -294,21 +294,21 @@ class Design:
         Plant order and order of the highest input derivative.
     kind : {"ohinf", "oiaftsfc"}
         The proposed controller or the first-order TS competitor (spec §11).
-    K : tuple of Rational
+    K : tuple of Fraction
         State-feedback gain ``K = (k_n, ..., k_1)``.
-    K0_written : tuple of Rational
+    K0_written : tuple of Fraction
         Observer gain as written in the file.
     observer_convention : {"paper", "realizable"}
         How ``K0_written`` is to be read (spec §5).
-    observer_gain : tuple of Rational
+    observer_gain : tuple of Fraction
         Realisable observer gain (``A2 = A0 - K0 Cᵀ``); equals ``K0_written``
         in the realisable convention, its conversion in the paper convention.
     observer_form : {"error", "model"}
-    alpha : Rational
+    alpha : Fraction
         ``L(s) = (s + α)^(n-1)``.
-    lam : Rational
+    lam : Fraction
         H∞ parameter λ (``u_h = -ẽ1/λ``).
-    gamma : tuple of Rational
+    gamma : tuple of Fraction
         Adaptation gains ``(γ1, γ2)``.
     Q0 : ndarray, shape (n, n)
         Weight of the Lyapunov equation for ``P0`` (identity by default).

@@ -2,8 +2,10 @@
 
 :func:`as_rational` turns every number a user may give (ints, fractions,
 decimals, finite floats, strings such as ``'0.01'`` or ``'1/3'``) into an
-exact :class:`sympy.Rational`; the design loader, the SPR proof and the
-linear objects all read numbers through it.  :func:`filter_polynomial_coefficients`
+exact :class:`fractions.Fraction` (the standard library's rationals, so that
+loading a design needs no computer algebra); the design loader, the SPR proof
+and the linear objects all read numbers through it (the proof converts them
+to sympy, :func:`to_sympy`).  :func:`filter_polynomial_coefficients`
 is the one definition of ``B_c``, the coefficients of ``L(s) = (s + α)^(n-1)``
 (spec §6).
 """
@@ -16,9 +18,9 @@ import numbers
 from typing import Any
 
 import numpy as np
-import sympy
 
-__all__ = ["as_rational", "exact_gain_vector", "filter_alpha", "plant_order", "filter_polynomial_coefficients"]
+__all__ = ["as_rational", "to_sympy", "exact_gain_vector", "filter_alpha", "plant_order",
+           "filter_polynomial_coefficients"]
 
 _EXPECTED = (
     "an exact real number: int, fractions.Fraction, sympy.Rational, a finite "
@@ -37,8 +39,8 @@ def _bad(field: str, value: Any, why: str = "") -> ValueError:
     )
 
 
-def as_rational(value: Any, field: str = "value") -> sympy.Rational:
-    """Convert a number to an exact :class:`sympy.Rational`.
+def as_rational(value: Any, field: str = "value") -> fractions.Fraction:
+    """Convert a number to an exact :class:`fractions.Fraction`.
 
     Parameters
     ----------
@@ -54,7 +56,7 @@ def as_rational(value: Any, field: str = "value") -> sympy.Rational:
 
     Returns
     -------
-    sympy.Rational
+    fractions.Fraction
         The exact value.
 
     Raises
@@ -68,10 +70,12 @@ def as_rational(value: Any, field: str = "value") -> sympy.Rational:
     Examples
     --------
     >>> as_rational("0.01"), as_rational("1/3"), as_rational(1062), as_rational(0.1)
-    (1/100, 1/3, 1062, 1/10)
+    (Fraction(1, 100), Fraction(1, 3), Fraction(1062, 1), Fraction(1, 10))
     """
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value.item()
+    if type(value).__module__.startswith("sympy"):  # checked by module: sympy need not be imported
+        return _from_sympy(value, field)
     for kinds, convert in _RATIONAL_READERS:
         if isinstance(value, kinds):
             return convert(value, field)
@@ -82,37 +86,34 @@ def _from_bool(value, field):
     raise _bad(field, value, "booleans are not numbers here")
 
 
-def _from_sympy(value, field) -> sympy.Rational:
+def _from_sympy(value, field) -> fractions.Fraction:
     """A sympy Rational as is, a finite sympy Float through its decimal string."""
+    import sympy
     if isinstance(value, sympy.Rational):
-        return value
+        return fractions.Fraction(int(value.p), int(value.q))
     if isinstance(value, sympy.Float) and value.is_finite:
-        return sympy.Rational(str(value))
+        return fractions.Fraction(str(value))
     raise _bad(field, value, "not a finite number" if isinstance(value, sympy.Float) else "not a rational number")
 
 
-def _from_fraction(value: fractions.Fraction) -> sympy.Rational:
-    return sympy.Rational(value.numerator, value.denominator)
-
-
-def _from_decimal(value: decimal.Decimal, field) -> sympy.Rational:
+def _from_decimal(value: decimal.Decimal, field) -> fractions.Fraction:
     if not value.is_finite():
         raise _bad(field, value, "not a finite number")
-    return _from_fraction(fractions.Fraction(value))
+    return fractions.Fraction(value)
 
 
-def _from_float(value, field) -> sympy.Rational:
+def _from_float(value, field) -> fractions.Fraction:
     """A finite float through its shortest round-trip decimal ``repr`` (``0.1`` is 1/10)."""
     x = float(value)
     if not math.isfinite(x):
         raise _bad(field, value, "not a finite number")
-    return sympy.Rational(float.__repr__(x))
+    return fractions.Fraction(float.__repr__(x))
 
 
-def _from_string(value: str, field) -> sympy.Rational:
+def _from_string(value: str, field) -> fractions.Fraction:
     """An integer, decimal or ratio string (``"1062"``, ``"-2.5e3"``, ``"1/3"``)."""
     try:
-        return _from_fraction(fractions.Fraction(value.strip()))
+        return fractions.Fraction(value.strip())
     except (ValueError, ZeroDivisionError):
         raise _bad(field, value, "not a number") from None
 
@@ -121,18 +122,24 @@ def _from_string(value: str, field) -> sympy.Rational:
 #: since ``bool`` is an Integral).
 _RATIONAL_READERS = (
     ((bool, np.bool_), _from_bool),
-    (sympy.Basic, _from_sympy),
-    (numbers.Integral, lambda v, f: sympy.Integer(int(v))),
-    (fractions.Fraction, lambda v, f: _from_fraction(v)),
+    (numbers.Integral, lambda v, f: fractions.Fraction(int(v))),
+    (fractions.Fraction, lambda v, f: v),
     (decimal.Decimal, _from_decimal),
     ((float, np.floating), _from_float),
-    (numbers.Rational, lambda v, f: sympy.Rational(int(v.numerator), int(v.denominator))),  # e.g. gmpy2.mpq
+    (numbers.Rational, lambda v, f: fractions.Fraction(int(v.numerator), int(v.denominator))),  # e.g. gmpy2.mpq
     (str, _from_string),
 )
 
 
+def to_sympy(value: Any):
+    """An exact number (:func:`as_rational`) as a :class:`sympy.Rational` (for the exact proofs)."""
+    import sympy
+    r = as_rational(value)
+    return sympy.Rational(r.numerator, r.denominator)
+
+
 def exact_gain_vector(observer_gain: Any, field: str = "observer_gain") -> tuple:
-    """A gain vector (sequence or 1-D / single-row array) as a tuple of exact Rationals (ValueError naming ``field``)."""
+    """A gain vector (sequence or 1-D / single-row array) as a tuple of exact Fractions (ValueError naming ``field``)."""
     if isinstance(observer_gain, (str, bytes)) or not hasattr(observer_gain, "__iter__"):
         raise ValueError(
             f"{field}: got {observer_gain!r}; expected a sequence of n >= 1 exact numbers "
@@ -149,7 +156,7 @@ def exact_gain_vector(observer_gain: Any, field: str = "observer_gain") -> tuple
     return values
 
 
-def filter_alpha(alpha: Any) -> sympy.Rational:
+def filter_alpha(alpha: Any) -> fractions.Fraction:
     """The filter parameter α of ``L(s) = (s + α)^(n-1)`` as an exact Rational, > 0 (ValueError otherwise)."""
     a = as_rational(alpha, "alpha")
     if not a > 0:
@@ -176,14 +183,14 @@ def filter_polynomial_coefficients(alpha: Any, n: int) -> tuple:
 
     Returns
     -------
-    tuple of sympy.Rational, length n
+    tuple of fractions.Fraction, length n
         ``(1, C(n-1,1) α, C(n-1,2) α², ..., α^(n-1))``; ``(1,)`` for ``n = 1``.
 
     Examples
     --------
-    >>> filter_polynomial_coefficients(7, 3)
-    (1, 14, 49)
+    >>> [str(c) for c in filter_polynomial_coefficients(7, 3)]
+    ['1', '14', '49']
     """
     a = filter_alpha(alpha)
     n = plant_order(n)
-    return tuple(sympy.Integer(math.comb(n - 1, i)) * a**i for i in range(n))
+    return tuple(math.comb(n - 1, i) * a**i for i in range(n))

@@ -5,7 +5,8 @@ shift matrix ``A0``, the state-feedback matrix ``A1 = A0 - B Kᵀ``, the
 observer matrix ``A2 = A0 - K0 Cᵀ``, the compensation matrix ``P0`` and the
 linearised error loop.  This module builds them from the gains, both in
 floating point (plain NumPy arrays and python-control objects) and, where a
-proof needs it, exactly (sympy Rationals).
+proof needs it, exactly (rationals: :class:`fractions.Fraction` entries, a
+sympy Matrix on request).
 
 Conventions (spec notation)
 ---------------------------
@@ -26,10 +27,10 @@ functions that need them.
 """
 from __future__ import annotations
 
+from fractions import Fraction
 from typing import Sequence
 
 import numpy as np
-import sympy
 
 from .exact import as_rational, filter_polynomial_coefficients
 
@@ -70,14 +71,16 @@ def output_vector(n: int) -> np.ndarray:
 
 
 def _exact_vector(values: Sequence, name: str) -> list:
-    """``values`` as exact Rationals (:func:`fuzzyhinf.exact.as_rational`), named ``name[i]`` in errors."""
+    """``values`` as exact Fractions (:func:`fuzzyhinf.exact.as_rational`), named ``name[i]`` in errors."""
     return [as_rational(x, f"{name}[{i}]") for i, x in enumerate(values)]
 
 
 def _matrix(entries: list, exact: bool):
     """A square matrix from exact ``entries`` (list of rows): sympy Matrix or float64 array."""
     if exact:
-        return sympy.Matrix(entries)
+        import sympy
+        return sympy.Matrix([[sympy.Rational(x.numerator, x.denominator) if hasattr(x, "numerator") else x
+                              for x in row] for row in entries])
     return np.array([[float(x) for x in row] for row in entries], dtype=float)
 
 
@@ -89,7 +92,7 @@ def state_feedback_matrix(K: Sequence, exact: bool = False):
     K : sequence of n numbers
         Feedback gain ``K = (k_n, ..., k_1)``.
     exact : bool, default False
-        Return a sympy Matrix of Rationals instead of float64.
+        Return a sympy Matrix of its exact (rational) entries instead of float64.
 
     Returns
     -------
@@ -113,7 +116,7 @@ def observer_matrix(K0: Sequence, exact: bool = False):
     K0 : sequence of n numbers
         Realisable observer gain.
     exact : bool, default False
-        Return a sympy Matrix of Rationals instead of float64.
+        Return a sympy Matrix of its exact (rational) entries instead of float64.
 
     Returns
     -------
@@ -126,14 +129,36 @@ def observer_matrix(K0: Sequence, exact: bool = False):
     return _matrix(entries, exact)
 
 
+def _paper_entries(K: Sequence, K0_printed: Sequence) -> list:
+    """The exact entries of ``A1 - K0 Cᵀ`` (rows of Fractions)."""
+    k, k0 = _exact_vector(K, "K"), _exact_vector(K0_printed, "K0")
+    n = len(k)
+    if len(k0) != n:
+        raise ValueError(f"K0 has {len(k0)} entries, expected n = {n} like K")
+    return [[(1 if j == i + 1 else 0) - (k[j] if i == n - 1 else 0) - (k0[i] if j == 0 else 0) for j in range(n)]
+            for i in range(n)]
+
+
 def paper_observer_matrix(K: Sequence, K0_printed: Sequence, exact: bool = False):
     """The matrix printed in the paper, ``A1 - K0 Cᵀ`` (not realisable, spec §5), shape (n, n)."""
-    A1 = state_feedback_matrix(K, exact=True)
-    k0 = _exact_vector(K0_printed, "K0")
-    if len(k0) != A1.rows:
-        raise ValueError(f"K0 has {len(k0)} entries, expected n = {A1.rows} like K")
-    entries = [[A1[i, j] - (k0[i] if j == 0 else 0) for j in range(A1.cols)] for i in range(A1.rows)]
-    return _matrix(entries, exact)
+    return _matrix(_paper_entries(K, K0_printed), exact)
+
+
+def characteristic_coefficients(entries: list) -> tuple:
+    """``(c_1, ..., c_n)`` of ``det(sI - A) = s^n + c_1 s^(n-1) + ... + c_n``, exactly.
+
+    Faddeev–LeVerrier on exact entries (Fractions): ``M_1 = I``,
+    ``c_k = −tr(A M_k)/k``, ``M_{k+1} = A M_k + c_k I``.
+    """
+    n = len(entries)
+    ident = [[1 if i == j else 0 for j in range(n)] for i in range(n)]
+    M, out = ident, []
+    for k in range(1, n + 1):
+        AM = [[sum(entries[i][t] * M[t][j] for t in range(n)) for j in range(n)] for i in range(n)]
+        c = -sum(AM[i][i] for i in range(n)) / k
+        out.append(c)
+        M = [[AM[i][j] + (c if i == j else 0) for j in range(n)] for i in range(n)]
+    return tuple(out)
 
 
 def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
@@ -153,18 +178,15 @@ def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
 
     Returns
     -------
-    tuple of sympy.Rational, length n
+    tuple of fractions.Fraction, length n
         ``K0'`` such that ``det(sI - (A0 - K0' Cᵀ)) = det(sI - (A1 - K0 Cᵀ))``.
 
     Examples
     --------
-    >>> paper_to_realizable_gain([1000, 60], [1, 2])
-    (61, 1062)
+    >>> [str(k) for k in paper_to_realizable_gain([1000, 60], [1, 2])]
+    ['61', '1062']
     """
-    A = paper_observer_matrix(K, K0_printed, exact=True)
-    s = sympy.Symbol("s")
-    coeffs = sympy.Poly(A.charpoly(s).as_expr(), s).all_coeffs()
-    return tuple(sympy.Rational(c) for c in coeffs[1:])
+    return tuple(Fraction(c) for c in characteristic_coefficients(_paper_entries(K, K0_printed)))
 
 
 def filter_vector(alpha, n: int) -> np.ndarray:

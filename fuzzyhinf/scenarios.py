@@ -532,12 +532,17 @@ class Scenario:
 
         The components without their run-time values (:data:`RUN_TIME_FIELDS`:
         the entries of the parameter column, and the arrival probability, used
-        only when sampling): which components are present, and the delay's
-        length; noise and sensitivity components do not enter the step.
+        only when sampling): which components are present, and the delay
+        ring's length.  Noise, sensitivity and a data loss that holds the
+        last sample do not change the step's equations (the measurement and
+        the arrival flag are stage inputs of every closed loop): they are
+        left out, so cases A, D, E and G share one compiled library.
         """
         return tuple(sorted((type(c).__name__, tuple(sorted((k, v) for k, v in vars(c).items()
                                                             if k not in RUN_TIME_FIELDS.get(type(c), ()))))
-                            for c in self.components if not isinstance(c, (MeasurementNoise, Sensitivity))))
+                            for c in self.components
+                            if not isinstance(c, (MeasurementNoise, Sensitivity, DataLoss)) or
+                            (isinstance(c, DataLoss) and c.on_loss != "hold")))
 
     def value_names(self) -> tuple:
         """Names of the component values in the parameter column, in component order.

@@ -26,7 +26,7 @@ from .memo import LRU
 from .engine import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario, parse_case
 
-__all__ = ["simulate", "build", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
+__all__ = ["simulate", "build", "build_many", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
            "cached_builds", "check_run_size", "run_memory", "max_run_memory"]
 
 #: How many builds :func:`simulate` keeps in memory (a sweep over many designs
@@ -73,6 +73,50 @@ def build(design: Design, scenario: Scenario, observer_form: str | None = None, 
     what ensembles and tuning ask for; a separate build of the structure).
     """
     return _build(design, scenario, observer_form or design.observer_form, chunk, compile, cache, lanes)
+
+
+def build_many(items, *, lanes: bool = False, progress=None, threads: int | None = None) -> list:
+    """:func:`build` of several (run design, scenario) pairs, the compilers running side by side.
+
+    Parameters
+    ----------
+    items : sequence of (Design, Scenario)
+        The run designs (``scenario.apply_to_design`` applied) and their scenarios.
+    lanes : bool, default False
+        As :func:`build`.
+    progress : callable, optional
+        ``progress(k, n, label)`` before build k of the n distinct structures
+        (``label`` names the case, e.g. ``"compiling case B"``) and ``(n, n, ...)`` at the end.
+    threads : int, optional
+        Builds at a time (default ``os.cpu_count()``): the compilers are processes, so the
+        structures of a study compile in parallel.
+
+    Returns
+    -------
+    list of (ClosedLoop, RK4Integrator), one per item.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    keys = [_build_key(d, sc, d.observer_form, 1000, None, None, lanes) for d, sc in items]
+    first = {}
+    for i, key in enumerate(keys):
+        first.setdefault(key, i)
+    todo = list(first.values())
+    done = [0]
+
+    def one(i):
+        d, sc = items[i]
+        result = build(d, sc, lanes=lanes)
+        done[0] += 1
+        if progress:
+            progress(done[0], len(todo), f"compiled case {sc.label}")
+        return result
+
+    if progress:
+        progress(0, len(todo), "compiling the closed loops of cases " + ", ".join(items[i][1].label for i in todo))
+    with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
+        list(pool.map(one, todo))
+    return [build(d, sc, lanes=lanes) for d, sc in items]
 
 
 #: Default largest memory (bytes) one run may allocate for its trajectory (``$FUZZYHINF_MAX_RUN_MEMORY``

@@ -320,6 +320,22 @@ class _Evaluator:
             self.time["build"] += time.perf_counter() - start
         return self.runners[key]
 
+    def prebuild(self, design: Design, progress=None) -> None:
+        """Build (compile) the closed loop of every case of ``design``'s structure at once, the compilers in
+        parallel (:func:`fuzzyhinf.simulation.build_many`, ``progress(k, n, label)``)."""
+        from .scenarios import build_scenario
+        from .simulation import build_many, check_run_size
+
+        items = []
+        for case in self.cases:
+            scenario = build_scenario(design, case)
+            run_design = scenario.apply_to_design(design)
+            check_run_size(run_design)
+            items.append((run_design, scenario))
+        start = time.perf_counter()
+        build_many(items, lanes=True, progress=progress, threads=self.threads)
+        self.time["build"] += time.perf_counter() - start
+
     def _bound_violation(self, values: dict, case: str) -> str | None:
         for key, label in (("max_u", "|u|"), ("max_v", "|u^(m)|")):
             limit = self.bounds.get(key)
@@ -747,7 +763,10 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
     batch : int, default 16
         Trials per batch (part of the study's identity: reproducibility needs the same batch).
     progress : bool or callable, default False
-        A line per batch on stderr (or ``progress(done, total, best)``).
+        True: progress lines on stderr — "compiling k/n" while the closed
+        loops of the cases build (in parallel), then a bar of the trials with
+        the elapsed time and an estimate of the time left; a callable gets
+        ``progress(done, total, best)`` after every batch.
 
     Returns
     -------
@@ -776,13 +795,15 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
         build_scenario(design, c)
     space = design_space(design, space)
     evaluator = _Evaluator(cases, seed, workers, bounds)
+    bar = _progress_bar(progress)
+    evaluator.prebuild(design, bar.compiling if bar else None)
     start_metrics = _start_metrics(evaluator, design, objectives)
     settings = _settings(design, objectives, pareto, cases, sampler, seed, space, bounds, batch)
     run = _Run(design, space, objectives, cases, start_metrics, evaluator, settings, seed, batch)
     start_values = [run.normalised(o, start_metrics) for o in objectives]
     start_value = start_values[0] if len(objectives) == 1 else start_values
     st = _open_study(study, ["minimize"] * len(objectives), settings)
-    _loop(st, run, trials, start_value, out, progress)
+    _loop(st, run, trials, start_value, out, bar or progress)
     return _result(st, run, trials, start_value, out, clock)
 
 
@@ -791,16 +812,30 @@ def _write(out, design: Design) -> None:
     save_design(design, out)
 
 
+class _TuneProgress:
+    """``tune``'s progress line on stderr: "compiling k/n" while the closed loops build, then a bar of
+    the trials with the elapsed time, the rate and an estimate of the time left, and the best value."""
+
+    def __init__(self):
+        from .progress import ProgressBar
+        self.compile_bar, self.trial_bar = ProgressBar(), ProgressBar(unit="trials")
+
+    def compiling(self, k: int, n: int, label: str) -> None:
+        self.compile_bar(k, n, f"compiling: {label}")
+
+    def __call__(self, done: int, total: int, best) -> None:
+        best_text = "none feasible yet" if best is None else f"best {best:.6g}"
+        self.trial_bar(done, total, f"trials, {best_text}")
+
+
+def _progress_bar(progress):
+    """A :class:`_TuneProgress` for ``progress=True``; None for False or a callable of the caller's."""
+    return _TuneProgress() if progress is True else None
+
+
 def _report_progress(progress, done: int, total: int, best, rate: float) -> None:
-    if not progress:
-        return
-    if callable(progress):
+    if progress:
         progress(done, total, best)
-        return
-    import sys
-    best_text = "none feasible yet" if best is None else f"best {best:.6g}"
-    sys.stderr.write(f"tune: {done}/{total} trials, {best_text}, {rate:.3g} trials/s\n")
-    sys.stderr.flush()
 
 
 def start_point(design: Design, space: dict) -> dict:
@@ -841,6 +876,8 @@ def _loop(study, run: _Run, trials: int, start_value, out, progress) -> None:
     best_trial, _ = _best(study, pareto)
     written = None
     clock, first = time.perf_counter(), done
+    if isinstance(progress, _TuneProgress):  # the bar from the start (a caller's callable: after each batch)
+        progress(done, trials, None if best_trial is None or pareto else best_trial.values[0])
     while done < trials:
         size = min(run.batch, trials - done)
         bound = math.inf if pareto or best_trial is None else best_trial.values[0]

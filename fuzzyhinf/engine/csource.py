@@ -102,6 +102,7 @@ static inline fzh_v fzh_splat(double x) {{
 static inline fzh_v fzh_bool(fzh_iv m) {{ return __builtin_convertvector(-m, fzh_v); }}
 /* c ? x : 0 lane by lane: x where the mask is set, +0.0 elsewhere */
 static inline fzh_v fzh_mask(fzh_iv m, fzh_v x) {{ return (fzh_v)((fzh_iv)x & m); }}
+
 """
 
 
@@ -247,16 +248,13 @@ def sx_function(fun, name: str, lanes: bool = False, optional=()) -> str:
         lines.append("  int l;")
     printer, later = _Printer(lanes), []
     for op, args, k, constant in code:
+        target = lines if (op == "OP_OUTPUT" and k[0] in mandatory) or (op != "OP_OUTPUT" and k in first) else later
         if op == "OP_OUTPUT":
             value = printer.real(args[0])
-            if k[0] in mandatory:
-                lines.append(f"  o{k[0]}[{k[1]}] = {value};")
-            else:
-                later.append(f"  if (o{k[0]}) o{k[0]}[{k[1]}] = {value};")
-        elif k in first:
-            lines.append(printer.statement(op, args, k, constant))
-        else:
-            later.append(printer.statement(op, args, k, constant))
+            target.append(f"  o{k[0]}[{k[1]}] = {value};" if target is lines else
+                          f"  if (o{k[0]}) o{k[0]}[{k[1]}] = {value};")
+            continue
+        target.append(printer.statement(op, args, k, constant))
     if later:
         lines.append(f"  if ({' || '.join(f'o{k}' for k in optional)}) {{")
         lines += ["  " + line.replace("\n", "\n  ") for line in later]

@@ -34,10 +34,11 @@ class _Value:
     ``size`` entries (``text(i)`` the C expression of entry i); ``lane`` marks a per-run value in the
     lane code (a ``fzh_v``), as opposed to a value every lane shares (a ``double``)."""
 
-    __slots__ = ("ops", "size", "text", "lane", "buffer")
+    __slots__ = ("ops", "size", "text", "lane", "buffer", "pieces")
 
-    def __init__(self, ops, size, text, lane, buffer=None):
+    def __init__(self, ops, size, text, lane, buffer=None, pieces=None):
         self.ops, self.size, self.text, self.lane, self.buffer = ops, size, text, lane, buffer
+        self.pieces = pieces  # ((lo, hi, value), ...): a vector made of parts (see COps.splice)
 
     def at(self, i: str) -> str:
         return self.text(i) if self.size else self.text
@@ -142,6 +143,11 @@ class COps:
     def store(self, v: _Value, target: str, size: int) -> None:
         """Write the ``size`` entries of ``v`` to the array ``target``."""
         v = self.value(v)
+        if v.pieces is not None:
+            for lo, hi, part in v.pieces:
+                if hi > lo:
+                    self.lines.append(f"  for (i = {lo}; i < {hi}; ++i) {target}[i] = {part.at(f'i - {lo}')};")
+            return
         if not v.size:
             text = f"fzh_splat({v.text})" if self.lanes and not v.lane else v.text
             self.lines.append(f"  {target}[0] = {text};")
@@ -191,6 +197,17 @@ class COps:
             text = f"fzh_splat({x.text})" if self.lanes and not x.lane else x.text
             self.lines.append(f"  {name}[{j}] = {text};")
         return self.array(name, len(items))
+
+    def part(self, v: _Value, lo: int, hi: int) -> _Value:
+        """Entries ``lo..hi`` of a vector."""
+        if v.buffer is not None:
+            return self.array(f"({v.buffer} + {lo})", hi - lo, v.lane)
+        return _Value(self, hi - lo, lambda i: v.at(f"{i} + {lo}"), v.lane)
+
+    def splice(self, base: _Value, lo: int, hi: int, middle: _Value) -> _Value:
+        """``base`` with entries ``lo..hi`` replaced by ``middle`` (each entry computed once when stored)."""
+        return _Value(self, base.size, None, True,
+                      pieces=((0, lo, self.part(base, 0, lo)), (lo, hi, middle), (hi, base.size, self.part(base, hi, base.size))))
 
     def sample(self, model: StepModel, k, t, s, p, q):
         """Spec §14: at ``k % sample_steps == 0`` the state and the held measurement are replaced."""

@@ -87,7 +87,7 @@ def step_model(closed_loop) -> StepModel:
         reference=cl.reference_parametric, delay_max=delay,
         delay_entry=cl.parameter_names.index("delay.steps") if delay else -1,
         actuator_size=cl.actuator_size if delay else 0,
-        delay_initial=cl.delay_initial_parametric if delay else None)
+        delay_initial=cl.delay_initial_parametric if delay else None, project_block=cl.projection_block)
 
 
 def _plain_model(loop) -> StepModel:

@@ -72,7 +72,8 @@ class StepModel:
     held : casadi.Function
         ``(s, p) -> held'``: the held measurement after a step starting at s.
     project : casadi.Function or None
-        ``(s, q) -> s'``, the step projection of spec §6.
+        ``(θ, q) -> θ'``, the step projection of spec §6 on the block
+        ``project_block`` of the state (the adaptive parameters).
     sample : casadi.Function or None
         ``(t, s, p, q) -> (s', held')``, the sample of a sampled-data controller (spec §14).
     sample_steps : int
@@ -103,6 +104,7 @@ class StepModel:
     delay_entry: int = -1
     actuator_size: int = 0
     delay_initial: object = None
+    project_block: tuple = (0, 0)
 
     @property
     def input_size(self) -> int:
@@ -160,7 +162,10 @@ def closed_loop_step(ops, model: StepModel, t, h, k, s, held, nu, arrival, q) ->
 
     s_raw, guard = rk4_step(stage, t, s, h, ops.fmin)
     held_next = ops.call(model.held, [s, p[0]])[0]
-    s_next = ops.call(model.project, [s_raw, q])[0] if model.project is not None else s_raw
+    s_next = s_raw
+    if model.project is not None:  # spec §6: after the step, the parameters back onto their sets
+        lo, hi = model.project_block
+        s_next = ops.splice(s_raw, lo, hi, ops.call(model.project, [ops.part(s_raw, lo, hi), q])[0])
     if model.delay_max:
         ops.record(actuators)
     return StepOutput(s, held, s_next, held_next, guard, signals[0])

@@ -37,6 +37,12 @@ class MXOps:
     def vector(self, items):
         return self.ca.vertcat(*items)
 
+    def part(self, v, lo: int, hi: int):
+        return v[lo:hi]
+
+    def splice(self, base, lo: int, hi: int, middle):
+        return self.ca.vertcat(base[:lo], middle, base[hi:])
+
     def sample(self, model, k, t, s, p, q):
         s_new, held_new = model.sample(t, s, p, q)
         held = p[2]

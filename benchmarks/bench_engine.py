@@ -1,0 +1,182 @@
+"""Benchmark: the engine's targets (issue "One engine, described once"), every ratio measured in this run.
+
+1. One trolley run, case A, T = 1 s, dt = 1e-4 s (10 000 RK4 steps), against the hand-written Numba kernels
+   of ``bench_ensemble.py`` (the same equations; their y equals fuzzyhinf's bit for bit):
+   fuzzyhinf with the v1 laws (``g_regressor = "spec"``, no step projection) against the v1 kernel
+   (target ≤ 1.2), fuzzyhinf's v2 defaults against the v2 kernel, and fuzzyhinf v2 / v1 (target ≤ 1.15).
+   Each time is the median of interleaved rounds of the thread's CPU time (``time.thread_time``), so that
+   another process on the machine slows neither side alone.
+2. The 100-run trolley λ sweep: ``fuzzyhinf.ensemble`` on 2 threads against the Numba ``prange`` kernel on 2
+   threads (target ≤ 1.0; wall time, medians of interleaved rounds).
+3. Cold builds from an empty library cache: the driver (compiled once per machine), then the trolley's
+   and the third-order design's closed loops (targets ≤ 1.0 s and ≤ 3 s), and their lane variants.
+4. A fresh process: ``import fuzzyhinf; fuzzyhinf.simulate("design/trolley.json")`` with a warm cache
+   against ``import numpy, scipy.linalg, casadi`` (target ≤ 2).
+5. ``fuzzyhinf tune design/third_order.json --trials 30 --seed 0`` from an empty cache: total time (target ≤
+   60 s) and the time to its first "compiling" progress line (target ≤ 2 s).
+
+Needs numba (``pip install -e .[bench]``).  Run from the repository root::
+
+    python benchmarks/bench_engine.py [--repeat 7] [--parts 1,2,3,4,5]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import bench_ensemble as be  # noqa: E402  (the Numba kernels)
+
+import fuzzyhinf  # noqa: E402
+from fuzzyhinf.closedloop import ClosedLoop  # noqa: E402
+from fuzzyhinf.design import load_design  # noqa: E402
+from fuzzyhinf.engine import RK4Integrator  # noqa: E402
+from fuzzyhinf.scenarios import build_scenario  # noqa: E402
+
+V1 = {"adaptation": {"g_regressor": "spec", "step_projection": False}}
+
+
+def interleaved(funs: dict, repeat: int, clock=time.thread_time) -> dict:
+    """Median seconds of each function over ``repeat`` rounds, the functions interleaved in every round."""
+    for f in funs.values():
+        f()
+    samples = {k: [] for k in funs}
+    for _ in range(repeat):
+        for k, f in funs.items():
+            t = clock()
+            f()
+            samples[k].append(clock() - t)
+    return {k: statistics.median(v) for k, v in samples.items()}
+
+
+def engine_run(design):
+    """A function running ``design``'s case-A loop once through the compiled engine, and its y."""
+    scenario = build_scenario(design, "A")
+    cl = ClosedLoop(design, scenario)
+    integ = RK4Integrator(cl, design.dt, compile=True)
+    N, q, s0 = design.steps, cl.parameter_values(), cl.initial_state()
+    nu, ar = np.zeros(N + 1), np.ones(N + 1)
+    y = integ.run(s0, 0.0, N, nu, ar, float(design.x0[0]), bound=design.divergence_bound, parameters=q,
+                  signals=True).signals["y"]
+    return (lambda: integ.run(s0, 0.0, N, nu, ar, float(design.x0[0]), bound=design.divergence_bound,
+                              parameters=q)), y
+
+
+def numba_run(design, kernel):
+    s0, pars, N, dt, bound, centres, widths, af, bf, cf = be.numba_inputs(design, [float(design.lam)])
+    if kernel is be.nb_run_v1:
+        s0 = s0[:5 + 3 * be.M_RULES]  # no z_g bank
+    y, final = np.empty(N + 1), np.empty(s0.size)
+    kernel(s0, pars[0], N, dt, bound, centres, widths, af, bf, cf, y, final)
+    return (lambda: kernel(s0, pars[0], N, dt, bound, centres, widths, af, bf, cf, y, final)), y
+
+
+def part1(repeat: int) -> None:
+    print("1. one trolley run, case A, 10 000 steps (median thread CPU time)")
+    v2 = load_design("design/trolley.json")
+    v1 = v2.with_changes(V1)
+    runs = {}
+    for label, design, kernel in (("fuzzyhinf v1", v1, None), ("Numba v1", v1, be.nb_run_v1),
+                                  ("fuzzyhinf v2", v2, None), ("Numba v2", v2, be.nb_run)):
+        runs[label] = engine_run(design) if kernel is None else numba_run(design, kernel)
+    for law in ("v1", "v2"):
+        same = np.array_equal(runs[f"fuzzyhinf {law}"][1], runs[f"Numba {law}"][1])
+        print(f"   {law}: fuzzyhinf y == Numba y bit for bit: {same}")
+    t = interleaved({k: f for k, (f, _) in runs.items()}, repeat)
+    for k, v in t.items():
+        print(f"   {k:14s} {v * 1e3:8.2f} ms")
+    print(f"   fuzzyhinf v1 / Numba v1: {t['fuzzyhinf v1'] / t['Numba v1']:.2f}  (target <= 1.2)")
+    print(f"   fuzzyhinf v2 / Numba v2: {t['fuzzyhinf v2'] / t['Numba v2']:.2f}")
+    print(f"   fuzzyhinf v2 / fuzzyhinf v1: {t['fuzzyhinf v2'] / t['fuzzyhinf v1']:.2f}  (target <= 1.15)")
+
+
+def part2(repeat: int) -> None:
+    print("2. the 100-run trolley lambda sweep on 2 threads (median wall time)")
+    design = load_design(be.DESIGN)
+    lambdas = np.linspace(0.005, 0.02, 100)
+    inputs = be.numba_inputs(design, lambdas)
+    be.numba_sweep(inputs)
+    t = interleaved({"ensemble": lambda: be.ensemble_sweep(design, lambdas),
+                     "numba": lambda: be.numba_sweep(inputs)}, repeat, clock=time.perf_counter)
+    print(f"   ensemble {t['ensemble'] * 1e3:.1f} ms, Numba prange {t['numba'] * 1e3:.1f} ms: "
+          f"ratio {t['ensemble'] / t['numba']:.2f}  (target <= 1.0)")
+
+
+def _timed_build(design, cache, lanes=False) -> float:
+    scenario = build_scenario(design, "A")
+    t = time.perf_counter()
+    RK4Integrator(ClosedLoop(design, scenario), design.dt, compile=True, cache=cache, lanes=lanes)
+    return time.perf_counter() - t
+
+
+def part3() -> None:
+    print("3. cold builds (an empty cache folder; wall time of closed loop + C + compile + load)")
+    with tempfile.TemporaryDirectory() as cache:
+        from fuzzyhinf.engine import find_compiler, native
+        t = time.perf_counter()
+        native.driver(find_compiler(), cache)
+        print(f"   the driver (once per machine and cache): {time.perf_counter() - t:.2f} s")
+        for name, target in (("trolley", 1.0), ("third_order", 3.0)):
+            design = load_design(f"design/{name}.json")
+            scalar = _timed_build(design, cache)
+            lanes = _timed_build(design, cache, lanes=True)
+            print(f"   {name}: {scalar:.2f} s (target <= {target:g} s); with the lane functions {lanes:.2f} s")
+
+
+def _fresh(code: str, env=None) -> float:
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    return time.perf_counter() - t
+
+
+def part4(repeat: int) -> None:
+    print("4. a fresh process (median wall time)")
+    fuzzyhinf.simulate("design/trolley.json")  # warm the cache
+    sim = "import fuzzyhinf; fuzzyhinf.simulate('design/trolley.json')"
+    bare = "import numpy, scipy.linalg, casadi"
+    t = interleaved({"bare": lambda: _fresh(bare), "simulate": lambda: _fresh(sim)}, repeat, clock=time.perf_counter)
+    print(f"   import numpy, scipy.linalg, casadi: {t['bare']:.2f} s; import fuzzyhinf + first simulate: "
+          f"{t['simulate']:.2f} s; ratio {t['simulate'] / t['bare']:.2f}  (target <= 2)")
+
+
+def part5() -> None:
+    print("5. fuzzyhinf tune design/third_order.json --trials 30 --seed 0 from an empty cache")
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, FUZZYHINF_CACHE=str(Path(tmp) / "cache"))
+        cmd = [sys.executable, "-m", "fuzzyhinf.cli", "tune", "design/third_order.json", "--trials", "30", "--seed",
+               "0", "-o", str(Path(tmp) / "t.json")]
+        t0 = time.perf_counter()
+        first = None
+        with subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env) as proc:
+            for line in proc.stderr:
+                if first is None and "compiling" in line:
+                    first = time.perf_counter() - t0
+        total = time.perf_counter() - t0
+        print(f"   total {total:.1f} s (target <= 60 s); first 'compiling' line after "
+              f"{first if first is not None else float('nan'):.2f} s (target <= 2 s); exit {proc.returncode}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--parts", default="1,2,3,4,5")
+    args = ap.parse_args()
+    parts = {int(p) for p in args.parts.split(",")}
+    print(f"fuzzyhinf {fuzzyhinf.__version__}, numpy {np.__version__}, numba {be.numba.__version__}, "
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
+    for k, fn in ((1, lambda: part1(args.repeat)), (2, lambda: part2(args.repeat)), (3, part3),
+                  (4, lambda: part4(args.repeat)), (5, part5)):
+        if k in parts:
+            fn()
+
+
+if __name__ == "__main__":
+    main()
