@@ -28,7 +28,7 @@ import numpy as np
 
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
-from fuzzyhinf.integrator import RK4Integrator
+from fuzzyhinf.engine.integrator import RK4Integrator
 from fuzzyhinf.scenarios import build_scenario
 from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fuzzyhinf import load_design  # noqa: E402
 from fuzzyhinf.closedloop import ClosedLoop  # noqa: E402
-from fuzzyhinf.integrator import RK4Integrator  # noqa: E402
+from fuzzyhinf.engine.integrator import RK4Integrator  # noqa: E402
 from fuzzyhinf.scenarios import build_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,7 +18,7 @@ import numpy as np
 
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
-from fuzzyhinf.integrator import RK4Integrator
+from fuzzyhinf.engine.integrator import RK4Integrator
 
 VARIANTS = {
     "v2 defaults (filtered_product, step_projection)": {},

@@ -35,7 +35,7 @@ Measurement input ``p = (ν, arrival, held)``
 The controller sees ``y_m = x1 + ν`` when ``arrival = 1``, and ``held``
 (``on_loss="hold"``) or 0 (``"zero"``) when ``arrival = 0``.  ν, arrival
 and held are constant over an integration step (see
-:mod:`fuzzyhinf.integrator`).  With an input delay (case J) ``p`` has m + 1
+:mod:`fuzzyhinf.engine.integrator`).  With an input delay (case J) ``p`` has m + 1
 more entries, the actuator values ``(u, ..., u^(m−1), v)`` (after the other
 actuator blocks) that the plant sees at this stage: those of the same RK4
 stage ``delay.steps`` (an entry of ``q``) steps earlier, which the engine keeps in a ring
@@ -142,7 +142,8 @@ def structure_view(design: Design) -> dict:
         if key == "plant" and not accepts_symbols(design.plant_model):
             drop = ()  # a factory that needs numbers: its parameters are baked into the loop
         view[key] = _without(value, drop) if drop and isinstance(value, dict) else value
-    view["sample_steps"] = design.sample_steps  # dt is a value; the steps per sample period are structure
+    # dt is a value; the steps of a sample period are structure
+    view["simulation"] = dict(view.get("simulation", {}), sampling_steps=design.sample_steps)
     return view
 
 

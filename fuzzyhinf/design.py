@@ -202,7 +202,11 @@ def _exact(value: Any, field: str):
         exact = as_rational(text, field)
     except (ValueError, TypeError):
         raise DesignError(field, value, _REAL) from None
-    if not math.isfinite(float(exact)):  # e.g. "1e400": exact, but every float use would be inf
+    try:
+        finite = math.isfinite(float(exact))
+    except OverflowError:
+        finite = False
+    if not finite:  # e.g. "1e400": exact, but every float use would be inf
         raise DesignError(field, value, f"a number of magnitude at most {np.finfo(float).max:.4g} (float64)")
     return exact
 
@@ -877,14 +881,13 @@ def projection_set_violation(epsilon, M_f, M_g, theta_f0, theta_g0, eps_indices)
     The one definition of the rules (the design loader checks a design with
     it, an ensemble every row of its runs table):
 
-    1. ``|θ_f(0)| ≤ M_f`` and 2. ``|θ_g(0)| ≤ M_g`` — the projection keeps the
+    1. ``|b| = ε·sqrt(count) < M_g``, ``b`` holding ε on the ``count``
+       components the ε rule applies to — the set has an interior and the
+       step projection is defined; compared exactly, as ``ε²·count < M_g²``
+       on the numbers as given (a float is the rational it holds);
+    2. ``|θ_f(0)| ≤ M_f`` and 3. ``|θ_g(0)| ≤ M_g`` — the projection keeps the
        parameters in their balls only when they start there;
-    3. ``θ_g,i(0) ≥ ε`` on the components the ε rule applies to — ĝ(0) above
-       the lower bound;
-    4. ``|b| = ε·sqrt(count) < M_g``, ``b`` holding ε on those ``count``
-       components — the set has an interior and the step projection is
-       defined; compared exactly, as ``ε²·count < M_g²`` on the numbers as
-       given (a float is the rational it holds).
+    4. ``θ_g,i(0) ≥ ε`` on those components — ĝ(0) above the lower bound.
 
     Parameters
     ----------
@@ -900,6 +903,13 @@ def projection_set_violation(epsilon, M_f, M_g, theta_f0, theta_g0, eps_indices)
         The design field at fault (``"adaptation.theta_f0"``,
         ``"adaptation.theta_g0"``, ``"adaptation.epsilon"``) and what it should be.
     """
+    count = int(np.size(eps_indices))
+    e, m = Fraction(epsilon), Fraction(M_g)
+    if not e * e * count < m * m:
+        return ("adaptation.epsilon", f"ε·sqrt({count}) < adaptation.M_g = {float(M_g):g}: the vector b holding ε "
+                f"on the {count} components of θ_g the ε rule applies to has |b| = "
+                f"{float(epsilon) * math.sqrt(count):.6g}, which must lie strictly inside the M_g ball (spec §6); "
+                "lower epsilon or raise M_g")
     nf, ng = float(np.linalg.norm(theta_f0)), float(np.linalg.norm(theta_g0))
     if nf > float(M_f):
         return ("adaptation.theta_f0", f"θ_f(0) inside the projection ball |θ_f| ≤ M_f = {float(M_f):g} "
@@ -911,13 +921,6 @@ def projection_set_violation(epsilon, M_f, M_g, theta_f0, theta_g0, eps_indices)
     if low.size and low.min() < float(epsilon):
         return ("adaptation.theta_g0", f"every θ_g,i(0) ≥ ε = {float(epsilon):g} (smallest is {low.min():g}): "
                 "ĝ(0) must start positive, above the projection's lower bound")
-    count = int(np.size(eps_indices))
-    e, m = Fraction(epsilon), Fraction(M_g)
-    if not e * e * count < m * m:
-        return ("adaptation.epsilon", f"ε·sqrt({count}) < adaptation.M_g = {float(M_g):g}: the vector b holding ε "
-                f"on the {count} components of θ_g the ε rule applies to has |b| = "
-                f"{float(epsilon) * math.sqrt(count):.6g}, which must lie strictly inside the M_g ball (spec §6); "
-                "lower epsilon or raise M_g")
     return None
 
 

@@ -519,7 +519,7 @@ def run_chunk(document: Mapping, case, rows: list, row_ids: list, seed: int, sig
     signals : tuple of str
         Signals to return (the metrics are computed in the batch call either way).
     threads : int or None
-        Threads of the batch call (:func:`fuzzyhinf.integrator.batch_threads`).
+        Threads of the batch call (:func:`fuzzyhinf.engine.integrator.batch_threads`).
 
     Returns
     -------

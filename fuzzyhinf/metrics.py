@@ -14,7 +14,7 @@ __all__ = ["mean_squared_error", "mean_square", "control_energy", "settling_time
 GRID_SIGNALS = ("y", "yd", "ehat1", "etilde1_true", "u", "v")
 
 #: What :func:`grid_metrics` returns, in the order of the compiled kernel's outputs
-#: (``fzh_metrics`` in ``rk4_driver.c``).
+#: (``fzh_metrics`` in ``engine/driver.c``).
 GRID_METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "max_u", "max_v")
 
 
@@ -163,7 +163,7 @@ def grid_metrics(t, signals, dt: float) -> dict:
     Notes
     -----
     This is the definition; the compiled engine computes the same numbers
-    in C while a batch runs (``fzh_metrics`` in ``rk4_driver.c``:
+    in C while a batch runs (``fzh_metrics`` in ``engine/driver.c``:
     NumPy's pairwise summation, addition for addition), and the tests
     check the two against each other bit for bit.
     """

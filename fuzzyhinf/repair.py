@@ -329,11 +329,16 @@ def _first_feasible_on_line(prob: _Problem, xs, xt, margin: float, grid: int = 3
     return xs + hi * (xt - xs)
 
 
+_SLSQP_SLACK = 1e-9
+
+
 def _polish(prob: _Problem, x1, margin: float):
     """SLSQP from a passing point: minimise the squared distance subject to both margins ≥ ``margin``."""
     from scipy.optimize import minimize
 
-    cons = [{"type": "ineq", "fun": lambda x, i=i: prob.margins(x)[i] - margin} for i in (0, 1)]
+    # SLSQP meets an active constraint only to about 1e-10: ask for a hair more than ``margin``
+    target = margin + _SLSQP_SLACK
+    cons = [{"type": "ineq", "fun": lambda x, i=i: prob.margins(x)[i] - target} for i in (0, 1)]
     bounds = _bounds(prob.n, prob.pairs, prob.vary_alpha)
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -343,7 +348,10 @@ def _polish(prob: _Problem, x1, margin: float):
     except (ValueError, ArithmeticError):
         return x1
     x = np.clip(res.x, [b[0] for b in bounds], [b[1] for b in bounds])
-    if prob.feasible(x, margin) and prob.distance2(x) < prob.distance2(x1):
+    if not prob.feasible(x, margin):
+        # still short of it (a solver that stopped early): step back towards x1 until it holds
+        x = _first_feasible_on_line(prob, x, x1, margin)
+    if x is not None and prob.distance2(x) < prob.distance2(x1):
         return x
     return x1
 

@@ -2,11 +2,11 @@
 
 The run builds the symbolic closed loop (:mod:`fuzzyhinf.closedloop`),
 integrates it with the chunked, compiled RK4 of
-:mod:`fuzzyhinf.integrator`, and evaluates every output signal from the
+:mod:`fuzzyhinf.engine.integrator`, and evaluates every output signal from the
 same SX expressions along the trajectory.  Built and compiled functions are
 kept in memory for the process (keyed by the design, the scenario and the
 options), and compiled libraries on disk (see
-:func:`fuzzyhinf.integrator.cache_dir`).
+:func:`fuzzyhinf.engine.libcache.cache_dir`).
 """
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ def build(design: Design, scenario: Scenario, observer_form: str | None = None, 
     thread-safe), built and compiled on the first request.  ``design`` is the
     design the run uses (``scenario.apply_to_design`` applied, as in
     :func:`simulate`); the options are :func:`simulate`'s, and ``lanes``
-    :class:`~fuzzyhinf.integrator.RK4Integrator`'s (SIMD lanes for batches:
+    :class:`~fuzzyhinf.engine.integrator.RK4Integrator`'s (SIMD lanes for batches:
     what ensembles and tuning ask for; a separate build of the structure).
     """
     return _build(design, scenario, observer_form or design.observer_form, chunk, compile, cache, lanes)
@@ -329,7 +329,7 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         when compiled).
     cache : path-like, optional
         Folder of compiled libraries (default
-        :func:`fuzzyhinf.integrator.cache_dir`).
+        :func:`fuzzyhinf.engine.libcache.cache_dir`).
     sample_time : float, optional
         Run the sampled-data controller of spec §14 with this period T_s (s;
         an integer multiple of dt), in place of the design's

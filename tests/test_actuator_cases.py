@@ -16,6 +16,7 @@ from fuzzyhinf.comparison import competitor_of
 from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.engine import find_compiler
 from fuzzyhinf.scenarios import Backlash, Saturation, Scenario, build_scenario
+from fuzzyhinf.simulation import simulate
 
 from conftest import DESIGNS
 
@@ -284,7 +285,14 @@ def test_ensemble_rows_of_h_and_i_equal_single_runs(trolley, case, runs):
 
 
 @needs_compiler
-def test_ensemble_refuses_changing_the_saturation_naming_the_key(trolley):
+def test_ensemble_varies_the_saturation_at_run_time(trolley):
+    """Spec §13: the saturation limits are run-time values; each row equals its single run."""
     from fuzzyhinf.ensembles import ensemble
-    with pytest.raises(DesignError, match="cases.saturation"):
-        ensemble(trolley, [{"cases.saturation.u_max": 0.5}], "H", progress=False)
+    from fuzzyhinf.simulation import cached_builds
+    short = trolley.with_changes({"simulation": {"T": 0.05}})
+    ens = ensemble(short, [{"cases.saturation.u_max": 0.5}, {"cases.saturation.u_max": 0.3}], "H", progress=False)
+    for i, u_max in enumerate((0.5, 0.3)):
+        r = simulate(short.with_changes({"cases": {"saturation": {"u_max": u_max}}}), "H")
+        np.testing.assert_array_equal(ens.signal("y")[i], r.y)
+        assert np.max(r.signals["u_plant"]) <= u_max
+    assert cached_builds() >= 1

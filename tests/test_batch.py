@@ -166,7 +166,7 @@ def test_thread_count_from_the_argument_the_environment_or_the_cores(monkeypatch
     assert batch_threads(5) == 5  # an explicit count wins
     for raw in ("zero", "0", "-2", "1.5"):
         monkeypatch.setenv(THREADS_ENV, raw)
-        with pytest.raises(ValueError, match=f"FUZZYHINF_THREADS: got '{raw}'"):
+        with pytest.raises(ValueError, match=f"FUZZYHINF_THREADS = '{raw}'"):
             batch_threads()
     for bad in ("2", 1.5, True):
         with pytest.raises(ValueError, match="threads"):

@@ -185,8 +185,8 @@ def test_outputs_refused_before_any_work(design, tmp_path, capsys, monkeypatch):
 
 def test_a_refusal_at_the_first_chunk_leaves_nothing_behind(design, tmp_path, capsys):
     out = tmp_path / "mc"
-    refused(capsys, ["montecarlo", str(design), "--vary", "controller.alpha=list(1, 2)", "--runs", "2", *FAST,
-                     "--no-progress", "-o", str(out)], "controller.alpha", "structure")
+    refused(capsys, ["montecarlo", str(design), "--vary", "controller.observer_form=list('error', 'model')", "--runs",
+                     "2", *FAST, "--no-progress", "-o", str(out)], "controller.observer_form")
     assert not out.exists()
 
 

@@ -61,15 +61,23 @@ def test_simulate_out_in_proc_and_under_a_file(design, tmp_path, capsys):
     assert plain.read_text() == "x"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into a read-only folder")
-def test_simulate_out_in_read_only_folder(design, tmp_path, capsys):
+def test_simulate_out_in_read_only_folder(design, tmp_path):
+    """A folder on a read-only mount (a bind mount in a private mount namespace, so that root too cannot
+    write there): refused before any work, exit 2, nothing written."""
+    import shutil
+    import subprocess
+    import sys
     locked = tmp_path / "locked"
     locked.mkdir()
-    locked.chmod(0o555)
-    try:
-        refused(capsys, ["simulate", str(design), *FAST, "--out", str(locked / "r.npz")], "a writable place")
-    finally:
-        locked.chmod(0o755)
+    unshare = shutil.which("unshare")
+    assert unshare, "util-linux's unshare is needed for a read-only mount"
+    cli = f"{sys.executable} -m fuzzyhinf.cli simulate {design} --T 0.01 --out {locked / 'r.npz'}"
+    script = f"mount --bind {locked} {locked} && mount -o remount,bind,ro {locked} && exec {cli}"
+    run = subprocess.run([unshare, "--user", "--map-root-user", "--mount", "sh", "-c", script],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 2, run.stderr
+    assert "a writable place" in run.stderr and "Traceback" not in run.stderr
+    assert list(locked.iterdir()) == []
 
 
 def test_simulate_out_a_pipe_is_refused(design, tmp_path, capsys):

@@ -207,7 +207,7 @@ def test_competitor_structure(trolley):
     rng = np.random.default_rng(2)
     s = random_state(cl, rng)
     sl = cl.slices
-    xh, ub, x = s[sl["xhat"]], s[sl["ubar"]], s[sl["x"]]
+    xh, ub = s[sl["xhat"]], s[sl["ubar"]]
     thf, thg = s[sl["theta_f"]], s[sl["theta_g"]]
     xi = naive_xi(d.fuzzy_inputs, xh)
     phi = np.concatenate([xi_l * np.array([1.0, xh[0], xh[1], ub[0]]) for xi_l in xi])
@@ -306,27 +306,39 @@ def test_values_of_a_design_of_another_structure_are_refused(trolley):
 
 
 def test_why_the_theta_g_regressor_should_be_the_filtered_product():
-    # Spec §6 writes θ_g' = −γ2 ẽ1 (L⁻¹ξ) v.  The SPR-Lyapunov argument rests on writing the
-    # observation error as ẽ1 = H(s)[θ̃_gᵀ ξ v] = H(s)L(s)[θ̃_gᵀ φ] with a regressor φ; for a frozen
-    # θ̃_g this holds exactly for φ = L⁻¹(ξ v) and not for φ = (L⁻¹ξ)·v when v varies.
+    """Spec §6: ẽ1 = H(s)[θ̃_gᵀ ξ v] = H(s)L(s)[θ̃_gᵀ φ] holds for φ = L⁻¹(ξ v), the regressor the package's
+    v2 filter bank z_g produces, and not for (L⁻¹ξ)·v (the v1 regressor z_f·v) when v varies.
+
+    The regressors come from a run of the package's closed loop (large γ: v varies); the filters and the
+    error system are python-control's (forced_response), not the package's."""
     import control
-    t = np.linspace(0.0, 2.0, 20001)
-    xi = np.vstack([0.5 + 0.4 * np.sin(3 * t), 0.5 - 0.4 * np.sin(3 * t)])
-    v = 1.0 + 2.0 * np.sin(11 * t)
-    c = np.array([1.0, -2.0])  # the frozen θ̃_g
-    H = control.tf([1], [1, 61, 1062])           # the trolley's H(s) with K0' = (61, 1062)
-    HL = control.tf([1, 20], [1, 61, 1062])      # H(s) L(s), L(s) = s + 20
-    L_inv = control.tf([1], [1, 20])
+    from fuzzyhinf.engine import RK4Integrator
+    from fuzzyhinf.fuzzy import evaluate_basis
+    d = load_design("design/trolley.json").with_changes({"controller": {"gamma": [1e4, 1e5]},
+                                                        "simulation": {"T": 0.2, "dt": 1e-4}})
+    cl = ClosedLoop(d)
+    N = d.steps
+    traj = RK4Integrator(cl, d.dt, compile=False).run(cl.initial_state(), 0.0, N, np.zeros(N + 1), np.ones(N + 1),
+                                                        float(d.x0[0]), signals=True)
+    t, v = d.dt * np.arange(N + 1), traj.signals["v"]
+    xi = evaluate_basis(d.fuzzy_inputs, np.column_stack([cl.block(traj.states, "xhat"),
+                                                          cl.block(traj.states, "ubar")]))
+    zf, zg = cl.block(traj.states, "zf"), cl.block(traj.states, "zg")
+    assert np.ptp(v) > 1.0  # v varies over the run
 
     def lsim(sys, u):
         return control.forced_response(sys, t, u).outputs
 
-    e = lsim(H, c @ (xi * v))
-    product = np.array([lsim(L_inv, xi[i] * v) for i in range(2)])
-    literal = np.array([lsim(L_inv, xi[i]) for i in range(2)]) * v
+    L_inv = control.tf([1], [1, 20])
+    for j in (0, 13, 26):  # the package's z_g is L⁻¹(ξ_j v) (RK4 against the exact response)
+        exact = lsim(L_inv, xi[:, j] * v)
+        assert np.abs(zg[:, j] - exact).max() < 1e-3 * np.abs(exact).max()
+    c = np.random.default_rng(1).normal(size=xi.shape[1])  # a frozen θ̃_g
+    H, HL = control.tf([1], [1, 61, 1062]), control.tf([1, 20], [1, 61, 1062])  # K0' = (61, 1062), L = s + 20
+    e = lsim(H, (xi * v[:, None]) @ c)
     scale = np.abs(e).max()
-    assert np.abs(lsim(HL, c @ product) - e).max() < 1e-6 * scale
-    assert np.abs(lsim(HL, c @ literal) - e).max() > 0.1 * scale
+    assert np.abs(lsim(HL, zg @ c) - e).max() < 1e-3 * scale
+    assert np.abs(lsim(HL, (zf * v[:, None]) @ c) - e).max() > 0.05 * scale
 
 
 def test_filtered_product_regressor_in_the_loop(trolley):
@@ -431,8 +443,10 @@ def test_another_structure_is_refused_naming_the_first_differing_key(trolley):
     fewer = [dict(inputs[0], sets=2)] + inputs[1:]
     with pytest.raises(ValueError, match=r"'fuzzy\.inputs\[0\]\.sets' differs"):
         cl.initial_state(trolley.with_changes({"fuzzy": {"inputs": fewer}}))
-    with pytest.raises(ValueError, match=r"'simulation\.dt' differs"):
-        cl.parameter_values(trolley.with_changes({"simulation": {"dt": 2e-4}}))
+    with pytest.raises(ValueError, match=r"'controller\.observer_form' differs"):
+        cl.parameter_values(trolley.with_changes({"controller": {"observer_form": "model"}}))
+    # dt is a run-time value (the step is an input of the engine): the same closed loop serves it
+    cl.parameter_values(trolley.with_changes({"simulation": {"dt": 2e-4}}))
 
 
 def test_plant_values_are_checked_as_numbers_in_a_shared_build(trolley):

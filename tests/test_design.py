@@ -262,9 +262,10 @@ def test_rule_cap_refuses_before_building(trolley_doc):
     parse_design(_with_sets(copy.deepcopy(trolley_doc), [3, 27, 27]))  # 2187 rules, 8753 states
     with pytest.raises(DesignError) as err:
         parse_design(_with_sets(copy.deepcopy(trolley_doc), [50, 50, 50]))
-    # 125 000 rules; states 2n + m + 2·125000 (θ_f, θ_g) + (n−1)·2·125000 (two filter banks) = 500 005
+    # 125 000 rules; states 2n + m + 2·125000 (θ_f, θ_g) + (n−1)·2·125000 (two filter banks)
+    # + 1 (case I's play operator, counted for the largest loop of the design) = 500 006
     assert err.value.field == "fuzzy.inputs"
-    assert "125000 rules" in str(err.value) and "500005 states" in str(err.value)
+    assert "125000 rules" in str(err.value) and "500006 states" in str(err.value)
     assert "MAX_RULES = 2187" in str(err.value)
 
 
@@ -272,8 +273,9 @@ def test_state_cap_refuses_a_large_competitor(trolley_doc):
     doc = _with_sets(copy.deepcopy(trolley_doc), [46, 46])
     doc["controller"]["kind"] = "oiaftsfc"
     doc["fuzzy"]["inputs"] = doc["fuzzy"]["inputs"][:2]
-    # 2116 rules <= MAX_RULES, but 4 entries per rule: 5 + 2·8464 + 2·8464 filter states = 33861
-    with pytest.raises(DesignError, match="33861 states"):
+    # 2116 rules <= MAX_RULES, but 4 entries per rule: 5 + 2·8464 + 2·8464 filter states + 1 (case I's
+    # play operator) = 33862
+    with pytest.raises(DesignError, match="33862 states"):
         parse_design(doc)
 
 

@@ -11,6 +11,7 @@ from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.ensembles import METRICS, ensemble, run_chunk
 from fuzzyhinf.engine import SimulationDiverged, find_compiler
 from fuzzyhinf.sampling import apply_run
+from fuzzyhinf.simulation import simulate
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
 SIGNALS = ("y", "v", "u", "ghat")
@@ -119,10 +120,8 @@ def test_a_diverging_row_is_recorded_and_the_others_are_their_single_runs(trolle
 
 
 @pytest.mark.parametrize("path, nominal, changed", [
-    ("controller.alpha", 20, 10),
-    ("simulation.dt", 1e-4, 5e-5),
     ("controller.observer_form", "error", "model"),
-    ("cases.sine_disturbance.omega", 20, 30),
+    ("controller.compensation", True, False),
 ])
 def test_structure_changes_are_refused_naming_the_key(trolley, path, nominal, changed):
     with pytest.raises(DesignError) as err:
@@ -131,9 +130,24 @@ def test_structure_changes_are_refused_naming_the_key(trolley, path, nominal, ch
     assert "changes the structure of the closed loop" in str(err.value) and "run 1" in str(err.value)
 
 
+def test_alpha_and_the_sine_frequency_vary_in_one_build(trolley):
+    """Spec §13: α and the disturbance's ω are run-time values; each row equals its single run."""
+    from fuzzyhinf.simulation import cached_builds, clear_build_cache
+    short = trolley.with_changes({"simulation": {"T": 0.02}})
+    clear_build_cache()
+    rows = [{"controller.alpha": 20, "cases.sine_disturbance.omega": 20},
+            {"controller.alpha": 12.5, "cases.sine_disturbance.omega": 31}]
+    ens = ensemble(short, rows, "B", progress=False)
+    assert cached_builds() == 1
+    for i, row in enumerate(rows):
+        d = short.with_changes({"controller": {"alpha": row["controller.alpha"]},
+                                "cases": {"sine_disturbance": {"omega": row["cases.sine_disturbance.omega"]}}})
+        np.testing.assert_array_equal(ens.signal("y")[i], simulate(d, "B").y)
+
+
 def test_an_unknown_path_is_refused(trolley):
     with pytest.raises(DesignError, match="simulation.reference.omega"):
-        ensemble(trolley, [{"simulation.reference.omega": 3.0}], progress=False)
+        ensemble(trolley, [{"simulation.reference.omega": 3.0}], progress=False)  # a step reference has no ω
 
 
 def test_a_fuzzy_partition_change_is_refused_naming_the_sets(trolley):

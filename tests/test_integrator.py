@@ -125,7 +125,7 @@ def test_compiled_equals_virtual_machine(path, case, T):
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")
 def test_compiled_run_is_the_virtual_machine_step_to_the_last_bit(tmp_path):
-    # the C driver repeats rk4_step_sx operation for operation: a stiff-ish nonlinear loop
+    # the compiled model repeats engine.step.rk4_step operation for operation: a stiff-ish nonlinear loop
     # with a time-varying input must give bitwise the same states and guards
     def rhs(t, s):
         return ca.vertcat(s[1], -40 * ca.sin(s[0]) - 0.3 * s[1] + ca.cos(7 * t), s[0] * s[1] - s[2])

@@ -8,6 +8,7 @@ reference source written here.
 import subprocess
 import sys
 
+import control
 import numpy as np
 import pytest
 from conftest import DESIGNS, ROOT
@@ -16,7 +17,6 @@ import fuzzyhinf
 from fuzzyhinf.design import DesignError
 from fuzzyhinf.iosystem import initial_state
 
-control = pytest.importorskip("control")
 TIGHT = {"solve_ivp_method": "RK45", "solve_ivp_kwargs": {"rtol": 1e-10, "atol": 1e-12}}
 
 
@@ -75,11 +75,7 @@ def test_interconnect_of_parts_matches_simulate_continuous():
     assert np.max(np.abs(resp.outputs[1] - res.v[::k])) <= 1e-6 * np.max(np.abs(res.v))
 
 
-RATE_ACTUATOR = pytest.mark.skipif(not (DESIGNS / "rate_actuator.json").is_file(), reason="no m = 2 design")
-
-
-@pytest.mark.parametrize("name, case", [("third_order", "A"), ("trolley", "B+F"),
-                                        pytest.param("rate_actuator", "A", marks=RATE_ACTUATOR)])
+@pytest.mark.parametrize("name, case", [("third_order", "A"), ("trolley", "B+F"), ("rate_actuator", "A")])
 def test_closed_loop_part_matches_simulate_continuous(name, case):
     # third order: stiff, so the simulator runs at dt = 1e-5 (at its own 1e-3 RK4 itself is off by ~1e-3)
     d = load(name).with_changes({"simulation": {"T": 0.02}})
@@ -111,8 +107,7 @@ def test_discrete_controller_update_is_the_period_step():
         assert np.array_equal(ctrl.output(0.0, xc, w), [u, v])
 
 
-@pytest.mark.parametrize("name, case, q", [("trolley", "B", 10), ("third_order", "A", 2),
-                                           pytest.param("rate_actuator", "A", 2, marks=RATE_ACTUATOR)])
+@pytest.mark.parametrize("name, case, q", [("trolley", "B", 10), ("third_order", "A", 2), ("rate_actuator", "A", 2)])
 def test_discrete_closed_loop_equals_sampled_simulate(name, case, q):
     d = load(name)
     ds = d.with_changes({"simulation": {"sampling": {"period": q * d.dt}, "T": 30 * q * d.dt}})

@@ -93,7 +93,7 @@ def test_compiled_library_is_cached(tmp_path):
 
 
 def test_native_code_is_cached_per_cpu(tmp_path, monkeypatch):
-    from fuzzyhinf import libcache
+    from fuzzyhinf.engine import libcache
 
     a = build(-1.0, tmp_path)
     if a.compile_flags is None or "-march=native" not in a.compile_flags:

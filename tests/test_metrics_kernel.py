@@ -1,4 +1,4 @@
-"""The compiled §9 metrics (``fzh_metrics`` in rk4_driver.c) against NumPy's, bit for bit.
+"""The compiled §9 metrics (``fzh_metrics`` in engine/driver.c) against NumPy's, bit for bit.
 
 The reference is :func:`fuzzyhinf.metrics.grid_metrics` (NumPy's pairwise sums) and, for the
 settling time and a few small cases, values computed by hand.

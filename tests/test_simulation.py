@@ -1,7 +1,6 @@
 """simulate(): the shipped designs, the cases, seeds, Result I/O (spec §7–§10)."""
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,12 +45,51 @@ def test_third_order_error_form_diverges_as_section_7_predicts():
     assert vm.value.value == e.value or (math.isnan(vm.value.value) and math.isnan(e.value))
 
 
+def _dead_zone(u, m_r, m_l, b_r, b_l):
+    """Spec §8 F written out with NumPy: D(u)."""
+    return np.where(u >= b_r, m_r * (u - b_r), np.where(u <= b_l, m_l * (u - b_l), 0.0))
+
+
 @pytest.mark.parametrize("path,T", [(TROLLEY, 0.2), (THIRD, 1.0)])
 @pytest.mark.parametrize("case", list("ABCDEFG"))
-def test_every_case_completes(path, T, case):
-    r = simulate(path, case, T=T)
-    assert np.isfinite(r.x).all() and np.isfinite(r.v).all()
-    assert r.case == case
+def test_every_case_does_what_spec_8_says(path, T, case):
+    """Each case's disturbance, noise, loss, dead-zone and gain change, seen in the run's own signals and
+    checked against spec §8 written out here (NumPy), not against the package."""
+    d = load_design(path)
+    r = simulate(d, case, T=T, seed=5)
+    assert r.case == case and np.isfinite(r.x).all() and np.isfinite(r.v).all()
+    cs, sig, t = d.cases, r.signals, r.t
+    if case in "AFG":
+        np.testing.assert_array_equal(sig["d"], 0.0)
+        np.testing.assert_array_equal(r.y_m, r.y)
+    if case == "B":
+        sec = cs["sine_disturbance"]
+        np.testing.assert_allclose(sig["d"], float(sec["amplitude"]) * np.sin(float(sec["omega"]) * t), atol=1e-12)
+    if case == "C":
+        sec = cs["pulse_disturbance"]
+        inside = (t >= float(sec["start"])) & (t <= float(sec["end"]))
+        np.testing.assert_array_equal(sig["d"], np.where(inside, float(sec["amplitude"]), 0.0))
+    if case == "D":  # σ² = mean(y_d²) / 10^(SNR/10)
+        sigma = math.sqrt(np.mean(r.yd ** 2) / 10 ** (float(cs["noise"]["snr_db"]) / 10))
+        noise = r.y_m - r.y
+        assert abs(noise.std() / sigma - 1) < 0.1 and abs(noise.mean()) < 0.1 * sigma
+    if case == "E":  # arrivals with probability p; a lost sample holds the last one that arrived
+        p = float(cs["data_loss"]["arrival_probability"])
+        arrived = sig["arrival"] > 0.5
+        assert abs(arrived.mean() - p) < 4 * math.sqrt(p * (1 - p) / arrived.size) + 1e-3
+        lost = np.flatnonzero(~arrived)
+        lost = lost[lost > 0]
+        np.testing.assert_array_equal(r.y_m[lost], sig["held"][lost])
+    if case == "F":
+        dz = cs["dead_zone"]
+        np.testing.assert_array_equal(sig["u_plant"], _dead_zone(r.u[:, 0], *(float(dz[k]) for k in
+                                                                               ("m_r", "m_l", "b_r", "b_l"))))
+    if case == "G":  # every gain, α and λ × 0.9 as written: the run is case A of that design
+        from fuzzyhinf.design import sensitivity_variant
+        lowered = simulate(sensitivity_variant(d, "0.9"), "A", T=T, seed=5)
+        np.testing.assert_array_equal(r.y, lowered.y)
+        assert r.y.tobytes() != simulate(d, "A", T=T, seed=5).y.tobytes()
+
 
 
 def test_combined_cases_and_case_g_gains():
@@ -128,20 +166,20 @@ def test_bad_inputs_are_design_errors():
     assert exc.value.field == "cases.sine_disturbance"
 
 
-def test_projection_drift_quoted_in_docs():
-    # docs/simulation.md quotes the outward drift of the discrete projection for extreme gains
-    import re
-    text = (Path(__file__).resolve().parents[1] / "docs" / "simulation.md").read_text(encoding="utf-8")
-    m = re.search(r"h\|θ_f'\| = ([0-9.]+)` and `max \|θ_f\|` reaches ([0-9.]+) in 0.1 s", text)
-    assert m, "the drift sentence of docs/simulation.md changed"
+def test_projection_drift_against_the_numpy_reference():
+    """The v1 projection acts inside the RK4 stages only: a discrete step can leave the M_f ball, tangential
+    steps drift outward (docs/simulation.md).  The drift is the spec's, not an artefact: the independent NumPy
+    closed loop of tests/reference_numpy.py drifts by the same amount; the v2 step projection removes it."""
+    from reference_numpy import Reference
     d = load_design(TROLLEY).with_changes({"controller": {"gamma": [1e7, 2]}, "adaptation": {
-        "M_f": 0.5, "g_regressor": "spec", "step_projection": False}})
-    r = simulate(d, "A", T=0.1)
-    step = np.linalg.norm(np.diff(r.theta_f, axis=0), axis=1).max()
-    assert f"{step:.2f}" == m.group(1)
-    assert f"{np.linalg.norm(r.theta_f, axis=1).max():.2f}" == m.group(2)
+        "M_f": 0.5, "g_regressor": "spec", "step_projection": False}, "simulation": {"T": 0.05}})
+    r = simulate(d, "A")
+    ref = Reference(d.to_document()).run(d.steps)
+    pkg_norm, ref_norm = np.linalg.norm(r.theta_f, axis=1), np.linalg.norm(ref["theta_f"], axis=1)
+    assert ref_norm.max() > 0.5 * 1.001  # the reference leaves the ball too
+    np.testing.assert_allclose(pkg_norm, ref_norm, rtol=1e-9, atol=1e-12)
     # the v2 step projection removes the drift: the bound holds on the grid to rounding
-    on = simulate(d.with_changes({"adaptation": {"step_projection": True}}), "A", T=0.1)
+    on = simulate(d.with_changes({"adaptation": {"step_projection": True}}), "A")
     norms = np.linalg.norm(on.theta_f, axis=1)
     assert norms.max() <= 0.5 * (1 + 1e-12) and norms.max() >= 0.5 * (1 - 1e-12)
 
@@ -188,10 +226,11 @@ def test_projection_under_adversarial_gains():
 def test_build_cache_is_bounded_and_reused(monkeypatch):
     from fuzzyhinf import simulation as sim
     sim.clear_build_cache()
-    monkeypatch.setattr(sim, "BUILD_CACHE_SIZE", 2)
+    monkeypatch.setattr(sim._BUILDS, "size", 2)
     base = load_design(TROLLEY)
-    # α shapes the filters, so each of these is a build of its own
-    designs = [base.with_changes({"controller": {"alpha": a}}) for a in (20, 21, 22)]
+    # the observer form and the θ_g regressor shape the equations: each of these is a build of its own
+    designs = [base, base.with_changes({"controller": {"observer_form": "model"}}),
+               base.with_changes({"adaptation": {"g_regressor": "spec"}})]
     first = simulate(designs[0], "A", T=0.001)
     assert sim.cached_builds() == 1
     simulate(designs[0], "A", T=0.002)  # another horizon: the same build
@@ -346,7 +385,28 @@ def test_designs_differing_only_in_plant_parameters_share_one_compiled_library(t
                                "simulation": {"reference": {"kind": "step", "value": 0.3}}})
     libs = [RK4Integrator(ClosedLoop(d), d.dt, compile=True, cache=tmp_path).library for d in (base, other)]
     assert libs[0] == libs[1]
-    assert len(list(tmp_path.glob("*.so"))) == 1
+    assert len(list(tmp_path.glob("fzh_model-*.so"))) == 1  # (and the driver, compiled once per cache)
+
+
+def test_alpha_the_universes_and_dt_are_run_time_values_of_one_library(tmp_path):
+    """Spec §13: α, the universes and widths of the fuzzy sets and dt do not change the compiled library;
+    each run equals the run of its own build (another process's loop would give the same)."""
+    from fuzzyhinf.closedloop import ClosedLoop
+    from fuzzyhinf.engine import RK4Integrator
+    base = load_design(TROLLEY).with_changes({"simulation": {"T": 0.02}})
+    inputs = base.document["fuzzy"]["inputs"]
+    other = base.with_changes({"controller": {"alpha": 13.5}, "simulation": {"dt": 2e-4},
+                               "fuzzy": {"inputs": [dict(inputs[0], range=[-1, 3], width=0.7)] + inputs[1:]}})
+    shared = RK4Integrator(ClosedLoop(base), base.dt, compile=True, cache=tmp_path)
+    own = RK4Integrator(ClosedLoop(other), other.dt, compile=True, cache=tmp_path / "own")
+    assert shared.library.name == own.library.name  # the same source: one library
+    cl = ClosedLoop(base)
+    q, s0 = cl.parameter_values(other), cl.initial_state(other)
+    N = other.steps
+    a = shared.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), 2.0, parameters=q, signals=True, dt=other.dt)
+    b = own.run(s0, 0.0, N, np.zeros(N + 1), np.ones(N + 1), 2.0, signals=True)
+    np.testing.assert_array_equal(a.states, b.states)
+    assert not np.array_equal(a.signals["y"], simulate(base, "A", T=0.02).y[:N + 1])
 
 
 def test_a_structure_change_is_refused_naming_the_key():

@@ -145,7 +145,8 @@ def test_study_resumes_to_the_same_best_trial(short, tmp_path):
     assert resumed.counts["interrupted"] == 1 and resumed.trials == 18
     assert resumed.value == whole.value
     assert resumed.design.document["controller"] == whole.design.document["controller"]
-    with pytest.raises(fh.DesignError, match="--study"):
+    from fuzzyhinf.errors import OptionError
+    with pytest.raises(OptionError, match="--study"):
         tuning.tune(short, cases=CASES, trials=18, batch=6, seed=1, space=FIXED_ALPHA, study=db)
 
 
@@ -228,7 +229,7 @@ def test_cli_tunes_the_sampled_data_controller(short, tmp_path, capsys):
     space.write_text(json.dumps(FIXED_ALPHA))
     out = tmp_path / "T.json"
     assert main(["tune", str(start), "--cases", "A", "--trials", "4", "--space", str(space), "--sample-time",
-                 str(5 * short.dt), "-o", str(out), "--no-progress"]) in (0, 1)
+                 str(5 * short.dt), "-o", str(out), "--no-progress"]) == 0  # this start is beaten (trial 2)
     doc = json.loads(out.read_text())
     assert doc["simulation"]["sampling"]["period"] == pytest.approx(5 * short.dt)
     tuned = fh.load_design(out)

@@ -2,7 +2,7 @@
 
 :func:`compiled_library` turns a C source into a loaded shared library
 (``ctypes.CDLL``) and keeps the library on disk, so the same source loads
-instantly next time.  It holds no model: :mod:`fuzzyhinf.integrator`
+instantly next time.  It holds no model: :mod:`fuzzyhinf.engine.integrator`
 generates the C of a closed loop and hands it over.
 
 Folder and names
