@@ -18,6 +18,9 @@ to_iosystem
     The controller, the plant or the closed loop as a python-control system.
 tune
     Constrained tuning of the gains with Optuna (spec §12).
+compare, write_report, ensemble, export_c, export_fmu, register_plant, ...
+    ``fuzzyhinf.__all__`` lists every public name; the API reference of the
+    documentation site (``docs/api.md``) has an entry for each.
 """
 from __future__ import annotations
 
@@ -25,32 +28,36 @@ __version__ = "0.1.0"
 
 from .design import Design, DesignError, load_design, parse_design, save_design  # noqa: E402
 
-__all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design",
-           "check_design", "feedback_gain", "observer_gain", "spr_observer_poles", "simulate",
-           "ensemble", "Ensemble", "sample", "to_iosystem", "tune", "Tuning"]
+#: Where each lazily loaded public name lives: ``name -> module`` (relative to the package).
+_LAZY = {
+    "Plant": "plants", "register_plant": "plants", "get_plant": "plants", "plant_defaults": "plants",
+    "check_design": "checks", "DesignCheck": "checks",
+    "repair_design": "repair", "Repair": "repair",
+    "feedback_gain": "placement", "observer_gain": "placement", "spr_observer_poles": "placement",
+    "simulate": "simulation", "Result": "simulation", "SimulationDiverged": "simulation",
+    "compare": "comparison", "Comparison": "comparison", "competitor_of": "comparison",
+    "format_table": "comparison",
+    "write_report": "report",
+    "sample": "sampling", "apply_run": "sampling",
+    "ensemble": "ensembles", "Ensemble": "ensembles",
+    "tune": "tuning", "Tuning": "tuning",
+    "to_iosystem": "iosystem", "initial_state": "iosystem",
+    "ControllerPart": "controller_part",
+    "export_c": "export", "export_fmu": "export",
+}
+
+__all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design", *_LAZY]
 
 
 def __getattr__(name):
     # Lazy imports keep `import fuzzyhinf` cheap (sympy/cvxpy/casadi load on use).
-    if name == "check_design":
-        from .checks import check_design
-        return check_design
-    if name in ("feedback_gain", "observer_gain", "spr_observer_poles"):
-        from . import placement
-        return getattr(placement, name)
-    if name == "simulate":
-        from .simulation import simulate
-        return simulate
-    if name in ("ensemble", "Ensemble"):
-        from . import ensembles
-        return getattr(ensembles, name)
-    if name == "sample":
-        from .sampling import sample
-        return sample
-    if name in ("tune", "Tuning"):
-        from . import tuning
-        return getattr(tuning, name)
-    if name == "to_iosystem":
-        from .iosystem import to_iosystem
-        return to_iosystem
-    raise AttributeError(f"module 'fuzzyhinf' has no attribute {name!r}")
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fuzzyhinf' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(f".{module}", __name__), name)
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -124,7 +124,23 @@ class Run:
 
 @dataclass
 class Comparison:
-    """Both controllers over a set of cases for one design."""
+    """Both controllers over a set of cases for one design (what :func:`compare` returns).
+
+    Attributes
+    ----------
+    design : str
+        The design's name.
+    cases : tuple of str
+        The case letters run, in order (``"A"``, ``"D+F"``, ...).
+    seed : int
+        Seed of the random signals of every run.
+    proposed, competitor : dict of str to Run
+        ``{case: Run}`` of the OH∞IAZTSFC and of the OIAFTSFC competitor
+        (spec §11): each run's metrics, or how it diverged.
+    ablation : dict
+        ``{variant: {case: Run}}`` of :mod:`fuzzyhinf.ablation` (empty unless
+        ``compare(..., ablation=True)``).
+    """
 
     design: str
     cases: tuple
@@ -154,6 +170,8 @@ class Comparison:
         return out
 
     def to_dict(self) -> dict:
+        """The comparison as JSON-ready data: design, seed, cases, the improvement's definition and
+        :meth:`rows` (what ``fuzzyhinf compare --json`` prints)."""
         return {"design": self.design, "seed": self.seed, "cases": list(self.cases),
                 "improvement_definition": "100*(competitor - proposed)/competitor; positive = proposed lower",
                 "rows": self.rows()}
@@ -263,6 +281,18 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
     controller's row is followed by one row per variant
     (:data:`fuzzyhinf.ablation.VARIANT_LABELS`); the improvement row stays
     the full proposed controller against the competitor.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        What :func:`compare` returned.
+    markdown : bool, default False
+        A Markdown table (``fuzzyhinf compare --markdown``) instead of aligned text.
+
+    Returns
+    -------
+    str
+        The table, a header line first.
     """
     head = ["case", "controller", *[METRIC_LABELS[m] for m in METRICS]]
     from .ablation import VARIANT_LABELS

@@ -492,6 +492,18 @@ class Design:
         For values derived from the whole design that other modules need
         often (the closed loop's structure key, its parameter column), so a
         sweep or an ensemble does not recompute them per run.
+
+        Parameters
+        ----------
+        name : str
+            Key of the value among the design's derived values.
+        compute : callable
+            ``compute() -> object``, called the first time ``name`` is asked for.
+
+        Returns
+        -------
+        object
+            What ``compute()`` returned the first time.
         """
         memo = self.__dict__.setdefault("_derived", {})  # frozen dataclass: write the dict directly
         if name not in memo:
@@ -504,6 +516,22 @@ class Design:
         ``changes`` is a nested mapping merged key by key into a copy of the
         document (a value replaces, a mapping merges); the result is validated
         again like a loaded file.
+
+        Parameters
+        ----------
+        changes : mapping
+            The fields to change, nested like the document:
+            ``{"controller": {"lambda": 0.02}}``.
+
+        Returns
+        -------
+        Design
+            The new design (this one is unchanged).
+
+        Raises
+        ------
+        DesignError
+            When the changed document is not a valid design.
         """
         doc = copy.deepcopy(self.document)
         _merge(doc, changes)

@@ -98,7 +98,24 @@ class Ensemble:
     _arrays: dict = field(default_factory=dict, repr=False)
 
     def signal(self, name: str) -> np.ndarray:
-        """A kept signal, shape (runs, N+1), one row per run (NaN after a divergence)."""
+        """A kept signal, shape (runs, N+1), one row per run (NaN after a divergence).
+
+        Parameters
+        ----------
+        name : str
+            One of the signals passed to :func:`ensemble` as ``signals=``
+            (``"y"``, ``"yd"``, ``"u"``, ``"v"``, ...).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (runs, N+1), on the grid :attr:`t`.
+
+        Raises
+        ------
+        KeyError
+            When the signal was not kept.
+        """
         if name not in self._arrays:
             raise KeyError(f"signal {name!r} was not kept; the ensemble has {', '.join(self.signals) or 'none'} "
                            "(pass signals=(...) to fuzzyhinf.ensemble)")

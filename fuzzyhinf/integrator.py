@@ -117,6 +117,9 @@ class SimulationDiverged(RuntimeError):
         Index of the RK4 step (0-based).
     bound : float
         The divergence bound in force.
+    reason : str
+        Why the run stopped, in words (``"non-finite"``, ``"|value| > divergence
+        bound 1e+06"``, ``"initial state out of bounds"``, the ĝ ≤ 0 guard), or ``""``.
     """
 
     def __init__(self, time: float, state_name: str, value: float, step: int, bound: float,

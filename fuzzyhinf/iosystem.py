@@ -303,6 +303,27 @@ def initial_state(design, part: str = "closed_loop", *, case="A") -> np.ndarray:
     (:meth:`~fuzzyhinf.controller_part.ControllerPart.initial_state`);
     closed loop both, plant first.  ``case`` G changes the controller's
     design (the sensitivity variant).
+
+    Parameters
+    ----------
+    design : Design or str or os.PathLike
+        The design, or a design file to load.
+    part : {"closed_loop", "controller", "plant"}, default "closed_loop"
+        The system of :func:`to_iosystem` the state belongs to.
+    case : str, default "A"
+        The deterministic case whose design the system has (A, B, C, F, G, H
+        and their combinations).
+
+    Returns
+    -------
+    numpy.ndarray
+        The initial state, 1-D, in the system's state order.
+
+    Raises
+    ------
+    DesignError
+        Field ``part`` for an unknown part; ``case`` for a case the systems
+        cannot take.
     """
     if not isinstance(design, Design):
         design = load_design(os.fspath(design))

@@ -161,7 +161,23 @@ def known_plants() -> list[str]:
 
 
 def plant_defaults(name: str) -> dict:
-    """Default parameters of a registered plant."""
+    """Default parameters of a registered plant.
+
+    Parameters
+    ----------
+    name : str
+        Registered model name (``"trolley"``, ``"third_order"``, ``"rate_actuator"`` or your own).
+
+    Returns
+    -------
+    dict of str to float
+        A copy of the defaults given to :func:`register_plant`.
+
+    Raises
+    ------
+    DesignError
+        Field ``plant.model`` for a name that is not registered.
+    """
     return dict(_lookup(name)[1])
 
 

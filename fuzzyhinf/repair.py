@@ -110,6 +110,7 @@ class Repair:
 
     @property
     def repaired(self) -> bool:
+        """Whether a passing design was found (``status == "repaired"``)."""
         return self.status == "repaired"
 
     def changes(self) -> list[str]:

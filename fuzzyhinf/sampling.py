@@ -223,6 +223,20 @@ def apply_run(design: Design, run: Mapping) -> tuple[Design, int | None]:
 
     Every key but ``"seed"`` is a dotted path; the result is validated like
     a loaded file.
+
+    Parameters
+    ----------
+    design : Design
+        The design the runs table was drawn for.
+    run : mapping
+        One row: ``{"plant.params.m": 1.1, "controller.K[0]": 900.0, "seed": 3}``.
+
+    Returns
+    -------
+    design : Design
+        The design with the row's values written in.
+    seed : int or None
+        The row's ``"seed"``, or None when it has none.
     """
     changes: dict = {}
     seed = None

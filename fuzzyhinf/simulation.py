@@ -262,6 +262,16 @@ class Result:
         (``Ts`` NaN when not settled, plus ``settled``), and ``design``,
         ``case``, ``seed``, ``backend``, ``observer_form``, ``dt`` and
         ``sample_time`` (NaN for continuous control) as 0-d arrays.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The ``.npz`` file to write (replaced atomically when it exists).
+
+        Returns
+        -------
+        os.PathLike
+            The path written.
         """
         data = {k: getattr(self, k) for k in self.ARRAYS}
         for k, v in self.metrics().items():

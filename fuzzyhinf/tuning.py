@@ -760,7 +760,7 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
     space : mapping, optional
         Overrides of :func:`design_space`.
     bounds : mapping, optional
-        ``{"max_u": U, "max_v": V}``: hard bounds on max |u|, max |u^(m)| over every run.
+        ``{"max_u": U, "max_v": V}``: hard bounds on max ``|u|``, max ``|u^(m)|`` over every run.
     out : path-like, optional
         Where the best feasible design so far is written (atomically) after
         every batch that improves it, and at the end.
