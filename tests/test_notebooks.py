@@ -1,4 +1,8 @@
-"""The design notebooks execute top to bottom (so they cannot rot) and display their figures."""
+"""The design notebooks execute top to bottom (so they cannot rot) and display their figures; each is
+committed executed, with its figures, stripped of volatile metadata, and its committed outputs are
+what executing it gives (``python docs/execute_notebooks.py NOTEBOOK`` writes them)."""
+import copy
+import importlib.util
 from pathlib import Path
 
 import nbformat
@@ -7,6 +11,9 @@ from nbclient import NotebookClient
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((REPO / "notebooks").glob("*.ipynb"))
+_spec = importlib.util.spec_from_file_location("execute_notebooks", REPO / "docs" / "execute_notebooks.py")
+executor = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(executor)
 
 
 def execute(path: Path, cwd: Path):
@@ -37,10 +44,47 @@ def test_there_are_notebooks():
 def test_notebook_executes_and_shows_figures(path, monkeypatch):
     # as Jupyter starts a kernel: no MPLBACKEND, so the kernel picks its inline backend
     monkeypatch.delenv("MPLBACKEND", raising=False)
+    committed = nbformat.read(path, as_version=4)
     nb = execute(path, path.parent)
     cells = plotting_cells(nb)
     assert cells, "every notebook plots with fuzzyhinf.plotting"
     assert all(images(c) >= 1 for c in cells)
+    # deterministic outputs: no timing, address or path that changes from run to run or machine to machine
+    assert executor.volatile_text(nb) == []
+    assert executor.text_outputs(executor.strip(nb)) == executor.text_outputs(committed), \
+        f"the committed outputs of {path.name} are not what it prints now: run python docs/execute_notebooks.py {path.relative_to(REPO)}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_is_committed_executed_and_stripped(path):
+    nb = nbformat.read(path, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1)), "run docs/execute_notebooks.py"
+    assert all(images(c) >= 1 for c in plotting_cells(nb)), "committed without its figures"
+    assert executor.volatile_text(nb) == []
+    assert not any(o.get("output_type") == "error" for c in code for o in c.outputs)
+    assert executor.strip(copy.deepcopy(nb)) == nb, "volatile metadata left in (python docs/execute_notebooks.py)"
+    assert set(nb.metadata) == {"kernelspec", "language_info"} and nb.metadata.language_info == {"name": "python"}
+
+
+def test_strip_removes_volatile_metadata_and_volatile_text_finds_paths():
+    nb = nbformat.v4.new_notebook(metadata={"language_info": {"name": "python", "version": "3.11.2"},
+                                            "widgets": {"state": {}}})
+    cell = nbformat.v4.new_code_cell("print(1)", execution_count=7,
+                                     metadata={"execution": {"iopub.execute_input": "2026-01-01T00:00:00Z"}})
+    cell.outputs = [nbformat.v4.new_output("stream", text=f"wrote {REPO}/x.json at 0x7f3a2b4c5d60\n")]
+    nb.cells = [cell]
+    executor.strip(nb)
+    assert nb.metadata["language_info"] == {"name": "python"} and "widgets" not in nb.metadata
+    assert cell.metadata == {} and cell.execution_count == 1
+    problems = executor.volatile_text(nb)
+    assert any("memory address" in p for p in problems) and any("absolute path" in p for p in problems)
+
+
+def test_user_guide_lists_every_notebook():
+    guide = (REPO / "docs" / "user-guide.md").read_text(encoding="utf-8")
+    missing = [p.name for p in NOTEBOOKS if p.name not in guide]
+    assert not missing, f"docs/user-guide.md (Notebooks) does not list {missing}"
 
 
 def test_trolley_notebook_runs_from_the_repository_root_headless(monkeypatch):
