@@ -23,11 +23,12 @@ __all__ = ["HISTOGRAM_METRICS", "RESULT_COLUMNS", "metric_histograms", "output_e
 HISTOGRAM_METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts")
 """Metrics shown as histograms (spec §9)."""
 
-RESULT_COLUMNS = ("run", "case", "MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "settled", "diverged",
-                  "t_diverged", "diverged_state", "wall_time")
+RESULT_COLUMNS = ("run", "case", "MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "max_abs_u", "max_abs_v", "settled",
+                  "diverged", "t_diverged", "diverged_state", "wall_time")
 """Columns of a runs table that are results, not inputs."""
 
-_LABELS = {"MSE": "MSE", "MSEhat": "MSÊ", "MSEtilde": "MSẼ", "J1": "J1", "J2": "J2", "Ts": "Ts (s)"}
+_LABELS = {"MSE": "MSE", "MSEhat": "MSÊ", "MSEtilde": "MSẼ", "J1": "J1", "J2": "J2", "Ts": "Ts (s)",
+           "max_abs_u": "max |u|", "max_abs_v": "max |u^(m)|"}
 
 
 def input_columns(table) -> list:

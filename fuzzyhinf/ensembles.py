@@ -52,15 +52,70 @@ from .design import Design, DesignError, load_design, parse_design
 from .metrics import GRID_METRICS, GRID_SIGNALS
 from .sampling import apply_run, resolve_path, split_path
 
-__all__ = ["ensemble", "run_chunk", "Ensemble", "METRICS", "METRIC_SIGNALS"]
+__all__ = ["ensemble", "run_chunk", "Ensemble", "METRICS", "METRIC_SIGNALS", "max_ensemble_memory",
+           "ensemble_memory", "check_ensemble_size"]
 
-#: The §9 metrics of every run, columns of :attr:`Ensemble.table`.
-METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")
+#: The §9 metrics of every run and the largest |u| and |u^(m)| on the grid (the limits of spec §12),
+#: columns of :attr:`Ensemble.table`.
+METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "max_abs_u", "max_abs_v")
+#: Where each of :data:`METRICS` is in the batch's metrics (:data:`fuzzyhinf.metrics.GRID_METRICS`).
+_GRID_NAME = {"max_abs_u": "max_u", "max_abs_v": "max_v"}
 #: Signals the metrics are computed from (in the batch, returned only when requested).
 METRIC_SIGNALS = GRID_SIGNALS
 #: Quantiles of :meth:`Ensemble.summary`, percent.
 QUANTILES = (5, 25, 50, 75, 95)
 _POSITIVE = ("lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon")
+
+#: Default memory limit of an ensemble, bytes (``$FUZZYHINF_MAX_ENSEMBLE_MEMORY`` overrides it): 4 GiB.
+MAX_ENSEMBLE_MEMORY_DEFAULT = 4 * 2 ** 30
+#: Bytes per value of an input column (drawn, held in the runs table, hashed by ``montecarlo``'s plan).
+INPUT_BYTES = 160
+#: Bytes per run and case of the results table (its row, read back from the parts and concatenated).
+ROW_BYTES = 400
+
+
+def max_ensemble_memory() -> int:
+    """The memory limit of an ensemble, bytes: ``$FUZZYHINF_MAX_ENSEMBLE_MEMORY`` or 4 GiB.
+
+    The ensemble counterpart of :func:`fuzzyhinf.simulation.max_run_memory`
+    (the limit of one run's trajectory).
+    """
+    import os
+
+    raw = os.environ.get("FUZZYHINF_MAX_ENSEMBLE_MEMORY", "").strip()
+    if not raw:
+        return MAX_ENSEMBLE_MEMORY_DEFAULT
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise DesignError("FUZZYHINF_MAX_ENSEMBLE_MEMORY", raw, "a positive number of bytes")
+    return value
+
+
+def ensemble_memory(runs: int, inputs: int, *, cases: int = 1, signal_bytes: int = 0) -> int:
+    """Bytes an ensemble holds at its peak, estimated before anything is allocated.
+
+    ``runs · (INPUT_BYTES · (inputs + 1) + cases · (ROW_BYTES + 2 · signal_bytes))``: the runs
+    table (``inputs`` columns and the seed), and per run and case its row of results and the
+    ``signal_bytes`` of the signals it keeps (counted twice: the chunks' blocks and their
+    concatenation).  The constants are measured on the trolley (``montecarlo``'s table, plan hash
+    and parts) and round up.
+    """
+    return int(runs) * (INPUT_BYTES * (int(inputs) + 1) + int(cases) * (ROW_BYTES + 2 * int(signal_bytes)))
+
+
+def check_ensemble_size(runs: int, inputs: int, *, cases: int = 1, signal_bytes: int = 0,
+                        option: str = "runs") -> None:
+    """Refuse, before any allocation, an ensemble that :func:`ensemble_memory` puts above
+    :func:`max_ensemble_memory` (DesignError naming ``option``, the memory needed and the limit)."""
+    need, limit = ensemble_memory(runs, inputs, cases=cases, signal_bytes=signal_bytes), max_ensemble_memory()
+    if need > limit:
+        per_run = max(1, need // max(1, int(runs)))
+        raise DesignError(option, runs, f"at most {limit // per_run:,} runs: {int(runs):,} runs would need "
+                          f"{need / 2**30:.3g} GiB, above the ensemble memory limit of {limit / 2**30:.3g} GiB "
+                          f"(raise FUZZYHINF_MAX_ENSEMBLE_MEMORY, in bytes, to allow it, or split the ensemble)")
 _STATE_PATHS = {"simulation.x0": "x", "simulation.xhat0": "xhat", "simulation.u0": "ubar"}
 _SAMPLING_PATHS = {"cases.noise.snr_db": "noise", "cases.data_loss.arrival_probability": "data_loss"}
 
@@ -501,7 +556,8 @@ def _draws(ctx: _Context, seeds: list, Q: np.ndarray, scenarios) -> dict:
 
 def _records(ctx: _Context, rows, row_ids, seeds, batch, wall_share: float) -> list:
     """One table record per run: inputs, seed, the §9 metrics of the batch, divergence."""
-    columns = {k: batch.metrics[:, GRID_METRICS.index(k)].tolist() for k in METRICS}  # computed in the batch
+    columns = {k: batch.metrics[:, GRID_METRICS.index(_GRID_NAME.get(k, k))].tolist()  # computed in the batch
+               for k in METRICS}
     out = []
     for r, (row, run_id) in enumerate(zip(rows, row_ids)):
         rec = {"run": int(run_id), **row, "seed": seeds[r]}
@@ -622,6 +678,7 @@ def ensemble(design, runs, case="A", seed: int = 0, *, signals=("y",), threads: 
     if unknown:
         raise DesignError("signals", unknown, "names among " + ", ".join(SIGNALS))
     ctx = _context(design, case)
+    check_ensemble_size(len(rows), len(inputs), signal_bytes=8 * (ctx.run_design.steps + 1) * len(signals))
     _refuse_structure_changes(ctx, rows, inputs)
     starts = range(0, len(rows), chunk_size)
     chunks = [(design.document, case, rows[i:i + chunk_size], list(range(i, min(i + chunk_size, len(rows)))),

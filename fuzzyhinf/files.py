@@ -20,7 +20,11 @@ the right kind (a file or a folder), never one of the command's input
 files, and an existing file is replaced only with ``--force`` or when
 fuzzyhinf wrote it.  A folder output records the files fuzzyhinf wrote in it,
 with their SHA-256, in :data:`MANIFEST`; a file listed there and unchanged
-since is "one fuzzyhinf wrote".
+since is "one fuzzyhinf wrote".  A command that writes many files over a
+long time (the parts of ``montecarlo`` and ``robustness``) records each one
+as it goes, in the append-only :data:`JOURNAL` (:meth:`OutputFolder.write_bytes`),
+so that a folder left by a killed command (SIGKILL, SIGTERM, a lost machine)
+is still one fuzzyhinf wrote and ``--resume`` can finish it.
 """
 from __future__ import annotations
 
@@ -33,7 +37,7 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "resolve_output", "file_sha256", "OutputError", "check_output_file",
-           "OutputFolder", "MANIFEST"]
+           "OutputFolder", "MANIFEST", "JOURNAL"]
 
 
 def resolve_output(path: str | os.PathLike) -> Path:
@@ -109,6 +113,10 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 
 MANIFEST = ".fuzzyhinf-outputs.json"
 """Name of the record, in an output folder, of the files fuzzyhinf wrote there (name -> SHA-256)."""
+
+JOURNAL = ".fuzzyhinf-outputs.journal"
+"""Name of the append-only record of the files a running command has written so far (one line per
+file, ``SHA-256 name``), folded into :data:`MANIFEST` when the command ends."""
 
 
 class OutputError(ValueError):
@@ -225,6 +233,28 @@ def _read_manifest(folder: Path) -> dict:
         return {}
 
 
+def _read_journal(folder: Path) -> dict:
+    """``name -> {SHA-256, ...}`` of the lines of :data:`JOURNAL` in ``folder`` (a torn last line is ignored)."""
+    out: dict = {}
+    try:
+        text = (folder / JOURNAL).read_bytes().decode("utf-8", errors="replace")
+    except OSError:
+        return out
+    for line in text.split("\n"):
+        digest, _, name = line.partition(" ")
+        if len(digest) == 64 and all(c in "0123456789abcdef" for c in digest) and name:
+            out.setdefault(name, set()).add(digest)
+    return out
+
+
+def _ours(folder: Path) -> dict:
+    """``name -> {SHA-256, ...}``: every content fuzzyhinf recorded for each file (manifest and journal)."""
+    out = _read_journal(folder)
+    for name, digest in _read_manifest(folder).items():
+        out.setdefault(name, set()).add(digest)
+    return out
+
+
 class OutputFolder:
     """An output folder, checked before any work; on exit it records the files written in it.
 
@@ -254,6 +284,9 @@ class OutputFolder:
     Use it as a context manager around the writing: on leaving, also after an
     error, every file matching ``names`` that the command wrote is recorded in
     ``path/`` :data:`MANIFEST` with its SHA-256, so the next run may replace it.
+    A file written with :meth:`write_bytes` is recorded before it is written
+    (in :data:`JOURNAL`), so it counts as fuzzyhinf's even when the process is
+    killed and never leaves the context.
     """
 
     def __init__(self, path, option: str, names: Iterable[str], *, inputs: Iterable = (), force: bool = False):
@@ -280,14 +313,14 @@ class OutputFolder:
 
     def _check_existing(self, inputs: list, force: bool, value) -> dict:
         """Refuse inputs and foreign files among the files to be replaced; return the foreign ones' hashes."""
-        ours, foreign = _read_manifest(self.path), {}
+        ours, foreign = _ours(self.path), {}
         for name, entry in self._matches():
             if not entry.is_file():
                 raise OutputError(self.option, value, f"a folder where {name} can be written (it is a folder "
                                                       f"or a special file)")
             _refuse_input(entry, inputs, self.option, value)
             digest = file_sha256(entry)
-            if ours.get(name) != digest:
+            if digest not in ours.get(name, ()):
                 foreign[name] = digest
         if foreign and not force:
             shown = ", ".join(list(foreign)[:3]) + (" ..." if len(foreign) > 3 else "")
@@ -297,6 +330,52 @@ class OutputFolder:
 
     def __enter__(self) -> "OutputFolder":
         return self
+
+    def _name(self, path) -> str:
+        """``path`` (absolute, or relative to the folder) as a name relative to the folder, checked."""
+        p = Path(path)
+        if p.is_absolute() or p.parts[:len(self.path.parts)] == self.path.parts:  # a path, not a name
+            p = Path(os.path.relpath(os.path.abspath(p), os.path.abspath(self.path)))
+        name = p.as_posix()
+        if not any(fnmatch.fnmatchcase(name, pattern) for pattern in self.names):
+            raise ValueError(f"OutputFolder: {name} is not among the files this command writes ({self.names})")
+        return name
+
+    def record(self, path, digest: str | None = None) -> None:
+        """Record now, in :data:`JOURNAL`, that fuzzyhinf writes ``path`` with SHA-256 ``digest``.
+
+        ``digest`` defaults to the file's present contents.  The line is
+        appended and flushed to disk before returning, so the record
+        survives a kill of the process.
+        """
+        name = self._name(path)
+        digest = digest or file_sha256(self.path / name)
+        self.path.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path / JOURNAL, os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_CLOEXEC", 0),
+                     0o666)
+        try:
+            os.write(fd, f"\n{digest} {name}\n".encode("utf-8"))  # a torn earlier line ends here
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def write_bytes(self, path, data: bytes) -> Path:
+        """Write one of the folder's files atomically, recorded first (:meth:`record`): kill-safe.
+
+        Parameters
+        ----------
+        path : path-like
+            Inside the folder (absolute, or relative to it), matching ``names``.
+        data : bytes
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
+        name = self._name(path)
+        self.record(name, hashlib.sha256(data).hexdigest())
+        return atomic_write_bytes(self.path / name, data)
 
     def __exit__(self, *exc) -> None:
         if not self.path.is_dir():
@@ -313,3 +392,4 @@ class OutputFolder:
                    "about": "files fuzzyhinf wrote in this folder (SHA-256); fuzzyhinf replaces them without "
                             "--force while they are unchanged", "files": dict(sorted(record.items()))}
             atomic_write_text(self.path / MANIFEST, json.dumps(doc, indent=1) + "\n")
+        (self.path / JOURNAL).unlink(missing_ok=True)  # every file it lists is in the manifest now

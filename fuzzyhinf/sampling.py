@@ -254,19 +254,43 @@ def _draws(dims: int, n: int, method: str, seed: int) -> np.ndarray:
     raise DesignError("method", method, "'lhs' or 'random'")
 
 
+UNBOUNDED_PROBE = 1e100
+"""Stand-in for the ends of an unbounded support (``normal(mu, sigma)`` without bounds) in the domain
+check of :func:`sample`: a field that refuses ±1e100 has a bounded domain on that side (λ > 0, a mass
+> 0, ε·sqrt(M) < M_g ...), and the normal needs bounds ``normal(mu, sigma, lo, hi)`` that keep it inside."""
+
+
+def _refused(design: Design, path: str, value):
+    """The DesignError the design raises for ``path = value`` (None when it takes it)."""
+    try:
+        candidate, _ = apply_run(design, {path: value})
+        if path.startswith("plant.params."):
+            from .plants import get_plant
+            get_plant(candidate.plant_model, candidate.plant_params)
+    except DesignError as exc:
+        return exc
+    return None
+
+
 def _check_domain(design: Design, path: str, dist: Distribution, drawn: list) -> None:
-    """Refuse a distribution whose values the design cannot take (e.g. a negative mass)."""
+    """Refuse a distribution whose support leaves the values the design can take (a negative mass, an
+    unbounded normal for λ), whatever was drawn: the ends of the support are tried, an unbounded end as
+    ±:data:`UNBOUNDED_PROBE`, and then the drawn extremes."""
+    spec = f"{dist.kind}{dist.args}"
+    if dist.kind == "normal" and len(dist.args) == 2:
+        for far in (-UNBOUNDED_PROBE, UNBOUNDED_PROBE):
+            exc = _refused(design, path, far)
+            if exc is not None:
+                raise DesignError(path, spec, f"a distribution inside the values the design can take: "
+                                              f"normal(mu, sigma) without bounds reaches every number and "
+                                              f"{far:g} is refused ({exc.expected}); give bounds that keep it "
+                                              f"inside, normal(mu, sigma, lo, hi)") from None
     finite = [v for v in drawn if not isinstance(v, tuple)]
     ends = list(dist.support()) + ([min(finite), max(finite)] if finite else [])
     for value in dict.fromkeys(ends):  # each end once, in order
-        try:
-            candidate, _ = apply_run(design, {path: value})
-            if path.startswith("plant.params."):
-                from .plants import get_plant
-                get_plant(candidate.plant_model, candidate.plant_params)
-        except DesignError as exc:
-            raise DesignError(path, f"{dist.kind}{dist.args}",
-                              f"values the design can take; {value!r} is refused: {exc}") from None
+        exc = _refused(design, path, value)
+        if exc is not None:
+            raise DesignError(path, spec, f"values the design can take; {value!r} is refused: {exc}") from None
 
 
 def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int = 0):
@@ -295,8 +319,9 @@ def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int
     ------
     DesignError
         A bad path, distribution, ``n`` or ``method``, or a distribution whose
-        support leaves the design's domain (its ends and the drawn extremes
-        are tried on the design).
+        support leaves the design's domain (its ends, ±:data:`UNBOUNDED_PROBE`
+        for a normal without bounds, and the drawn extremes are tried on the
+        design).
     """
     import pandas as pd
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:

@@ -4,6 +4,11 @@ Every row of runs.parquet is compared with an independent single ``simulate`` ru
 same inputs; the resumed table with the table of an uninterrupted run.
 """
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pandas as pd
@@ -44,6 +49,7 @@ def montecarlo(design, out, *extra, runs=12, cases=("A", "D")):
     ("plant.params.mass=uniform(0.8,1.2)", "'mass' is not a field"),
     ("plant.params.m=uniform(-1,1)", "-1"),  # a negative mass: outside the plant's domain
     ("controller.lambda=normal(0.01,0.1)", "values the design can take"),  # unbounded: λ <= 0 possible
+    ("controller.lambda=normal(0.01,0.001)", "normal(mu, sigma, lo, hi)"),  # every draw > 0, the support not
 ])
 def test_bad_vary_is_exit_2_naming_the_option_and_value(design, tmp_path, capsys, vary, why):
     out = tmp_path / "out"
@@ -51,6 +57,26 @@ def test_bad_vary_is_exit_2_naming_the_option_and_value(design, tmp_path, capsys
                   "'--vary'", why)
     assert vary.split("=")[0] in err
     assert not out.exists()
+
+
+def test_too_many_runs_are_refused_before_anything_is_allocated(design, tmp_path, capsys, monkeypatch):
+    """Issue 18: --runs 1000000000 grew to 24 GB; now exit 2 at once, naming --runs, the need and the limit."""
+    import tracemalloc
+
+    out = tmp_path / "out"
+    tracemalloc.start()
+    err = refused(capsys, ["montecarlo", str(design), *VARY, "--runs", "1000000000", "-o", str(out)],
+                  "'--runs'", "1000000000", "would need", "GiB", "limit of 4 GiB", "FUZZYHINF_MAX_ENSEMBLE_MEMORY")
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 200 * 2**20 and not out.exists(), peak
+    need = float(err.split("would need ")[1].split(" GiB")[0])
+    assert need > 1000  # 1e9 runs of a 3-column table and 1001-point envelopes: far above 4 GiB
+    monkeypatch.setenv("FUZZYHINF_MAX_ENSEMBLE_MEMORY", str(2**20))  # the limit is the documented variable's
+    refused(capsys, ["montecarlo", str(design), *VARY, "--runs", "200", "-o", str(out)], "'--runs'", "at most")
+    monkeypatch.setenv("FUZZYHINF_MAX_ENSEMBLE_MEMORY", "lots")
+    refused(capsys, ["montecarlo", str(design), *VARY, "--runs", "2", "-o", str(out)],
+            "FUZZYHINF_MAX_ENSEMBLE_MEMORY", "a positive number of bytes")
 
 
 def test_bad_counts_and_exclusive_dask_options(design, tmp_path, capsys):
@@ -149,6 +175,32 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_table(design, tmp_
     assert montecarlo(design, out, "--resume") == 0
     assert calls == ["A", "D", "D", "D"]  # only the missing chunks ran: A 10-11, D 0-4, 5-9, 10-11
     pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), whole)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_resume_after_a_kill_gives_the_uninterrupted_table(design, tmp_path, sig):
+    """Killed between two parts (no clean-up runs): the folder is still fuzzyhinf's and resumes (issue 18)."""
+    assert montecarlo(design, tmp_path / "whole", runs=30, cases=("A",)) == 0
+    whole = pd.read_parquet(tmp_path / "whole" / "runs.parquet")
+    out = tmp_path / "mc"
+    argv = ["montecarlo", str(design), *VARY, "--runs", "30", "--cases", "A", *FAST, "--chunk-size", "5",
+            "--no-progress", "-o", str(out)]
+    env = {**os.environ, "FUZZYHINF_THREADS": "1"}
+    child = subprocess.Popen([sys.executable, "-m", "fuzzyhinf.cli", *argv], env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while len(list((out / "parts").glob("*.parquet"))) < 2 and child.poll() is None:
+        assert time.monotonic() < deadline, "no part written in 120 s"
+        time.sleep(0.005)
+    child.send_signal(sig)
+    child.wait(timeout=60)
+    parts = len(list((out / "parts").glob("*.parquet")))
+    assert child.returncode == -sig and 2 <= parts < 6, (child.returncode, parts, child.stderr.read())
+    assert not (out / "runs.parquet").exists()
+    assert montecarlo(design, out, "--resume", runs=30, cases=("A",)) == 0  # no --force needed
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), whole)
+    assert not (out / ".fuzzyhinf-outputs.journal").exists()  # folded into the manifest at the end
+    assert montecarlo(design, out, runs=30, cases=("A",)) == 0  # and the folder is fuzzyhinf's afterwards
 
 
 def test_resume_refuses_another_plan(design, tmp_path, capsys):

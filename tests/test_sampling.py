@@ -79,3 +79,26 @@ def test_a_distribution_outside_the_domain_is_refused(design):
     with pytest.raises(DesignError):
         sample(design, {"controller.lambda": "uniform(0.005, 0.02)"}, 5, method="sobol")
     assert math.isfinite(sample(design, {"plant.params.m": "uniform(0.8, 1.2)"}, 5)["plant.params.m"].max())
+
+
+@pytest.mark.parametrize("path, spec", [
+    ("controller.lambda", "normal(0.01, 0.001)"),   # every draw of 20 is positive, the support is not
+    ("controller.gamma[0]", "normal(1, 0.01)"),
+    ("adaptation.epsilon", "normal(1, 0.01)"),
+    ("adaptation.M_f", "normal(1e4, 10)"),
+    ("plant.params.m", "normal(1, 0.01)"),
+])
+def test_an_unbounded_normal_for_a_bounded_field_is_refused_whatever_was_drawn(design, path, spec):
+    """Issue 18: refused by its support, not by luck; bounds that stay inside are accepted."""
+    mu, sigma = (float(x) for x in spec[len("normal("):-1].split(","))
+    with pytest.raises(DesignError) as exc:
+        sample(design, {path: spec}, 20, method="random", seed=0)
+    assert exc.value.field == path and "normal(mu, sigma, lo, hi)" in str(exc.value)
+    bounded = f"normal({mu}, {sigma}, {mu - 3 * sigma}, {mu + 3 * sigma})"
+    assert len(sample(design, {path: bounded}, 20, method="random", seed=0)) == 20
+
+
+def test_an_unbounded_normal_for_an_unbounded_field_is_accepted(design):
+    table = sample(design, {"simulation.x0[0]": "normal(2, 0.1)", "plant.params.k": "normal(10, 1)"}, 8)
+    assert len(table) == 8
+

@@ -13,7 +13,9 @@ holds, in the order they are written:
     of its runs decimated to at most :data:`ENVELOPE_POINTS` points (for the
     envelope of the report), each written atomically, the ``.npy`` first: a
     chunk whose ``.parquet`` exists is complete.  An interrupted ensemble loses at most the chunks in
-    flight; ``--resume`` runs only the chunks that are missing.
+    flight; ``--resume`` runs only the chunks that are missing.  Each file is recorded in the folder's
+    journal (:meth:`fuzzyhinf.files.OutputFolder.write_bytes`) before it is written, so a folder
+    left by a killed command (SIGKILL, SIGTERM) is resumed without ``--force``.
 ``runs.parquet``, ``summary.json``, ``report.html``
     At the end: every part combined (one row per run and case), the robustness
     statistics per case and the command's inputs, and the HTML report.
@@ -144,6 +146,15 @@ def draw_runs(design, vary: dict, n: int, method: str, seed: int):
     return table
 
 
+def check_size(design, runs: int, inputs: int, cases: int) -> None:
+    """Refuse ``--runs`` before drawing when the folder's tables and envelopes would not fit in
+    :func:`fuzzyhinf.ensembles.max_ensemble_memory` (DesignError naming ``--runs``)."""
+    from ..ensembles import check_ensemble_size
+
+    envelope = 2 * 4 * len(decimation(design.steps))  # y and y_d, float32, per run and case
+    check_ensemble_size(runs, inputs, cases=cases, signal_bytes=envelope, option="--runs")
+
+
 def _sha256(data) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode("utf-8")).hexdigest()
 
@@ -169,14 +180,18 @@ _PLAN_LABELS = {"design_sha256": "the design (its contents)", "vary": "--vary", 
                 "format": "the plan format"}
 
 
-def check_resume(folder: Path, plan: dict) -> None:
-    """Refuse ``--resume`` unless ``folder/plan.json`` is ``plan``; the message says which input differs."""
+def check_resume(folder: Path, plan: dict, labels: dict | None = None, verb: str = "montecarlo") -> None:
+    """Refuse ``--resume`` unless ``folder/plan.json`` is ``plan``; the message says which input differs.
+
+    ``labels`` maps the plan's keys to what the user calls them (default: ``montecarlo``'s);
+    ``verb`` names the command in the message.
+    """
     try:
         old = json.loads((folder / "plan.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        raise OutputError("--resume", str(folder), "a folder an interrupted 'fuzzyhinf montecarlo' wrote "
+        raise OutputError("--resume", str(folder), f"a folder an interrupted 'fuzzyhinf {verb}' wrote "
                                                    "(no readable plan.json in it)") from None
-    for key, label in _PLAN_LABELS.items():
+    for key, label in (labels or _PLAN_LABELS).items():
         if old.get(key) != plan[key]:
             was = "" if key.endswith("sha256") else f": {old.get(key)!r} in plan.json, {plan[key]!r} now"
             raise OutputError("--resume", str(folder), f"the same inputs as the interrupted run; {label} "
@@ -227,21 +242,24 @@ def _groups(todo: list, group: int) -> list:
     return out
 
 
-def _write_parts(folder: Path, case: str, size: int, ranges: list, result, keep: np.ndarray) -> None:
-    """Split one :class:`Ensemble` of consecutive chunks into their part files (``.npy`` first)."""
+def _write_parts(folder: Path, case: str, size: int, ranges: list, result, keep: np.ndarray,
+                 write=atomic_write_bytes) -> None:
+    """Split one :class:`Ensemble` of consecutive chunks into their part files (``.npy`` first), each
+    with ``write(path, bytes)``."""
     offset = 0
     for rows in ranges:
         part = slice(offset, offset + len(rows))
         parquet, *npys = part_paths(folder, case, rows.start // size)
         for npy, name in zip(npys, ("y", "yd")):
             y = np.asarray(result.signal(name))[part][:, keep].astype(np.float32)
-            atomic_write_bytes(npy, _npy_bytes(y))
-        atomic_write_bytes(parquet, _parquet_bytes(_chunk_table(result.table.iloc[part], rows, case)))
+            write(npy, _npy_bytes(y))
+        write(parquet, _parquet_bytes(_chunk_table(result.table.iloc[part], rows, case)))
         offset += len(rows)
 
 
-def run_chunks(design, table, cases: tuple, folder: Path, args, where: dict, report=None) -> None:
-    """Run every missing chunk of every case and write its part files.
+def run_chunks(design, table, cases: tuple, folder: Path, args, where: dict, report=None,
+               write=atomic_write_bytes) -> None:
+    """Run every missing chunk of every case and write its part files (with ``write(path, bytes)``).
 
     ``where`` holds the ``threads``/``scheduler``/``workers`` of
     :func:`fuzzyhinf.ensembles.ensemble` and ``group``, the number of chunks
@@ -263,7 +281,7 @@ def run_chunks(design, table, cases: tuple, folder: Path, args, where: dict, rep
         rows = table.iloc[[i for r in ranges for i in r]].reset_index(drop=True)
         result = ensemble(design, rows, case=case, seed=args.seed, signals=("y", "yd"), progress=False,
                           chunk_size=size, **where)
-        _write_parts(folder, case, size, ranges, result, keep)
+        _write_parts(folder, case, size, ranges, result, keep, write)
         done += len(rows)
     if report:
         report(total, total, "runs done")
@@ -327,6 +345,7 @@ def handler(args: argparse.Namespace) -> int:
     design = _design(args)
     cases = parse_cases(args.cases, design)
     vary = parse_vary(args.vary)
+    check_size(design, args.runs, len(vary), len(cases))
     table = draw_runs(design, vary, args.runs, args.method, args.seed)
     folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
     plan = make_plan(design, vary, table, args, cases)
@@ -346,9 +365,9 @@ def _write(design, table, cases: tuple, folder: OutputFolder, plan: dict, args, 
     with folder, _placement(args) as where:
         if not args.resume:
             _remove_stale(folder.path)
-            atomic_write_text(folder.path / "plan.json", json.dumps(plan, indent=1) + "\n")
+            folder.write_bytes(folder.path / "plan.json", (json.dumps(plan, indent=1) + "\n").encode("utf-8"))
         try:
-            run_chunks(design, table, cases, folder.path, args, where, _progress(args))
+            run_chunks(design, table, cases, folder.path, args, where, _progress(args), folder.write_bytes)
         except Exception:  # refused before any chunk (a structure change, no scheduler): leave no plan behind
             if not args.resume and not any((folder.path / "parts").glob("*.parquet")):
                 (folder.path / "plan.json").unlink(missing_ok=True)
