@@ -33,7 +33,8 @@ import numpy as np
 
 from .design import Design, DesignError
 
-__all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "sample", "apply_run"]
+__all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "sample", "apply_run",
+           "unit_draws", "table_of_draws"]
 
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*(\[\d+\])?$")
 _CALL = re.compile(r"^\s*([a-z]+)\s*\((.*)\)\s*$", re.S)
@@ -323,7 +324,6 @@ def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int
         for a normal without bounds, and the drawn extremes are tried on the
         design).
     """
-    import pandas as pd
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise DesignError("n", n, "a positive number of runs")
     if not vary:
@@ -332,7 +332,24 @@ def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int
     dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
     for path in paths:
         resolve_path(design.document, path)
-    u = _draws(len(paths), int(n), method, seed)
+    return table_of_draws(design, dict(zip(paths, dists)), _draws(len(paths), int(n), method, seed))
+
+
+def unit_draws(dims: int, n: int, method: str = "lhs", seed: int = 0) -> np.ndarray:
+    """The uniform draws of :func:`sample`, shape (n, dims), in [0, 1): Latin hypercube or plain Monte Carlo."""
+    return _draws(int(dims), int(n), method, seed)
+
+
+def table_of_draws(design: Design, vary: Mapping, u: np.ndarray):
+    """The runs table of uniform draws ``u`` (n, len(vary)): column j is ``vary``'s j-th distribution's
+    :meth:`Distribution.ppf` of ``u[:, j]``, domain-checked as in :func:`sample` (which is this function
+    on :func:`unit_draws`)."""
+    import pandas as pd
+    paths = list(vary)
+    dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
+    u = np.asarray(u, dtype=float)
+    if u.ndim != 2 or u.shape[1] != len(paths):
+        raise DesignError("u", list(u.shape), f"uniform draws of shape (runs, {len(paths)})")
     table = {}
     for j, (path, dist) in enumerate(zip(paths, dists)):
         values = dist.ppf(u[:, j])

@@ -45,7 +45,7 @@ import socket
 import uuid
 from typing import Any, Callable, Sequence
 
-__all__ = ["map_chunks", "CONNECT_TIMEOUT"]
+__all__ = ["map_chunks", "cluster", "CONNECT_TIMEOUT"]
 
 #: Seconds to wait for the scheduler given by ``scheduler="tcp://HOST:PORT"`` to answer.
 CONNECT_TIMEOUT = 10.0
@@ -98,6 +98,19 @@ def map_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: Any = None, 
         return []
     with _client_for(scheduler, workers) as client:
         return _run(client, fn, chunks, progress)
+
+
+def cluster(scheduler: Any = None, workers: int | None = None):
+    """A context manager giving a ``distributed.Client`` for many :func:`map_chunks` calls.
+
+    ``workers``: a ``LocalCluster`` of that many worker processes (one thread
+    each, on 127.0.0.1, no dashboard), started on entry and closed on exit;
+    ``scheduler``: a running cluster's address (a client connected for the
+    block) or a client (used as it is, left open).  Exactly one of them, as
+    for :func:`map_chunks`; pass the client as ``scheduler=`` to the calls.
+    """
+    _check_target(scheduler, workers)
+    return _client_for(scheduler, workers)
 
 
 def _checked_chunks(fn, chunks) -> list:

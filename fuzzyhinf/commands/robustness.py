@@ -1,0 +1,283 @@
+"""``fuzzyhinf robustness DESIGN.json --vary PATH=DIST ... --runs N --require 'METRIC<=X' ... -o DIR``.
+
+Robustness certificates of spec §13.1 (:func:`fuzzyhinf.certificates.robustness`): the probability
+of violating a requirement with its exact Clopper–Pearson bound, the worst case by CMA-ES from
+the Monte Carlo worst, the degradation scale s* and Sobol indices.  The output folder holds, in
+the order they are written:
+
+``plan.json``
+    What the computation depends on (design hash, ``--vary``, ``--runs``, ``--seed``, cases, the
+    requirement, the budgets and stages, ``--chunk-size``, ``--T``); ``--resume`` refuses a folder
+    whose plan differs (``--confidence`` and ``--target`` only change the statistics: they may).
+``parts/CASE-00000.parquet`` ...
+    Each batch of runs, as ``montecarlo``'s parts (one row per run: ``run``, ``case``, the inputs,
+    ``seed``, every metric, ``settled``, ``diverged`` ...): the Monte Carlo chunks
+    ``CASE-00000``, the search's generations ``CASE-search-00000``, the degradation steps
+    ``CASE-scale00-start`` / ``CASE-scale00-search-00000``, ``CASE-nominal``, the Sobol chunks
+    ``CASE-sobol-00000``.  Each is recorded in the folder's journal before it is written, so a
+    killed run (Ctrl-C, SIGTERM, SIGKILL) keeps its finished batches and ``--resume`` continues
+    every stage where it stopped, with the same results as an uninterrupted run.
+``runs.parquet``, ``robustness.json``, ``report.html``
+    At the end: the Monte Carlo runs of every case with their score (``value``, ``score_metric``,
+    ``violated``), the results (docs/user-guide.md, "Robustness certificates") and the report.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import sys
+from pathlib import Path
+
+from ..design import DesignError
+from ..files import OutputFolder
+from . import options
+
+OUTPUT_NAMES = ("plan.json", "runs.parquet", "robustness.json", "report.html", "parts/*.parquet")
+"""The files ``robustness -o DIR`` writes into DIR."""
+
+PLAN_FORMAT = "fuzzyhinf.robustness-plan/1"
+PLAN_LABELS = {"format": "the plan format", "design_sha256": "the design (its contents)", "vary": "--vary",
+               "runs": "--runs", "seed": "--seed", "cases": "--cases", "requirement": "--require",
+               "chunk_size": "--chunk-size", "T": "--T (the horizon)", "worst_case_trials": "--worst-case-trials",
+               "worst_case_metric": "--worst-case-metric", "degradation": "--degradation",
+               "resolution": "--resolution", "max_scale": "--max-scale", "sobol": "--sobol",
+               "sobol_samples": "--sobol-samples"}
+
+
+def _probability(text: str) -> float:
+    """A number 0 < p < 1 (``--confidence``, ``--target``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 < value < 1):
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a number between 0 and 1 (exclusive)")
+    return value
+
+
+def _trials(text: str) -> int:
+    value = str(text).strip()
+    if not value.isdigit():
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected an integer >= 0")
+    return int(value)
+
+
+def _power_of_two(text: str) -> int:
+    value = str(text).strip()
+    if not value.isdigit() or int(value) < 8 or int(value) & (int(value) - 1):
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a power of two >= 8 (8, 16, ..., 256, ...)")
+    return int(value)
+
+
+def _scale(text: str) -> float:
+    value = options.positive_number(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a number >= 1 (the box as given is s = 1)")
+    return value
+
+
+def register(subparsers) -> None:
+    from ..requirements import METRICS
+    from ..certificates import CONFIDENCE, MAX_SCALE, RESOLUTION, SOBOL_SAMPLES, TARGET, WORST_CASE_TRIALS
+
+    p = subparsers.add_parser(
+        "robustness", help="robustness certificates: probability of violation with a confidence bound, "
+                           "worst case, degradation s*, Sobol indices",
+        description="Over the uncertainty box of the --vary distributions: plain Monte Carlo runs give the "
+                    "probability of violating the --require bounds and its exact one-sided Clopper-Pearson bound; "
+                    "CMA-ES from the Monte Carlo worst searches the worst case; --degradation finds the largest "
+                    "scale s* of the box that still meets the requirement; --sobol gives Sobol indices with "
+                    "bootstrap intervals. Writes DIR/robustness.json, DIR/runs.parquet, DIR/report.html and the "
+                    "parts (--resume continues an interrupted DIR). Exit 0 when no run violates the requirement, "
+                    "1 when one does (everything is written all the same), 2 on bad input, 130 when interrupted.")
+    p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
+    p.add_argument("--vary", action="append", required=True, metavar="PATH=DIST",
+                   help="a dotted design path and a bounded distribution: uniform(a,b), loguniform(a,b) or "
+                        "normal(mu,sigma,lo,hi), e.g. 'plant.params.m=uniform(0.8,1.2)'; repeatable")
+    p.add_argument("--runs", type=options.positive_int, required=True, metavar="N",
+                   help="plain Monte Carlo runs per case")
+    p.add_argument("--require", action="append", required=True, metavar="'METRIC<=X'",
+                   help="bounds METRIC<=X (METRIC one of " + ", ".join(METRICS) + "), comma-separated, "
+                        "optionally for one case: 'D: MSE<=0.3'; repeatable")
+    p.add_argument("--cases", nargs="+", default=["A"], metavar="C", help="cases to run (default: A)")
+    p.add_argument("--confidence", type=_probability, default=CONFIDENCE, metavar="C",
+                   help=f"confidence of the Clopper-Pearson bound (default {CONFIDENCE:g})")
+    p.add_argument("--target", type=_probability, default=TARGET, metavar="P",
+                   help=f"the bound whose runs needed without a violation are reported (default {TARGET:g})")
+    p.add_argument("--worst-case-trials", type=_trials, default=WORST_CASE_TRIALS, metavar="T",
+                   help=f"evaluations of the CMA-ES worst-case search, also per degradation step (default "
+                        f"{WORST_CASE_TRIALS}; 0: the Monte Carlo worst only)")
+    p.add_argument("--worst-case-metric", choices=METRICS, default=None, metavar="METRIC",
+                   help="maximise this metric instead of the largest metric/bound ratio")
+    p.add_argument("--degradation", action="store_true", help="find s*, the largest scale of the ranges about the "
+                                                              "design's values that still meets the requirement")
+    p.add_argument("--resolution", type=options.positive_number, default=None, metavar="R",
+                   help=f"resolution of s* (default {RESOLUTION:g}; needs --degradation)")
+    p.add_argument("--max-scale", type=_scale, default=None, metavar="S",
+                   help=f"largest scale tried (default {MAX_SCALE:g}; needs --degradation)")
+    p.add_argument("--sobol", choices=METRICS, default=None, metavar="METRIC",
+                   help="Sobol first-order and total indices of METRIC (SALib, Saltelli sampling)")
+    p.add_argument("--sobol-samples", type=_power_of_two, default=None, metavar="S",
+                   help=f"base sample size, a power of two: S*(d+2) runs (default {SOBOL_SAMPLES}; needs --sobol)")
+    p.add_argument("--seed", type=options.seed, default=0,
+                   help="seed of the draws, searches and bootstrap; Monte Carlo run i has the noise seed S + i")
+    p.add_argument("--T", type=options.positive_number, default=None, dest="T", metavar="SECONDS",
+                   help="horizon, s (default: the design's simulation.T)")
+    options.add_sample_time(p)
+    p.add_argument("--chunk-size", type=options.positive_int, default=256, metavar="C",
+                   help="runs per batch call and per Monte Carlo part (default 256)")
+    p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",
+                   help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--dask-workers", type=options.positive_int, default=None, metavar="W",
+                       help="run the batches on a Dask LocalCluster of W worker processes")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run the batches on a running Dask cluster, e.g. tcp://HOST:8786")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted DIR: every batch already written is read, not run (refused when "
+                        "DIR/plan.json differs from this command's inputs)")
+    options.add_force(p, "existing files in DIR")
+    p.add_argument("--json", action="store_true", help="print robustness.json on stdout")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=handler)
+
+
+def _settings(args) -> dict:
+    """The stage options, defaults filled in; an option of a stage not asked for is refused."""
+    from ..certificates import MAX_SCALE, RESOLUTION, SOBOL_SAMPLES
+
+    for name, given, needs in (("--resolution", args.resolution, args.degradation),
+                               ("--max-scale", args.max_scale, args.degradation),
+                               ("--sobol-samples", args.sobol_samples, args.sobol)):
+        if given is not None and not needs:
+            stage = "--sobol METRIC" if name == "--sobol-samples" else "--degradation"
+            raise DesignError(name, given, f"{stage} as well (it sets an option of that stage)")
+    return {"worst_case_trials": args.worst_case_trials, "worst_case_metric": args.worst_case_metric,
+            "degradation": bool(args.degradation),
+            "resolution": args.resolution if args.resolution is not None else RESOLUTION,
+            "max_scale": args.max_scale if args.max_scale is not None else MAX_SCALE,
+            "sobol": args.sobol, "sobol_samples": args.sobol_samples or SOBOL_SAMPLES}
+
+
+def _inputs(args) -> tuple:
+    """``(design, cases, vary, requirement, settings)``, every input checked before any work."""
+    from ..ensembles import check_ensemble_size
+    from ..requirements import parse_requirements
+    from ..certificates import uncertain_inputs
+    from .compare import parse_cases
+    from .montecarlo import _design, draw_runs, parse_vary
+
+    design = _design(args)
+    cases = parse_cases(args.cases, design)
+    vary = parse_vary(args.vary)
+    requirement = parse_requirements(args.require, "--require")
+    requirement.check_cases(cases, "--require")
+    settings = _settings(args)
+    uncertain_inputs(design, vary, "--vary", settings["degradation"])
+    if len(vary) < 2 and settings["sobol"]:
+        raise DesignError("--sobol", settings["sobol"], "at least two --vary inputs (one input explains all of "
+                                                        "the variance)")
+    check_ensemble_size(args.runs, len(vary), cases=len(cases), option="--runs")
+    draw_runs(design, vary, 1, "random", args.seed)  # the domain of each distribution, naming --vary
+    if args.seed + args.runs - 1 > options.SEED_MAX:
+        raise DesignError("--seed", args.seed, f"a seed <= 2**63 - {args.runs} (run i uses the noise seed S + i)")
+    return design, cases, vary, requirement, settings
+
+
+def make_plan(design, vary: dict, requirement, cases: tuple, settings: dict, args) -> dict:
+    """The plan of an output folder: everything the runs depend on."""
+    from .montecarlo import design_sha256
+
+    return {"format": PLAN_FORMAT, "design_sha256": design_sha256(design), "vary": vary, "runs": args.runs,
+            "seed": args.seed, "cases": list(cases), "requirement": requirement.text, "chunk_size": args.chunk_size,
+            "T": design.T, **settings}
+
+
+def handler(args: argparse.Namespace) -> int:
+    """Run ``robustness``: 0, or 1 when a run violates the requirement (after writing everything)."""
+    from .montecarlo import check_resume
+
+    design, cases, vary, requirement, settings = _inputs(args)
+    folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
+    plan = make_plan(design, vary, requirement, cases, settings, args)
+    if args.resume:
+        check_resume(folder.path, plan, PLAN_LABELS, "robustness")
+    fresh = not folder.path.exists()
+    try:
+        with folder:
+            result = _compute(design, cases, vary, requirement, settings, folder, plan, args)
+            _write_results(folder, result)
+    except Exception:
+        if fresh and folder.path.is_dir() and not any(folder.path.iterdir()):
+            folder.path.rmdir()  # refused before the first batch: leave nothing behind
+        raise
+    _print(result, folder.path, args)
+    return 1 if result.violated else 0
+
+
+def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, plan: dict, args):
+    """plan.json (unless resumed), then every stage with its batches kept as parts."""
+    from ..parts import PartStore
+    from ..certificates import robustness
+
+    if not args.resume:
+        for path in (*folder.path.glob("parts/*.parquet"), folder.path / "runs.parquet",
+                     folder.path / "robustness.json", folder.path / "report.html"):
+            if path.is_file():  # an earlier computation's (OutputFolder let them through)
+                path.unlink()
+        folder.write_bytes("plan.json", (json.dumps(plan, indent=1) + "\n").encode("utf-8"))
+    try:
+        return robustness(design, vary, args.runs, requirement, cases=cases, confidence=args.confidence,
+                          target=args.target, seed=args.seed, threads=args.threads, scheduler=args.scheduler,
+                          workers=args.dask_workers, chunk_size=args.chunk_size,
+                          store=PartStore(folder.path, folder.write_bytes), progress=not args.no_progress,
+                          **settings)
+    except Exception:  # refused before any batch (a structure change, no scheduler): leave no plan behind
+        if not args.resume and not any((folder.path / "parts").glob("*.parquet")):
+            (folder.path / "plan.json").unlink(missing_ok=True)
+        raise
+
+
+def _write_results(folder: OutputFolder, result) -> None:
+    import pandas as pd
+
+    from ..robustness_report import robustness_report_html
+
+    runs = pd.concat([result.runs[c] for c in result.cases], ignore_index=True)
+    buffer = io.BytesIO()
+    runs.to_parquet(buffer, index=False)
+    folder.write_bytes("runs.parquet", buffer.getvalue())
+    folder.write_bytes("robustness.json", (json.dumps(result.to_json(), indent=1) + "\n").encode("utf-8"))
+    folder.write_bytes("report.html", robustness_report_html(result).encode("utf-8"))
+
+
+def _fmt(x) -> str:
+    return "—" if x is None else f"{x:.4g}"
+
+
+def _print(result, folder: Path, args) -> None:
+    if args.json:
+        print(json.dumps(result.to_json(), indent=1))
+        return
+    for case in result.cases:
+        r = result.results[case]
+        w, m = r["worst_search"], r["worst_monte_carlo"]
+        line = (f"case {case}: {r['violations']} of {r['runs']} runs violate {result.requirement.text}; "
+                f"p_hat {r['p_hat']:.4g}, p_upper {r['p_upper']:.4g} at {100 * r['confidence']:g} %; "
+                f"worst {_fmt(m['value'])} (Monte Carlo), {_fmt(w['value'])} (search, {w['evaluations']} "
+                f"evaluations, ratio {_fmt(w['ratio'])})")
+        if "s_star" in r:
+            line += f"; s* = {r['s_star']:.4g} (resolution {r['degradation']['resolution']:g})"
+        print(line)
+        for metric, indices in (r.get("sobol") or {}).items():
+            if indices is None:
+                print(f"  Sobol indices of {metric}: {r.get('sobol_note', 'not defined')}")
+                continue
+            text = ", ".join(f"{p} {v['S1']:.2f}/{v['ST']:.2f}" for p, v in indices.items())
+            print(f"  Sobol S1/ST of {metric}: {text}")
+    print(f"wrote {folder / 'robustness.json'}, {folder / 'runs.parquet'} and {folder / 'report.html'}")
+    if result.violated:
+        print("fuzzyhinf robustness: the requirement is violated (see report.html)", file=sys.stderr)
