@@ -248,16 +248,24 @@ class _Batches:
         self.where, self.chunk_size, self.report = where, chunk_size, report
         self.tag = case.replace("+", "_")
         self.evaluations = 0
+        self.checked: set = set()  # distribution sets whose domain was checked
 
     def rows(self, distributions: Sequence[Distribution], u: np.ndarray, seeds) -> Any:
-        """The runs table of unit points ``u`` (R, d) under ``distributions``, with a ``seed`` column."""
-        table = table_of_draws(self.design, {x.path: d for x, d in zip(self.inputs, distributions)}, u)
+        """The runs table of unit points ``u`` (R, d) under ``distributions``, with a ``seed`` column (the
+        domain of a set of distributions is checked once: every value lies in the supports checked)."""
+        vary = {x.path: d for x, d in zip(self.inputs, distributions)}
+        key = tuple(distributions)
+        if key not in self.checked:
+            table_of_draws(self.design, vary, np.asarray(u, dtype=float)[:1])  # DesignError outside the domain
+            self.checked.add(key)
+        table = table_of_draws(self.design, vary, u, check_domain=False)
         table["seed"] = [int(s) for s in np.broadcast_to(np.asarray(seeds, dtype=np.int64), (len(table),))]
         return table
 
-    def run(self, keys: Sequence[str], blocks: Sequence, label: str = "") -> list:
-        """The results table of each runs table in ``blocks`` (stored under ``keys``), missing ones run in
-        one ensemble call (chunk by chunk on Dask)."""
+    def run(self, keys: Sequence[str], blocks: Sequence, first: Sequence[int] | None = None) -> list:
+        """The results table of each runs table in ``blocks`` (stored under ``keys``; its ``run`` column
+        numbered from ``first``, default 0), the missing ones run in one ensemble call (chunk by chunk on
+        Dask)."""
         import pandas as pd
 
         out = [self.store.load(k, b) if self.store is not None else None for k, b in zip(keys, blocks)]
@@ -268,7 +276,8 @@ class _Batches:
             start = 0
             for i in todo:
                 table = result.iloc[start:start + len(blocks[i])].reset_index(drop=True)
-                table["run"] = list(range(len(table)))
+                offset = 0 if first is None else int(first[i])
+                table["run"] = list(range(offset, offset + len(table)))
                 start += len(blocks[i])
                 if self.store is not None:
                     self.store.save(keys[i], table)
@@ -298,9 +307,7 @@ class _Batches:
                 self.report(starts[g], n, label)
             chunk = starts[g:g + group]
             blocks = [rows.iloc[k:k + size].reset_index(drop=True) for k in chunk]
-            for k, table in zip(chunk, self.run([f"{prefix}{k // size:05d}" for k in chunk], blocks)):
-                table["run"] = list(range(k, k + len(table)))
-                tables.append(table)
+            tables += self.run([f"{prefix}{k // size:05d}" for k in chunk], blocks, chunk)
         if self.report:
             self.report(n, n, label)
         return pd.concat(tables, ignore_index=True)
@@ -428,6 +435,7 @@ class _Degradation:
         self.centre = np.array([[x.unit(x.nominal) for x in unc]])
         self.starts = np.vstack([_corners(len(unc)), self.centre, *[np.atleast_2d(s) for s in starts]])
         self.steps: list = []
+        self.count = 0  # scales tried (the keys of their batches)
 
     def _score(self, table) -> dict:
         return _score(self.requirement, table, self.batches.case)
@@ -435,7 +443,8 @@ class _Degradation:
     def worst_at(self, s: float) -> dict:
         """One step: ``{"s", "value", "metric", "violated", "domain"}`` (``domain``: why the box at s leaves
         the values the design can take, else None)."""
-        k, b = len(self.steps), self.batches
+        k, b = self.count, self.batches
+        self.count += 1
         distributions = [x.scaled(s) for x in self.unc]
         try:
             rows = b.rows(distributions, self.starts, self.seed_noise)
@@ -536,7 +545,8 @@ def sobol_indices(inputs: Mapping, evaluate: Callable, samples: int = SOBOL_SAMP
     samples : int, default 256
         Base sample size, a power of two >= 8.
     seed : int, default 0
-        Seed of the scrambling and of the bootstrap.
+        Seed of the scrambling (``seed``) and of the bootstrap (``seed + 1``: SALib does not seed its
+        bootstrap with 0).
     confidence : float, default 0.95
         Level of the bootstrap intervals.
     resamples : int, default 100
@@ -569,7 +579,7 @@ def sobol_indices(inputs: Mapping, evaluate: Callable, samples: int = SOBOL_SAMP
     if y.shape != (len(table),) or not np.isfinite(y).all():
         raise DesignError("sobol", "evaluate", f"one finite output per point ({len(table)} points)")
     si = analyze.analyze(problem, y, calc_second_order=False, num_resamples=int(resamples),
-                         conf_level=float(confidence), seed=int(seed))
+                         conf_level=float(confidence), seed=int(seed) + 1)  # SALib leaves a seed of 0 unseeded
     return pd.DataFrame({key: np.asarray(si[key], dtype=float) for key in ("S1", "S1_conf", "ST", "ST_conf")},
                         index=pd.Index(names, name="input"))
 

@@ -340,10 +340,11 @@ def unit_draws(dims: int, n: int, method: str = "lhs", seed: int = 0) -> np.ndar
     return _draws(int(dims), int(n), method, seed)
 
 
-def table_of_draws(design: Design, vary: Mapping, u: np.ndarray):
+def table_of_draws(design: Design, vary: Mapping, u: np.ndarray, check_domain: bool = True):
     """The runs table of uniform draws ``u`` (n, len(vary)): column j is ``vary``'s j-th distribution's
     :meth:`Distribution.ppf` of ``u[:, j]``, domain-checked as in :func:`sample` (which is this function
-    on :func:`unit_draws`)."""
+    on :func:`unit_draws`) unless ``check_domain`` is False (a caller that checked the distributions
+    already)."""
     import pandas as pd
     paths = list(vary)
     dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
@@ -355,7 +356,7 @@ def table_of_draws(design: Design, vary: Mapping, u: np.ndarray):
         values = dist.ppf(u[:, j])
         if path == "seed":
             values = [int(abs(v)) for v in values]
-        else:
+        elif check_domain:
             _check_domain(design, path, dist, values)
         table[path] = values
     return pd.DataFrame(table)

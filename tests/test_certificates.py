@@ -78,6 +78,8 @@ def test_sobol_indices_of_the_ishigami_function():
     assert np.allclose(indices["ST"], ST, atol=0.03), indices
     assert (indices["S1_conf"] > 0).all() and (indices["S1_conf"] < 0.05).all()
     assert (np.abs(indices["ST"] - ST) < 3 * indices["ST_conf"] + 0.01).all()
+    again = sobol_indices(box, ishigami, samples=64, seed=0)
+    assert again.equals(sobol_indices(box, ishigami, samples=64, seed=0))  # the bootstrap too is seeded
     for bad in (100, 4, True):
         with pytest.raises(DesignError, match="power of two"):
             sobol_indices(box, ishigami, samples=bad)
