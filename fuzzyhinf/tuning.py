@@ -347,6 +347,15 @@ class _Evaluator:
                 return f"max {label} = {values[key]:.6g} > {limit:g} in case {case}"
         return None
 
+    def run_group(self, designs: Sequence[Design], case: str) -> list:
+        """:meth:`_CaseRunner.run` of designs of one structure (here; on a cluster in
+        :class:`fuzzyhinf.tuning_cluster.ClusterEvaluator`)."""
+        runner = self.runner(designs[0], case)
+        results = runner.run(designs, self.threads)
+        for key, seconds in runner.time.items():
+            self.time[key] += seconds
+        return results
+
     def run_case(self, designs: Sequence[Design], case: str, bounds: bool = True) -> list:
         """Metrics (or ``{"infeasible": reason}``) of each design in one case; one batch call per structure
         (``bounds=False``: only a divergence is infeasible)."""
@@ -357,10 +366,7 @@ class _Evaluator:
             groups.setdefault(structure_key(d), []).append(i)
         out: list = [None] * len(designs)
         for members in groups.values():
-            runner = self.runner(designs[members[0]], case)
-            results = runner.run([designs[i] for i in members], self.threads)
-            for key, seconds in runner.time.items():
-                self.time[key] += seconds
+            results = self.run_group([designs[i] for i in members], case)
             for i, values in zip(members, results):
                 reason = values.get("diverged") or (self._bound_violation(values, case) if bounds else None)
                 out[i] = {"infeasible": reason} if reason else values
@@ -734,7 +740,8 @@ def evaluate_with(evaluator: _Evaluator, design: Design, bounds: bool = True) ->
 
 def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str | None = None, trials: int = 200,
          seed: int = 0, sampler: str | None = None, study=None, workers: int = 1, space: Mapping | None = None,
-         bounds: Mapping | None = None, out=None, batch: int = BATCH, progress=False) -> Tuning:
+         bounds: Mapping | None = None, out=None, batch: int = BATCH, progress=False, scheduler=None,
+         dask_workers: int | None = None) -> Tuning:
     """Tune a design under the hard constraints of spec §12 with Optuna.
 
     Parameters
@@ -768,6 +775,12 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
         Trials per batch (part of the study's identity: reproducibility needs the same batch).
     progress : bool or callable, default False
         A line per batch on stderr (or ``progress(done, total, best)``).
+    scheduler, dask_workers : optional
+        Evaluate the batches on Dask (:mod:`fuzzyhinf.tuning_cluster`): a
+        running cluster's scheduler address or ``distributed.Client``, or a
+        LocalCluster of ``dask_workers`` processes started for the call.  The
+        study, and so the tuned design, is the one of an in-process run with
+        the same seed; a worker that dies costs only time.
 
     Returns
     -------
@@ -795,15 +808,25 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
     for c in cases:
         build_scenario(design, c)
     space = design_space(design, space)
-    evaluator = _Evaluator(cases, seed, workers, bounds)
-    start_metrics = _start_metrics(evaluator, design, objectives)
-    settings = _settings(design, objectives, pareto, cases, sampler, seed, space, bounds, batch)
-    run = _Run(design, space, objectives, cases, start_metrics, evaluator, settings, seed, batch)
-    start_values = [run.normalised(o, start_metrics) for o in objectives]
-    start_value = start_values[0] if len(objectives) == 1 else start_values
-    st = _open_study(study, ["minimize"] * len(objectives), settings)
-    _loop(st, run, trials, start_value, out, progress)
-    return _result(st, run, trials, start_value, out, clock)
+    with _evaluator(cases, seed, workers, bounds, scheduler, dask_workers) as evaluator:
+        start_metrics = _start_metrics(evaluator, design, objectives)
+        settings = _settings(design, objectives, pareto, cases, sampler, seed, space, bounds, batch)
+        run = _Run(design, space, objectives, cases, start_metrics, evaluator, settings, seed, batch)
+        start_values = [run.normalised(o, start_metrics) for o in objectives]
+        start_value = start_values[0] if len(objectives) == 1 else start_values
+        st = _open_study(study, ["minimize"] * len(objectives), settings)
+        _loop(st, run, trials, start_value, out, progress)
+        return _result(st, run, trials, start_value, out, clock)
+
+
+def _evaluator(cases, seed, workers, bounds, scheduler, dask_workers):
+    """A context manager giving the evaluator of :func:`tune`: in this process, or on a Dask cluster."""
+    import contextlib
+
+    if scheduler is None and dask_workers is None:
+        return contextlib.nullcontext(_Evaluator(cases, seed, workers, bounds))
+    from .tuning_cluster import cluster_evaluator
+    return cluster_evaluator(cases, seed, workers, bounds, scheduler, dask_workers)
 
 
 def _write(out, design: Design) -> None:

@@ -1,6 +1,6 @@
 """``fuzzyhinf tune DESIGN.json [--cases ..] [--objective EXPR | --pareto A,B] [--trials N] [--seed S]
-[--sampler tpe|cmaes|nsga2] [--study FILE.db] [--workers W] [--max-u U] [--max-v V] [--space SPACE.json]
--o TUNED.json [--report DIR]``."""
+[--sampler tpe|cmaes|nsga2] [--study FILE.db] [--workers W] [--dask-workers W | --scheduler ADDRESS] [--max-u U]
+[--max-v V] [--space SPACE.json] -o TUNED.json [--report DIR]``."""
 from __future__ import annotations
 
 import argparse
@@ -41,6 +41,13 @@ def register(subparsers) -> None:
                    help="SQLite file of the study: rerunning the command continues it")
     p.add_argument("--workers", type=options.positive_int, default=1,
                    help="threads of each batch of runs (the result does not depend on it; default 1)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--dask-workers", type=options.positive_int, default=None, metavar="W",
+                       help="evaluate the batches of trials on a Dask LocalCluster of W worker processes (the same "
+                            "tuned design as in-process)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="evaluate the batches on a running Dask cluster, e.g. tcp://HOST:8786 (README, "
+                            "'Running on a cluster')")
     p.add_argument("--max-u", type=options.positive_number, default=None, metavar="U", help="hard bound on max |u|")
     p.add_argument("--max-v", type=options.positive_number, default=None, metavar="V",
                    help="hard bound on max |u^(m)|")
@@ -113,7 +120,8 @@ def handler(args: argparse.Namespace) -> int:
                                                        inputs=inputs + [args.out], force=args.force)
     result = tune(design, cases=cases, objective=args.objective or DEFAULT_OBJECTIVE, pareto=args.pareto,
                   trials=args.trials, seed=args.seed, sampler=args.sampler, study=args.study,
-                  workers=args.workers, space=space, bounds=bounds, out=args.out, progress=not args.no_progress)
+                  workers=args.workers, space=space, bounds=bounds, out=args.out, progress=not args.no_progress,
+                  scheduler=args.scheduler, dask_workers=args.dask_workers)
     _print(result, args)
     if folder is not None:
         from ..tuning_report import write_tuning_report
