@@ -359,7 +359,9 @@ def _cma_sampler(u0: np.ndarray, seed: int, size: int):
 
 def _search(batches: _Batches, distributions, u0, seed_noise: int, trials: int, sampler_seed: int, prefix: str,
             score_of: Callable, label: str):
-    """CMA-ES over the unit cube from ``u0``: ``trials`` evaluations, one generation per batch call.
+    """CMA-ES over the unit cube from ``u0``: ``trials`` evaluations, one generation per batch call; the
+    first batch also holds the corner of the box nearest ``u0`` (the worst case of a metric monotone in
+    the inputs is a corner, which a search centred inside the box reaches slowly).
 
     Returns the table of the evaluations (inputs, seed, metrics, ``value``, ``score_metric``,
     ``violated``, ``generation``).
@@ -376,16 +378,17 @@ def _search(batches: _Batches, distributions, u0, seed_noise: int, trials: int, 
     while done < trials:
         if batches.report:
             batches.report(done, trials, label)
-        asked = [study.ask(space) for _ in range(min(size, trials - done))]
-        u = np.array([[t.params[f"u{j}"] for j in range(d)] for t in asked])
+        probe = np.round(np.atleast_2d(u0)) if g == 0 else np.empty((0, d))  # the nearest corner, once
+        asked = [study.ask(space) for _ in range(min(size, trials - done) - len(probe))]
+        u = np.vstack([probe, [[t.params[f"u{j}"] for j in range(d)] for t in asked]]) if asked else probe
         rows = batches.rows(distributions, u, seed_noise)
         table = batches.run([f"{prefix}{g:05d}"], [rows])[0]
         score = score_of(table)
-        for trial, value in zip(asked, score["value"]):
+        for trial, value in zip(asked, score["value"][len(probe):]):
             study.tell(trial, float(value) if math.isfinite(value) else _BIG)
         tables.append(table.assign(value=score["value"], score_metric=score["metric"], violated=score["violated"],
                                    generation=g))
-        done, g = done + len(asked), g + 1
+        done, g = done + len(u), g + 1
     if batches.report:
         batches.report(trials, trials, label)
     return pd.concat(tables, ignore_index=True) if tables else None

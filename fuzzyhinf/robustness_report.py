@@ -88,6 +88,10 @@ def degradation_figure(robust, case: str):
     ax.plot(s, v, "-", color="C0", linewidth=1)
     ax.plot(s[~bad], v[~bad], "o", color="C2", label="meets the requirement")
     ax.plot(s[bad], v[bad], "x", color="C3", label="violates it")
+    no_value = [st["s"] for st in res["steps"] if st["value"] is None and st["violated"]]
+    if no_value:  # diverged or not settled: no finite score, drawn at the top edge
+        ax.plot(no_value, [0.96] * len(no_value), "x", color="C3", transform=ax.get_xaxis_transform(),
+                clip_on=False, label="violates it (a run without a value: diverged or not settled)")
     for st in res["steps"]:
         if st["domain"]:
             ax.axvline(st["s"], color="0.5", linestyle=":", linewidth=1)

@@ -24,9 +24,11 @@ def images(cell) -> int:
 
 
 def plotting_cells(nb) -> list:
-    """Code cells that end by showing a fuzzyhinf figure (fuzzyhinf.plotting or the ensemble report's)."""
+    """Code cells that end by showing a fuzzyhinf figure (fuzzyhinf.plotting, the ensemble or the robustness
+    report's)."""
     return [c for c in nb.cells if c.cell_type == "code"
-            and ("fuzzyhinf.plotting" in c.source or "fuzzyhinf.ensemble_report" in c.source)]
+            and any(m in c.source for m in ("fuzzyhinf.plotting", "fuzzyhinf.ensemble_report",
+                                            "fuzzyhinf.robustness_report"))]
 
 
 def test_there_are_notebooks():
