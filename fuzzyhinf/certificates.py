@@ -839,7 +839,7 @@ def robustness(design, vary: Mapping, runs: int, require, *, cases=("A",), confi
     if not isinstance(design, Design):
         design = load_design(design)
     requirement = require if isinstance(require, Requirement) else parse_requirements(require, "require")
-    cases = (cases,) if isinstance(cases, str) else tuple(cases)
+    cases = tuple(str(c).upper() for c in ((cases,) if isinstance(cases, str) else cases))
     if not cases:
         raise DesignError("cases", cases, "at least one case")
     for case in cases:

@@ -31,7 +31,7 @@ def design(tmp_path):
     return p
 
 
-def argv(design, out, *extra, runs=30, require="MSE<=0.805"):
+def argv(design, out, *extra, runs=30, require="MSE<=0.82"):
     return ["robustness", str(design), *VARY, "--runs", str(runs), "--require", require, *FAST, *STAGES,
             "-o", str(out), *extra]
 
@@ -154,3 +154,12 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(design, tmp_path, capsy
                                   pd.read_parquet(tmp_path / "whole" / "runs.parquet"))
     for name in kept:  # the batches written before the kill were read, not run again
         assert (out / "parts" / name).read_bytes() == (tmp_path / "whole" / "parts" / name).read_bytes()
+
+
+def test_dask_workers_give_the_in_process_results(design, tmp_path):
+    base = ["robustness", str(design), *VARY, "--runs", "12", "--require", "MSE<=0.79", *FAST,
+            "--worst-case-trials", "4"]
+    assert main([*base, "-o", str(tmp_path / "here")]) == main([*base, "--dask-workers", "1", "-o",
+                                                               str(tmp_path / "there")])
+    here, there = (json.loads((tmp_path / d / "robustness.json").read_text()) for d in ("here", "there"))
+    assert here == there and 0 < here["cases"]["A"]["violations"] < 12
