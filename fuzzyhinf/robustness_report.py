@@ -157,7 +157,7 @@ def _case_section(doc, robust, case: str) -> None:
     ratio = res["worst_search"].get("ratio")
     doc.p(f"Score: {_score_label(robust)} (above 1 a bound is broken; no value: a run that diverged or did not "
           f"settle). CMA-ES from the Monte Carlo worst, {res['worst_search']['evaluations']} evaluations, "
-          f"ratio to the Monte Carlo worst {_fmt(ratio)}. `fuzzyhinf simulate` with the inputs below reproduces "
+          f"ratio to the Monte Carlo worst {_fmt(ratio)}. fuzzyhinf simulate with the inputs below reproduces "
           "each value bit for bit.")
     doc.table(["", "value", "metric", "violates", "inputs", "evaluations"], _worst_rows(robust, case))
     doc.img(f"case{case}_worst.png", figure_png(score_figure(robust, case)),
