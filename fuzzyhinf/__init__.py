@@ -18,6 +18,8 @@ to_iosystem
     The controller, the plant or the closed loop as a python-control system.
 tune
     Constrained tuning of the gains with Optuna (spec §12).
+robustness
+    Robustness certificates: probability of violation with a confidence bound, worst case, s*, Sobol (spec §13.1).
 compare, write_report, ensemble, export_c, export_fmu, register_plant, ...
     ``fuzzyhinf.__all__`` lists every public name; the API reference of the
     documentation site (``docs/api.md``) has an entry for each.
@@ -44,6 +46,7 @@ _LAZY = {
     "to_iosystem": "iosystem", "initial_state": "iosystem",
     "ControllerPart": "controller_part",
     "export_c": "export", "export_fmu": "export",
+    "robustness": "certificates", "Robustness": "certificates",
 }
 
 __all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design", *_LAZY]

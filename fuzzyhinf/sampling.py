@@ -35,7 +35,7 @@ import numpy as np
 from .design import Design, DesignError
 
 __all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "path_keys", "sample",
-           "apply_run"]
+           "apply_run", "unit_draws", "table_of_draws"]
 
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*$")
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
@@ -278,19 +278,43 @@ def _draws(dims: int, n: int, method: str, seed: int) -> np.ndarray:
     raise DesignError("method", method, "'lhs' or 'random'")
 
 
+UNBOUNDED_PROBE = 1e100
+"""Stand-in for the ends of an unbounded support (``normal(mu, sigma)`` without bounds) in the domain
+check of :func:`sample`: a field that refuses ±1e100 has a bounded domain on that side (λ > 0, a mass
+> 0, ε·sqrt(M) < M_g ...), and the normal needs bounds ``normal(mu, sigma, lo, hi)`` that keep it inside."""
+
+
+def _refused(design: Design, path: str, value):
+    """The DesignError the design raises for ``path = value`` (None when it takes it)."""
+    try:
+        candidate, _ = apply_run(design, {path: value})
+        if path.startswith("plant.params."):
+            from .plants import get_plant
+            get_plant(candidate.plant_model, candidate.plant_params)
+    except DesignError as exc:
+        return exc
+    return None
+
+
 def _check_domain(design: Design, path: str, dist: Distribution, drawn: list) -> None:
-    """Refuse a distribution whose values the design cannot take (e.g. a negative mass)."""
+    """Refuse a distribution whose support leaves the values the design can take (a negative mass, an
+    unbounded normal for λ), whatever was drawn: the ends of the support are tried, an unbounded end as
+    ±:data:`UNBOUNDED_PROBE`, and then the drawn extremes."""
+    spec = f"{dist.kind}{dist.args}"
+    if dist.kind == "normal" and len(dist.args) == 2:
+        for far in (-UNBOUNDED_PROBE, UNBOUNDED_PROBE):
+            exc = _refused(design, path, far)
+            if exc is not None:
+                raise DesignError(path, spec, f"a distribution inside the values the design can take: "
+                                              f"normal(mu, sigma) without bounds reaches every number and "
+                                              f"{far:g} is refused ({exc.expected}); give bounds that keep it "
+                                              f"inside, normal(mu, sigma, lo, hi)") from None
     finite = [v for v in drawn if not isinstance(v, tuple)]
     ends = list(dist.support()) + ([min(finite), max(finite)] if finite else [])
     for value in dict.fromkeys(ends):  # each end once, in order
-        try:
-            candidate, _ = apply_run(design, {path: value})
-            if path.startswith("plant.params."):
-                from .plants import get_plant
-                get_plant(candidate.plant_model, candidate.plant_params)
-        except DesignError as exc:
-            raise DesignError(path, f"{dist.kind}{dist.args}",
-                              f"values the design can take; {value!r} is refused: {exc}") from None
+        exc = _refused(design, path, value)
+        if exc is not None:
+            raise DesignError(path, spec, f"values the design can take; {value!r} is refused: {exc}") from None
 
 
 def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int = 0):
@@ -319,10 +343,10 @@ def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int
     ------
     DesignError
         A bad path, distribution, ``n`` or ``method``, or a distribution whose
-        support leaves the design's domain (its ends and the drawn extremes
-        are tried on the design).
+        support leaves the design's domain (its ends, ±:data:`UNBOUNDED_PROBE`
+        for a normal without bounds, and the drawn extremes are tried on the
+        design).
     """
-    import pandas as pd
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise DesignError("n", n, "a positive number of runs")
     if not vary:
@@ -331,13 +355,31 @@ def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int
     dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
     for path in paths:
         resolve_path(design.document, path)
-    u = _draws(len(paths), int(n), method, seed)
+    return table_of_draws(design, dict(zip(paths, dists)), _draws(len(paths), int(n), method, seed))
+
+
+def unit_draws(dims: int, n: int, method: str = "lhs", seed: int = 0) -> np.ndarray:
+    """The uniform draws of :func:`sample`, shape (n, dims), in [0, 1): Latin hypercube or plain Monte Carlo."""
+    return _draws(int(dims), int(n), method, seed)
+
+
+def table_of_draws(design: Design, vary: Mapping, u: np.ndarray, check_domain: bool = True):
+    """The runs table of uniform draws ``u`` (n, len(vary)): column j is ``vary``'s j-th distribution's
+    :meth:`Distribution.ppf` of ``u[:, j]``, domain-checked as in :func:`sample` (which is this function
+    on :func:`unit_draws`) unless ``check_domain`` is False (a caller that checked the distributions
+    already)."""
+    import pandas as pd
+    paths = list(vary)
+    dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
+    u = np.asarray(u, dtype=float)
+    if u.ndim != 2 or u.shape[1] != len(paths):
+        raise DesignError("u", list(u.shape), f"uniform draws of shape (runs, {len(paths)})")
     table = {}
     for j, (path, dist) in enumerate(zip(paths, dists)):
         values = dist.ppf(u[:, j])
         if path == "seed":
             values = [int(abs(v)) for v in values]
-        else:
+        elif check_domain:
             _check_domain(design, path, dist, values)
         table[path] = values
     return pd.DataFrame(table)
