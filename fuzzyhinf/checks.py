@@ -20,7 +20,7 @@ from . import linear, spr
 # python-control loads when check_design builds the systems (annotations below are text only).
 from .design import Design, DesignError, to_json_number
 
-__all__ = ["DesignCheck", "check_design", "hurwitz_exact"]
+__all__ = ["DesignCheck", "check_design", "error_loops", "hurwitz_exact"]
 
 
 def hurwitz_exact(coefficients) -> bool:
@@ -220,17 +220,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     sweep = spr.spr_frequency_sweep(K0, design.alpha)
     cert = spr.kyp_certificate_for(K0, design.alpha) if (kyp and proof.spr) else None
 
-    P0 = linear.compensation_matrix(A1, design.Q0) if A1_hurwitz else None
-    # the competitor's law (spec §11) has neither u_h (1/λ → 0) nor u_s
-    competitor = design.kind == "oiaftsfc"
-    lam = math.inf if competitor else float(design.lam)
-    loops = {}
-    if P0 is not None:
-        for form in ("error", "model"):
-            M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, lam, form,
-                                         compensation=design.compensation and not competitor)
-            loops[form] = np.linalg.eigvals(M)
-    stable = bool(P0 is not None and np.all(loops[design.observer_form].real < 0))
+    P0, loops, stable = error_loops(design, A1_hurwitz)
 
     return DesignCheck(
         design=design, convention=design.observer_convention, K0_written=design.K0_written,
@@ -240,6 +230,43 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
         HL=spr.filtered_transfer_function(K0, design.alpha), proof=proof, sweep=sweep, kyp=cert, P0=P0,
         error_loop_form=design.observer_form, error_loop_eigenvalues=loops, error_loop_stable=stable,
     )
+
+
+def error_loops(design: Design, A1_hurwitz: bool | None = None) -> tuple:
+    """The linearised error loop of spec §7 for both observer forms.
+
+    Parameters
+    ----------
+    design : Design
+    A1_hurwitz : bool, optional
+        Whether ``A1`` is Hurwitz, when the caller knows it (default: the exact Routh test).
+
+    Returns
+    -------
+    P0 : ndarray, shape (n, n), or None
+        Solution of ``A1ᵀP0 + P0A1 = -Q0``; None when A1 is not Hurwitz (then no loop is formed).
+    eigenvalues : dict of str to ndarray of complex, shape (2n,)
+        Per form, ``"error"`` and ``"model"`` (empty without P0).  The competitor's law
+        (spec §11) has neither u_h (1/λ → 0) nor u_s.
+    stable : bool
+        Whether the loop of the design's own observer form is stable.
+    """
+    K, K0 = design.K, design.observer_gain
+    if A1_hurwitz is None:
+        A1_hurwitz = hurwitz_exact(_charpoly_feedback(K))
+    A1 = linear.state_feedback_matrix(K)
+    A2 = linear.observer_matrix(K0)
+    P0 = linear.compensation_matrix(A1, design.Q0) if A1_hurwitz else None
+    competitor = design.kind == "oiaftsfc"
+    lam = math.inf if competitor else float(design.lam)
+    loops = {}
+    if P0 is not None:
+        for form in ("error", "model"):
+            M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, lam, form,
+                                         compensation=design.compensation and not competitor)
+            loops[form] = np.linalg.eigvals(M)
+    stable = bool(P0 is not None and np.all(loops[design.observer_form].real < 0))
+    return P0, loops, stable
 
 
 def _charpoly_feedback(K) -> tuple:

@@ -38,7 +38,9 @@ __all__ = [
     "FuzzyInput",
     "Design",
     "design_schema",
+    "design_text",
     "load_design",
+    "loads_design",
     "parse_design",
     "save_design",
     "sensitivity_variant",
@@ -956,11 +958,29 @@ def load_design(path: str | os.PathLike) -> Design:
         raise DesignError("", str(p), "an existing design file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise DesignError("", str(p), f"a readable UTF-8 JSON file ({exc})") from None
+    return loads_design(text, source=str(p))
+
+
+def loads_design(text: str, source: str | None = None) -> Design:
+    """A design from the JSON text of a design file (what :func:`load_design` does after reading it).
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    source : str, optional
+        Where it came from (a file name), kept as ``Design.source`` and named in errors about the text.
+
+    Raises
+    ------
+    DesignError
+        As :func:`load_design`: text that is not JSON, a schema violation, wrong dimensions.
+    """
     try:
         doc = _loads(text)
     except json.JSONDecodeError as exc:
-        raise DesignError("", str(p), f"valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    return parse_design(doc, source=str(p))
+        raise DesignError("", source, f"valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    return parse_design(doc, source=source)
 
 
 def save_design(design: Design | Mapping, path: str | os.PathLike) -> Path:
@@ -981,9 +1001,13 @@ def save_design(design: Design | Mapping, path: str | os.PathLike) -> Path:
     Path
         The written path.
     """
+    return atomic_write_text(path, design_text(design))
+
+
+def design_text(design: Design | Mapping) -> str:
+    """The text :func:`save_design` writes: the validated document as indented JSON, one final newline."""
     doc = design.to_document() if isinstance(design, Design) else parse_design(design).to_document()
-    text = json.dumps(doc, indent=2, ensure_ascii=False) + "\n"
-    return atomic_write_text(path, text)
+    return json.dumps(doc, indent=2, ensure_ascii=False) + "\n"
 
 
 def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:

@@ -15,17 +15,21 @@ refused with :class:`PlacementError`, a ``ValueError``.
 
 :func:`spr_observer_poles` gives observer poles that make ``H(s)L(s)``
 strictly positive real by construction.
+
+:func:`place_design` builds the whole placed design (the document that
+``fuzzyhinf design place`` writes and the studio's "Save design" downloads).
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 import control
 import numpy as np
 
+from .design import Design, DesignError, to_json_number
 from .linear import input_vector, observer_matrix, output_vector, shift_matrix, state_feedback_matrix
 
-__all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles", "PlacementError"]
+__all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles", "place_design", "PlacementError"]
 
 
 class PlacementError(ValueError, ArithmeticError):
@@ -186,3 +190,100 @@ def spr_observer_poles(alpha: float, n: int, fast: float) -> np.ndarray:
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
     return np.array([-alpha] * (n - 1) + [-fast])
+
+
+def _positive_exact(value: Any, field: str):
+    """An exact number > 0 (sympy Rational) read by :func:`fuzzyhinf.exact.as_rational` (DesignError naming ``field``)."""
+    from .exact import as_rational
+
+    try:
+        exact = as_rational(value, field)
+    except ValueError:
+        raise DesignError(field, value, "a number > 0") from None
+    if exact <= 0:
+        raise DesignError(field, value, "a number > 0")
+    return exact
+
+
+def _placed_gains(base: Design, poles: list, observer_poles: list | None, spr_observer, alpha, source) -> tuple:
+    """``(K, K0)`` for :func:`place_design`; DesignError naming ``poles`` or ``observer_poles``."""
+    n = base.n
+    if len(poles) != n:
+        raise DesignError("poles", poles, f"{n} poles (the plant order n of {source})")
+    try:
+        K = feedback_gain(poles)
+    except ValueError as exc:
+        raise DesignError("poles", poles, str(exc)) from None
+    if observer_poles is None:
+        return K, observer_gain(spr_observer_poles(float(alpha), n, spr_observer))
+    if len(observer_poles) != n:
+        raise DesignError("observer_poles", observer_poles, f"{n} poles (the plant order n)")
+    try:
+        return K, observer_gain(observer_poles)
+    except ValueError as exc:
+        raise DesignError("observer_poles", observer_poles, str(exc)) from None
+
+
+def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None = None, *,
+                 spr_observer: float | None = None, alpha: Any = None, lam: Any = None,
+                 gamma: Sequence | None = None, name: str | None = None, source: str | None = None) -> Design:
+    """The design ``fuzzyhinf design place`` writes: K and K0 placed from poles, the rest from ``base``.
+
+    Parameters
+    ----------
+    base : Design
+        Every field other than K, K0 (and α, λ, γ when given) comes from it.
+    poles : sequence of n numbers or strings
+        Eigenvalues of ``A1 = A0 - B Kᵀ``, 1/s (``"-20"``, ``"-3+4j"``; complex in conjugate pairs).
+    observer_poles : sequence of n numbers or strings, optional
+        Eigenvalues of ``A2 = A0 - K0 Cᵀ``, 1/s.  Exactly one of ``observer_poles`` and
+        ``spr_observer`` is given.
+    spr_observer : float, optional
+        ``FAST > 0``: observer poles n-1 at ``-α`` and one at ``-FAST`` (:func:`spr_observer_poles`).
+    alpha, lam : exact number, optional
+        α of ``L(s) = (s + α)^(n-1)`` (1/s) and the H∞ parameter λ, each > 0 (default: the base's).
+    gamma : sequence of 2 exact numbers, optional
+        Adaptation gains ``(γ1, γ2)``, each > 0 (default: the base's).
+    name : str, optional
+        Design name (default: the base's name + ``"-placed"``).
+    source : str, optional
+        How the base is named in the description (default: ``base.source``, else its name).
+
+    Returns
+    -------
+    Design
+        K and K0 (realisable convention) as JSON numbers of the placed gains (12 significant
+        digits, :func:`feedback_gain`), ``controller.alpha`` always written, ``lambda`` and
+        ``gamma`` written only when given, and a description that records the poles.
+
+    Raises
+    ------
+    DesignError
+        Naming ``poles``, ``observer_poles``, ``alpha``, ``lambda`` or ``gamma``: a wrong count,
+        a pole that is not a number, not in the open left half-plane or not in a conjugate pair,
+        gains that do not fit in double precision, a value that is not a number > 0.
+    """
+    if (observer_poles is None) == (spr_observer is None):
+        raise ValueError("place_design: give exactly one of observer_poles and spr_observer")
+    source = source if source is not None else (base.source or base.name)
+    poles = list(poles)
+    observer_poles = None if observer_poles is None else list(observer_poles)
+    alpha = base.alpha if alpha is None else _positive_exact(alpha, "alpha")
+    K, K0 = _placed_gains(base, poles, observer_poles, spr_observer, alpha, source)
+    controller = {"K": [to_json_number(k) for k in K], "K0": [to_json_number(k) for k in K0],
+                  "observer_convention": "realizable", "alpha": to_json_number(alpha)}
+    if lam is not None:
+        controller["lambda"] = to_json_number(_positive_exact(lam, "lambda"))
+    if gamma is not None:
+        gamma = list(gamma)
+        if len(gamma) != 2:
+            raise DesignError("gamma", gamma, "two adaptation gains (gamma1, gamma2), each a number > 0")
+        controller["gamma"] = [to_json_number(_positive_exact(g, "gamma")) for g in gamma]
+    obs = (" ".join(str(p) for p in observer_poles) if observer_poles is not None
+           else f"n-1 at -alpha, one at -{spr_observer:g}")
+    return base.with_changes({
+        "name": name or f"{base.name}-placed",
+        "description": f"Placed by 'fuzzyhinf design place' from {source}: poles of A1 "
+                       f"{' '.join(str(p) for p in poles)}; observer poles {obs}.",
+        "controller": controller,
+    })

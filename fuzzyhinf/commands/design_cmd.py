@@ -40,6 +40,10 @@ def register(subparsers) -> None:
     grp.add_argument("--spr-observer", type=options.positive_number, metavar="FAST",
                      help="observer poles: n-1 at -alpha and one at -FAST")
     pl.add_argument("--alpha", type=str, default=None, help="alpha of L(s) = (s+alpha)^(n-1) (default: BASE's)")
+    pl.add_argument("--lambda", type=str, default=None, dest="lam", metavar="LAMBDA",
+                    help="H-infinity parameter lambda > 0 (default: BASE's)")
+    pl.add_argument("--gamma", nargs="+", default=None, metavar="G",
+                    help="the two adaptation gains gamma1 gamma2 > 0, e.g. 1 2 or 1,2 (default: BASE's)")
     pl.add_argument("--name", default=None, help="design name (default: BASE's name + '-placed')")
     pl.add_argument("-o", "--output", required=True,
                     help="design file to write (atomically; never over BASE; an existing file only with --force)")
@@ -56,63 +60,32 @@ def register(subparsers) -> None:
     va.set_defaults(func=validate_handler)
 
 
-def _alpha(args, base):
-    """alpha of L(s): ``--alpha`` (checked: a number > 0) or the base design's."""
-    from ..exact import as_rational
-
-    if args.alpha is None:
-        return base.alpha
-    try:
-        alpha = as_rational(args.alpha, "--alpha")
-    except ValueError:
-        raise DesignError("--alpha", args.alpha, "a number > 0") from None
-    if alpha <= 0:
-        raise DesignError("--alpha", args.alpha, "a number > 0")
-    return alpha
-
-
-def _gains(args, n: int, alpha) -> tuple:
-    """``(K, K0)`` placed from ``--poles`` and ``--observer-poles`` / ``--spr-observer``; errors name the option."""
-    from ..placement import feedback_gain, observer_gain, spr_observer_poles
-
-    if len(args.poles) != n:
-        raise DesignError("--poles", args.poles, f"{n} poles (the plant order n of {args.base})")
-    try:
-        K = feedback_gain(args.poles)
-    except ValueError as exc:
-        raise DesignError("--poles", args.poles, str(exc)) from None
-    if args.observer_poles is None:  # --spr-observer is > 0 (its option type), alpha > 0 (the design's or checked)
-        return K, observer_gain(spr_observer_poles(float(alpha), n, args.spr_observer))
-    if len(args.observer_poles) != n:
-        raise DesignError("--observer-poles", args.observer_poles, f"{n} poles (the plant order n)")
-    try:
-        return K, observer_gain(args.observer_poles)
-    except ValueError as exc:
-        raise DesignError("--observer-poles", args.observer_poles, str(exc)) from None
+#: Field names of :func:`fuzzyhinf.placement.place_design`'s errors and the options that give them.
+_OPTION_OF = {"poles": "--poles", "observer_poles": "--observer-poles", "alpha": "--alpha",
+              "lambda": "--lambda", "gamma": "--gamma"}
 
 
 def place_handler(args: argparse.Namespace) -> int:
     """Run ``design place``: check the output, place K and K0, write the design (0; bad input: DesignError)."""
+    from ..placement import place_design
+
     base = load_design(args.base)
     check_output_file(args.output, "--output", inputs=[args.base], force=args.force)
     args.poles = _poles(args.poles)
     if args.observer_poles is not None:
         args.observer_poles = _poles(args.observer_poles)
-    alpha = _alpha(args, base)
-    K, K0 = _gains(args, base.n, alpha)
-    obs = (" ".join(args.observer_poles) if args.observer_poles is not None
-           else f"n-1 at -alpha, one at -{args.spr_observer:g}")
-    changes = {
-        "name": args.name or f"{base.name}-placed",
-        "description": f"Placed by 'fuzzyhinf design place' from {args.base}: poles of A1 {' '.join(args.poles)}; "
-                       f"observer poles {obs}.",
-        "controller": {"K": [to_json_number(k) for k in K], "K0": [to_json_number(k) for k in K0],
-                       "observer_convention": "realizable", "alpha": to_json_number(alpha)},
-    }
-    design = base.with_changes(changes)
+    gamma = None if args.gamma is None else _poles(args.gamma)
+    try:
+        design = place_design(base, args.poles, args.observer_poles, spr_observer=args.spr_observer,
+                              alpha=args.alpha, lam=args.lam, gamma=gamma, name=args.name, source=args.base)
+    except DesignError as err:  # the library names its arguments; the command line names its options
+        if err.field not in _OPTION_OF:
+            raise
+        raise DesignError(_OPTION_OF[err.field], err.value, err.expected) from None
     path = save_design(design, args.output)
-    print(f"wrote {path}: K = {list(changes['controller']['K'])}, K0 = {list(changes['controller']['K0'])} "
-          f"(realisable), alpha = {changes['controller']['alpha']}")
+    controller = design.document["controller"]
+    print(f"wrote {path}: K = {list(controller['K'])}, K0 = {list(controller['K0'])} "
+          f"(realisable), alpha = {controller['alpha']}")
     return 0
 
 
