@@ -18,6 +18,8 @@ to_iosystem
     The controller, the plant or the closed loop as a python-control system.
 tune
     Constrained tuning of the gains with Optuna (spec §12).
+studio
+    The interactive design page in Jupyter (``fuzzyhinf studio`` serves it; needs ``fuzzyhinf[studio]``).
 """
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ from .design import Design, DesignError, load_design, parse_design, save_design 
 
 __all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design",
            "check_design", "feedback_gain", "observer_gain", "spr_observer_poles", "simulate",
-           "ensemble", "Ensemble", "sample", "to_iosystem", "tune", "Tuning"]
+           "ensemble", "Ensemble", "sample", "to_iosystem", "tune", "Tuning", "studio"]
 
 
 def __getattr__(name):
@@ -50,6 +52,9 @@ def __getattr__(name):
     if name in ("tune", "Tuning"):
         from . import tuning
         return getattr(tuning, name)
+    if name == "studio":
+        from .studio_app import studio
+        return studio
     if name == "to_iosystem":
         from .iosystem import to_iosystem
         return to_iosystem

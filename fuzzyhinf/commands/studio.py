@@ -1,0 +1,78 @@
+"""``fuzzyhinf studio [DESIGN.json] [--port P] [--host H] [--no-browser]``: the interactive design page."""
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import sys
+
+from ..design import DesignError, load_design
+
+
+def _port(text: str) -> int:
+    """``--port``: an integer 0..65535 (0: any free port)."""
+    value = str(text).strip()
+    if not value.isdigit() or int(value) > 65535:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a TCP port 0..65535 (0: any free port)")
+    return int(value)
+
+
+def _host(text: str) -> str:
+    """``--host``: an IP address or ``localhost`` (the address the server binds)."""
+    value = str(text).strip()
+    if value == "localhost":
+        return "127.0.0.1"
+    try:
+        return str(ipaddress.ip_address(value.strip("[]")))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected an IP address such as 127.0.0.1 "
+                                         f"(or localhost)") from None
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "studio", help="serve the interactive design page (poles, verdicts and a simulation live)",
+        description="Serve the studio: drag or type the poles of A1 and of the observer, set alpha, lambda, "
+                    "gamma1, gamma2, the case and the controller, and see Hurwitz, the SPR verdict (numeric "
+                    "at once, then the exact proof with the Re G(jw) numerator and the KYP margin), the pole "
+                    "map, Re H(jw)L(jw), the error loop and a simulation with its metrics. The state lives in "
+                    "the URL query. Runs until Ctrl-C (exit 0).")
+    p.add_argument("design", nargs="?", default=None,
+                   help="base design file (default: the shipped design/trolley.json)")
+    p.add_argument("--port", type=_port, default=5006, help="TCP port (default 5006; 0: any free port)")
+    p.add_argument("--host", type=_host, default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1, this machine only; anything else exposes the "
+                        "page to the network)")
+    p.add_argument("--no-browser", action="store_true", help="do not open a web browser")
+    p.set_defaults(func=handler)
+
+
+def _base(args) -> tuple:
+    """The base design and how to name it (the path as given)."""
+    if args.design is not None:
+        return load_design(args.design), args.design
+    from .demo import shipped_designs
+
+    path = shipped_designs()[0]
+    return load_design(path), str(path)
+
+
+def handler(args: argparse.Namespace) -> int:
+    """Run ``studio`` until Ctrl-C (then exit 0); bad input (a design, a port in use) exits 2 before serving."""
+    design, source = _base(args)
+    try:
+        from ..studio_app.server import serve
+    except ImportError as exc:
+        raise DesignError("studio", str(exc), "Panel installed: pip install 'fuzzyhinf[studio]'") from None
+
+    def ready(url: str) -> None:
+        print(f"fuzzyhinf studio: serving {url} for {source} (Ctrl-C stops)", flush=True)
+
+    try:
+        serve(design, source, port=args.port, host=args.host, show=not args.no_browser, on_ready=ready)
+    except KeyboardInterrupt:  # Ctrl-C is how a server is stopped: success
+        pass
+    except OSError as exc:
+        raise DesignError("--port" if exc.errno in (98, 13) else "--host", f"{args.host}:{args.port}",
+                          f"an address the server can bind ({exc.strerror or exc})") from None
+    print("fuzzyhinf studio: stopped", file=sys.stderr)
+    return 0

@@ -1,0 +1,221 @@
+"""What the studio computes for a state: the placed design, the checks, the run.
+
+Nothing here is the page: plain functions over :class:`~fuzzyhinf.design.Design`
+objects that call the library (:func:`fuzzyhinf.placement.place_design`,
+:func:`fuzzyhinf.checks.check_design`, :func:`fuzzyhinf.spr.spr_frequency_sweep`,
+:func:`fuzzyhinf.simulate`, :func:`fuzzyhinf.comparison.competitor_of`) and
+turn their results into the numbers and texts the page shows.
+
+The checks come in two passes.  :func:`quick_check` takes a few milliseconds
+(eigenvalues, the exact Routh test, the float64 frequency sweep, the error
+loop) and gives the *numeric* SPR verdict; :func:`exact_check` is
+:func:`~fuzzyhinf.checks.check_design` of spec §7 (the exact proof with the
+Re G(jω) numerator) and :func:`kyp_certificate` its KYP certificate, both run
+off the page's thread.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..design import Design, DesignError
+from ..exact import as_rational
+from .state import StudioState
+
+__all__ = ["Placed", "place", "QuickCheck", "quick_check", "exact_check", "kyp_certificate", "run", "metric_text",
+           "METRIC_ROWS", "decimate", "frequency_curve", "placement_message"]
+
+#: The metrics table's rows: (label, Result attribute), spec §9.
+METRIC_ROWS = (("MSE", "MSE"), ("MSÊ", "MSEhat"), ("MSẼ", "MSEtilde"), ("J1", "J1"), ("J2", "J2"),
+               ("Ts", "Ts"))
+
+
+@dataclass(frozen=True)
+class Placed:
+    """The designs of a state.
+
+    Attributes
+    ----------
+    design : Design
+        The placed design of the base's kind: the document "Save design" downloads and
+        ``fuzzyhinf design place`` writes (:attr:`command`).
+    run_design : Design
+        The design the chosen controller runs: ``design`` or its OIAFTSFC twin.
+    command : tuple of str
+        The ``fuzzyhinf design place`` arguments that write :attr:`design` (``-o`` last, with
+        ``OUT.json`` for the output).
+    """
+
+    design: Design
+    run_design: Design
+    command: tuple
+
+
+def _differs(text: str, exact) -> bool:
+    """Whether the number ``text`` differs from the exact value (texts that are no number differ)."""
+    try:
+        return as_rational(text) != exact
+    except ValueError:
+        return True
+
+
+def place(base: Design, state: StudioState, source: str) -> Placed:
+    """The placed design of ``state`` on ``base`` and the design its controller runs.
+
+    α is always written (as ``design place`` does); λ and γ are passed (and so written) only
+    when they differ from the base's values, exactly as the command :attr:`Placed.command`
+    does without ``--lambda``/``--gamma``.
+
+    Raises
+    ------
+    DesignError
+        Naming ``poles``, ``observer_poles``, ``alpha``, ``lambda`` or ``gamma``.
+    """
+    from ..comparison import competitor_of
+    from ..placement import place_design
+
+    lam = state.lam if _differs(state.lam, base.lam) else None
+    gamma = (state.gamma if any(_differs(g, b) for g, b in zip(state.gamma, base.gamma)) or
+             len(state.gamma) != len(base.gamma) else None)
+    alpha = state.alpha if _differs(state.alpha, base.alpha) else None
+    design = place_design(base, state.poles, state.observer_poles, alpha=alpha, lam=lam, gamma=gamma,
+                          source=source)
+    command = ["design", "place", source, "--poles", *state.poles, "--observer-poles", *state.observer_poles]
+    for option, value in (("--alpha", alpha), ("--lambda", lam)):
+        if value is not None:
+            command += [option, value]
+    if gamma is not None:
+        command += ["--gamma", *gamma]
+    command += ["-o", "OUT.json"]
+    if state.controller == "competitor" and design.kind != "oiaftsfc":
+        run_design = competitor_of(design)
+    else:
+        run_design = design
+    return Placed(design=design, run_design=run_design, command=tuple(command))
+
+
+@dataclass(frozen=True)
+class QuickCheck:
+    """The cheap checks of a design (no exact proof, no LMI).
+
+    Attributes
+    ----------
+    A1_eigenvalues, A2_eigenvalues : ndarray of complex, shape (n,)
+    A1_hurwitz, A2_hurwitz : bool
+        Exact Routh tests of ``det(sI - A1)`` and ``det(sI - A2)``.
+    sweep : fuzzyhinf.spr.SPRSweep
+        The float64 frequency sweep of ``Re H(jω)L(jω)``; ``sweep.verdict`` is the numeric
+        SPR verdict (None: inconclusive).
+    error_loop_eigenvalues : ndarray of complex, shape (2n,) or (0,)
+        Of the linearised error loop in the design's observer form (empty when A1 is not Hurwitz).
+    error_loop_stable : bool
+    observer_form : str
+    """
+
+    A1_eigenvalues: np.ndarray
+    A2_eigenvalues: np.ndarray
+    A1_hurwitz: bool
+    A2_hurwitz: bool
+    sweep: object
+    error_loop_eigenvalues: np.ndarray
+    error_loop_stable: bool
+    observer_form: str
+
+
+def quick_check(design: Design) -> QuickCheck:
+    """The checks of spec §7 that take milliseconds: Hurwitz, the numeric SPR sweep, the error loop."""
+    from .. import linear, spr
+    from ..checks import error_loops, hurwitz_exact
+
+    K, K0 = design.K, design.observer_gain
+    A1_hurwitz = hurwitz_exact(tuple(K[::-1]))
+    _, loops, stable = error_loops(design, A1_hurwitz)
+    return QuickCheck(
+        A1_eigenvalues=np.linalg.eigvals(linear.state_feedback_matrix(K)),
+        A2_eigenvalues=np.linalg.eigvals(linear.observer_matrix(K0)),
+        A1_hurwitz=A1_hurwitz, A2_hurwitz=hurwitz_exact(K0),
+        sweep=spr.spr_frequency_sweep(K0, design.alpha),
+        error_loop_eigenvalues=loops.get(design.observer_form, np.zeros(0, complex)),
+        error_loop_stable=stable, observer_form=design.observer_form)
+
+
+def exact_check(design: Design):
+    """:func:`fuzzyhinf.checks.check_design` without the KYP search: the exact proof, Hurwitz, the error loop.
+
+    The proof takes milliseconds for the paper's designs; the KYP certificate (an LMI solved with
+    cvxpy, 0.1–1 s) comes separately from :func:`kyp_certificate`.
+    """
+    from ..checks import check_design
+
+    return check_design(design, kyp=False)
+
+
+def kyp_certificate(check):
+    """The KYP certificate ``check_design`` would attach (:func:`fuzzyhinf.spr.kyp_certificate_for`); None unless SPR."""
+    from .. import spr
+
+    if not check.spr:
+        return None
+    return spr.kyp_certificate_for(check.K0_realizable, check.design.alpha)
+
+
+def run(design: Design, case: str):
+    """:func:`fuzzyhinf.simulate` of ``design`` under ``case`` with seed 0 (the command line's default).
+
+    Raises
+    ------
+    fuzzyhinf.integrator.SimulationDiverged
+        When the run diverges.
+    DesignError
+        When the case cannot run with this design (e.g. case I for m = 0).
+    """
+    from ..simulation import simulate
+
+    return simulate(design, case, seed=0)
+
+
+def metric_text(value) -> str:
+    """A metric with four significant digits (``0.1291``, ``1.000``, ``2.345e+04``); None: ``not settled``."""
+    if value is None:
+        return "not settled"
+    value = float(value)
+    if not np.isfinite(value):
+        return str(value)
+    return f"{value:#.4g}".rstrip(".")
+
+
+def decimate(count: int, limit: int = 2000) -> slice:
+    """The slice that keeps at most about ``limit`` of ``count`` samples, evenly (the last one kept by the caller)."""
+    step = max(1, -(-count // limit))
+    return slice(0, count, step)
+
+
+def frequency_curve(sweep, points: int = 600) -> tuple:
+    """``(ω, Re G(jω))`` of a sweep for a log-ω plot: ω > 0, finite values, about ``points`` samples.
+
+    Keeps the sweep's own grid (no new evaluation), evenly in index over it plus the minimum
+    of ``Re G``, so that a dip below zero stays visible.
+    """
+    omega, re_g = np.asarray(sweep.omega, float), np.asarray(sweep.re_g, float)
+    keep = (omega > 0) & np.isfinite(re_g)
+    omega, re_g = omega[keep], re_g[keep]
+    if omega.size == 0:
+        return omega, re_g
+    index = np.unique(np.concatenate([np.linspace(0, omega.size - 1, min(points, omega.size)).astype(int),
+                                      [int(np.argmin(re_g))]]))
+    return omega[index], re_g[index]
+
+
+def placement_message(err: DesignError) -> str:
+    """A DesignError of :func:`place` as one sentence for the page."""
+    names = {"poles": "Poles of A1", "observer_poles": "Observer poles", "alpha": "α", "lambda": "λ",
+             "gamma": "γ"}
+    if err.field not in names:
+        return str(err)
+    what = names[err.field]
+    for prefix in ("poles: ", "observer poles: "):  # placement's own sentence names the poles already
+        if err.expected.startswith(prefix):
+            return f"{what}: {err.expected[len(prefix):]}"
+    shown = ", ".join(err.value) if isinstance(err.value, (list, tuple)) else err.value
+    return f"{what}: got {shown}; expected {err.expected}"
