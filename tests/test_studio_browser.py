@@ -115,8 +115,8 @@ def _query(b) -> dict:
 def _type(b, selector, text):
     from selenium.webdriver.common.keys import Keys
     box = b.find(selector + " >> input")
-    box.clear()
-    box.send_keys(text + Keys.ENTER)
+    old = box.get_attribute("value") or ""  # erase it as a user does (clear() would send "" as a value first)
+    box.send_keys(Keys.END + Keys.BACKSPACE * len(old) + text + Keys.ENTER)
 
 
 def _messages(b) -> list:

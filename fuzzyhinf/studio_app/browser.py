@@ -134,17 +134,21 @@ class Browser:
                     box.top + view.frame.y_scale.compute(arguments[2])];""", name, x, y))
 
     def drag(self, start: tuple, end: tuple, steps: int = 12) -> None:
-        """Press the mouse at viewport pixel ``start``, move it to ``end`` in ``steps`` and release it there."""
+        """Move the mouse to viewport pixel ``start``, press it, move it to ``end`` in ``steps``, release it there."""
         from selenium.webdriver.common.actions.action_builder import ActionBuilder
 
-        actions = ActionBuilder(self.driver, duration=10)
+        actions = ActionBuilder(self.driver, duration=0)
         pointer = actions.pointer_action
         pointer.move_to_location(int(round(start[0])), int(round(start[1])))
+        pointer.pause(0.1)
         pointer.pointer_down()
-        for k in range(1, steps + 1):
-            f = k / steps
-            pointer.move_to_location(int(round(start[0] + f * (end[0] - start[0]))),
-                                     int(round(start[1] + f * (end[1] - start[1]))))
+        # Bokeh starts a pan once the pointer is 5 px away, and only within 300 ms of the press (a
+        # press held longer is a "press" gesture): the first move goes 6 px along the way at once
+        dx, dy = end[0] - start[0], end[1] - start[1]
+        length = max((dx * dx + dy * dy) ** 0.5, 1e-9)
+        first = min(1.0, 6.0 / length)
+        for f in [first] + [first + (1 - first) * k / steps for k in range(1, steps + 1)]:
+            pointer.move_to_location(int(round(start[0] + f * dx)), int(round(start[1] + f * dy)))
         pointer.pointer_up()
         actions.perform()
 

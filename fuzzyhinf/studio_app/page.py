@@ -22,6 +22,7 @@ adds the traceback) and a message, never a traceback.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import html
 import io
 import logging
@@ -187,8 +188,8 @@ class StudioPage:
         self.load_input.param.watch(partial(self._guarded, self._loaded), "value")
         self.title = pn.pane.HTML(sizing_mode="stretch_width")
         self.messages = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
-        self.verdict = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
-        self.metrics = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
+        self.verdict = pn.pane.HTML("", sizing_mode="stretch_width", height=250, stylesheets=[_CSS])
+        self.metrics = pn.pane.HTML("", sizing_mode="stretch_width", height=250, stylesheets=[_CSS])
         self.command = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
         self.pole_fig, self.pole_sources, _ = figures.pole_map()
         for key in ("poles", "observer"):
@@ -235,7 +236,9 @@ class StudioPage:
             self._run_guarded(fn)
 
     def _run_guarded(self, fn) -> None:
-        with set_curdoc(self._doc):
+        """``fn()`` with the page's document current and its changes sent as one message (errors reported)."""
+        server = self._doc is not None and self._doc.session_context is not None
+        with set_curdoc(self._doc), (pn.io.hold(self._doc) if server else contextlib.nullcontext()):
             try:
                 fn()
             except Exception as exc:  # noqa: BLE001 -- the page must survive anything a handler meets
@@ -503,7 +506,8 @@ class StudioPage:
         except Exception as exc:  # noqa: BLE001
             self._later(generation, self._internal_error, exc)
         else:
-            self._later(generation, self._show_run, query, result, time.perf_counter() - started)
+            html_text, data = self._run_view(query, result, time.perf_counter() - started, design.kind)
+            self._later(generation, self._show_run, html_text, data)
 
     def _proof_job(self, generation: int, query: str, design: Design, ran) -> None:
         """The exact proof at once; the KYP search (cvxpy, the slow part) after the run, not beside it."""
@@ -511,7 +515,7 @@ class StudioPage:
             return
         try:
             check = analysis.exact_check(design)
-            self._later(generation, self._show_exact, query, check, None, not check.spr)
+            self._later(generation, self._show_verdict, self._exact_html(query, check, None, not check.spr))
             if not check.spr:
                 return
             while not ran.wait(timeout=0.05):  # the run of this state first (it may have been dropped)
@@ -519,34 +523,48 @@ class StudioPage:
                     return
             if generation != self._generation:
                 return
-            self._later(generation, self._show_exact, query, check, analysis.kyp_certificate(check), True)
+            kyp = analysis.kyp_certificate(check)
+            self._later(generation, self._show_verdict, self._exact_html(query, check, kyp, True))
         except Exception as exc:  # noqa: BLE001
             self._later(generation, self._internal_error, exc)
 
-    def _show_run(self, query: str, result, seconds: float) -> None:
+    def _show_run(self, html_text: str, data: dict) -> None:
+        self.metrics.object = html_text
+        self.response_source.data = data
+
+    @staticmethod
+    def _run_view(query: str, result, seconds: float, kind: str) -> tuple:
+        """The metrics pane and the y, u, v data of a run (built on the worker); ``kind`` the design's."""
         rows = "".join(f"<tr><th>{_esc(label)}</th><td class=\"fh-metric-{attr}\">"
                        f"{_esc(analysis.metric_text(getattr(result, attr)))}</td></tr>"
                        for label, attr in analysis.METRIC_ROWS)
-        who = CONTROLLER_LABELS[self.state.controller]
-        self.metrics.object = (
+        who = CONTROLLER_LABELS["competitor" if kind == "oiaftsfc" else "proposed"]
+        letter = result.case.split("+")[0]
+        text = (
             f'<div class="fh-metrics" data-state="{_esc(query)}" data-phase="run">'
-            f"<p><b>Case {_esc(result.case)}</b> ({_esc(CASE_NAMES.get(self.state.case, ''))}), {_esc(who)}, "
+            f"<p><b>Case {_esc(result.case)}</b> ({_esc(CASE_NAMES.get(letter, ''))}), {_esc(who)}, "
             f"seed 0: {result.t.size - 1} RK4 steps of {result.dt:g} s, {_esc(result.backend)}, "
             f"{1000 * seconds:.0f} ms</p><table>{rows}</table>"
             f"<p>Ts: 2 % settling time, s; J1 = ∫u² dt, J2 = ∫v² dt</p></div>")
         cut = analysis.decimate(result.t.size)
         index = np.r_[np.arange(result.t.size)[cut], result.t.size - 1]
         index = np.unique(index)
-        self.response_source.data = {"t": result.t[index], "y": result.y[index], "yd": result.yd[index],
-                                     "u": result.u[index, 0], "v": result.v[index]}
+        return text, {"t": result.t[index], "y": result.y[index], "yd": result.yd[index],
+                      "u": result.u[index, 0], "v": result.v[index]}
 
     def _show_run_failure(self, query: str, message: str) -> None:
         self.metrics.object = (f'<div class="fh-metrics" data-state="{_esc(query)}" data-phase="failed">'
                                f'<p class="fh-no"><b>{_esc(message)}</b></p></div>')
         self.response_source.data = {k: [] for k in ("t", "y", "yd", "u", "v")}
 
-    def _show_exact(self, query: str, check, kyp, kyp_done: bool) -> None:
+    def _show_verdict(self, text: str) -> None:
+        self.verdict.object = text
+
+    @staticmethod
+    def _exact_html(query: str, check, kyp, kyp_done: bool) -> str:
+        """The verdict pane of the exact checks (built on the worker: sympy's printing takes a while)."""
         proof, spr = check.proof, check.spr
+        shown = proof.to_dict()
         if not spr:
             kyp_text = "none (not SPR)"
         elif not kyp_done:
@@ -558,12 +576,12 @@ class StudioPage:
         reasons = "".join(f"<p class=\"fh-no\">{_esc(r)}</p>" for r in proof.reasons)
         form = check.error_loop_form
         loop = check.error_loop_eigenvalues.get(form, [])
-        self.verdict.object = (
+        return (
             f'<div class="fh-verdict" data-state="{_esc(query)}" data-phase="exact" data-spr="{_yes(spr)}" '
             f'data-kyp="{"done" if kyp_done else "pending"}">'
             f'<p class="fh-spr {"fh-yes" if spr else "fh-no"}">SPR: {_yes(spr)}</p>'
             f"<p><i>exact proof of spec §7 (sympy, rationals); H(s)L(s) = "
-            f"({_esc(proof.to_dict()['numerator_expr'])}) / ({_esc(proof.to_dict()['denominator_expr'])})</i></p>"
+            f"({_esc(shown['numerator_expr'])}) / ({_esc(shown['denominator_expr'])})</i></p>"
             f"<p>A1 Hurwitz: {_yes(check.A1_hurwitz)} · A2 Hurwitz: {_yes(check.A2_hurwitz)}</p>"
             f"<p>Re G(jω) numerator: p(w) = {_esc(proof.re_numerator_expr)}, w = ω²</p>{reasons}"
             f"<p>KYP margin: {_esc(kyp_text)}</p>"
