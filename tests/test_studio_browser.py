@@ -26,6 +26,7 @@ from conftest import DESIGNS, ROOT
 from fuzzyhinf.studio_app.browser import Browser, browser_available
 
 TROLLEY = DESIGNS / "trolley.json"
+BASE = "design/trolley.json"  # as a user types it in the repository root (the page and the saved design name it)
 ISSUE_QUERY = "poles=-10,-12&observer_poles=-30,-40&alpha=20&lambda=0.01&gamma=1,2&case=A"
 
 if not browser_available():
@@ -40,7 +41,7 @@ def server(tmp_path_factory):
     log = tmp_path_factory.mktemp("studio") / "server.log"
     env = dict(os.environ, FUZZYHINF_THREADS="1", PYTHONUNBUFFERED="1")
     with open(log, "w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "fuzzyhinf.cli", "studio", str(TROLLEY), "--no-browser",
+        proc = subprocess.Popen([sys.executable, "-m", "fuzzyhinf.cli", "studio", BASE, "--no-browser",
                                  "--port", "0"], stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, env=env)
     try:
         end, url = time.monotonic() + 300, None
@@ -193,14 +194,14 @@ def test_save_downloads_what_design_place_writes(server, browser, tmp_path):
     browser.find(".fh-save >> button").click()
     saved = browser.wait(lambda: [p for p in Path(browser.download_dir).glob("*.json")], what="the download")
     out = tmp_path / "placed.json"
-    run = subprocess.run([sys.executable, "-m", "fuzzyhinf.cli", "design", "place", str(TROLLEY), "--poles", "-10",
+    run = subprocess.run([sys.executable, "-m", "fuzzyhinf.cli", "design", "place", BASE, "--poles", "-10",
                           "-12", "--observer-poles", "-30", "-40", "--lambda", "0.02", "--gamma", "1", "3", "-o",
                           str(out)], capture_output=True, text=True, cwd=ROOT)
     assert run.returncode == 0, run.stderr
     assert saved[0].name == "trolley-placed.json"
     assert saved[0].read_bytes() == out.read_bytes()
     shown = html.unescape(browser.text(".fh-command"))
-    assert f"design place {TROLLEY} --poles -10 -12 --observer-poles -30 -40 --lambda 0.02 --gamma 1 3" in shown
+    assert f"design place {BASE} --poles -10 -12 --observer-poles -30 -40 --lambda 0.02 --gamma 1 3" in shown
 
 
 def test_load_validates_the_file_and_switches_design(server, browser, tmp_path, shots):

@@ -26,7 +26,7 @@ CHROMEDRIVER = "/usr/bin/chromedriver"
 #: connections would be refused and retried), with a fixed window size for the screenshots.
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--disable-dev-shm-usage", "--window-size=1600,1000", "--hide-scrollbars")
+                  "--disable-dev-shm-usage", "--window-size=1600,1250", "--hide-scrollbars")
 
 #: ``deepAll(selector)`` / ``deepOne(selector)``: elements matching ``selector`` in the document
 #: and in every (nested) shadow root.

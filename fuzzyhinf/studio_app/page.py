@@ -188,8 +188,8 @@ class StudioPage:
         self.load_input.param.watch(partial(self._guarded, self._loaded), "value")
         self.title = pn.pane.HTML(sizing_mode="stretch_width")
         self.messages = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
-        self.verdict = pn.pane.HTML("", sizing_mode="stretch_width", height=250, stylesheets=[_CSS])
-        self.metrics = pn.pane.HTML("", sizing_mode="stretch_width", height=250, stylesheets=[_CSS])
+        self.verdict = pn.pane.HTML("", sizing_mode="stretch_width", height=215, stylesheets=[_CSS])
+        self.metrics = pn.pane.HTML("", sizing_mode="stretch_width", height=215, stylesheets=[_CSS])
         self.command = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
         self.pole_fig, self.pole_sources, _ = figures.pole_map()
         for key in ("poles", "observer"):
