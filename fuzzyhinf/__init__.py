@@ -20,6 +20,8 @@ tune
     Constrained tuning of the gains with Optuna (spec §12).
 robustness
     Robustness certificates: probability of violation with a confidence bound, worst case, s*, Sobol (spec §13.1).
+studio
+    The interactive design page in Jupyter (``fuzzyhinf studio`` serves it; needs ``fuzzyhinf[studio]``).
 compare, write_report, ensemble, export_c, export_fmu, register_plant, ...
     ``fuzzyhinf.__all__`` lists every public name; the API reference of the
     documentation site (``docs/api.md``) has an entry for each.
@@ -47,6 +49,7 @@ _LAZY = {
     "ControllerPart": "controller_part",
     "export_c": "export", "export_fmu": "export",
     "robustness": "certificates", "Robustness": "certificates",
+    "studio": "studio_app",
 }
 
 __all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design", *_LAZY]

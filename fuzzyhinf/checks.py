@@ -22,7 +22,7 @@ from .design import Design, DesignError, to_json_number
 if TYPE_CHECKING:  # annotations only; loaded on first use
     import control
 
-__all__ = ["DesignCheck", "check_design", "Verdict", "verdict", "hurwitz_exact"]
+__all__ = ["DesignCheck", "check_design", "Verdict", "verdict", "error_loops", "hurwitz_exact"]
 
 
 def hurwitz_exact(coefficients) -> bool:
@@ -263,19 +263,9 @@ def verdict(design: Design) -> Verdict:
     the loop is §7's with ``1/λ = 0`` and ``P0K0 = 0`` (spec §11).
     """
     K, K0 = design.K, design.observer_gain
-    A1, A2 = linear.state_feedback_matrix(K), linear.observer_matrix(K0)
     A1_hurwitz = hurwitz_exact(_charpoly_feedback(K))
     proof = spr.spr_proof(K0, design.alpha)
-    P0 = linear.compensation_matrix(A1, design.Q0) if A1_hurwitz else None
-    competitor = design.kind == "oiaftsfc"
-    lam = math.inf if competitor else float(design.lam)
-    loops = {}
-    if P0 is not None:
-        for form in ("error", "model"):
-            M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, lam, form,
-                                         compensation=design.compensation and not competitor)
-            loops[form] = np.linalg.eigvals(M)
-    stable = bool(P0 is not None and np.all(loops[design.observer_form].real < 0))
+    P0, loops, stable = error_loops(design, A1_hurwitz)
     return Verdict(A1_hurwitz, hurwitz_exact(K0), proof, P0, loops, design.observer_form, stable)
 
 
@@ -290,6 +280,43 @@ def _failures(A1_hurwitz, A2_hurwitz, proof, stable, form) -> list[str]:
     if not stable:
         out.append(f"the linearised {form}-form error loop is unstable")
     return out
+
+
+def error_loops(design: Design, A1_hurwitz: bool | None = None) -> tuple:
+    """The linearised error loop of spec §7 for both observer forms.
+
+    Parameters
+    ----------
+    design : Design
+    A1_hurwitz : bool, optional
+        Whether ``A1`` is Hurwitz, when the caller knows it (default: the exact Routh test).
+
+    Returns
+    -------
+    P0 : ndarray, shape (n, n), or None
+        Solution of ``A1ᵀP0 + P0A1 = -Q0``; None when A1 is not Hurwitz (then no loop is formed).
+    eigenvalues : dict of str to ndarray of complex, shape (2n,)
+        Per form, ``"error"`` and ``"model"`` (empty without P0).  The competitor's law
+        (spec §11) has neither u_h (1/λ → 0) nor u_s.
+    stable : bool
+        Whether the loop of the design's own observer form is stable.
+    """
+    K, K0 = design.K, design.observer_gain
+    if A1_hurwitz is None:
+        A1_hurwitz = hurwitz_exact(_charpoly_feedback(K))
+    A1 = linear.state_feedback_matrix(K)
+    A2 = linear.observer_matrix(K0)
+    P0 = linear.compensation_matrix(A1, design.Q0) if A1_hurwitz else None
+    competitor = design.kind == "oiaftsfc"
+    lam = math.inf if competitor else float(design.lam)
+    loops = {}
+    if P0 is not None:
+        for form in ("error", "model"):
+            M = linear.error_loop_matrix(A1, A2, design.observer_gain_array, P0, lam, form,
+                                         compensation=design.compensation and not competitor)
+            loops[form] = np.linalg.eigvals(M)
+    stable = bool(P0 is not None and np.all(loops[design.observer_form].real < 0))
+    return P0, loops, stable
 
 
 def _charpoly_feedback(K) -> tuple:
