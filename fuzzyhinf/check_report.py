@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .formatting import number_text
+
 __all__ = ["format_report"]
 
 
@@ -23,7 +25,7 @@ def _fmt_c(z) -> str:
 
 
 def _vec(values) -> str:
-    return "(" + ", ".join(str(v) for v in values) + ")"
+    return "(" + ", ".join(number_text(v) for v in values) + ")"
 
 
 def _yes(flag) -> str:
@@ -34,7 +36,8 @@ def _gain_lines(check) -> list:
     """Design name, sizes, K and K0 (as written and realisable)."""
     d = check.design
     lines = [f"Design '{d.name}'" + (f" ({d.source})" if d.source else ""),
-             f"  n = {d.n}, m = {d.m}, observer form '{d.observer_form}', alpha = {d.alpha}, lambda = {d.lam}",
+             f"  n = {d.n}, m = {d.m}, observer form '{d.observer_form}', alpha = {number_text(d.alpha)}, "
+             f"lambda = {number_text(d.lam)}",
              f"  K  = {_vec(d.K)}  (k_n, ..., k_1)"]
     if check.convention == "paper":
         lines.append(f"  K0 = {_vec(check.K0_written)} as written, paper convention (A2 = A1 - K0 C^T)")
@@ -59,14 +62,18 @@ def _hurwitz_lines(check) -> list:
 
 def _spr_lines(check) -> list:
     """The exact SPR proof of H(s)L(s), its witnesses and reasons, the numeric sweep."""
+    from .spr import exact_text, re_numerator_text
+
     pr, sw = check.proof, check.sweep
+    p_text = re_numerator_text(pr)
     lines = ["H(s)L(s) = L(s) / det(sI - A2)",
-             f"  numerator coefficients (descending s):   {' '.join(str(c) for c in pr.numerator)}",
-             f"  denominator coefficients (descending s): {' '.join(str(c) for c in pr.denominator)}",
-             f"  Re G(jw) numerator, w = omega^2:  p(w) = {pr.re_numerator_expr}",
-             f"  p(0) = {pr.value_at_zero}   lim omega^2 Re G(j omega) = {pr.high_frequency_limit}"]
+             f"  numerator coefficients (descending s):   {' '.join(number_text(c) for c in pr.numerator)}",
+             f"  denominator coefficients (descending s): {' '.join(number_text(c) for c in pr.denominator)}",
+             f"  Re G(jw) numerator, w = omega^2:  p(w) = {p_text}",
+             f"  p(0) = {number_text(pr.value_at_zero)}   lim omega^2 Re G(j omega) = "
+             f"{number_text(pr.high_frequency_limit)}"]
     if pr.witnesses:
-        ws = ", ".join(f"w = {w} (omega = {o:.6g} rad/s)" for w, o in zip(pr.witnesses, pr.witness_omegas))
+        ws = ", ".join(f"w = {exact_text(w)} (omega = {o:.6g} rad/s)" for w, o in zip(pr.witnesses, pr.witness_omegas))
         lines.append(f"  non-negative real roots of p (witnesses): {ws}")
     else:
         lines.append("  non-negative real roots of p: none")

@@ -6,7 +6,11 @@ uses (plants, the expression parser) can raise it without importing the loader.
 from __future__ import annotations
 
 import json
+import math
+import numbers
 from typing import Any
+
+from .formatting import json_default, number_text
 
 __all__ = ["DesignError", "short_repr"]
 
@@ -35,6 +39,19 @@ class DesignError(ValueError):
 
 
 def short_repr(value: Any) -> str:
-    """``value`` as JSON (a string as its repr), cut to 80 characters."""
-    text = json.dumps(value, default=str) if not isinstance(value, str) else repr(value)
+    """``value`` as JSON (a string as its repr), cut to 80 characters.
+
+    Exact numbers and NumPy values are written as decimals
+    (:func:`fuzzyhinf.formatting.json_default`), never as ``p/q`` or ``np.float64(…)``.
+    """
+    if isinstance(value, str):
+        text = repr(value)
+    elif isinstance(value, numbers.Number) and not isinstance(value, (bool, int, float)) or (
+            isinstance(value, float) and not math.isfinite(value)):
+        text = number_text(value)  # a Rational, a NumPy scalar, a complex, inf or nan
+    else:
+        try:
+            text = json.dumps(value, default=json_default)
+        except (TypeError, ValueError):  # a circular or otherwise unserialisable value
+            text = str(value)
     return text if len(text) <= 80 else text[:77] + "..."

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import sympy
 
+from .formatting import shown
+
 __all__ = ["as_rational", "exact_gain_vector", "filter_alpha", "plant_order", "filter_polynomial_coefficients"]
 
 _EXPECTED = (
@@ -33,7 +35,7 @@ _EXPECTED = (
 def _bad(field: str, value: Any, why: str = "") -> ValueError:
     detail = f" ({why})" if why else ""
     return ValueError(
-        f"{field}: got {value!r} of type {type(value).__name__}{detail}; expected {_EXPECTED}"
+        f"{field}: got {shown(value)} of type {type(value).__name__}{detail}; expected {_EXPECTED}"
     )
 
 
@@ -135,7 +137,7 @@ def exact_gain_vector(observer_gain: Any, field: str = "observer_gain") -> tuple
     """A gain vector (sequence or 1-D / single-row array) as a tuple of exact Rationals (ValueError naming ``field``)."""
     if isinstance(observer_gain, (str, bytes)) or not hasattr(observer_gain, "__iter__"):
         raise ValueError(
-            f"{field}: got {observer_gain!r}; expected a sequence of n >= 1 exact numbers "
+            f"{field}: got {shown(observer_gain)}; expected a sequence of n >= 1 exact numbers "
             "K0 = (K0[0], ..., K0[n-1])"
         )
     if isinstance(observer_gain, np.ndarray):
@@ -153,14 +155,14 @@ def filter_alpha(alpha: Any) -> sympy.Rational:
     """The filter parameter α of ``L(s) = (s + α)^(n-1)`` as an exact Rational, > 0 (ValueError otherwise)."""
     a = as_rational(alpha, "alpha")
     if not a > 0:
-        raise ValueError(f"alpha: got {alpha!r}; the filter L(s) = (s + alpha)^(n-1) needs alpha > 0")
+        raise ValueError(f"alpha: got {shown(alpha)}; the filter L(s) = (s + alpha)^(n-1) needs alpha > 0")
     return a
 
 
 def plant_order(n: Any) -> int:
     """The plant order n as an int >= 1 (ValueError otherwise)."""
     if isinstance(n, (bool, np.bool_)) or not isinstance(n, numbers.Integral) or int(n) < 1:
-        raise ValueError(f"n: got {n!r}; expected the plant order, an integer >= 1")
+        raise ValueError(f"n: got {shown(n)}; expected the plant order, an integer >= 1")
     return int(n)
 
 

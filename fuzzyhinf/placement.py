@@ -23,6 +23,7 @@ from typing import Sequence
 import control
 import numpy as np
 
+from .formatting import shown
 from .linear import input_vector, observer_matrix, output_vector, shift_matrix, state_feedback_matrix
 
 __all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles", "PlacementError"]
@@ -45,9 +46,9 @@ def parse_poles(values: Sequence, name: str = "poles") -> np.ndarray:
         try:
             p = complex(str(v).replace(" ", "")) if isinstance(v, str) else complex(v)
         except ValueError:
-            raise ValueError(f"{name}: {v!r} is not a number (expected e.g. -5 or -2+3j)") from None
+            raise ValueError(f"{name}: {shown(v)} is not a number (expected e.g. -5 or -2+3j)") from None
         if not np.isfinite(p.real) or not np.isfinite(p.imag):
-            raise ValueError(f"{name}: {v!r} is not finite")
+            raise ValueError(f"{name}: {shown(v)} is not finite")
         out.append(p)
     poles = np.array(out, dtype=complex)
     if poles.size == 0:

@@ -146,7 +146,8 @@ def _show(values) -> str:
 
 
 def _vec(values) -> str:
-    return "(" + ", ".join(str(v) for v in values) + ")"
+    from .formatting import value_text
+    return value_text(tuple(values))
 
 
 def observer_poles(K0) -> np.ndarray:
@@ -434,7 +435,7 @@ def repair_design(design: Design, *, convention: str | None = None, alpha: bool 
     poles0 = observer_poles(check.K0_realizable)
     base = dict(design=design, check=check, poles_before=poles0, alpha_before=float(design.alpha))
     if check.passed:
-        return Repair("passing", reason="the design passes every check of spec §7; nothing to repair", **base)
+        return Repair("passing", reason="the design passes every check of docs/checks.md; nothing to repair", **base)
     refusal = _refusal(check, poles0)
     if refusal:
         return Repair("not repairable", reason=refusal, **base)
@@ -458,5 +459,5 @@ def repair_design(design: Design, *, convention: str | None = None, alpha: bool 
                               evaluations=evaluations, reason="; ".join(check.failures()), **base)
     return Repair("not repairable", evaluations=evaluations,
                   reason="the search found no observer poles" + (" and alpha" if True in stages else "")
-                         + " that pass every check of spec §7 (it changes neither K nor lambda nor the observer "
+                         + " that pass every check of docs/checks.md (it changes neither K nor lambda nor the observer "
                          + "form, on which the error loop also depends): " + "; ".join(check.failures()), **base)

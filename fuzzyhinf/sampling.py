@@ -32,6 +32,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError
+from .formatting import number_text, shown
 
 __all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "sample", "apply_run"]
 
@@ -101,7 +102,7 @@ def _list_values(args: Sequence, option: str, spec) -> tuple:
 
 def _checked_number(v, option, spec) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise DesignError(option, spec, f"numbers as the values (got {v!r})")
+        raise DesignError(option, spec, f"numbers as the values (got {shown(v)})")
     return _number(str(float(v)), option, spec)
 
 
@@ -266,7 +267,7 @@ def _check_domain(design: Design, path: str, dist: Distribution, drawn: list) ->
                 get_plant(candidate.plant_model, candidate.plant_params)
         except DesignError as exc:
             raise DesignError(path, f"{dist.kind}{dist.args}",
-                              f"values the design can take; {value!r} is refused: {exc}") from None
+                              f"values the design can take; {number_text(value)} is refused: {exc}") from None
 
 
 def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int = 0):

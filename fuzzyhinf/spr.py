@@ -58,11 +58,14 @@ from typing import Any, Sequence
 import numpy as np
 import sympy
 
+from .formatting import expression_text, number_text
 from .exact import as_rational, exact_gain_vector, filter_alpha, filter_polynomial_coefficients
 from .linear import observer_matrix
 
 __all__ = [
     "as_rational",
+    "exact_text",
+    "re_numerator_text",
     "filter_polynomial_coefficients",
     "is_hurwitz_exact",
     "filtered_realisation",
@@ -171,6 +174,30 @@ def _poly_str(desc: Sequence, var: sympy.Symbol = _S) -> str:
 
 def _as_str(x: Any) -> str:
     return str(x)
+
+
+def _poly_text(desc: Sequence, var: sympy.Symbol = _S) -> str:
+    """A polynomial for reading: sympy's order of terms, its rational coefficients as decimals."""
+    return expression_text(sympy.Poly(list(desc), var).as_expr())
+
+
+def re_numerator_text(proof: "SPRProof") -> str:
+    """``p(w)`` of a proof for reading: :attr:`SPRProof.re_numerator_expr` with decimal coefficients."""
+    return _poly_text(proof.re_numerator[::-1], W)
+
+
+def exact_text(value: Any) -> str:
+    """An exact number for reading: its decimal, and the exact ratio beside it when that is short.
+
+    ``40/19`` → ``"2.1052631578947367 (= 40/19)"``; an integer as it is; a
+    long ratio or an algebraic root only as its decimal
+    (:func:`fuzzyhinf.formatting.number_text`).
+    """
+    text = number_text(value)
+    exact = str(value)
+    if isinstance(value, sympy.Rational) and not value.is_Integer and len(exact) <= 11:
+        return f"{text} (= {exact})"
+    return text
 
 
 # ---------------------------------------------------------------------------
@@ -285,7 +312,7 @@ class SPRProof:
 
 
 def _join(values: Sequence) -> str:
-    return ", ".join(str(v) for v in values)
+    return ", ".join(v if isinstance(v, str) else number_text(v) for v in values)
 
 
 def spr_proof(observer_gain: Sequence, alpha: Any) -> SPRProof:
@@ -369,18 +396,18 @@ def _failure_reasons(proof: SPRProof) -> tuple:
     else:
         if p0 <= 0:
             reasons.append(
-                f"(ii) p(0) = {p0} <= 0, so Re G(j0) = G(0) = p(0)/D(0)^2 is not positive"
+                f"(ii) p(0) = {number_text(p0)} <= 0, so Re G(j0) = G(0) = p(0)/D(0)^2 is not positive"
             )
         if proof.witnesses:
-            ws = _join(proof.witnesses)
+            ws = _join(exact_text(w) for w in proof.witnesses)
             om = _join(f"{x:.6g}" for x in proof.witness_omegas)
             reasons.append(
-                f"(ii) p(w) = {proof.re_numerator_expr} has the non-negative real root(s) w = {ws} "
+                f"(ii) p(w) = {re_numerator_text(proof)} has the non-negative real root(s) w = {ws} "
                 f"(ω ≈ {om} rad/s), where Re G(jω) = 0"
             )
     if not proof.high_frequency_positive:
         reasons.append(
-            f"(iii) lim_{{ω→∞}} ω² Re G(jω) = {proof.high_frequency_limit} is not positive "
+            f"(iii) lim_{{ω→∞}} ω² Re G(jω) = {number_text(proof.high_frequency_limit)} is not positive "
             f"(coefficient of w^{n - 1} in p)"
         )
     return tuple(reasons)
@@ -388,7 +415,7 @@ def _failure_reasons(proof: SPRProof) -> tuple:
 
 def _hurwitz_reason(den, column, RD, ID) -> str:
     text = (
-        f"(i) det(sI - A2) = {_poly_str(den)} is not Hurwitz: the Routh first column "
+        f"(i) det(sI - A2) = {_poly_text(den)} is not Hurwitz: the Routh first column "
         f"({_join(column)}) has a non-positive entry"
     )
     # Roots on the imaginary axis s = ±jω are the common roots w = ω² >= 0 of R_D and I_D.
@@ -399,7 +426,7 @@ def _hurwitz_reason(den, column, RD, ID) -> str:
         axis.add(sympy.Integer(0))
     axis = sorted(axis, key=lambda r: float(r))
     if axis:
-        where = _join("0" if r == 0 else f"±j·{sympy.sqrt(r)} ≈ ±{math.sqrt(float(r)):.6g}j" for r in axis)
+        where = _join("0" if r == 0 else f"±{math.sqrt(float(r)):.6g}j (ω² = {exact_text(r)})" for r in axis)
         text += f"; it has root(s) on the imaginary axis at s = {where}"
     elif 0 not in column:
         changes = sum(1 for x, y in zip(column, column[1:]) if (x > 0) != (y > 0))
@@ -794,7 +821,7 @@ def _to_float_and_exact(x: Any, name: str, shape: tuple | None = None):
     for idx, v in np.ndenumerate(arr):
         if isinstance(v, (float, np.floating)) and not isinstance(v, bool):
             if not math.isfinite(float(v)):
-                raise ValueError(f"{name}{list(idx)}: got {v!r}; expected a finite number")
+                raise ValueError(f"{name}{list(idx)}: got {number_text(v)}; expected a finite number")
             exact[idx] = fractions.Fraction(float(v))
         else:
             r = as_rational(v, f"{name}{list(idx)}")

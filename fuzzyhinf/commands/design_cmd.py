@@ -7,6 +7,7 @@ import re
 
 from ..design import DesignError, load_design, save_design, to_json_number
 from ..files import check_output_file
+from ..formatting import number_text
 from . import options
 
 
@@ -111,8 +112,8 @@ def place_handler(args: argparse.Namespace) -> int:
     }
     design = base.with_changes(changes)
     path = save_design(design, args.output)
-    print(f"wrote {path}: K = {list(changes['controller']['K'])}, K0 = {list(changes['controller']['K0'])} "
-          f"(realisable), alpha = {changes['controller']['alpha']}")
+    print(f"wrote {path}: K = {_list(design.K)}, K0 = {_list(design.observer_gain)} "
+          f"(realisable), alpha = {number_text(design.alpha)}")
     return 0
 
 
@@ -131,9 +132,14 @@ def validate_handler(args: argparse.Namespace) -> int:
     else:
         print(f"{args.design}: valid design '{d.name}' (n = {d.n}, m = {d.m}, {d.kind}, plant '{d.plant_model}', "
               f"{d.rules} rules, {d.steps} RK4 steps)")
-        print(f"  K  = {info['K']}")
+        print(f"  K  = {_list(d.K)}")
         if d.observer_convention == "paper":
-            print(f"  K0 = {info['K0_written']} (paper convention) -> realisable K0' = {info['K0_realizable']}")
+            print(f"  K0 = {_list(d.K0_written)} (paper convention) -> realisable K0' = {_list(d.observer_gain)}")
         else:
-            print(f"  K0 = {info['K0_realizable']} (realisable convention)")
+            print(f"  K0 = {_list(d.observer_gain)} (realisable convention)")
     return 0
+
+
+def _list(values) -> str:
+    """``[a, b, c]`` with every number a decimal (never ``'p/q'``)."""
+    return "[" + ", ".join(number_text(v) for v in values) + "]"
