@@ -87,10 +87,12 @@ def competitor_of(design: Design) -> Design:
     for key in ("theta_f0", "theta_g0"):
         if isinstance(ad[key], list):
             changes.setdefault("adaptation", {})[key] = sum(float(v) for v in ad[key]) / len(ad[key])
+    from .scenarios import backlash_half_width, default_case_section
     if "h" not in doc.get("cases", {}).get("backlash", {}):
         # case I's default h comes from the u universe, which the twin no longer has: pin it
-        from .scenarios import backlash_half_width
         changes["cases"] = {"backlash": {"h": backlash_half_width(design)}}
+    if "dead_zone" not in doc.get("cases", {}):  # so is case F's default for a plant without paper values
+        changes.setdefault("cases", {})["dead_zone"] = default_case_section(design, "dead_zone")
     new = design.with_changes(changes)
     return new
 

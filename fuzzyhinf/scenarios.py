@@ -64,6 +64,10 @@ __all__ = [
     "backlash_half_width",
     "AMPLITUDE_SECTIONS",
     "RUN_TIME_FIELDS",
+    "COMMON_CASE_DEFAULTS",
+    "PLANT_CASE_DEFAULTS",
+    "default_case_section",
+    "case_section",
 ]
 
 #: Case letter -> (design ``cases`` section it reads, description).
@@ -88,6 +92,20 @@ DELAY_STEPS_DEFAULT = 10
 
 #: Default backlash half-width h as a fraction of the u universe's half-width (spec §8 I).
 BACKLASH_FRACTION = 0.05
+
+#: Defaults of spec §8 that hold for every plant: case B ``d(t) = 3 sin(20 t)``, case G factor 0.9
+#: (numbers as the design file would write them; docs/simulation.md, "Case parameters a design leaves out").
+COMMON_CASE_DEFAULTS = {"sine_disturbance": {"amplitude": 3, "omega": 20}, "sensitivity": {"factor": "0.9"}}
+
+#: Defaults of spec §8 for the paper's two plants (cases C–F), by ``plant.model``.
+PLANT_CASE_DEFAULTS = {
+    "trolley": {"pulse_disturbance": {"amplitude": 1, "start": 0.3, "end": 0.6}, "noise": {"snr_db": 40},
+                "data_loss": {"arrival_probability": 0.65, "on_loss": "hold"},
+                "dead_zone": {"m_r": 0.4, "m_l": 0.4, "b_r": 0.5, "b_l": -0.9}},
+    "third_order": {"pulse_disturbance": {"amplitude": 1, "start": 0.5, "end": 2.5}, "noise": {"snr_db": 45},
+                    "data_loss": {"arrival_probability": 0.98, "on_loss": "hold"},
+                    "dead_zone": {"m_r": 0.3, "m_l": 0.3, "b_r": 0.5, "b_l": -0.8}},
+}
 
 
 @dataclass(frozen=True)
@@ -572,13 +590,63 @@ def _letter_range() -> str:
     return f"{letters[0]}..{letters[-1]}"
 
 
-def _section(design: Design, name: str, letter: str) -> dict:
+def _u_half_width(design: Design) -> float | None:
+    """Half-width of the u universe (``fuzzy.inputs[n]``), None when the design has none."""
+    if len(design.fuzzy_inputs) <= design.n:
+        return None
+    u = design.fuzzy_inputs[design.n]
+    return (u.hi - u.lo) / 2.0
+
+
+def default_case_section(design: Design, name: str) -> dict | None:
+    """The ``cases.<name>`` section a design gets when it leaves it out (spec §8), or None.
+
+    Cases B (``3 sin(20 t)``) and G (factor 0.9) have one default for every
+    plant; C–F take the paper's values of the trolley and the third-order
+    plant (:data:`PLANT_CASE_DEFAULTS`).  Any other plant gets the trolley's
+    values, with the pulse of C on ``[0.3 T, 0.6 T]`` of the design's horizon
+    and the dead-zone breakpoints of F at ``0.25 w`` and ``−0.45 w``, ``w``
+    the half-width of the u universe (the trolley's 0.5 and −0.9 for its
+    ``u ∈ [−2, 2]``; ``w = 2`` without a u universe).  Case H (saturation)
+    has no default (None); I and J have theirs in :func:`backlash_half_width`
+    and the delay of ``DELAY_STEPS_DEFAULT`` steps.
+
+    Returns
+    -------
+    dict or None
+        A section as the design file would write it (a fresh copy).
+    """
+    if name in COMMON_CASE_DEFAULTS:
+        return dict(COMMON_CASE_DEFAULTS[name])
+    plant = PLANT_CASE_DEFAULTS.get(design.plant_model)
+    if plant is not None:
+        return dict(plant[name]) if name in plant else None
+    w = _u_half_width(design) or 2.0
+    generic = {"pulse_disturbance": {"amplitude": 1, "start": 0.3 * design.T, "end": 0.6 * design.T},
+               "noise": {"snr_db": 40}, "data_loss": {"arrival_probability": 0.65, "on_loss": "hold"},
+               "dead_zone": {"m_r": 0.4, "m_l": 0.4, "b_r": 0.25 * w, "b_l": -0.45 * w}}
+    return generic.get(name)
+
+
+def case_section(design: Design, name: str) -> tuple:
+    """``(section, is_default)``: the design's ``cases.<name>``, else :func:`default_case_section`.
+
+    ``section`` is None when the design has no such section and the case no default (H).
+    """
     cases = design.cases or {}
-    if name not in cases:
+    if name in cases:
+        return cases[name], False
+    default = default_case_section(design, name)
+    return default, default is not None
+
+
+def _section(design: Design, name: str, letter: str) -> dict:
+    sec, _ = case_section(design, name)
+    if sec is None:
         raise DesignError(f"cases.{name}", None,
                           f"a '{name}' section in the design's cases (needed by case {letter}: "
-                          f"{CASE_LETTERS[letter][1]})")
-    return cases[name]
+                          f"{CASE_LETTERS[letter][1]}; it has no default)")
+    return sec
 
 
 def _num(value, field: str) -> float:
@@ -607,11 +675,11 @@ def backlash_half_width(design: Design) -> float:
     sec = (design.cases or {}).get("backlash", {})
     if "h" in sec:
         return _num(sec["h"], "cases.backlash.h")
-    if len(design.fuzzy_inputs) <= design.n:
+    w = _u_half_width(design)
+    if w is None:
         raise DesignError("cases.backlash.h", None, "a backlash half-width h > 0 (the design has no u "
                           "universe to take the default 0.05 × its half-width from)")
-    u = design.fuzzy_inputs[design.n]
-    return BACKLASH_FRACTION * (u.hi - u.lo) / 2.0
+    return BACKLASH_FRACTION * w
 
 
 def _delay(design: Design) -> Delay:
@@ -630,15 +698,18 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
     ----------
     design : Design
     case : str or sequence of str, default "A"
-        Case letters A–G, alone or combined (``"D+F"``, ``["D", "F"]``).
+        Case letters A–J, alone or combined (``"D+F"``, ``["D", "F"]``).  A
+        section the design's ``cases`` leaves out takes its default
+        (:func:`default_case_section`).
     on_loss : {"hold", "zero"}, optional
         Overrides ``cases.data_loss.on_loss`` (default ``"hold"``).
 
     Raises
     ------
     DesignError
-        ``case`` for a bad letter; ``cases.<section>`` when a case needs a
-        section the design lacks.
+        ``case`` for a bad letter; ``cases.saturation`` when case H is asked
+        of a design without that section (the other cases have defaults:
+        :func:`default_case_section`).
     """
     letters = parse_case(case)
     if on_loss is not None and on_loss not in ("hold", "zero"):

@@ -5,7 +5,7 @@ import pytest
 import sympy
 
 from fuzzyhinf.design import DesignError, load_design, parse_design
-from fuzzyhinf.scenarios import (DeadZone, PulseDisturbance, SineDisturbance, build_scenario,
+from fuzzyhinf.scenarios import (DeadZone, MeasurementNoise, PulseDisturbance, SineDisturbance, build_scenario,
                                  noise_standard_deviation, parse_case)
 
 
@@ -26,14 +26,16 @@ def test_parse_case_spellings():
         assert exc.value.field == "case"
 
 
-def test_missing_section_names_it(trolley):
+def test_missing_section_takes_the_spec_default_and_h_without_one_names_it(trolley):
+    # a section the design leaves out takes the spec §8 default of its plant (the trolley: 40 dB);
+    # saturation (H) has none, so asking for H without cases.saturation names the section
     doc = trolley.to_document()
-    del doc["cases"]["noise"]
+    del doc["cases"]["noise"], doc["cases"]["saturation"]
     d = parse_design(doc)
-    build_scenario(d, "B")
+    assert build_scenario(d, "D+F").noise == MeasurementNoise(40.0)
     with pytest.raises(DesignError) as exc:
-        build_scenario(d, "D+F")
-    assert exc.value.field == "cases.noise"
+        build_scenario(d, "D+H")
+    assert exc.value.field == "cases.saturation"
 
 
 def _eval(expr_fun, values):

@@ -124,8 +124,8 @@ def test_bad_inputs_are_design_errors():
     doc = load_design(TROLLEY).to_document()
     del doc["cases"]
     with pytest.raises(DesignError) as exc:
-        simulate(parse_design(doc), "B")
-    assert exc.value.field == "cases.sine_disturbance"
+        simulate(parse_design(doc), "H")  # B-G have defaults (spec §8); saturation has none
+    assert exc.value.field == "cases.saturation"
 
 
 def test_projection_drift_quoted_in_docs():
