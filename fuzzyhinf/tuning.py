@@ -53,6 +53,7 @@ interrupted (trials left RUNNING by a killed process are marked FAIL,
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -445,6 +446,20 @@ class Tuning:
         """Whether a feasible design beats the starting one (single objective)."""
         return self.value is not None and len(self.objectives) == 1 and self.value < self.start_value
 
+    def __repr__(self) -> str:
+        """The outcome in one line, every number a decimal (:mod:`fuzzyhinf.formatting`)."""
+        from .formatting import value_text
+        design = None if self.design is None else self.design.name
+        def shown(v):
+            return "None" if v is None else value_text(v)
+
+        fields = [("design", repr(design)), ("value", shown(self.value)),
+                  ("start_value", shown(self.start_value)), ("improved", self.improved),
+                  ("objectives", tuple(o.text for o in self.objectives)), ("cases", self.cases),
+                  ("trials", self.trials), ("counts", self.counts), ("best_trial", self.best_trial),
+                  ("sampler", repr(self.sampler)), ("seed", self.seed)]
+        return "Tuning(" + ", ".join(f"{k}={v}" for k, v in fields) + ")"
+
 
 def _versions() -> dict:
     import casadi
@@ -489,6 +504,50 @@ def _sampler(name: str, seed: int, batch: int):
         return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False,
                                             independent_sampler=optuna.samplers.RandomSampler(seed=seed))
     return optuna.samplers.NSGAIISampler(seed=seed, population_size=2 * batch)
+
+
+#: Tables every Optuna RDB storage holds (optuna.storages.RDBStorage); a SQLite file without them is no study.
+OPTUNA_TABLES = frozenset({"studies", "trials", "version_info"})
+
+
+def check_study_file(path) -> None:
+    """Refuse a ``--study`` file that is not an Optuna study, before any work and without touching it.
+
+    Accepted: a path that does not exist yet, an empty file (both become a
+    new study) and a SQLite database holding Optuna's tables
+    (:data:`OPTUNA_TABLES`; a study of another tuning is refused later,
+    naming the setting that differs).  Anything else — a text file, a
+    SQLite database of something else, a folder — is a DesignError naming
+    ``--study``; the file is opened read-only (SQLite's ``immutable`` mode),
+    so its bytes stay as they were.
+    """
+    import sqlite3
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.exists() and not p.is_symlink():
+        return
+    expected = "an Optuna study file (SQLite) or a new path"
+    if not p.is_file():
+        raise DesignError("--study", str(path), f"{expected}; it is not a regular file")
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(16)
+    except OSError as exc:
+        raise DesignError("--study", str(path), f"{expected}; it cannot be read ({exc.strerror})") from None
+    if not head:
+        return
+    if head != b"SQLite format 3\x00":
+        raise DesignError("--study", str(path), f"{expected}; it is not a SQLite database (left untouched)")
+    try:
+        with contextlib.closing(sqlite3.connect(p.resolve().as_uri() + "?mode=ro&immutable=1", uri=True)) as db:
+            tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    except sqlite3.Error as exc:
+        raise DesignError("--study", str(path), f"{expected}; SQLite cannot read it ({exc})") from None
+    if not OPTUNA_TABLES <= tables:
+        shown = ", ".join(sorted(tables)[:6]) + (", …" if len(tables) > 6 else "") if tables else "none"
+        raise DesignError("--study", str(path), f"{expected}; it is a SQLite database without Optuna's tables "
+                          f"(tables: {shown}), left untouched")
 
 
 def _open_study(path, directions: list, settings: dict):
@@ -763,7 +822,9 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
         ``{"max_u": U, "max_v": V}``: hard bounds on max |u|, max |u^(m)| over every run.
     out : path-like, optional
         Where the best feasible design so far is written (atomically) after
-        every batch that improves it, and at the end.
+        every batch that improves it, and at the end, once it beats the
+        starting design (one objective; for two, once a front exists): a
+        tuning that finds nothing better writes nothing there.
     batch : int, default 16
         Trials per batch (part of the study's identity: reproducibility needs the same batch).
     progress : bool or callable, default False
@@ -791,6 +852,8 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
     objectives = parse_pareto(pareto) if pareto else (parse_objective(objective),)
     trials, seed, workers, sampler, bounds, batch = _checked_options(trials, seed, workers, sampler, pareto,
                                                                      bounds, batch)
+    if study is not None:
+        check_study_file(study)  # before the starting design's runs: a wrong file costs no work
     cases = tuple(CASES if cases is None else cases)
     for c in cases:
         build_scenario(design, c)
@@ -867,12 +930,17 @@ def _loop(study, run: _Run, trials: int, start_value, out, progress) -> None:
         _batch(study, run, index, size, bound)
         done, index = done + size, index + 1
         best_trial, _ = _best(study, pareto)
-        if out is not None and best_trial is not None and best_trial.number != written:
+        if out is not None and _beats_start(best_trial, start_value, pareto) and best_trial.number != written:
             _write(out, _tuned_design(run, best_trial, start_value, done))
             written = best_trial.number
         elapsed = time.perf_counter() - clock
         _report_progress(progress, done, trials, None if best_trial is None or pareto else best_trial.values[0],
                          (done - first) / elapsed if elapsed > 0 else 0.0)
+
+
+def _beats_start(best_trial, start_value, pareto: bool) -> bool:
+    """Whether the best trial is worth writing: it beats the start (one objective), or a front exists (two)."""
+    return best_trial is not None and (pareto or best_trial.values[0] < start_value)
 
 
 def _reason_kind(reason: str) -> str:
@@ -908,7 +976,7 @@ def _result(study, run: _Run, trials: int, start_value, out, clock: float) -> Tu
         design = _tuned_design(run, best_trial, start_value, held)
         value = best_trial.values[0] if not pareto else tuple(best_trial.values)
         best = best_trial.user_attrs["fuzzyhinf"]["metrics"]
-        if out is not None:
+        if out is not None and _beats_start(best_trial, start_value, pareto):
             _write(out, design)
     timings = dict(run.time, **run.evaluator.time, total=time.perf_counter() - clock)
     return Tuning(design=design, value=value, start_value=start_value, start=run.start_metrics, best=best,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["summary_lines", "before_after_rows", "history_figure", "importance_figure", "pareto_figure",
+__all__ = ["summary_lines", "verdict", "improvement_text", "before_after_rows", "history_figure", "importance_figure", "pareto_figure",
            "write_tuning_report"]
 
 _METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")
@@ -46,16 +46,44 @@ def summary_lines(result) -> list:
     return lines
 
 
+def improvement_text(percent) -> str:
+    """An improvement in % for a table: ``+12.3``, or ``-4.5 (worse)`` for a regression, ``—`` when undefined."""
+    if percent is None:
+        return "—"
+    return f"{percent:+.1f}" + (" (worse)" if percent < -0.05 else "")
+
+
+def verdict(result) -> tuple:
+    """``(passed, sentence)`` of a tuning: did the best feasible design beat the start (one objective), or
+    was a Pareto front found (two)."""
+    if result.design is None:
+        return False, "no feasible trial; nothing written."
+    if len(result.objectives) > 1:
+        return True, f"a Pareto front of {len(result.front)} design(s) was found."
+    if result.improved:
+        return True, (f"the tuned design beats the start: objective {_value_text(result.value)} against "
+                      f"{_value_text(result.start_value)}.")
+    return False, (f"no feasible design beats the start (best {_value_text(result.value)} against "
+                   f"{_value_text(result.start_value)}); no tuned design was written.")
+
+
 def before_after_rows(result) -> list:
-    """``[case, metric, start, best, change %]`` rows (change: 100·(best − start)/start)."""
+    """``[case, metric, start, best, improvement %]`` rows.
+
+    The improvement is that of ``fuzzyhinf compare``
+    (:func:`fuzzyhinf.comparison.improvement`): ``100·(start − tuned)/start``,
+    positive when the tuned design's metric is lower (every metric here is
+    better lower); a regression is marked "(worse)".
+    """
+    from .comparison import improvement
+
     rows = []
     if result.best is None:
         return rows
     for case in result.cases:
         for m in _METRICS:
             a, b = result.start[case][m], result.best[case][m]
-            change = 100.0 * (b - a) / a if a else None
-            rows.append([case, m, f"{a:.6g}", f"{b:.6g}", "—" if change is None else f"{change:+.1f}"])
+            rows.append([case, m, f"{a:.6g}", f"{b:.6g}", improvement_text(improvement(b, a))])
     return rows
 
 
@@ -142,6 +170,7 @@ def write_tuning_report(result, folder) -> Path:
     folder = Path(folder)
     doc = ReportDocument()
     doc.h(1, f"Tuning report: {result.design.name if result.design is not None else 'no feasible design'}")
+    doc.verdict(*verdict(result))
     doc.pre("\n".join(summary_lines(result)))
     figures = [("history.png", history_figure(result), "Optimisation history")]
     figures.append(("importance.png", importance_figure(result), "Parameter importances (optuna.importance)"))
@@ -156,11 +185,15 @@ def write_tuning_report(result, folder) -> Path:
         doc.img(name, png, alt)
     doc.h(2, "Before and after, per case")
     doc.p("Metrics of the starting design and of the tuned one under the same seed (Ts = T when a run does not "
-          "settle); change = 100·(tuned − start)/start.")
-    doc.table(["case", "metric", "start", "tuned", "change %"], before_after_rows(result))
+          "settle); improvement = 100·(start − tuned)/start, as in fuzzyhinf compare: positive when the tuned "
+          "design is lower (better), negative and marked (worse) when it is higher.")
+    doc.table(["case", "metric", "start", "tuned", "improvement %"], before_after_rows(result))
     if result.design is not None:
+        from .formatting import value_text
         doc.h(2, "Tuned gains")
-        ctl = result.design.document["controller"]
-        doc.table(["field", "value"], [[k, str(ctl[k])] for k in ("K", "K0", "alpha", "lambda", "gamma")])
+        d = result.design
+        doc.table(["field", "value"], [["K", value_text(d.K)], ["K0 (realisable)", value_text(d.observer_gain)],
+                                       ["alpha", value_text(d.alpha)], ["lambda", value_text(d.lam)],
+                                       ["gamma", value_text(d.gamma)]])
     atomic_write_text(folder / "tuning.md", doc.markdown())
     return atomic_write_text(folder / "tuning.html", doc.html("fuzzyhinf tuning report"))

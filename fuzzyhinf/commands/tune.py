@@ -18,17 +18,18 @@ REPORT_NAMES = ("tuning.html", "tuning.md", "figures/*.png")
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "tune", help="tune the gains of a design under the hard constraints of spec §12 (Optuna)",
+        "tune", help="tune the gains of a design under hard constraints (Optuna; docs/user-guide.md)",
         description="Search K (closed-loop poles), K0 (observer poles, SPR by construction), alpha, lambda and "
                     "gamma for the lowest objective over the cases, each metric normalised by the starting "
                     "design's. Infeasible candidates (not Hurwitz, not SPR, unstable error loop, a diverging "
                     "run, a broken --max-u/--max-v) are recorded with their reason, never returned. Exit 0 when "
                     "the written design beats the starting one (or, for --pareto, when a front was found), "
-                    "1 when no feasible design beats it, 2 on bad input.")
+                    "1 when no feasible design beats it (then -o is not written), 2 on bad input. "
+                    "See docs/user-guide.md, \"Tuning the gains\".")
     p.add_argument("design", help="starting design file (JSON)")
     p.add_argument("--cases", nargs="+", default=None, metavar="C", help="case letters (default: A B C D E F G)")
     p.add_argument("--competitor", action="store_true",
-                   help="tune the design's OIAFTSFC twin (spec §11) instead of the design itself")
+                   help="tune the design's OIAFTSFC twin (docs/equations.md §11) instead of the design itself")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--objective", default=None, metavar="EXPR",
                        help="sum of w*METRIC over MSE, MSEhat, MSEtilde, J1, J2, Ts (default 'MSE + 0.1*J2')")
@@ -38,7 +39,8 @@ def register(subparsers) -> None:
     p.add_argument("--sampler", choices=["tpe", "cmaes", "nsga2"], default=None,
                    help="default tpe (nsga2 with --pareto)")
     p.add_argument("--study", default=None, metavar="FILE.db",
-                   help="SQLite file of the study: rerunning the command continues it")
+                   help="SQLite file of the study: rerunning the command continues it (a new path, or a file an "
+                        "earlier tune wrote; any other file is refused and left untouched)")
     p.add_argument("--workers", type=options.positive_int, default=1,
                    help="threads of each batch of runs (the result does not depend on it; default 1)")
     p.add_argument("--max-u", type=options.positive_number, default=None, metavar="U", help="hard bound on max |u|")
@@ -48,7 +50,8 @@ def register(subparsers) -> None:
     p.add_argument("--space", default=None, metavar="SPACE.json",
                    help="JSON object restricting or widening the design space (docs/user-guide.md)")
     p.add_argument("-o", "--out", required=True, metavar="TUNED.json",
-                   help="the tuned design (written atomically after every improvement)")
+                   help="the tuned design (written atomically after every improvement; not written when no "
+                        "feasible design beats the start)")
     p.add_argument("--report", default=None, metavar="DIR", help="also write tuning.html (history, importances, "
                                                                 "Pareto front, before/after table) into DIR")
     options.add_force(p, "an existing -o file or report files")
@@ -102,8 +105,10 @@ def _inputs(args) -> tuple:
 
 def handler(args: argparse.Namespace) -> int:
     """Run ``tune``: 0 when the tuned design beats the start, 1 when none does, 2 on bad input."""
-    from ..tuning import DEFAULT_OBJECTIVE, tune
+    from ..tuning import DEFAULT_OBJECTIVE, check_study_file, tune
 
+    if args.study:
+        check_study_file(args.study)  # a file that is not an Optuna study: refused first, left untouched
     design, cases, space, bounds = _inputs(args)
     inputs = [args.design] + ([args.space] if args.space else []) + ([args.study] if args.study else [])
     check_output_file(args.out, "-o", inputs=inputs, force=args.force, written_by_fuzzyhinf=_is_design_file)
@@ -123,12 +128,16 @@ def handler(args: argparse.Namespace) -> int:
     if result.design is None:
         print("fuzzyhinf tune: no feasible trial; nothing written", file=sys.stderr)
         return 1
-    return 0 if (args.pareto or result.improved) else 1
+    if not (args.pareto or result.improved):
+        print(f"fuzzyhinf tune: no feasible design beats the starting one; {args.out} not written",
+              file=sys.stderr)
+        return 1
+    return 0
 
 
 def _print(result, args) -> None:
     from ..tuning_report import summary_lines
     for line in summary_lines(result):
         print(line)
-    if result.design is not None:
+    if result.design is not None and (args.pareto or result.improved):
         print(f"  written: {args.out}")
