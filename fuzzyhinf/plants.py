@@ -67,7 +67,7 @@ import numpy as np
 
 from .errors import DesignError
 
-__all__ = ["Plant", "register_plant", "get_plant", "known_plants", "plant_defaults",
+__all__ = ["Plant", "register_plant", "get_plant", "known_plants", "plant_defaults", "plant_units", "UNKNOWN_UNIT",
            "plant_values", "accepts_symbols", "symbolic_plant", "trolley", "third_order", "rate_actuator",
            "expression_plant", "EXPRESSION_PREFIX"]
 
@@ -127,12 +127,16 @@ class Plant:
 
 
 _REGISTRY: dict[str, tuple[Callable, dict]] = {}
+#: Units ``(of y, of u)`` of each registered plant that declared them (:func:`plant_units`).
+_UNITS: dict[str, tuple[str, str]] = {}
+#: The unit axis labels show for a plant that did not declare its units: arbitrary units.
+UNKNOWN_UNIT = "a.u."
 #: :func:`accepts_symbols` of each registered plant, decided once (cleared by :func:`register_plant`).
 _ACCEPTS_SYMBOLS: dict[str, bool] = {}
 
 
 def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mapping | None = None,
-                   replace: bool = False) -> None:
+                   replace: bool = False, units: tuple[str, str] | None = None) -> None:
     """Register a plant model under ``name``.
 
     Parameters
@@ -147,11 +151,21 @@ def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mappin
         parameter not listed here (a misspelt parameter must not be ignored).
     replace : bool, default False
         Allow replacing an existing entry.
+    units : (str, str), optional
+        Units of the output y and of the input u, e.g. ``("m", "m")`` for the
+        trolley, ``("rad", "N·m")``; ``""`` for a dimensionless signal.  Axis
+        labels derive every other unit from them
+        (:func:`fuzzyhinf.plotting.signal_units`); without, they say "a.u.".
     """
     if not replace and name in _REGISTRY:
         raise ValueError(f"a plant named {name!r} is already registered (pass replace=True)")
+    if units is not None and (len(units) != 2 or not all(isinstance(u, str) for u in units)):
+        raise ValueError(f"units = {units!r}: expected two strings, the units of y and of u")
     _REGISTRY[name] = (factory, dict(defaults or {}))
     _ACCEPTS_SYMBOLS.pop(name, None)
+    _UNITS.pop(name, None)
+    if units is not None:
+        _UNITS[name] = (str(units[0]), str(units[1]))
 
 
 def known_plants() -> list[str]:
@@ -163,6 +177,18 @@ def known_plants() -> list[str]:
 def plant_defaults(name: str) -> dict:
     """Default parameters of a registered plant."""
     return dict(_lookup(name)[1])
+
+
+def plant_units(name: str | None) -> tuple[str, str]:
+    """Units ``(of y, of u)`` of a plant, as registered (:func:`register_plant`'s ``units``).
+
+    The one source of a plant's units: reports, the demo and
+    :mod:`fuzzyhinf.plotting` label their axes from it.  ``""`` is
+    dimensionless; a plant that declared no units (a plant written in a
+    design file, one registered without ``units``, or None) gives
+    :data:`UNKNOWN_UNIT` for both.
+    """
+    return _UNITS.get(name, (UNKNOWN_UNIT, UNKNOWN_UNIT)) if name is not None else (UNKNOWN_UNIT, UNKNOWN_UNIT)
 
 
 def _lookup(name: str):
@@ -313,7 +339,7 @@ def trolley(params: Mapping | None = None) -> Plant:
     """
     p = dict(TROLLEY_DEFAULTS)
     p.update(params or {})
-    _require_positive(p, ("m", "f"), "a mass and a damping; g = f/m must be > 0, spec §1")
+    _require_positive(p, ("m", "f"), "a mass and a damping; g = f/m must be > 0, docs/equations.md §1")
     mass, k, fr = p["m"], p["k"], p["f"]
     return Plant(
         name="trolley", n=2, m=1, params=p,
@@ -365,9 +391,11 @@ def rate_actuator(params: Mapping | None = None) -> Plant:
     """
     p = dict(RATE_ACTUATOR_DEFAULTS)
     p.update(params or {})
-    _require_positive(p, ("g0",), "g = g0 + g1/(1 + u²) tends to g0 for large |u| and must be > 0, spec §1")
+    _require_positive(p, ("g0",), "g = g0 + g1/(1 + u²) tends to g0 for large |u| and must be > 0, "
+                                     "docs/equations.md §1")
     if isinstance(p["g0"], Real) and isinstance(p["g1"], Real) and not p["g0"] + p["g1"] > 0:
-        raise DesignError("plant.params.g1", p["g1"], "g0 + g1 > 0 (g(u = 0) = g0 + g1 must be > 0, spec §1)")
+        raise DesignError("plant.params.g1", p["g1"], "g0 + g1 > 0 (g(u = 0) = g0 + g1 must be > 0, "
+                         "docs/equations.md §1)")
     return Plant(
         name="rate_actuator", n=2, m=2, params=p,
         f=lambda x, ub: (-p["a1"] * x[0] - p["a2"] * x[1] + p["s"] * ca.sin(x[0])
@@ -447,6 +475,8 @@ def _expression_factory(name: str, f: str, g: str, n: int, m: int, trees) -> Cal
     return factory
 
 
-register_plant("trolley", trolley, TROLLEY_DEFAULTS)
-register_plant("third_order", third_order, THIRD_ORDER_DEFAULTS)
-register_plant("rate_actuator", rate_actuator, RATE_ACTUATOR_DEFAULTS)
+# The trolley is Ogata's spring–mass–damper: y is the mass position and u the cart position, both in
+# metres; the third-order stand-in of spec §10 and the rate_actuator of §10.3 are dimensionless.
+register_plant("trolley", trolley, TROLLEY_DEFAULTS, units=("m", "m"))
+register_plant("third_order", third_order, THIRD_ORDER_DEFAULTS, units=("", ""))
+register_plant("rate_actuator", rate_actuator, RATE_ACTUATOR_DEFAULTS, units=("", ""))

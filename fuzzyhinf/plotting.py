@@ -12,7 +12,9 @@ The run figures are those of the paper's Figs. 3–4: output tracking (with a
 zoom on the start-up and d(t) when the case has a disturbance), observer
 states, inputs ``u``, ``D(u)`` and ``u^(m)``, and the fuzzy estimates
 against the true functions along the trajectory.  Axis units come from
-:func:`signal_units`.
+:func:`signal_units`, which reads the units a plant was registered with
+(:func:`fuzzyhinf.plants.plant_units`); a run figure finds its plant from the
+``Result`` (``Result.plant_model``) when no ``units`` are given.
 """
 from __future__ import annotations
 
@@ -23,15 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["PLANT_BASE_UNITS", "signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
+__all__ = ["signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
            "input_plot", "actuator_name", "estimate_plot", "run_figures", "save_figure", "figure_png", "new_figure"]
-
-#: Units of the output ``y`` and of the input ``u`` of the shipped plants
-#: (``""`` = dimensionless).  The trolley is Ogata's spring–mass–damper: y is
-#: the mass position and u the cart position, both in metres; the
-#: third-order stand-in of spec §10 is dimensionless.  Other plants are
-#: labelled in arbitrary units, "a.u.".
-PLANT_BASE_UNITS = {"trolley": ("m", "m"), "third_order": ("", ""), "rate_actuator": ("", "")}
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 
@@ -39,6 +34,11 @@ _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 def _unit(base: str, per_s: int) -> str:
     """``base / s^per_s`` as text (``per_s < 0`` multiplies); "–" for dimensionless."""
     power = "" if abs(per_s) == 1 else str(abs(per_s)).translate(_SUPERSCRIPT)
+    if "/" in base and per_s != 0:  # a quotient such as rad/N·m: the seconds join its numerator or denominator
+        num, den = base.split("/", 1)
+        if per_s > 0:
+            return f"{num}/({den}·s{power})"
+        return f"{num}·s{power}/" + (f"({den})" if "·" in den else den)
     if per_s == 0:
         return base or "–"
     if per_s > 0:
@@ -49,7 +49,8 @@ def _unit(base: str, per_s: int) -> str:
 def signal_units(design) -> dict:
     """Units of the signals of a design's plant, for axis labels.
 
-    With ``[y]``, ``[u]`` from :data:`PLANT_BASE_UNITS`: ``x_i = y^(i−1)`` in
+    With ``[y]``, ``[u]`` the units the plant was registered with
+    (:func:`fuzzyhinf.plants.plant_units`; "a.u." when it declared none): ``x_i = y^(i−1)`` in
     ``[y]/s^(i−1)``, ``u^(j)`` in ``[u]/s^j``, ``v = u^(m)`` in ``[u]/s^m``;
     ``f`` and ``d`` in ``[y]/s^n`` (they enter ``x_n'``) and ``g`` in
     ``[y]/[u]·s^(m−n)``.
@@ -66,18 +67,32 @@ def signal_units(design) -> dict:
         ``{"t": "s", "y", "x": [n units], "ubar": [m units], "v", "f", "g", "d"}``.
     """
     model, n, m = (None, 2, 1) if design is None else (design.plant_model, design.n, design.m)
-    y, u = PLANT_BASE_UNITS.get(model, ("a.u.", "a.u."))
-    ratio = "" if y == u and y != "a.u." else ("a.u." if "a.u." in (y, u) else f"{y}/{u}")
+    if model is None:
+        y = u = "a.u."
+    else:
+        from .plants import plant_units
+        y, u = plant_units(model)
+    if "a.u." in (y, u):
+        ratio = "a.u."
+    elif y == u or not u:
+        ratio = "" if y == u else y
+    else:
+        ratio = f"{y}/{u}" if y else f"1/{u}"
     return {"t": "s", "y": _unit(y, 0), "x": [_unit(y, i) for i in range(n)],
             "ubar": [_unit(u, j) for j in range(m)], "v": _unit(u, m), "f": _unit(y, n),
             "g": _unit(ratio, n - m), "d": _unit(y, n)}
 
 
 def _units_for(result, units) -> dict:
+    """``units``, else those of the result's plant (``Result.plant_model``), else "a.u." throughout."""
     if units is not None:
         return units
-    generic = signal_units(None)
     n, m = result.x.shape[1], result.u.shape[1]
+    model = getattr(result, "plant_model", None)
+    if model is not None:
+        from types import SimpleNamespace
+        return signal_units(SimpleNamespace(plant_model=model, n=n, m=m))
+    generic = signal_units(None)
     return {**generic, "x": ["a.u."] * n, "ubar": ["a.u."] * m}
 
 
@@ -217,7 +232,7 @@ def tracking_plot(result, units: dict | None = None, title: str | None = None, z
     ----------
     result : Result
     units : dict, optional
-        From :func:`signal_units`; "a.u." when omitted.
+        From :func:`signal_units`; default: the units of the result's plant.
     title : str, optional
         Figure title; default ``"<design>, case <case>"``.
     zoom : float, default 0.2

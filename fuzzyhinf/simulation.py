@@ -186,6 +186,9 @@ class Result:
     sample_time : float or None
         The sampled-data controller's period T_s (spec §14), s; None for
         continuous control.
+    plant_model : str or None
+        The design's ``plant_model`` (where :mod:`fuzzyhinf.plotting` finds
+        the plant's units).
     """
 
     t: np.ndarray
@@ -216,9 +219,18 @@ class Result:
     dt: float
     signals: dict = field(default_factory=dict, repr=False)
     sample_time: float | None = None
+    plant_model: str | None = None
 
     ARRAYS = ("t", "y", "y_m", "yd", "x", "xhat", "u", "v", "fhat", "ghat", "f", "g",
               "theta_f", "theta_g")
+
+    def __repr__(self) -> str:
+        """The run and its metrics in one line (no arrays; numbers by :mod:`fuzzyhinf.formatting`)."""
+        from .formatting import number_text
+        metrics = ", ".join(f"{k}={'None' if v is None else number_text(v, 6)}" for k, v in self.metrics().items())
+        sampled = "" if self.sample_time is None else f", sample_time={number_text(self.sample_time)}"
+        return (f"Result(design={self.design!r}, case={self.case!r}, seed={self.seed}, steps={self.t.size - 1}, "
+                f"dt={number_text(self.dt)}{sampled}, {metrics}, backend={self.backend!r})")
 
     def metrics(self) -> dict:
         """``{"MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts"}``."""
@@ -285,12 +297,31 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
              parameters: Mapping[str, float] | None = None) -> Result:
     """Simulate a design under a case of spec §8 with fixed-step RK4.
 
+    The cases (docs/simulation.md; their parameters come from the design's
+    ``cases`` section, or the defaults of
+    :func:`fuzzyhinf.scenarios.default_case_section` where it leaves one out):
+
+    ====  ==========================================================================
+    A     ideal: no disturbance, noise, data loss or actuator block
+    B     sinusoidal disturbance ``d(t) = a sin(ω t)`` (default ``3 sin(20 t)``)
+    C     pulse disturbance ``d = a`` on ``[start, end]``
+    D     white Gaussian measurement noise at a signal-to-noise ratio (dB)
+    E     lossy measurement link: Bernoulli arrivals, a lost sample held (or 0)
+    F     asymmetric actuator dead-zone ``D(u)``
+    G     sensitivity: K, K0, γ, α and λ lowered by a factor (default 0.9)
+    H     actuator saturation ``min(max(u, u_min), u_max)`` (needs ``cases.saturation``)
+    I     actuator backlash: a play operator of width 2h
+    J     input delay: the plant sees the actuator output of τ = q·dt ago
+    ====  ==========================================================================
+
+    Letters combine: ``"D+F"`` is noise and a dead-zone in one run.
+
     Parameters
     ----------
     design : Design or path-like
         A loaded design or a design file.
     case : str or sequence of str, default "A"
-        Case letters A–G, alone or combined (``"D+F"``, ``["D", "F"]``).
+        Case letters A–J (above), alone or combined (``"D+F"``, ``["D", "F"]``).
     seed : int, default 0
         Seed of ``numpy.random.default_rng`` for the noise and the arrivals.
     T, dt : float, optional
@@ -340,6 +371,19 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     SimulationDiverged
         A state became non-finite or left the divergence bound, or ĝ ≤ 0
         was met; carries ``time``, ``state_name`` and ``value``.
+
+    See Also
+    --------
+    fuzzyhinf.plotting.run_figures : the paper's figures of a run.
+    fuzzyhinf.ensemble : many runs of one structure at once.
+
+    Examples
+    --------
+    >>> import fuzzyhinf as fh
+    >>> design = fh.load_design("design/trolley.json")              # doctest: +SKIP
+    >>> result = fh.simulate(design, case="D+F", seed=1, T=0.5)     # doctest: +SKIP
+    >>> result.MSE, result.Ts, result.y.shape                       # doctest: +SKIP
+    >>> result.summary()["J2"]                                      # doctest: +SKIP
     """
     if not isinstance(design, Design):
         design = load_design(design)
@@ -461,7 +505,7 @@ def _with_options(design: Design, *, T, dt, observer_form, compensation, diverge
             except (TypeError, ValueError):
                 raise DesignError(key, value, "a number") from None
     if sample_time is not None:
-        sim["sampling"] = {"period": _sample_time(sample_time, sim.get("dt", design.dt))}
+        sim["sampling"] = {"period": _sample_time(sample_time, sim.get("dt", design.dt), sim.get("T", design.T))}
     if sim:
         changes["simulation"] = sim
     if observer_form is not None:
@@ -480,16 +524,19 @@ def with_sample_time(design: Design, sample_time: float) -> Design:
     ------
     DesignError
         Field ``sample_time`` when it is not a positive integer multiple of
-        the design's dt (the message gives the nearest multiples).
+        the design's dt (the message gives the nearest multiples) or when it
+        is longer than the design's horizon T.
     """
     return _with_options(design, T=None, dt=None, observer_form=None, compensation=None,
                          divergence_bound=None, sample_time=sample_time)
 
 
-def _sample_time(value, dt: float) -> float:
-    """``sample_time`` as seconds, refused (field ``sample_time``) unless an integer multiple of dt."""
-    from .design import whole_steps
+def _sample_time(value, dt: float, T: float) -> float:
+    """``sample_time`` as seconds, refused (field ``sample_time``) unless an integer multiple of dt no longer
+    than the horizon T."""
+    from .design import period_within_horizon, whole_steps
     try:
+        period_within_horizon(value, T, "sample_time")
         whole_steps(value, dt, "sample_time", "a sample period")
     except DesignError as err:
         raise DesignError("sample_time", value, err.expected) from None
@@ -511,4 +558,5 @@ def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scen
         MSE=mse, MSEhat=msehat, MSEtilde=msetilde, J1=j1, J2=j2, Ts=None if math.isnan(ts) else ts,
         design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
         observer_form=cl.observer_form, dt=h, signals=sig, sample_time=design.sample_period,
+        plant_model=design.plant_model,
     )

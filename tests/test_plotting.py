@@ -115,3 +115,23 @@ def test_default_titles_name_the_design_and_the_case():
     r = fake_result()
     for plot in (tracking_plot, observer_plot, input_plot, estimate_plot):
         assert plot(r).get_suptitle().startswith("demo, case B: ")
+
+
+def test_run_figures_take_the_units_of_the_results_plant():
+    # no units given: the Result names its plant (Result.plant_model), whose registered units label the axes
+    trolley = SimpleNamespace(**vars(fake_result(disturbance=True)), plant_model="trolley")
+    labels = [ax.get_ylabel() for fig in run_figures(trolley).values() for ax in fig.axes]
+    assert "y, $y_d$ (m)" in labels and "d (m/s²)" in labels and "$v = u^{(1)}$ (m/s)" in labels
+    assert not any("a.u." in label for label in labels)
+    unknown = [ax.get_ylabel() for ax in tracking_plot(fake_result()).axes]  # a plant without declared units
+    assert "y, $y_d$ (a.u.)" in unknown
+
+
+def test_plant_units_are_registered_with_the_plant():
+    from fuzzyhinf.plants import plant_units, register_plant, trolley
+    assert plant_units("trolley") == ("m", "m") and plant_units("third_order") == ("", "")
+    assert plant_units("expression:0123") == ("a.u.", "a.u.")
+    register_plant("units_test", trolley, {}, replace=True, units=("rad", "N·m"))
+    assert signal_units(SimpleNamespace(plant_model="units_test", n=2, m=1))["g"] == "rad/(N·m·s)"
+    with pytest.raises(ValueError, match="units"):
+        register_plant("units_test", trolley, {}, replace=True, units=("rad",))

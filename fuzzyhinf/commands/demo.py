@@ -70,7 +70,7 @@ def handler(args: argparse.Namespace) -> int:
 def _run_designs(designs, out: Path, quiet: bool) -> tuple:
     """check-spr and case A of each design, figures into ``out``; ``(summary entries, all passed)``."""
     from ..checks import check_design
-    from ..plotting import run_figures, save_figure
+    from ..plotting import run_figures, save_figure, signal_units
     from ..simulation import SimulationDiverged, simulate
 
     summary, ok = [], True
@@ -97,7 +97,7 @@ def _run_designs(designs, out: Path, quiet: bool) -> tuple:
             s = result.summary()
             entry["case_A"] = {k: s.get(k) for k in ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")}
             files = []
-            for key, fig in run_figures(result).items():
+            for key, fig in run_figures(result, units=signal_units(d)).items():
                 files.append(str(save_figure(fig, out / f"{file_stem(d.name)}_caseA_{key}.png")))
             entry["figures"] = files
             if not quiet:
