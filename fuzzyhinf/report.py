@@ -15,12 +15,13 @@ import base64
 import html
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable
 
 import numpy as np
 
-from .design import Design, to_json_number
+from .design import Design
 from .files import atomic_write_bytes, atomic_write_text
+from .formatting import number_text, value_text
 
 __all__ = ["write_report", "ReportFiles", "ReportDocument", "estimate_motion", "estimate_note", "HARDLY_MOVES",
            "sample_time_sweep", "SWEEP_MULTIPLES", "DEGRADATION"]
@@ -31,7 +32,12 @@ padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:.5em 0 1em}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left}
 th{background:#f3f3f3}pre{background:#f7f7f7;padding:.8em;overflow-x:auto;font-size:.85em}
 img{max-width:100%;border:1px solid #eee;margin:.3em 0}.pass{color:#0a0}.fail{color:#c00}
+td.pass,td.fail{font-weight:bold}.verdict{font-size:1.25em;padding:.5em .8em;border-radius:4px;margin:1em 0}
+.verdict.pass{background:#e7f6e7;border:1px solid #0a0}.verdict.fail{background:#fbe7e7;border:1px solid #c00}
 """
+
+#: Table cells rendered in the verdict colours (green, red) in the HTML report.
+_VERDICT_CELLS = {"PASS": "pass", "FAIL": "fail"}
 
 
 @dataclass
@@ -80,6 +86,12 @@ class ReportDocument:
     def img(self, name, png, alt):
         self.parts.append(("img", (name, png, alt)))
 
+    def verdict(self, passed: bool, text: str, at: int | None = None):
+        """The verdict, PASS (green) or FAIL (red), and a sentence; ``at`` inserts it at that part index
+        (a report puts it under its title once everything below is known)."""
+        part = ("verdict", (bool(passed), text))
+        self.parts.insert(len(self.parts) if at is None else at, part)
+
     def html(self, title: str) -> str:
         out = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
                f"<style>{_CSS}</style></head><body>"]
@@ -93,8 +105,13 @@ class ReportDocument:
             elif kind == "table":
                 head, rows = x
                 out.append("<table><tr>" + "".join(f"<th>{html.escape(str(c))}</th>" for c in head) + "</tr>")
-                out += ["<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows]
+                out += ["<tr>" + "".join(_cell(c) for c in r) + "</tr>" for r in rows]
                 out.append("</table>")
+            elif kind == "verdict":
+                passed, text = x
+                word = "PASS" if passed else "FAIL"
+                out.append(f"<p class='verdict {_VERDICT_CELLS[word]}'><strong>{word}</strong> — "
+                           f"{html.escape(text)}</p>")
             elif kind == "img":
                 name, png, alt = x
                 data = base64.b64encode(png).decode("ascii")
@@ -119,28 +136,21 @@ class ReportDocument:
             elif kind == "img":
                 name, _, alt = x
                 out.append(f"![{alt}](figures/{name})")
+            elif kind == "verdict":
+                passed, text = x
+                out.append(f"**Verdict: {'PASS' if passed else 'FAIL'}** — {text}")
         return "\n\n".join(out) + "\n"
 
 
-def _number(x) -> str:
-    """A number as the design file would write it (``1e-04`` → ``0.0001``, Rational → ``p/q``)."""
-    value = to_json_number(x)
-    return value if isinstance(value, str) else f"{value:.10g}"
+def _cell(c) -> str:
+    """A table cell of the HTML report; PASS and FAIL in the verdict colours."""
+    text = str(c)
+    style = _VERDICT_CELLS.get(text)
+    return f"<td class='{style}'>{html.escape(text)}</td>" if style else f"<td>{html.escape(text)}</td>"
 
 
-def _value(x) -> str:
-    """Readable text of a design value: yes/no, numbers, vectors ``(a, b)``, ``key = value`` lists."""
-    if x is None:
-        return "—"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "no"
-    if isinstance(x, str):
-        return x
-    if isinstance(x, Mapping):
-        return ", ".join(f"{k} = {_value(v)}" for k, v in x.items()) or "—"
-    if isinstance(x, (list, tuple, np.ndarray)):
-        return "(" + ", ".join(_value(v) for v in x) + ")"
-    return _number(x)
+_number = number_text  # every number of the report: a decimal (fuzzyhinf.formatting), never p/q
+_value = value_text
 
 
 def _theta0(value) -> str:
@@ -151,20 +161,50 @@ def _theta0(value) -> str:
 
 
 def _fuzzy_partition(inputs) -> str:
-    return "; ".join(f"{fi.name} ∈ [{fi.lo:g}, {fi.hi:g}], {fi.sets} sets, δ = {fi.width:g}" for fi in inputs)
+    return "; ".join(f"{fi.name} ∈ [{_number(fi.lo)}, {_number(fi.hi)}], {fi.sets} sets, δ = {_number(fi.width)}"
+                     for fi in inputs)
 
 
 def _case_rows(d: Design) -> list:
-    from .scenarios import CASE_LETTERS
-    letter = {section: c for c, (section, _) in CASE_LETTERS.items() if section}
-    return [(f"case {letter.get(name, '?')} ({name})", _value(params)) for name, params in d.cases.items()]
+    """One row per case B–J: the parameters it runs with, those the design leaves out marked "(default)"."""
+    from .errors import DesignError
+    from .scenarios import CASE_LETTERS, build_scenario, case_section
+
+    rows, written = [], d.cases or {}
+    for letter, (name, _) in CASE_LETTERS.items():
+        if name is None:
+            continue
+        if letter in "IJ":  # their defaults come from the u universe and dt
+            try:
+                block = build_scenario(d, letter).components[0]
+            except DesignError as exc:
+                rows.append((f"case {letter} ({name})", f"— ({exc.expected})"))
+                continue
+            key = "h" if letter == "I" else "tau"
+            sec, default = {key: getattr(block, key)}, key not in written.get(name, {})
+        else:
+            sec, default = case_section(d, name)
+        text = "— (not in the design; the case has no default)" if sec is None else \
+            _value(sec) + (" (default)" if default else "")
+        rows.append((f"case {letter} ({name})", text))
+    return rows
+
+
+def _plant_rows(d: Design) -> list:
+    """The plant: its model and parameters; for a plant written in the file, its f and g as written."""
+    plant = d.document.get("plant", {})
+    if plant.get("model") == "expression":
+        control = {1: "u'", 2: "u''"}.get(d.m, f"u^({d.m})")
+        return [("plant", f"written in the design file (x{d.n}' = f + g·{control} + d)"),
+                ("f(x, ū)", plant.get("f", "")), ("g(x, ū)", plant.get("g", "")),
+                ("plant parameters", _value(d.plant_params) if d.plant_params else "none")]
+    return [("plant", f"{d.plant_model} ({_value(d.plant_params) if d.plant_params else 'default parameters'})")]
 
 
 def _design_rows(d: Design) -> list:
     """Rows ``[field, value]`` of the design table, every value formatted for reading."""
-    params = _value(d.plant_params) if d.plant_params else "default parameters"
     rows = [
-        ("name", d.name), ("plant", f"{d.plant_model} ({params})"), ("n, m", f"{d.n}, {d.m}"),
+        ("name", d.name), *_plant_rows(d), ("n, m", f"{d.n}, {d.m}"),
         ("controller", d.kind), ("K = (k_n..k_1)", _value(d.K)),
         ("K0 as written", f"{_value(d.K0_written)} ({d.observer_convention} convention)"),
         ("K0 realisable", _value(d.observer_gain)), ("observer form", d.observer_form),
@@ -285,8 +325,8 @@ def _checks_section(figures: _Figures, design: Design, check) -> None:
     from .check_report import format_report
     from .plotting import pole_map, re_g_plot
 
-    doc, v = figures.doc, check.to_dict()
-    doc.h(2, "Checks (spec §7)")
+    doc = figures.doc
+    doc.h(2, "Checks (docs/checks.md)")
     doc.table(["check", "verdict"], [
         ["H(s)L(s) strictly positive real (exact proof)", "yes" if check.spr else "NO"],
         ["A1 = A0 − B Kᵀ Hurwitz", "yes" if check.A1_hurwitz else "NO"],
@@ -296,9 +336,12 @@ def _checks_section(figures: _Figures, design: Design, check) -> None:
         ["KYP certificate", "found" if check.kyp is not None else "none"],
         ["overall", "PASS" if check.passed else "FAIL"],
     ])
-    doc.p(f"Re G(jω) numerator in w = ω²: p(w) = {v['re_numerator_expr']}; p(0) = {v['value_at_zero']}; "
-          f"lim ω² Re G(jω) = {v['high_frequency_limit']}; non-negative real roots: "
-          f"{', '.join(v['witnesses']) if v['witnesses'] else 'none'}.")
+    from .spr import exact_text, re_numerator_text
+
+    pr = check.proof
+    doc.p(f"Re G(jω) numerator in w = ω²: p(w) = {re_numerator_text(pr)}; p(0) = {_number(pr.value_at_zero)}; "
+          f"lim ω² Re G(jω) = {_number(pr.high_frequency_limit)}; non-negative real roots: "
+          f"{', '.join(exact_text(w) for w in pr.witnesses) if pr.witnesses else 'none'}.")
     doc.pre(format_report(check))
     figures.add("poles.png", pole_map(check, title=design.name),
                 "Eigenvalues of A1, A2 and of the linearised error loop")
@@ -355,7 +398,8 @@ def sample_time_sweep(design: Design, case: str = "A", seed: int = 0, multiples=
     case : str, default "A"
     seed : int, default 0
     multiples : sequence of int, default :data:`SWEEP_MULTIPLES`
-        Sample times ``T_s = q · dt``.
+        Sample times ``T_s = q · dt``; those longer than the run's horizon T
+        are left out (such a controller would never sample within the run).
     **simulate_options
         Passed to :func:`fuzzyhinf.simulate` (``T``, ``compile`` ...).
 
@@ -376,6 +420,8 @@ def sample_time_sweep(design: Design, case: str = "A", seed: int = 0, multiples=
         del document["simulation"]["sampling"]
         continuous = parse_design(document, source=design.source)
     dt = simulate_options.get("dt") or design.dt
+    horizon = simulate_options.get("T") or design.T
+    multiples = [q for q in multiples if q * dt <= horizon * (1 + 1e-12)]
 
     def run(q):
         row = {"sample_time": None if q is None else q * dt, "multiple": q}
@@ -402,9 +448,9 @@ def sweep_table(rows: list) -> tuple:
     -------
     header : list of str
     table : list of list of str
-        One row per run: T_s, MSE, J2, Ts, degraded.
+        One row per run: sample time T_s, MSE, J2, settling time Ts, degraded.
     verdict : str
-        Up to which T_s tracking stays within :data:`DEGRADATION` of continuous control.
+        Up to which sample time tracking stays within :data:`DEGRADATION` of continuous control.
     """
     table = []
     for r in rows:
@@ -421,11 +467,15 @@ def sweep_table(rows: list) -> tuple:
         verdict = (f"Tracking stays within {pct} of continuous control at every period tried "
                    f"(up to {good[-1]:.4g} s).")
     elif good:
-        verdict = (f"Tracking stays within {pct} of continuous control up to T_s = {good[-1]:.4g} s "
-                   f"and degrades from T_s = {first_bad:.4g} s on.")
+        verdict = (f"Tracking stays within {pct} of continuous control up to a sample time of {good[-1]:.4g} s "
+                   f"and degrades from {first_bad:.4g} s on.")
     else:
-        verdict = f"Tracking degrades by more than {pct} already at T_s = {first_bad:.4g} s."
-    return ["T_s (s)", "MSE", "J2", "Ts (s)", "degraded"], table, verdict
+        verdict = f"Tracking degrades by more than {pct} already at a sample time of {first_bad:.4g} s."
+    return SWEEP_HEAD, table, verdict
+
+
+#: Columns of the sample-time sweep: the sample time T_s and the settling time Ts named in full.
+SWEEP_HEAD = ["sample time (s)", "MSE", "J2", "settling time (s)", "degraded"]
 
 
 def _sweep_figure(rows: list, design: Design, case: str):
@@ -435,7 +485,7 @@ def _sweep_figure(rows: list, design: Design, case: str):
     axes = fig.subplots(3, 1, sharex=True)
     sampled = [r for r in rows[1:] if not r["diverged"]]
     first_bad = next((r["sample_time"] for r in rows[1:] if r["degraded"]), None)
-    for ax, key, label in zip(axes, ("MSE", "J2", "Ts"), ("MSE", "J2", "Ts (s)")):
+    for ax, key, label in zip(axes, ("MSE", "J2", "Ts"), ("MSE", "J2", "settling time (s)")):
         pts = [(r["sample_time"], r[key]) for r in sampled if r[key] is not None]
         if pts:
             ax.plot(*zip(*pts), "o-", label="sampled-data controller")
@@ -462,9 +512,10 @@ def _sweep_section(figures: _Figures, design: Design, case: str, seed: int, opti
     options.setdefault("compile", False)
     rows = sample_time_sweep(design, case, seed, **options)
     doc = figures.doc
-    doc.h(2, "Sample time (spec §14)")
+    doc.h(2, "Sample time (docs/deployment.md, sampled-data mode)")
     doc.p(f"Case {case}: continuous control against the sampled-data controller, which reads y_m and y_d with "
-          f"its derivatives every T_s and holds them and its v over the period (T_s = q·dt, dt = {design.dt:g} s). "
+          f"its derivatives every sample time T_s and holds them and its v over the period (T_s = q·dt, "
+          f"dt = {_number(design.dt)} s). "
           f"Degraded: MSE more than {DEGRADATION:.0%} above continuous control's, or diverged.")
     header, table, verdict = sweep_table(rows)
     doc.table(header, table)
@@ -519,6 +570,7 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     doc.h(1, f"Design report: {design.name}")
     if design.document.get("description"):
         doc.p(design.document["description"])
+    verdict_at = len(doc.parts)  # the verdict goes here once the checks and the runs are known
     doc.h(2, "Design")
     doc.table(["field", "value"], _design_rows(design))
     check = check_design(design)
@@ -534,14 +586,26 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     doc.h(2, "Metrics")
     doc.table(_METRIC_HEAD, rows)
     doc.p(f"Seed {seed}. MSE = mean((y_d − y)²), MSÊ = mean(ê1²), MSẼ = mean(ẽ1²), J1 = ∫u² dt, "
-          f"J2 = ∫(u^(m))² dt over the N+1 grid points; Ts: ±2 % band (spec §9).")
+          f"J2 = ∫(u^(m))² dt over the N+1 grid points; Ts: settling time into the ±2 % band "
+          f"(docs/equations.md §9).")
     if sweep:
         if report:
             report(len(cases), steps, f"{design.name} sample-time sweep")
         _sweep_section(figures, design, cases[0], seed, simulate_options)
     if report:
         report(steps, steps, f"{design.name} done")
+    diverged = [r[0] for r in rows if r[1] == "diverged"]
+    doc.verdict(check.passed and not diverged, _verdict_text(check, cases, diverged), at=verdict_at)
     html_path = atomic_write_text(out / "report.html", doc.html(f"fuzzyhinf report: {design.name}"))
     md_path = atomic_write_text(out / "report.md", doc.markdown())
     return ReportFiles(html=html_path, markdown=md_path, figures=figures.paths, check_passed=check.passed,
-                       diverged=[r[0] for r in rows if r[1] == "diverged"])
+                       diverged=diverged)
+
+
+def _verdict_text(check, cases: tuple, diverged: list) -> str:
+    """The sentence beside the report's PASS/FAIL: which checks failed and which runs diverged."""
+    ran = f"case{'s' if len(cases) != 1 else ''} {', '.join(cases)}" if cases else "no case"
+    parts = ["every design check passes" if check.passed else "design check failed: " + "; ".join(check.failures()),
+             f"{ran} ran without diverging" if not diverged else f"diverged: case{'s' if len(diverged) > 1 else ''} "
+             + ", ".join(diverged)]
+    return "; ".join(parts) + "."

@@ -1,5 +1,6 @@
 """The design report: readable design table, notes under the figures, progress, divergence."""
 import io
+import json
 import re
 from types import SimpleNamespace
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from fuzzyhinf.progress import ProgressBar, format_duration
-from fuzzyhinf.design import load_design
+from fuzzyhinf.design import load_design, parse_design
 from fuzzyhinf.report import HARDLY_MOVES, estimate_motion, estimate_note, write_report
 from conftest import DESIGNS
 
@@ -119,3 +120,46 @@ def test_a_diverged_run_is_reported_and_makes_the_report_not_ok(design, tmp_path
     assert files.diverged == ["A"] and not files.ok
     assert "The run diverged: " + str(simulation.SimulationDiverged(0.05, "x[0]", 1e7, 500, 1e6)) \
         in files.markdown.read_text()
+
+
+# --- the verdict, plants written in the file, numbers for reading --------------------------------
+
+#: A ratio of long integers (an exact fraction) or a NumPy repr: never in a report.
+JUNK = re.compile(r"\d{6,}/\d{6,}|np\.float|array\(")
+
+
+def test_the_verdict_is_at_the_top_in_colour(report):
+    md, page = report.markdown.read_text(), report.html.read_text()
+    assert md.index("**Verdict: PASS**") < md.index("## Design")
+    assert page.index("class='verdict pass'") < page.index("<h2>Design</h2>")
+    assert "<td class='pass'>PASS</td>" in page and ".verdict.pass{" in page
+
+
+def test_a_failing_design_says_fail_in_red_at_the_top(tmp_path):
+    # the paper's K0 = (1, 2) read as a realisable gain is not SPR (docs/checks.md)
+    bad = load_design(DESIGNS / "trolley.json").with_changes({"controller": {"observer_convention": "realizable"}})
+    files = write_report(bad, tmp_path, cases=[], progress=False, sample_sweep=False)
+    page, md = files.html.read_text(), files.markdown.read_text()
+    assert not files.ok and page.index("class='verdict fail'") < page.index("<h2>Design</h2>")
+    assert "**Verdict: FAIL** — design check failed: H(s)L(s) is not SPR" in md
+    assert "<td class='fail'>FAIL</td>" in page
+
+
+def test_the_sweep_table_names_sample_time_and_settling_time(report):
+    md = report.markdown.read_text()
+    assert "| sample time (s) | MSE | J2 | settling time (s) | degraded |" in md
+    assert "T_s (s)" not in md and "| Ts (s) | degraded" not in md
+
+
+def test_an_expression_plant_shows_f_g_and_its_parameters_and_no_fraction(tmp_path):
+    doc = json.loads((DESIGNS / "trolley_tuned.json").read_text())  # gains with long exact ratios
+    doc["plant"] = {"model": "expression", "f": "-(k/m)*x1 - (f/m)*x2 + (k/m)*u", "g": "(f/m) + 0.0*x1",
+                    "params": {"m": 1, "k": 10, "f": 200}}
+    doc["simulation"]["T"] = 0.02
+    files = write_report(parse_design(doc), tmp_path, cases=["A"], progress=False, sample_sweep=False)
+    md, page = files.markdown.read_text(), files.html.read_text()
+    assert table_row(md, "f(x, ū)") == "-(k/m)*x1 - (f/m)*x2 + (k/m)*u"
+    assert table_row(md, "g(x, ū)") == "(f/m) + 0.0*x1"
+    assert table_row(md, "plant parameters") == "m = 1, k = 10, f = 200"
+    assert table_row(md, "λ") == "0.002400388617942166"
+    assert not JUNK.search(md) and not JUNK.search(page), JUNK.search(md + page).group(0)
