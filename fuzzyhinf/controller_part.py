@@ -44,9 +44,15 @@ def substep_count(design: Design, sample_time: float, substeps: int | None = Non
             raise DesignError("substeps", substeps, "a positive integer")
         return int(substeps)
     ratio = ts / design.dt
+    if not np.isfinite(ratio):
+        raise DesignError("sample_time", sample_time, f"an integer multiple of dt = {design.dt:g} s, or give substeps")
     q = int(round(ratio))
     if q < 1 or abs(ratio - q) > 1e-9 * max(1.0, ratio):
-        lower, upper = max(1, int(np.floor(ratio))), max(1, int(np.ceil(ratio)))
+        if ratio < 1:
+            raise DesignError("sample_time", sample_time,
+                              f"an integer multiple of dt = {design.dt:g} s; {ts:g} s is shorter than one step "
+                              f"(the shortest multiple is dt itself), or give substeps")
+        lower, upper = int(np.floor(ratio)), int(np.ceil(ratio))
         raise DesignError("sample_time", sample_time,
                           f"an integer multiple of dt = {design.dt:g} s (nearest: {lower * design.dt:g} s "
                           f"or {upper * design.dt:g} s), or give substeps")

@@ -30,7 +30,7 @@ from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices, rule_count
 
 # jsonschema, sympy (exact numbers, via fuzzyhinf.spr) and fuzzyhinf.linear load on first use,
-# so that ``import fuzzyhinf`` stays light (issue 12, item 4).
+# so that ``import fuzzyhinf`` stays light.
 
 __all__ = [
     "FORMAT",
@@ -378,6 +378,18 @@ class Design:
     document: dict = field(repr=False, compare=False)
     source: str | None = field(default=None, compare=False)
 
+    def __repr__(self) -> str:
+        """The design's identity and gains, every number a decimal (:mod:`fuzzyhinf.formatting`)."""
+        from .formatting import number_text, value_text
+        fields = [("name", repr(self.name)), ("plant", repr(self.plant_model)), ("n", self.n), ("m", self.m),
+                  ("kind", repr(self.kind)), ("K", value_text(self.K)), ("K0", value_text(self.observer_gain)),
+                  ("observer_form", repr(self.observer_form)), ("alpha", number_text(self.alpha)),
+                  ("lambda", number_text(self.lam)), ("gamma", value_text(self.gamma)), ("rules", self.rules),
+                  ("dt", number_text(self.dt)), ("T", number_text(self.T))]
+        if self.source:
+            fields.append(("source", repr(str(self.source))))
+        return "Design(" + ", ".join(f"{k}={v}" for k, v in fields) + ")"
+
     def __eq__(self, other) -> bool:
         """Two designs are equal when their documents are (the file is the truth)."""
         return isinstance(other, Design) and self.document == other.document
@@ -710,6 +722,8 @@ def _simulation_fields(doc: dict) -> dict:
     if T / dt > MAX_STEPS:
         raise DesignError("simulation.T", sim["T"], f"at most MAX_STEPS = 2**53 RK4 steps of dt = {dt:g} s "
                           f"(T/dt = {T / dt:.4g})")
+    if sim.get("sampling") and "period" in sim["sampling"]:
+        period_within_horizon(sim["sampling"]["period"], T, "simulation.sampling.period")
     sample_steps(sim.get("sampling"), dt)
     if "tau" in doc.get("cases", {}).get("delay", {}):
         whole_steps(doc["cases"]["delay"]["tau"], dt, "cases.delay.tau", "an input delay")
@@ -727,17 +741,37 @@ def _simulation_fields(doc: dict) -> dict:
 def whole_steps(value: Any, dt: float, field: str, what: str) -> int:
     """``value / dt`` as a positive integer (to 1e-9 relative), else a DesignError naming ``field``.
 
-    The message gives the value, dt and the nearest multiples of dt.
+    The message gives the value, dt and the nearest multiples of dt; for a
+    value shorter than one step, that the shortest multiple is dt itself.
     """
     seconds = _positive_float(value, field)
     ratio = seconds / dt
+    if not math.isfinite(ratio):
+        raise DesignError(field, value, f"{what} that is an integer multiple of dt = {dt:g} s "
+                          f"(this one is {ratio:g} steps)")
     q = int(round(ratio))
     if q < 1 or abs(ratio - q) > 1e-9 * max(1.0, ratio):
-        lower = max(1, math.floor(ratio)) * dt
-        upper = max(1, math.ceil(ratio)) * dt
+        if ratio < 1:
+            raise DesignError(field, value, f"{what} that is an integer multiple of dt = {dt:g} s; "
+                              f"{seconds:g} s is shorter than one step (the shortest multiple is dt itself)")
+        lower, upper = math.floor(ratio) * dt, math.ceil(ratio) * dt
         raise DesignError(field, value, f"{what} that is an integer multiple of dt = {dt:g} s "
                           f"(nearest multiples: {lower:.12g} s and {upper:.12g} s)")
     return q
+
+
+def period_within_horizon(value: Any, T: float, field: str) -> float:
+    """A sample period in s, refused (DesignError naming ``field``) when it is longer than the horizon T.
+
+    A sampled-data controller whose period exceeds T never samples again
+    within the run: it would hold its first reading to the end, and the
+    metrics would describe no control at all.
+    """
+    seconds = _positive_float(value, field)
+    if seconds > T * (1 + 1e-12):
+        raise DesignError(field, value, f"a sample period no longer than the horizon T = {T:g} s (a longer one "
+                          f"never samples within the run: the controller would hold its first reading to the end)")
+    return seconds
 
 
 def sample_steps(sampling: Any, dt: float) -> int:
@@ -893,7 +927,7 @@ def _check_epsilon_inside_ball(design: Design, ad: Mapping) -> None:
                       f"ε·sqrt({count}) < adaptation.M_g = {design.M_g:g}: the vector b holding ε on the "
                       f"{count} components of θ_g the ε rule applies to has |b| = "
                       f"{design.epsilon * math.sqrt(count):.6g}, which must lie strictly inside the M_g ball "
-                      "(spec §6); lower epsilon or raise M_g")
+                      "(docs/design-files.md); lower epsilon or raise M_g")
 
 
 def _check_initial_parameters(design: Design, ad: Mapping) -> None:

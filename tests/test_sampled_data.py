@@ -1,4 +1,4 @@
-"""The sampled-data mode (spec §14, issue #11 item 1): held values, the controller part, refusals."""
+"""The sampled-data mode (spec §14): held values, the controller part, refusals."""
 import math
 
 import numpy as np
@@ -45,6 +45,34 @@ def test_a_period_that_is_not_a_multiple_of_dt_is_refused(capsys, trolley_doc, w
             "'--sample-time'")
     with pytest.raises(DesignError, match="sample_time"):
         simulate(DESIGNS / "trolley.json", "A", T=0.001, sample_time=0.5e-4)
+
+
+def test_a_period_longer_than_the_horizon_is_refused(capsys, trolley_doc, write_doc):
+    # a period beyond T never samples: the run would report J1 = J2 = 0 for no control at all
+    err = refused(capsys, ["simulate", str(DESIGNS / "trolley.json"), "--T", "0.2", "--sample-time", "1e300"],
+                  "'--sample-time'", "no longer than the horizon T = 0.2 s")
+    assert "J1" not in err
+    refused(capsys, ["simulate", str(DESIGNS / "trolley.json"), "--T", "0.2", "--sample-time", "0.2001"],
+            "no longer than the horizon")
+    refused(capsys, ["compare", str(DESIGNS / "trolley.json"), "--sample-time", "2"], "'--sample-time'", "T = 1 s")
+    bad = dict(trolley_doc, simulation=dict(trolley_doc["simulation"], T=0.01, sampling={"period": 0.02}))
+    with pytest.raises(DesignError, match="no longer than the horizon") as exc:
+        fuzzyhinf.load_design(write_doc(bad))
+    assert exc.value.field == "simulation.sampling.period"
+    with pytest.raises(DesignError, match="no longer than the horizon"):  # --T shortens the horizon below it
+        simulate(DESIGNS / "trolley.json", "A", T=0.001, sample_time=0.002)
+    assert simulate(DESIGNS / "trolley.json", "A", T=0.001, sample_time=0.001, compile=False).sample_time == 0.001
+
+
+def test_a_period_shorter_than_dt_says_so(capsys):
+    err = refused(capsys, ["simulate", str(DESIGNS / "trolley.json"), "--T", "0.2", "--sample-time", "1e-5"],
+                  "'--sample-time'", "shorter than one step", "dt = 0.0001 s")
+    assert "0.0001 s and 0.0001 s" not in err  # the old message named the same multiple twice
+    trolley = load_design(DESIGNS / "trolley.json")
+    from fuzzyhinf.controller_part import substep_count
+    with pytest.raises(DesignError, match="shorter than one step") as exc:
+        substep_count(trolley, 1e-5)
+    assert "0.0001 s or 0.0001 s" not in str(exc.value)
 
 
 def test_the_period_is_structure(trolley):
@@ -174,7 +202,7 @@ def test_report_sample_sweep_section(tmp_path):
     assert main(["report", str(DESIGNS / "trolley.json"), "--T", "0.005", "--sample-sweep", "--no-progress",
                  "-o", str(out)]) == 0
     text = (out / "report.md").read_text()
-    section = text.split("## Sample time (spec §14)", 1)[1]
+    section = text.split("## Sample time (docs/deployment.md, sampled-data mode)", 1)[1]
     assert "| continuous |" in section and "(50·dt)" in section
     assert "Tracking stays within 10 % of continuous control" in section
     assert (out / "figures" / "sample_time.png").stat().st_size > 1000
@@ -184,7 +212,13 @@ def test_report_sample_sweep_section(tmp_path):
     assert "## Sample time" not in (plain / "report.md").read_text()  # left out when asked
     default = tmp_path / "default"
     assert main(["report", str(DESIGNS / "trolley.json"), "--T", "0.005", "--no-progress", "-o", str(default)]) == 0
-    assert "## Sample time (spec §14)" in (default / "report.md").read_text()  # in the report by default
+    assert "## Sample time (docs/deployment.md" in (default / "report.md").read_text()  # in the report by default
+
+
+def test_the_sweep_leaves_out_periods_longer_than_the_horizon():
+    from fuzzyhinf.report import sample_time_sweep
+    rows = sample_time_sweep(load_design(DESIGNS / "trolley.json"), "A", T=0.002, compile=False)
+    assert [r["multiple"] for r in rows] == [None, 1, 2, 5, 10, 20]  # 50·dt = 0.005 s > T = 0.002 s
 
 
 def test_the_sweep_of_a_sampled_design_compares_with_continuous_control():
@@ -204,7 +238,7 @@ def test_cli_simulate_sample_sweep_prints_the_table(capsys):
     assert set(rows) == {"continuous", "0.001", "0.002", "0.005", "0.01", "0.02", "0.05"}
     assert rows["0.005"].split()[-1] == "yes" and "diverged" in rows["0.005"]  # as the library sweep says
     assert rows["0.001"].split()[-1] == "no"
-    assert "degrades from T_s = 0.005 s on" in lines[-1]
+    assert "up to a sample time of 0.002 s and degrades from 0.005 s on" in lines[-1]
     for extra in (["--sample-time", "0.002"], ["--json"]):
         assert main(["simulate", str(DESIGNS / "trolley.json"), "--sample-sweep", *extra]) == 2
         assert "--sample-sweep" in capsys.readouterr().err

@@ -43,10 +43,11 @@ def positive_int(text: str) -> int:
 
 
 def add_sample_time(parser: argparse.ArgumentParser) -> None:
-    """The ``--sample-time TS`` option: the sampled-data controller of spec §14."""
+    """The ``--sample-time TS`` option: the sampled-data controller (docs/deployment.md)."""
     parser.add_argument("--sample-time", type=positive_number, default=None, metavar="TS", dest="sample_time",
-                        help="run the sampled-data controller (spec §14) with period TS, s, an integer "
-                             "multiple of dt (default: the design's simulation.sampling.period, else continuous)")
+                        help="run the sampled-data controller (docs/deployment.md, \"Sampled-data mode\") with "
+                             "period TS, s, an integer multiple of dt no longer than the horizon T (default: the "
+                             "design's simulation.sampling.period, else continuous)")
 
 
 def with_sample_time(design, args):

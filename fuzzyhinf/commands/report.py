@@ -15,7 +15,7 @@ OUTPUT_NAMES = ("report.html", "report.md", "figures/*.png")
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "report", help="write a self-contained HTML design report (and Markdown)",
-        description="Check the design (spec §7), simulate the cases and write DIR/report.html (figures embedded), "
+        description="Check the design (docs/checks.md), simulate the cases and write DIR/report.html (figures embedded), "
                     "DIR/report.md and DIR/figures/*.png. Exit 0 when every check passes and no run diverges, "
                     "1 otherwise (the report is written all the same), 2 on bad input.")
     p.add_argument("design")
@@ -24,7 +24,8 @@ def register(subparsers) -> None:
                    help="simulation horizon (default: the design's simulation.T)")
     options.add_sample_time(p)
     p.add_argument("--sample-sweep", action=argparse.BooleanOptionalAction, default=True,
-                   help="the section sweeping the sample time of the sampled-data controller (spec §14) over "
+                   help="the section sweeping the sample time of the sampled-data controller (docs/deployment.md) "
+                        "over "
                         "dt, 2dt, 5dt, 10dt, 20dt, 50dt for the first case: MSE, J2, Ts against it and where "
                         "tracking degrades by more than 10 %% against continuous control (7 more runs in CasADi's "
                         "virtual machine; default on, --no-sample-sweep leaves it out)")

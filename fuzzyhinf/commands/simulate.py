@@ -12,8 +12,8 @@ from . import options
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate", help="simulate a design under a case A-J and print the metrics",
-        description="Closed-loop simulation (spec §8) with fixed-step RK4 compiled to C; prints MSE, MSEhat, "
-                    "MSEtilde, J1, J2 and Ts (spec §9). Exit 0 when the run completes, 1 when it diverges, "
+        description="Closed-loop simulation under the cases of docs/simulation.md with fixed-step RK4 "
+                    "compiled to C; prints MSE, MSEhat, MSEtilde, J1, J2 and Ts (docs/equations.md §9). Exit 0 when the run completes, 1 when it diverges, "
                     "2 on bad input.")
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--case", default="A",
@@ -34,7 +34,7 @@ def register(subparsers) -> None:
     options.add_sample_time(p)
     p.add_argument("--sample-sweep", action="store_true",
                    help="instead of one run: continuous control and the sampled-data controller at "
-                        "T_s = 1, 2, 5, 10, 20, 50 dt (spec §14), a table of MSE, J2, Ts and where tracking "
+                        "T_s = 1, 2, 5, 10, 20, 50 dt (docs/deployment.md), a table of MSE, J2, Ts and where tracking "
                         "degrades by more than 10 %% (CasADi's virtual machine: same numbers, no compile "
                         "per period)")
     p.add_argument("--no-compile", action="store_true", help="run in CasADi's virtual machine (no C compiler)")
