@@ -283,12 +283,8 @@ def to_casadi(node: Node, env: Mapping, field: str = "plant.f", text: str = ""):
     def bad(n: Node):
         raise DesignError(field, text, f"at column {n.column}: a constant part with a finite real value")
 
-    def walk(n: Node):
-        if n.kind == "number":
-            return n.value
-        if n.kind == "name":
-            return env[n.value]
-        args = [walk(a) for a in n.args]
+    def apply(n: Node, args: list):
+        """The value of an operator or call node from the values of its operands."""
         constant = all(isinstance(a, float) for a in args)
         try:
             if n.kind == "neg":
@@ -309,7 +305,26 @@ def to_casadi(node: Node, env: Mapping, field: str = "plant.f", text: str = ""):
             out = float(out)
         return out
 
-    return walk(node)
+    # Post-order over an explicit stack (no recursion: a sum of thousands of terms is a left-deep tree
+    # thousands of nodes deep), operands left to right, so the operations run in the order a recursive
+    # walk -- and the Python expression written the same way -- would run them.
+    values: list = []
+    stack = [(node, False)]
+    while stack:
+        n, expanded = stack.pop()
+        if n.kind == "number":
+            values.append(n.value)
+        elif n.kind == "name":
+            values.append(env[n.value])
+        elif expanded:
+            k = len(n.args)
+            args = values[len(values) - k:]
+            del values[len(values) - k:]
+            values.append(apply(n, args))
+        else:
+            stack.append((n, True))
+            stack.extend((a, False) for a in reversed(n.args))
+    return values[0]
 
 
 #: Most grid points :func:`check_on_universes` evaluates (the points per axis follow from it).
@@ -369,11 +384,11 @@ def check_on_universes(plant, axes: Sequence, texts: Mapping, where: str) -> Non
     if bad_g.any():
         i = int(np.argmax(~np.isfinite(g_val))) if (~np.isfinite(g_val)).any() else int(np.argmin(g_val))
         raise DesignError("plant.g", texts["plant.g"],
-                          f"g > 0 on the operating set (spec §1); g = {g_val[i]:.6g} at {at(i)} "
+                          f"g > 0 on the operating set (docs/equations.md §1); g = {g_val[i]:.6g} at {at(i)} "
                           f"(grid of {size} points over {where}), {int(bad_g.sum())} of {P} points fail")
     bad_f = ~np.isfinite(f_val)
     if bad_f.any():
         i = int(np.argmax(bad_f))
         raise DesignError("plant.f", texts["plant.f"],
-                          f"f finite on the operating set (spec §1); f = {f_val[i]:.6g} at {at(i)} "
+                          f"f finite on the operating set (docs/equations.md §1); f = {f_val[i]:.6g} at {at(i)} "
                           f"(grid of {size} points over {where})")

@@ -1,4 +1,4 @@
-"""Plants written in the design file (issue #10 item 2): the parser, its errors, the g > 0 check, the CLI."""
+"""Plants written in the design file: the parser, its errors, the g > 0 check, the CLI."""
 import json
 import math
 
@@ -73,6 +73,21 @@ def test_bad_expressions_name_field_and_column(text, column, needle):
     err = info.value
     assert err.field == "plant.f" and err.value == text
     assert f"at column {column}:" in str(err) and needle in str(err), str(err)
+
+
+def test_a_sum_of_600_terms_converts_without_recursion(trolley_doc, capsys, write_doc):
+    # 600 terms (4 kB) is a left-deep tree 600 operators deep: converted iteratively, in the written order
+    f = " + ".join(f"{k % 7}*x1" for k in range(600))
+    assert 4000 < len(f) < 6000
+    want = sum(k % 7 for k in range(600)) * 1.5  # at x1 = 1.5, by hand: each term is (k mod 7)·x1
+    assert value(f, x1=1.5) == pytest.approx(want, rel=1e-13)
+    longest = "-".join(["x1"] * 3300) + " + u"  # 9.9 kB, just inside MAX_LENGTH
+    assert value(longest, x1=2, u=0.5) == 2 - 3299 * 2 + 0.5
+    doc = dict(trolley_doc, plant={"model": "expression", "f": f, "g": "200 + 0*x1"})
+    doc["simulation"] = dict(doc["simulation"], T=0.001)
+    from fuzzyhinf.cli import main
+    assert main(["simulate", str(write_doc(doc)), "--no-compile"]) == 0  # was: RecursionError
+    assert "MSE" in capsys.readouterr().out
 
 
 def test_deep_nesting_is_refused_not_a_recursion_error():
