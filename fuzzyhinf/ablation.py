@@ -1,4 +1,4 @@
-"""Ablation of the proposed control law (issue 9, item 2): what each term of §4 and §6 contributes.
+"""Ablation of the proposed control law: what each term of §4 and §6 contributes.
 
 The law of spec §4 is ``v = (−f̂ + y_d^(n) + Kᵀê − u_h − u_s) / ĝ`` with the
 H∞ term ``u_h = −ẽ1/λ``, the compensation term ``u_s = −(P0K0)ᵀê`` and the

@@ -359,7 +359,7 @@ def _check_projection_sets(ctx: _Context, columns: list, Q: np.ndarray, row_ids)
     count = low_index.size
     if "epsilon" in varied or "M_g" in varied:
         _refuse_row(path("epsilon", "M_g"), eps if "epsilon" in varied else Mg, ~(eps * eps * count < Mg * Mg),
-                    row_ids, f"ε·sqrt({count}) < M_g (the ε-vector strictly inside the M_g ball, spec §6)")
+                    row_ids, f"ε·sqrt({count}) < M_g (the ε-vector strictly inside the M_g ball, docs/design-files.md)")
 
 
 def _check_plant(ctx: _Context, columns: list, Q: np.ndarray, row_ids) -> None:

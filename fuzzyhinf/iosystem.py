@@ -1,4 +1,4 @@
-"""A design's controller, plant and closed loop as python-control systems (spec §14, issue 11).
+"""A design's controller, plant and closed loop as python-control systems (spec §14).
 
 :func:`to_iosystem` returns a :class:`control.NonlinearIOSystem` with named
 inputs, outputs and states, so the controller can be closed around a plant

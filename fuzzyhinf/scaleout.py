@@ -1,4 +1,4 @@
-"""Scale out on Dask: call a function on chunks of work on a cluster (issue 8, item 5).
+"""Scale out on Dask: call a function on chunks of work on a cluster.
 
 :func:`map_chunks` hands chunks of work to a ``dask.distributed`` cluster — a
 :class:`distributed.LocalCluster` of worker processes started for the call,

@@ -13,8 +13,8 @@ from . import options
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "check-spr", help="prove (or refute) that H(s)L(s) is SPR and that A1, A2 are Hurwitz",
-        description="Spec §7 design checks: A1 and A2 Hurwitz, exact SPR proof of H(s)L(s) with sympy, "
-                    "numeric sweep, KYP certificate, linearised error loop. "
+        description="The design checks of docs/checks.md: A1 and A2 Hurwitz, exact SPR proof of H(s)L(s) "
+                    "with sympy, numeric sweep, KYP certificate, linearised error loop. "
                     "Exit 0 when every check passes, 1 when one fails, 2 on bad input.")
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--convention", choices=["paper", "realizable"], default=None,
@@ -22,8 +22,8 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     p.add_argument("--no-kyp", action="store_true", help="skip the KYP certificate (LMI)")
     p.add_argument("--repair", action="store_true",
-                   help="for a failing design, write the nearest passing one (spec §12: minimal change of the "
-                        "observer poles, then of alpha, in log-pole distance) to -o; exit 0 when the design "
+                   help="for a failing design, write the nearest passing one (docs/checks.md, repair: minimal "
+                        "change of the observer poles, then of alpha, in log-pole distance) to -o; exit 0 when the design "
                         "passes (nothing written) or was repaired, 1 when no repair was found")
     p.add_argument("-o", "--output", default=None, metavar="FIXED.json",
                    help="with --repair: the repaired design file (written atomically; never over DESIGN; "

@@ -32,7 +32,8 @@ def parse_cases(values, design) -> tuple:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "compare", help="the paper's comparison: OH∞IAZTSFC against OIAFTSFC over cases A-G",
-        description="Run the proposed controller and the first-order TS competitor (spec §11) over the cases, "
+        description="Run the proposed controller and the first-order TS competitor (docs/equations.md §11) over "
+                    "the cases, "
                     "print MSE, MSEhat, J1, J2, Ts for each, the improvement 100*(competitor - proposed)/competitor "
                     "and the paper's claimed improvement beside it.")
     p.add_argument("design")
