@@ -50,3 +50,27 @@ def test_trolley_notebook_runs_from_the_repository_root_headless(monkeypatch):
     nb = execute(REPO / "notebooks" / "01_trolley_design.ipynb", REPO)
     cells = plotting_cells(nb)
     assert cells and all(images(c) >= 1 for c in cells)
+
+
+def test_trolley_notebook_lambda_sweep_tick_labels_do_not_overlap():
+    # the figure cell of the λ sweep, run on made-up metrics (MPLBACKEND=Agg, conftest): its visible x tick
+    # labels keep apart (they were 3×10⁻³, 4×10⁻³, 6×10⁻³ minor labels running into each other)
+    from types import SimpleNamespace
+
+    nb = nbformat.read(REPO / "notebooks" / "01_trolley_design.ipynb", as_version=4)
+    cell = next(c for c in nb.cells if c.cell_type == "code" and "semilogx" in c.source)
+    lambdas = [0.0025, 0.005, 0.01, 0.02, 0.04, 0.08]
+    scope = {"lambdas": lambdas, "runs": [SimpleNamespace(MSE=0.01 * (i + 1), J2=10.0 * (i + 1)) for i in range(6)]}
+    exec(cell.source, scope)
+    fig = scope["fig"]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        lo, hi = ax.get_xlim()
+        ticks = [(tick, label) for tick, label in zip(ax.xaxis.get_major_ticks() + ax.xaxis.get_minor_ticks(),
+                                                      ax.get_xticklabels() + ax.get_xticklabels(minor=True))
+                 if label.get_text() and lo <= tick.get_loc() <= hi]
+        boxes = sorted((label.get_window_extent(renderer) for _, label in ticks), key=lambda b: b.x0)
+        assert len(boxes) >= 3
+        assert all(a.x1 <= b.x0 for a, b in zip(boxes, boxes[1:])), [label.get_text() for _, label in ticks]
+    scope["plt"].close(fig)
