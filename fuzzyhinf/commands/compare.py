@@ -39,7 +39,8 @@ def register(subparsers) -> None:
     p.add_argument("design")
     p.add_argument("--cases", nargs="+", default=None, metavar="C",
                    help="case letters or combinations such as F+H (default: the paper's A B C D E F G; "
-                        "H saturation, I backlash)")
+                        "H saturation, I backlash, J delay); a case whose section the design leaves out runs "
+                        "with its default (docs/simulation.md)")
     p.add_argument("--T", type=options.positive_number, default=None, metavar="SECONDS",
                    help="simulation horizon (default: the design's simulation.T)")
     options.add_sample_time(p)

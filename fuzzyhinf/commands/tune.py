@@ -27,7 +27,9 @@ def register(subparsers) -> None:
                     "1 when no feasible design beats it (then -o is not written), 2 on bad input. "
                     "See docs/user-guide.md, \"Tuning the gains\".")
     p.add_argument("design", help="starting design file (JSON)")
-    p.add_argument("--cases", nargs="+", default=None, metavar="C", help="case letters (default: A B C D E F G)")
+    p.add_argument("--cases", nargs="+", default=None, metavar="C",
+                   help="case letters (default: A B C D E F G; a section the design leaves out takes its default, "
+                        "docs/simulation.md)")
     p.add_argument("--competitor", action="store_true",
                    help="tune the design's OIAFTSFC twin (docs/equations.md §11) instead of the design itself")
     group = p.add_mutually_exclusive_group()
