@@ -149,7 +149,7 @@ def main():
         t0 = t0_build = time.perf_counter()
         cl = ClosedLoop(design)
         t1 = time.perf_counter()
-        integ = RK4Integrator(cl, dt, chunk=1000, compile=True, cache=cache)
+        RK4Integrator(cl, dt, chunk=1000, compile=True, cache=cache)
         t2 = time.perf_counter()
         t3 = time.perf_counter()
         RK4Integrator(cl, dt, chunk=1000, compile=True, cache=cache)  # warm cache: codegen + load only

@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError
+from .formatting import number_text, shown
 
 __all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "path_keys", "sample",
            "apply_run", "unit_draws", "table_of_draws"]
@@ -104,7 +105,7 @@ def _list_values(args: Sequence, option: str, spec) -> tuple:
 
 def _checked_number(v, option, spec) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise DesignError(option, spec, f"numbers as the values (got {v!r})")
+        raise DesignError(option, spec, f"numbers as the values (got {shown(v)})")
     return _number(str(float(v)), option, spec)
 
 
@@ -314,7 +315,7 @@ def _check_domain(design: Design, path: str, dist: Distribution, drawn: list) ->
     for value in dict.fromkeys(ends):  # each end once, in order
         exc = _refused(design, path, value)
         if exc is not None:
-            raise DesignError(path, spec, f"values the design can take; {value!r} is refused: {exc}") from None
+            raise DesignError(path, spec, f"values the design can take; {number_text(value)} is refused: {exc}") from None
 
 
 def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int = 0):

@@ -33,13 +33,15 @@ def parse_cases(values, design) -> tuple:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "compare", help="the paper's comparison: OH∞IAZTSFC against OIAFTSFC over cases A-G",
-        description="Run the proposed controller and the first-order TS competitor (spec §11) over the cases, "
+        description="Run the proposed controller and the first-order TS competitor (docs/equations.md §11) over "
+                    "the cases, "
                     "print MSE, MSEhat, J1, J2, Ts for each, the improvement 100*(competitor - proposed)/competitor "
                     "and the paper's claimed improvement beside it.")
     p.add_argument("design")
     p.add_argument("--cases", nargs="+", default=None, metavar="C",
                    help="case letters or combinations such as F+H (default: the paper's A B C D E F G; "
-                        "H saturation, I backlash)")
+                        "H saturation, I backlash, J delay); a case whose section the design leaves out runs "
+                        "with its default (docs/simulation.md)")
     p.add_argument("--T", type=options.positive_number, default=None, metavar="SECONDS",
                    help="simulation horizon (default: the design's simulation.T)")
     options.add_sample_time(p)

@@ -14,6 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..exact import as_rational
+from ..formatting import number_text
 from .proof import filtered_realisation
 
 __all__ = ["KYPCertificate", "kyp_certificate", "kyp_certificate_for"]
@@ -97,7 +98,7 @@ def _to_float_and_exact(x: Any, name: str, shape: tuple | None = None):
     for idx, v in np.ndenumerate(arr):
         if isinstance(v, (float, np.floating)) and not isinstance(v, bool):
             if not math.isfinite(float(v)):
-                raise ValueError(f"{name}{list(idx)}: got {v!r}; expected a finite number")
+                raise ValueError(f"{name}{list(idx)}: got {number_text(v)}; expected a finite number")
             exact[idx] = fractions.Fraction(float(v))
         else:
             exact[idx] = as_rational(v, f"{name}{list(idx)}")
