@@ -808,9 +808,16 @@ def robustness(design, vary: Mapping, runs: int, require, *, cases=("A",), confi
     worst_case_metric : str, optional
         Maximise this metric instead of the largest normalised bound.
     degradation : bool, default False
-        Find s* (``resolution`` of s, default 0.05; s up to ``max_scale``, default 4).
+        Find s*, the largest scale s of the uncertainty box at which the worst case still meets the
+        requirements (by bisection).
+    resolution : float, default 0.05
+        The resolution of s* (in units of the box scale).
+    max_scale : float, default 4
+        The largest s tried.
     sobol : str, optional
-        A metric whose Sobol indices to estimate, with ``sobol_samples`` (a power of two, default 256).
+        A metric whose Sobol indices to estimate.
+    sobol_samples : int, default 256
+        Base samples of the Sobol estimate (a power of two).
     seed : int, default 0
         Seed of the draws, the searches and the bootstrap; Monte Carlo run i has the noise seed seed + i.
     threads, scheduler, workers :

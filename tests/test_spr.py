@@ -103,8 +103,8 @@ SPR_REFERENCES = [
 )
 def test_as_rational_accepts_exact_values(value, expected):
     r = as_rational(value)
-    assert isinstance(r, sp.Rational)
-    assert r == expected
+    assert type(r) is Fraction  # the package's exact number: loading a design needs no sympy
+    assert sp.Rational(r.numerator, r.denominator) == expected
 
 
 @pytest.mark.parametrize(
@@ -150,7 +150,7 @@ def test_filter_polynomial_coefficients_values():
     assert filter_polynomial_coefficients(20, 2) == (1, 20)
     assert filter_polynomial_coefficients(7, 3) == (1, 14, 49)
     assert filter_polynomial_coefficients("0.5", 1) == (1,)
-    assert all(isinstance(c, sp.Rational) for c in filter_polynomial_coefficients("1/3", 4))
+    assert all(type(c) is Fraction for c in filter_polynomial_coefficients("1/3", 4))
 
 
 @pytest.mark.parametrize("n", range(1, 7))

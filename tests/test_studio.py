@@ -214,7 +214,7 @@ def test_page_shows_the_cheap_verdict_while_the_proof_runs(trolley, monkeypatch)
     page = StudioPage(trolley, "design/trolley.json", query="poles=-10,-12&observer_poles=-1,-2&case=A")
     try:
         shown = page.verdict.object
-        assert 'data-phase="numeric"' in shown and "SPR: no" in shown and "exact proof (spec §7) is running" in shown
+        assert 'data-phase="numeric"' in shown and "SPR: no" in shown and "exact proof (docs/checks.md) is running" in shown
         gate.set()
         _wait(lambda: 'data-phase="exact"' in page.verdict.object)
         assert "SPR: no" in page.verdict.object and "40 - 17*w" in page.verdict.object

@@ -175,7 +175,7 @@ class StudioPage:
             "gamma1": LogControl("gamma1", "γ1 (θ_f law)", self.state.gamma[0], on_value),
             "gamma2": LogControl("gamma2", "γ2 (θ_g law)", self.state.gamma[1], on_value),
         }
-        self.case_select = pn.widgets.Select(label="Case (spec §8)", css_classes=["fh-case"],
+        self.case_select = pn.widgets.Select(label="Case (docs/simulation.md)", css_classes=["fh-case"],
                                              options={f"{c}: {CASE_NAMES[c]}": c for c in CASE_LETTERS})
         self.case_select.param.watch(partial(self._guarded, self._chose, "case"), "value")
         self.controller_choice = pn.widgets.RadioButtonGroup(
@@ -471,7 +471,7 @@ class StudioPage:
         self.verdict.object = (
             f'<div class="fh-verdict" data-state="{_esc(query)}" data-phase="numeric" data-spr="{flag}">'
             f'<p class="fh-spr fh-pending">{spr}</p>'
-            f"<p><i>numeric frequency sweep; the exact proof (spec §7) is running…</i></p>"
+            f"<p><i>numeric frequency sweep; the exact proof (docs/checks.md) is running…</i></p>"
             f"<p>A1 Hurwitz: {_yes(quick.A1_hurwitz)} · A2 Hurwitz: {_yes(quick.A2_hurwitz)}</p>"
             f"<p>Re G(jω) numerator: (exact proof running…)</p><p>KYP margin: (running…)</p>"
             f"<p>Error loop ({_esc(form)} form): {'stable' if quick.error_loop_stable else 'UNSTABLE'}; "
@@ -580,7 +580,7 @@ class StudioPage:
             f'<div class="fh-verdict" data-state="{_esc(query)}" data-phase="exact" data-spr="{_yes(spr)}" '
             f'data-kyp="{"done" if kyp_done else "pending"}">'
             f'<p class="fh-spr {"fh-yes" if spr else "fh-no"}">SPR: {_yes(spr)}</p>'
-            f"<p><i>exact proof of spec §7 (sympy, rationals); H(s)L(s) = "
+            f"<p><i>exact proof (docs/checks.md; sympy, rationals); H(s)L(s) = "
             f"({_esc(shown['numerator_expr'])}) / ({_esc(shown['denominator_expr'])})</i></p>"
             f"<p>A1 Hurwitz: {_yes(check.A1_hurwitz)} · A2 Hurwitz: {_yes(check.A2_hurwitz)}</p>"
             f"<p>Re G(jω) numerator: p(w) = {_esc(proof.re_numerator_expr)}, w = ω²</p>{reasons}"
