@@ -26,7 +26,7 @@ import time
 from collections import OrderedDict
 from typing import Mapping, Sequence
 
-from .tuning import _Evaluator
+from .trial_runs import Evaluator
 
 __all__ = ["ClusterEvaluator", "cluster_evaluator", "run_designs"]
 
@@ -37,20 +37,20 @@ _LOCK = threading.Lock()
 def run_designs(documents: Sequence[Mapping], case: str, seed: int, threads: int | None) -> list:
     """Run designs of one structure under one case in one batch call: the task of a worker.
 
-    Returns what :meth:`fuzzyhinf.tuning._CaseRunner.run` returns for them (the §9 metrics,
+    Returns what :meth:`fuzzyhinf.trial_runs.CaseRunner.run` returns for them (the §9 metrics,
     ``max_u``, ``max_v``, or ``{"diverged": message}`` per design).  The closed loop of a
     (structure, case, seed) is built once per worker process.
     """
     from .closedloop import structure_key
     from .design import parse_design
-    from .tuning import _CaseRunner
+    from .trial_runs import CaseRunner
 
     designs = [parse_design(doc) for doc in documents]
     key = (structure_key(designs[0]), case, int(seed))
     with _LOCK:
         runner = _RUNNERS.get(key)
     if runner is None:
-        runner = _CaseRunner(designs[0], case, seed)
+        runner = CaseRunner(designs[0], case, seed)
         with _LOCK:
             _RUNNERS[key] = runner
             while len(_RUNNERS) > 16:
@@ -58,7 +58,7 @@ def run_designs(documents: Sequence[Mapping], case: str, seed: int, threads: int
     return runner.run(designs, threads)
 
 
-class ClusterEvaluator(_Evaluator):
+class ClusterEvaluator(Evaluator):
     """The evaluator of :func:`fuzzyhinf.tune` whose batch calls run on a Dask client's workers."""
 
     def __init__(self, cases, seed: int, threads, bounds, client):

@@ -11,10 +11,11 @@ from conftest import DESIGNS
 
 import fuzzyhinf as fh
 from fuzzyhinf import tuning
-from fuzzyhinf.comparison import competitor_of
-from fuzzyhinf.simulation import SimulationDiverged
 from fuzzyhinf.checks import check_design
 from fuzzyhinf.cli import main
+from fuzzyhinf.comparison import competitor_of
+from fuzzyhinf.simulation import SimulationDiverged
+from fuzzyhinf.trial_runs import Evaluator
 
 CASES = ("A", "D", "G")
 FIXED_ALPHA = {"alpha": 20}
@@ -101,7 +102,7 @@ def test_metrics_are_those_of_simulate(short):
 def test_a_diverging_run_is_infeasible(short):
     d = short.with_changes({"plant": {"params": {"k": -1e6}}})
     assert tuning.screen(d) is None  # nothing but the run shows it
-    got = tuning._Evaluator(("A",), 0, 1, {}).run_case([d], "A")[0]
+    got = Evaluator(("A",), 0, 1, {}).run_case([d], "A")[0]
     with pytest.raises(SimulationDiverged) as err:
         fh.simulate(d, "A")
     assert got["infeasible"].startswith("the case A run diverged at t = ")
