@@ -114,7 +114,9 @@ VALUE_FIELDS = {
     "plant": ("params",),
     "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0", "alpha"),
     "adaptation": ("theta_f0", "theta_g0", "M_f", "M_g", "epsilon"),
-    "fuzzy": ("inputs[].range", "inputs[].width", "g_inputs[].range", "g_inputs[].width"),
+    "fuzzy": ("inputs[].range", "inputs[].width", "g_inputs[].range", "g_inputs[].width",
+              "inputs[].fou.lower", "inputs[].fou.upper", "inputs[].fou.spread",
+              "g_inputs[].fou.lower", "g_inputs[].fou.upper", "g_inputs[].fou.spread", "bmm_weight"),
     "simulation": ("T", "x0", "xhat0", "u0", "divergence_bound",
                    "reference.value", "reference.amplitude", "reference.offset", "reference.omega"),
     "cases": ("sine_disturbance.amplitude", "sine_disturbance.omega", "pulse_disturbance.amplitude",
@@ -302,15 +304,23 @@ def fuzzy_parameter_names(design: Design) -> tuple:
     """The fuzzy systems' entries of ``q``: per input its set centres and its width (spec §3, §13).
 
     ``fuzzy.inputs[j].centre[k]`` (k < q_j) and ``fuzzy.inputs[j].width`` for
-    every input j of f̂'s partition, then the same for ``fuzzy.g_inputs`` when
-    ĝ has its own partition.  The universes and widths are run-time values:
-    only the number of sets per input is structure.
+    every input j of f̂'s partition — for an interval type-2 system followed
+    by its footprint, ``fuzzy.inputs[j].fou.lower`` and ``.fou.upper`` (kind
+    ``"width"``) or ``fuzzy.inputs[j].fou.spread`` (kind ``"mean"``) — then
+    the same for ``fuzzy.g_inputs`` when ĝ has its own partition, and last
+    ``fuzzy.bmm_weight`` for the BMM type reducer (spec §3.1).  The
+    universes, widths, footprints and η are run-time values: the number of
+    sets per input, the footprint's kind and the type reducer are structure.
     """
     names = []
     for key, inputs in _partitions(design):
         for j, fi in enumerate(inputs):
             names += [f"fuzzy.{key}[{j}].centre[{k}]" for k in range(int(fi.sets))]
             names.append(f"fuzzy.{key}[{j}].width")
+            if fi.fou is not None:
+                names += [f"fuzzy.{key}[{j}].fou.{value}" for value in fi.fou.keys]
+    if design.interval_type2 and design.type_reduction == "bmm":
+        names.append("fuzzy.bmm_weight")
     return tuple(names)
 
 
@@ -399,8 +409,10 @@ def unpack_parameters(q, names) -> dict:
     dict
         ``K``, ``K0``, ``P0K0`` (SX columns of length n), ``lambda``,
         ``gamma1``, ``gamma2``, ``M_f``, ``M_g``, ``epsilon``, ``alpha``;
-        ``fuzzy`` (partition key -> per input ``(centres, width)``, what
-        :func:`fuzzyhinf.fuzzy.basis_sx` takes), ``plant`` and ``reference``
+        ``fuzzy`` (partition key -> per input ``(centres, width)``, or
+        ``(centres, width, footprint)`` for an interval type-2 system, what
+        :func:`fuzzyhinf.fuzzy.basis_sx` takes; key ``"bmm_weight"`` -> η
+        for the BMM type reducer), ``plant`` and ``reference``
         (dicts key -> SX) and ``scenario`` (list of SX, in the order of
         :meth:`fuzzyhinf.scenarios.Scenario.value_names`).
     """
@@ -421,7 +433,8 @@ def unpack_parameters(q, names) -> dict:
 
 
 def _unpack_fuzzy(names: tuple, at: dict) -> dict:
-    """``{"inputs": [(centres, width), ...], "g_inputs": [...]}`` from the ``fuzzy.*`` entries of ``q``."""
+    """``{"inputs": [(centres, width), ...], "g_inputs": [...]}`` from the ``fuzzy.*`` entries of ``q``
+    (``(centres, width, footprint)`` per input with a footprint; ``"bmm_weight"`` when ``q`` has it)."""
     out = {}
     for name in names:
         if not (name.startswith("fuzzy.") and name.endswith(".width")):
@@ -429,7 +442,10 @@ def _unpack_fuzzy(names: tuple, at: dict) -> dict:
         head = name[:-len(".width")]  # "fuzzy.inputs[j]"
         key = head[len("fuzzy."):head.index("[")]
         centres = [at[c] for c in names if c.startswith(head + ".centre[")]
-        out.setdefault(key, []).append((centres, at[name]))
+        footprint = tuple(at[f"{head}.fou.{v}"] for v in ("lower", "upper", "spread") if f"{head}.fou.{v}" in at)
+        out.setdefault(key, []).append((centres, at[name]) + ((footprint,) if footprint else ()))
+    if "fuzzy.bmm_weight" in at:
+        out["bmm_weight"] = at["fuzzy.bmm_weight"]
     return out
 
 
@@ -450,8 +466,10 @@ def controller_parameter_values(design: Design) -> np.ndarray:
             pk = compensation_matrix(state_feedback_matrix(d.K), d.Q0) @ K0
         else:
             pk = np.zeros(d.n)
-        fuzzy_values = [v for _, inputs in _partitions(d) for centres, width in fuzzy.set_parameters(inputs)
-                        for v in (*centres, width)]
+        fuzzy_values = [v for _, inputs in _partitions(d) for centres, width, *footprint in fuzzy.set_parameters(inputs)
+                        for v in (*centres, width, *(footprint[0] if footprint else ()))]
+        if d.interval_type2 and d.type_reduction == "bmm":
+            fuzzy_values.append(float(d.bmm_weight))
         return np.concatenate([d.K_array, K0, pk, [float(d.lam), float(d.gamma[0]), float(d.gamma[1]),
                                                    d.M_f, d.M_g, d.epsilon, float(d.alpha)], fuzzy_values])
     return d.cached(f"closedloop.controller_values.{d.kind}", compute).copy()
@@ -489,11 +507,11 @@ def tracking_errors(Yd: list, xhat, ym):
 
 
 def fuzzy_regressors(design: Design, xhat, ubar, par: dict | None = None):
-    """Spec §3 (zero-order TS basis ξ(z), z = (x̂, ū)) or §11 (first-order regressor).
+    """Spec §3 (zero-order TS basis ξ(z), z = (x̂, ū)), §3.1 (interval type-2) or §11 (first-order regressor).
 
     ``par`` is :func:`unpack_parameters` of the parameter column: the set
-    centres and widths are its entries (``par["fuzzy"]``); without it, the
-    numbers of the design.
+    centres and widths, the footprints and η are its entries
+    (``par["fuzzy"]``); without it, the numbers of the design.
 
     Returns
     -------
@@ -508,8 +526,10 @@ def fuzzy_regressors(design: Design, xhat, ubar, par: dict | None = None):
                                                                              values.get("g_inputs"))
     else:
         z = ca.vertcat(xhat, ubar)
-        xi_f = fuzzy.basis_sx(z, inputs_f, values.get("inputs"))
-        xi_g = xi_f if inputs_g is None else fuzzy.basis_sx(z, inputs_g, values.get("g_inputs"))
+        reducer = design.type_reduction if design.interval_type2 else None
+        eta = values.get("bmm_weight", float(design.bmm_weight))
+        xi_f = fuzzy.basis_sx(z, inputs_f, values.get("inputs"), reducer, eta)
+        xi_g = xi_f if inputs_g is None else fuzzy.basis_sx(z, inputs_g, values.get("g_inputs"), reducer, eta)
     return xi_f, xi_g
 
 

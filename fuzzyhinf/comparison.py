@@ -22,7 +22,7 @@ from .progress import ProgressBar
 from .scenarios import PAPER_CASES
 
 __all__ = ["METRICS", "CASES", "PAPER_CLAIMS", "Run", "Comparison", "competitor_of", "compare",
-           "improvement", "format_table", "tune_both"]
+           "improvement", "format_table", "tune_both", "type1_twin", "controller_label"]
 
 METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts")
 CASES = PAPER_CASES
@@ -65,6 +65,10 @@ def competitor_of(design: Design) -> Design:
     per-rule lists cannot, and are replaced by their mean with a note in the
     document.
 
+    The competitor stays type-1 (spec §3.1): the twin of an interval type-2
+    design is that of its :func:`type1_twin` (the sets of width δ, the
+    footprints and the type reducer dropped).
+
     Parameters
     ----------
     design : Design
@@ -76,6 +80,8 @@ def competitor_of(design: Design) -> Design:
     """
     if design.kind == "oiaftsfc":
         return design
+    if design.interval_type2:  # the competitor stays type-1 (spec §3.1, §11): the sets of width δ
+        design = type1_twin(design)
     doc = design.to_document()
     n = design.n
     changes = {"name": design.name, "controller": {"kind": "oiaftsfc"},
@@ -93,6 +99,34 @@ def competitor_of(design: Design) -> Design:
         changes["cases"] = {"backlash": {"h": backlash_half_width(design)}}
     new = design.with_changes(changes)
     return new
+
+
+def type1_twin(design: Design) -> Design:
+    """The type-1 design of an interval type-2 one (spec §3.1): same document without ``fuzzy.type``,
+    ``type_reduction``, ``bmm_weight`` and the inputs' ``fou``, so every set is the Gaussian of width
+    ``width``; a type-1 design is returned as it is."""
+    from .design import parse_design
+
+    if not design.interval_type2:
+        return design
+    doc = design.to_document()
+    fz = {k: v for k, v in doc["fuzzy"].items() if k not in ("type", "type_reduction", "bmm_weight")}
+    for key in ("inputs", "g_inputs"):
+        if key in fz:
+            fz[key] = [{k: v for k, v in item.items() if k != "fou"} for item in fz[key]]
+    doc["fuzzy"] = fz
+    return parse_design(doc, source=design.source)
+
+
+def controller_label(design: Design) -> str:
+    """How a table names a design's controller: ``"OIAFTSFC"`` (spec §11), ``"OH∞IAZTSFC"`` (type-1) or
+    ``"IT2 OH∞IAZTSFC (Nie–Tan)"`` / ``"IT2 OH∞IAZTSFC (BMM η = 0.5)"`` (spec §3.1)."""
+    if design.kind == "oiaftsfc":
+        return "OIAFTSFC"
+    if not design.interval_type2:
+        return "OH∞IAZTSFC"
+    reducer = "Nie–Tan" if design.type_reduction == "nie_tan" else f"BMM η = {design.bmm_weight:g}"
+    return f"IT2 OH∞IAZTSFC ({reducer})"
 
 
 def improvement(proposed: float | None, competitor: float | None) -> float | None:
@@ -133,11 +167,14 @@ class Comparison:
     competitor: dict
     ablation: dict = field(default_factory=dict)
     """``{variant: {case: Run}}`` of :mod:`fuzzyhinf.ablation` (empty unless ``compare(..., ablation=True)``)."""
+    labels: tuple = ("OH∞IAZTSFC", "OIAFTSFC")
+    """How the tables name the design's controller and its rival (:func:`controller_label`)."""
 
     def rows(self) -> list[dict]:
         """One dict per case with both controllers' metrics, the improvements and the paper's claims
-        (and ``"ablation"``: ``{variant: run}`` when the comparison has the ablation runs)."""
-        claims = PAPER_CLAIMS.get(self.design, {})
+        (and ``"ablation"``: ``{variant: run}`` when the comparison has the ablation runs).  The
+        paper's claims are those against OIAFTSFC: none when the rival is another controller."""
+        claims = PAPER_CLAIMS.get(self.design, {}) if self.labels[1] == "OIAFTSFC" else {}
         out = []
         for c in self.cases:
             p, q = self.proposed[c], self.competitor[c]
@@ -155,6 +192,7 @@ class Comparison:
 
     def to_dict(self) -> dict:
         return {"design": self.design, "seed": self.seed, "cases": list(self.cases),
+                "labels": {"proposed": self.labels[0], "competitor": self.labels[1]},
                 "improvement_definition": "100*(competitor - proposed)/competitor; positive = proposed lower",
                 "rows": self.rows()}
 
@@ -181,7 +219,9 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
         (:data:`fuzzyhinf.ablation.VARIANTS`) on every case.
     rival : Design, optional
         The competitor to run (default :func:`competitor_of` the design; a
-        tuned competitor for :func:`tune_both`).
+        tuned competitor for :func:`tune_both`; or another design of the
+        proposed controller, such as the type-1 twin of an interval type-2
+        design, :func:`type1_twin`).
     **simulate_options
         Passed to :func:`fuzzyhinf.simulate` (``T``, ``compile`` ...).
 
@@ -222,7 +262,13 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
     if report:
         report(total, total, f"{design.name} done")
     return Comparison(design.name, cases, seed, results["proposed"], results["competitor"],
-                      ablation={v: results[v] for v in variants})
+                      ablation={v: results[v] for v in variants}, labels=_labels(design, rival))
+
+
+def _labels(design: Design, rival: Design) -> tuple:
+    """:func:`controller_label` of both, told apart by the design names when they coincide."""
+    a, b = controller_label(design), controller_label(rival)
+    return (a, b) if a != b else (f"{a} {design.name}", f"{b} {rival.name}")
 
 
 def tune_both(design: Design, cases: Iterable[str] = CASES, *, trials: int = 200, seed: int = 0,
@@ -268,9 +314,10 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
     from .ablation import VARIANT_LABELS
 
     lines = []
+    mine, theirs = comparison.labels
     for row in comparison.rows():
-        roles = [("proposed", "OH∞IAZTSFC")] + [(v, f"  {VARIANT_LABELS[v]}") for v in row.get("ablation", {})]
-        for role, name in roles + [("competitor", "OIAFTSFC")]:
+        roles = [("proposed", mine)] + [(v, f"  {VARIANT_LABELS[v]}") for v in row.get("ablation", {})]
+        for role, name in roles + [("competitor", theirs)]:
             r = row[role] if role in row else row["ablation"][role]
             if r["diverged"]:
                 cells = ["diverged"] + [""] * (len(METRICS) - 1)

@@ -36,6 +36,7 @@ __all__ = [
     "FORMAT",
     "DesignError",
     "FuzzyInput",
+    "Footprint",
     "Design",
     "design_schema",
     "load_design",
@@ -239,6 +240,48 @@ def to_json_number(value: Any):
     return f"{r.p}/{r.q}"
 
 
+#: ``fuzzy.type``: a type-1 system (the paper's, the default) or interval type-2 antecedents (spec §3.1).
+FUZZY_TYPES = ("type1", "interval_type2")
+#: ``fuzzy.type_reduction`` of an interval type-2 system (spec §3.1), the first the default.
+TYPE_REDUCTIONS = ("nie_tan", "bmm")
+#: ``fuzzy.inputs[j].fou.kind``: uncertain width or uncertain mean (spec §3.1).
+FOU_KINDS = ("width", "mean")
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The footprint of uncertainty of one input's sets (spec §3.1, ``fuzzy.inputs[j].fou``).
+
+    Attributes
+    ----------
+    kind : {"width", "mean"}
+        ``"width"``: every set of the input has its centre c and the widths
+        ``δ_lo ≤ δ_hi`` (upper membership ``exp(−((z − c)/δ_hi)²)``, lower
+        ``exp(−((z − c)/δ_lo)²)``); ``"mean"``: centre uncertain in
+        ``[c − Δ, c + Δ]``, width the input's δ.
+    lower, upper : float or None
+        ``δ_lo`` and ``δ_hi`` (same unit as the input), kind ``"width"`` only.
+    spread : float or None
+        ``Δ ≥ 0`` (same unit as the input), kind ``"mean"`` only.
+    """
+
+    kind: str
+    lower: float | None = None
+    upper: float | None = None
+    spread: float | None = None
+
+    @property
+    def keys(self) -> tuple:
+        """The run-time values of this kind, in the order of the closed loop's ``q``:
+        ``("lower", "upper")`` or ``("spread",)``."""
+        return ("lower", "upper") if self.kind == "width" else ("spread",)
+
+    @property
+    def values(self) -> tuple:
+        """The numbers of :attr:`keys`, in that order."""
+        return tuple(float(getattr(self, k)) for k in self.keys)
+
+
 @dataclass(frozen=True)
 class FuzzyInput:
     """One input of the zero-order TS grid (spec §3).
@@ -253,7 +296,12 @@ class FuzzyInput:
         Number ``q_j`` of Gaussian sets, centres equally spaced on the universe
         with both endpoints included.
     width : float
-        Gaussian width ``δ_j`` (same unit as the input).
+        Gaussian width ``δ_j`` (same unit as the input): the type-1 sets'
+        width; under ``fuzzy.type = "interval_type2"`` the width of a
+        footprint of kind ``"mean"`` and, for kind ``"width"``, the nominal
+        width the type-1 twin (the competitor, spec §11) uses.
+    fou : Footprint or None
+        The footprint of uncertainty (interval type-2 systems only, spec §3.1).
     """
 
     name: str
@@ -261,6 +309,7 @@ class FuzzyInput:
     hi: float
     sets: int
     width: float
+    fou: Footprint | None = None
 
     @property
     def centres(self) -> np.ndarray:
@@ -313,6 +362,13 @@ class Design:
         Whether the compensation term ``u_s`` is applied.
     fuzzy_inputs : tuple of FuzzyInput
         Partition of ``z = (x̂1..x̂n, u, ..., u^(m-1))`` for f̂ (and ĝ).
+    fuzzy_type : {"type1", "interval_type2"}
+        ``fuzzy.type`` (spec §3.1): with ``"interval_type2"`` every input has
+        a footprint of uncertainty (:attr:`FuzzyInput.fou`).
+    type_reduction : {"nie_tan", "bmm"}
+        ``fuzzy.type_reduction`` of an interval type-2 system (spec §3.1).
+    bmm_weight : float
+        ``fuzzy.bmm_weight`` η ∈ [0, 1] of the BMM type reducer (default 0.5).
     g_inputs : tuple of FuzzyInput or None
         A separate partition for ĝ, when the design gives one.
     theta_f0, theta_g0 : float or ndarray
@@ -360,6 +416,9 @@ class Design:
     compensation: bool
     fuzzy_inputs: tuple
     g_inputs: tuple | None
+    fuzzy_type: str
+    type_reduction: str
+    bmm_weight: float
     theta_f0: Any
     theta_g0: Any
     M_f: float
@@ -404,6 +463,11 @@ class Design:
     def rules_g(self) -> int:
         """Number of rules of the ĝ partition (``fuzzy.g_inputs`` when given, else :attr:`rules`)."""
         return rule_count(self.g_inputs) if self.g_inputs is not None else self.rules
+
+    @property
+    def interval_type2(self) -> bool:
+        """Whether the antecedents are interval type-2 (``fuzzy.type = "interval_type2"``, spec §3.1)."""
+        return self.fuzzy_type == "interval_type2"
 
     @property
     def _entries_per_rule(self) -> int:
@@ -573,7 +637,7 @@ def _positive_float(value: Any, name: str) -> float:
     return x
 
 
-def _fuzzy_inputs(items: list, base: str) -> tuple:
+def _fuzzy_inputs(items: list, base: str, fuzzy_type: str = "type1") -> tuple:
     """The :class:`FuzzyInput` of each entry of ``fuzzy.inputs`` (or ``fuzzy.g_inputs``)."""
     out = []
     for i, item in enumerate(items):
@@ -583,13 +647,66 @@ def _fuzzy_inputs(items: list, base: str) -> tuple:
         if not hi > lo and item["sets"] > 1:
             raise DesignError(f"{name}.range", item["range"], "[lo, hi] with lo < hi")
         width = _positive_float(item["width"], f"{name}.width")
-        out.append(FuzzyInput(item["name"], lo, hi, int(item["sets"]), width))
+        fou = _footprint(item.get("fou"), f"{name}.fou", fuzzy_type)
+        out.append(FuzzyInput(item["name"], lo, hi, int(item["sets"]), width, fou))
     return tuple(out)
+
+
+def _footprint(fou: Mapping | None, name: str, fuzzy_type: str) -> Footprint | None:
+    """The :class:`Footprint` of one input (spec §3.1): required under ``interval_type2``, refused under
+    ``type1``; widths > 0 with ``lower <= upper``, a spread >= 0, and only the fields of its kind."""
+    if fuzzy_type == "type1":
+        if fou is not None:
+            raise DesignError(name, fou, "no footprint of uncertainty under fuzzy.type 'type1' (a fou needs "
+                              "fuzzy.type 'interval_type2')")
+        return None
+    if fou is None:
+        raise DesignError(name, None, "a footprint of uncertainty {\"kind\": \"width\", \"lower\": δ_lo, "
+                          "\"upper\": δ_hi} or {\"kind\": \"mean\", \"spread\": Δ} for every input under "
+                          "fuzzy.type 'interval_type2'")
+    kind = fou["kind"]
+    wanted = ("lower", "upper") if kind == "width" else ("spread",)
+    for key in ("lower", "upper", "spread"):
+        if key in fou and key not in wanted:
+            raise DesignError(f"{name}.{key}", fou[key], f"no {key} with fou.kind {kind!r} (its fields: "
+                              + ", ".join(wanted) + ")")
+        if key in wanted and key not in fou:
+            raise DesignError(f"{name}.{key}", None, f"a required field '{key}' with fou.kind {kind!r}")
+    if kind == "mean":
+        _positive(fou["spread"], f"{name}.spread", allow_zero=True)
+        return Footprint("mean", spread=_float(fou["spread"], f"{name}.spread"))
+    lower = _positive_float(fou["lower"], f"{name}.lower")
+    upper = _positive_float(fou["upper"], f"{name}.upper")
+    if _exact(fou["lower"], f"{name}.lower") > _exact(fou["upper"], f"{name}.upper"):
+        raise DesignError(f"{name}.lower", fou["lower"], f"a lower width δ_lo <= the upper width "
+                          f"fou.upper = {short_repr(fou['upper'])} (the lower membership lies under the upper)")
+    return Footprint("width", lower=lower, upper=upper)
+
+
+def _fuzzy_fields(doc: dict, kind: str) -> dict:
+    """``fuzzy_type``, ``type_reduction`` and ``bmm_weight`` of the :class:`Design` (spec §3.1), checked."""
+    fz = doc["fuzzy"]
+    fuzzy_type = fz.get("type", "type1")
+    if fuzzy_type == "type1":
+        for key in ("type_reduction", "bmm_weight"):
+            if key in fz:
+                raise DesignError(f"fuzzy.{key}", fz[key], f"no {key} under fuzzy.type 'type1' (a type reducer "
+                                  "needs fuzzy.type 'interval_type2')")
+    elif kind == "oiaftsfc":
+        raise DesignError("fuzzy.type", fuzzy_type, "'type1' for the competitor (controller.kind 'oiaftsfc' "
+                          "stays type-1, spec §11 and §3.1)")
+    weight = fz.get("bmm_weight", 0.5)
+    eta = _exact(weight, "fuzzy.bmm_weight")
+    if not 0 <= eta <= 1:
+        raise DesignError("fuzzy.bmm_weight", weight, "a BMM weight η in [0, 1]")
+    return dict(fuzzy_type=fuzzy_type, type_reduction=fz.get("type_reduction", "nie_tan"),
+                bmm_weight=_float(weight, "fuzzy.bmm_weight"))
 
 
 def _partitions(doc: dict, kind: str) -> tuple:
     """``(fuzzy_inputs, g_inputs)`` (``g_inputs`` None when absent), each of the right length and size."""
     n, m, fz = int(doc["n"]), int(doc["m"]), doc["fuzzy"]
+    fuzzy_type = fz.get("type", "type1")
     want = n if kind == "oiaftsfc" else n + m
     what = ("the competitor's antecedents x̂1..x̂n" if kind == "oiaftsfc"
             else "z = (x̂1..x̂n, u, ..., u^(m-1)), n + m inputs")
@@ -598,7 +715,7 @@ def _partitions(doc: dict, kind: str) -> tuple:
         if key not in fz:
             out.append(None)
             continue
-        inputs = _fuzzy_inputs(fz[key], f"fuzzy.{key}")
+        inputs = _fuzzy_inputs(fz[key], f"fuzzy.{key}", fuzzy_type)
         if len(inputs) != want:
             raise DesignError(f"fuzzy.{key}", [fi.name for fi in inputs], f"{want} inputs ({what})")
         out.append(inputs)
@@ -809,6 +926,7 @@ def parse_design(document: Mapping, source: str | None = None, *, _valid_section
     doc = _validated_document(document, _valid_sections)
     n, m = int(doc["n"]), int(doc["m"])
     ctl = _controller_fields(doc)
+    fuzzy_fields = _fuzzy_fields(doc, ctl["kind"])
     fuzzy_inputs, g_inputs = _partitions(doc, ctl["kind"])
     _check_rule_count(doc, ctl["kind"], fuzzy_inputs, g_inputs)
     per_rule = (n + m + 1) if ctl["kind"] == "oiaftsfc" else 1
@@ -818,7 +936,7 @@ def parse_design(document: Mapping, source: str | None = None, *, _valid_section
     design = Design(
         name=doc["name"], plant_model=_plant_model(doc, ctl["kind"], fuzzy_inputs, g_inputs, sim["u0"]),
         plant_params={k: _float(v, f"plant.params.{k}") for k, v in doc["plant"].get("params", {}).items()},
-        n=n, m=m, **ctl, fuzzy_inputs=fuzzy_inputs, g_inputs=g_inputs,
+        n=n, m=m, **ctl, fuzzy_inputs=fuzzy_inputs, g_inputs=g_inputs, **fuzzy_fields,
         **_adaptation_fields(doc["adaptation"], size_f, size_g), **sim,
         cases=_checked_cases(doc), document=doc, source=source,
     )

@@ -25,6 +25,31 @@ a_{j,k}`` from every rule).  Each per-input sum is then ≥ 1, so ξ is always
 finite, non-negative and sums to 1.  This is mathematically identical to
 the formula above and costs ``Σ q_j`` exponentials instead of ``M``.
 
+Interval type-2 antecedents (spec §3.1)
+---------------------------------------
+An input with a footprint of uncertainty (``fi.fou``, kind ``"width"`` or
+``"mean"``) has per set a lower and an upper membership, ``μ̲ ≤ μ̄``; rule l
+fires in ``[f̲_l, f̄_l]`` (products over the inputs).  The two type reducers
+are written in one form,
+
+    ξ_l = ξ̄_l + w · (ξ̲_l − ξ̄_l),   ξ̲_l = f̲_l / Σ_k f̲_k,   ξ̄_l = f̄_l / Σ_k f̄_k,
+
+with ``w = η`` for BMM (``ξ_l = η ξ̲_l + (1 − η) ξ̄_l``) and
+``w = Σf̲ / (Σf̲ + Σf̄)`` for Nie–Tan, since
+``(f̲_l + f̄_l)/(Σf̲ + Σf̄) = w ξ̲_l + (1 − w) ξ̄_l`` exactly.  ξ̲ and ξ̄ are
+each the safe type-1 quotient above (per input its own largest exponent
+subtracted: "each normalisation its own"), and the Nie–Tan weight is
+``w = 1 / (1 + exp(ln Σf̄ − ln Σf̲))`` with ``ln Σf̲ = Σ_j (ln Σ_k w̲_{j,k} +
+max_k a̲_{j,k})``, so no sum is ever formed from exponentials that can
+underflow together: ξ ≥ 0 (also in floating point: ``ξ̄ + w·(ξ̲ − ξ̄) ≥ ξ̄ −
+ξ̄ = 0`` for w ∈ [0, 1], by monotone rounding) and Σξ = 1 to rounding, far
+outside the universes too.  The spec's guard for Nie–Tan (subtract the
+largest exponent over both bounds) gives the same ξ mathematically; this
+form is chosen because a degenerate footprint (``δ_lo = δ_hi``, or
+``Δ = 0``) then evaluates *the type-1 operations themselves*: ξ̲ = ξ̄ bit for
+bit, ``ξ̲ − ξ̄ = 0`` and ξ = ξ̄, the type-1 ξ, bit for bit, for both reducers
+(for any w, so BMM too, where the spec asks only for rounding).
+
 The expressions are written once, as CasADi SX (:func:`basis_sx`,
 :func:`first_order_regressor_sx`); :func:`basis_function` wraps them in a
 ``casadi.Function`` and :func:`evaluate_basis` evaluates that Function on
@@ -44,6 +69,8 @@ __all__ = [
     "rule_centres",
     "rule_count",
     "basis_sx",
+    "membership_bounds_sx",
+    "membership_bounds",
     "set_parameters",
     "basis_function",
     "evaluate_basis",
@@ -99,7 +126,8 @@ def rule_centres(inputs: Sequence) -> np.ndarray:
     return np.array(list(itertools.product(*lists)), dtype=float).reshape(-1, len(inputs))
 
 
-def basis_sx(z, inputs: Sequence, values: Sequence | None = None) -> ca.SX:
+def basis_sx(z, inputs: Sequence, values: Sequence | None = None, type_reduction: str | None = None,
+             bmm_weight=0.5) -> ca.SX:
     """Fuzzy basis functions ``ξ(z)`` as a CasADi SX column, shape (M, 1).
 
     Parameters
@@ -107,14 +135,22 @@ def basis_sx(z, inputs: Sequence, values: Sequence | None = None) -> ca.SX:
     z : casadi.SX, shape (d, 1)
         Fuzzy inputs (``(x̂1..x̂n, u, ..., u^(m−1))`` in the paper).
     inputs : sequence of FuzzyInput, length d
-        The partition: number of sets ``q_j`` of each input (structure), and
-        its universe ``[lo, hi]`` and Gaussian width ``δ_j`` (used when
-        ``values`` is not given).
-    values : sequence of (centres, width), length d, optional
-        Per input its ``q_j`` set centres ``c_{j,k}`` and its width ``δ_j``
-        as numbers or SX symbols (the run-time entries of the closed loop's
-        parameter column, :func:`set_parameters`); default the numbers of
-        ``inputs`` (:func:`set_centres`, ``width``).
+        The partition: number of sets ``q_j`` of each input (structure), its
+        universe ``[lo, hi]`` and Gaussian width ``δ_j`` (used when ``values``
+        is not given) and, for an interval type-2 system, its footprint of
+        uncertainty ``fou`` (its kind is structure; spec §3.1).
+    values : sequence, length d, optional
+        Per input ``(centres, width)`` — its ``q_j`` set centres ``c_{j,k}``
+        and its width ``δ_j`` — and for an interval type-2 system
+        ``(centres, width, footprint)`` with ``footprint`` the values of
+        ``fou.keys`` (``(δ_lo, δ_hi)`` or ``(Δ,)``), numbers or SX symbols
+        (the run-time entries of the closed loop's parameter column,
+        :func:`set_parameters`); default the numbers of ``inputs``.
+    type_reduction : {None, "nie_tan", "bmm"}
+        None for a type-1 system (no input may have a footprint); the type
+        reducer of an interval type-2 one (every input has a footprint).
+    bmm_weight : float or SX, default 0.5
+        η ∈ [0, 1] of ``"bmm"`` (ignored otherwise).
 
     Returns
     -------
@@ -127,45 +163,160 @@ def basis_sx(z, inputs: Sequence, values: Sequence | None = None) -> ca.SX:
     z = ca.SX(z)
     if z.numel() != len(inputs):
         raise ValueError(f"z has {z.numel()} entries, the partition has {len(inputs)} inputs")
+    footprints = [getattr(fi, "fou", None) is not None for fi in inputs]
+    if type_reduction is None and any(footprints):
+        raise ValueError("the partition has footprints of uncertainty: give type_reduction 'nie_tan' or 'bmm'")
+    if type_reduction is not None and not all(footprints):
+        raise ValueError(f"type_reduction {type_reduction!r} needs a footprint of uncertainty on every input")
+    if type_reduction not in (None, "nie_tan", "bmm"):
+        raise ValueError(f"type_reduction {type_reduction!r}: expected 'nie_tan' or 'bmm'")
     values = set_parameters(inputs) if values is None else values
-    per_input = []
-    for j, (centres, width) in enumerate(values):
-        a = [-((z[j] - ck) / width) ** 2 for ck in centres]
-        amax = a[0]
-        for ak in a[1:]:
-            amax = ca.fmax(amax, ak)
-        w = [ca.exp(ak - amax) for ak in a]
-        total = w[0]
-        for wk in w[1:]:
-            total = total + wk
-        inv = 1.0 / total
-        per_input.append([wk * inv for wk in w])
-    # product over the grid, first input slowest (itertools.product order)
+    if type_reduction is None:
+        per_input = [_normalised([-((z[j] - ck) / width) ** 2 for ck in centres])[0]
+                     for j, (centres, width) in enumerate(values)]
+        return ca.vertcat(*_grid_products(per_input))
+    return _interval_basis(z, inputs, values, type_reduction, bmm_weight)
+
+
+def _normalised(a: list) -> tuple:
+    """``(w_k / Σ w, Σ w, max a)`` with ``w_k = exp(a_k − max a)``: one input's safe type-1 weights."""
+    import casadi as ca
+
+    amax = a[0]
+    for ak in a[1:]:
+        amax = ca.fmax(amax, ak)
+    w = [ca.exp(ak - amax) for ak in a]
+    total = w[0]
+    for wk in w[1:]:
+        total = total + wk
+    inv = 1.0 / total
+    return [wk * inv for wk in w], total, amax
+
+
+def _grid_products(per_input: list) -> list:
+    """Products over the full grid, first input slowest (``itertools.product`` order)."""
     xi = []
     for combo in itertools.product(*per_input):
         term = combo[0]
         for factor in combo[1:]:
             term = term * factor
         xi.append(term)
-    return ca.vertcat(*xi)
+    return xi
+
+
+def membership_bounds_sx(zj, centres: Sequence, width, fou_kind: str, footprint: Sequence) -> tuple:
+    """Exponents ``(a̲, ā)`` of one input's lower and upper memberships, ``μ = exp(a)`` (spec §3.1).
+
+    Parameters
+    ----------
+    zj : SX
+        The input's value.
+    centres : sequence of float or SX
+        The set centres ``c_k``.
+    width : float or SX
+        The input's width δ (used by kind ``"mean"``).
+    fou_kind : {"width", "mean"}
+    footprint : sequence
+        ``(δ_lo, δ_hi)`` (kind ``"width"``) or ``(Δ,)`` (kind ``"mean"``).
+
+    Returns
+    -------
+    lower, upper : list of SX, one per set
+        ``"width"``: ``−((z − c)/δ_lo)²`` and ``−((z − c)/δ_hi)²``;
+        ``"mean"``: ``−((|z − c| + Δ)/δ)²`` and ``−(max(|z − c| − Δ, 0)/δ)²``
+        (the upper membership is 1 within Δ of the centre).  With
+        ``δ_lo = δ_hi = δ`` or ``Δ = 0`` both are the type-1 exponent
+        ``−((z − c)/δ)²`` bit for bit.
+    """
+    import casadi as ca
+
+    if fou_kind == "width":
+        low, high = footprint
+        return ([-((zj - c) / low) ** 2 for c in centres], [-((zj - c) / high) ** 2 for c in centres])
+    if fou_kind != "mean":
+        raise ValueError(f"fou kind {fou_kind!r}: expected 'width' or 'mean'")
+    (spread,) = footprint
+    distance = [ca.fabs(zj - c) for c in centres]
+    return ([-((dk + spread) / width) ** 2 for dk in distance],
+            [-(ca.fmax(dk - spread, 0.0) / width) ** 2 for dk in distance])
+
+
+def _interval_basis(z, inputs: Sequence, values: Sequence, type_reduction: str, bmm_weight):
+    """ξ of an interval type-2 partition: ``ξ̄ + w (ξ̲ − ξ̄)`` (see the module docstring)."""
+    import casadi as ca
+
+    lower, upper = [], []
+    log_lower = log_upper = 0.0
+    for j, (fi, (centres, width, footprint)) in enumerate(zip(inputs, values)):
+        a_lo, a_hi = membership_bounds_sx(z[j], centres, width, fi.fou.kind, footprint)
+        w_lo, total_lo, max_lo = _normalised(a_lo)
+        w_hi, total_hi, max_hi = _normalised(a_hi)
+        lower.append(w_lo)
+        upper.append(w_hi)
+        log_lower = log_lower + (ca.log(total_lo) + max_lo)  # ln Σ_l f̲_l, factored over the grid
+        log_upper = log_upper + (ca.log(total_hi) + max_hi)
+    if type_reduction == "nie_tan":
+        weight = 1.0 / (1.0 + ca.exp(log_upper - log_lower))  # Σf̲ / (Σf̲ + Σf̄)
+    else:
+        weight = bmm_weight
+    xi_lo, xi_hi = _grid_products(lower), _grid_products(upper)
+    return ca.vertcat(*[hi + weight * (lo - hi) for lo, hi in zip(xi_lo, xi_hi)])
 
 
 def set_parameters(inputs: Sequence) -> list:
-    """``[(centres, width), ...]`` of a partition as numbers: what :func:`basis_sx` evaluates.
+    """The run-time values of a partition as numbers: what :func:`basis_sx` evaluates.
 
-    The run-time values of the fuzzy system (spec §13: the universes and
-    widths are not structure): per input its :func:`set_centres` (floats)
-    and its width ``δ_j``.
+    The run-time values of the fuzzy system (spec §13: the universes, the
+    widths and the footprints are not structure): per input ``(centres,
+    width)``, its :func:`set_centres` (floats) and its width ``δ_j``, and
+    for an input with a footprint of uncertainty ``(centres, width,
+    footprint)`` with ``footprint = fi.fou.values`` (``(δ_lo, δ_hi)`` or
+    ``(Δ,)``).
     """
-    return [([float(c) for c in set_centres(fi)], float(fi.width)) for fi in inputs]
+    out = []
+    for fi in inputs:
+        entry = ([float(c) for c in set_centres(fi)], float(fi.width))
+        fou = getattr(fi, "fou", None)
+        out.append(entry if fou is None else entry + (fou.values,))
+    return out
 
 
-def basis_function(inputs: Sequence, name: str = "xi") -> ca.Function:
-    """``casadi.Function`` ``z (d) -> xi (M)`` built from :func:`basis_sx`."""
+def membership_bounds(fuzzy_input, z) -> tuple:
+    """Lower and upper memberships of one input's sets on NumPy data (for plots), from :func:`membership_bounds_sx`.
+
+    Parameters
+    ----------
+    fuzzy_input : FuzzyInput
+        A type-1 input (lower = upper = its Gaussians) or one with a footprint.
+    z : array_like, shape (N,)
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (N, q_j)
+    """
+    import casadi as ca
+
+    zj = ca.SX.sym("z")
+    centres, width, *rest = set_parameters([fuzzy_input])[0]
+    fou = getattr(fuzzy_input, "fou", None)
+    kind, footprint = (fou.kind, rest[0]) if fou is not None else ("width", (width, width))
+    a_lo, a_hi = membership_bounds_sx(zj, centres, width, kind, footprint)
+    fun = ca.Function("memberships", [zj], [ca.exp(ca.vertcat(*a_lo)), ca.exp(ca.vertcat(*a_hi))])
+    z = np.asarray(z, float).reshape(-1)
+    if z.size == 0:
+        return np.zeros((0, len(centres))), np.zeros((0, len(centres)))
+    lo, hi = fun.map(z.size)(z.reshape(1, -1))
+    return np.array(lo).T, np.array(hi).T
+
+
+def basis_function(inputs: Sequence, name: str = "xi", type_reduction: str | None = None,
+                   bmm_weight: float = 0.5) -> ca.Function:
+    """``casadi.Function`` ``z (d) -> xi (M)`` built from :func:`basis_sx` (same arguments)."""
     import casadi as ca
 
     z = ca.SX.sym("z", len(inputs))
-    return ca.Function(name, [z], [basis_sx(z, inputs)], ["z"], ["xi"])
+    xi = basis_sx(z, inputs, type_reduction=type_reduction, bmm_weight=bmm_weight)
+    return ca.Function(name, [z], [xi], ["z"], ["xi"])
 
 
 def _evaluate(fun: ca.Function, z) -> np.ndarray:
@@ -183,7 +334,7 @@ def _evaluate(fun: ca.Function, z) -> np.ndarray:
     return np.array(out).T
 
 
-def evaluate_basis(inputs: Sequence, z) -> np.ndarray:
+def evaluate_basis(inputs: Sequence, z, type_reduction: str | None = None, bmm_weight: float = 0.5) -> np.ndarray:
     """Evaluate ``ξ`` on NumPy data (for plots and tests).
 
     Parameters
@@ -191,12 +342,16 @@ def evaluate_basis(inputs: Sequence, z) -> np.ndarray:
     inputs : sequence of FuzzyInput, length d
     z : array_like, shape (d,) or (N, d)
         One point or a batch of points (one per row).
+    type_reduction : {None, "nie_tan", "bmm"}, optional
+        The type reducer of an interval type-2 partition (see :func:`basis_sx`).
+    bmm_weight : float, default 0.5
+        η of ``"bmm"``.
 
     Returns
     -------
     ndarray, shape (M,) or (N, M)
     """
-    return _evaluate(basis_function(inputs), z)
+    return _evaluate(basis_function(inputs, type_reduction=type_reduction, bmm_weight=bmm_weight), z)
 
 
 def first_order_regressor_sx(xhat, ubar, inputs: Sequence, values: Sequence | None = None) -> ca.SX:

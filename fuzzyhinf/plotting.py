@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["PLANT_BASE_UNITS", "signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
-           "input_plot", "actuator_name", "estimate_plot", "run_figures", "save_figure", "figure_png", "new_figure"]
+           "input_plot", "actuator_name", "estimate_plot", "run_figures", "membership_plot", "save_figure",
+           "figure_png", "new_figure"]
 
 #: Units of the output ``y`` and of the input ``u`` of the shipped plants
 #: (``""`` = dimensionless).  The trolley is Ogata's spring–mass–damper: y is
@@ -325,6 +326,51 @@ def run_figures(result, units: dict | None = None, title: str | None = None) -> 
     return {name: plot(result, units=units, title=title) for name, plot in
             (("tracking", tracking_plot), ("observer", observer_plot), ("inputs", input_plot),
              ("estimates", estimate_plot))}
+
+
+# --- fuzzy sets ----------------------------------------------------------------
+
+def _input_units(design, units: dict) -> list:
+    """Units of the fuzzy inputs ``(x̂1..x̂n, u, ..., u^(m−1))`` of a design."""
+    return list(units["x"]) + list(units["ubar"])
+
+
+def membership_plot(design, title: str | None = None, points: int = 401):
+    """The fuzzy sets of a design, one panel per input of f̂'s partition (and of ĝ's own).
+
+    A type-1 set is its Gaussian; an interval type-2 set (spec §3.1) is drawn
+    as its upper membership (solid), its lower membership (dashed) and the
+    footprint of uncertainty between them (shaded).  Each panel spans the
+    input's universe widened by three widths on either side.  The curves are
+    evaluated by :func:`fuzzyhinf.fuzzy.membership_bounds` (the expressions
+    the closed loop uses).
+    """
+    from .fuzzy import membership_bounds, set_centres
+
+    panels = [("", j, fi) for j, fi in enumerate(design.fuzzy_inputs)]
+    if design.g_inputs is not None:
+        panels += [("ĝ: ", j, fi) for j, fi in enumerate(design.g_inputs)]
+    units = _input_units(design, signal_units(design))
+    fig, axes = _grid(len(panels), 1, 1.7)
+    for row, (prefix, j, fi) in enumerate(panels):
+        ax = axes[row, 0]
+        spread = fi.fou.spread if fi.fou is not None and fi.fou.kind == "mean" else 0.0
+        reach = 3 * max(fi.width, fi.fou.upper if fi.fou is not None and fi.fou.kind == "width" else 0.0) + spread
+        z = np.linspace(fi.lo - reach, fi.hi + reach, points)
+        lower, upper = membership_bounds(fi, z)
+        for k, c in enumerate(set_centres(fi)):
+            colour = f"C{k % 10}"
+            ax.plot(z, upper[:, k], color=colour, lw=1.3)
+            if fi.fou is not None:
+                ax.plot(z, lower[:, k], color=colour, lw=1.0, ls="--")
+                ax.fill_between(z, lower[:, k], upper[:, k], color=colour, alpha=0.18, lw=0)
+        ax.axvspan(fi.lo, fi.hi, color="0.9", zorder=0)
+        unit = units[j] if j < len(units) else ""
+        ax.set(ylim=(-0.03, 1.05), ylabel="μ", xlabel=f"{prefix}{fi.name}" + (f" ({unit})" if unit else ""))
+    kind = ("interval type-2 sets: upper (solid), lower (dashed) membership" if design.interval_type2
+            else "type-1 fuzzy sets")
+    fig.suptitle(f"{title or design.name}: {kind}; grey: the universe")
+    return fig
 
 
 # --- output --------------------------------------------------------------------

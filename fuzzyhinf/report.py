@@ -150,8 +150,27 @@ def _theta0(value) -> str:
     return f"per rule, {_number(v.min())} … {_number(v.max())}"
 
 
+def _footprint_text(fi) -> str:
+    """``", FOU δ ∈ [0.4, 0.6]"`` / ``", FOU centre ± 0.1"`` for an interval type-2 input, else ``""``."""
+    if fi.fou is None:
+        return ""
+    if fi.fou.kind == "width":
+        return f", FOU δ ∈ [{fi.fou.lower:g}, {fi.fou.upper:g}]"
+    return f", FOU centre ± {fi.fou.spread:g}"
+
+
 def _fuzzy_partition(inputs) -> str:
-    return "; ".join(f"{fi.name} ∈ [{fi.lo:g}, {fi.hi:g}], {fi.sets} sets, δ = {fi.width:g}" for fi in inputs)
+    return "; ".join(f"{fi.name} ∈ [{fi.lo:g}, {fi.hi:g}], {fi.sets} sets, δ = {fi.width:g}{_footprint_text(fi)}"
+                     for fi in inputs)
+
+
+def _fuzzy_system(d: Design) -> str:
+    """The antecedents' type and the type reducer (spec §3.1)."""
+    if not d.interval_type2:
+        return "type-1"
+    if d.type_reduction == "nie_tan":
+        return "interval type-2, Nie–Tan type reduction"
+    return f"interval type-2, BMM type reduction, η = {d.bmm_weight:g}"
 
 
 def _case_rows(d: Design) -> list:
@@ -170,7 +189,7 @@ def _design_rows(d: Design) -> list:
         ("K0 realisable", _value(d.observer_gain)), ("observer form", d.observer_form),
         ("α, L(s) = (s+α)^(n−1)", _number(d.alpha)), ("λ", _number(d.lam)), ("γ", _value(d.gamma)),
         ("compensation u_s", _value(d.compensation)),
-        ("fuzzy inputs", _fuzzy_partition(d.fuzzy_inputs)),
+        ("fuzzy system", _fuzzy_system(d)), ("fuzzy inputs", _fuzzy_partition(d.fuzzy_inputs)),
     ]
     if d.g_inputs:
         rows.append(("fuzzy inputs of ĝ", _fuzzy_partition(d.g_inputs)))
@@ -521,6 +540,9 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
         doc.p(design.document["description"])
     doc.h(2, "Design")
     doc.table(["field", "value"], _design_rows(design))
+    from .plotting import membership_plot
+    figures.add("fuzzy_sets.png", membership_plot(design),
+                "The fuzzy sets of every input" + (" (upper and lower memberships)" if design.interval_type2 else ""))
     check = check_design(design)
     _checks_section(figures, design, check)
     doc.h(2, "Simulations")

@@ -22,6 +22,16 @@ derived from the starting design:
 * ``lambda`` (not for the competitor, which has no H∞ term), ``gamma[0]``,
   ``gamma[1]``: ×/÷ 10 of the starting design's, log scale.
 * ``theta_g0`` only when the ``space`` mapping gives a range.
+* The fuzzy sets' run-time values, only when the ``space`` mapping gives a
+  range (log scale), named by their design paths (:func:`fuzzy_space_paths`):
+  ``fuzzy.inputs[j].width``, for an interval type-2 design the footprints
+  ``fuzzy.inputs[j].fou.lower`` / ``.fou.upper`` (kind ``"width"``) or
+  ``fuzzy.inputs[j].fou.spread`` (kind ``"mean"``), the same under
+  ``fuzzy.g_inputs``, and ``fuzzy.bmm_weight`` (BMM type reduction, spec
+  §3.1).  They are entries of the closed loop's parameter column: every
+  candidate runs in the same compiled library.  A candidate whose lower width
+  exceeds its upper one is infeasible ("not placeable"), so give the two
+  ranges that do not overlap (e.g. lower in [0.3, 0.5], upper in [0.5, 0.8]).
 
 Hard constraints (:func:`screen`, then the runs)
 ------------------------------------------------
@@ -55,6 +65,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -64,7 +75,8 @@ import numpy as np
 from .design import Design, DesignError, load_design, parse_design, to_json_number
 from .objective import METRICS, Objective, parse_objective, parse_pareto
 
-__all__ = ["tune", "Tuning", "design_space", "screen", "candidate_design", "evaluate", "DEFAULT_OBJECTIVE",
+__all__ = ["tune", "Tuning", "design_space", "fuzzy_space_paths", "screen", "candidate_design", "evaluate",
+           "DEFAULT_OBJECTIVE",
            "SAMPLERS", "STUDY_NAME"]
 
 DEFAULT_OBJECTIVE = "MSE + 0.1*J2"
@@ -135,10 +147,32 @@ def design_space(design: Design, space: Mapping | None = None) -> dict:
     return out
 
 
+def fuzzy_space_paths(design: Design) -> tuple:
+    """The fuzzy values a design space may include (design paths, see the module docstring)."""
+    paths = []
+    for key, inputs in (("inputs", design.fuzzy_inputs), ("g_inputs", design.g_inputs)):
+        for j, fi in enumerate(inputs or ()):
+            paths.append(f"fuzzy.{key}[{j}].width")
+            paths += [f"fuzzy.{key}[{j}].fou.{value}" for value in (fi.fou.keys if fi.fou is not None else ())]
+    if design.interval_type2 and design.type_reduction == "bmm":
+        paths.append("fuzzy.bmm_weight")
+    return tuple(paths)
+
+
+def _fuzzy_value(design: Design, path: str) -> float:
+    """The number at one of :func:`fuzzy_space_paths` in a design (η's default included)."""
+    if path == "fuzzy.bmm_weight":
+        return float(design.bmm_weight)
+    key, index, field_ = re.fullmatch(r"fuzzy\.(\w+)\[(\d+)\]\.(.+)", path).groups()
+    fi = getattr(design, "fuzzy_inputs" if key == "inputs" else "g_inputs")[int(index)]
+    return float(fi.width if field_ == "width" else getattr(fi.fou, field_.split(".")[1]))
+
+
 def _override(out: dict, design: Design, key: str, value) -> None:
     """Apply one ``space`` entry to the default space ``out`` (checked)."""
     name = f"space.{key}"
-    known = set(out) | {"theta_g0"} | {f"K0.ratio[{i}]" for i in range(design.n - 1)}
+    known = (set(out) | {"theta_g0"} | {f"K0.ratio[{i}]" for i in range(design.n - 1)}
+             | set(fuzzy_space_paths(design)))
     if key == "observer":
         if value not in ("spr", "free"):
             raise DesignError(name, value, "'spr' (SPR by construction) or 'free' (the exact proof decides)")
@@ -225,6 +259,10 @@ def candidate_design(start: Design, params: Mapping, space: dict) -> Design:
     changes: dict = {"controller": ctl}
     if "theta_g0" in params:
         changes["adaptation"] = {"theta_g0": params["theta_g0"]}
+    from .sampling import set_path
+    for name in params:
+        if name.startswith("fuzzy."):  # the sets' widths, footprints and η: entries of q (spec §13)
+            set_path(changes, start.document, name, params[name])
     return start.with_changes(changes)
 
 
@@ -838,6 +876,7 @@ def start_point(design: Design, space: dict) -> dict:
                    "alpha": float(design.alpha), "lambda": float(design.lam), "theta_g0": None})
     values.update({f"gamma[{i}]": float(g) for i, g in enumerate(design.gamma)})
     values.update({f"K0.ratio[{i}]": 1.0 for i in range(design.n - 1)})
+    values.update({path: _fuzzy_value(design, path) for path in fuzzy_space_paths(design) if path in space})
     out = {}
     for name, spec in space.items():
         v = values.get(name)

@@ -125,7 +125,8 @@ def test_report_page_and_images(tmp_path, trolley):
     page = files.html.read_text()
     assert page.startswith("<!DOCTYPE html>") and "</html>" in page
     imgs = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
-    assert len(imgs) == 2 + 2 * 4 + 1 == len(files.figures)  # poles, Re G, four per case, the sample-time sweep
+    # the fuzzy sets, poles, Re G, four per case, the sample-time sweep
+    assert len(imgs) == 1 + 2 + 2 * 4 + 1 == len(files.figures)
     for p in files.figures:
         assert p.stat().st_size > 5000
         a = matplotlib.image.imread(p)

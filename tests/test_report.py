@@ -49,7 +49,7 @@ def test_cases_are_named_and_every_figure_is_written(report):
     md = report.markdown.read_text()
     assert "### Case A: ideal" in md and "### Case C: pulse disturbance" in md
     names = sorted(p.name for p in report.figures)
-    assert names == sorted(["poles.png", "re_g.png", "sample_time.png"]
+    assert names == sorted(["fuzzy_sets.png", "poles.png", "re_g.png", "sample_time.png"]
                            + [f"case{c}_{k}.png" for c in "AC" for k in ("tracking", "observer", "inputs", "estimates")])
     assert report.ok and report.check_passed and report.diverged == []
 

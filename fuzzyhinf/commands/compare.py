@@ -47,9 +47,10 @@ def register(subparsers) -> None:
     p.add_argument("--ablation", action="store_true",
                    help="also run the proposed controller without u_h (lambda -> inf), without u_s and without "
                         "adaptation (gamma = 0, the same loop as theta frozen at theta(0)); one row each per case")
-    p.add_argument("--rival", default=None, metavar="COMPETITOR.json",
-                   help="the competitor's design file (controller.kind 'oiaftsfc', e.g. a tuned one) instead of "
-                        "the design's OIAFTSFC twin")
+    p.add_argument("--rival", default=None, metavar="RIVAL.json",
+                   help="the rival's design file instead of the design's OIAFTSFC twin: a competitor "
+                        "(controller.kind 'oiaftsfc', e.g. a tuned one), or another design of the proposed "
+                        "controller for the same plant (e.g. the type-1 design an interval type-2 one was made from)")
     p.add_argument("--tune-both", action="store_true",
                    help="also tune both controllers (fuzzyhinf tune: same default objective, cases, --trials and "
                         "--seed) and print the tuned pair's table after the untuned one")
@@ -123,9 +124,12 @@ def handler(args: argparse.Namespace) -> int:
     rival = None
     if args.rival:
         rival = options.with_sample_time(load_design(args.rival), args)
-        if rival.kind != "oiaftsfc" or args.tune_both:
-            raise DesignError("--rival", args.rival, "a competitor design (controller.kind 'oiaftsfc'), and "
-                              "not with --tune-both")
+        same_plant = (rival.plant_model, rival.n, rival.m) == (design.plant_model, design.n, design.m)
+        if args.tune_both or not same_plant or rival.kind == design.kind == "oiaftsfc":
+            raise DesignError("--rival", args.rival, "a competitor design (controller.kind 'oiaftsfc') or another "
+                              f"design of the proposed controller for the same plant ({design.plant_model!r}, "
+                              f"n = {design.n}, m = {design.m}; e.g. the type-1 twin of an interval type-2 "
+                              "design), and not with --tune-both")
     result = compare(design, cases, seed=args.seed, progress=not args.no_progress, ablation=args.ablation,
                      rival=rival, **opts)
     data = result.to_dict()
@@ -138,8 +142,10 @@ def handler(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=2))
     else:
-        print(f"Design '{design.name}', seed {args.seed}: improvement = 100*(OIAFTSFC - OH∞IAZTSFC)/OIAFTSFC "
-              f"(positive: the proposed controller is lower)")
+        mine, theirs = result.labels
+        who = "the proposed controller" if (mine, theirs) == ("OH∞IAZTSFC", "OIAFTSFC") else mine
+        print(f"Design '{design.name}', seed {args.seed}: improvement = 100*({theirs} - {mine})/{theirs} "
+              f"(positive: {who} is lower)")
         if args.markdown:
             print()
         print(text)
