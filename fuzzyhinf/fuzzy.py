@@ -39,11 +39,12 @@ with ``w = η`` for BMM (``ξ_l = η ξ̲_l + (1 − η) ξ̄_l``) and
 ``(f̲_l + f̄_l)/(Σf̲ + Σf̄) = w ξ̲_l + (1 − w) ξ̄_l`` exactly.  ξ̲ and ξ̄ are
 each the safe type-1 quotient above (per input its own largest exponent
 subtracted: "each normalisation its own"), and the Nie–Tan weight is
-``w = 1 / (1 + exp(ln Σf̄ − ln Σf̲))`` with ``ln Σf̲ = Σ_j (ln Σ_k w̲_{j,k} +
-max_k a̲_{j,k})``, so no sum is ever formed from exponentials that can
-underflow together: ξ ≥ 0 (also in floating point: ``ξ̄ + w·(ξ̲ − ξ̄) ≥ ξ̄ −
-ξ̄ = 0`` for w ∈ [0, 1], by monotone rounding) and Σξ = 1 to rounding, far
-outside the universes too.  The spec's guard for Nie–Tan (subtract the
+``w = ρ/(1 + ρ)`` with ``ρ = Σf̲/Σf̄ = Π_j (Σ_k w̲_{j,k} / Σ_k w̄_{j,k}) ·
+exp(Σ_j (max_k a̲_{j,k} − max_k ā_{j,k}))`` (the sums factor over the full
+grid; each quotient lies in [1/q_j, q_j] and the exponent is ≤ 0), so no
+sum is ever formed from exponentials that can underflow together: ξ ≥ 0
+(also in floating point: ``ξ̄ + w·(ξ̲ − ξ̄) ≥ ξ̄ − ξ̄ = 0`` for w ∈ [0, 1], by
+monotone rounding) and Σξ = 1 to rounding, far outside the universes too.  The spec's guard for Nie–Tan (subtract the
 largest exponent over both bounds) gives the same ξ mathematically; this
 form is chosen because a degenerate footprint (``δ_lo = δ_hi``, or
 ``Δ = 0``) then evaluates *the type-1 operations themselves*: ξ̲ = ξ̄ bit for
@@ -246,17 +247,18 @@ def _interval_basis(z, inputs: Sequence, values: Sequence, type_reduction: str, 
     import casadi as ca
 
     lower, upper = [], []
-    log_lower = log_upper = 0.0
+    ratio, shift = 1.0, 0.0
     for j, (fi, (centres, width, footprint)) in enumerate(zip(inputs, values)):
         a_lo, a_hi = membership_bounds_sx(z[j], centres, width, fi.fou.kind, footprint)
         w_lo, total_lo, max_lo = _normalised(a_lo)
         w_hi, total_hi, max_hi = _normalised(a_hi)
         lower.append(w_lo)
         upper.append(w_hi)
-        log_lower = log_lower + (ca.log(total_lo) + max_lo)  # ln Σ_l f̲_l, factored over the grid
-        log_upper = log_upper + (ca.log(total_hi) + max_hi)
+        ratio = ratio * (total_lo / total_hi)  # each factor in [1/q_j, q_j]: no overflow
+        shift = shift + (max_lo - max_hi)  # <= 0: μ̲ <= μ̄
     if type_reduction == "nie_tan":
-        weight = 1.0 / (1.0 + ca.exp(log_upper - log_lower))  # Σf̲ / (Σf̲ + Σf̄)
+        rho = ratio * ca.exp(shift)  # Σf̲ / Σf̄, factored over the grid; 0 when the lower sums underflow
+        weight = rho / (1.0 + rho)  # Σf̲ / (Σf̲ + Σf̄)
     else:
         weight = bmm_weight
     xi_lo, xi_hi = _grid_products(lower), _grid_products(upper)
