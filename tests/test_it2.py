@@ -433,3 +433,53 @@ def test_tuning_space_includes_the_footprints():
         design_space(d, {"fuzzy.bmm_weight": [0.1, 0.9]})  # Nie–Tan has no η
     with pytest.raises(DesignError, match="fou.lower"):
         candidate_design(d, dict(start, **{"fuzzy.inputs[1].fou.lower": 0.7}), space)  # above upper
+
+
+def test_to_iosystem_and_the_controller_part_of_an_it2_design():
+    import fuzzyhinf
+    from fuzzyhinf.controller_part import ControllerPart
+    d = load_design(DESIGNS / "trolley_it2.json")
+    part = ControllerPart(d, sample_time=2 * d.dt)
+    assert "fuzzy.inputs[2].fou.upper" in part.parameter_names
+    ctrl = fuzzyhinf.to_iosystem(d, "controller", sample_time=2 * d.dt)
+    rng = np.random.default_rng(2)
+    xc = part.initial_state() + 0.1 * rng.standard_normal(part.state_size)
+    y, r = 0.7, np.array([1.0, 0.0, 0.0])
+    nxt, u, v = part.step(xc, y, r)
+    assert np.array_equal(ctrl.dynamics(0.0, xc, np.r_[y, r]), nxt)
+    assert np.array_equal(ctrl.output(0.0, xc, np.r_[y, r]), [u, v])
+    # the type-1 twin's controller differs (the footprint is not ignored)
+    t1 = ControllerPart(load_design(DESIGNS / "trolley.json"), sample_time=2 * d.dt)
+    assert not np.array_equal(t1.step(xc, y, r)[0], nxt)
+
+
+def test_fmu_of_an_it2_design_is_valid_and_steps_as_the_controller_part(tmp_path):
+    import shutil
+    if shutil.which("cc") is None:
+        pytest.skip("needs a C compiler (cc)")
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.validation import validate_fmu
+    from fuzzyhinf.controller_part import ControllerPart
+    from fuzzyhinf.export import export_fmu
+    d = load_design(DESIGNS / "trolley_it2.json")
+    path = export_fmu(d, tmp_path / "it2_ctrl.fmu")
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "u")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="it2")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    part = ControllerPart(d)
+    xc, r = part.initial_state(), [1.0, 0.0, 0.0]
+    for k, y in enumerate(np.linspace(2.0, 1.2, 50)):  # a measurement moving towards the reference
+        fmu.setReal([vr["y"], vr["r[0]"], vr["r[1]"], vr["r[2]"]], [y, *r])
+        u, v = fmu.getReal([vr["u"], vr["v"]])
+        fmu.doStep(currentCommunicationPoint=k * part.sample_time, communicationStepSize=part.sample_time)
+        xc, u_ref, v_ref = part.step(xc, y, r)
+        assert abs(u - u_ref) <= 1e-12 * max(1.0, abs(u_ref)) and abs(v - v_ref) <= 1e-12 * max(1.0, abs(v_ref))
+    fmu.terminate()
+    fmu.freeInstance()

@@ -124,8 +124,10 @@ def validate_handler(args: argparse.Namespace) -> int:
         "K": [to_json_number(k) for k in d.K],
         "K0_written": [to_json_number(k) for k in d.K0_written],
         "K0_realizable": [to_json_number(k) for k in d.observer_gain],
-        "steps": d.steps,
+        "steps": d.steps, "fuzzy_type": d.fuzzy_type,
     }
+    if d.interval_type2:
+        info.update(type_reduction=d.type_reduction, bmm_weight=d.bmm_weight)
     if args.json:
         print(json.dumps(info, indent=2))
     else:
@@ -136,4 +138,9 @@ def validate_handler(args: argparse.Namespace) -> int:
             print(f"  K0 = {info['K0_written']} (paper convention) -> realisable K0' = {info['K0_realizable']}")
         else:
             print(f"  K0 = {info['K0_realizable']} (realisable convention)")
+        if d.interval_type2:
+            reducer = "Nie–Tan" if d.type_reduction == "nie_tan" else f"BMM, η = {d.bmm_weight:g}"
+            kinds = sorted({fi.fou.kind for fi in d.fuzzy_inputs + (d.g_inputs or ())})
+            print(f"  fuzzy: interval type-2 ({reducer} type reduction; footprint of uncertainty in the "
+                  f"{' and the '.join(kinds)})")
     return 0

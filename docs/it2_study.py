@@ -1,0 +1,231 @@
+"""The type-1 against interval type-2 study of docs/reproduction.md, "Interval type-2" (issue 19, item 5).
+
+For each plant (the trolley and the third-order system of spec §10) three variants of the same
+design — type-1 (``design/NAME.json``), IT2 Nie–Tan (``design/NAME_it2.json``: every set's width
+uncertain in [0.8 δ, 1.2 δ]) and IT2 BMM (the same footprint, η = 0.5) — are compared:
+
+1. cases A–J with the shipped gains (the design's horizon and dt);
+2. each variant tuned alike (``fuzzyhinf.tune``: the default objective MSE + 0.1·J2 and design space
+   (the gains; the fuzzy sets fixed), the same cases ``--tune-cases``, ``--trials`` and seed), then the
+   tuned designs over cases A–J;
+3. an ensemble of plant uncertainty and measurement noise, an SNR sweep: ``--runs`` plant draws
+   (every plant parameter uniform within ±20 % of its value, plain Monte Carlo, seed ``--seed``),
+   each under case D at every SNR of ``--snr``, the same draws and noise seeds for every variant
+   (common random numbers), for the shipped and the tuned designs;
+4. a sweep of the footprint width (δ(1 ∓ s) for s in ``--fractions``, case A and case D at 20 dB)
+   and of η (BMM).
+
+It prints Markdown tables (progress on stderr).  From the repository root::
+
+    PYTHONPATH=. .venv/bin/python docs/it2_study.py > it2_study.md
+
+The defaults are what docs/reproduction.md shows (about 40 minutes on one core of the project's
+machine, most of it compiling: every case and variant is a closed loop of its own structure).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from fuzzyhinf import ensemble, simulate, tune
+from fuzzyhinf.design import load_design
+from fuzzyhinf.plants import plant_defaults
+from fuzzyhinf.simulation import SimulationDiverged
+
+CASES = tuple("ABCDEFGHIJ")
+VARIANTS = ("type-1", "IT2 Nie–Tan", "IT2 BMM")
+_START = time.time()
+
+
+def note(text: str) -> None:
+    print(f"[{time.time() - _START:7.0f} s] {text}", file=sys.stderr, flush=True)
+
+
+def variants(name: str) -> dict:
+    """``{label: Design}``: the type-1 design, its IT2 twin (Nie–Tan) and the twin with BMM, η = 0.5."""
+    t1 = load_design(f"design/{name}.json")
+    twin = load_design(f"design/{name}_it2.json")
+    bmm = twin.with_changes({"fuzzy": {"type_reduction": "bmm", "bmm_weight": 0.5}})
+    return dict(zip(VARIANTS, (t1, twin, bmm)))
+
+
+def fmt(x, digits: int = 4) -> str:
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "—"
+    return f"{x:.{digits}g}"
+
+
+def pct(a, b) -> str:
+    """``100·(a − b)/b`` with enough digits for the small differences of this study."""
+    if a is None or b is None or not (np.isfinite(a) and np.isfinite(b)) or b == 0:
+        return "—"
+    return f"{100.0 * (a - b) / b:+.3g}"
+
+
+def run_metrics(design, case: str, seed: int) -> dict | None:
+    try:
+        r = simulate(design, case, seed=seed)
+    except SimulationDiverged:
+        return None
+    return {"MSE": r.MSE, "J2": r.J2, "Ts": r.Ts}
+
+
+def cases_table(designs: dict, seed: int, title: str) -> None:
+    """MSE, J2 and Ts of every variant per case; the IT2 columns as % change against type-1."""
+    print(f"\n{title}\n")
+    print("| case | MSE type-1 | ΔMSE % Nie–Tan | ΔMSE % BMM | J2 type-1 | ΔJ2 % Nie–Tan | ΔJ2 % BMM "
+          "| Ts type-1 (s) | Ts Nie–Tan | Ts BMM |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for case in CASES:
+        m = {label: run_metrics(d, case, seed) for label, d in designs.items()}
+        note(f"{title[:40]} case {case}")
+        base = m["type-1"]
+        if base is None:
+            print(f"| {case} | diverged | | | | | | | | |")
+            continue
+        cells = [fmt(base["MSE"])]
+        cells += ["diverged" if m[v] is None else pct(m[v]["MSE"], base["MSE"]) for v in VARIANTS[1:]]
+        cells += [fmt(base["J2"])]
+        cells += ["diverged" if m[v] is None else pct(m[v]["J2"], base["J2"]) for v in VARIANTS[1:]]
+        ts = [None if m[v] is None else m[v]["Ts"] for v in VARIANTS]
+        cells += ["not settled" if t is None else fmt(t) for t in ts]
+        print(f"| {case} | " + " | ".join(cells) + " |")
+
+
+def tuned_variants(designs: dict, cases, trials: int, seed: int) -> dict:
+    out = {}
+    for label, d in designs.items():
+        note(f"tuning {d.name} ({label}), {trials} trials over cases {' '.join(cases)}")
+        result = tune(d, cases=cases, trials=trials, seed=seed, progress=False)
+        if result.design is None:
+            raise SystemExit(f"no feasible trial for {d.name} ({label})")
+        out[label] = result.design.with_changes({"name": f"{d.name}_tuned"})
+        print(f"| {label} | {fmt(result.start_value)} | {fmt(result.value)} | {result.counts.get('complete', 0)} "
+              f"| {result.counts.get('infeasible', 0)} | {result.counts.get('pruned', 0)} |")
+    return out
+
+
+def uncertainty_rows(design, runs: int, seed: int, spread: float = 0.2) -> list:
+    """``runs`` plant draws (every parameter uniform in ±spread of its value), plain Monte Carlo."""
+    rng = np.random.default_rng(seed)
+    params = {**plant_defaults(design.plant_model), **design.plant_params}
+    rows = []
+    for i in range(runs):
+        row = {f"plant.params.{k}": float(v * (1 + spread * (2 * rng.random() - 1))) for k, v in params.items()}
+        row["seed"] = seed + i
+        rows.append(row)
+    return rows
+
+
+def snr_sweep(designs: dict, snrs, runs: int, seed: int, title: str) -> None:
+    """Per SNR: median and 90 % quantile of MSE, runs that settle, and how often IT2 beats type-1."""
+    print(f"\n{title}\n")
+    print("| SNR (dB) | variant | median MSE | 90 % MSE | median ΔMSE % vs type-1 | IT2 lower in | settled | "
+          "diverged |")
+    print("|---|---|---|---|---|---|---|---|")
+    base_design = designs["type-1"]
+    full = {**plant_defaults(base_design.plant_model), **base_design.plant_params}
+    rows = uncertainty_rows(base_design, runs, seed)
+    for snr in snrs:
+        tables = {}
+        for label, d in designs.items():
+            d = d.with_changes({"plant": {"params": full}})  # every parameter in the document (same numbers)
+            snr_rows = [dict(r, **{"cases.noise.snr_db": float(snr)}) for r in rows]
+            tables[label] = ensemble(d, snr_rows, case="D", progress=False).table
+            note(f"{title[:30]} SNR {snr} dB {label}")
+        base = tables["type-1"]["MSE"].to_numpy()
+        for label in VARIANTS:
+            t = tables[label]
+            mse = t["MSE"].to_numpy()
+            ok = np.isfinite(mse)
+            med = float(np.median(mse[ok])) if ok.any() else None
+            q90 = float(np.quantile(mse[ok], 0.9)) if ok.any() else None
+            both = ok & np.isfinite(base)
+            if label == "type-1":
+                rel, wins = "", ""
+            else:
+                rel = f"{float(np.median(100 * (mse[both] - base[both]) / base[both])):+.3g}" if both.any() else "—"
+                wins = f"{int(np.sum(mse[both] < base[both]))}/{int(both.sum())}"
+            print(f"| {snr:g} | {label} | {fmt(med)} | {fmt(q90)} | {rel} | {wins} | {int(t['settled'].sum())}/{runs} "
+                  f"| {int(t['diverged'].sum())} |")
+
+
+def footprint_sweep(designs: dict, fractions, seed: int, title: str) -> None:
+    """Widths δ(1 ∓ s) on every input, Nie–Tan and BMM, case A and case D at 20 dB; then η of BMM."""
+    print(f"\n{title}\n")
+    print("| footprint s | δ_lo/δ, δ_hi/δ | MSE A Nie–Tan | MSE A BMM | MSE D (20 dB) Nie–Tan | MSE D (20 dB) BMM |")
+    print("|---|---|---|---|---|---|")
+    twin = designs["IT2 Nie–Tan"]
+    widths = [fi.width for fi in twin.fuzzy_inputs]
+
+    def rows_for(s):
+        row = {"seed": seed, "cases.noise.snr_db": 20.0}
+        for j, w in enumerate(widths):
+            row[f"fuzzy.inputs[{j}].fou.lower"] = w * (1 - s)
+            row[f"fuzzy.inputs[{j}].fou.upper"] = w * (1 + s)
+        return row
+
+    out = {}
+    for label in VARIANTS[1:]:
+        for case in ("A", "D"):
+            rows = [rows_for(s) for s in fractions]
+            if case == "A":
+                rows = [{k: v for k, v in r.items() if k != "cases.noise.snr_db"} for r in rows]
+            out[label, case] = ensemble(designs[label], rows, case=case, progress=False).table["MSE"].to_numpy()
+            note(f"footprint sweep {label} case {case}")
+    t1 = {case: run_metrics(designs["type-1"], case, seed) for case in ("A",)}
+    d20 = designs["type-1"].with_changes({"cases": {"noise": {"snr_db": 20}}})
+    t1["D"] = run_metrics(d20, "D", seed)
+    print(f"| type-1 | 1, 1 | {fmt(t1['A']['MSE'], 7)} | | {fmt(t1['D']['MSE'], 7)} | |")
+    for i, s in enumerate(fractions):
+        print(f"| {s:g} | {1 - s:g}, {1 + s:g} | " + " | ".join(
+            fmt(out[label, case][i], 7) for case in ("A", "D") for label in VARIANTS[1:]) + " |")
+    etas = (0.0, 0.25, 0.5, 0.75, 1.0)
+    rows = [{"fuzzy.bmm_weight": e, "seed": seed, "cases.noise.snr_db": 20.0} for e in etas]
+    mse_d = ensemble(designs["IT2 BMM"], rows, case="D", progress=False).table["MSE"].to_numpy()
+    mse_a = ensemble(designs["IT2 BMM"], [{k: v for k, v in r.items() if k != "cases.noise.snr_db"} for r in rows],
+                     case="A", progress=False).table["MSE"].to_numpy()
+    print("\n| BMM η (footprint s = 0.2) | " + " | ".join(f"{e:g}" for e in etas) + " |")
+    print("|---|" + "---|" * len(etas))
+    print("| MSE case A | " + " | ".join(fmt(v, 7) for v in mse_a) + " |")
+    print("| MSE case D (20 dB) | " + " | ".join(fmt(v, 7) for v in mse_d) + " |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plants", nargs="+", default=["trolley", "third_order"])
+    ap.add_argument("--trials", type=int, default=32)
+    ap.add_argument("--tune-cases", nargs="+", default=["A", "D", "F"])
+    ap.add_argument("--runs", type=int, default=16)
+    ap.add_argument("--snr", nargs="+", type=float, default=[40, 30, 20, 10])
+    ap.add_argument("--fractions", nargs="+", type=float, default=[0, 0.1, 0.2, 0.4, 0.6])
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(f"Settings: plants {' '.join(args.plants)}; tuning {args.trials} trials over cases "
+          f"{' '.join(args.tune_cases)}, seed {args.seed}; ensembles {args.runs} plant draws (±20 %) per SNR "
+          f"{', '.join(f'{s:g}' for s in args.snr)} dB; footprint fractions {', '.join(f'{f:g}' for f in args.fractions)}.")
+    for name in args.plants:
+        designs = variants(name)
+        print(f"\n### {name}")
+        cases_table(designs, args.seed, f"**{name}, shipped gains: cases A–J** (seed {args.seed})")
+        print(f"\n**{name}, tuned alike** (normalised objective MSE + 0.1·J2 over cases "
+              f"{' '.join(args.tune_cases)}; start = {len(args.tune_cases)}·1.1)\n")
+        print("| variant | start | tuned | complete | infeasible | pruned |")
+        print("|---|---|---|---|---|---|")
+        tuned = tuned_variants(designs, args.tune_cases, args.trials, args.seed)
+        cases_table(tuned, args.seed, f"**{name}, tuned designs: cases A–J** (seed {args.seed})")
+        snr_sweep(designs, args.snr, args.runs, args.seed,
+                  f"**{name}, shipped gains: plant uncertainty ±20 % and noise (case D)**")
+        snr_sweep(tuned, args.snr, args.runs, args.seed,
+                  f"**{name}, tuned designs: plant uncertainty ±20 % and noise (case D)**")
+        footprint_sweep(designs, args.fractions, args.seed,
+                        f"**{name}, shipped gains: footprint width** (δ_lo = δ(1 − s), δ_hi = δ(1 + s) on "
+                        "every input; s = 0 is the type-1 system)")
+    note("done")
+
+
+if __name__ == "__main__":
+    main()
