@@ -12,8 +12,12 @@ uncertain in [0.8 δ, 1.2 δ]) and IT2 BMM (the same footprint, η = 0.5) — ar
    (every plant parameter uniform within ±20 % of its value, plain Monte Carlo, seed ``--seed``),
    each under case D at every SNR of ``--snr``, the same draws and noise seeds for every variant
    (common random numbers), for the shipped and the tuned designs;
-4. a sweep of the footprint width (δ(1 ∓ s) for s in ``--fractions``, case A and case D at 20 dB)
-   and of η (BMM).
+4. the shipped gains with γ multiplied by ``--gamma-factor`` (100): an adaptation fast enough that f̂
+   and ĝ move visibly (with the paper's γ they hardly move, so the antecedents hardly matter): cases
+   A–J and the SNR sweep;
+5. a sweep of the footprint width (δ(1 ∓ s) on every input for s in ``--fractions``: case A, and
+   the median over the plant draws of case D at 20 dB) and of η (BMM), for the shipped gains and
+   for γ × 100.
 
 It prints Markdown tables (progress on stderr).  From the repository root::
 
@@ -70,7 +74,8 @@ def run_metrics(design, case: str, seed: int) -> dict | None:
         r = simulate(design, case, seed=seed)
     except SimulationDiverged:
         return None
-    return {"MSE": r.MSE, "J2": r.J2, "Ts": r.Ts}
+    return {"MSE": r.MSE, "J2": r.J2, "Ts": r.Ts, "fhat_range": float(np.ptp(r.fhat)),
+            "f_max": float(np.max(np.abs(r.f))), "ghat_range": float(np.ptp(r.ghat))}
 
 
 def cases_table(designs: dict, seed: int, title: str) -> None:
@@ -79,10 +84,13 @@ def cases_table(designs: dict, seed: int, title: str) -> None:
     print("| case | MSE type-1 | ΔMSE % Nie–Tan | ΔMSE % BMM | J2 type-1 | ΔJ2 % Nie–Tan | ΔJ2 % BMM "
           "| Ts type-1 (s) | Ts Nie–Tan | Ts BMM |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    motion = None
     for case in CASES:
         m = {label: run_metrics(d, case, seed) for label, d in designs.items()}
         note(f"{title[:40]} case {case}")
         base = m["type-1"]
+        if case == "A":
+            motion = base
         if base is None:
             print(f"| {case} | diverged | | | | | | | | |")
             continue
@@ -93,6 +101,9 @@ def cases_table(designs: dict, seed: int, title: str) -> None:
         ts = [None if m[v] is None else m[v]["Ts"] for v in VARIANTS]
         cells += ["not settled" if t is None else fmt(t) for t in ts]
         print(f"| {case} | " + " | ".join(cells) + " |")
+    if motion is not None:
+        print(f"\nHow much the approximators move (type-1, case A): max f̂ − min f̂ = {fmt(motion['fhat_range'], 3)} "
+              f"against max |f| = {fmt(motion['f_max'], 3)}; max ĝ − min ĝ = {fmt(motion['ghat_range'], 3)}.")
 
 
 def tuned_variants(designs: dict, cases, trials: int, seed: int) -> dict:
@@ -153,45 +164,55 @@ def snr_sweep(designs: dict, snrs, runs: int, seed: int, title: str) -> None:
                   f"| {int(t['diverged'].sum())} |")
 
 
-def footprint_sweep(designs: dict, fractions, seed: int, title: str) -> None:
-    """Widths δ(1 ∓ s) on every input, Nie–Tan and BMM, case A and case D at 20 dB; then η of BMM."""
+def footprint_sweep(designs: dict, fractions, runs: int, seed: int, title: str) -> None:
+    """Widths δ(1 ∓ s) on every input, Nie–Tan and BMM: case A (nominal plant) and the median MSE of case D
+    at 20 dB over the plant draws of :func:`uncertainty_rows`; then η of BMM (s = 0.2) the same way."""
     print(f"\n{title}\n")
-    print("| footprint s | δ_lo/δ, δ_hi/δ | MSE A Nie–Tan | MSE A BMM | MSE D (20 dB) Nie–Tan | MSE D (20 dB) BMM |")
+    print("| footprint s | δ_lo/δ, δ_hi/δ | MSE A Nie–Tan | MSE A BMM | median MSE D (20 dB) Nie–Tan "
+          "| median MSE D (20 dB) BMM |")
     print("|---|---|---|---|---|---|")
     twin = designs["IT2 Nie–Tan"]
+    full = {**plant_defaults(twin.plant_model), **twin.plant_params}
+    draws = uncertainty_rows(twin, runs, seed)
     widths = [fi.width for fi in twin.fuzzy_inputs]
 
-    def rows_for(s):
-        row = {"seed": seed, "cases.noise.snr_db": 20.0}
-        for j, w in enumerate(widths):
-            row[f"fuzzy.inputs[{j}].fou.lower"] = w * (1 - s)
-            row[f"fuzzy.inputs[{j}].fou.upper"] = w * (1 + s)
-        return row
+    def footprint(s):
+        return {key: w * f for j, w in enumerate(widths)
+                for key, f in ((f"fuzzy.inputs[{j}].fou.lower", 1 - s), (f"fuzzy.inputs[{j}].fou.upper", 1 + s))}
+
+    def medians(design, changes: list) -> tuple:
+        """(MSE case A nominal, median MSE case D at 20 dB over the draws) per entry of ``changes``."""
+        d = design.with_changes({"plant": {"params": full}})
+        a = ensemble(d, [dict(c, seed=seed) for c in changes], case="A", progress=False).table["MSE"].to_numpy()
+        rows = [dict(c, **r, **{"cases.noise.snr_db": 20.0}) for c in changes for r in draws]
+        mse = ensemble(d, rows, case="D", progress=False).table["MSE"].to_numpy().reshape(len(changes), runs)
+        return a, [float(np.nanmedian(m)) if np.isfinite(m).any() else None for m in mse]
 
     out = {}
     for label in VARIANTS[1:]:
-        for case in ("A", "D"):
-            rows = [rows_for(s) for s in fractions]
-            if case == "A":
-                rows = [{k: v for k, v in r.items() if k != "cases.noise.snr_db"} for r in rows]
-            out[label, case] = ensemble(designs[label], rows, case=case, progress=False).table["MSE"].to_numpy()
-            note(f"footprint sweep {label} case {case}")
-    t1 = {case: run_metrics(designs["type-1"], case, seed) for case in ("A",)}
-    d20 = designs["type-1"].with_changes({"cases": {"noise": {"snr_db": 20}}})
-    t1["D"] = run_metrics(d20, "D", seed)
-    print(f"| type-1 | 1, 1 | {fmt(t1['A']['MSE'], 7)} | | {fmt(t1['D']['MSE'], 7)} | |")
+        out[label] = medians(designs[label], [footprint(s) for s in fractions])
+        note(f"footprint sweep {label}")
+    t1 = medians(designs["type-1"], [{}])
+    print(f"| type-1 | 1, 1 | {fmt(t1[0][0], 7)} | | {fmt(t1[1][0], 7)} | |")
     for i, s in enumerate(fractions):
-        print(f"| {s:g} | {1 - s:g}, {1 + s:g} | " + " | ".join(
-            fmt(out[label, case][i], 7) for case in ("A", "D") for label in VARIANTS[1:]) + " |")
+        cells = [out[v][0][i] for v in VARIANTS[1:]] + [out[v][1][i] for v in VARIANTS[1:]]
+        print(f"| {s:g} | {1 - s:g}, {1 + s:g} | " + " | ".join(fmt(c, 7) for c in cells) + " |")
     etas = (0.0, 0.25, 0.5, 0.75, 1.0)
-    rows = [{"fuzzy.bmm_weight": e, "seed": seed, "cases.noise.snr_db": 20.0} for e in etas]
-    mse_d = ensemble(designs["IT2 BMM"], rows, case="D", progress=False).table["MSE"].to_numpy()
-    mse_a = ensemble(designs["IT2 BMM"], [{k: v for k, v in r.items() if k != "cases.noise.snr_db"} for r in rows],
-                     case="A", progress=False).table["MSE"].to_numpy()
+    a, d = medians(designs["IT2 BMM"], [{"fuzzy.bmm_weight": e, **footprint(0.2)} for e in etas])
+    note("η sweep")
     print("\n| BMM η (footprint s = 0.2) | " + " | ".join(f"{e:g}" for e in etas) + " |")
     print("|---|" + "---|" * len(etas))
-    print("| MSE case A | " + " | ".join(fmt(v, 7) for v in mse_a) + " |")
-    print("| MSE case D (20 dB) | " + " | ".join(fmt(v, 7) for v in mse_d) + " |")
+    print("| MSE case A | " + " | ".join(fmt(v, 7) for v in a) + " |")
+    print("| median MSE case D (20 dB) | " + " | ".join(fmt(v, 7) for v in d) + " |")
+
+
+def scaled_gamma(designs: dict, factor: float) -> dict:
+    """Every variant with γ multiplied by ``factor`` (an adaptation that moves f̂ and ĝ visibly)."""
+    out = {}
+    for label, d in designs.items():
+        gamma = [float(g) * factor for g in d.gamma]
+        out[label] = d.with_changes({"name": f"{d.name}_gamma{factor:g}", "controller": {"gamma": gamma}})
+    return out
 
 
 def main() -> None:
@@ -202,6 +223,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=16)
     ap.add_argument("--snr", nargs="+", type=float, default=[40, 30, 20, 10])
     ap.add_argument("--fractions", nargs="+", type=float, default=[0, 0.1, 0.2, 0.4, 0.6])
+    ap.add_argument("--gamma-factor", type=float, default=100.0)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     print(f"Settings: plants {' '.join(args.plants)}; tuning {args.trials} trials over cases "
@@ -221,9 +243,15 @@ def main() -> None:
                   f"**{name}, shipped gains: plant uncertainty ±20 % and noise (case D)**")
         snr_sweep(tuned, args.snr, args.runs, args.seed,
                   f"**{name}, tuned designs: plant uncertainty ±20 % and noise (case D)**")
-        footprint_sweep(designs, args.fractions, args.seed,
-                        f"**{name}, shipped gains: footprint width** (δ_lo = δ(1 − s), δ_hi = δ(1 + s) on "
-                        "every input; s = 0 is the type-1 system)")
+        fast = scaled_gamma(designs, args.gamma_factor)
+        g = f"γ × {args.gamma_factor:g}"
+        cases_table(fast, args.seed, f"**{name}, shipped gains with {g}: cases A–J** (seed {args.seed})")
+        snr_sweep(fast, args.snr, args.runs, args.seed,
+                  f"**{name}, shipped gains with {g}: plant uncertainty ±20 % and noise (case D)**")
+        for family, label in ((designs, "shipped gains"), (fast, f"shipped gains with {g}")):
+            footprint_sweep(family, args.fractions, args.runs, args.seed,
+                            f"**{name}, {label}: footprint width** (δ_lo = δ(1 − s), δ_hi = δ(1 + s) on every "
+                            "input; s = 0 is the type-1 system; case D medians over the plant draws)")
     note("done")
 
 

@@ -305,6 +305,7 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
     """The paper's table form: per case, both controllers' metrics, the improvement and the claim.
 
     ``Ts`` is "not settled" when the output never stays in the ±2 % band;
+    the "paper claims %" row is left out when the rival is not OIAFTSFC;
     a diverged run is shown as "diverged".  With ablation runs, the proposed
     controller's row is followed by one row per variant
     (:data:`fuzzyhinf.ablation.VARIANT_LABELS`); the improvement row stays
@@ -325,6 +326,8 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
                 cells = [_fmt(r[m]) if not (m == "Ts" and r[m] is None) else "not settled" for m in METRICS]
             lines.append([row["case"], name, *cells])
         lines.append([row["case"], "improvement %", *[_fmt(row["improvement"][m], "pct") for m in METRICS]])
+        if theirs != "OIAFTSFC":  # the paper's claims are against OIAFTSFC only
+            continue
         claim = row["paper_claim"]
         lines.append([row["case"], "paper claims %",
                       *([_fmt(claim[m], "pct") for m in METRICS] if claim else ["—"] * len(METRICS))])

@@ -240,14 +240,6 @@ def to_json_number(value: Any):
     return f"{r.p}/{r.q}"
 
 
-#: ``fuzzy.type``: a type-1 system (the paper's, the default) or interval type-2 antecedents (spec §3.1).
-FUZZY_TYPES = ("type1", "interval_type2")
-#: ``fuzzy.type_reduction`` of an interval type-2 system (spec §3.1), the first the default.
-TYPE_REDUCTIONS = ("nie_tan", "bmm")
-#: ``fuzzy.inputs[j].fou.kind``: uncertain width or uncertain mean (spec §3.1).
-FOU_KINDS = ("width", "mean")
-
-
 @dataclass(frozen=True)
 class Footprint:
     """The footprint of uncertainty of one input's sets (spec §3.1, ``fuzzy.inputs[j].fou``).
@@ -362,6 +354,8 @@ class Design:
         Whether the compensation term ``u_s`` is applied.
     fuzzy_inputs : tuple of FuzzyInput
         Partition of ``z = (x̂1..x̂n, u, ..., u^(m-1))`` for f̂ (and ĝ).
+    g_inputs : tuple of FuzzyInput or None
+        A separate partition for ĝ, when the design gives one.
     fuzzy_type : {"type1", "interval_type2"}
         ``fuzzy.type`` (spec §3.1): with ``"interval_type2"`` every input has
         a footprint of uncertainty (:attr:`FuzzyInput.fou`).
@@ -369,8 +363,6 @@ class Design:
         ``fuzzy.type_reduction`` of an interval type-2 system (spec §3.1).
     bmm_weight : float
         ``fuzzy.bmm_weight`` η ∈ [0, 1] of the BMM type reducer (default 0.5).
-    g_inputs : tuple of FuzzyInput or None
-        A separate partition for ĝ, when the design gives one.
     theta_f0, theta_g0 : float or ndarray
         Initial consequents (a scalar means every component).
     M_f, M_g, epsilon : float

@@ -44,9 +44,9 @@ exp(Σ_j (max_k a̲_{j,k} − max_k ā_{j,k}))`` (the sums factor over the full
 grid; each quotient lies in [1/q_j, q_j] and the exponent is ≤ 0), so no
 sum is ever formed from exponentials that can underflow together: ξ ≥ 0
 (also in floating point: ``ξ̄ + w·(ξ̲ − ξ̄) ≥ ξ̄ − ξ̄ = 0`` for w ∈ [0, 1], by
-monotone rounding) and Σξ = 1 to rounding, far outside the universes too.  The spec's guard for Nie–Tan (subtract the
-largest exponent over both bounds) gives the same ξ mathematically; this
-form is chosen because a degenerate footprint (``δ_lo = δ_hi``, or
+monotone rounding) and Σξ = 1 to rounding, far outside the universes too.
+The spec's guard for Nie–Tan (subtract the largest exponent over both
+bounds) gives the same ξ mathematically; this form is chosen because a degenerate footprint (``δ_lo = δ_hi``, or
 ``Δ = 0``) then evaluates *the type-1 operations themselves*: ξ̲ = ξ̄ bit for
 bit, ``ξ̲ − ξ̄ = 0`` and ξ = ξ̄, the type-1 ξ, bit for bit, for both reducers
 (for any w, so BMM too, where the spec asks only for rounding).
