@@ -16,8 +16,9 @@ uncertain in [0.8 δ, 1.2 δ]) and IT2 BMM (the same footprint, η = 0.5) — ar
    and ĝ move visibly (with the paper's γ they hardly move, so the antecedents hardly matter): cases
    A–J and the SNR sweep;
 5. a sweep of the footprint width (δ(1 ∓ s) on every input for s in ``--fractions``: case A, and
-   the median over the plant draws of case D at 20 dB) and of η (BMM), for the shipped gains and
-   for γ × 100.
+   the median over the plant draws of case D at 20 dB), beside the type-1 system with the wider
+   width δ(1 + s) (the control experiment: a footprint against merely wider sets), and of η (BMM),
+   for the shipped gains and for γ × 100.
 
 It prints Markdown tables (progress on stderr).  From the repository root::
 
@@ -165,12 +166,14 @@ def snr_sweep(designs: dict, snrs, runs: int, seed: int, title: str) -> None:
 
 
 def footprint_sweep(designs: dict, fractions, runs: int, seed: int, title: str) -> None:
-    """Widths δ(1 ∓ s) on every input, Nie–Tan and BMM: case A (nominal plant) and the median MSE of case D
-    at 20 dB over the plant draws of :func:`uncertainty_rows`; then η of BMM (s = 0.2) the same way."""
+    """Widths δ(1 ∓ s) on every input, Nie–Tan and BMM — beside the type-1 system with the upper width
+    δ(1 + s), the control that tells a footprint from merely wider sets: case A (nominal plant) and the
+    median MSE of case D at 20 dB over the plant draws of :func:`uncertainty_rows` (diverged runs left
+    out of the median and counted); then η of BMM (s = 0.2) the same way."""
     print(f"\n{title}\n")
-    print("| footprint s | δ_lo/δ, δ_hi/δ | MSE A Nie–Tan | MSE A BMM | median MSE D (20 dB) Nie–Tan "
-          "| median MSE D (20 dB) BMM |")
-    print("|---|---|---|---|---|---|")
+    print("| s | δ_lo/δ, δ_hi/δ | MSE A Nie–Tan | MSE A BMM | MSE A type-1 δ(1+s) | median MSE D Nie–Tan "
+          "| median MSE D BMM | median MSE D type-1 δ(1+s) | D diverged (NT, BMM, type-1) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     twin = designs["IT2 Nie–Tan"]
     full = {**plant_defaults(twin.plant_model), **twin.plant_params}
     draws = uncertainty_rows(twin, runs, seed)
@@ -180,30 +183,35 @@ def footprint_sweep(designs: dict, fractions, runs: int, seed: int, title: str) 
         return {key: w * f for j, w in enumerate(widths)
                 for key, f in ((f"fuzzy.inputs[{j}].fou.lower", 1 - s), (f"fuzzy.inputs[{j}].fou.upper", 1 + s))}
 
+    def wider(s):
+        return {f"fuzzy.inputs[{j}].width": w * (1 + s) for j, w in enumerate(widths)}
+
     def medians(design, changes: list) -> tuple:
-        """(MSE case A nominal, median MSE case D at 20 dB over the draws) per entry of ``changes``."""
+        """(MSE case A, median MSE case D at 20 dB, diverged runs of case D) per entry of ``changes``."""
         d = design.with_changes({"plant": {"params": full}})
         a = ensemble(d, [dict(c, seed=seed) for c in changes], case="A", progress=False).table["MSE"].to_numpy()
         rows = [dict(c, **r, **{"cases.noise.snr_db": 20.0}) for c in changes for r in draws]
         mse = ensemble(d, rows, case="D", progress=False).table["MSE"].to_numpy().reshape(len(changes), runs)
-        return a, [float(np.nanmedian(m)) if np.isfinite(m).any() else None for m in mse]
+        med = [float(np.nanmedian(m)) if np.isfinite(m).any() else None for m in mse]
+        return a, med, [int(np.sum(~np.isfinite(m))) for m in mse]
 
-    out = {}
-    for label in VARIANTS[1:]:
-        out[label] = medians(designs[label], [footprint(s) for s in fractions])
-        note(f"footprint sweep {label}")
-    t1 = medians(designs["type-1"], [{}])
-    print(f"| type-1 | 1, 1 | {fmt(t1[0][0], 7)} | | {fmt(t1[1][0], 7)} | |")
+    out = {label: medians(designs[label], [footprint(s) for s in fractions]) for label in VARIANTS[1:]}
+    out["type-1"] = medians(designs["type-1"], [wider(s) for s in fractions])
+    note("footprint sweep")
+    order = ("IT2 Nie–Tan", "IT2 BMM", "type-1")
     for i, s in enumerate(fractions):
-        cells = [out[v][0][i] for v in VARIANTS[1:]] + [out[v][1][i] for v in VARIANTS[1:]]
-        print(f"| {s:g} | {1 - s:g}, {1 + s:g} | " + " | ".join(fmt(c, 7) for c in cells) + " |")
+        cells = [fmt(out[v][0][i], 7) for v in order] + [fmt(out[v][1][i], 7) for v in order]
+        cells.append(", ".join(str(out[v][2][i]) for v in order))
+        print(f"| {s:g} | {1 - s:g}, {1 + s:g} | " + " | ".join(cells) + " |")
     etas = (0.0, 0.25, 0.5, 0.75, 1.0)
-    a, d = medians(designs["IT2 BMM"], [{"fuzzy.bmm_weight": e, **footprint(0.2)} for e in etas])
+    a, d, div = medians(designs["IT2 BMM"], [{"fuzzy.bmm_weight": e, **footprint(0.2)} for e in etas])
     note("η sweep")
-    print("\n| BMM η (footprint s = 0.2) | " + " | ".join(f"{e:g}" for e in etas) + " |")
+    print("\n| BMM η (s = 0.2; η = 0: the upper sets alone, η = 1: the lower) | "
+          + " | ".join(f"{e:g}" for e in etas) + " |")
     print("|---|" + "---|" * len(etas))
     print("| MSE case A | " + " | ".join(fmt(v, 7) for v in a) + " |")
     print("| median MSE case D (20 dB) | " + " | ".join(fmt(v, 7) for v in d) + " |")
+    print(f"| case D diverged (of {runs}) | " + " | ".join(str(v) for v in div) + " |")
 
 
 def scaled_gamma(designs: dict, factor: float) -> dict:
@@ -251,7 +259,7 @@ def main() -> None:
         for family, label in ((designs, "shipped gains"), (fast, f"shipped gains with {g}")):
             footprint_sweep(family, args.fractions, args.runs, args.seed,
                             f"**{name}, {label}: footprint width** (δ_lo = δ(1 − s), δ_hi = δ(1 + s) on every "
-                            "input; s = 0 is the type-1 system; case D medians over the plant draws)")
+                            "input, s = 0 the type-1 system; case D at 20 dB, medians over the plant draws)")
     note("done")
 
 
