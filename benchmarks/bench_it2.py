@@ -12,8 +12,9 @@ measured in this one run, alternately, on the same machine:
 - **export**: one ``PREFIX_step`` of the exported C controller (``fuzzyhinf export c``, sample time
   dt, strict flags ``-O2``), called ``--calls`` times on the measured output of that run, same clock.
 
-Each is timed in ``--rounds`` rounds, type-1 and IT2 alternating; printed are the median time per
-call of each and their ratio (IT2 / type-1, the issue asks ≤ 2).  Variants: Nie–Tan with widths
+Each is timed in ``--rounds`` rounds, type-1 and IT2 alternating; printed are the fastest round's
+time per call of each (on a shared machine the least disturbed one: other processes can only add
+time) and their ratio (IT2 / type-1, the issue asks ≤ 2).  Variants: Nie–Tan with widths
 (the shipped twins), BMM with widths, Nie–Tan with uncertain means.
 
 Run from the repository root::
@@ -23,7 +24,6 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import statistics
 import subprocess
 import tempfile
 from pathlib import Path
@@ -183,7 +183,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--designs", nargs="+", default=["trolley", "third_order"])
     ap.add_argument("--calls", type=int, default=20000)
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=7)
     args = ap.parse_args()
     print(f"{'design':12} {'variant':20} {'stage µs':>9} {'ratio':>6} {'export µs':>10} {'ratio':>6}")
     for name in args.designs:
@@ -209,9 +209,9 @@ def main() -> None:
                 for label, (stage_cmd, export_cmd) in cmds.items():
                     times[label][0].append(time_call(stage_cmd))
                     times[label][1].append(time_call(export_cmd))
-        base = [statistics.median(x) for x in times["type-1"]]
+        base = [min(x) for x in times["type-1"]]
         for label, (stage_t, export_t) in times.items():
-            s, e = statistics.median(stage_t), statistics.median(export_t)
+            s, e = min(stage_t), min(export_t)
             print(f"{name:12} {label:20} {s:9.3f} {s / base[0]:6.2f} {e:10.3f} {e / base[1]:6.2f}")
 
 
