@@ -21,7 +21,8 @@ disturbances in :mod:`fuzzyhinf.scenarios`).
 State layout (one column ``s``)
 -------------------------------
 ``x`` (n) plant state · ``xhat`` (n) observer · ``ubar`` (m) controller
-input chain ``(u, ..., u^(m−1))`` · ``theta_f`` (M_f) · ``theta_g`` (M_g) ·
+input chain ``(u, ..., u^(m−1))`` (a block of length 0 for m = 0, whose
+control law's v is u itself: no integrator chain, spec v3 §1) · ``theta_f`` (M_f) · ``theta_g`` (M_g) ·
 ``zf`` ((n−1)·M_f) filter states of ``L⁻¹(s) ξ_f`` · ``zg`` ((n−1)·M_g), only
 when ĝ has its own partition or the design asks for the θ_g regressor
 ``L⁻¹(s)(ξ_g v)`` (``adaptation.g_regressor: "filtered_product"``; otherwise
@@ -64,13 +65,14 @@ from . import fuzzy
 from .design import Design, DesignError
 from .linear import (compensation_matrix, filter_vector, input_vector, shift_matrix,
                      state_feedback_matrix)
-from .plants import Plant, accepts_symbols, get_plant, plant_defaults, plant_values, symbolic_plant
+from .plants import (Plant, accepts_symbols, check_order, get_plant, plant_defaults, plant_values,
+                     symbolic_plant)
 from .scenarios import Scenario, build_scenario
 
 __all__ = ["ClosedLoop", "filter_realization", "reference_sx", "structure_key", "structure_view",
            "structure_difference", "SIGNALS", "VALUE_FIELDS", "REFERENCE_VALUES", "state_layout",
            "parameter_names", "unpack_parameters", "measured_output", "tracking_errors",
-           "fuzzy_regressors", "control_law", "observer_rhs", "input_chain_rhs", "filter_bank_rhs",
+           "fuzzy_regressors", "control_law", "observer_rhs", "input_chain_rhs", "control_input", "filter_bank_rhs",
            "wang_projection", "epsilon_rule", "adaptive_laws", "step_projection"]
 
 #: Output signals of :attr:`ClosedLoop.signals`, in order.
@@ -485,9 +487,19 @@ def observer_rhs(form: str, xhat, yd_n, Kt_e, fhat, ghat, v, K0, et1):
 
 
 def input_chain_rhs(ubar, v):
-    """Spec §1: the controller's integrator chain ``ū' = (u', ..., u^(m−1), v)``."""
+    """Spec §1: the controller's integrator chain ``ū' = (u', ..., u^(m−1), v)``.
+
+    Empty (an SX column of length 0) for m = 0: there is no chain, v = u.
+    """
     m = ubar.numel()
+    if m == 0:
+        return ca.SX(0, 1)
     return ca.vertcat(*[ubar[k] for k in range(1, m)], v) if m > 1 else ca.vertcat(v)
+
+
+def control_input(ubar, v):
+    """The controller's input u: ``ū_1``, or v itself for m = 0 (spec v3 §1, no input chain)."""
+    return ubar[0] if ubar.numel() else v
 
 
 def filter_bank_rhs(states, regressor, realization):
@@ -741,9 +753,7 @@ class ClosedLoop:
         self.plant = plant if plant is not None else get_plant(design.plant_model, design.plant_params)
         symbolic = plant is None and accepts_symbols(design.plant_model)
         self.plant_parameters = tuple(plant_defaults(design.plant_model)) if symbolic else ()
-        if self.plant.n != design.n or self.plant.m != design.m:
-            raise DesignError("n", design.n, f"n = {self.plant.n}, m = {self.plant.m} as the plant "
-                              f"{self.plant.name!r} has (design says n = {design.n}, m = {design.m})")
+        check_order(self.plant.name, (self.plant.n, self.plant.m), design.n, design.m)
         self.kind = design.kind
         self.n, self.m = design.n, design.m
         self._structure = structure_key(design)
@@ -800,9 +810,9 @@ class ClosedLoop:
 
         values = {
             "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": ehat[0], "etilde1": et1,
-            "etilde1_true": xh[0] - x[0], "u": ub[0], "v": v, "fhat": fhat, "ghat": ghat,
+            "etilde1_true": xh[0] - x[0], "u": control_input(ub, v), "v": v, "fhat": fhat, "ghat": ghat,
             "f": ca.SX(plant.f(x, ub_p)), "g": ca.SX(plant.g(x, ub_p)),
-            "u_plant": ub_p[0], "v_plant": v_p, "uh": law["uh"], "us": law["us"], "d": dist,
+            "u_plant": control_input(ub_p, v_p), "v_plant": v_p, "uh": law["uh"], "us": law["us"], "d": dist,
         }
         self._make_functions(t, s, p, q, ds, law["guard"], [ca.SX(values[k]) for k in SIGNALS],
                              held_next, Yd, par, act)
@@ -820,7 +830,8 @@ class ClosedLoop:
                                                         ["t", "s", "p", "q"], ["s_sampled", "held"])
         if self.delay_steps:
             ub = block["ubar"]
-            ub0 = ca.vertcat(ub[0], ca.SX.zeros(self.m - 1))  # u(0) held: zero derivatives
+            # u(0) held, zero derivatives; for m = 0 (no input chain) the actuator at rest, u = 0
+            ub0 = ca.vertcat(ub[0], ca.SX.zeros(self.m - 1)) if self.m else ca.SX(0, 1)
             extra = {"w": block["w"]} if getattr(scenario, "backlash", None) is not None else {}
             a_u, a_v = scenario.actuator(ub0, ca.SX(0.0), **extra)
             self.delay_initial_parametric = ca.Function("delay_init_q", [s, q], [ca.vertcat(a_u, a_v)],

@@ -87,8 +87,9 @@ def competitor_of(design: Design) -> Design:
     for key in ("theta_f0", "theta_g0"):
         if isinstance(ad[key], list):
             changes.setdefault("adaptation", {})[key] = sum(float(v) for v in ad[key]) / len(ad[key])
-    if "h" not in doc.get("cases", {}).get("backlash", {}):
+    if design.m and "h" not in doc.get("cases", {}).get("backlash", {}):
         # case I's default h comes from the u universe, which the twin no longer has: pin it
+        # (m = 0 has neither a u universe nor a case I, spec §1)
         from .scenarios import backlash_half_width
         changes["cases"] = {"backlash": {"h": backlash_half_width(design)}}
     new = design.with_changes(changes)

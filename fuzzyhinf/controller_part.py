@@ -4,7 +4,8 @@ The controller's state is ``x_c = (x̂, ū, θ_f, θ_g, z_f, z_g)``, the blocks 
 the closed-loop state column after the plant's ``x`` (same order, same
 names; :func:`fuzzyhinf.closedloop.state_layout`).  Its inputs are the
 measured output ``y`` and the reference column ``r = (y_d, ..., y_d^(n))``;
-its outputs ``u = ū_1`` and ``v = u^(m)``.  Every expression comes from
+its outputs ``u = ū_1`` and ``v = u^(m)`` (for m = 0 there is no ū and
+``u = v``).  Every expression comes from
 :func:`fuzzyhinf.closedloop.controller_dynamics` and
 :func:`fuzzyhinf.closedloop.step_projection`, the same functions the
 simulator's closed loop is wired from, so the exported C code, the FMU, the
@@ -156,7 +157,8 @@ class ControllerPart:
         held = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par, realization, v_held=v)
         law = own["law"]
         self.law = ca.Function("controller_law", [xc, y, r, q],
-                               [own["v"], law["guard"], block["ubar"][0], own["fhat"], own["ghat"]],
+                               [own["v"], law["guard"], closedloop.control_input(block["ubar"], own["v"]),
+                                own["fhat"], own["ghat"]],
                                ["xc", "y", "r", "q"], ["v", "guard", "u", "fhat", "ghat"])
         self.rhs = ca.Function("controller_rhs", [xc, y, r, v, q], [held["ds"]],
                                ["xc", "y", "r", "v", "q"], ["dxc"])

@@ -183,7 +183,19 @@ def _schema_error(err) -> DesignError:
         return DesignError(path, err.instance, f"a value of JSON type {err.validator_value}")
     if v in ("minItems", "maxItems"):
         return DesignError(path, err.instance, f"{v} {err.validator_value}")
+    if v in ("minimum", "maximum"):
+        what = "an integer" if err.schema.get("type") == "integer" else "a number"
+        bound = f"{what} {'>=' if v == 'minimum' else '<='} {err.validator_value}"
+        return DesignError(path, err.instance, _BOUNDED_FIELDS.get(path, bound))
     return DesignError(path, err.instance, err.message)
+
+
+#: The range message of a bounded top-level field, with what it means.
+_BOUNDED_FIELDS = {
+    "n": "an integer from 1 to 12 (the plant order, the number of states x1..xn)",
+    "m": "an integer from 0 to 6 (the order of the highest input derivative u^(m) in x_n' = f + g u^(m); "
+         "0 for a plant x_n' = f(x) + g(x) u in which u itself enters, spec §1)",
+}
 
 
 def _exact(value: Any, field: str):
@@ -592,7 +604,8 @@ def _partitions(doc: dict, kind: str) -> tuple:
     n, m, fz = int(doc["n"]), int(doc["m"]), doc["fuzzy"]
     want = n if kind == "oiaftsfc" else n + m
     what = ("the competitor's antecedents x̂1..x̂n" if kind == "oiaftsfc"
-            else "z = (x̂1..x̂n, u, ..., u^(m-1)), n + m inputs")
+            else "z = x̂1..x̂n: with m = 0 the fuzzy inputs are the observer states only, u is the control"
+            if m == 0 else "z = (x̂1..x̂n, u, ..., u^(m-1)), n + m inputs")
     out = []
     for key in ("inputs", "g_inputs"):
         if key not in fz:
@@ -600,6 +613,7 @@ def _partitions(doc: dict, kind: str) -> tuple:
             continue
         inputs = _fuzzy_inputs(fz[key], f"fuzzy.{key}")
         if len(inputs) != want:
+            _check_plant_order(doc["plant"]["model"], n, m)  # a wrong m (or n) is the cause to name first
             raise DesignError(f"fuzzy.{key}", [fi.name for fi in inputs], f"{want} inputs ({what})")
         out.append(inputs)
     return tuple(out)
@@ -717,11 +731,21 @@ def _simulation_fields(doc: dict) -> dict:
         dt=dt, T=T,
         x0=_float_vector(doc, ["simulation", "x0"], n, "the initial plant state x(0)"),
         xhat0=_float_vector(doc, ["simulation", "xhat0"], n, "the initial observer state x̂(0)"),
-        u0=(_float_vector(doc, ["simulation", "u0"], m, "the initial (u, ..., u^(m-1))")
-            if "u0" in sim else np.zeros(m)),
+        u0=_initial_inputs(doc, m),
         reference=_reference(sim),
         divergence_bound=_positive_float(sim.get("divergence_bound", 1e6), "simulation.divergence_bound"),
     )
+
+
+def _initial_inputs(doc: dict, m: int) -> np.ndarray:
+    """``simulation.u0``, shape (m,): the initial input chain ū(0) (zeros when absent)."""
+    u0 = doc["simulation"].get("u0")
+    if u0 is None:
+        return np.zeros(m)
+    if m == 0 and len(u0):
+        raise DesignError("simulation.u0", u0, "no entries, [] or no u0 field: with m = 0 there is no "
+                          "input chain ū (u = v is the control law's output, not a state)")
+    return _float_vector(doc, ["simulation", "u0"], m, "the initial (u, ..., u^(m-1)), one per input-chain state")
 
 
 def whole_steps(value: Any, dt: float, field: str, what: str) -> int:
@@ -875,6 +899,19 @@ def _plant_model(doc: dict, kind: str, fuzzy_inputs: tuple, g_inputs: tuple | No
             check_on_universes(built, axes, {"plant.f": plant["f"], "plant.g": plant["g"]}, where)
         _EXPRESSION_PLANTS[memo] = name
     return _EXPRESSION_PLANTS[memo]
+
+
+def _check_plant_order(model: str, n: int, m: int) -> None:
+    """Refuse ``n`` or ``m`` other than a registered plant's own (an unregistered model is left to the build).
+
+    Imports :mod:`fuzzyhinf.plants` (CasADi), so it runs only where a design is already refused (loading a
+    design needs no CasADi); the closed loop checks the same when it is built.
+    """
+    from .plants import check_order, plant_order
+
+    order = plant_order(model)
+    if order is not None:
+        check_order(model, order, n, m)
 
 
 def _check_epsilon_inside_ball(design: Design, ad: Mapping) -> None:

@@ -16,7 +16,8 @@ Grammar (Python's precedence and associativity)::
 so ``-x1**2`` is ``-(x1**2)``, ``2**-1`` is ``0.5`` and ``a/b*c`` is ``(a/b)*c``.
 Numbers are decimals (``3``, ``0.5``, ``.5``, ``1e-3``).  Names are the plant
 states ``x1 .. xn``, the input ``u`` and its derivatives ``du``, ``d2u``, ...,
-``d{m-1}u`` (``u^(m)`` is the control and enters only through g), and the
+``d{m-1}u`` (``u^(m)`` is the control and enters only through g; for m = 0
+there are none: ``x_n' = f(x) + g(x)·u``, f and g over ``x1 .. xn``), and the
 design's parameters (``plant.params``) by name.  Functions and their arities:
 :data:`FUNCTIONS`.
 
@@ -97,6 +98,19 @@ def check_parameter_name(name: str, field: str) -> None:
     if _RESERVED.match(name) or name in FUNCTIONS:
         raise DesignError(field, name, "a parameter name other than the signal names x1, x2, ..., u, du, "
                                        "d2u, ... and the function names " + ", ".join(FUNCTIONS))
+
+
+def _signal_hint(name: str, names: Sequence[str]) -> str:
+    """Why a signal-like name is not one of this plant's (``""`` for any other name)."""
+    if not re.fullmatch(r"u|du|d\d+u", name):
+        return ""
+    m = sum(bool(re.fullmatch(r"u|du|d\d+u", k)) for k in names)
+    if m == 0:
+        return ("; with m = 0 the control u enters only as g·u (x_n' = f(x) + g(x)·u): write f and g over "
+                "x1..xn and the parameters, and put the factor of u in plant.g")
+    control = variable_names(1, m + 1)[-1]
+    return (f"; with m = {m} the control is u^(m) = {control}, which enters only as g·{control}: f and g "
+            f"may use x1..xn and {', '.join(variable_names(0, m))}")
 
 
 class _Parser:
@@ -196,7 +210,8 @@ class _Parser:
             if text in FUNCTIONS:
                 self.fail(column, f"'(' after the function {text!r} (it takes {_arguments(FUNCTIONS[text])})")
             if text not in self.names:
-                self.fail(column, f"a known name, not {text!r} (names: {', '.join(self.names)})")
+                self.fail(column, f"a known name, not {text!r} (names: {', '.join(self.names)})"
+                          + _signal_hint(text, self.names))
             return Node("name", text, column=column)
         if (kind, text) == ("op", "("):
             self.deeper(column)
@@ -324,6 +339,24 @@ def _axis_points(free: int) -> int:
     return k
 
 
+def _g_hint(g_val, m: int) -> str:
+    """What a g that fails everywhere usually means (``""`` otherwise)."""
+    import numpy as np
+
+    if not np.isfinite(g_val).all():
+        return ""
+    if m >= 1 and np.all(g_val == 0):
+        control = variable_names(1, m + 1)[-1]
+        return (f". g is 0 everywhere: g is the factor of the control u^(m) = {control}. If u itself (not "
+                f"{control}) multiplies the dynamics, x_n' = f(x) + g(x)·u, the plant has m = 0: set \"m\": 0, "
+                "write the factor of u as plant.g and f without u, over x1..xn, and keep only the x̂ inputs "
+                "in fuzzy.inputs")
+    if np.all(g_val < 0):
+        return (". g < 0 everywhere: the class of spec §1 needs g > 0; define the control with the opposite "
+                "sign (u -> −u: negate plant.g, and any u terms in plant.f)")
+    return ""
+
+
 def check_on_universes(plant, axes: Sequence, texts: Mapping, where: str) -> None:
     """Refuse a plant whose g is not positive (or f or g not finite) on a grid of the operating set.
 
@@ -370,7 +403,8 @@ def check_on_universes(plant, axes: Sequence, texts: Mapping, where: str) -> Non
         i = int(np.argmax(~np.isfinite(g_val))) if (~np.isfinite(g_val)).any() else int(np.argmin(g_val))
         raise DesignError("plant.g", texts["plant.g"],
                           f"g > 0 on the operating set (spec §1); g = {g_val[i]:.6g} at {at(i)} "
-                          f"(grid of {size} points over {where}), {int(bad_g.sum())} of {P} points fail")
+                          f"(grid of {size} points over {where}), {int(bad_g.sum())} of {P} points fail"
+                          + _g_hint(g_val, m))
     bad_f = ~np.isfinite(f_val)
     if bad_f.any():
         i = int(np.argmax(bad_f))

@@ -189,13 +189,14 @@ def first_order_regressor_sx(xhat, ubar, inputs: Sequence) -> ca.SX:
     Antecedents over ``x̂`` only; each rule's consequent is affine in
     ``(1, x̂1..x̂n, ū)``, so the regressor is ``ξ_l(x̂) · (1, x̂, ū)`` stacked
     rule by rule: entry ``l·(n+m+1)`` is the constant term of rule ``l``,
-    followed by its ``n + m`` affine entries.
+    followed by its ``n + m`` affine entries.  For m = 0 (ū empty, spec v3
+    §1) the regressor is ``ξ_l(x̂)·(1, x̂)``, of size ``3^n (n+1)``.
 
     Parameters
     ----------
     xhat : casadi.SX, shape (n, 1)
     ubar : casadi.SX, shape (m, 1)
-        ``(u, ..., u^(m−1))``.
+        ``(u, ..., u^(m−1))`` (shape (0, 1) for m = 0).
     inputs : sequence of FuzzyInput, length n
         Partition of the x̂ antecedents.
     """

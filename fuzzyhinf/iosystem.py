@@ -10,10 +10,12 @@ Signals
 controller
     inputs ``y`` (the measurement), ``r[0] .. r[n]`` (``y_d`` and its n
     derivatives); outputs the input chain ``u`` (``du``, ``d2u`` ... when
-    m > 1) and ``v = u^(m)``; states :attr:`ControllerPart.state_names`
+    m > 1) and ``v = u^(m)``, or for m = 0 the one output ``u`` (= the law's
+    v, no input chain); states :attr:`ControllerPart.state_names`
     (``xhat[0]``, ``ubar[0]``, ``theta_f[3]`` ...).
 plant
-    inputs ``u`` (``du`` ...) and ``v`` as the controller sends them (the
+    inputs ``u`` (``du`` ...) and ``v`` as the controller sends them (``u``
+    alone for m = 0; the
     case's actuator, dead-zone F or saturation H, and its disturbance d(t),
     B or C, are inside the plant system); output ``y``;
     states ``x[0] .. x[n-1]``.
@@ -72,7 +74,12 @@ _SUPPORTED_COMPONENTS = ("SineDisturbance", "PulseDisturbance", "DeadZone", "Sat
 
 
 def input_chain_names(m: int) -> list:
-    """Names of the controller's outputs and the plant's inputs: ``u``, ``du``, ``d2u`` ... (m of them), ``v``."""
+    """Names of the controller's outputs and the plant's inputs: ``u``, ``du``, ``d2u`` ... (m of them), ``v``.
+
+    For m = 0 the one signal ``u``: there is no input chain and the law's v is u itself (spec §1).
+    """
+    if m == 0:
+        return ["u"]
     return ["u"] + [("du" if k == 1 else f"d{k}u") for k in range(1, m)] + ["v"]
 
 

@@ -4,7 +4,9 @@ A plant of order ``n`` whose dynamics contain the ``m``-th input derivative:
 
     x_i' = x_{i+1}  (i = 1..n−1),   x_n' = f(x, ū) + g(x, ū) u^(m) + d(t),   y = x_1,
 
-with ``ū = (u, u', ..., u^(m−1))``.  A :class:`Plant` holds ``f`` and ``g`` as
+with ``ū = (u, u', ..., u^(m−1))``.  ``m = 0`` (spec v3 §1) is the classic
+affine plant ``x_n' = f(x) + g(x) u + d``: ū is empty (f and g receive an SX
+column of length 0) and the control is u itself (:func:`pendulum`).  A :class:`Plant` holds ``f`` and ``g`` as
 Python functions of CasADi SX symbols, so the closed loop
 (:mod:`fuzzyhinf.closedloop`) builds every signal from one expression.
 
@@ -16,16 +18,16 @@ a design then selects it with ``"plant": {"model": NAME, "params": {...}}``::
     import casadi as ca
     from fuzzyhinf.plants import Plant, register_plant
 
-    def pendulum(params):
-        p = {"a": 9.81, "b": 0.1, "c": 1.0}           # documented defaults
+    def motor(params):
+        p = {"a": 2.0, "b": 0.5}                       # documented defaults
         p.update(params)                               # unknown keys rejected by get_plant
         return Plant(
-            name="pendulum", n=2, m=1, params=p,
-            f=lambda x, ubar: -p["a"] * ca.sin(x[0]) - p["b"] * x[1] + ubar[0],
-            g=lambda x, ubar: p["c"] + 0 * x[0],
+            name="motor", n=2, m=0, params=p,          # x2' = -a x2 + b u: m = 0, u is the control
+            f=lambda x, ubar: -p["a"] * x[1],
+            g=lambda x, ubar: p["b"] + 0 * x[0],
         )
 
-    register_plant("pendulum", pendulum, defaults={"a": 9.81, "b": 0.1, "c": 1.0})
+    register_plant("motor", motor, defaults={"a": 2.0, "b": 0.5})
 
 ``f(x, ubar)`` and ``g(x, ubar)`` receive SX columns of length n and m and
 must return scalar SX expressions built from CasADi operations (``ca.sin``,
@@ -68,8 +70,8 @@ import numpy as np
 from .errors import DesignError
 
 __all__ = ["Plant", "register_plant", "get_plant", "known_plants", "plant_defaults",
-           "plant_values", "accepts_symbols", "symbolic_plant", "trolley", "third_order", "rate_actuator",
-           "expression_plant", "EXPRESSION_PREFIX"]
+           "plant_values", "plant_order", "check_order", "accepts_symbols", "symbolic_plant", "trolley", "third_order", "rate_actuator",
+           "pendulum", "expression_plant", "EXPRESSION_PREFIX"]
 
 
 @dataclass(frozen=True)
@@ -86,8 +88,8 @@ class Plant:
         Order of the highest input derivative (``v = u^(m)`` is the control).
     f, g : callable
         ``f(x, ubar) -> SX`` and ``g(x, ubar) -> SX`` with ``x`` an SX column of
-        length n and ``ubar = (u, ..., u^(m−1))`` an SX column of length m;
-        scalar results.
+        length n and ``ubar = (u, ..., u^(m−1))`` an SX column of length m
+        (length 0 for m = 0); scalar results.
     params : dict of str to float
         The parameter values used (defaults merged with the design's).
     """
@@ -107,9 +109,9 @@ class Plant:
         x : SX (n, 1)
             Plant state.
         ubar : SX (m, 1)
-            ``(u, ..., u^(m−1))`` as seen by the plant.
+            ``(u, ..., u^(m−1))`` as seen by the plant (empty for m = 0).
         v : SX scalar
-            ``u^(m)`` as seen by the plant.
+            ``u^(m)`` as seen by the plant (u itself for m = 0).
         d : SX scalar or float
             Additive disturbance ``d(t)`` on ``x_n'``.
         """
@@ -129,6 +131,8 @@ class Plant:
 _REGISTRY: dict[str, tuple[Callable, dict]] = {}
 #: :func:`accepts_symbols` of each registered plant, decided once (cleared by :func:`register_plant`).
 _ACCEPTS_SYMBOLS: dict[str, bool] = {}
+#: :func:`plant_order` of each registered plant (cleared by :func:`register_plant`).
+_ORDERS: dict[str, tuple | None] = {}
 
 
 def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mapping | None = None,
@@ -152,6 +156,7 @@ def register_plant(name: str, factory: Callable[[dict], Plant], defaults: Mappin
         raise ValueError(f"a plant named {name!r} is already registered (pass replace=True)")
     _REGISTRY[name] = (factory, dict(defaults or {}))
     _ACCEPTS_SYMBOLS.pop(name, None)
+    _ORDERS.pop(name, None)
 
 
 def known_plants() -> list[str]:
@@ -221,6 +226,38 @@ def _built(name: str, factory: Callable, merged: dict) -> Plant:
     except (ArithmeticError, ValueError, TypeError) as exc:
         raise DesignError("plant.params", merged, f"parameters plant {name!r} can be built with "
                           f"({type(exc).__name__}: {exc})") from None
+
+
+def plant_order(name: str) -> tuple[int, int] | None:
+    """``(n, m)`` of a registered plant (built once with its defaults), None for an unknown name
+    or a factory that cannot be built with its defaults."""
+    if name not in _REGISTRY:
+        return None
+    if name not in _ORDERS:
+        factory, defaults = _REGISTRY[name]
+        try:
+            built = factory(dict(defaults))
+            _ORDERS[name] = (int(built.n), int(built.m))
+        except Exception:  # noqa: BLE001 -- a probe: the build with the design's values reports the error
+            _ORDERS[name] = None
+    return _ORDERS[name]
+
+
+def check_order(name: str, order: tuple, n: int, m: int) -> None:
+    """Refuse a design whose ``n`` or ``m`` differs from its plant's ``order = (n, m)``.
+
+    Raises
+    ------
+    DesignError
+        Field ``n`` (or ``m`` when only m differs), with the plant's order.
+    """
+    if tuple(order) == (n, m):
+        return
+    key, value, want = ("n", n, order[0]) if order[0] != n else ("m", m, order[1])
+    hint = (" (m = 0: x_n' = f(x) + g(x)·u, no input derivative; the fuzzy inputs are x̂1..x̂n)"
+            if key == "m" and want == 0 else "")
+    raise DesignError(key, value, f"{key} = {want}, as plant {name!r} has (n = {order[0]}, m = {order[1]}; "
+                      f"the design says n = {n}, m = {m}){hint}")
 
 
 def plant_values(name: str, params: Mapping | None = None) -> dict:
@@ -376,6 +413,37 @@ def rate_actuator(params: Mapping | None = None) -> Plant:
     )
 
 
+PENDULUM_DEFAULTS = {"a": 9.81, "b": 0.5, "c0": 2.0, "c1": 0.5}
+
+
+def pendulum(params: Mapping | None = None) -> Plant:
+    """The torque-driven pendulum of spec §10.4, n = 2, m = 0.
+
+    ``x2' = −a sin(x1) − b x2 + (c0 + c1 cos x1) u + d``, ``y = x1`` the angle
+    from the hanging position (rad), ``x2`` the angular velocity (rad/s), ``u``
+    the torque (N·m).  So ``f(x) = −a sin(x1) − b x2`` and
+    ``g(x) = c0 + c1 cos(x1)``, with no input derivative: the control is u
+    itself (spec v3 §1, m = 0).
+
+    Parameters (defaults): ``a = 9.81`` 1/s² gravity term (g/l of a pendulum
+    of length 1 m), ``b = 0.5`` 1/s viscous damping, ``c0 = 2`` and
+    ``c1 = 0.5`` rad/(N·m·s²) in the input gain ``g = c0 + c1 cos x1``, which
+    lies in ``[c0 − |c1|, c0 + |c1|] = [1.5, 2.5]``; ``c0 > |c1|`` is required
+    (g > 0 for every angle, spec §1).
+    """
+    p = dict(PENDULUM_DEFAULTS)
+    p.update(params or {})
+    c0, c1 = p["c0"], p["c1"]
+    if isinstance(c0, Real) and isinstance(c1, Real) and not c0 > abs(c1):
+        raise DesignError("plant.params.c0", c0, f"c0 > |c1| = {abs(c1):g} (g = c0 + c1 cos x1 must be "
+                          "> 0 for every angle x1, spec §1)")
+    return Plant(
+        name="pendulum", n=2, m=0, params=p,
+        f=lambda x, ub: -p["a"] * ca.sin(x[0]) - p["b"] * x[1],
+        g=lambda x, ub: p["c0"] + p["c1"] * ca.cos(x[0]),
+    )
+
+
 # --- plants written in the design file ("model": "expression") -------------
 
 #: Registry names of the expression plants start with this (the rest is a hash of f, g, n, m
@@ -450,3 +518,4 @@ def _expression_factory(name: str, f: str, g: str, n: int, m: int, trees) -> Cal
 register_plant("trolley", trolley, TROLLEY_DEFAULTS)
 register_plant("third_order", third_order, THIRD_ORDER_DEFAULTS)
 register_plant("rate_actuator", rate_actuator, RATE_ACTUATOR_DEFAULTS)
+register_plant("pendulum", pendulum, PENDULUM_DEFAULTS)

@@ -29,9 +29,11 @@ __all__ = ["PLANT_BASE_UNITS", "signal_units", "pole_map", "re_g_plot", "trackin
 #: Units of the output ``y`` and of the input ``u`` of the shipped plants
 #: (``""`` = dimensionless).  The trolley is Ogata's spring–mass–damper: y is
 #: the mass position and u the cart position, both in metres; the
-#: third-order stand-in of spec §10 is dimensionless.  Other plants are
-#: labelled in arbitrary units, "a.u.".
-PLANT_BASE_UNITS = {"trolley": ("m", "m"), "third_order": ("", ""), "rate_actuator": ("", "")}
+#: third-order stand-in of spec §10 is dimensionless; the pendulum of §10.4
+#: has its angle y in radians and its torque u in newton metres.  Other
+#: plants are labelled in arbitrary units, "a.u.".
+PLANT_BASE_UNITS = {"trolley": ("m", "m"), "third_order": ("", ""), "rate_actuator": ("", ""),
+                    "pendulum": ("rad", "N·m")}
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 
@@ -44,6 +46,11 @@ def _unit(base: str, per_s: int) -> str:
     if per_s > 0:
         return f"{base or '1'}/s{power}"
     return f"{base}·s{power}" if base else f"s{power}"
+
+
+def _grouped(unit: str) -> str:
+    """A compound unit in parentheses (``N·m`` -> ``(N·m)``) for use after a ``/``."""
+    return f"({unit})" if any(c in unit for c in "·/") else unit
 
 
 def signal_units(design) -> dict:
@@ -67,7 +74,7 @@ def signal_units(design) -> dict:
     """
     model, n, m = (None, 2, 1) if design is None else (design.plant_model, design.n, design.m)
     y, u = PLANT_BASE_UNITS.get(model, ("a.u.", "a.u."))
-    ratio = "" if y == u and y != "a.u." else ("a.u." if "a.u." in (y, u) else f"{y}/{u}")
+    ratio = "" if y == u and y != "a.u." else ("a.u." if "a.u." in (y, u) else f"{y}/{_grouped(u)}")
     return {"t": "s", "y": _unit(y, 0), "x": [_unit(y, i) for i in range(n)],
             "ubar": [_unit(u, j) for j in range(m)], "v": _unit(u, m), "f": _unit(y, n),
             "g": _unit(ratio, n - m), "d": _unit(y, n)}
@@ -286,17 +293,22 @@ def actuator_name(case, math: bool = False) -> str:
 
 def input_plot(result, units: dict | None = None, title: str | None = None):
     """Controller input ``u`` (and ``u^(j)``), the actuator output (``D(u)``, ``sat(u)``, the play's w:
-    :func:`actuator_name`) when it differs, and ``v = u^(m)``."""
+    :func:`actuator_name`) when it differs, and ``v = u^(m)``; for m = 0 one panel, ``u = v``."""
     units = _units_for(result, units)
     m = result.u.shape[1]
     fig, axes = _grid(1 + m, 1, 2.2, sharex=True)
     u_plant = result.signals.get("u_plant")
-    axes[0, 0].plot(result.t, result.u[:, 0], label=r"$u$ (controller)")
-    if u_plant is not None and not np.allclose(u_plant, result.u[:, 0]):
+    u = result.u[:, 0] if m else result.v  # m = 0: no input chain, the law's v is u (spec §1)
+    axes[0, 0].plot(result.t, u, label=r"$u = v$ (controller)" if m == 0 else r"$u$ (controller)")
+    if u_plant is not None and not np.allclose(u_plant, u):
         label = f"${actuator_name(getattr(result, 'case', None), math=True)}$ (actuator output)"
         axes[0, 0].plot(result.t, u_plant, "--", label=label)
     axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set_ylabel(f"u ({units['ubar'][0]})")
+    axes[0, 0].set_ylabel(f"u ({units['ubar'][0] if m else units['v']})")
+    if m == 0:
+        axes[0, 0].set_xlabel(f"t ({units['t']})")
+        fig.suptitle(f"{title or _default_title(result)}: input")
+        return fig
     for j in range(1, m):
         axes[j, 0].plot(result.t, result.u[:, j])
         axes[j, 0].set_ylabel(rf"$u^{{({j})}}$ ({units['ubar'][j]})")

@@ -183,7 +183,8 @@ def _design_rows(d: Design) -> list:
         rows.append(("projection after every step", _value(d.step_projection)))
     rows += [
         ("dt, T", f"{_number(d.dt)} s, {_number(d.T)} s ({d.steps} RK4 steps)"),
-        ("x(0), x̂(0), ū(0)", f"{_value(d.x0)}, {_value(d.xhat0)}, {_value(d.u0)}"),
+        ("x(0), x̂(0), ū(0)", f"{_value(d.x0)}, {_value(d.xhat0)}, "
+                             + (_value(d.u0) if d.m else "none (m = 0: no input chain, u = v)")),
         ("reference", _value(d.reference)), ("divergence bound", _number(d.divergence_bound)),
         *_case_rows(d),
     ]
@@ -202,13 +203,16 @@ def _captions(result) -> dict:
     from .plotting import actuator_name
     d, u_plant = result.signals.get("d"), result.signals.get("u_plant")
     disturbed = d is not None and bool(np.any(np.asarray(d) != 0))
-    dead_zone = u_plant is not None and not np.allclose(u_plant, result.u[:, 0])
+    m = result.u.shape[1]
+    u = result.u[:, 0] if m else result.v  # m = 0: the law's v is u itself
+    dead_zone = u_plant is not None and not np.allclose(u_plant, u)
     zoomed = result.t[-1] > 0.4  # tracking_plot's default zoom: the first 0.2 s, when the run is long enough
     return {"tracking": "output y and reference y_d" + (" over the run and over the first 0.2 s" if zoomed else "")
                         + ("; below, the disturbance d(t)" if disturbed else ""),
             "observer": "observer states x̂ against x",
-            "inputs": "controller input u" + (f", the actuator output {actuator_name(result.case)}" if dead_zone
-                                              else "") + " and u^(m)",
+            "inputs": ("controller input u" if m else "controller input u = v (m = 0)")
+                      + (f", the actuator output {actuator_name(result.case)}" if dead_zone else "")
+                      + (" and u^(m)" if m else ""),
             "estimates": "f̂ against f and ĝ against g along the trajectory"}
 
 

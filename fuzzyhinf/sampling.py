@@ -189,7 +189,9 @@ def resolve_path(document: Mapping, path: str) -> Any:
     for i, key in enumerate(keys):
         if not isinstance(value, Mapping) or key not in value:
             where = ".".join(keys[:i]) or "the design"
-            raise DesignError(path, path, f"a path of the design ({key!r} is not a field of {where})")
+            no_chain = (" (m = 0: there is no input chain ū, so no u0 to vary)"
+                        if keys[:2] == ["simulation", "u0"] and document.get("m") == 0 else "")
+            raise DesignError(path, path, f"a path of the design ({key!r} is not a field of {where}){no_chain}")
         value = value[key]
     if index is not None:
         if not isinstance(value, list) or index >= len(value):

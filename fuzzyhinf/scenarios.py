@@ -89,6 +89,12 @@ DELAY_STEPS_DEFAULT = 10
 #: Default backlash half-width h as a fraction of the u universe's half-width (spec §8 I).
 BACKLASH_FRACTION = 0.05
 
+#: Why case I is refused for a plant with m = 0 (spec v3 §1).
+BACKLASH_NEEDS_RATE = ("a case other than I for a design with m = 0: the backlash play operator of case I "
+                       "moves with the input rate u' (w' = u' when the play is taken up), and with m = 0 the "
+                       "controller has no input chain, so u' is not a signal of the loop (spec §1); cases "
+                       "F (dead-zone) and H (saturation) act on u itself, J delays it")
+
 
 @dataclass(frozen=True)
 class SineDisturbance:
@@ -399,9 +405,9 @@ class Scenario:
         Parameters
         ----------
         ubar : SX (m, 1)
-            ``(u, ..., u^(m−1))`` of the controller.
+            ``(u, ..., u^(m−1))`` of the controller (empty for m = 0).
         v : SX scalar
-            ``u^(m)``.
+            ``u^(m)`` (u itself for m = 0).
         w : SX scalar, optional
             The play operator's state (required with a backlash component).
 
@@ -411,10 +417,13 @@ class Scenario:
             The actuator output and its derivatives, e.g.
             ``(D(u), D'(u) u', ..., D'(u) u^(m−1))`` for case F.
         v_plant : SX scalar
-            Its m-th derivative, e.g. ``D'(u) v``.
+            Its m-th derivative, e.g. ``D'(u) v``; for m = 0 the actuator
+            output itself, ``D(u)`` or ``sat(u)`` (spec v3 §1).
         """
         if not self.has_actuator:
             return ubar, v
+        if ubar.numel() == 0:  # m = 0: the blocks act on u = v itself, which has no derivatives here
+            return ca.SX(0, 1), self._static_actuator(v)
         a = ubar[0]
         derivs = [ubar[k] for k in range(1, ubar.numel())] + [v]
         bl = self.backlash
@@ -428,6 +437,15 @@ class Scenario:
                 slope = block.slope(a)
                 a, derivs = block.output(a), [slope * d for d in derivs]
         return ca.vertcat(a, *derivs[:-1]), derivs[-1]
+
+    def _static_actuator(self, u) -> ca.SX:
+        """``sat(D(u))`` for m = 0 (cases F, H; the play operator of case I needs u', refused)."""
+        if self.backlash is not None:
+            raise DesignError("case", self.label, BACKLASH_NEEDS_RATE)
+        for block in (self.dead_zone, self.saturation):
+            if block is not None:
+                u = block.output(u)
+        return u
 
     def backlash_rate(self, ubar, v, w) -> ca.SX:
         """``w'`` of the play operator driven by the controller's u (``u' = ū_2``, or v when m = 1)."""
@@ -649,6 +667,8 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
         if name is None:
             continue
         if letter == "I":
+            if design.m == 0:
+                raise DesignError("case", "+".join(letters), BACKLASH_NEEDS_RATE)
             comps.append(Backlash(backlash_half_width(design)))
             continue
         if letter == "J":

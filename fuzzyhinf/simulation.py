@@ -156,7 +156,8 @@ class Result:
     x, xhat : ndarray, shape (N+1, n)
         Plant and observer states.
     u : ndarray, shape (N+1, m)
-        Controller input chain ``ū = (u, ..., u^(m−1))`` (before the actuator).
+        Controller input chain ``ū = (u, ..., u^(m−1))`` (before the actuator);
+        shape (N+1, 0) for m = 0, whose u is ``v`` (also ``signals["u"]``).
     v : ndarray, shape (N+1,)
         Control ``v = u^(m)``.
     fhat, ghat : ndarray, shape (N+1,)
@@ -239,7 +240,8 @@ class Result:
         """Time series as a ``pandas.DataFrame`` indexed by ``t``.
 
         Columns: ``y, y_m, yd, v, fhat, ghat, f, g``, ``x1..xn``,
-        ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1).  Needs pandas
+        ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1; for m = 0 ``u``
+        equals ``v``).  Needs pandas
         (``pip install 'fuzzyhinf[pandas]'``; the ``dev`` extra has it).
         """
         try:
@@ -253,6 +255,8 @@ class Result:
             cols[f"xhat{i + 1}"] = self.xhat[:, i]
         for k in range(self.u.shape[1]):
             cols["u" if k == 0 else f"u{k}"] = self.u[:, k]
+        if self.u.shape[1] == 0:  # m = 0: no input chain, u is the control v (spec §1)
+            cols["u"] = self.v
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
 
     def save(self, path) -> os.PathLike:

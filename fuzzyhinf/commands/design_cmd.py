@@ -117,7 +117,10 @@ def place_handler(args: argparse.Namespace) -> int:
 
 
 def validate_handler(args: argparse.Namespace) -> int:
+    from ..plants import check_order, get_plant
     d = load_design(args.design)
+    plant = get_plant(d.plant_model, d.plant_params)  # a registered model, parameters it accepts
+    check_order(d.plant_model, (plant.n, plant.m), d.n, d.m)
     info = {
         "design": d.name, "valid": True, "n": d.n, "m": d.m, "kind": d.kind, "plant": d.plant_model,
         "rules": d.rules, "observer_form": d.observer_form, "convention": d.observer_convention,

@@ -53,7 +53,7 @@ def model_variables(part) -> str:
     rows += [_variable(f"r[{i}]", 1 + i, "input", "continuous",
                        "reference y_d(t_k)" if i == 0 else f"reference derivative y_d^({i})(t_k)", "0")
              for i in range(n + 1)]
-    rows += [_variable("u", n + 2, "output", "discrete", "u = ubar_1 at the present sample"),
+    rows += [_variable("u", n + 2, "output", "discrete", "u = ubar_1 at the present sample (u = v when m = 0)"),
              _variable("v", n + 3, "output", "discrete", "v = u^(m): the control law at the present state and inputs"),
              _variable("sample_time", n + 4, "parameter", "fixed", "T_s, s (fixed by the export)",
                        repr(part.sample_time), initial="exact"),
