@@ -117,7 +117,7 @@ def closed_loop(exp, run):
     q = part.substeps if abs(part.substeps * exp["design"].dt - part.sample_time) < 1e-15 else None
     assert q, "the simulator samples at multiples of dt"
     sl, x = part.slices, part.initial_state()
-    rel = lambda a, b: float(np.max(np.abs(np.subtract(a, b)) / np.maximum(1.0, np.abs(b))))  # noqa: E731
+    rel = lambda a, b: float(np.max(np.abs(np.subtract(a, b)) / np.maximum(1.0, np.abs(b)), initial=0.0))  # noqa: E731
     sim_gap = part_gap = 0.0
     for k in range(0, len(run.t) - 1, q):
         xc = c.xc
@@ -125,7 +125,7 @@ def closed_loop(exp, run):
                       rel(xc[sl["theta_f"]], run.theta_f[k]), rel(xc[sl["theta_g"]], run.theta_g[k]))
         code, u, v = c.step(run.y_m[k], r)
         assert code == 0
-        sim_gap = max(sim_gap, rel(v, run.v[k]), rel(u, run.u[k, 0]))
+        sim_gap = max(sim_gap, rel(v, run.v[k]), rel(u, run.signals["u"][k]))  # u = v when m = 0
         x, _, _ = part.step(x, run.y_m[k], r)
         part_gap = max(part_gap, rel(c.xc, x))
     return sim_gap, part_gap, c

@@ -115,6 +115,46 @@ def test_spec_reference_check_two_leaves_a_seven_percent_offset(doc):
     assert round(100 * (0.5 - r.y[-1]) / 0.5) == 7 and r.Ts is None
 
 
+# --- the shipped design (issue #19 "Done means") -------------------------------------------------------
+SHIPPED = DESIGNS / "pendulum.json"
+
+
+def test_shipped_pendulum_passes_check_spr_and_ends_within_two_percent(capsys):
+    from fuzzyhinf.ablation import simulate_variant
+    from fuzzyhinf.cli import main
+    assert main(["check-spr", str(SHIPPED)]) == 0
+    capsys.readouterr()
+    d = fh.load_design(SHIPPED)
+    r = fh.simulate(d, case="A")
+    offset = 0.5 - r.y[-1]
+    assert abs(offset) <= 0.02 * 0.5
+    # the description states the run's numbers as simulate gives them, and what adaptation contributes
+    text = d.document["description"]
+    assert f"y(T) = {r.y[-1]:.5f}, an offset of {offset:.5f} rad ({100 * offset / 0.5:.2f} % of y_d" in text
+    frozen = simulate_variant(d, "no_adaptation")
+    assert f"{100 * (0.5 - frozen.y[-1]) / 0.5:.2f} % with adaptation off" in text
+    assert abs(0.5 - frozen.y[-1]) > 5 * abs(offset)  # on this plant the adaptation visibly pays
+    assert f"overshoot {100 * (r.y.max() / 0.5 - 1):.1f} %, Ts = {r.Ts:.3f} s, MSE {r.MSE:.5f}" in text
+    assert f"max |u| = {np.abs(r.v).max():.1f} N·m" in text
+
+
+def test_shipped_pendulum_place_step_is_what_its_notes_say(tmp_path, capsys):
+    from fuzzyhinf.cli import main
+    d = fh.load_design(SHIPPED)
+    notes = d.document["notes"]
+    command = notes.split("(1) fuzzyhinf ", 1)[1].split(" (K = ", 1)[0].split()
+    out = tmp_path / "placed.json"
+    assert command[2] == "design/pendulum_reference.json" and command[-2] == "-o"
+    assert main([*command[:2], str(REFERENCE), *command[3:-1], str(out)]) == 0
+    placed = fh.load_design(out)
+    assert [float(k) for k in placed.K] == [400, 40] and [float(k) for k in placed.observer_gain] == [100, 1600]
+    tuning = d.document["tuning"]
+    assert (tuning["start_design"], tuning["trials"], tuning["seed"]) == (placed.name, 150, 0)
+    assert tuning["space"]["gamma[0]"] == ["fixed", 300000.0] and tuning["bounds"]["max_u"] == 200.0
+    assert "--trials 150 --seed 0" in notes and '"gamma[0]": 300000' in notes
+    assert float(d.gamma[0]) == 300000 and float(d.alpha) == 40
+
+
 # --- cases -------------------------------------------------------------------------------------------
 def test_case_i_is_refused_for_m0_naming_the_input_rate(doc):
     d = parse_design(short_doc(doc))
