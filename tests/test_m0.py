@@ -230,6 +230,41 @@ def test_export_c_declares_m0():
     assert values["M"] == 0 and values["OFF_UBAR"] == values["OFF_THETA_F"] == 2
 
 
+@pytest.mark.skipif(__import__("shutil").which("cc") is None, reason="needs a C compiler (cc)")
+def test_fmu_of_the_pendulum_closes_the_loop_like_the_controller_part(tmp_path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.validation import validate_fmu
+
+    from fuzzyhinf.controller_part import ControllerPart
+    from fuzzyhinf.export import export_fmu
+    from fuzzyhinf.export.ccode import plant_period_function
+    d = fh.load_design(REFERENCE)
+    path = export_fmu(d, tmp_path / "pendulum_ctrl.fmu")
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "fmu")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="controller")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    part = ControllerPart(d)
+    plant = plant_period_function(part)  # xp = x for m = 0
+    xp, xc, r = np.array(d.x0, float), part.initial_state(), [0.5, 0.0, 0.0]
+    for k in range(100):
+        fmu.setReal([vr["y"], vr["r[0]"], vr["r[1]"], vr["r[2]"]], [xp[0], *r])
+        u, v = fmu.getReal([vr["u"], vr["v"]])
+        fmu.doStep(currentCommunicationPoint=k * d.dt, communicationStepSize=d.dt)
+        xc, u_ref, v_ref = part.step(xc, xp[0], r)
+        assert u == v and abs(v - v_ref) <= 1e-12 * max(1.0, abs(v_ref))
+        xp = np.asarray(plant(xp, v), float).ravel()
+    fmu.terminate()
+    fmu.freeInstance()
+    assert xp.shape == (2,) and abs(xp[0]) > 0.1  # the pendulum moved towards y_d
+
+
 # --- ensembles, tuning, repair, ablation -------------------------------------------------------------
 @pytest.mark.parametrize("case", ["A", "F+J"])
 def test_ensemble_rows_equal_single_runs(doc, case):
