@@ -47,6 +47,11 @@ def _unit(base: str, per_s: int) -> str:
     return f"{base}·s{power}" if base else f"s{power}"
 
 
+def _grouped(unit: str) -> str:
+    """A compound unit in parentheses (``N·m`` -> ``(N·m)``) for use after a ``/``."""
+    return f"({unit})" if any(c in unit for c in "·/") else unit
+
+
 def signal_units(design) -> dict:
     """Units of the signals of a design's plant, for axis labels.
 
@@ -302,17 +307,22 @@ def actuator_name(case, math: bool = False) -> str:
 
 def input_plot(result, units: dict | None = None, title: str | None = None):
     """Controller input ``u`` (and ``u^(j)``), the actuator output (``D(u)``, ``sat(u)``, the play's w:
-    :func:`actuator_name`) when it differs, and ``v = u^(m)``."""
+    :func:`actuator_name`) when it differs, and ``v = u^(m)``; for m = 0 one panel, ``u = v``."""
     units = _units_for(result, units)
     m = result.u.shape[1]
     fig, axes = _grid(1 + m, 1, 2.2, sharex=True)
     u_plant = result.signals.get("u_plant")
-    axes[0, 0].plot(result.t, result.u[:, 0], label=r"$u$ (controller)")
-    if u_plant is not None and not np.allclose(u_plant, result.u[:, 0]):
+    u = result.u[:, 0] if m else result.v  # m = 0: no input chain, the law's v is u (spec §1)
+    axes[0, 0].plot(result.t, u, label=r"$u = v$ (controller)" if m == 0 else r"$u$ (controller)")
+    if u_plant is not None and not np.allclose(u_plant, u):
         label = f"${actuator_name(getattr(result, 'case', None), math=True)}$ (actuator output)"
         axes[0, 0].plot(result.t, u_plant, "--", label=label)
     axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set_ylabel(f"u ({units['ubar'][0]})")
+    axes[0, 0].set_ylabel(f"u ({units['ubar'][0] if m else units['v']})")
+    if m == 0:
+        axes[0, 0].set_xlabel(f"t ({units['t']})")
+        fig.suptitle(f"{title or _default_title(result)}: input")
+        return fig
     for j in range(1, m):
         axes[j, 0].plot(result.t, result.u[:, j])
         axes[j, 0].set_ylabel(rf"$u^{{({j})}}$ ({units['ubar'][j]})")

@@ -202,7 +202,9 @@ def resolve_path(document: Mapping, path: str) -> Any:
                 raise DesignError(path, path, f"an index into a vector of the design (field {where} has "
                                               f"{len(value) if isinstance(value, list) else 'no'} entries)")
         elif not isinstance(value, Mapping) or key not in value:
-            raise DesignError(path, path, f"a path of the design ({key!r} is not a field of {where})")
+            no_chain = (" (m = 0: there is no input chain ū, so no u0 to vary)"
+                        if keys[:2] == ["simulation", "u0"] and document.get("m") == 0 else "")
+            raise DesignError(path, path, f"a path of the design ({key!r} is not a field of {where}){no_chain}")
         value = value[key]
     return value
 
