@@ -559,13 +559,15 @@ def _parent_death_signal():
     return preexec
 
 
-def run_compiler(command, cwd=None) -> subprocess.CompletedProcess:
+def run_compiler(command, cwd=None, timeout: float | None = None) -> subprocess.CompletedProcess:
     """Run ``command`` (a compiler) so that it never outlives the caller.
 
     Own process group (session), killed as a group on any exception
-    (KeyboardInterrupt included); on Linux under a ``/bin/sh`` supervisor with
-    ``PR_SET_PDEATHSIG`` that kills the group when Python dies.  Returns the
-    completed process (stdout and stderr as text).
+    (KeyboardInterrupt included) and after ``timeout`` seconds (then
+    :class:`subprocess.TimeoutExpired` is raised; None: no limit); on Linux
+    under a ``/bin/sh`` supervisor with ``PR_SET_PDEATHSIG`` that kills the
+    group when Python dies.  Returns the completed process (stdout and stderr
+    as text).
     """
     preexec = _parent_death_signal()
     argv = ["/bin/sh", "-c", _SUPERVISOR, "fuzzyhinf-compiler", *command] if preexec else list(command)
@@ -574,7 +576,7 @@ def run_compiler(command, cwd=None) -> subprocess.CompletedProcess:
                           text=True, errors="replace", cwd=cwd, start_new_session=posix,
                           preexec_fn=preexec) as proc:
         try:
-            out, err = proc.communicate()
+            out, err = proc.communicate(timeout=timeout)
         except BaseException:
             try:
                 os.killpg(proc.pid, signal.SIGKILL) if posix else proc.kill()

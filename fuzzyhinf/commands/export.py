@@ -11,8 +11,6 @@ from ..files import OutputFolder, check_output_file
 from . import options
 
 
-
-
 def _common(p) -> None:
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--sample-time", type=options.positive_number, default=None, dest="sample_time", metavar="TS",
@@ -30,12 +28,22 @@ def register(subparsers) -> None:
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     c = kinds.add_parser("c", help="PREFIX.h, PREFIX.c, example_main.c, Makefile, README.md in a folder",
                          description="Write the controller as C99 (no heap, libm only) with a closed-loop example; "
-                                     "`make -C DIR` builds DIR/example.")
+                                     "`make -C DIR` builds DIR/example. With --with-plant also the plant for "
+                                     "software-in-the-loop tests and a Cortex-M4F firmware: `make -C DIR qemu` runs "
+                                     "the closed loop under qemu-system-arm (docs/deployment.md).")
     _common(c)
     c.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (created when missing)")
     c.add_argument("--prefix", default="fuzzyhinf_ctrl", metavar="NAME",
                    help="C identifier prefix of the names and files (default fuzzyhinf_ctrl)")
-    c.add_argument("--float32", action="store_true", help="single-precision arithmetic (PREFIX_real is float)")
+    c.add_argument("--float32", action="store_true",
+                   help="single-precision arithmetic throughout (PREFIX_real is float, float literals and functions)")
+    c.add_argument("--with-plant", action="store_true", dest="with_plant",
+                   help="also PREFIX_plant.h/.c (the design's plant with its case blocks, for software-in-the-loop "
+                        "tests), a closed-loop example printing k,t,y,u, and the Makefile targets cortex-m4 "
+                        "(firmware for QEMU's mps2-an386, Cortex-M4F) and qemu (run it)")
+    c.add_argument("--plant-cases", nargs="+", default=None, metavar="C", dest="plant_cases",
+                   help="with --with-plant: the cases the plant holds, letters A B C F H I J or combinations "
+                        "such as B+F (default: each of A B C F H I J the design defines)")
     options.add_force(c, "an existing file in DIR")
     c.set_defaults(func=handle_c)
     f = kinds.add_parser("fmu", help="an FMI 2.0 Co-Simulation FMU (sources and a binary for this platform)",
@@ -70,18 +78,25 @@ def _checked_part_options(design, args) -> None:
 
 def handle_c(args) -> int:
     """Run ``export c``; 0 when written (bad input raises, exit 2)."""
-    from ..export.ccode import check_prefix, export_c
+    from ..design import DesignError
+    from ..export.ccode import check_prefix, export_c, export_file_names
     design = load_design(args.design)
     prefix = check_prefix(args.prefix)
+    if args.plant_cases is not None and not args.with_plant:
+        raise DesignError("--plant-cases", " ".join(args.plant_cases), "--with-plant as well")
     _checked_part_options(design, args)
-    names = [f"{prefix}.h", f"{prefix}.c", "example_main.c", "Makefile", "README.md"]
+    names = list(export_file_names(prefix, args.with_plant).values())
     with OutputFolder(args.out, "-o", names, inputs=[args.design], force=args.force):
         written = export_c(design, args.out, prefix=prefix, sample_time=args.sample_time, substeps=args.substeps,
-                           float32=args.float32)
+                           float32=args.float32, with_plant=args.with_plant, plant_cases=args.plant_cases)
     print(f"Design '{design.name}': C99 controller '{prefix}' written to {args.out}")
     for path in written.values():
         print(f"  {path}")
-    print(f"  build and run the closed-loop example: make -C {args.out} && {os.path.join(args.out, 'example')}")
+    if args.with_plant:
+        print(f"  host closed loop: make -C {args.out} && {os.path.join(args.out, 'example')} [CASE [STEPS]]")
+        print(f"  Cortex-M4F under QEMU: make -C {args.out} qemu [CASE=F] [STEPS=300]")
+    else:
+        print(f"  build and run the closed-loop example: make -C {args.out} && {os.path.join(args.out, 'example')}")
     return 0
 
 
@@ -107,8 +122,9 @@ def handle_fmu(args) -> int:
     try:
         check_prefix(target.stem)
     except DesignError:
-        raise DesignError("-o", args.out, "NAME.fmu with NAME a C identifier (letters, digits, '_', not "
-                          "starting with a digit): the FMU's model identifier") from None
+        raise DesignError("-o", args.out, "NAME.fmu with NAME the FMU's model identifier, a C identifier CasADi "
+                          "accepts: letters and digits, starting with a letter, single '_' between them (no '__', "
+                          "no leading or trailing '_')") from None
     _checked_part_options(design, args)
     check_output_file(args.out, "-o", inputs=[args.design], force=args.force, written_by_fuzzyhinf=is_fuzzyhinf_fmu)
     path = export_fmu(design, args.out, sample_time=args.sample_time, substeps=args.substeps)

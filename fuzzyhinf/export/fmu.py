@@ -120,8 +120,9 @@ def export_fmu(design: Design, path, sample_time: float | None = None, substeps:
     try:
         name = check_prefix(target.stem)
     except DesignError:
-        raise DesignError("-o", os.fspath(path), "NAME.fmu with NAME a C identifier (letters, digits, '_', "
-                          "not starting with a digit), the FMU's model identifier") from None
+        raise DesignError("-o", os.fspath(path), "NAME.fmu with NAME the FMU's model identifier, a C identifier CasADi "
+                          "accepts: letters and digits, starting with a letter, single '_' between them (no '__', "
+                          "no leading or trailing '_')") from None
     from ..design import load_design
     design = design if isinstance(design, Design) else load_design(design)
     part = ControllerPart(design, sample_time=sample_time, substeps=substeps)

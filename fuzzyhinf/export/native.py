@@ -38,18 +38,33 @@ def compiler() -> str:
     raise FileNotFoundError("no C compiler found (set CC, or install cc/gcc/clang)")
 
 
-def compile_c(sources, output, *, shared: bool = True, flags=STRICT_FLAGS, include=()) -> Path:
+#: Seconds a compilation of an export may take before its process group is killed.
+COMPILE_TIMEOUT = 900.0
+
+
+def compile_c(sources, output, *, shared: bool = True, flags=STRICT_FLAGS, include=(), cc: str | None = None,
+              timeout: float = COMPILE_TIMEOUT) -> Path:
     """Compile ``sources`` into ``output`` (a shared library, or an executable); returns ``output``.
+
+    The compiler (``cc``, default :func:`compiler`) runs through
+    :func:`fuzzyhinf.libcache.run_compiler`: its own process group, killed
+    after ``timeout`` seconds or when Python stops, so it never outlives the
+    caller.
 
     Raises
     ------
     RuntimeError
-        With the compiler's messages when it fails (a warning fails too: ``-Werror``).
+        With the compiler's messages when it fails (a warning fails too: ``-Werror``)
+        or runs longer than ``timeout``.
     """
-    cmd = [compiler(), *flags, *(f"-I{p}" for p in include)]
+    from ..libcache import run_compiler
+    cmd = [cc or compiler(), *flags, *(f"-I{p}" for p in include)]
     cmd += ["-fPIC", "-shared"] if shared else []
     cmd += ["-o", str(output), *map(str, sources), "-lm"]
-    run = subprocess.run(cmd, capture_output=True, text=True)
+    try:
+        run = run_compiler(cmd, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"{' '.join(cmd)} did not finish within {timeout:g} s (killed)") from None
     if run.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{run.stderr}")
     return Path(output)
