@@ -21,6 +21,7 @@ outlives its caller.
 """
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -189,3 +190,80 @@ def read_table(text: str) -> dict:
 def instructions(ticks, icount_shift: int) -> np.ndarray:
     """Instruction counts from firmware clock ticks under ``-icount shift=S``: ticks × 40 ns / 2^S ns."""
     return np.asarray(ticks, float) * TICK_NS / float(2 ** int(icount_shift))
+
+
+# -- the stack ---------------------------------------------------------------------------------
+
+_CI_NODE = re.compile(r'node: \{ title: "([^"]+)" label: "([^"]*)"')
+_CI_EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
+_CI_BYTES = re.compile(r"\\n(\d+) bytes \((static|dynamic|bounded)")
+
+
+def call_graph(folder) -> tuple[dict, dict]:
+    """Frames and calls of the firmware's functions from GCC's ``m4/*.ci`` (``-fcallgraph-info=su``).
+
+    Returns
+    -------
+    frames : dict of str to (int or None, str)
+        Function -> (stack frame in bytes, ``"static"``/``"dynamic"``/``"bounded"``); ``(None, "")`` for
+        functions without GCC's information (library routines: soft-float, libm, memcpy).
+    calls : dict of str to set of str
+        Function -> the functions it calls.
+    """
+    frames, calls = {}, {}
+    for path in sorted((Path(folder) / "m4").glob("*.ci")):
+        text = path.read_text(encoding="utf-8", errors="replace")
+        for title, label in _CI_NODE.findall(text):
+            found = _CI_BYTES.search(label)
+            if found or title not in frames:
+                frames[title] = (int(found.group(1)), found.group(2)) if found else (None, "")
+        for source, target in _CI_EDGE.findall(text):
+            calls.setdefault(source, set()).add(target)
+    return frames, calls
+
+
+def worst_stack(folder, root: str) -> tuple[int, list, list]:
+    """The deepest stack of ``root`` and what it calls: the largest sum of frames along a call path.
+
+    Parameters
+    ----------
+    folder : path-like
+        An export built with ``make cortex-m4`` (its ``m4/*.ci`` files).
+    root : str
+        A function name (``"main"``, ``"PREFIX_step"``).
+
+    Returns
+    -------
+    bytes : int
+        Frames of the functions compiled here (library routines count 0: they are listed).
+    path : list of str
+        The deepest call path, from ``root``.
+    unknown : list of str
+        Functions on any path from ``root`` without a frame size (library routines), sorted.
+
+    Raises
+    ------
+    ValueError
+        ``root`` unknown, recursion, or a function with a dynamic stack.
+    """
+    frames, calls = call_graph(folder)
+    if root not in frames:
+        raise ValueError(f"{root!r} is not in the call graph of {folder}")
+    best, unknown = {}, set()
+
+    def deepest(name, active):
+        if name in active:
+            raise ValueError(f"recursion through {name}: no bounded stack")
+        if name not in best:
+            size, kind = frames.get(name, (None, ""))
+            if kind == "dynamic":
+                raise ValueError(f"{name} has a dynamic stack frame")
+            if size is None:
+                unknown.add(name.split(":")[-1])
+            below = [deepest(callee, active | {name}) for callee in sorted(calls.get(name, ()))]
+            depth, path = max(below, default=(0, []), key=lambda item: item[0])
+            best[name] = ((size or 0) + depth, [name.split(":")[-1]] + path)
+        return best[name]
+
+    total, path = deepest(root, frozenset())
+    return total, path, sorted(unknown)

@@ -297,17 +297,20 @@ def plant_texts(part, prefix: str, cases: list) -> dict:
     step = part.sample_time / part.substeps
     code, sizes = plant_code(d, cases, step, prefix)
     _, base = plant_parameters(d)
-    data, table = [], []
+    data, table, switch = [], [], []
     for i, case in enumerate(cases):
         pp = np.concatenate([base, np.asarray(case.scenario.amplitudes(), float)])
         data.append(f"static const double {prefix}_plant_pp{i}[{max(1, pp.size)}] = {{\n"
                     f"{c_array(pp) if pp.size else '    0.0'}\n}};")
-        table.append(f'    {{"{case.label}", {prefix}_plant_cg_step{i}, {prefix}_plant_cg_init{i}, '
-                     f'{case.delay_steps}L, {prefix}_plant_pp{i}}},')
+        table.append(f'    {{"{case.label}", {case.delay_steps}L, {prefix}_plant_pp{i}}},')
+        for which, fn in enumerate(("step", "init")):
+            switch.append(f"    case {2 * i + which}:\n"
+                          f"        return {prefix}_plant_cg_{fn}{i}(p->arg, p->res, p->iw, p->w, 0);")
     rp = reference_values(d)
     ring = max([4 * c.delay_steps * (d.m + 1) for c in cases] + [1])
     values = {**header_values(part, prefix, False), "GUARD": f"{prefix.upper()}_PLANT_H_INCLUDED",
               "GENERATED": code, "CASE_DATA": "\n".join(data), "CASE_TABLE": "\n".join(table),
+              "CASE_SWITCH": "\n".join(switch),
               "CASE_LIST": case_list(cases), "NCASES": len(cases), "NXP": d.n + d.m + 1,
               "XP0": c_array(initial_plant_state(d)), "NRP": max(1, rp.size),
               "RP": ", ".join(c_number(v) for v in rp) if rp.size else "0.0",
