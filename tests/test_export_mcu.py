@@ -13,7 +13,6 @@ import os
 import re
 import shutil
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -243,6 +242,30 @@ def test_instruction_count_under_icount(tmp_path_factory):
         assert any(re.fullmatch(r"# stack \d+ bytes", n) for n in table["notes"])
     assert np.all(counts[5] > 1e4)     # a period of 10 RK4 steps of 27 rules in software double precision
     assert np.allclose(counts[5], counts[7], rtol=0.01)
+    # GCC's frames along its call graph (library routines count 0) cannot exceed the measured high-water mark
+    from fuzzyhinf.export.firmware import worst_stack
+    measured = int(re.search(r"\d+", next(n for n in table["notes"] if n.startswith("# stack"))).group())
+    step, path, library = worst_stack(exp["folder"], "fuzzyhinf_ctrl_step")
+    firmware, _, _ = worst_stack(exp["folder"], "Reset_Handler")
+    assert path[0] == "fuzzyhinf_ctrl_step" and "exp" in library and "__aeabi_dmul" in library
+    assert 0 < step < firmware <= measured < 32768
+
+
+def test_worst_stack_adds_frames_along_the_deepest_path(tmp_path):
+    (tmp_path / "m4").mkdir()
+    (tmp_path / "m4" / "a.ci").write_text("\n".join([
+        'node: { title: "main" label: "main\\na.c:1:5\\n16 bytes (static)" }',
+        'node: { title: "a.c:f" label: "f\\na.c:2:12\\n100 bytes (static)" }',
+        'node: { title: "g" label: "g\\na.c:3:5\\n40 bytes (bounded)" }',
+        'node: { title: "memcpy" label: "memcpy\\n<built-in>" shape : ellipse }',
+        'edge: { sourcename: "main" targetname: "a.c:f" }', 'edge: { sourcename: "main" targetname: "g" }',
+        'edge: { sourcename: "g" targetname: "memcpy" }', 'edge: { sourcename: "a.c:f" targetname: "g" }']))
+    from fuzzyhinf.export.firmware import worst_stack
+    assert worst_stack(tmp_path, "main") == (156, ["main", "f", "g", "memcpy"], ["memcpy"])
+    assert worst_stack(tmp_path, "g") == (40, ["g", "memcpy"], ["memcpy"])
+    (tmp_path / "m4" / "b.ci").write_text('edge: { sourcename: "g" targetname: "main" }')
+    with pytest.raises(ValueError, match="recursion"):
+        worst_stack(tmp_path, "main")
 
 
 # -- warnings, static analysis, number printing ----------------------------------------------------------
@@ -281,8 +304,9 @@ def test_cppcheck_finds_nothing_in_the_hand_written_code(tmp_path_factory, tmp_p
     exp = exported(tmp_path_factory, "trolley", firmware=False)
     folder = exp["folder"]
     for name in ("fuzzyhinf_ctrl.c", "fuzzyhinf_ctrl_plant.c"):   # CasADi's part replaced by its prototypes
-        text = hand_written((folder / name).read_text())
-        assert "casadi_f0" not in text and len(text) < 20000
+        whole = (folder / name).read_text()
+        text = hand_written(whole)
+        assert "casadi_f0" not in text and len(text) < len(whole) / 3
         (tmp_path / name).write_text(text)
     for name in ("example_main.c", "sil_io.c", "startup_mps2_an386.c", "fuzzyhinf_ctrl.h", "fuzzyhinf_ctrl_plant.h",
                  "sil_io.h"):

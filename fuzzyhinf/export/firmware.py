@@ -63,7 +63,7 @@ def sil_texts(part, prefix: str, float32: bool, plant_cases=None) -> dict:
         (a plant whose expressions cannot be generated as C).
     """
     from .ccode import header_values, render
-    from .plantcode import case_list, plant_cases as select, plant_texts, sample_count
+    from .plantcode import case_list, plant_cases as select, sample_count
     step = part.sample_time / part.substeps
     cases, skipped = select(part.design, step, plant_cases)
     texts = _generated_plant(part, prefix, cases)

@@ -314,7 +314,8 @@ def plant_texts(part, prefix: str, cases: list) -> dict:
               "CASE_LIST": case_list(cases), "NCASES": len(cases), "NXP": d.n + d.m + 1,
               "XP0": c_array(initial_plant_state(d)), "NRP": max(1, rp.size),
               "RP": ", ".join(c_number(v) for v in rp) if rp.size else "0.0",
-              "SAMPLES": sample_count(part), "BOUND": f"{d.divergence_bound:g}", "BOUND_C": c_number(d.divergence_bound),
+              "SAMPLES": sample_count(part), "BOUND": f"{d.divergence_bound:g}",
+              "BOUND_C": c_number(d.divergence_bound),
               "H_C": c_number(step), "RING": ring,
               **{f"SZ_{k}": v for k, v in sizes.items() if k != "REF"},
               **{f"SZ_{k}_REF": v for k, v in zip(("ARG", "RES", "IW", "W"), sizes["REF"])}}
