@@ -165,7 +165,7 @@ def run(design: Design, case: str):
 
     Raises
     ------
-    fuzzyhinf.integrator.SimulationDiverged
+    fuzzyhinf.SimulationDiverged
         When the run diverges.
     DesignError
         When the case cannot run with this design (e.g. case I for m = 0).

@@ -37,7 +37,7 @@ import panel as pn
 from panel.io.state import set_curdoc
 
 from ..design import Design, DesignError, design_text, loads_design
-from ..integrator import SimulationDiverged
+from ..simulation import SimulationDiverged
 from . import analysis, figures
 from .controls import LogControl
 from .state import CASE_LETTERS, StateError, StudioState, initial_state, parse_number, parse_pole_list, \
