@@ -249,7 +249,8 @@ def test_invalid_states_show_a_message_and_no_traceback(server, browser, shots):
     assert any("unknown parameter 'x'" in m for m in messages) and any("case letters" in m for m in messages)
     assert not Path("/tmp/fuzzyhinf-pwned").exists()
     assert browser.text(".fh-spr") == "SPR: yes"  # the base design's values stand in for the refused ones
-    assert _query(browser)["case"] == "A"  # and the address now says so
+    # and the address now says so (the page rewrites it after the refused values; wait for it on a busy machine)
+    browser.wait(lambda: _query(browser).get("case") == "A", what="the address to say case=A")
     assert "Traceback" not in log.read_text()
 
 
