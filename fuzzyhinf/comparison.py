@@ -178,6 +178,9 @@ class Comparison:
     ablation : dict
         ``{variant: {case: Run}}`` of :mod:`fuzzyhinf.ablation` (empty unless
         ``compare(..., ablation=True)``).
+    labels : tuple of str
+        How the tables name the design's controller and its rival
+        (:func:`controller_label`; default ``("OH∞IAZTSFC", "OIAFTSFC")``).
     """
 
     design: str

@@ -28,9 +28,11 @@ __all__ = ["Job", "driver", "load_model", "compile_model", "ptr", "i64", "numpy_
 DRIVER_SOURCE = Path(__file__).with_name("driver.c")
 ABI_SOURCE = Path(__file__).with_name("abi.h")
 
-#: Optimisation flags of the model libraries: no FMA contraction (the numbers equal the virtual
-#: machine's), code for the host CPU; ``-O2`` (``-O3`` costs about 1.5 times the compile time of a
-#: generated stage and gains nothing measurable on it, benchmarks/bench_compile.py).
+#: Optimisation flags of the model libraries (a structure's stage and step): no FMA contraction (the
+#: numbers equal the virtual machine's), code for the host CPU, calls between the generated functions
+#: not through the PLT, and no straight-line (SLP) vectorisation, which packs the stage's scalar
+#: arithmetic into vector registers at a loss (benchmarks/bench_compile_variants.py measures each flag;
+#: docs/performance.md, the last table).
 MODEL_FLAGS = ("-O3", "-fno-tree-slp-vectorize", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
 
 _P = ctypes.POINTER(ctypes.c_double)
