@@ -25,6 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .exact import ExactNumber
 from .errors import DesignError, short_repr
 from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices, rule_count
@@ -827,14 +828,20 @@ def _controller_fields(doc: dict) -> dict:
     K = _vector(doc, ["controller", "K"], n, "K = (k_n, ..., k_1), one per state")
     K0w = _vector(doc, ["controller", "K0"], n, "K0, one per state")
     convention = ctl.get("observer_convention", "realizable")
+    K0 = paper_to_realizable_gain(K, K0w) if convention == "paper" else K0w
     return dict(
-        kind=ctl.get("kind", "ohinf"), K=K, K0_written=K0w, observer_convention=convention,
-        observer_gain=paper_to_realizable_gain(K, K0w) if convention == "paper" else K0w,
-        observer_form=ctl.get("observer_form", "error"),
-        alpha=_positive(ctl["alpha"], "controller.alpha"), lam=_positive(ctl["lambda"], "controller.lambda"),
-        gamma=tuple(_positive(g, f"controller.gamma[{i}]") for i, g in enumerate(ctl["gamma"])),
+        kind=ctl.get("kind", "ohinf"), K=_shown(K), K0_written=_shown(K0w), observer_convention=convention,
+        observer_gain=_shown(K0), observer_form=ctl.get("observer_form", "error"),
+        alpha=ExactNumber(_positive(ctl["alpha"], "controller.alpha")),
+        lam=ExactNumber(_positive(ctl["lambda"], "controller.lambda")),
+        gamma=_shown(_positive(g, f"controller.gamma[{i}]") for i, g in enumerate(ctl["gamma"])),
         Q0=_q0_matrix(ctl.get("Q0"), n), compensation=bool(ctl.get("compensation", True)),
     )
+
+
+def _shown(values) -> tuple:
+    """Exact numbers that print as decimals (:class:`fuzzyhinf.exact.ExactNumber`), as a tuple."""
+    return tuple(ExactNumber(v) for v in values)
 
 
 def _adaptation_fields(ad: dict, size_f: int, size_g: int) -> dict:

@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from .formatting import shown
+from .formatting import number_text, shown
 
-__all__ = ["as_rational", "to_sympy", "exact_gain_vector", "filter_alpha", "plant_order",
+__all__ = ["ExactNumber", "as_rational", "to_sympy", "exact_gain_vector", "filter_alpha", "plant_order",
            "filter_polynomial_coefficients"]
 
 _EXPECTED = (
@@ -33,6 +33,32 @@ _EXPECTED = (
 # ---------------------------------------------------------------------------
 # Exact input handling
 # ---------------------------------------------------------------------------
+
+class ExactNumber(fractions.Fraction):
+    """An exact design number (a :class:`fractions.Fraction`) whose ``repr`` is a decimal.
+
+    The gains, α, λ and γ of a :class:`~fuzzyhinf.design.Design` are exact (the
+    SPR proof needs them so) and read as a person writes them: ``repr`` gives
+    the shortest decimal that reads back to the same float64
+    (:func:`fuzzyhinf.formatting.number_text`), so a tuple of them shows as
+    ``(80, 1200)`` or ``(0.01,)`` in a notebook, never ``Fraction(1, 100)``,
+    and ``str`` (so ``print``) gives the same.  The value stays exact: arithmetic
+    gives plain Fractions, and ``Fraction(x)`` (or ``x.numerator``,
+    ``x.denominator``) is the exact ratio for writing it out.
+
+    Examples
+    --------
+    >>> ExactNumber(1, 100), ExactNumber(1062), str(ExactNumber(1, 3)), ExactNumber(1, 3) * 3
+    (0.01, 1062, '0.3333333333333333', Fraction(1, 1))
+    """
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return number_text(self)
+
+    __str__ = __repr__
+
 
 def _bad(field: str, value: Any, why: str = "") -> ValueError:
     detail = f" ({why})" if why else ""

@@ -11,6 +11,8 @@ real-root isolation), (iii) ``lim_{ω→∞} ω² Re G(jω) > 0``.
 """
 from __future__ import annotations
 
+import fractions
+
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -119,7 +121,8 @@ def _poly_str(desc: Sequence, var: sympy.Symbol = _S) -> str:
 
 
 def _as_str(x: Any) -> str:
-    return str(x)
+    """The exact text of a number: ``"p/q"`` or an integer for a rational, sympy's text otherwise."""
+    return str(fractions.Fraction(x)) if isinstance(x, fractions.Fraction) else str(x)
 
 
 def _poly_text(desc: Sequence, var: sympy.Symbol = _S) -> str:
