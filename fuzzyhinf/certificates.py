@@ -347,7 +347,8 @@ def _worst(table, score: dict, paths: Sequence[str]) -> dict:
 
 
 def _cma_sampler(u0: np.ndarray, seed: int, size: int):
-    import optuna
+    from .progress import import_optuna
+    optuna = import_optuna()
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     with warnings.catch_warnings():  # x0 and sigma0 are deprecated in Optuna 4.9 (kept up to 6; pyproject: < 6)
@@ -366,7 +367,8 @@ def _search(batches: _Batches, distributions, u0, seed_noise: int, trials: int, 
     Returns the table of the evaluations (inputs, seed, metrics, ``value``, ``score_metric``,
     ``violated``, ``generation``).
     """
-    import optuna
+    from .progress import import_optuna
+    optuna = import_optuna()
     import pandas as pd
     from optuna.distributions import FloatDistribution
 

@@ -178,15 +178,18 @@ def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
 
     Returns
     -------
-    tuple of fractions.Fraction, length n
-        ``K0'`` such that ``det(sI - (A0 - K0' Cᵀ)) = det(sI - (A1 - K0 Cᵀ))``.
+    tuple of fuzzyhinf.exact.ExactNumber, length n
+        ``K0'`` such that ``det(sI - (A0 - K0' Cᵀ)) = det(sI - (A1 - K0 Cᵀ))``:
+        exact Fractions that print as decimals.
 
     Examples
     --------
-    >>> [str(k) for k in paper_to_realizable_gain([1000, 60], [1, 2])]
-    ['61', '1062']
+    >>> paper_to_realizable_gain([1000, 60], [1, 2])
+    (61, 1062)
     """
-    return tuple(Fraction(c) for c in characteristic_coefficients(_paper_entries(K, K0_printed)))
+    from .exact import ExactNumber
+
+    return tuple(ExactNumber(c) for c in characteristic_coefficients(_paper_entries(K, K0_printed)))
 
 
 def filter_vector(alpha, n: int) -> np.ndarray:

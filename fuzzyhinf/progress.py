@@ -5,7 +5,22 @@ import sys
 import time
 from typing import Callable
 
-__all__ = ["ProgressBar", "format_duration"]
+__all__ = ["ProgressBar", "format_duration", "import_optuna"]
+
+
+def import_optuna():
+    """``import optuna``, without tqdm's "IProgress not found" warning in a Jupyter kernel.
+
+    Optuna imports ``tqdm.auto``, which warns on stderr in a notebook without
+    ipywidgets; fuzzyhinf draws its own progress lines (:class:`ProgressBar`)
+    and uses no tqdm bar, so the warning says nothing to a user of the toolbox.
+    """
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="IProgress not found")
+        import optuna
+    return optuna
 
 
 def format_duration(seconds: float) -> str:

@@ -382,7 +382,8 @@ class Tuning:
 def _versions() -> dict:
     import casadi
     import control
-    import optuna
+    from .progress import import_optuna
+    optuna = import_optuna()
     import scipy
 
     from . import __version__
@@ -414,7 +415,8 @@ def tuning_block(settings: dict, value, start_value, best_trial, trials: int) ->
 # ---------------------------------------------------------------------------
 
 def _sampler(name: str, seed: int, batch: int):
-    import optuna
+    from .progress import import_optuna
+    optuna = import_optuna()
 
     if name == "tpe":
         return optuna.samplers.TPESampler(seed=seed, n_startup_trials=10, multivariate=True)
@@ -470,7 +472,8 @@ def check_study_file(path) -> None:
 
 def _open_study(path, directions: list, settings: dict):
     """The Optuna study (SQLite file ``path`` or in memory), its settings checked; RUNNING trials marked FAIL."""
-    import optuna
+    from .progress import import_optuna
+    optuna = import_optuna()
     from optuna.trial import TrialState
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)

@@ -119,7 +119,8 @@ def history_figure(result):
 
 def importance_figure(result):
     """Parameter importances (:func:`optuna.importance.get_param_importances`) as bars, or None."""
-    import optuna
+    from .progress import import_optuna
+    optuna = import_optuna()
 
     from .plotting import new_figure
 
