@@ -56,7 +56,7 @@ def test_units_of_the_pendulum_signals():
     from fuzzyhinf.plotting import signal_units
     units = signal_units(fh.load_design(REFERENCE))
     assert (units["y"], units["x"], units["ubar"], units["v"]) == ("rad", ["rad", "rad/s"], [], "N·m")
-    assert (units["f"], units["d"], units["g"]) == ("rad/s²", "rad/s²", "rad/(N·m)/s²")
+    assert (units["f"], units["d"], units["g"]) == ("rad/s²", "rad/s²", "rad/(N·m·s²)")
 
 
 # --- the closed loop against the NumPy reference ---------------------------------------------------
