@@ -200,7 +200,7 @@ def _schema_error(err) -> DesignError:
 _BOUNDED_FIELDS = {
     "n": "an integer from 1 to 12 (the plant order, the number of states x1..xn)",
     "m": "an integer from 0 to 6 (the order of the highest input derivative u^(m) in x_n' = f + g u^(m); "
-         "0 for a plant x_n' = f(x) + g(x) u in which u itself enters, spec §1)",
+         "0 for a plant x_n' = f(x) + g(x) u in which u itself enters, docs/equations.md §1)",
 }
 
 
@@ -745,7 +745,7 @@ def _fuzzy_fields(doc: dict, kind: str) -> dict:
                                   "needs fuzzy.type 'interval_type2')")
     elif kind == "oiaftsfc":
         raise DesignError("fuzzy.type", fuzzy_type, "'type1' for the competitor (controller.kind 'oiaftsfc' "
-                          "stays type-1, spec §11 and §3.1)")
+                          "stays type-1: docs/equations.md §11 and docs/equations.md §3.1)")
     weight = fz.get("bmm_weight", 0.5)
     eta = _exact(weight, "fuzzy.bmm_weight")
     if not 0 <= eta <= 1:

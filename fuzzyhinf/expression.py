@@ -367,8 +367,8 @@ def _g_hint(g_val, m: int) -> str:
                 "write the factor of u as plant.g and f without u, over x1..xn, and keep only the x̂ inputs "
                 "in fuzzy.inputs")
     if np.all(g_val < 0):
-        return (". g < 0 everywhere: the class of spec §1 needs g > 0; define the control with the opposite "
-                "sign (u -> −u: negate plant.g, and any u terms in plant.f)")
+        return (". g < 0 everywhere: the class of docs/equations.md §1 needs g > 0; define the control with the "
+                "opposite sign (u -> −u: negate plant.g, and any u terms in plant.f)")
     return ""
 
 

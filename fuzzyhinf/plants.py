@@ -480,7 +480,7 @@ def pendulum(params: Mapping | None = None) -> Plant:
     c0, c1 = p["c0"], p["c1"]
     if isinstance(c0, Real) and isinstance(c1, Real) and not c0 > abs(c1):
         raise DesignError("plant.params.c0", c0, f"c0 > |c1| = {abs(c1):g} (g = c0 + c1 cos x1 must be "
-                          "> 0 for every angle x1, spec §1)")
+                          "> 0 for every angle x1, docs/equations.md §1)")
     return Plant(
         name="pendulum", n=2, m=0, params=p,
         f=lambda x, ub: -p["a"] * ca.sin(x[0]) - p["b"] * x[1],

@@ -113,8 +113,8 @@ PLANT_CASE_DEFAULTS = {
 #: Why case I is refused for a plant with m = 0 (spec v3 §1).
 BACKLASH_NEEDS_RATE = ("a case other than I for a design with m = 0: the backlash play operator of case I "
                        "moves with the input rate u' (w' = u' when the play is taken up), and with m = 0 the "
-                       "controller has no input chain, so u' is not a signal of the loop (spec §1); cases "
-                       "F (dead-zone) and H (saturation) act on u itself, J delays it")
+                       "controller has no input chain, so u' is not a signal of the loop (docs/equations.md §1); "
+                       "cases F (dead-zone) and H (saturation) act on u itself, J delays it")
 
 
 @dataclass(frozen=True)
