@@ -1,6 +1,7 @@
 """The type-1 against interval type-2 study of docs/reproduction.md, "Interval type-2" (issue 19, item 5).
 
-For each plant (the trolley and the third-order system of spec §10) three variants of the same
+For each plant (the trolley and the third-order system of spec §10, and the m = 0 pendulum of §10.4,
+``--plants``) three variants of the same
 design — type-1 (``design/NAME.json``), IT2 Nie–Tan (``design/NAME_it2.json``: every set's width
 uncertain in [0.8 δ, 1.2 δ]) and IT2 BMM (the same footprint, η = 0.5) — are compared:
 
@@ -14,7 +15,8 @@ uncertain in [0.8 δ, 1.2 δ]) and IT2 BMM (the same footprint, η = 0.5) — ar
    (common random numbers), for the shipped and the tuned designs;
 4. the shipped gains with γ multiplied by ``--gamma-factor`` (100): an adaptation fast enough that f̂
    and ĝ move visibly (with the paper's γ they hardly move, so the antecedents hardly matter): cases
-   A–J and the SNR sweep;
+   A–J and the SNR sweep; skipped for the pendulum unless the option is given (its γ1 = 3·10⁵ is
+   already an adaptation that moves f̂, :data:`GAMMA_FACTOR`);
 5. a sweep of the footprint width (δ(1 ∓ s) on every input for s in ``--fractions``: case A, and
    the median over the plant draws of case D at 20 dB), beside the type-1 system with the wider
    width δ(1 + s) (the control experiment: a footprint against merely wider sets), and of η (BMM),
@@ -23,6 +25,9 @@ uncertain in [0.8 δ, 1.2 δ]) and IT2 BMM (the same footprint, η = 0.5) — ar
 It prints Markdown tables (progress on stderr).  From the repository root::
 
     PYTHONPATH=. .venv/bin/python docs/it2_study.py > it2_study.md
+    PYTHONPATH=. .venv/bin/python docs/it2_study.py --plants pendulum > it2_study_pendulum.md
+
+Case I is refused for the m = 0 pendulum (the backlash needs the input rate) and shown as such.
 
 The defaults are what docs/reproduction.md shows (about 40 minutes on one core of the project's
 machine, most of it compiling: every case and variant is a closed loop of its own structure).
@@ -41,6 +46,12 @@ from fuzzyhinf.plants import plant_defaults
 from fuzzyhinf.simulation import SimulationDiverged
 
 CASES = tuple("ABCDEFGHIJ")
+#: The plants with a type-1 design and its IT2 twin in design/.
+PLANTS = ("trolley", "third_order", "pendulum")
+#: Step 4's γ multiplier per plant when --gamma-factor is not given (None: step 4 skipped).  The trolley's
+#: and the third-order design's γ are the paper's (f̂ and ĝ hardly move); the pendulum's γ1 = 3e5 was chosen
+#: so that f̂ learns the gravity term (design/pendulum.json, notes), and 100 times it winds up (case H).
+GAMMA_FACTOR = {"trolley": 100.0, "third_order": 100.0, "pendulum": None}
 VARIANTS = ("type-1", "IT2 Nie–Tan", "IT2 BMM")
 _START = time.time()
 
@@ -87,6 +98,9 @@ def cases_table(designs: dict, seed: int, title: str) -> None:
     print("|---|---|---|---|---|---|---|---|---|---|")
     motion = None
     for case in CASES:
+        if case == "I" and designs["type-1"].m == 0:  # backlash needs the input rate u' (docs/simulation.md)
+            print("| I | refused: m = 0 has no input rate u' | | | | | | | | |")
+            continue
         m = {label: run_metrics(d, case, seed) for label, d in designs.items()}
         note(f"{title[:40]} case {case}")
         base = m["type-1"]
@@ -225,13 +239,18 @@ def scaled_gamma(designs: dict, factor: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plants", nargs="+", default=["trolley", "third_order"])
+    ap.add_argument("--plants", nargs="+", choices=PLANTS, default=["trolley", "third_order"],
+                    help="the designs design/NAME.json and design/NAME_it2.json to study (default: trolley "
+                         "third_order, what docs/reproduction.md shows first; the pendulum's tables are a run of "
+                         "its own, the command above them)")
     ap.add_argument("--trials", type=int, default=32)
     ap.add_argument("--tune-cases", nargs="+", default=["A", "D", "F"])
     ap.add_argument("--runs", type=int, default=16)
     ap.add_argument("--snr", nargs="+", type=float, default=[40, 30, 20, 10])
     ap.add_argument("--fractions", nargs="+", type=float, default=[0, 0.1, 0.2, 0.4, 0.6])
-    ap.add_argument("--gamma-factor", type=float, default=100.0)
+    ap.add_argument("--gamma-factor", type=float, default=None,
+                    help="γ multiplier of step 4 (default: 100 for the trolley and the third-order design; the "
+                         "pendulum's step 4 is skipped unless given, as its shipped γ1 = 3e5 already moves f̂)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     print(f"Settings: plants {' '.join(args.plants)}; tuning {args.trials} trials over cases "
@@ -251,12 +270,16 @@ def main() -> None:
                   f"**{name}, shipped gains: plant uncertainty ±20 % and noise (case D)**")
         snr_sweep(tuned, args.snr, args.runs, args.seed,
                   f"**{name}, tuned designs: plant uncertainty ±20 % and noise (case D)**")
-        fast = scaled_gamma(designs, args.gamma_factor)
-        g = f"γ × {args.gamma_factor:g}"
-        cases_table(fast, args.seed, f"**{name}, shipped gains with {g}: cases A–J** (seed {args.seed})")
-        snr_sweep(fast, args.snr, args.runs, args.seed,
-                  f"**{name}, shipped gains with {g}: plant uncertainty ±20 % and noise (case D)**")
-        for family, label in ((designs, "shipped gains"), (fast, f"shipped gains with {g}")):
+        families = [(designs, "shipped gains")]
+        factor = GAMMA_FACTOR.get(name) if args.gamma_factor is None else args.gamma_factor
+        if factor is not None:
+            fast = scaled_gamma(designs, factor)
+            g = f"γ × {factor:g}"
+            cases_table(fast, args.seed, f"**{name}, shipped gains with {g}: cases A–J** (seed {args.seed})")
+            snr_sweep(fast, args.snr, args.runs, args.seed,
+                      f"**{name}, shipped gains with {g}: plant uncertainty ±20 % and noise (case D)**")
+            families.append((fast, f"shipped gains with {g}"))
+        for family, label in families:
             footprint_sweep(family, args.fractions, args.runs, args.seed,
                             f"**{name}, {label}: footprint width** (δ_lo = δ(1 − s), δ_hi = δ(1 + s) on every "
                             "input, s = 0 the type-1 system; case D at 20 dB, medians over the plant draws)")

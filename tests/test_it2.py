@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fuzzyhinf import fuzzy
-from fuzzyhinf.design import DesignError, FuzzyInput, Footprint, load_design, parse_design
+from fuzzyhinf.design import DesignError, Footprint, FuzzyInput, load_design, parse_design
 
 pyit2fls = pytest.importorskip("pyit2fls")  # in the dev extra: CI has it
 
@@ -252,7 +252,7 @@ def test_xi_is_a_partition_of_unity_for_any_footprint(kinds, reduction, z, width
 # --- design fields ------------------------------------------------------------------------------
 
 def test_shipped_twins_are_their_type1_designs_with_footprints():
-    for name in ("trolley", "third_order"):
+    for name in ("trolley", "third_order", "pendulum"):
         t1, it2 = (load_design(DESIGNS / f"{n}.json") for n in (name, f"{name}_it2"))
         assert it2.interval_type2 and not t1.interval_type2 and it2.type_reduction == "nie_tan"
         assert [(f.lo, f.hi, f.sets, f.width) for f in it2.fuzzy_inputs] == \
@@ -409,6 +409,23 @@ def test_competitor_of_an_it2_design_is_type1_and_rival_compare(capsys):
                      "--T", "0.02"], "--rival", "same plant")
 
 
+def test_pendulum_it2_twin_is_m0_and_compares_with_its_rival(capsys):
+    from fuzzyhinf.cli import main
+    it2 = load_design(DESIGNS / "pendulum_it2.json")
+    assert (it2.m, it2.rules, [f.name for f in it2.fuzzy_inputs]) == (0, 9, ["xhat1", "xhat2"])
+    argv = ["compare", str(DESIGNS / "pendulum_it2.json"), "--rival", str(DESIGNS / "pendulum.json"),
+            "--cases", "A", "H", "J", "--T", "0.05", "--no-progress", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["labels"] == {"proposed": "IT2 OH∞IAZTSFC (Nie–Tan)", "competitor": "OH∞IAZTSFC"}
+    assert [r["case"] for r in out["rows"]] == ["A", "H", "J"]
+    for row in out["rows"]:  # the IT2 twin and its type-1 rival run side by side
+        assert not row["proposed"]["diverged"] and not row["competitor"]["diverged"], row["case"]
+        assert row["proposed"]["J1"] == row["proposed"]["J2"]  # m = 0: J2 = J1
+    refused(capsys, ["compare", str(DESIGNS / "pendulum_it2.json"), "--rival", str(DESIGNS / "pendulum.json"),
+                     "--cases", "I", "--T", "0.05"], "--cases", "input rate")
+
+
 def test_cli_verbs_run_an_it2_design(tmp_path, capsys):
     from fuzzyhinf.cli import main
     path = str(DESIGNS / "third_order_it2.json")
@@ -460,6 +477,7 @@ def test_fmu_of_an_it2_design_is_valid_and_steps_as_the_controller_part(tmp_path
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
     from fmpy.validation import validate_fmu
+
     from fuzzyhinf.controller_part import ControllerPart
     from fuzzyhinf.export import export_fmu
     d = load_design(DESIGNS / "trolley_it2.json")
