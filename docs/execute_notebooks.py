@@ -74,6 +74,27 @@ def strip(nb):
     return nb
 
 
+def coalesce_streams(outputs) -> list:
+    """``outputs`` with each run of consecutive stream outputs of one name (stdout, stderr) joined into one.
+
+    How a kernel splits what a cell prints into stream messages depends on timing (a print after a long
+    computation arrives as a message of its own), so :func:`text_outputs` compares the joined text: the
+    comparison does not depend on the split."""
+    merged = []
+    for output in outputs:
+        if (output.get("output_type") == "stream" and merged and merged[-1].get("output_type") == "stream"
+                and merged[-1].get("name") == output.get("name")):
+            merged[-1] = copy.deepcopy(merged[-1])
+            merged[-1]["text"] = _joined(merged[-1].get("text", "")) + _joined(output.get("text", ""))
+        else:
+            merged.append(output)
+    return merged
+
+
+def _joined(text) -> str:
+    return "".join(text) if isinstance(text, list) else text
+
+
 def _texts(output) -> list[str]:
     if output.get("output_type") == "stream":
         return [output.get("text", "")]
@@ -105,8 +126,8 @@ def text_outputs(nb) -> list[list[str]]:
         if cell.cell_type != "code":
             continue
         row = []
-        for output in cell.outputs:
-            row += ["".join(t) if isinstance(t, list) else t for t in _texts(output)]
+        for output in coalesce_streams(cell.outputs):
+            row += [_joined(t) for t in _texts(output)]
             row += sorted(k for k in output.get("data", {}) if k.startswith("image/"))
         out.append(row)
     return out

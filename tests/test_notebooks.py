@@ -83,6 +83,21 @@ def test_strip_removes_volatile_metadata_and_volatile_text_finds_paths():
     assert any("memory address" in p for p in problems) and any("absolute path" in p for p in problems)
 
 
+def test_text_outputs_do_not_depend_on_how_the_kernel_split_a_stream():
+    def notebook(*texts):
+        nb = nbformat.v4.new_notebook()
+        cell = nbformat.v4.new_code_cell("...")
+        cell.outputs = [nbformat.v4.new_output("stream", text=t) for t in texts]
+        nb.cells = [cell]
+        return nb
+    one, split = notebook("a\nb\n"), notebook("a\n", "b\n")  # timing decides whether "b" is a message of its own
+    assert executor.text_outputs(one) == executor.text_outputs(split) == [["a\nb\n"]]
+    err = notebook("a\n")
+    err.cells[0].outputs.append(nbformat.v4.new_output("stream", name="stderr", text="b\n"))
+    assert executor.text_outputs(err) == [["a\n", "b\n"]]  # stdout and stderr stay apart
+    assert len(split.cells[0].outputs) == 2  # the notebook itself is not changed
+
+
 def test_user_guide_lists_every_notebook():
     guide = (REPO / "docs" / "user-guide.md").read_text(encoding="utf-8")
     missing = [p.name for p in NOTEBOOKS if p.name not in guide]
