@@ -106,8 +106,11 @@ def cases_table(designs: dict, seed: int, title: str) -> None:
         base = m["type-1"]
         if case == "A":
             motion = base
-        if base is None:
-            print(f"| {case} | diverged | | | | | | | | |")
+        if base is None:  # no % change to give: the IT2 variants' own values (or "diverged")
+            cells = ["diverged"] + ["diverged" if m[v] is None else f"MSE {fmt(m[v]['MSE'])}" for v in VARIANTS[1:]]
+            cells += ["diverged"] + ["diverged" if m[v] is None else f"J2 {fmt(m[v]['J2'])}" for v in VARIANTS[1:]]
+            cells += ["—"] + ["—" if m[v] is None or m[v]["Ts"] is None else fmt(m[v]["Ts"]) for v in VARIANTS[1:]]
+            print(f"| {case} | " + " | ".join(cells) + " |")
             continue
         cells = [fmt(base["MSE"])]
         cells += ["diverged" if m[v] is None else pct(m[v]["MSE"], base["MSE"]) for v in VARIANTS[1:]]
