@@ -56,7 +56,7 @@ def test_units_of_the_pendulum_signals():
     from fuzzyhinf.plotting import signal_units
     units = signal_units(fh.load_design(REFERENCE))
     assert (units["y"], units["x"], units["ubar"], units["v"]) == ("rad", ["rad", "rad/s"], [], "N·m")
-    assert (units["f"], units["d"], units["g"]) == ("rad/s²", "rad/s²", "rad/(N·m)/s²")
+    assert (units["f"], units["d"], units["g"]) == ("rad/s²", "rad/s²", "rad/(N·m·s²)")
 
 
 # --- the closed loop against the NumPy reference ---------------------------------------------------
@@ -224,8 +224,8 @@ def test_sampled_data_run_is_the_controller_part_stepped(doc):
 
 
 def test_export_c_declares_m0():
-    from fuzzyhinf.export.ccode import header_values
     from fuzzyhinf.controller_part import ControllerPart
+    from fuzzyhinf.export.ccode import header_values
     values = header_values(ControllerPart(fh.load_design(REFERENCE)), "p", False)
     assert values["M"] == 0 and values["OFF_UBAR"] == values["OFF_THETA_F"] == 2
 
