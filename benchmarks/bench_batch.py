@@ -25,12 +25,12 @@ import argparse
 import os
 
 import numpy as np
+from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
 from fuzzyhinf.engine.integrator import RK4Integrator
 from fuzzyhinf.scenarios import build_scenario
-from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 DESIGN = "design/trolley.json"
 

@@ -63,15 +63,16 @@ try:
 except ImportError:  # pragma: no cover - a message instead of a traceback
     raise SystemExit("bench_ensemble.py needs numba: pip install -e .[bench]  (or: pip install numba)")
 
+from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
+
 import fuzzyhinf
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
-from fuzzyhinf.fuzzy import set_centres
 from fuzzyhinf.engine import RK4Integrator
+from fuzzyhinf.fuzzy import set_centres
 from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
 from fuzzyhinf.scenarios import build_scenario
 from fuzzyhinf.simulation import simulate
-from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 DESIGN = "design/trolley.json"
 THREADS = 2

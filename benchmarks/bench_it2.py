@@ -32,9 +32,9 @@ import numpy as np
 
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design, parse_design
+from fuzzyhinf.engine.compiler import DEFAULT_OPTIMIZATION_FLAGS
 from fuzzyhinf.export import export_c
 from fuzzyhinf.export.native import compile_c
-from fuzzyhinf.engine.compiler import DEFAULT_OPTIMIZATION_FLAGS
 from fuzzyhinf.simulation import simulate
 
 STAGE_HARNESS = r"""

@@ -31,9 +31,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fuzzyhinf import ensemble, load_design, simulate  # noqa: E402
+from fuzzyhinf import (  # noqa: E402
+    ensemble,
+    load_design,
+    simulate,
+    simulation,  # noqa: E402
+)
 from fuzzyhinf.engine import integrator  # noqa: E402
-from fuzzyhinf import simulation  # noqa: E402
 from fuzzyhinf.scenarios import build_scenario  # noqa: E402
 
 DESIGN = Path(__file__).resolve().parents[1] / "design" / "trolley.json"

@@ -38,13 +38,13 @@ import tracemalloc
 
 import control
 import numpy as np
+from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 from fuzzyhinf.closedloop import ClosedLoop
 from fuzzyhinf.design import load_design
 from fuzzyhinf.engine.integrator import RK4Integrator
 from fuzzyhinf.linear import compensation_matrix, state_feedback_matrix
 from fuzzyhinf.simulation import clear_build_cache, simulate
-from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 
 DESIGN = "design/trolley.json"
 

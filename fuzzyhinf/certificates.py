@@ -63,7 +63,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError, load_design
-from .requirements import METRICS as REQUIREMENT_METRICS, Requirement, parse_requirements
+from .requirements import METRICS as REQUIREMENT_METRICS
+from .requirements import Requirement, parse_requirements
 from .sampling import Distribution, parse_distribution, resolve_path, table_of_draws, unit_draws
 
 __all__ = ["robustness", "Robustness", "Uncertain", "uncertain_inputs", "clopper_pearson_upper", "runs_needed",

@@ -16,7 +16,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import linear, spr
-
 from .design import Design, DesignError, to_json_number
 
 if TYPE_CHECKING:  # annotations only; loaded on first use

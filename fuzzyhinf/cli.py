@@ -25,9 +25,9 @@ from pathlib import Path
 
 from . import __version__, commands
 from .design import DesignError
+from .engine.libcache import cache_limit
 from .errors import OptionError
 from .files import OutputError
-from .engine.libcache import cache_limit
 
 EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 

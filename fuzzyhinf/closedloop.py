@@ -62,12 +62,10 @@ import numpy as np
 
 from . import fuzzy
 from .design import Design, DesignError
-from .linear import (compensation_matrix, input_vector, shift_matrix,
-                     state_feedback_matrix)
 from .layout import state_blocks
+from .linear import compensation_matrix, input_vector, shift_matrix, state_feedback_matrix
 from .memo import LRU
-from .plants import (Plant, accepts_symbols, check_order, get_plant, plant_defaults, plant_values,
-                     symbolic_plant)
+from .plants import Plant, accepts_symbols, check_order, get_plant, plant_defaults, plant_values, symbolic_plant
 from .scenarios import Scenario, build_scenario
 
 __all__ = ["ClosedLoop", "reference_sx", "structure_key", "structure_view", "is_value_path",

@@ -25,8 +25,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .exact import ExactNumber
 from .errors import DesignError, short_repr
+from .exact import ExactNumber
 from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices, rule_count
 from .layout import state_count

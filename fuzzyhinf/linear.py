@@ -27,7 +27,6 @@ functions that need them.
 """
 from __future__ import annotations
 
-from fractions import Fraction
 from typing import Sequence
 
 import numpy as np

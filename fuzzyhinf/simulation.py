@@ -20,10 +20,10 @@ import numpy as np
 
 from .closedloop import SIGNALS, ClosedLoop, structure_key
 from .design import Design, DesignError, load_design
+from .engine import RK4Integrator, SimulationDiverged
 from .environment import env_int
 from .files import atomic_write_bytes
 from .memo import LRU
-from .engine import RK4Integrator, SimulationDiverged
 from .scenarios import Scenario, build_scenario, parse_case
 
 __all__ = ["simulate", "build", "build_many", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",

@@ -382,6 +382,7 @@ class Tuning:
 def _versions() -> dict:
     import casadi
     import control
+
     from .progress import import_optuna
     optuna = import_optuna()
     import scipy

@@ -122,9 +122,9 @@ def importance_figure(result):
     from .progress import import_optuna
     optuna = import_optuna()
 
-    from .plotting import new_figure
-
     import warnings
+
+    from .plotting import new_figure
 
     try:
         with warnings.catch_warnings():

@@ -19,7 +19,6 @@ u(0) state for m = 0).  The state is laid out as this module likes it
 from __future__ import annotations
 
 import numpy as np
-
 from reference_numpy import basis, lyapunov_P0, rule_grid
 
 __all__ = ["PendulumReference"]

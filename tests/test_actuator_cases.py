@@ -9,6 +9,7 @@ import json
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import DESIGNS
 
 import fuzzyhinf
 from fuzzyhinf.closedloop import ClosedLoop, state_layout
@@ -17,8 +18,6 @@ from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.engine import find_compiler
 from fuzzyhinf.scenarios import Backlash, Saturation, Scenario, build_scenario
 from fuzzyhinf.simulation import simulate
-
-from conftest import DESIGNS
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,9 @@
 import json
 
 import pytest
+from conftest import DESIGNS
 
 import fuzzyhinf as fh
-from conftest import DESIGNS
 from fuzzyhinf.cli import main
 from fuzzyhinf.scenarios import build_scenario
 

@@ -12,13 +12,19 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from conftest import DESIGNS
 
 import fuzzyhinf as fh
-from fuzzyhinf.certificates import (Uncertain, clopper_pearson_upper, popsize, runs_needed, sobol_indices,
-                                    uncertain_inputs)
+from fuzzyhinf.certificates import (
+    Uncertain,
+    clopper_pearson_upper,
+    popsize,
+    runs_needed,
+    sobol_indices,
+    uncertain_inputs,
+)
 from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.sampling import Distribution, apply_run
-from conftest import DESIGNS
 
 VARY = {"plant.params.m": "uniform(0.8,1.2)", "plant.params.k": "uniform(8,12)", "plant.params.f": "uniform(160,240)"}
 

@@ -7,11 +7,11 @@ import control
 import numpy as np
 import pytest
 import sympy
+from conftest import DESIGNS
 
 from fuzzyhinf.checks import check_design, hurwitz_exact
 from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
-from conftest import DESIGNS
 
 w = sympy.Symbol("w", real=True)
 

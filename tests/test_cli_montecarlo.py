@@ -13,13 +13,13 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import DESIGNS, refused
 
 import fuzzyhinf.ensembles as ensemble_module
 from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
 from fuzzyhinf.sampling import apply_run
 from fuzzyhinf.simulation import SimulationDiverged, simulate
-from conftest import DESIGNS, refused
 
 FAST = ["--T", "0.02"]  # 200 RK4 steps of the trolley
 VARY = ["--vary", "plant.params.m=uniform(0.8,1.2)", "--vary", "controller.lambda=loguniform(0.005,0.02)"]

@@ -11,10 +11,10 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from conftest import DESIGNS, ROOT, refused
 
 from fuzzyhinf.cli import main
 from fuzzyhinf.files import MANIFEST
-from conftest import DESIGNS, ROOT, refused
 
 TROLLEY = DESIGNS / "trolley.json"
 FAST = ["--T", "0.01"]  # 100 RK4 steps: enough to write a result

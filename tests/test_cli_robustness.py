@@ -9,12 +9,12 @@ import time
 
 import pandas as pd
 import pytest
+from conftest import DESIGNS, refused
 
 from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
 from fuzzyhinf.sampling import apply_run
 from fuzzyhinf.simulation import simulate
-from conftest import DESIGNS, refused
 
 VARY = ["--vary", "plant.params.m=uniform(0.8,1.2)", "--vary", "plant.params.k=uniform(8,12)",
         "--vary", "plant.params.f=uniform(160,240)"]

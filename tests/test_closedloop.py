@@ -312,6 +312,7 @@ def test_why_the_theta_g_regressor_should_be_the_filtered_product():
     The regressors come from a run of the package's closed loop (large γ: v varies); the filters and the
     error system are python-control's (forced_response), not the package's."""
     import control
+
     from fuzzyhinf.engine import RK4Integrator
     from fuzzyhinf.fuzzy import evaluate_basis
     d = load_design("design/trolley.json").with_changes({"controller": {"gamma": [1e4, 1e5]},
@@ -370,6 +371,7 @@ def test_step_projection_retraction_against_hand_values():
     # floor -> (3, 4, 0.5), |.|² = 25.25 > 25; b = (.5, .5, .5), w = (2.5, 3.5, 0),
     # |b + r w|² = 25  <=>  18.5 r² + 6 r − 24.25 = 0, larger root r = (−6 + √1830.5)/37
     import sympy
+
     from fuzzyhinf.closedloop import step_projection
     thf, thg = ca.SX.sym("thf", 2), ca.SX.sym("thg", 3)
     par = {"M_f": ca.SX.sym("Mf"), "M_g": ca.SX.sym("Mg"), "epsilon": ca.SX.sym("eps")}

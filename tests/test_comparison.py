@@ -5,12 +5,12 @@ import re
 import matplotlib.image
 import numpy as np
 import pytest
+from conftest import DESIGNS
 
 from fuzzyhinf.cli import main
-from fuzzyhinf.comparison import Comparison, Run, competitor_of, compare, format_table, improvement
+from fuzzyhinf.comparison import Comparison, Run, compare, competitor_of, format_table, improvement
 from fuzzyhinf.design import load_design
 from fuzzyhinf.report import write_report
-from conftest import DESIGNS
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,12 @@
 """Case J, the input delay (spec §8 J, issue #10 item 3): exact ring buffer, composition, backends."""
 import numpy as np
 import pytest
+from conftest import DESIGNS, refused
 
 import fuzzyhinf
 from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.scenarios import DELAY_STEPS_DEFAULT, build_scenario
 from fuzzyhinf.simulation import simulate
-
-from conftest import DESIGNS, refused
 
 DT = 1e-4  # the trolley's RK4 step
 

@@ -22,8 +22,9 @@ def test_demo_checks_simulates_and_writes_figures(tmp_path, capsys, monkeypatch)
 
 def test_demo_labels_the_axes_with_the_plants_units(tmp_path, monkeypatch):
     # the trolley is in metres (fuzzyhinf.plants.plant_units), as the report says; the demo said "a.u."
-    import fuzzyhinf.plotting as plotting
     from conftest import DESIGNS
+
+    import fuzzyhinf.plotting as plotting
     from fuzzyhinf.design import load_design, save_design
 
     path = tmp_path / "short.json"

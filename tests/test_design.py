@@ -6,10 +6,17 @@ import os
 import numpy as np
 import pytest
 import sympy
-
-from fuzzyhinf.design import (Design, DesignError, load_design, parse_design, save_design,
-                              sensitivity_variant, to_json_number)
 from conftest import DESIGNS
+
+from fuzzyhinf.design import (
+    Design,
+    DesignError,
+    load_design,
+    parse_design,
+    save_design,
+    sensitivity_variant,
+    to_json_number,
+)
 
 
 def _charpoly_of_printed(K, K0):
@@ -243,6 +250,7 @@ def test_duplicate_keys_are_refused_with_their_path(edit, field, write_doc):
 
 def test_rule_count_is_exact_beyond_int64():
     from types import SimpleNamespace
+
     from fuzzyhinf.fuzzy import rule_count
     inputs = [SimpleNamespace(sets=50)] * 18
     assert rule_count(inputs) == 3814697265625000000000000000000  # 50**18 by hand: 5**18 · 10**18

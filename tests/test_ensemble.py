@@ -8,8 +8,8 @@ import pytest
 
 import fuzzyhinf
 from fuzzyhinf.design import DesignError, load_design
-from fuzzyhinf.ensembles import METRICS, ensemble, run_chunk
 from fuzzyhinf.engine import SimulationDiverged, find_compiler
+from fuzzyhinf.ensembles import METRICS, ensemble, run_chunk
 from fuzzyhinf.sampling import apply_run
 from fuzzyhinf.simulation import simulate
 

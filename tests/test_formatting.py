@@ -5,9 +5,9 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import sympy
+from conftest import DESIGNS
 
 import fuzzyhinf as fh
-from conftest import DESIGNS
 from fuzzyhinf.cli import main
 
 #: What must not appear in anything written for reading: a ratio of long integers, a NumPy repr.
@@ -44,8 +44,8 @@ def test_design_and_tuning_reprs_are_decimal():
     text = repr(tuned)
     assert not JUNK.search(text), text
     assert "lambda=0.002400388617942166" in text and "K=(1009.54029786, 50.1681642318)" in text
-    from fuzzyhinf.tuning import Tuning
     from fuzzyhinf.objective import parse_objective
+    from fuzzyhinf.tuning import Tuning
     result = Tuning(design=tuned, value=np.float64(0.9), start_value=sympy.Rational(11, 10),
                     start={}, best={}, objectives=(parse_objective("MSE + 0.1*J2"),), cases=("A",), trials=3,
                     sampler="tpe", seed=0, best_trial=1, front=[], counts={"complete": 3}, reasons={},

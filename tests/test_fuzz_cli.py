@@ -15,11 +15,11 @@ import os
 from pathlib import Path
 
 import pytest
+from conftest import DESIGNS
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fuzzyhinf.cli import main
-from conftest import DESIGNS
 
 BASES = {name: json.loads((DESIGNS / f"{name}.json").read_text()) for name in ("trolley", "third_order")}
 JUNK = [None, True, False, 0, -1, -0.0, 1e308, -1e308, 5e-324, 10**30, math.nan, math.inf, -math.inf,

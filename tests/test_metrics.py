@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from fuzzyhinf.metrics import control_energy, mean_squared_error, settling_time
 from fuzzyhinf import metrics
+from fuzzyhinf.metrics import control_energy, mean_squared_error, settling_time
 
 
 def test_mean_squared_error_hand():

@@ -17,10 +17,10 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-
-import fuzzyhinf as fh
 from conftest import DESIGNS
 from reference_numpy import Reference, lyapunov_P0, realisable_gain, rule_grid
+
+import fuzzyhinf as fh
 
 T, STEPS = 0.05, 500
 LAWS = ("spec", "filtered_product")

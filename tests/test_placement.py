@@ -3,12 +3,12 @@ import json
 
 import numpy as np
 import pytest
+from conftest import DESIGNS
 
 from fuzzyhinf.checks import check_design
 from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
 from fuzzyhinf.placement import feedback_gain, observer_gain, parse_poles, spr_observer_poles
-from conftest import DESIGNS
 
 
 def test_feedback_gain_by_hand():

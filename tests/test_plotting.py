@@ -7,8 +7,15 @@ import matplotlib.figure
 import numpy as np
 import pytest
 
-from fuzzyhinf.plotting import (estimate_plot, input_plot, observer_plot, pole_map, run_figures, signal_units,
-                                tracking_plot)
+from fuzzyhinf.plotting import (
+    estimate_plot,
+    input_plot,
+    observer_plot,
+    pole_map,
+    run_figures,
+    signal_units,
+    tracking_plot,
+)
 
 
 def fake_result(n=2, m=1, T=1.0, dt=1e-3, disturbance=False, dead_zone=False):

@@ -6,11 +6,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
-from fuzzyhinf.progress import ProgressBar, format_duration
-from fuzzyhinf.design import load_design, parse_design
-from fuzzyhinf.report import HARDLY_MOVES, estimate_motion, estimate_note, write_report
 from conftest import DESIGNS
+
+from fuzzyhinf.design import load_design, parse_design
+from fuzzyhinf.progress import ProgressBar, format_duration
+from fuzzyhinf.report import HARDLY_MOVES, estimate_motion, estimate_note, write_report
 
 T = 0.12  # s: short runs; the pulse of case C is moved inside them
 

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import DESIGNS, refused
 
 import fuzzyhinf
 from fuzzyhinf.closedloop import structure_difference
@@ -10,8 +11,6 @@ from fuzzyhinf.controller_part import ControllerPart
 from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.scenarios import build_scenario
 from fuzzyhinf.simulation import build, simulate, with_sample_time
-
-from conftest import DESIGNS, refused
 
 DT = 1e-4  # the trolley's RK4 step
 

@@ -5,8 +5,15 @@ import pytest
 import sympy
 
 from fuzzyhinf.design import DesignError, load_design, parse_design
-from fuzzyhinf.scenarios import (DeadZone, MeasurementNoise, PulseDisturbance, SineDisturbance, build_scenario,
-                                 noise_standard_deviation, parse_case)
+from fuzzyhinf.scenarios import (
+    DeadZone,
+    MeasurementNoise,
+    PulseDisturbance,
+    SineDisturbance,
+    build_scenario,
+    noise_standard_deviation,
+    parse_case,
+)
 
 
 @pytest.fixture(scope="module")

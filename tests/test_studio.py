@@ -15,8 +15,14 @@ from conftest import DESIGNS, ROOT, refused
 from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
 from fuzzyhinf.studio_app import analysis
-from fuzzyhinf.studio_app.state import (StateError, StudioState, initial_state, parse_number, parse_pole_list,
-                                        parse_query)
+from fuzzyhinf.studio_app.state import (
+    StateError,
+    StudioState,
+    initial_state,
+    parse_number,
+    parse_pole_list,
+    parse_query,
+)
 from fuzzyhinf.studio_app.worker import LatestJob
 
 TROLLEY = DESIGNS / "trolley.json"

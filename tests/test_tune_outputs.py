@@ -4,12 +4,11 @@ import json
 import sqlite3
 
 import pytest
+from conftest import DESIGNS, refused
 
 import fuzzyhinf as fh
-from conftest import DESIGNS, refused
 from fuzzyhinf import tuning
 from fuzzyhinf.cli import main
-
 
 #: A design space of one point: the starting design's own poles and values (s² + 30 s + 900, observer poles
 #: -20 and -50), so no trial can beat the start.

@@ -4,8 +4,9 @@ import contextlib
 import io
 import re
 
-import fuzzyhinf
 from conftest import ROOT
+
+import fuzzyhinf
 from fuzzyhinf.cli import build_parser, main
 
 #: "spec §7", "spec v2", "issue 9", "#11", the spec file: what the user does not have.  "docs/equations.md §7"

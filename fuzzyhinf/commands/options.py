@@ -10,6 +10,7 @@ import math
 import re
 import zipfile
 from pathlib import Path
+
 from ..errors import OptionError
 
 SEED_MAX = 2**63 - 1

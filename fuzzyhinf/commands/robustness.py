@@ -79,8 +79,8 @@ def _scale(text: str) -> float:
 
 
 def register(subparsers) -> None:
-    from ..requirements import METRICS
     from ..certificates import CONFIDENCE, MAX_SCALE, RESOLUTION, SOBOL_SAMPLES, TARGET, WORST_CASE_TRIALS
+    from ..requirements import METRICS
 
     p = subparsers.add_parser(
         "robustness", help="robustness certificates: probability of violation with a confidence bound, "
@@ -164,9 +164,9 @@ def _settings(args) -> dict:
 
 def _inputs(args) -> tuple:
     """``(design, cases, vary, requirement, settings)``, every input checked before any work."""
+    from ..certificates import uncertain_inputs
     from ..ensembles import check_ensemble_size
     from ..requirements import parse_requirements
-    from ..certificates import uncertain_inputs
     from .compare import parse_cases
     from .montecarlo import _design, draw_runs, parse_vary
 
@@ -220,8 +220,8 @@ def handler(args: argparse.Namespace) -> int:
 
 def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, plan: dict, args):
     """plan.json (unless resumed), then every stage with its batches kept as parts."""
-    from ..parts import PartStore
     from ..certificates import robustness
+    from ..parts import PartStore
 
     if not args.resume:
         for path in (*folder.path.glob("parts/*.parquet"), folder.path / "runs.parquet",

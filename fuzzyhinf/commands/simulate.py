@@ -50,7 +50,7 @@ def _number(value):
 
 def _sample_sweep(args, design, case, label) -> int:
     """``--sample-sweep``: the table of :func:`fuzzyhinf.report.sample_time_sweep`; exit 0."""
-    from ..report import sweep_table, sample_time_sweep
+    from ..report import sample_time_sweep, sweep_table
 
     for option, given in (("--sample-time", getattr(args, "sample_time", None) is not None),
                           ("--out", bool(args.out)), ("--json", args.json)):

@@ -159,8 +159,8 @@ class RK4Integrator:
             self._build_compiled(compiler, cache, tuple(optimization_flags), bool(lanes))
 
     def _build_compiled(self, compiler, cache, flags, lanes) -> None:
-        from .cstep import model_source
         from .csource import LANES, UnsupportedOperation
+        from .cstep import model_source
         try:
             source = model_source(self.model, lanes=lanes)
         except UnsupportedOperation as exc:  # an operation without a C form: the virtual machine runs it

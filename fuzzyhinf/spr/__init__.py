@@ -49,8 +49,15 @@ floating-point evidence that must agree with it away from the boundary.
 """
 from ..exact import as_rational, filter_polynomial_coefficients
 from .kyp import KYPCertificate, kyp_certificate, kyp_certificate_for
-from .proof import (SPRProof, exact_text, filtered_realisation, filtered_transfer_function, is_hurwitz_exact,
-                    re_numerator_text, spr_proof)
+from .proof import (
+    SPRProof,
+    exact_text,
+    filtered_realisation,
+    filtered_transfer_function,
+    is_hurwitz_exact,
+    re_numerator_text,
+    spr_proof,
+)
 from .sweep import SPRSweep, spr_frequency_sweep
 
 __all__ = ["as_rational", "filter_polynomial_coefficients", "is_hurwitz_exact", "filtered_realisation", "SPRProof",

@@ -11,9 +11,8 @@ real-root isolation), (iii) ``lim_{ω→∞} ω² Re G(jω) > 0``.
 """
 from __future__ import annotations
 
-import fractions
-
 import dataclasses
+import fractions
 import math
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -21,8 +20,8 @@ from typing import Any, Sequence
 import numpy as np
 import sympy
 
-from ..formatting import expression_text, number_text
 from ..exact import as_rational, exact_gain_vector, filter_alpha, filter_polynomial_coefficients, to_sympy
+from ..formatting import expression_text, number_text
 from ..linear import observer_matrix
 
 __all__ = ["is_hurwitz_exact", "SPRProof", "spr_proof", "filtered_realisation", "filtered_transfer_function", "W",

@@ -40,8 +40,16 @@ from ..design import Design, DesignError, design_text, loads_design
 from ..simulation import SimulationDiverged
 from . import analysis, figures
 from .controls import LogControl
-from .state import CASE_LETTERS, StateError, StudioState, initial_state, parse_number, parse_pole_list, \
-    parse_query, format_pole
+from .state import (
+    CASE_LETTERS,
+    StateError,
+    StudioState,
+    format_pole,
+    initial_state,
+    parse_number,
+    parse_pole_list,
+    parse_query,
+)
 from .worker import LatestJob
 
 __all__ = ["StudioPage", "MAX_DESIGN_BYTES"]
