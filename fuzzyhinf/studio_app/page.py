@@ -149,6 +149,7 @@ class StudioPage:
         self.set_state(state, origin="url")
         if location is not None:
             pn.state.onload(self._page_loaded)
+            location.param.watch(self._browser_url, "search")
 
     def _page_loaded(self) -> None:
         """The page is in the browser: write the URL (the browser sent its own as it loaded), show what waited.
@@ -162,6 +163,15 @@ class StudioPage:
         self._run_guarded(self._write_url)
         for fn in waiting:
             self._run_guarded(fn)
+
+    def _browser_url(self, event) -> None:
+        """The browser sent its address (it may arrive after :meth:`_page_loaded` wrote ours): the state wins.
+
+        The page's state was read from the address it opened with; refused values were replaced by
+        the base design's, so the address must say what the page shows (a shared link reproduces it).
+        """
+        if self._queue is None:  # loaded: otherwise _page_loaded writes it
+            self._on_loop(self._write_url)
 
     def _write_url(self) -> None:
         """Put the state into the page's URL query (a server session; a notebook has no URL)."""
