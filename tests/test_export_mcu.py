@@ -85,7 +85,7 @@ def test_prefix_rule_is_casadis_function_name_rule():
     """check_prefix accepts a name exactly when CasADi accepts the names made from it (and C does)."""
     import casadi as ca
 
-    from fuzzyhinf.design import DesignError
+    from fuzzyhinf.errors import OptionError
     from fuzzyhinf.export.ccode import check_prefix
     rng = np.random.default_rng(18)
     alphabet = list("ab_Z09")
@@ -97,7 +97,7 @@ def test_prefix_rule_is_casadis_function_name_rule():
         try:
             check_prefix(name)
             accepted = True
-        except DesignError:
+        except OptionError:
             accepted = False
         assert accepted == (casadi_ok and c_ok), name
 

@@ -9,9 +9,11 @@ toolbox — from the expressions the simulator integrates:
 :meth:`fuzzyhinf.scenarios.Scenario.actuator`,
 :meth:`~fuzzyhinf.scenarios.Scenario.disturbance`,
 :meth:`~fuzzyhinf.scenarios.Scenario.backlash_rate` and
-:func:`fuzzyhinf.closedloop.input_chain_rhs`.  The plant parameters, the
-disturbance amplitudes and the reference values enter as run-time numbers
-(``static const`` arrays), as in the simulator's parameter column, so the
+:func:`fuzzyhinf.closedloop.input_chain_rhs`.  The plant parameters, every
+value of the case (:meth:`fuzzyhinf.scenarios.Scenario.value_names`: the
+disturbances' amplitudes and times, the dead-zone, saturation and backlash
+parameters) and the reference values enter as run-time numbers (``static
+const`` arrays), as in the simulator's parameter column ``q``, so the
 generated arithmetic is the simulator's operation for operation.
 
 The plant state is ``xp = (x, ū, w)``: the plant's n states, its copy of
@@ -163,7 +165,7 @@ def case_functions(design, case: PlantCase, step: float, name: str) -> tuple:
         with ``v`` held; ``delayed`` holds case J's actuator values ``(ū_plant, v_plant)`` of
         the four stages of the step q steps earlier, ``act`` those of this
         step's four stages; ``pp`` the plant parameters, then the case's
-        disturbance amplitudes.
+        values (:meth:`~fuzzyhinf.scenarios.Scenario.value_names`).
     init_fn : casadi.Function
         ``(xp, pp) -> act0``: what the plant sees before t = τ in case J (u(0)
         held with zero derivatives, behind the other actuator blocks), as the
@@ -175,10 +177,10 @@ def case_functions(design, case: PlantCase, step: float, name: str) -> tuple:
     from ..engine.step import rk4_step
     n, m, scenario = design.n, design.m, case.scenario
     names, _ = plant_parameters(design)
-    pp, par = _symbols(ca, "pp", list(names) + list(scenario.amplitude_names()))
+    pp, par = _symbols(ca, "pp", list(names) + list(scenario.value_names()))
     plant = built_plant(design, {k: par[k] for k in names})
-    if scenario.amplitude_names():
-        scenario = scenario.with_amplitudes([par[k] for k in scenario.amplitude_names()])
+    if scenario.value_names():  # every case value a run-time number, as in the simulator's q
+        scenario = scenario.with_values([par[k] for k in scenario.value_names()])
     na = m + 1
     t, v = ca.SX.sym("t"), ca.SX.sym("v")
     xp, delayed = ca.SX.sym("xp", n + m + 1), ca.SX.sym("delayed", 4 * na)
@@ -275,7 +277,7 @@ def check_first_step(design, case: PlantCase, step_fn, init_fn) -> None:
         Field ``--with-plant``.
     """
     _, base = plant_parameters(design)
-    pp = np.concatenate([base, np.asarray(case.scenario.amplitudes(), float)])
+    pp = np.concatenate([base, np.asarray(case.scenario.values(), float)])
     xp0 = initial_plant_state(design)
     act0 = np.asarray(init_fn(xp0, pp), float).ravel()
     nxt, _ = step_fn(0.0, xp0, 0.0, np.tile(act0, 4), pp)
@@ -299,7 +301,7 @@ def plant_texts(part, prefix: str, cases: list) -> dict:
     _, base = plant_parameters(d)
     data, table, switch = [], [], []
     for i, case in enumerate(cases):
-        pp = np.concatenate([base, np.asarray(case.scenario.amplitudes(), float)])
+        pp = np.concatenate([base, np.asarray(case.scenario.values(), float)])
         data.append(f"static const double {prefix}_plant_pp{i}[{max(1, pp.size)}] = {{\n"
                     f"{c_array(pp) if pp.size else '    0.0'}\n}};")
         table.append(f'    {{"{case.label}", {case.delay_steps}L, {prefix}_plant_pp{i}}},')
