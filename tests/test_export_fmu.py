@@ -129,6 +129,7 @@ def test_closed_loop_matches_the_simulators_sampled_run(setup):
 def test_simulate_fmu_with_a_recorded_measurement(setup):
     """fmpy.simulate_fmu fed y_m of a simulation: its u, v are the C export's (u at t_k, v = law at the inputs)."""
     from fmpy import simulate_fmu
+
     from fuzzyhinf.simulation import simulate
     d, c = setup["design"], c_controller(setup)
     ts, n = setup["part"].sample_time, d.n

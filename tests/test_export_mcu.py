@@ -64,11 +64,14 @@ def exported(tmp_path_factory, name, float32=False, firmware=True):
 
 
 def simulated(design, case, samples):
-    """y and u of ``simulate(design, case, sample_time=TS)`` at the samples t_k = k TS, k < samples."""
+    """y and u of ``simulate(design, case, sample_time=TS)`` at the samples t_k = k TS, k < samples.
+
+    u is the signal ``u`` (the input chain's first state, or v itself for m = 0).
+    """
     from fuzzyhinf.simulation import simulate
     run = simulate(design, case, sample_time=TS, T=samples * TS, compile=False)
     q = int(round(TS / design.dt))
-    return run.y[::q][:samples], run.u[::q, 0][:samples]
+    return run.y[::q][:samples], np.asarray(run.signals["u"])[::q][:samples]
 
 
 def loop_table(exp, case, samples, where):
@@ -155,13 +158,50 @@ def test_host_closed_loop_of_the_rate_actuator_m2(tmp_path_factory):
         assert np.array_equal(table["y"], y) and np.array_equal(table["u"], u), case
 
 
-@pytest.mark.parametrize("name", ["trolley", "rate_actuator"])
+def test_host_closed_loop_of_the_pendulum_m0(tmp_path_factory):
+    """m = 0: no input chain, the plant takes u = v_k held over the period; case I is left out.
+
+    Case C through the start of the pendulum's pulse (t in [1, 2] s).
+    """
+    exp = exported(tmp_path_factory, "pendulum", firmware=False)
+    header = exp["written"]["plant_header"].read_text()
+    assert re.search(r"#define fuzzyhinf_ctrl_PLANT_CASES 6\b", header)
+    assert re.search(r"#define fuzzyhinf_ctrl_PLANT_M 0\b", header)
+    assert "Left out of the default cases" in exp["written"]["readme"].read_text()
+    for case in ("A", "B", "C", "F", "H", "J"):
+        samples = 1100 if case == "C" else 150
+        table = loop_table(exp, case, samples, "host")
+        y, u = simulated(exp["design"], case, samples)
+        assert np.array_equal(table["y"], y) and np.array_equal(table["u"], u), case
+    from fuzzyhinf.export.firmware import run_host
+    status, table = run_host(exp["folder"], "I", 5)   # not a case of this plant: bad argument
+    assert status == 2 and "y" not in table
+
+
+def test_pendulum_case_i_is_left_out_or_refused(tmp_path, capsys):
+    """The default case list says why I is left out; asking for it exits 2 naming --plant-cases."""
+    from fuzzyhinf.cli import main
+    out = tmp_path / "out"
+    argv = ["export", "c", str(DESIGNS / "pendulum.json"), "-o", str(out), "--with-plant"]
+    refused(capsys, argv + ["--plant-cases", "A", "I"], "--plant-cases", "m = 0", "input rate")
+    assert not out.exists()
+    assert main(argv + ["--plant-cases", "A"]) == 0
+    assert "left out" not in capsys.readouterr().out
+    assert main(argv + ["--force"]) == 0
+    printed = capsys.readouterr().out
+    assert "plant case I left out" in printed and "m = 0" in printed
+
+
+@pytest.mark.parametrize("name", ["trolley", "rate_actuator", "pendulum"])
 def test_double_firmware_equals_the_simulator_under_qemu(tmp_path_factory, name, record_property):
-    """≤ 1e-9 at the samples (measured: 0, bit for bit, for these cases and horizons)."""
+    """≤ 1e-9 at the samples (measured: 0 for the trolley and the rate actuator, ≤ 4e-16 for the
+    pendulum, whose sin and cos come from newlib's libm)."""
     exp = exported(tmp_path_factory, name)
     worst = 0.0
-    for case, samples in (("A", 120), ("C", 330), ("F", 120), ("J", 120)) if name == "trolley" else \
-            (("A", 200), ("H", 200), ("I", 200)):
+    runs = {"trolley": (("A", 120), ("C", 330), ("F", 120), ("J", 120)),
+            "rate_actuator": (("A", 200), ("H", 200), ("I", 200)),
+            "pendulum": (("A", 200), ("B", 200), ("C", 1100), ("F", 200), ("H", 200), ("J", 200))}
+    for case, samples in runs[name]:
         table = loop_table(exp, case, samples, "qemu")
         y, _ = simulated(exp["design"], case, samples)
         worst = max(worst, float(np.max(np.abs(table["y"] - y))))
@@ -169,7 +209,7 @@ def test_double_firmware_equals_the_simulator_under_qemu(tmp_path_factory, name,
     assert worst <= 1e-9
 
 
-@pytest.mark.parametrize("name", ["trolley", "rate_actuator"])
+@pytest.mark.parametrize("name", ["trolley", "rate_actuator", "pendulum"])
 def test_float32_firmware_within_1e_3_of_max_y(tmp_path_factory, name, record_property):
     """Under QEMU over a short horizon; on the host build (the same C, float32) over the design's horizon."""
     exp = exported(tmp_path_factory, name, float32=True)

@@ -79,12 +79,11 @@ def _checked_part_options(design, args) -> None:
 
 def handle_c(args) -> int:
     """Run ``export c``; 0 when written (bad input raises, exit 2)."""
-    from ..design import DesignError
     from ..export.ccode import check_prefix, export_c, export_file_names
     design = load_design(args.design)
     prefix = check_prefix(args.prefix)
     if args.plant_cases is not None and not args.with_plant:
-        raise DesignError("--plant-cases", " ".join(args.plant_cases), "--with-plant as well")
+        raise OptionError("--plant-cases", " ".join(args.plant_cases), "--with-plant as well")
     _checked_part_options(design, args)
     names = list(export_file_names(prefix, args.with_plant).values())
     with OutputFolder(args.out, "-o", names, inputs=[args.design], force=args.force):
@@ -94,11 +93,21 @@ def handle_c(args) -> int:
     for path in written.values():
         print(f"  {path}")
     if args.with_plant:
+        _print_left_out(design, args)
         print(f"  host closed loop: make -C {args.out} && {os.path.join(args.out, 'example')} [CASE [STEPS]]")
         print(f"  Cortex-M4F under QEMU: make -C {args.out} qemu [CASE=F] [STEPS=300]")
     else:
         print(f"  build and run the closed-loop example: make -C {args.out} && {os.path.join(args.out, 'example')}")
     return 0
+
+
+def _print_left_out(design, args) -> None:
+    """Say which default plant cases the export left out, and why (none with --plant-cases)."""
+    from ..export.firmware import left_out_cases
+    if args.plant_cases is not None:
+        return
+    for letter, why in left_out_cases(design, args.sample_time, args.substeps).items():
+        print(f"  plant case {letter} left out (expected: {why})")
 
 
 def is_fuzzyhinf_fmu(path: Path) -> bool:

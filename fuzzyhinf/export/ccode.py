@@ -127,7 +127,7 @@ def _float_literal(text: str) -> str:
     if value != 0.0 and abs(value) < tiny:
         return "1.17549435e-38f"
     if abs(value) > float(np.finfo(np.float32).max):
-        raise DesignError("--float32", text, "constants of the controller within the range of float (±3.4e38)")
+        raise OptionError("--float32", text, "constants of the controller within the range of float (±3.4e38)")
     return text + "f"
 
 
@@ -197,6 +197,7 @@ def plant_period_function(part):
     sampled-data loop of spec §14, for demos and checks.
     """
     import casadi as ca
+
     from .. import closedloop
     from ..plants import get_plant
     d = part.design
@@ -219,6 +220,7 @@ def example_code(part, n_steps: int) -> tuple[str, dict]:
     :func:`fuzzyhinf.closedloop.reference_sx` of the design.
     """
     import casadi as ca
+
     from .. import closedloop
     d = part.design
     t = ca.SX.sym("t")
@@ -237,6 +239,7 @@ def example_code(part, n_steps: int) -> tuple[str, dict]:
 def header_values(part, prefix: str, float32: bool) -> dict:
     """The ``@KEY@`` values shared by the templates: names, sizes, offsets, the design's facts."""
     import casadi as ca
+
     from .. import __version__
     d, sl = part.design, part.slices
     return {"PREFIX": prefix, "GUARD": f"{prefix.upper()}_H_INCLUDED", "DESIGN": d.name, "VERSION": __version__,
@@ -300,10 +303,11 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
 
     Raises
     ------
+    OptionError
+        A bad ``prefix``; ``--plant-cases`` for a case that is not one of the
+        plant's; ``--with-plant`` when the plant cannot be generated as C.
     DesignError
-        A bad ``prefix``, ``sample_time`` or ``substeps`` (field named);
-        ``--plant-cases`` for a case that is not one of the plant's; field
-        ``--with-plant`` when the plant cannot be generated as C.
+        A bad ``sample_time`` or ``substeps`` (field named).
     """
     from ..controller_part import ControllerPart
     from ..design import load_design
@@ -311,7 +315,7 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
     design = design if isinstance(design, Design) else load_design(design)
     prefix = check_prefix(prefix)
     if plant_cases is not None and not with_plant:
-        raise DesignError("--plant-cases", plant_cases, "--with-plant as well (the cases are those of the plant)")
+        raise OptionError("--plant-cases", plant_cases, "--with-plant as well (the cases are those of the plant)")
     part = ControllerPart(design, sample_time=sample_time, substeps=substeps)
     if with_plant:
         from .firmware import sil_texts

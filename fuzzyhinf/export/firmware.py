@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..design import DesignError
+from ..errors import OptionError
 
 #: The files ``--with-plant`` adds or replaces: key -> name ("PREFIX" replaced by the prefix).
 SIL_FILES = {"plant_header": "PREFIX_plant.h", "plant_source": "PREFIX_plant.c", "example": "example_main.c",
@@ -58,12 +59,13 @@ def sil_texts(part, prefix: str, float32: bool, plant_cases=None) -> dict:
 
     Raises
     ------
-    DesignError
+    OptionError
         ``--plant-cases`` (a case the plant cannot hold), ``--with-plant``
         (a plant whose expressions cannot be generated as C).
     """
     from .ccode import header_values, render
-    from .plantcode import case_list, plant_cases as select, sample_count
+    from .plantcode import case_list, sample_count
+    from .plantcode import plant_cases as select
     step = part.sample_time / part.substeps
     cases, skipped = select(part.design, step, plant_cases)
     texts = _generated_plant(part, prefix, cases)
@@ -79,14 +81,14 @@ def sil_texts(part, prefix: str, float32: bool, plant_cases=None) -> dict:
 
 
 def _generated_plant(part, prefix: str, cases: list) -> dict:
-    """:func:`fuzzyhinf.export.plantcode.plant_texts`, its failures as a DesignError on ``--with-plant``."""
+    """:func:`fuzzyhinf.export.plantcode.plant_texts`, its failures as an OptionError on ``--with-plant``."""
     from .plantcode import plant_texts
     try:
         return plant_texts(part, prefix, cases)
-    except DesignError:
+    except (DesignError, OptionError):
         raise
     except Exception as exc:  # noqa: BLE001 -- a plant of the user's own: any failure to build it as SX
-        raise DesignError("--with-plant", part.design.plant_model,
+        raise OptionError("--with-plant", part.design.plant_model,
                           "a plant whose f and g are CasADi SX expressions that CasADi can write as C "
                           f"(building the plant's C failed: {type(exc).__name__}: {exc})") from None
 
@@ -104,11 +106,26 @@ def makefile_values(prefix: str, samples: int) -> dict:
 
 
 def skipped_text(skipped: dict) -> str:
-    """The README's note on the default cases the design could not build (empty when none)."""
+    """The README's note on the default cases the plant does not hold (empty when none)."""
     if not skipped:
         return ""
     items = "; ".join(f"{letter}: {why}" for letter, why in skipped.items())
-    return f"\nLeft out (the design does not define them): {items}.\n"
+    return f"\nLeft out of the default cases (this design cannot run them): {items}.\n"
+
+
+def left_out_cases(design, sample_time: float | None = None, substeps: int | None = None) -> dict:
+    """The default plant cases (A, B, C, F, H, I, J) a design cannot run: letter -> why.
+
+    What ``export c --with-plant`` without ``--plant-cases`` leaves out, e.g.
+    case I for a plant with m = 0 (the play operator needs the input rate)
+    or case H for a design without a ``cases.saturation`` section.  The
+    sample time and substeps are as :class:`~fuzzyhinf.controller_part.ControllerPart`
+    takes them (case J's delay must be a whole number of plant steps).
+    """
+    from ..controller_part import substep_count
+    from .plantcode import plant_cases
+    ts = float(sample_time if sample_time is not None else (getattr(design, "sample_period", None) or design.dt))
+    return plant_cases(design, ts / substep_count(design, ts, substeps))[1]
 
 
 # -- running the tools -------------------------------------------------------------------------

@@ -23,7 +23,8 @@ import zipfile
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-from ..design import Design, DesignError
+from ..design import Design
+from ..errors import OptionError
 from .ccode import check_prefix, controller_texts, header_values, render
 
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -106,8 +107,10 @@ def export_fmu(design: Design, path, sample_time: float | None = None, substeps:
 
     Raises
     ------
+    OptionError
+        A bad name (option ``-o``).
     DesignError
-        A bad name (field ``-o``), ``sample_time`` or ``substeps``.
+        A bad ``sample_time`` or ``substeps``.
     RuntimeError
         The C compiler failed (its messages included).
     """
@@ -116,11 +119,11 @@ def export_fmu(design: Design, path, sample_time: float | None = None, substeps:
     from .native import compile_c
     target = Path(path)
     if target.suffix != ".fmu":
-        raise DesignError("-o", os.fspath(path), "a file name ending in .fmu")
+        raise OptionError("-o", os.fspath(path), "a file name ending in .fmu")
     try:
         name = check_prefix(target.stem)
-    except DesignError:
-        raise DesignError("-o", os.fspath(path), "NAME.fmu with NAME the FMU's model identifier, a C identifier CasADi "
+    except OptionError:
+        raise OptionError("-o", os.fspath(path), "NAME.fmu with NAME the FMU's model identifier, a C identifier CasADi "
                           "accepts: letters and digits, starting with a letter, single '_' between them (no '__', "
                           "no leading or trailing '_')") from None
     from ..design import load_design

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..design import DesignError
+from ..errors import OptionError
 
 #: The case letters whose blocks belong to the plant (spec §8): the disturbances B, C and the
 #: actuator blocks F, H, I, J.  A alone is the plant itself.
@@ -89,21 +90,21 @@ def plant_cases(design, step: float, specs=None) -> tuple[list, dict]:
 
     Raises
     ------
-    DesignError
-        Field ``--plant-cases`` for a letter that is not a plant case, a case
+    OptionError
+        Option ``--plant-cases`` for a letter that is not a plant case, a case
         the design cannot build, or a delay that is no multiple of h.
     """
     explicit = specs is not None
     tokens = ([t for v in specs for t in str(v).replace(",", " ").split()] if explicit else list(PLANT_LETTERS))
     if explicit and not tokens:
-        raise DesignError("--plant-cases", specs, "at least one case, e.g. A F H")
+        raise OptionError("--plant-cases", specs, "at least one case, e.g. A F H")
     cases, skipped = {}, {}
     for token in tokens:
         try:
             case = _plant_case(design, token, step)
         except DesignError as exc:
             if explicit:
-                raise DesignError("--plant-cases", token, exc.expected) from None
+                raise OptionError("--plant-cases", token, exc.expected) from None
             skipped[token] = exc.expected
             continue
         cases.setdefault(case.label, case)
@@ -273,8 +274,8 @@ def check_first_step(design, case: PlantCase, step_fn, init_fn) -> None:
 
     Raises
     ------
-    DesignError
-        Field ``--with-plant``.
+    OptionError
+        Option ``--with-plant``.
     """
     _, base = plant_parameters(design)
     pp = np.concatenate([base, np.asarray(case.scenario.values(), float)])
@@ -282,7 +283,7 @@ def check_first_step(design, case: PlantCase, step_fn, init_fn) -> None:
     act0 = np.asarray(init_fn(xp0, pp), float).ravel()
     nxt, _ = step_fn(0.0, xp0, 0.0, np.tile(act0, 4), pp)
     if not np.all(np.isfinite(np.asarray(nxt, float))):
-        raise DesignError("--with-plant", design.plant_model,
+        raise OptionError("--with-plant", design.plant_model,
                           f"a plant whose expressions CasADi can evaluate: its RK4 step from x(0) under case "
                           f"{case.label} is not finite (f or g built with NumPy or math functions in place of "
                           f"CasADi's?)")
