@@ -47,7 +47,9 @@ from fuzzyhinf.simulation import simulate
 TS = 1e-3
 ICOUNT_SHIFT = 6
 PREFIX = "fuzzyhinf_ctrl"
-SHIPPED = sorted(p.stem for p in Path("design").glob("*.json"))
+#: One shipped design of each plant: the trolley, the rate actuator (m = 2), the pendulum (m = 0), the
+#: third-order plant.  ``--designs`` takes any design of ``design/`` (the tuned, competitor and IT2 twins).
+PLANTS = ("trolley", "rate_actuator", "pendulum", "third_order")
 CASES = ("A", "B", "C", "F", "H", "I", "J")
 
 HARNESS = r"""
@@ -309,8 +311,8 @@ def x86_only(designs) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--designs", nargs="+", default=SHIPPED)
-    ap.add_argument("--accuracy", nargs="*", default=["trolley", "rate_actuator", "third_order"])
+    ap.add_argument("--designs", nargs="+", default=list(PLANTS))
+    ap.add_argument("--accuracy", nargs="*", default=list(PLANTS))
     ap.add_argument("--count-samples", type=int, default=100, help="controller steps counted under QEMU")
     ap.add_argument("--x86-only", action="store_true", help="only the x86 step times (no firmware, no QEMU)")
     args = ap.parse_args()
@@ -330,7 +332,8 @@ def main() -> None:
                     footprint.append(footprint_row(name, design, folder, float32, args.count_samples))
                     print(footprint[-1], flush=True)
                 if name in args.accuracy:
-                    for case in CASES:
+                    left_out = fw.left_out_cases(design, TS)   # e.g. I for the pendulum (m = 0)
+                    for case in (c for c in CASES if c not in left_out):
                         agreement.append(agreement_row(name, design, folder, float32, case))
                         print(agreement[-1], flush=True)
         first = list(dict.fromkeys(list(args.designs) + list(args.accuracy)))[0]
