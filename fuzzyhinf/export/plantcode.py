@@ -185,20 +185,20 @@ def case_functions(design, case: PlantCase, step: float, name: str) -> tuple:
     na = m + 1
     t, v = ca.SX.sym("t"), ca.SX.sym("v")
     xp, delayed = ca.SX.sym("xp", n + m + 1), ca.SX.sym("delayed", 4 * na)
-    acts = []
+    acts = [None] * 4
 
-    def rhs(tt, z):
+    def stage(j, tt, z):
+        """Stage j (0..3) of the RK4 step: the plant's derivative, this stage's actuator values in acts[j]."""
         x, ub, w = z[:n], z[n:n + m], z[n + m]
         ub_p, v_p = scenario.actuator(ub, v, w if scenario.backlash is not None else None)
-        acts.append(ca.vertcat(ub_p, v_p))
-        if case.delay_steps:
-            j = len(acts) - 1
+        acts[j] = ca.vertcat(ub_p, v_p)
+        if case.delay_steps:  # case J: the plant sees stage j of the step delay_steps steps earlier
             ub_p, v_p = delayed[j * na:j * na + m], delayed[j * na + m]
         dw = scenario.backlash_rate(ub, v, w) if scenario.backlash is not None else ca.SX(0.0)
         chain = closedloop.input_chain_rhs(ub, v) if m else ca.SX(0, 1)
-        return ca.vertcat(plant.dynamics(x, ub_p, v_p, scenario.disturbance(tt)), chain, dw)
+        return ca.vertcat(plant.dynamics(x, ub_p, v_p, scenario.disturbance(tt)), chain, dw), None
 
-    nxt, _ = rk4_step(lambda _j, tt, z: (rhs(tt, z), None), t, xp, step)  # the one RK4 of the package
+    nxt, _ = rk4_step(stage, t, xp, step)  # the one RK4 of the package
     step_fn = ca.Function(f"{name}_step", [t, xp, v, delayed, pp], [nxt, ca.vertcat(*acts)],
                           ["t", "xp", "v", "delayed", "pp"], ["xp_next", "act"])
     ub0 = ca.vertcat(xp[n:n + min(m, 1)], ca.SX.zeros(max(m - 1, 0)))
