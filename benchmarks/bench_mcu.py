@@ -1,7 +1,8 @@
 """Benchmark: the exported controller on a Cortex-M4F (QEMU mps2-an386) and on x86 — footprint, stack,
 instructions and time per step, and the closed loop's agreement with the simulator (issue #21).
 
-For each design (``export c --with-plant --sample-time TS``, double and ``--float32``):
+For each design (``export c --with-plant --sample-time TS``, double and ``--float32``; by default one
+shipped design of each plant, :data:`PLANTS`):
 
 - **footprint**: ``arm-none-eabi-size`` of the controller's object ``m4/PREFIX.o`` (text, data, bss) and of
   the whole firmware ``firmware.elf`` (controller, plant model, closed loop, start-up, newlib-nano, libm);
@@ -18,8 +19,10 @@ For each design (``export c --with-plant --sample-time TS``, double and ``--floa
   its time off the CPU) and once with ``CLOCK_THREAD_CPUTIME_ID`` (the thread's CPU time): median and
   99.9th percentile of each, µs (``--x86-only``: only these);
 - **agreement** (``--accuracy`` designs): the firmware's y at the samples against
-  ``simulate(design, case, sample_time=TS)`` over the design's horizon T, cases A B C F H I J: the largest
-  |Δy| (double), the largest |Δy| / max|y| (float32), and how many samples are bitwise equal;
+  ``simulate(design, case, sample_time=TS)`` over the design's horizon T, cases A B C F H I J (those the
+  design can run: not I for the pendulum, m = 0): the largest
+  |Δy| (double), the largest |Δy| / max|y| (float32), how many samples are bitwise equal, and the
+  controller's output: the largest |Δu| / max(1, |u|);
 - **libm**: newlib's and glibc's results for the functions the exports call, on 2 × 10⁴ arguments in the
   ranges the controllers meet (a probe built with the export's start-up file).
 
@@ -236,13 +239,14 @@ def agreement_row(name: str, design, folder: Path, float32: bool, case: str) -> 
     status, table = fw.run_firmware(folder, case, samples, timeout=7200)
     run = simulate(design, case, sample_time=TS, T=samples * TS)
     q = int(round(TS / design.dt))
-    y = run.y[::q][:samples]
+    y, u = run.y[::q][:samples], np.asarray(run.signals["u"])[::q][:samples]
     if status != 0 or len(table["y"]) != samples:
-        return f"| {name} | {'float32' if float32 else 'double'} | {case} | firmware exit {status} | | |"
+        return f"| {name} | {'float32' if float32 else 'double'} | {case} | firmware exit {status} | | | |"
     dy = np.abs(table["y"] - y)
+    du = np.abs(table["u"] - u) / np.maximum(1.0, np.abs(u))
     equal = int(np.sum(table["y"] == y))
     return (f"| {name} | {'float32' if float32 else 'double'} | {case} | {np.max(dy):.3g} | "
-            f"{np.max(dy) / np.max(np.abs(y)):.3g} | {equal}/{samples} |")
+            f"{np.max(dy) / np.max(np.abs(y)):.3g} | {equal}/{samples} | {np.max(du):.3g} |")
 
 
 def libm_comparison(folder: Path, design_name: str) -> list:
@@ -343,8 +347,9 @@ def main() -> None:
           f"{X86_HEADER} |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(footprint))
-    print("\n| design | real | case | max abs Δy | max abs Δy / max abs y | bitwise equal samples |")
-    print("|---|---|---|---|---|---|")
+    print("\n| design | real | case | max abs Δy | max abs Δy / max abs y | bitwise equal samples | "
+          "max abs Δu / max(1, abs u) |")
+    print("|---|---|---|---|---|---|---|")
     print("\n".join(agreement))
     print("\n| function (arguments) | results where newlib ≠ glibc | largest difference, ulp | of those, glibc "
           "correctly rounded | newlib correctly rounded |")
