@@ -44,7 +44,8 @@ def register(subparsers) -> None:
                         "(firmware for QEMU's mps2-an386, Cortex-M4F) and qemu (run it)")
     c.add_argument("--plant-cases", nargs="+", default=None, metavar="C", dest="plant_cases",
                    help="with --with-plant: the cases the plant holds, letters A B C F H I J or combinations "
-                        "such as B+F (default: each of A B C F H I J the design defines)")
+                        "such as B+F (default: each of A B C F H I J the design can run; not I for m = 0, "
+                        "docs/deployment.md)")
     options.add_force(c, "an existing file in DIR")
     c.set_defaults(func=handle_c)
     f = kinds.add_parser("fmu", help="an FMI 2.0 Co-Simulation FMU (sources and a binary for this platform)",

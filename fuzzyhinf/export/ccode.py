@@ -291,8 +291,9 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
         (:mod:`fuzzyhinf.export.firmware`).
     plant_cases : sequence of str, optional
         With ``with_plant``: the plant-side cases the plant file holds
-        (:func:`fuzzyhinf.export.plantcode.plant_cases`; default A, B, C, F,
-        H, I, J, those the design defines).
+        (:func:`fuzzyhinf.export.plantcode.plant_cases`; default those of A,
+        B, C, F, H, I, J the design can run, see
+        :func:`fuzzyhinf.export.firmware.left_out_cases`).
 
     Returns
     -------
