@@ -26,8 +26,8 @@ shipped design of each plant, :data:`PLANTS`):
 - **libm**: newlib's and glibc's results for the functions the exports call, on 2 × 10⁴ arguments in the
   ranges the controllers meet (a probe built with the export's start-up file).
 
-Run from the repository root (80 min on the 2 shared cores of the project machine, 21 min of CPU; the
-agreement runs dominate)::
+Run from the repository root (with the default four designs 20 min on the 2 shared cores of the project
+machine, 14 min of CPU; the agreement runs dominate)::
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_mcu.py [--designs trolley ...] [--accuracy trolley ...]
     PYTHONPATH=. .venv/bin/python benchmarks/bench_mcu.py --x86-only [--designs trolley ...]
