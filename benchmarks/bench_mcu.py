@@ -1,7 +1,8 @@
 """Benchmark: the exported controller on a Cortex-M4F (QEMU mps2-an386) and on x86 — footprint, stack,
 instructions and time per step, and the closed loop's agreement with the simulator (issue #21).
 
-For each design (``export c --with-plant --sample-time TS``, double and ``--float32``):
+For each design (``export c --with-plant --sample-time TS``, double and ``--float32``; by default one
+shipped design of each plant, :data:`PLANTS`):
 
 - **footprint**: ``arm-none-eabi-size`` of the controller's object ``m4/PREFIX.o`` (text, data, bss) and of
   the whole firmware ``firmware.elf`` (controller, plant model, closed loop, start-up, newlib-nano, libm);
@@ -18,13 +19,15 @@ For each design (``export c --with-plant --sample-time TS``, double and ``--floa
   its time off the CPU) and once with ``CLOCK_THREAD_CPUTIME_ID`` (the thread's CPU time): median and
   99.9th percentile of each, µs (``--x86-only``: only these);
 - **agreement** (``--accuracy`` designs): the firmware's y at the samples against
-  ``simulate(design, case, sample_time=TS)`` over the design's horizon T, cases A B C F H I J: the largest
-  |Δy| (double), the largest |Δy| / max|y| (float32), and how many samples are bitwise equal;
+  ``simulate(design, case, sample_time=TS)`` over the design's horizon T, cases A B C F H I J (those the
+  design can run: not I for the pendulum, m = 0): the largest
+  |Δy| (double), the largest |Δy| / max|y| (float32), how many samples are bitwise equal, and the
+  controller's output: the largest |Δu| / max(1, |u|);
 - **libm**: newlib's and glibc's results for the functions the exports call, on 2 × 10⁴ arguments in the
   ranges the controllers meet (a probe built with the export's start-up file).
 
-Run from the repository root (80 min on the 2 shared cores of the project machine, 21 min of CPU; the
-agreement runs dominate)::
+Run from the repository root (with the default four designs 20 min on the 2 shared cores of the project
+machine, 14 min of CPU; the agreement runs dominate)::
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_mcu.py [--designs trolley ...] [--accuracy trolley ...]
     PYTHONPATH=. .venv/bin/python benchmarks/bench_mcu.py --x86-only [--designs trolley ...]
@@ -47,7 +50,9 @@ from fuzzyhinf.simulation import simulate
 TS = 1e-3
 ICOUNT_SHIFT = 6
 PREFIX = "fuzzyhinf_ctrl"
-SHIPPED = sorted(p.stem for p in Path("design").glob("*.json"))
+#: One shipped design of each plant: the trolley, the rate actuator (m = 2), the pendulum (m = 0), the
+#: third-order plant.  ``--designs`` takes any design of ``design/`` (the tuned, competitor and IT2 twins).
+PLANTS = ("trolley", "rate_actuator", "pendulum", "third_order")
 CASES = ("A", "B", "C", "F", "H", "I", "J")
 
 HARNESS = r"""
@@ -234,13 +239,14 @@ def agreement_row(name: str, design, folder: Path, float32: bool, case: str) -> 
     status, table = fw.run_firmware(folder, case, samples, timeout=7200)
     run = simulate(design, case, sample_time=TS, T=samples * TS)
     q = int(round(TS / design.dt))
-    y = run.y[::q][:samples]
+    y, u = run.y[::q][:samples], np.asarray(run.signals["u"])[::q][:samples]
     if status != 0 or len(table["y"]) != samples:
-        return f"| {name} | {'float32' if float32 else 'double'} | {case} | firmware exit {status} | | |"
+        return f"| {name} | {'float32' if float32 else 'double'} | {case} | firmware exit {status} | | | |"
     dy = np.abs(table["y"] - y)
+    du = np.abs(table["u"] - u) / np.maximum(1.0, np.abs(u))
     equal = int(np.sum(table["y"] == y))
     return (f"| {name} | {'float32' if float32 else 'double'} | {case} | {np.max(dy):.3g} | "
-            f"{np.max(dy) / np.max(np.abs(y)):.3g} | {equal}/{samples} |")
+            f"{np.max(dy) / np.max(np.abs(y)):.3g} | {equal}/{samples} | {np.max(du):.3g} |")
 
 
 def libm_comparison(folder: Path, design_name: str) -> list:
@@ -309,8 +315,8 @@ def x86_only(designs) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--designs", nargs="+", default=SHIPPED)
-    ap.add_argument("--accuracy", nargs="*", default=["trolley", "rate_actuator", "third_order"])
+    ap.add_argument("--designs", nargs="+", default=list(PLANTS))
+    ap.add_argument("--accuracy", nargs="*", default=list(PLANTS))
     ap.add_argument("--count-samples", type=int, default=100, help="controller steps counted under QEMU")
     ap.add_argument("--x86-only", action="store_true", help="only the x86 step times (no firmware, no QEMU)")
     args = ap.parse_args()
@@ -330,7 +336,8 @@ def main() -> None:
                     footprint.append(footprint_row(name, design, folder, float32, args.count_samples))
                     print(footprint[-1], flush=True)
                 if name in args.accuracy:
-                    for case in CASES:
+                    left_out = fw.left_out_cases(design, TS)   # e.g. I for the pendulum (m = 0)
+                    for case in (c for c in CASES if c not in left_out):
                         agreement.append(agreement_row(name, design, folder, float32, case))
                         print(agreement[-1], flush=True)
         first = list(dict.fromkeys(list(args.designs) + list(args.accuracy)))[0]
@@ -340,8 +347,9 @@ def main() -> None:
           f"{X86_HEADER} |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(footprint))
-    print("\n| design | real | case | max abs Δy | max abs Δy / max abs y | bitwise equal samples |")
-    print("|---|---|---|---|---|---|")
+    print("\n| design | real | case | max abs Δy | max abs Δy / max abs y | bitwise equal samples | "
+          "max abs Δu / max(1, abs u) |")
+    print("|---|---|---|---|---|---|---|")
     print("\n".join(agreement))
     print("\n| function (arguments) | results where newlib ≠ glibc | largest difference, ulp | of those, glibc "
           "correctly rounded | newlib correctly rounded |")

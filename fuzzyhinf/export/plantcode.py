@@ -9,9 +9,11 @@ toolbox — from the expressions the simulator integrates:
 :meth:`fuzzyhinf.scenarios.Scenario.actuator`,
 :meth:`~fuzzyhinf.scenarios.Scenario.disturbance`,
 :meth:`~fuzzyhinf.scenarios.Scenario.backlash_rate` and
-:func:`fuzzyhinf.closedloop.input_chain_rhs`.  The plant parameters, the
-disturbance amplitudes and the reference values enter as run-time numbers
-(``static const`` arrays), as in the simulator's parameter column, so the
+:func:`fuzzyhinf.closedloop.input_chain_rhs`.  The plant parameters, every
+value of the case (:meth:`fuzzyhinf.scenarios.Scenario.value_names`: the
+disturbances' amplitudes and times, the dead-zone, saturation and backlash
+parameters) and the reference values enter as run-time numbers (``static
+const`` arrays), as in the simulator's parameter column ``q``, so the
 generated arithmetic is the simulator's operation for operation.
 
 The plant state is ``xp = (x, ū, w)``: the plant's n states, its copy of
@@ -33,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..design import DesignError
+from ..errors import OptionError
 
 #: The case letters whose blocks belong to the plant (spec §8): the disturbances B, C and the
 #: actuator blocks F, H, I, J.  A alone is the plant itself.
@@ -87,21 +90,21 @@ def plant_cases(design, step: float, specs=None) -> tuple[list, dict]:
 
     Raises
     ------
-    DesignError
-        Field ``--plant-cases`` for a letter that is not a plant case, a case
+    OptionError
+        Option ``--plant-cases`` for a letter that is not a plant case, a case
         the design cannot build, or a delay that is no multiple of h.
     """
     explicit = specs is not None
     tokens = ([t for v in specs for t in str(v).replace(",", " ").split()] if explicit else list(PLANT_LETTERS))
     if explicit and not tokens:
-        raise DesignError("--plant-cases", specs, "at least one case, e.g. A F H")
+        raise OptionError("--plant-cases", specs, "at least one case, e.g. A F H")
     cases, skipped = {}, {}
     for token in tokens:
         try:
             case = _plant_case(design, token, step)
         except DesignError as exc:
             if explicit:
-                raise DesignError("--plant-cases", token, exc.expected) from None
+                raise OptionError("--plant-cases", token, exc.expected) from None
             skipped[token] = exc.expected
             continue
         cases.setdefault(case.label, case)
@@ -163,7 +166,7 @@ def case_functions(design, case: PlantCase, step: float, name: str) -> tuple:
         with ``v`` held; ``delayed`` holds case J's actuator values ``(ū_plant, v_plant)`` of
         the four stages of the step q steps earlier, ``act`` those of this
         step's four stages; ``pp`` the plant parameters, then the case's
-        disturbance amplitudes.
+        values (:meth:`~fuzzyhinf.scenarios.Scenario.value_names`).
     init_fn : casadi.Function
         ``(xp, pp) -> act0``: what the plant sees before t = τ in case J (u(0)
         held with zero derivatives, behind the other actuator blocks), as the
@@ -175,27 +178,27 @@ def case_functions(design, case: PlantCase, step: float, name: str) -> tuple:
     from ..engine.step import rk4_step
     n, m, scenario = design.n, design.m, case.scenario
     names, _ = plant_parameters(design)
-    pp, par = _symbols(ca, "pp", list(names) + list(scenario.amplitude_names()))
+    pp, par = _symbols(ca, "pp", list(names) + list(scenario.value_names()))
     plant = built_plant(design, {k: par[k] for k in names})
-    if scenario.amplitude_names():
-        scenario = scenario.with_amplitudes([par[k] for k in scenario.amplitude_names()])
+    if scenario.value_names():  # every case value a run-time number, as in the simulator's q
+        scenario = scenario.with_values([par[k] for k in scenario.value_names()])
     na = m + 1
     t, v = ca.SX.sym("t"), ca.SX.sym("v")
     xp, delayed = ca.SX.sym("xp", n + m + 1), ca.SX.sym("delayed", 4 * na)
-    acts = []
+    acts = [None] * 4
 
-    def rhs(tt, z):
+    def stage(j, tt, z):
+        """Stage j (0..3) of the RK4 step: the plant's derivative, this stage's actuator values in acts[j]."""
         x, ub, w = z[:n], z[n:n + m], z[n + m]
         ub_p, v_p = scenario.actuator(ub, v, w if scenario.backlash is not None else None)
-        acts.append(ca.vertcat(ub_p, v_p))
-        if case.delay_steps:
-            j = len(acts) - 1
+        acts[j] = ca.vertcat(ub_p, v_p)
+        if case.delay_steps:  # case J: the plant sees stage j of the step delay_steps steps earlier
             ub_p, v_p = delayed[j * na:j * na + m], delayed[j * na + m]
         dw = scenario.backlash_rate(ub, v, w) if scenario.backlash is not None else ca.SX(0.0)
         chain = closedloop.input_chain_rhs(ub, v) if m else ca.SX(0, 1)
-        return ca.vertcat(plant.dynamics(x, ub_p, v_p, scenario.disturbance(tt)), chain, dw)
+        return ca.vertcat(plant.dynamics(x, ub_p, v_p, scenario.disturbance(tt)), chain, dw), None
 
-    nxt, _ = rk4_step(lambda _j, tt, z: (rhs(tt, z), None), t, xp, step)  # the one RK4 of the package
+    nxt, _ = rk4_step(stage, t, xp, step)  # the one RK4 of the package
     step_fn = ca.Function(f"{name}_step", [t, xp, v, delayed, pp], [nxt, ca.vertcat(*acts)],
                           ["t", "xp", "v", "delayed", "pp"], ["xp_next", "act"])
     ub0 = ca.vertcat(xp[n:n + min(m, 1)], ca.SX.zeros(max(m - 1, 0)))
@@ -271,16 +274,16 @@ def check_first_step(design, case: PlantCase, step_fn, init_fn) -> None:
 
     Raises
     ------
-    DesignError
-        Field ``--with-plant``.
+    OptionError
+        Option ``--with-plant``.
     """
     _, base = plant_parameters(design)
-    pp = np.concatenate([base, np.asarray(case.scenario.amplitudes(), float)])
+    pp = np.concatenate([base, np.asarray(case.scenario.values(), float)])
     xp0 = initial_plant_state(design)
     act0 = np.asarray(init_fn(xp0, pp), float).ravel()
     nxt, _ = step_fn(0.0, xp0, 0.0, np.tile(act0, 4), pp)
     if not np.all(np.isfinite(np.asarray(nxt, float))):
-        raise DesignError("--with-plant", design.plant_model,
+        raise OptionError("--with-plant", design.plant_model,
                           f"a plant whose expressions CasADi can evaluate: its RK4 step from x(0) under case "
                           f"{case.label} is not finite (f or g built with NumPy or math functions in place of "
                           f"CasADi's?)")
@@ -299,7 +302,7 @@ def plant_texts(part, prefix: str, cases: list) -> dict:
     _, base = plant_parameters(d)
     data, table, switch = [], [], []
     for i, case in enumerate(cases):
-        pp = np.concatenate([base, np.asarray(case.scenario.amplitudes(), float)])
+        pp = np.concatenate([base, np.asarray(case.scenario.values(), float)])
         data.append(f"static const double {prefix}_plant_pp{i}[{max(1, pp.size)}] = {{\n"
                     f"{c_array(pp) if pp.size else '    0.0'}\n}};")
         table.append(f'    {{"{case.label}", {case.delay_steps}L, {prefix}_plant_pp{i}}},')
