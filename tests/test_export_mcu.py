@@ -340,7 +340,7 @@ def test_cppcheck_finds_nothing_in_the_hand_written_code(tmp_path_factory, tmp_p
         if os.environ.get("FUZZYHINF_REQUIRE_FIRMWARE_TOOLS"):
             pytest.fail("cppcheck missing (apt-get install cppcheck)")
         pytest.skip("needs cppcheck")
-    from fuzzyhinf.export.ccode import hand_written
+    from fuzzyhinf.export.ctext import hand_written
     exp = exported(tmp_path_factory, "trolley", firmware=False)
     folder = exp["folder"]
     for name in ("fuzzyhinf_ctrl.c", "fuzzyhinf_ctrl_plant.c"):   # CasADi's part replaced by its prototypes
@@ -362,7 +362,7 @@ def test_cppcheck_finds_nothing_in_the_hand_written_code(tmp_path_factory, tmp_p
 
 def test_sil_format_prints_as_printf_g(tmp_path):
     """sil_format (big-integer decimal conversion) against Python's %.*g, correctly rounded, at 1..17 digits."""
-    from fuzzyhinf.export.ccode import render
+    from fuzzyhinf.export.ctext import render
     from fuzzyhinf.export.native import compile_c
     for name in ("sil_io.h", "sil_io.c"):
         (tmp_path / name).write_text(render(f"{name}.in", {"VERSION": "test"}))
@@ -389,7 +389,7 @@ int main(void) { double x; char out[40]; int d;
 
 
 def test_float32_code_is_single_precision_throughout(tmp_path_factory):
-    from fuzzyhinf.export.ccode import GENERATED_BEGIN, GENERATED_END, single_precision
+    from fuzzyhinf.export.ctext import GENERATED_BEGIN, GENERATED_END, single_precision
     assert single_precision("a=(2.*b); c=exp(d)+casadi_exp(e); f=1.5e-01; g=111; h=1e-300; k=x1.5;") == \
         "a=(2.f*b); c=expf(d)+casadi_exp(e); f=1.5e-01f; g=111; h=1.17549435e-38f; k=x1.5;"
     single = exported(tmp_path_factory, "trolley", float32=True, firmware=False)

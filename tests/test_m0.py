@@ -225,7 +225,7 @@ def test_sampled_data_run_is_the_controller_part_stepped(doc):
 
 def test_export_c_declares_m0():
     from fuzzyhinf.controller_part import ControllerPart
-    from fuzzyhinf.export.ccode import header_values
+    from fuzzyhinf.export.ctext import header_values
     values = header_values(ControllerPart(fh.load_design(REFERENCE)), "p", False)
     assert values["M"] == 0 and values["OFF_UBAR"] == values["OFF_THETA_F"] == 2
 

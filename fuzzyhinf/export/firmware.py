@@ -63,7 +63,7 @@ def sil_texts(part, prefix: str, float32: bool, plant_cases=None) -> dict:
         ``--plant-cases`` (a case the plant cannot hold), ``--with-plant``
         (a plant whose expressions cannot be generated as C).
     """
-    from .ccode import header_values, render
+    from .ctext import header_values, render
     from .plantcode import case_list, sample_count
     from .plantcode import plant_cases as select
     step = part.sample_time / part.substeps

@@ -25,7 +25,8 @@ from xml.sax.saxutils import escape
 
 from ..design import Design
 from ..errors import OptionError
-from .ccode import check_prefix, controller_texts, header_values, render
+from .ccode import check_prefix, controller_texts
+from .ctext import header_values, render
 
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 

@@ -249,7 +249,7 @@ def plant_code(design, cases: list, step: float, prefix: str) -> tuple[str, dict
     """
     import casadi as ca
 
-    from .ccode import silence_unused_parameters
+    from .ctext import silence_unused_parameters
     gen = ca.CodeGenerator(f"{prefix}_plant_cg", {"with_header": False, "with_export": False, "verbose": False})
     largest = [1, 1, 1, 1]
     for i, case in enumerate(cases):
@@ -295,7 +295,7 @@ def _sizes(fn) -> tuple:
 
 def plant_texts(part, prefix: str, cases: list) -> dict:
     """The texts of ``PREFIX_plant.h`` and ``PREFIX_plant.c`` (keys ``plant_header``, ``plant_source``)."""
-    from .ccode import c_array, c_number, header_values, render
+    from .ctext import c_array, c_number, header_values, render
     d = part.design
     step = part.sample_time / part.substeps
     code, sizes = plant_code(d, cases, step, prefix)
