@@ -131,6 +131,32 @@ def design_schema() -> dict:
 _VALIDATORS: dict = {}
 
 
+def _jsonschema():
+    """``import jsonschema`` without its optional IRI format checker (``rfc3987_syntax``).
+
+    jsonschema registers format checkers at import; when ``rfc3987_syntax`` is
+    installed (jupyter-events pulls it in with JupyterLab) it builds a Lark
+    grammar for the ``iri`` formats, about 2.5 s, on every first import.  The
+    design schema uses no format, so the import is made with that module
+    hidden (and then unhidden: a later ``import rfc3987_syntax`` works as
+    usual; only jsonschema's own ``iri`` checks stay unregistered in this
+    process).
+    """
+    import sys
+
+    if "jsonschema" in sys.modules:
+        return sys.modules["jsonschema"]
+    hide = "rfc3987_syntax" not in sys.modules
+    if hide:
+        sys.modules["rfc3987_syntax"] = None  # an import of it raises ImportError, which jsonschema expects
+    try:
+        import jsonschema
+    finally:
+        if hide and sys.modules.get("rfc3987_syntax", 0) is None:
+            del sys.modules["rfc3987_syntax"]
+    return jsonschema
+
+
 def _validator(valid: frozenset = frozenset()):
     """The (cached) jsonschema validator of :func:`design_schema`.
 
@@ -139,7 +165,7 @@ def _validator(valid: frozenset = frozenset()):
     constraint across sections, so the verdict and the errors on a document
     are those of the full schema).
     """
-    import jsonschema
+    jsonschema = _jsonschema()
 
     if valid not in _VALIDATORS:
         schema = design_schema()
@@ -976,7 +1002,7 @@ def _checked_cases(doc: dict) -> dict:
 def _validated_document(document: Any, valid: frozenset = frozenset()) -> dict:
     """A deep copy of ``document`` that satisfies the JSON Schema (else the best :class:`DesignError`);
     the top-level sections named in ``valid`` are known to satisfy theirs (see :func:`_validator`)."""
-    import jsonschema
+    jsonschema = _jsonschema()
 
     if not isinstance(document, Mapping):
         raise DesignError("", document, "a JSON object (a design document)")
