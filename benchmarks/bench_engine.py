@@ -79,6 +79,13 @@ def numba_run(design, kernel):
     return (lambda: kernel(s0, pars[0], N, dt, bound, centres, widths, af, bf, cf, y, final)), y
 
 
+def instructions_per_step(design) -> tuple:
+    """CasADi instructions of one RK4 step of ``design``'s case-A loop: (4 stages, the step projection)."""
+    cl = ClosedLoop(design, build_scenario(design, "A"))
+    proj = cl.step_projection_parametric
+    return 4 * cl.stage_parametric.n_instructions(), (proj.n_instructions() if proj is not None else 0)
+
+
 def part1(repeat: int) -> None:
     print("1. one trolley run, case A, 10 000 steps (median thread CPU time)")
     v2 = load_design("design/trolley.json")
@@ -96,6 +103,10 @@ def part1(repeat: int) -> None:
     print(f"   fuzzyhinf v1 / Numba v1: {t['fuzzyhinf v1'] / t['Numba v1']:.2f}  (target <= 1.2)")
     print(f"   fuzzyhinf v2 / Numba v2: {t['fuzzyhinf v2'] / t['Numba v2']:.2f}")
     print(f"   fuzzyhinf v2 / fuzzyhinf v1: {t['fuzzyhinf v2'] / t['fuzzyhinf v1']:.2f}  (target <= 1.15)")
+    print(f"   Numba v2 / Numba v1: {t['Numba v2'] / t['Numba v1']:.2f}")
+    (s1, p1), (s2, p2) = instructions_per_step(v1), instructions_per_step(v2)
+    print(f"   CasADi instructions per step: v1 {s1} (4 stages) + {p1} (projection), v2 {s2} + {p2}: "
+          f"ratio {(s2 + p2) / (s1 + p1):.2f}")
 
 
 def part2(repeat: int) -> None:

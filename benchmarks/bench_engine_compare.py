@@ -9,7 +9,12 @@ revision has.  The Numba kernels of ``bench_ensemble.py`` (this checkout's)
 are timed in this process.  The two revisions are measured one after the
 other by the same code, and every ratio printed is of numbers taken in this
 one run (run it on a quiet machine: the probes of one revision cannot be
-interleaved with the other's).
+interleaved with the other's).  The CPU-time probes (single runs, the
+ensemble, the Numba kernels) run in ``--processes`` fresh processes each, the
+revisions alternating, and the fastest process counts: on the project's VM a
+process lands, at random, in a mode where the same compiled loop takes about
+twice the CPU time for its whole life (seen for both revisions and for
+Numba), which a median within one process cannot remove.
 
 Measured, per revision:
 
@@ -157,9 +162,26 @@ def numba_times(repeat: int) -> dict:
     return {"v1": statistics.median(t1), "sweep": statistics.median(t2)}
 
 
+def probe(tree: Path, scratch: Path, repeat: int) -> dict:
+    """The single-run and ensemble probe of one revision, in a fresh process."""
+    done = run(tree, ["-c", PROBE, str(repeat)], scratch / "probe-cache", capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def numba_probe(repeat: int) -> dict:
+    """:func:`numba_times` in a fresh process of this script."""
+    done = subprocess.run([sys.executable, __file__, "--numba-probe", "--repeat", str(repeat)], check=True,
+                          capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def fastest(samples: list) -> dict:
+    """Per key, the smallest of the processes' medians."""
+    return {k: min(s[k] for s in samples) for k in samples[0]}
+
+
 def measure(tree: Path, scratch: Path, repeat: int, skip_tune: bool) -> dict:
-    probe = run(tree, ["-c", PROBE, str(repeat)], scratch / "probe-cache", capture_output=True, text=True)
-    out = json.loads(probe.stdout.strip().splitlines()[-1])
+    out = {}
     for design in ("trolley", "third_order"):
         out[f"build {design}"] = cold_build(tree, scratch, design, max(1, repeat // 2))
     out["fresh"], out["bare"] = fresh(tree, scratch / "fresh-cache", repeat)
@@ -197,16 +219,30 @@ def main() -> None:
     ap.add_argument("--after", default="HEAD", help="revision after (default HEAD: the committed tree)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--skip-tune", action="store_true")
+    ap.add_argument("--processes", type=int, default=3,
+                    help="fresh processes per revision for the CPU-time probes (default 3; the fastest counts)")
+    ap.add_argument("--numba-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.numba_probe:
+        print(json.dumps(numba_times(args.repeat)))
+        return
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start")
-    nb = numba_times(args.repeat)
     with tempfile.TemporaryDirectory() as tmp:
         revs = [args.before, args.after]
-        results = []
+        trees, scratches = [], []
         for k, rev in enumerate(revs):
-            scratch = Path(tmp) / f"scratch{k}"
-            scratch.mkdir()
-            results.append(measure(export(rev, Path(tmp) / f"tree{k}"), scratch, args.repeat, args.skip_tune))
+            scratches.append(Path(tmp) / f"scratch{k}")
+            scratches[-1].mkdir()
+            trees.append(export(rev, Path(tmp) / f"tree{k}"))
+        samples = [[] for _ in revs]
+        numba = []
+        for _ in range(args.processes):  # the revisions (and Numba) alternate, each time in a new process
+            numba.append(numba_probe(args.repeat))
+            for k in range(len(revs)):
+                samples[k].append(probe(trees[k], scratches[k], args.repeat))
+        nb = fastest(numba)
+        results = [{**fastest(samples[k]), **measure(trees[k], scratches[k], args.repeat, args.skip_tune)}
+                   for k in range(len(revs))]
     table(revs, results, nb)
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
