@@ -215,7 +215,7 @@ def table(revs: list, results: list, nb: dict) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--before", required=True, help="revision before (e.g. 0f6caed)")
+    ap.add_argument("--before", help="revision before (e.g. 0f6caed; required)")
     ap.add_argument("--after", default="HEAD", help="revision after (default HEAD: the committed tree)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--skip-tune", action="store_true")
@@ -226,6 +226,8 @@ def main() -> None:
     if args.numba_probe:
         print(json.dumps(numba_times(args.repeat)))
         return
+    if not args.before:
+        ap.error("--before REV is required")
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start")
     with tempfile.TemporaryDirectory() as tmp:
         revs = [args.before, args.after]
