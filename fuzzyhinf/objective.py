@@ -62,20 +62,30 @@ class Objective:
         return self.text
 
 
-def _tokens(text: str, field: str) -> list:
-    """``[(kind, value, position)]`` of ``text``; an unknown character raises."""
+def scan_tokens(text: str, pattern: re.Pattern, error) -> list:
+    """``[(kind, value, position)]`` of ``text`` by ``pattern`` (named groups, ``other`` for a bad character).
+
+    ``error(what)`` builds the exception raised for a character of group
+    ``other``; ``what`` names it and its position.  The objective and the
+    requirement grammar (:mod:`fuzzyhinf.requirements`) share this scanner.
+    """
     out, pos = [], 0
     while pos < len(text):
         if text[pos:].strip() == "":
             break
-        match = _TOKEN.match(text, pos)
+        match = pattern.match(text, pos)
         kind = match.lastgroup
         start = match.start(kind)
         if kind == "other":
-            raise ObjectiveError(field, text, _expected(f"character {match.group(kind)!r} at position {start}"))
+            raise error(f"character {match.group(kind)!r} at position {start}")
         out.append((kind, match.group(kind), start))
         pos = match.end()
     return out
+
+
+def _tokens(text: str, field: str) -> list:
+    """``[(kind, value, position)]`` of ``text``; an unknown character raises."""
+    return scan_tokens(text, _TOKEN, lambda what: ObjectiveError(field, text, _expected(what)))
 
 
 def _expected(what: str) -> str:

@@ -36,6 +36,7 @@ import numpy as np
 
 from .design import DesignError
 from .objective import METRICS as RUN_METRICS
+from .objective import scan_tokens
 
 __all__ = ["METRICS", "Bound", "Requirement", "RequirementError", "parse_requirements"]
 
@@ -128,18 +129,7 @@ class Requirement:
 
 def _tokens(text: str, field: str) -> list:
     """``[(kind, value, position)]`` of ``text``; an unknown character raises."""
-    out, pos = [], 0
-    while pos < len(text):
-        if text[pos:].strip() == "":
-            break
-        match = _TOKEN.match(text, pos)
-        kind = match.lastgroup
-        start = match.start(kind)
-        if kind == "other":
-            raise RequirementError(field, text, _expected(f"character {match.group(kind)!r} at position {start}"))
-        out.append((kind, match.group(kind), start))
-        pos = match.end()
-    return out
+    return scan_tokens(text, _TOKEN, lambda what: RequirementError(field, text, _expected(what)))
 
 
 def _expected(what: str) -> str:

@@ -80,11 +80,7 @@ def register(subparsers) -> None:
                         "(default 256)")
     p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",
                    help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--dask-workers", type=options.positive_int, default=None, metavar="W",
-                       help="run the chunks on a Dask LocalCluster of W worker processes")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="run the chunks on a running Dask cluster, e.g. tcp://HOST:8786")
+    options.add_cluster(p, "the chunks")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--resume", action="store_true",
                    help="finish an interrupted DIR: run only its missing chunks (refused when DIR/plan.json "

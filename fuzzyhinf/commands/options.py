@@ -67,6 +67,16 @@ def with_sample_time(design, args):
         raise OptionError("--sample-time", ts, err.expected) from None
 
 
+def add_cluster(parser: argparse.ArgumentParser, work: str) -> None:
+    """``--dask-workers W | --scheduler ADDRESS`` (one of them, or neither: in-process): where ``work`` runs."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--dask-workers", type=positive_int, default=None, metavar="W",
+                       help=f"run {work} on a Dask LocalCluster of W worker processes")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help=f"run {work} on a running Dask cluster, e.g. tcp://HOST:8786 (README, 'Running on a "
+                            "cluster')")
+
+
 def add_force(parser: argparse.ArgumentParser, what: str) -> None:
     """The ``--force`` option: replace existing output files fuzzyhinf did not write."""
     parser.add_argument("--force", action="store_true",

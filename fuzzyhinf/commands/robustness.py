@@ -130,11 +130,7 @@ def register(subparsers) -> None:
                    help="runs per batch call and per Monte Carlo part (default 256)")
     p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",
                    help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--dask-workers", type=options.positive_int, default=None, metavar="W",
-                       help="run the batches on a Dask LocalCluster of W worker processes")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="run the batches on a running Dask cluster, e.g. tcp://HOST:8786")
+    options.add_cluster(p, "the batches")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted DIR: every batch already written is read, not run (refused when "

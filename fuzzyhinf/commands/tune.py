@@ -46,13 +46,7 @@ def register(subparsers) -> None:
                         "earlier tune wrote; any other file is refused and left untouched)")
     p.add_argument("--workers", type=options.positive_int, default=1,
                    help="threads of each batch of runs (the result does not depend on it; default 1)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--dask-workers", type=options.positive_int, default=None, metavar="W",
-                       help="evaluate the batches of trials on a Dask LocalCluster of W worker processes (the same "
-                            "tuned design as in-process)")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="evaluate the batches on a running Dask cluster, e.g. tcp://HOST:8786 (README, "
-                            "'Running on a cluster')")
+    options.add_cluster(p, "the batches of trials (the tuned design is the in-process one)")
     p.add_argument("--max-u", type=options.positive_number, default=None, metavar="U", help="hard bound on max |u|")
     p.add_argument("--max-v", type=options.positive_number, default=None, metavar="V",
                    help="hard bound on max |u^(m)|")
