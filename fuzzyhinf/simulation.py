@@ -25,6 +25,7 @@ from .environment import env_int
 from .files import atomic_write_bytes
 from .memo import LRU
 from .scenarios import Scenario, build_scenario, parse_case
+from .universes import fuzzy_input_excursions
 
 __all__ = ["simulate", "build", "build_many", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
            "cached_builds", "check_run_size", "run_memory", "max_run_memory"]
@@ -206,6 +207,10 @@ class Result:
     plant_model : str or None
         The design's ``plant_model`` (where :mod:`fuzzyhinf.plotting` finds
         the plant's units).
+    universes : dict of str to dict
+        Per fuzzy input, the fraction of the run outside its universe and
+        the largest excursion (:func:`fuzzyhinf.universes.universe_excursions`;
+        spec §16 (c)).
     """
 
     t: np.ndarray
@@ -237,6 +242,7 @@ class Result:
     signals: dict = field(default_factory=dict, repr=False)
     sample_time: float | None = None
     plant_model: str | None = None
+    universes: dict = field(default_factory=dict)
 
     ARRAYS = ("t", "y", "y_m", "yd", "x", "xhat", "u", "v", "fhat", "ghat", "f", "g",
               "theta_f", "theta_g")
@@ -261,7 +267,8 @@ class Result:
         out.update({"settled": self.Ts is not None, "backend": self.backend,
                     "observer_form": self.observer_form, "dt": self.dt, "sample_time": self.sample_time,
                     "T": float(self.t[-1]),
-                    "steps": int(self.t.size - 1), "final_error": float(self.yd[-1] - self.y[-1])})
+                    "steps": int(self.t.size - 1), "final_error": float(self.yd[-1] - self.y[-1]),
+                    "universes": self.universes})
         return out
 
     def to_pandas(self):
@@ -581,5 +588,5 @@ def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scen
         MSE=mse, MSEhat=msehat, MSEtilde=msetilde, J1=j1, J2=j2, Ts=None if math.isnan(ts) else ts,
         design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
         observer_form=cl.observer_form, dt=h, signals=sig, sample_time=design.sample_period,
-        plant_model=design.plant_model,
+        plant_model=design.plant_model, universes=fuzzy_input_excursions(design, xhat, cl.block(states, "ubar")),
     )

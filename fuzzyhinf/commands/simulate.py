@@ -14,7 +14,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate", help="simulate a design under a case A-J and print the metrics",
         description="Closed-loop simulation under the cases of docs/simulation.md with fixed-step RK4 "
-                    "compiled to C; prints MSE, MSEhat, MSEtilde, J1, J2 and Ts (docs/equations.md §9). Exit 0 when the run completes, 1 when it diverges, "
+                    "compiled to C; prints MSE, MSEhat, MSEtilde, J1, J2 and Ts (docs/equations.md §9) and, per "
+                    "fuzzy input, the fraction of the run outside its universe and the largest excursion "
+                    "(docs/guarantees.md, premise (c)). Exit 0 when the run completes, 1 when it diverges, "
                     "2 on bad input.")
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--case", default="A",
@@ -72,6 +74,19 @@ def _sample_sweep(args, design, case, label) -> int:
     return 0
 
 
+def universe_lines(universes: dict) -> list:
+    """The text lines of :attr:`fuzzyhinf.simulation.Result.universes`: inputs that leave their universe."""
+    out = [(name, u) for name, u in universes.items() if u["fraction_outside"] > 0]
+    if not out:
+        return ["  universes: every fuzzy input stays inside its universe (premise (c))"]
+    lines = ["  outside the universes (premise (c); largest excursion beyond the range, and the value there):"]
+    for name, u in out:
+        lo, hi = u["range"]
+        lines.append(f"    {name} in [{lo:g}, {hi:g}]: {100 * u['fraction_outside']:.4g} % of the run, largest "
+                     f"excursion {u['largest_excursion']:.4g} (reaches {u['value']:.4g})")
+    return lines
+
+
 def handler(args) -> int:
     """Run ``simulate``; 0 on success, 1 when the run diverged (DesignError propagates, exit 2)."""
     from ..engine import SimulationDiverged
@@ -123,6 +138,8 @@ def handler(args) -> int:
         print(f"  J2       = {summary['J2']:.6g}")
         ts = summary["Ts"]
         print(f"  Ts       = {ts:.6g} s" if ts is not None else "  Ts       = not settled (2 % band)")
+        for line in universe_lines(summary["universes"]):
+            print(line)
         if args.out:
             print(f"  written: {summary['out']}")
     return 0
