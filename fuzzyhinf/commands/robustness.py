@@ -205,13 +205,26 @@ def handler(args: argparse.Namespace) -> int:
     try:
         with folder:
             result = _compute(design, cases, vary, requirement, settings, folder, plan, args)
-            _write_results(folder, result)
+            statements = _statements(result, design, args)
+            _write_results(folder, result, statements)
     except Exception:
         if fresh and folder.path.is_dir() and not any(folder.path.iterdir()):
             folder.path.rmdir()  # refused before the first batch: leave nothing behind
         raise
-    _print(result, folder.path, args)
+    _print(result, folder.path, args, statements)
     return 1 if result.violated else 0
+
+
+def _statements(result, design, args) -> dict:
+    """``joint`` (the union bound over several cases) and ``warnings`` (the tuning seed), for the JSON and the text."""
+    from ..joint_bound import joint_statement, tuning_seed_warning
+
+    out = {}
+    if len(result.cases) > 1:
+        out["joint"] = joint_statement({c: result.results[c] for c in result.cases}, args.confidence)
+    warning = tuning_seed_warning(design.document, args.seed, args.runs)
+    out["warnings"] = [warning] if warning else []
+    return out
 
 
 def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, plan: dict, args):
@@ -237,7 +250,7 @@ def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, p
         raise
 
 
-def _write_results(folder: OutputFolder, result) -> None:
+def _write_results(folder: OutputFolder, result, statements: dict) -> None:
     import pandas as pd
 
     from ..robustness_report import robustness_report_html
@@ -246,7 +259,8 @@ def _write_results(folder: OutputFolder, result) -> None:
     buffer = io.BytesIO()
     runs.to_parquet(buffer, index=False)
     folder.write_bytes("runs.parquet", buffer.getvalue())
-    folder.write_bytes("robustness.json", (json.dumps(result.to_json(), indent=1) + "\n").encode("utf-8"))
+    data = {**result.to_json(), **statements}
+    folder.write_bytes("robustness.json", (json.dumps(data, indent=1) + "\n").encode("utf-8"))
     folder.write_bytes("report.html", robustness_report_html(result).encode("utf-8"))
 
 
@@ -254,9 +268,13 @@ def _fmt(x) -> str:
     return "—" if x is None else f"{x:.4g}"
 
 
-def _print(result, folder: Path, args) -> None:
+def _print(result, folder: Path, args, statements: dict) -> None:
+    from ..joint_bound import joint_text
+
+    for warning in statements["warnings"]:
+        print(f"fuzzyhinf robustness: warning: {warning}", file=sys.stderr)
     if args.json:
-        print(json.dumps(result.to_json(), indent=1))
+        print(json.dumps({**result.to_json(), **statements}, indent=1))
         return
     for case in result.cases:
         r = result.results[case]
@@ -274,6 +292,8 @@ def _print(result, folder: Path, args) -> None:
                 continue
             text = ", ".join(f"{p} {v['S1']:.2f}/{v['ST']:.2f}" for p, v in indices.items())
             print(f"  Sobol S1/ST of {metric}: {text}")
+    if "joint" in statements:
+        print(joint_text(statements["joint"]))
     print(f"wrote {folder / 'robustness.json'}, {folder / 'runs.parquet'} and {folder / 'report.html'}")
     if result.violated:
         print("fuzzyhinf robustness: the requirement is violated (see report.html)", file=sys.stderr)
