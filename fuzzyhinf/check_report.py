@@ -10,11 +10,16 @@ import numpy as np
 
 from .formatting import number_text
 
-__all__ = ["format_report"]
+__all__ = ["format_report", "format_markdown", "tracking_pole_lines", "format_poles"]
 
 
 def _fmt_eigs(values) -> str:
     return ", ".join(_fmt_c(z) for z in sorted(values, key=lambda z: (z.real, z.imag)))
+
+
+def format_poles(values) -> str:
+    """Eigenvalues as the reports print them: sorted by real part, 6 significant digits, ``a+bj``."""
+    return _fmt_eigs(values)
 
 
 def _fmt_c(z) -> str:
@@ -58,6 +63,49 @@ def _hurwitz_lines(check) -> list:
         lines.append(f"printed A1 - K0 C^T Hurwitz: {_yes(check.paper_A2_hurwitz)}   eigenvalues: "
                      f"{_fmt_eigs(check.paper_A2_eigenvalues)}")
     return lines
+
+
+def tracking_pole_lines(check) -> list:
+    """The tracking poles: placed (A1) and effective (``A0 − B(K + P0K0)ᵀ``, spec §4), and the gain P0K0."""
+    placed = f"  placed (A1 = A0 - B K^T):             {_fmt_eigs(check.A1_eigenvalues)}"
+    if check.effective_eigenvalues is None:
+        why = ("no compensation term (compensation: false)" if check.design.compensation else
+               "no compensation term (the competitor)") if check.A1_hurwitz else "A1 is not Hurwitz"
+        return ["Tracking poles (1/s): what the law feeds back", placed,
+                f"  effective: the placed ones ({why})"]
+    return ["Tracking poles (1/s): u_s = -(P0 K0)^T ehat is linear in ehat, so the law feeds back (K + P0 K0)^T ehat",
+            placed,
+            f"  effective (A0 - B (K + P0 K0)^T):     {_fmt_eigs(check.effective_eigenvalues)}",
+            f"  P0 K0 = {_vec6(check.compensation_gain)}  (realisable K0, A1^T P0 + P0 A1 = -Q0)"]
+
+
+def _vec6(values) -> str:
+    return "(" + ", ".join(f"{float(v):.6g}" for v in values) + ")"
+
+
+def premise_lines(check) -> list:
+    """The premises of the theorem (spec §16) with their status: one line each, the detail below."""
+    lines = ["Premises of the theorem (spec 16; docs/guarantees.md):"]
+    for p in check.premises:
+        mark = {True: "holds", False: "WARNING" if p.warning else "NO", None: "unknown"}[p.holds]
+        lines.append(f"  ({p.key}) {p.premise}: {p.status}, {mark}")
+        lines.append(f"      {p.detail}")
+    return lines
+
+
+def sampled_lines(check) -> list:
+    """The sampled-data check (spec §7 with the §14 hold), when one was run."""
+    s = check.sampled
+    if s is None:
+        return []
+    point = s.point
+    steps = f"{s.substeps} controller RK4 substep{'s' if s.substeps != 1 else ''} of {s.sample_time / s.substeps:g} s"
+    return [f"Sampled-data loop at T_s = {s.sample_time:g} s ({steps}): {'stable' if s.stable else 'UNSTABLE'}",
+            f"  spectral radius of the period map: {s.spectral_radius:.6g} (its mode's rate ln(rho)/T_s = "
+            f"{s.slowest_rate:.6g} 1/s)",
+            f"  linear plant: the nominal plant at the reference's equilibrium x* = {_vec6(point.x)}"
+            + (f", u* = {_vec6(point.ubar)}" if point.ubar.size else f", u* = {point.v:.6g}")
+            + f", g* = {point.g:.6g}; held y_m, reference and v over the period"]
 
 
 def _spr_lines(check) -> list:
@@ -121,11 +169,60 @@ def format_report(check) -> str:
         their eigenvalues (1/s), the SPR proof of H(s)L(s), the KYP
         certificate, the linearised error loop and the verdict.
     """
-    lines = _gain_lines(check) + [""] + _hurwitz_lines(check) + [""] + _spr_lines(check) + _kyp_lines(check)
+    lines = _gain_lines(check) + [""] + _hurwitz_lines(check) + [""] + tracking_pole_lines(check)
+    lines += [""] + _spr_lines(check) + _kyp_lines(check)
     lines += [""] + _error_loop_lines(check) + [""]
-    if check.passed:
-        lines.append("Verdict: PASS (SPR, A1 and A2 Hurwitz, error loop stable)")
-    else:
-        lines.append("Verdict: FAIL")
-        lines += [f"  - {f}" for f in check.failures()]
+    if check.sampled is not None:
+        lines += sampled_lines(check) + [""]
+    lines += premise_lines(check) + [""] + _verdict_lines(check)
     return "\n".join(lines)
+
+
+def _verdict_lines(check) -> list:
+    """The verdict, what it proves, and the premise warnings."""
+    if check.passed:
+        sampled = "" if check.sampled is None else f", sampled loop stable at T_s = {check.sampled.sample_time:g} s"
+        lines = [f"Verdict: PASS (SPR, A1 and A2 Hurwitz, error loop stable{sampled})",
+                 "  PASS proves premises (a) and (b) and checks the frozen-theta linearised loop; it does not prove "
+                 "the design: see the other premises above"]
+    else:
+        lines = ["Verdict: FAIL"] + [f"  - {f}" for f in check.failures()]
+    warnings = check.warnings()
+    if warnings:
+        lines.append("Warnings (premise estimates, not failures):")
+        lines += [f"  - {w}" for w in warnings]
+    return lines
+
+
+def format_markdown(check) -> str:
+    """:func:`format_report` as Markdown (``check-spr --markdown``): tables of the checks, the poles and the premises.
+
+    Parameters
+    ----------
+    check : fuzzyhinf.checks.DesignCheck
+
+    Returns
+    -------
+    str
+        Markdown (no trailing newline).
+    """
+    d = check.design
+    eff = "—" if check.effective_eigenvalues is None else _fmt_eigs(check.effective_eigenvalues)
+    rows = [("H(s)L(s) SPR (exact proof)", _yes(check.spr)), ("A1 Hurwitz", _yes(check.A1_hurwitz)),
+            ("A2 Hurwitz", _yes(check.A2_hurwitz)),
+            (f"linearised error loop ({check.error_loop_form} form) stable", _yes(check.error_loop_stable))]
+    if check.sampled is not None:
+        rows.append((f"sampled-data loop at T_s = {check.sampled.sample_time:g} s stable "
+                     f"(spectral radius {check.sampled.spectral_radius:.6g})", _yes(check.sampled.stable)))
+    out = [f"## Checks of design `{d.name}`", "", "| check | result |", "|---|---|"]
+    out += [f"| {a} | {b} |" for a, b in rows]
+    out += ["", "| tracking poles (1/s) | |", "|---|---|",
+            f"| placed, A1 = A0 − B Kᵀ | {_fmt_eigs(check.A1_eigenvalues)} |",
+            f"| effective, A0 − B(K + P0K0)ᵀ | {eff} |",
+            f"| P0K0 | {'—' if check.compensation_gain is None else _vec6(check.compensation_gain)} |",
+            "", "| premise (spec §16) | status | holds | detail |", "|---|---|---|---|"]
+    for p in check.premises:
+        holds = {True: "yes", False: "**warning**" if p.warning else "no", None: "unknown"}[p.holds]
+        out.append(f"| ({p.key}) {p.premise} | {p.status} | {holds} | {p.detail.replace('|', '/')} |")
+    verdict = "PASS" if check.passed else "FAIL: " + "; ".join(check.failures())
+    return "\n".join(out + ["", f"**Verdict: {verdict}**"])

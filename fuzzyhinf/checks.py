@@ -21,7 +21,7 @@ from .design import Design, DesignError, to_json_number
 if TYPE_CHECKING:  # annotations only; loaded on first use
     import control
 
-__all__ = ["DesignCheck", "check_design", "Verdict", "verdict", "error_loops", "hurwitz_exact"]
+__all__ = ["DesignCheck", "check_design", "Verdict", "verdict", "error_loops", "hurwitz_exact", "effective_poles"]
 
 
 def hurwitz_exact(coefficients) -> bool:
@@ -76,6 +76,15 @@ class DesignCheck:
         Eigenvalues of the linearised error loop for both observer forms.
     error_loop_stable : bool
         For the design's own form.
+    compensation_gain : ndarray, shape (n,), or None
+        ``P0K0`` (K0 the realisable gain): u_s = −(P0K0)ᵀê.  None when u_s is
+        off (``compensation: false``, the competitor) or A1 is not Hurwitz.
+    effective_eigenvalues : ndarray of complex, shape (n,), or None
+        Eigenvalues of ``A0 − B(K + P0K0)ᵀ``, the tracking poles the law
+        really feeds back (spec §4); None when :attr:`compensation_gain` is.
+        With u_s off the effective poles are A1's.
+    sampled : fuzzyhinf.sampled_check.SampledCheck or None
+        The sampled-data check (``check_design(..., sample_time=TS)``).
     """
 
     design: Design
@@ -98,6 +107,9 @@ class DesignCheck:
     error_loop_form: str
     error_loop_eigenvalues: dict = field(default_factory=dict)
     error_loop_stable: bool = False
+    compensation_gain: np.ndarray | None = None
+    effective_eigenvalues: np.ndarray | None = None
+    sampled: Any = None
 
     @property
     def spr(self) -> bool:
@@ -113,12 +125,32 @@ class DesignCheck:
 
     @property
     def passed(self) -> bool:
-        """True when SPR holds, A1 and A2 are Hurwitz and the error loop is stable."""
-        return self.spr and self.A1_hurwitz and self.A2_hurwitz and self.error_loop_stable
+        """True when SPR holds, A1 and A2 are Hurwitz, the error loop is stable (and, when a sample time
+        was given, the sampled loop is stable)."""
+        sampled_ok = self.sampled is None or self.sampled.stable
+        return self.spr and self.A1_hurwitz and self.A2_hurwitz and self.error_loop_stable and sampled_ok
 
     def failures(self) -> list[str]:
         """Human-readable list of the checks that failed (empty when :attr:`passed`)."""
-        return _failures(self.A1_hurwitz, self.A2_hurwitz, self.proof, self.error_loop_stable, self.error_loop_form)
+        out = _failures(self.A1_hurwitz, self.A2_hurwitz, self.proof, self.error_loop_stable, self.error_loop_form)
+        if self.sampled is not None and not self.sampled.stable:
+            out.append(f"the sampled-data loop at T_s = {self.sampled.sample_time:g} s is unstable "
+                       f"(spectral radius {self.sampled.spectral_radius:.6g} >= 1)")
+        return out
+
+    @property
+    def premises(self) -> list:
+        """The premises of the theorem (spec §16) with their status (:func:`fuzzyhinf.premises.design_premises`)."""
+        from .premises import design_premises
+        cached = self.__dict__.get("_premises")
+        if cached is None or cached[0] is not self.sampled:
+            cached = (self.sampled, design_premises(self, self.sampled))
+            self.__dict__["_premises"] = cached
+        return cached[1]
+
+    def warnings(self) -> list[str]:
+        """The premises estimated to fail (:attr:`fuzzyhinf.premises.Premise.warning`): reported, not failures."""
+        return [f"({p.key}) {p.detail}" for p in self.premises if p.warning]
 
     def to_dict(self) -> dict:
         """JSON-ready summary (keys of ``fuzzyhinf check-spr --json``)."""
@@ -170,13 +202,21 @@ class DesignCheck:
             },
             "P0": None if self.P0 is None else np.asarray(self.P0).tolist(),
             "error_loop_eigenvalues": {k: cplx(v) for k, v in self.error_loop_eigenvalues.items()},
+            "placed_poles": cplx(self.A1_eigenvalues),
+            "compensation_gain": None if self.compensation_gain is None else
+            [float(x) for x in self.compensation_gain],
+            "effective_poles": None if self.effective_eigenvalues is None else cplx(self.effective_eigenvalues),
+            "premises": [p.to_dict() for p in self.premises],
+            "warnings": self.warnings(),
+            "sampled_data": None if self.sampled is None else self.sampled.to_dict(),
             "failures": self.failures(),
         }
         return out
 
 
-def check_design(design: Design, convention: str | None = None, *, kyp: bool = True) -> DesignCheck:
-    """Run every design check of spec §7.
+def check_design(design: Design, convention: str | None = None, *, kyp: bool = True,
+                 sample_time: float | None = None, substeps: int | None = None) -> DesignCheck:
+    """Run every design check of spec §7 (and the sampled-data check when a sample time is given).
 
     Parameters
     ----------
@@ -187,6 +227,11 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
         observer gain itself).
     kyp : bool, default True
         Search a KYP certificate with cvxpy when the proof says SPR.
+    sample_time : float, optional
+        ``T_s``, s: also check the sampled-data loop
+        (:func:`fuzzyhinf.sampled_check.check_sampled_loop`); an unstable one fails the check.
+    substeps : int, optional
+        Controller RK4 substeps per period (default ``T_s/dt``).
 
     Returns
     -------
@@ -204,6 +249,11 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
         paper_ok = v.A2_hurwitz  # same characteristic polynomial by construction (spec §5)
     sweep = spr.spr_frequency_sweep(K0, design.alpha)
     cert = spr.kyp_certificate_for(K0, design.alpha) if (kyp and v.proof.spr) else None
+    gain, effective = effective_poles(design)
+    sampled = None
+    if sample_time is not None:
+        from .sampled_check import check_sampled_loop
+        sampled = check_sampled_loop(design, sample_time, substeps)
     return DesignCheck(
         design=design, convention=design.observer_convention, K0_written=design.K0_written,
         K0_realizable=tuple(K0), A1=linear.closed_loop_system(K), A2=linear.observer_error_system(K0),
@@ -212,8 +262,32 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
         A2_hurwitz=v.A2_hurwitz, paper_A2_eigenvalues=paper_eigs, paper_A2_hurwitz=paper_ok,
         HL=spr.filtered_transfer_function(K0, design.alpha), proof=v.proof, sweep=sweep, kyp=cert, P0=v.P0,
         error_loop_form=design.observer_form, error_loop_eigenvalues=v.error_loop_eigenvalues,
-        error_loop_stable=v.error_loop_stable,
+        error_loop_stable=v.error_loop_stable, compensation_gain=gain, effective_eigenvalues=effective,
+        sampled=sampled,
     )
+
+
+def effective_poles(design: Design) -> tuple:
+    """``(P0K0, eig(A0 − B(K + P0K0)ᵀ))`` of a design (spec §4), or ``(None, None)`` without u_s.
+
+    Parameters
+    ----------
+    design : Design
+
+    Returns
+    -------
+    gain : ndarray, shape (n,), or None
+        ``P0K0`` with the realisable K0.
+    poles : ndarray of complex, shape (n,), or None
+        The tracking poles with compensation on.
+    """
+    if design.kind != "ohinf" or not design.compensation:
+        return None, None
+    if not hurwitz_exact(_charpoly_feedback(design.K)):
+        return None, None
+    K, K0 = design.K, design.observer_gain
+    matrix = linear.effective_feedback_matrix(K, K0, design.Q0)
+    return linear.compensation_gain(K, K0, design.Q0), np.linalg.eigvals(matrix)
 
 
 @dataclass(frozen=True)

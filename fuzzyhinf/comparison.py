@@ -23,7 +23,7 @@ from .progress import ProgressBar
 from .scenarios import PAPER_CASES
 
 __all__ = ["METRICS", "CASES", "PAPER_CLAIMS", "Run", "Comparison", "competitor_of", "compare",
-           "improvement", "format_table", "tune_both", "type1_twin", "controller_label"]
+           "improvement", "format_table", "tune_both", "type1_twin", "controller_label", "COMPETITOR_GAINS"]
 
 METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts")
 CASES = PAPER_CASES
@@ -55,7 +55,12 @@ PAPER_CLAIMS = {
 }
 
 
-def competitor_of(design: Design) -> Design:
+#: How the competitor's K is chosen (``compare --competitor-gain``): the design's K (the paper's
+#: comparison) or the feedback the proposed law really applies, ``K + P0K0′`` (spec §4).
+COMPETITOR_GAINS = ("paper", "effective")
+
+
+def competitor_of(design: Design, gain: str = "paper") -> Design:
     """The OIAFTSFC twin of a design (spec §11).
 
     Same document with ``controller.kind = "oiaftsfc"`` and the fuzzy
@@ -74,11 +79,18 @@ def competitor_of(design: Design) -> Design:
     ----------
     design : Design
         A proposed-controller (``"ohinf"``) design.
+    gain : {"paper", "effective"}, default "paper"
+        The twin's K: the design's K (the paper's comparison, "the same gains"), or
+        ``K + P0K0′`` (K0′ the realisable gain), the feedback the proposed law
+        applies with its compensation term on (spec §4), so that both
+        controllers feed back the same linear gain on ê.
 
     Returns
     -------
     Design
     """
+    if gain not in COMPETITOR_GAINS:
+        raise OptionError("--competitor-gain", gain, "'paper' or 'effective'")
     if design.kind == "oiaftsfc":
         return design
     if design.interval_type2:  # the competitor stays type-1 (spec §3.1, §11): the sets of width δ
@@ -101,8 +113,21 @@ def competitor_of(design: Design) -> Design:
         changes["cases"] = {"backlash": {"h": backlash_half_width(design)}}
     if "dead_zone" not in doc.get("cases", {}):  # so is case F's default for a plant without paper values
         changes.setdefault("cases", {})["dead_zone"] = default_case_section(design, "dead_zone")
+    if gain == "effective":
+        changes["controller"]["K"] = _effective_gain(design)
     new = design.with_changes(changes)
     return new
+
+
+def _effective_gain(design: Design) -> list:
+    """``K + P0K0′`` as JSON numbers (K itself when the design has no compensation term)."""
+    from .design import to_json_number
+    from .linear import compensation_gain
+
+    K = design.K_array
+    if design.compensation:
+        K = K + compensation_gain(design.K, design.observer_gain, design.Q0)
+    return [to_json_number(float(k)) for k in K]
 
 
 def type1_twin(design: Design) -> Design:
@@ -181,6 +206,8 @@ class Comparison:
     labels : tuple of str
         How the tables name the design's controller and its rival
         (:func:`controller_label`; default ``("OH∞IAZTSFC", "OIAFTSFC")``).
+    competitor_gain : str
+        ``"paper"`` (the twin runs with the design's K) or ``"effective"`` (with ``K + P0K0′``).
     """
 
     design: str
@@ -192,12 +219,15 @@ class Comparison:
     """``{variant: {case: Run}}`` of :mod:`fuzzyhinf.ablation` (empty unless ``compare(..., ablation=True)``)."""
     labels: tuple = ("OH∞IAZTSFC", "OIAFTSFC")
     """How the tables name the design's controller and its rival (:func:`controller_label`)."""
+    competitor_gain: str = "paper"
+    """The twin's K: the design's (``"paper"``) or ``K + P0K0′`` (``"effective"``)."""
 
     def rows(self) -> list[dict]:
         """One dict per case with both controllers' metrics, the improvements and the paper's claims
         (and ``"ablation"``: ``{variant: run}`` when the comparison has the ablation runs).  The
         paper's claims are those against OIAFTSFC: none when the rival is another controller."""
-        claims = PAPER_CLAIMS.get(self.design, {}) if self.labels[1] == "OIAFTSFC" else {}
+        paper = self.labels[1] == "OIAFTSFC" and self.competitor_gain == "paper"
+        claims = PAPER_CLAIMS.get(self.design, {}) if paper else {}
         out = []
         for c in self.cases:
             p, q = self.proposed[c], self.competitor[c]
@@ -218,13 +248,14 @@ class Comparison:
         :meth:`rows` (what ``fuzzyhinf compare --json`` prints)."""
         return {"design": self.design, "seed": self.seed, "cases": list(self.cases),
                 "labels": {"proposed": self.labels[0], "competitor": self.labels[1]},
+                "competitor_gain": self.competitor_gain,
                 "improvement_definition": "100*(competitor - proposed)/competitor; positive = proposed lower",
                 "rows": self.rows()}
 
 
 def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
             progress: bool | Callable = False, ablation: bool = False, rival: Design | None = None,
-            **simulate_options) -> Comparison:
+            competitor_gain: str = "paper", **simulate_options) -> Comparison:
     """Run the proposed controller and the competitor over ``cases``.
 
     Parameters
@@ -247,6 +278,9 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
         tuned competitor for :func:`tune_both`; or another design of the
         proposed controller, such as the type-1 twin of an interval type-2
         design, :func:`type1_twin`).
+    competitor_gain : {"paper", "effective"}, default "paper"
+        The default rival's K (:func:`competitor_of`): the design's, or ``K + P0K0′``;
+        not with ``rival``.
     **simulate_options
         Passed to :func:`fuzzyhinf.simulate` (``T``, ``compile`` ...).
 
@@ -261,7 +295,9 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
         raise OptionError("--ablation", design.kind, "a design of the proposed controller (controller.kind 'ohinf'); "
                           "the ablation takes terms away from its law")
     cases = tuple(cases)
-    rival = competitor_of(design) if rival is None else rival
+    if rival is not None and competitor_gain != "paper":
+        raise OptionError("--competitor-gain", competitor_gain, "'paper' with a rival design of your own")
+    rival = competitor_of(design, competitor_gain) if rival is None else rival
     variants = VARIANTS if ablation else ()
     total = (2 + len(variants)) * len(cases)
     report = progress if callable(progress) else (ProgressBar() if progress else None)
@@ -287,7 +323,8 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
     if report:
         report(total, total, f"{design.name} done")
     return Comparison(design.name, cases, seed, results["proposed"], results["competitor"],
-                      ablation={v: results[v] for v in variants}, labels=_labels(design, rival))
+                      ablation={v: results[v] for v in variants}, labels=_labels(design, rival),
+                      competitor_gain=competitor_gain)
 
 
 def _labels(design: Design, rival: Design) -> tuple:
@@ -353,6 +390,8 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
 
     lines = []
     mine, theirs = comparison.labels
+    if comparison.competitor_gain == "effective":
+        theirs = f"{theirs} (K + P0K0')"
     for row in comparison.rows():
         roles = [("proposed", mine)] + [(v, f"  {VARIANT_LABELS[v]}") for v in row.get("ablation", {})]
         for role, name in roles + [("competitor", theirs)]:
@@ -363,7 +402,7 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
                 cells = [_fmt(r[m]) if not (m == "Ts" and r[m] is None) else "not settled" for m in METRICS]
             lines.append([row["case"], name, *cells])
         lines.append([row["case"], "improvement %", *[_fmt(row["improvement"][m], "pct") for m in METRICS]])
-        if theirs != "OIAFTSFC":  # the paper's claims are against OIAFTSFC only
+        if theirs != "OIAFTSFC":  # the paper's claims are against OIAFTSFC with the design's K only
             continue
         claim = row["paper_claim"]
         lines.append([row["case"], "paper claims %",

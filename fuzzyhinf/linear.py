@@ -43,6 +43,8 @@ __all__ = [
     "paper_to_realizable_gain",
     "filter_vector",
     "compensation_matrix",
+    "compensation_gain",
+    "effective_feedback_matrix",
     "error_loop_matrix",
     "closed_loop_system",
     "observer_error_system",
@@ -223,6 +225,54 @@ def compensation_matrix(A1: np.ndarray, Q0: np.ndarray | None = None) -> np.ndar
     Q0 = np.eye(n) if Q0 is None else np.asarray(Q0, dtype=float)
     P0 = scipy.linalg.solve_continuous_lyapunov(A1.T, -Q0)
     return 0.5 * (P0 + P0.T)
+
+
+def compensation_gain(K: Sequence, K0: Sequence, Q0: np.ndarray | None = None) -> np.ndarray:
+    """The gain ``P0 K0`` of the compensation term ``u_s = −(P0 K0)ᵀ ê`` (spec §4), shape (n,).
+
+    Parameters
+    ----------
+    K : sequence of n numbers
+        Feedback gain ``(k_n, ..., k_1)``; ``A1 = A0 − B Kᵀ`` must be Hurwitz.
+    K0 : sequence of n numbers
+        Realisable observer gain K0′.
+    Q0 : ndarray, shape (n, n), optional
+        Weight of ``A1ᵀP0 + P0A1 = −Q0`` (identity when omitted).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``P0 K0``, 1/s^(n−i) like K.  Trolley: ``(511.2, 8.889)``.
+    """
+    P0 = compensation_matrix(state_feedback_matrix(K), Q0)
+    return P0 @ np.asarray([float(x) for x in K0])
+
+
+def effective_feedback_matrix(K: Sequence, K0: Sequence, Q0: np.ndarray | None = None,
+                              compensation: bool = True) -> np.ndarray:
+    """``A0 − B (K + P0K0)ᵀ``: what the tracking error follows with compensation on (spec §4).
+
+    u_s is linear in ê, so the law feeds back ``(K + P0K0)ᵀ ê``; with
+    ``compensation=False`` the matrix is ``A1``.
+
+    Parameters
+    ----------
+    K, K0 : sequence of n numbers
+        Feedback gain and realisable observer gain.
+    Q0 : ndarray, shape (n, n), optional
+        Weight of the Lyapunov equation for P0 (identity when omitted).
+    compensation : bool, default True
+        Whether u_s is applied.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    k = np.asarray([float(x) for x in K])
+    if compensation:
+        k = k + compensation_gain(K, K0, Q0)
+    n = k.size
+    return shift_matrix(n) - input_vector(n) @ k.reshape(1, n)
 
 
 def error_loop_matrix(A1, A2, K0, P0, lam, form: str, compensation: bool = True) -> np.ndarray:

@@ -16,6 +16,9 @@ refused with :class:`PlacementError`, a ``ValueError``.
 :func:`spr_observer_poles` gives observer poles that make ``H(s)L(s)``
 strictly positive real by construction.
 
+:func:`effective_feedback_gain` solves the nonlinear problem of placing the
+*effective* tracking poles, those of ``A0 − B(K + P0(K)K0)ᵀ`` (spec §4).
+
 :func:`place_design` builds the whole placed design (the document that
 ``fuzzyhinf design place`` writes and the studio's "Save design" downloads).
 """
@@ -30,7 +33,8 @@ from .design import Design, DesignError, to_json_number
 from .formatting import shown
 from .linear import input_vector, observer_matrix, output_vector, shift_matrix, state_feedback_matrix
 
-__all__ = ["feedback_gain", "observer_gain", "spr_observer_poles", "parse_poles", "place_design", "PlacementError"]
+__all__ = ["feedback_gain", "observer_gain", "effective_feedback_gain", "spr_observer_poles", "parse_poles",
+           "place_design", "PlacementError"]
 
 
 class PlacementError(ValueError, ArithmeticError):
@@ -164,6 +168,109 @@ def observer_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
     return K0
 
 
+#: Starts of :func:`effective_feedback_gain`'s root search: multiples of the gain that places the targets in A1.
+EFFECTIVE_STARTS = (1.0, 0.5, 2.0, 0.2, 5.0, 0.05, 20.0)
+
+
+def _log_pole_distance(a, b) -> float:
+    """Log-pole distance of two pole sets (principal log of −p, sorted pairing)."""
+    za = np.sort_complex(np.log(-np.asarray(a, dtype=complex)))
+    zb = np.sort_complex(np.log(-np.asarray(b, dtype=complex)))
+    return float(np.sqrt(np.sum(np.abs(za - zb) ** 2)))
+
+
+def _effective_roots(target_gain: np.ndarray, K0: np.ndarray, Q0) -> list:
+    """Roots K (A1 Hurwitz) of ``K + P0(K)K0 = target_gain`` from :data:`EFFECTIVE_STARTS` (SciPy's hybrid Powell)."""
+    import scipy.optimize
+
+    from .linear import compensation_matrix
+
+    scale = np.maximum(np.abs(target_gain), 1.0)
+
+    def residual(K):
+        A1 = state_feedback_matrix(K)
+        if not np.all(np.isfinite(K)) or not np.all(np.linalg.eigvals(A1).real < 0):
+            return np.full(K.size, 1e6)
+        return (K + compensation_matrix(A1, Q0) @ K0 - target_gain) / scale
+
+    roots = []
+    for s in EFFECTIVE_STARTS:
+        with np.errstate(all="ignore"):
+            sol = scipy.optimize.root(residual, s * target_gain, method="hybr", options={"xtol": 1e-14})
+        if np.max(np.abs(residual(sol.x))) < 1e-10 and not any(np.allclose(sol.x, r, rtol=1e-9) for r in roots):
+            roots.append(sol.x)
+    return roots
+
+
+def effective_feedback_gain(poles: Sequence, K0: Sequence, Q0: np.ndarray | None = None,
+                            digits: int | None = 12) -> np.ndarray:
+    """K whose *effective* tracking poles, the eigenvalues of ``A0 − B(K + P0K0)ᵀ``, are ``poles`` (spec §4).
+
+    With compensation on the law feeds back ``(K + P0K0)ᵀê``, ``A1ᵀP0 + P0A1 = −Q0``
+    and ``A1 = A0 − BKᵀ``: P0 depends on K, so this is a nonlinear problem
+    ``K + P0(K) K0 = k_t`` (``k_t`` the gain that places ``poles`` in
+    ``A0 − B k_tᵀ``).  It is **not solvable for every target**: the
+    compensation gain grows as the placed poles slow down, so slow effective
+    poles are out of reach (n = 1: ``k + q0 K0/(2k) ≥ sqrt(2 q0 K0)``; n = 2
+    with Q0 = I: the effective poles' sum is below ``−sqrt(2 K0[1])``), and
+    a reachable target may have several solutions (the trolley's
+    −34.44 ± 18.02j: K = (1000, 60) and K = (339.7, 8.889)).
+
+    Solved by SciPy's hybrid Powell method on the scaled residual from the
+    starts ``s·k_t`` (:data:`EFFECTIVE_STARTS`), keeping roots with A1
+    Hurwitz; of several, the one whose placed poles are nearest the targets
+    in log-pole distance (the compensation changes the poles least).
+
+    Parameters
+    ----------
+    poles : sequence of n numbers (complex in conjugate pairs)
+        The wanted effective tracking poles, 1/s.
+    K0 : sequence of n numbers
+        Realisable observer gain K0′.
+    Q0 : ndarray, shape (n, n), optional
+        Weight of the Lyapunov equation (identity when omitted).
+    digits : int or None, default 12
+        Significant digits kept, as in :func:`feedback_gain`.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+
+    Raises
+    ------
+    PlacementError
+        When no K is found (the message gives the n = 1, 2 bound when it applies).
+    ValueError
+        Poles that :func:`parse_poles` refuses.
+    """
+    p = parse_poles(poles, "poles")
+    K0 = np.asarray([float(k) for k in K0])
+    target = feedback_gain(p, digits=None)
+    roots = _effective_roots(target, K0, Q0)
+    if not roots:
+        raise PlacementError(_unreachable(p, K0, Q0))
+    best = min(roots, key=lambda K: _log_pole_distance(np.linalg.eigvals(state_feedback_matrix(K)), p))
+    K = _clean(best, digits)
+    from .linear import effective_feedback_matrix
+    _verify(effective_feedback_matrix(K, K0, Q0), p, "effective feedback gain K")
+    return K
+
+
+def _unreachable(poles: np.ndarray, K0: np.ndarray, Q0) -> str:
+    """Why no K places these effective poles (with the analytic bound for n ≤ 2, Q0 = I)."""
+    n = poles.size
+    text = (f"poles: no feedback gain K found whose effective tracking poles, the eigenvalues of "
+            f"A0 - B (K + P0 K0)^T, are {_show(poles)}: the compensation gain P0 K0 grows as the placed poles "
+            f"slow down, so slow effective poles cannot be reached")
+    identity = Q0 is None or np.allclose(np.asarray(Q0, float), np.eye(n))
+    if identity and n == 1 and K0[0] > 0:
+        text += f" (n = 1: the pole must be at or left of -sqrt(2 K0) = {-np.sqrt(2 * K0[0]):.6g})"
+    elif identity and n == 2 and K0[1] > 0:
+        text += (f" (n = 2, Q0 = I: the sum of the effective poles must be below -sqrt(2 K0[1]) = "
+                 f"{-np.sqrt(2 * K0[1]):.6g}; it is {float(np.sum(poles).real):.6g})")
+    return text + "; place faster poles, or place the poles of A1 instead"
+
+
 def spr_observer_poles(alpha: float, n: int, fast: float) -> np.ndarray:
     """Observer poles that make ``H(s)L(s)`` SPR by construction.
 
@@ -206,28 +313,33 @@ def _positive_exact(value: Any, field: str):
     return exact
 
 
-def _placed_gains(base: Design, poles: list, observer_poles: list | None, spr_observer, alpha, source) -> tuple:
+def _placed_gains(base: Design, poles: list, observer_poles: list | None, spr_observer, alpha, source,
+                  effective: bool = False) -> tuple:
     """``(K, K0)`` for :func:`place_design`; DesignError naming ``poles`` or ``observer_poles``."""
     n = base.n
     if len(poles) != n:
         raise DesignError("poles", poles, f"{n} poles (the plant order n of {source})")
+    if observer_poles is None:
+        K0 = observer_gain(spr_observer_poles(float(alpha), n, spr_observer))
+    elif len(observer_poles) != n:
+        raise DesignError("observer_poles", observer_poles, f"{n} poles (the plant order n)")
+    else:
+        try:
+            K0 = observer_gain(observer_poles)
+        except ValueError as exc:
+            raise DesignError("observer_poles", observer_poles, str(exc)) from None
     try:
-        K = feedback_gain(poles)
+        if effective and base.compensation and base.kind == "ohinf":
+            return effective_feedback_gain(poles, K0, base.Q0), K0
+        return feedback_gain(poles), K0
     except ValueError as exc:
         raise DesignError("poles", poles, str(exc)) from None
-    if observer_poles is None:
-        return K, observer_gain(spr_observer_poles(float(alpha), n, spr_observer))
-    if len(observer_poles) != n:
-        raise DesignError("observer_poles", observer_poles, f"{n} poles (the plant order n)")
-    try:
-        return K, observer_gain(observer_poles)
-    except ValueError as exc:
-        raise DesignError("observer_poles", observer_poles, str(exc)) from None
 
 
 def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None = None, *,
                  spr_observer: float | None = None, alpha: Any = None, lam: Any = None,
-                 gamma: Sequence | None = None, name: str | None = None, source: str | None = None) -> Design:
+                 gamma: Sequence | None = None, name: str | None = None, source: str | None = None,
+                 effective: bool = False) -> Design:
     """The design ``fuzzyhinf design place`` writes: K and K0 placed from poles, the rest from ``base``.
 
     Parameters
@@ -249,6 +361,10 @@ def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None 
         Design name (default: the base's name + ``"-placed"``).
     source : str, optional
         How the base is named in the description (default: ``base.source``, else its name).
+    effective : bool, default False
+        ``poles`` are the *effective* tracking poles, those of ``A0 − B(K + P0K0)ᵀ``
+        (:func:`effective_feedback_gain`); with the base's compensation off (or a
+        competitor base) they are A1's, as without this flag.
 
     Returns
     -------
@@ -270,7 +386,7 @@ def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None 
     poles = list(poles)
     observer_poles = None if observer_poles is None else list(observer_poles)
     alpha = base.alpha if alpha is None else _positive_exact(alpha, "alpha")
-    K, K0 = _placed_gains(base, poles, observer_poles, spr_observer, alpha, source)
+    K, K0 = _placed_gains(base, poles, observer_poles, spr_observer, alpha, source, effective)
     controller = {"K": [to_json_number(k) for k in K], "K0": [to_json_number(k) for k in K0],
                   "observer_convention": "realizable", "alpha": to_json_number(alpha)}
     if lam is not None:
@@ -282,9 +398,11 @@ def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None 
         controller["gamma"] = [to_json_number(_positive_exact(g, "gamma")) for g in gamma]
     obs = (" ".join(str(p) for p in observer_poles) if observer_poles is not None
            else f"n-1 at -alpha, one at -{spr_observer:g}")
+    which = ("effective tracking poles (A0 - B(K + P0K0)^T)" if effective and base.compensation
+             and base.kind == "ohinf" else "poles of A1")
     return base.with_changes({
         "name": name or f"{base.name}-placed",
-        "description": f"Placed by 'fuzzyhinf design place' from {source}: poles of A1 "
+        "description": f"Placed by 'fuzzyhinf design place' from {source}: {which} "
                        f"{' '.join(str(p) for p in poles)}; observer poles {obs}.",
         "controller": controller,
     })

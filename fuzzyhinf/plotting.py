@@ -178,15 +178,20 @@ def _pole_axes(ax, groups, title: str) -> None:
 
 
 def pole_map(check, title: str | None = None):
-    """Eigenvalues of A1, A2 (left) and of the linearised error loop (right), 1/s.
+    """Eigenvalues of A1 (placed), of ``A0 − B(K + P0K0)ᵀ`` (effective, with compensation on) and of A2
+    (left), and of the linearised error loop (right), 1/s.
 
     The unstable half-plane is shaded; when the real parts span more than a
     factor 20 the real axis is symmetric-log (and labelled so).
     """
     fig = _figure(4.2, width=9.0)
     axes = fig.subplots(1, 2, squeeze=False)
-    _pole_axes(axes[0, 0], [(check.A1_eigenvalues, "A1 = A0 − B Kᵀ"),
-                            (check.A2_eigenvalues, "A2 = A0 − K0 Cᵀ")], "Poles of A1 and A2")
+    left = [(check.A1_eigenvalues, "A1 = A0 − B Kᵀ (placed)")]
+    effective = getattr(check, "effective_eigenvalues", None)
+    if effective is not None:
+        left.append((effective, "A0 − B(K + P0K0)ᵀ (effective)"))
+    left.append((check.A2_eigenvalues, "A2 = A0 − K0 Cᵀ"))
+    _pole_axes(axes[0, 0], left, "Tracking poles and A2" if effective is not None else "Poles of A1 and A2")
     _pole_axes(axes[0, 1], [(e, f"{form} form") for form, e in check.error_loop_eigenvalues.items()],
                "Linearised error loop")
     if title:

@@ -358,6 +358,22 @@ def _checks_section(figures: _Figures, design: Design, check) -> None:
         ["KYP certificate", "found" if check.kyp is not None else "none"],
         ["overall", "PASS" if check.passed else "FAIL"],
     ])
+    from .check_report import format_poles
+
+    effective = "the placed ones (no compensation term)" if check.effective_eigenvalues is None else \
+        format_poles(check.effective_eigenvalues)
+    doc.table(["tracking poles (1/s)", "eigenvalues"], [
+        ["placed: A1 = A0 − B Kᵀ", format_poles(check.A1_eigenvalues)],
+        ["effective: A0 − B(K + P0K0)ᵀ (what the law feeds back)", effective],
+        ["P0K0 (realisable K0)", "—" if check.compensation_gain is None else
+         ", ".join(f"{g:.6g}" for g in check.compensation_gain)],
+    ])
+    doc.p("What PASS proves: premises (a) and (b) of the paper's theorem, and the frozen-θ linearised loop "
+          "(docs/guarantees.md); the other premises:")
+    doc.table(["premise (spec §16)", "status", "holds", "detail"],
+              [[f"({p.key}) {p.premise}", p.status,
+                {True: "yes", False: "WARNING" if p.warning else "no", None: "unknown"}[p.holds], p.detail]
+               for p in check.premises])
     from .spr import exact_text, re_numerator_text
 
     pr = check.proof
@@ -394,6 +410,8 @@ def _case_section(figures: _Figures, design: Design, case: str, seed: int, optio
         return [case, "diverged", "", "", "", "", ""]
     row = _metric_row(case, r.summary())
     figures.doc.table(_METRIC_HEAD, [row])
+    figures.doc.table(["fuzzy input", "universe", "time outside", "largest excursion (value reached)"],
+                      _universe_rows(r.universes))
     runs = run_figures(r, units=signal_units(design), title=f"{design.name}, case {case}")
     captions = _captions(r)
     for key, fig in runs.items():
@@ -402,6 +420,16 @@ def _case_section(figures: _Figures, design: Design, case: str, seed: int, optio
     if note:
         figures.doc.p(note)
     return row
+
+
+def _universe_rows(universes: dict) -> list:
+    """Per fuzzy input: its universe, the share of the run outside it, the largest excursion (premise (c))."""
+    rows = []
+    for name, u in universes.items():
+        lo, hi = u["range"]
+        beyond = "—" if u["value"] is None else f"{u['largest_excursion']:.4g} ({u['value']:.4g})"
+        rows.append([name, f"[{lo:g}, {hi:g}]", f"{100 * u['fraction_outside']:.4g} %", beyond])
+    return rows
 
 
 #: Sample periods of the report's sweep (spec §14), as multiples of the design's dt.

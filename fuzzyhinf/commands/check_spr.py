@@ -1,11 +1,12 @@
-"""``fuzzyhinf check-spr DESIGN.json [--convention paper|realizable] [--json] [--repair -o FIXED.json]``."""
+"""``fuzzyhinf check-spr DESIGN.json [--convention paper|realizable] [--sample-time TS] [--json|--markdown]
+[--repair -o FIXED.json]``."""
 from __future__ import annotations
 
 import argparse
 import json
 
-from ..check_report import format_report
-from ..design import load_design, save_design
+from ..check_report import format_markdown, format_report
+from ..design import DesignError, load_design, save_design
 from ..errors import OptionError
 from ..files import check_output_file
 from . import options
@@ -15,12 +16,21 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "check-spr", help="prove (or refute) that H(s)L(s) is SPR and that A1, A2 are Hurwitz",
         description="The design checks of docs/checks.md: A1 and A2 Hurwitz, exact SPR proof of H(s)L(s) "
-                    "with sympy, numeric sweep, KYP certificate, linearised error loop. "
-                    "Exit 0 when every check passes, 1 when one fails, 2 on bad input.")
+                    "with sympy, numeric sweep, KYP certificate, linearised error loop, the placed and the "
+                    "effective tracking poles, and the premises of the paper's theorem with their status "
+                    "(docs/guarantees.md); with --sample-time also the sampled-data loop. "
+                    "Exit 0 when every check passes (a premise estimate that fails is a warning), 1 when one "
+                    "fails, 2 on bad input.")
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--convention", choices=["paper", "realizable"], default=None,
                    help="read the written K0 in this convention (default: the design's own)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
+    p.add_argument("--markdown", action="store_true", help="print the report as Markdown tables")
+    p.add_argument("--sample-time", type=options.positive_number, default=None, metavar="TS", dest="sample_time",
+                   help="also check the sampled-data loop with period TS, s, an integer multiple of dt: the exact "
+                        "map over one period of the linearised loop with the held y_m and v (docs/guarantees.md, "
+                        "'Sampled data'); unstable: exit 1 (default: the design's simulation.sampling.period, "
+                        "else none)")
     p.add_argument("--no-kyp", action="store_true", help="skip the KYP certificate (LMI)")
     p.add_argument("--repair", action="store_true",
                    help="for a failing design, write the nearest passing one (docs/checks.md, repair: minimal "
@@ -37,11 +47,21 @@ def handler(args: argparse.Namespace) -> int:
     from ..checks import check_design
 
     design = load_design(args.design)
+    if args.json and args.markdown:
+        raise OptionError("--markdown", True, "one of --json and --markdown")
     if args.repair or args.output is not None:
         return repair_handler(args, design)
-    check = check_design(design, convention=args.convention, kyp=not args.no_kyp)
+    sample_time = args.sample_time if args.sample_time is not None else design.sample_period
+    try:
+        check = check_design(design, convention=args.convention, kyp=not args.no_kyp, sample_time=sample_time)
+    except DesignError as err:
+        if err.field != "sample_time":
+            raise
+        raise OptionError("--sample-time", sample_time, err.expected.replace(", or give substeps", "")) from None
     if args.json:
         print(json.dumps(check.to_dict(), indent=2))
+    elif args.markdown:
+        print(format_markdown(check))
     else:
         print(format_report(check))
     return 0 if check.passed else 1

@@ -54,6 +54,11 @@ def register(subparsers) -> None:
                    help="the rival's design file instead of the design's OIAFTSFC twin: a competitor "
                         "(controller.kind 'oiaftsfc', e.g. a tuned one), or another design of the proposed "
                         "controller for the same plant (e.g. the type-1 design an interval type-2 one was made from)")
+    p.add_argument("--competitor-gain", choices=["paper", "effective"], default="paper",
+                   help="the competitor's K: 'paper' (default), the design's K as the paper compares; 'effective', "
+                        "K + P0 K0' (realisable K0'), the feedback the proposed law applies with its compensation "
+                        "term on, so that both feed back the same gain on ehat (docs/checks.md, 'Effective tracking "
+                        "poles'); not with --rival or --tune-both")
     p.add_argument("--tune-both", action="store_true",
                    help="also tune both controllers (fuzzyhinf tune: same default objective, cases, --trials and "
                         "--seed) and print the tuned pair's table after the untuned one")
@@ -99,6 +104,13 @@ def _print_tuned(result, pair, args) -> None:
     print(format_table(result, markdown=args.markdown))
 
 
+def result_gain(design) -> list:
+    """``K + P0K0′`` of ``--competitor-gain effective`` (what the competitor's K becomes)."""
+    from ..comparison import competitor_of
+
+    return list(competitor_of(design, "effective").K)
+
+
 def diverged_runs(result) -> list:
     """``["proposed A", "competitor C", ...]``: the runs of a comparison that diverged."""
     return [f"{role} {row['case']}" for row in result.rows() for role in ("proposed", "competitor")
@@ -113,6 +125,9 @@ def handler(args: argparse.Namespace) -> int:
     cases = parse_cases(args.cases, design)
     if args.tune_both and args.json:
         raise OptionError("--json", True, "no --json with --tune-both (--out DIR writes comparison_tuned.json)")
+    if args.competitor_gain != "paper" and (args.rival or args.tune_both):
+        raise OptionError("--competitor-gain", args.competitor_gain, "'paper' with --rival or --tune-both (the "
+                          "effective gain is the default competitor's)")
     names = OUTPUT_NAMES + (TUNED_NAMES if args.tune_both else ())
     folder = None if not args.out else OutputFolder(args.out, "--out", names, inputs=[args.design],
                                                     force=args.force)  # checked before any run
@@ -127,7 +142,7 @@ def handler(args: argparse.Namespace) -> int:
                               f"n = {design.n}, m = {design.m}; e.g. the type-1 twin of an interval type-2 "
                               "design), and not with --tune-both")
     result = compare(design, cases, seed=args.seed, progress=not args.no_progress, ablation=args.ablation,
-                     rival=rival, **opts)
+                     rival=rival, competitor_gain=args.competitor_gain, **opts)
     data = result.to_dict()
     text = format_table(result, markdown=args.markdown)
     if folder is not None:
@@ -142,6 +157,9 @@ def handler(args: argparse.Namespace) -> int:
         who = "the proposed controller" if (mine, theirs) == ("OH∞IAZTSFC", "OIAFTSFC") else mine
         print(f"Design '{design.name}', seed {args.seed}: improvement = 100*({theirs} - {mine})/{theirs} "
               f"(positive: {who} is lower)")
+        if args.competitor_gain == "effective":
+            print(f"  the competitor runs with K + P0 K0' = ({', '.join(f'{float(k):.6g}' for k in result_gain(design))}) "
+                  "in place of the design's K")
         if args.markdown:
             print()
         print(text)

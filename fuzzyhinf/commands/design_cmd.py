@@ -32,7 +32,9 @@ def register(subparsers) -> None:
         description="Place the eigenvalues of A1 = A0 - B K^T (--poles) and of A2 = A0 - K0 C^T "
                     "(--observer-poles, or --spr-observer FAST for n-1 poles at -alpha plus one at -FAST, "
                     "which makes H(s)L(s) SPR by construction) with python-control, and write a design "
-                    "that takes every other field from BASE. The written K0 is in the realisable convention.")
+                    "that takes every other field from BASE. The written K0 is in the realisable convention. "
+                    "With compensation on the tracking error follows A0 - B (K + P0 K0)^T, not A1 (docs/checks.md, "
+                    "'Effective tracking poles'): both sets are printed, and --effective places that one instead.")
     pl.add_argument("base", help="design file to take the other fields from (e.g. design/trolley.json)")
     pl.add_argument("--poles", nargs="+", required=True, metavar="P",
                     help="n poles of A1, e.g. -20 -50 or -3+4j -3-4j")
@@ -40,6 +42,10 @@ def register(subparsers) -> None:
     grp.add_argument("--observer-poles", nargs="+", metavar="P", help="n poles of A2")
     grp.add_argument("--spr-observer", type=options.positive_number, metavar="FAST",
                      help="observer poles: n-1 at -alpha and one at -FAST")
+    pl.add_argument("--effective", action="store_true",
+                    help="--poles are the effective tracking poles, the eigenvalues of A0 - B (K + P0 K0)^T: K "
+                         "solves the nonlinear problem K + P0(K) K0 = gain of those poles (not solvable for every "
+                         "target: slow poles are refused, exit 2)")
     pl.add_argument("--alpha", type=str, default=None, help="alpha of L(s) = (s+alpha)^(n-1) (default: BASE's)")
     pl.add_argument("--lambda", type=str, default=None, dest="lam", metavar="LAMBDA",
                     help="H-infinity parameter lambda > 0 (default: BASE's)")
@@ -78,7 +84,8 @@ def place_handler(args: argparse.Namespace) -> int:
     gamma = None if args.gamma is None else _poles(args.gamma)
     try:
         design = place_design(base, args.poles, args.observer_poles, spr_observer=args.spr_observer,
-                              alpha=args.alpha, lam=args.lam, gamma=gamma, name=args.name, source=args.base)
+                              alpha=args.alpha, lam=args.lam, gamma=gamma, name=args.name, source=args.base,
+                              effective=args.effective)
     except DesignError as err:  # the library names its arguments; the command line names its options
         if err.field not in _OPTION_OF:
             raise
@@ -86,7 +93,24 @@ def place_handler(args: argparse.Namespace) -> int:
     path = save_design(design, args.output)
     print(f"wrote {path}: K = {_list(design.K)}, K0 = {_list(design.observer_gain)} "
           f"(realisable), alpha = {number_text(design.alpha)}")
+    print(_tracking_poles(design))
     return 0
+
+
+def _tracking_poles(design) -> str:
+    """The placed (A1) and the effective (A0 - B (K + P0 K0)^T) tracking poles of a placed design."""
+    import numpy as np
+
+    from ..check_report import format_poles
+    from ..checks import effective_poles
+    from ..linear import state_feedback_matrix
+
+    placed = format_poles(np.linalg.eigvals(state_feedback_matrix(design.K)))
+    gain, effective = effective_poles(design)
+    if effective is None:
+        return f"  tracking poles: placed (A1) {placed}; effective the same (no compensation term)"
+    return (f"  tracking poles: placed (A1) {placed}; effective (A0 - B (K + P0 K0)^T) {format_poles(effective)}, "
+            f"P0 K0 = ({', '.join(f'{g:.6g}' for g in gain)})")
 
 
 def validate_handler(args: argparse.Namespace) -> int:
