@@ -85,7 +85,7 @@ def _vec6(values) -> str:
 
 def premise_lines(check) -> list:
     """The premises of the theorem (spec §16) with their status: one line each, the detail below."""
-    lines = ["Premises of the theorem (spec 16; docs/guarantees.md):"]
+    lines = ["Premises of the theorem (docs/guarantees.md):"]
     for p in check.premises:
         mark = {True: "holds", False: "WARNING" if p.warning else "NO", None: "unknown"}[p.holds]
         lines.append(f"  ({p.key}) {p.premise}: {p.status}, {mark}")
@@ -105,7 +105,9 @@ def sampled_lines(check) -> list:
             f"{s.slowest_rate:.6g} 1/s)",
             f"  linear plant: the nominal plant at the reference's equilibrium x* = {_vec6(point.x)}"
             + (f", u* = {_vec6(point.ubar)}" if point.ubar.size else f", u* = {point.v:.6g}")
-            + f", g* = {point.g:.6g}; held y_m, reference and v over the period"]
+            + f", g* = {point.g:.6g}; held y_m, reference and v over the period",
+            "  theta frozen at " + ("the ideal theta* (f-hat = f, g-hat = g at the sample)" if s.frozen_theta == "ideal"
+                                    else "theta(0) (f-hat, g-hat constant: the plant's dynamics uncancelled)")]
 
 
 def _spr_lines(check) -> list:
@@ -220,7 +222,7 @@ def format_markdown(check) -> str:
             f"| placed, A1 = A0 − B Kᵀ | {_fmt_eigs(check.A1_eigenvalues)} |",
             f"| effective, A0 − B(K + P0K0)ᵀ | {eff} |",
             f"| P0K0 | {'—' if check.compensation_gain is None else _vec6(check.compensation_gain)} |",
-            "", "| premise (spec §16) | status | holds | detail |", "|---|---|---|---|"]
+            "", "| premise (docs/guarantees.md) | status | holds | detail |", "|---|---|---|---|"]
     for p in check.premises:
         holds = {True: "yes", False: "**warning**" if p.warning else "no", None: "unknown"}[p.holds]
         out.append(f"| ({p.key}) {p.premise} | {p.status} | {holds} | {p.detail.replace('|', '/')} |")

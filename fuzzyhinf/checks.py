@@ -215,7 +215,8 @@ class DesignCheck:
 
 
 def check_design(design: Design, convention: str | None = None, *, kyp: bool = True,
-                 sample_time: float | None = None, substeps: int | None = None) -> DesignCheck:
+                 sample_time: float | None = None, substeps: int | None = None,
+                 frozen_theta: str = "ideal") -> DesignCheck:
     """Run every design check of spec §7 (and the sampled-data check when a sample time is given).
 
     Parameters
@@ -232,6 +233,8 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
         (:func:`fuzzyhinf.sampled_check.check_sampled_loop`); an unstable one fails the check.
     substeps : int, optional
         Controller RK4 substeps per period (default ``T_s/dt``).
+    frozen_theta : {"ideal", "initial"}, default "ideal"
+        Where the sampled-data check freezes θ: at θ* (f̂ = f, ĝ = g) or at θ(0).
 
     Returns
     -------
@@ -253,7 +256,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     sampled = None
     if sample_time is not None:
         from .sampled_check import check_sampled_loop
-        sampled = check_sampled_loop(design, sample_time, substeps)
+        sampled = check_sampled_loop(design, sample_time, substeps, frozen_theta)
     return DesignCheck(
         design=design, convention=design.observer_convention, K0_written=design.K0_written,
         K0_realizable=tuple(K0), A1=linear.closed_loop_system(K), A2=linear.observer_error_system(K0),

@@ -146,7 +146,7 @@ def _linear_premises(check) -> list:
                 bool(check.A1_hurwitz and check.A2_hurwitz),
                 f"exact Routh–Hurwitz: A1 {'yes' if check.A1_hurwitz else 'NO'}, "
                 f"A2 {'yes' if check.A2_hurwitz else 'NO'}"),
-        Premise("loop", "frozen-θ linearised error loop stable (spec §7; necessary, not sufficient)",
+        Premise("loop", "frozen-θ linearised error loop stable (docs/checks.md; necessary, not sufficient)",
                 "checked numerically", check.error_loop_stable,
                 f"{form} form: every eigenvalue in the open left half-plane; a stable loop proves nothing about "
                 f"the adaptive nonlinear loop" if check.error_loop_stable else
@@ -159,7 +159,7 @@ def _run_premises(design: Design) -> list:
     names = ", ".join(f"{fi.name} ∈ [{fi.lo:g}, {fi.hi:g}]" for fi in design.fuzzy_inputs)
     gamma = ", ".join(f"{float(g):g}" for g in design.gamma)
     return [
-        Premise("c", "z = (x̂, ū) stays inside the universes (bounded approximation error)",
+        Premise("c", f"z = {'(x̂, ū)' if design.m else 'x̂'} stays inside the universes (bounded approximation error)",
                 "not checkable before a run", None,
                 f"{names}; 'fuzzyhinf simulate' reports the fraction of the run outside each universe"),
         Premise("e", "slowly varying θ̃ (the filtered-regressor identity holds for constant θ̃)",
@@ -195,7 +195,7 @@ def _structure_premises(design: Design, sampled=None) -> list:
     else:
         h = Premise("h", "no saturation, dead zone, delay or sampling", "not covered", None,
                     f"sampled every {sampled.sample_time:g} s: emulation; its linear check (exact discretisation "
-                    f"of §7's loop with the §14 hold) has spectral radius {sampled.spectral_radius:.6g} "
+                    f"of the linearised loop with the held y_m and v) has spectral radius {sampled.spectral_radius:.6g} "
                     f"({'stable' if sampled.stable else 'UNSTABLE'}); cases F, H, I, J not covered")
     return [f, g, h]
 

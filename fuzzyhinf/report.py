@@ -370,7 +370,7 @@ def _checks_section(figures: _Figures, design: Design, check) -> None:
     ])
     doc.p("What PASS proves: premises (a) and (b) of the paper's theorem, and the frozen-θ linearised loop "
           "(docs/guarantees.md); the other premises:")
-    doc.table(["premise (spec §16)", "status", "holds", "detail"],
+    doc.table(["premise (docs/guarantees.md)", "status", "holds", "detail"],
               [[f"({p.key}) {p.premise}", p.status,
                 {True: "yes", False: "WARNING" if p.warning else "no", None: "unknown"}[p.holds], p.detail]
                for p in check.premises])

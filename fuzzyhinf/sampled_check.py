@@ -30,7 +30,10 @@ The linear model (docs/guarantees.md, "Sampled data"):
   reference): error form ``x̂' = A0x̂ + B(y_d⁽ⁿ⁾ + Kᵀê) − K0ẽ1``; model form
   ``x̂' = A0x̂ + B(f̂ + ĝv_k) − K0ẽ1`` with f̂, ĝ at frozen θ moving with
   (x̂, ū) as the plant's f, g do (the same J).  θ and the filters are frozen:
-  they do not enter the linear loop.
+  they do not enter the linear loop.  ``frozen_theta="initial"`` freezes θ
+  at the design's θ(0) instead (scalar θ_f0, θ_g0: f̂ = θ_f0 and ĝ = θ_g0
+  are constants), so the plant's own dynamics stay in the loop uncancelled —
+  what the loop looks like before adaptation has learned f and g.
 
 The state of the map is ``s = (δx, δx̂, δū)`` (2n + m), deviations from the
 operating point; ``s_{k+1} = Φ s_k``.  The loop is stable when the spectral
@@ -48,7 +51,7 @@ from . import linear
 from .design import Design, DesignError
 
 __all__ = ["OperatingPoint", "SampledCheck", "operating_point", "sampled_loop_matrix", "check_sampled_loop",
-           "rk4_step_matrix"]
+           "rk4_step_matrix", "FROZEN_THETA"]
 
 
 @dataclass(frozen=True)
@@ -161,7 +164,30 @@ def rk4_step_matrix(M: np.ndarray) -> np.ndarray:
     return out
 
 
-def _law_rows(design: Design, point: OperatingPoint) -> tuple:
+#: Where θ is frozen (``check_sampled_loop(..., frozen_theta=...)``): at the ideal θ* (f̂ = f, ĝ = g, the
+#: checks' exact approximation) or at the design's θ(0).
+FROZEN_THETA = ("ideal", "initial")
+
+
+def _controller_model(design: Design, point: OperatingPoint, frozen_theta: str) -> tuple:
+    """``(Jc, gc)``: the controller's ∂(f̂ + ĝ v)/∂(x̂, ū) and ĝ at the operating point.
+
+    ``"ideal"``: the nominal plant's J and g*.  ``"initial"``: θ(0) with scalar ``theta_f0`` and
+    ``theta_g0`` makes f̂ = θ_f0 and ĝ = θ_g0 constants (Σξ = 1): ``(0, θ_g0)``.
+    """
+    if frozen_theta == "ideal":
+        return point.jacobian, point.g
+    if frozen_theta != "initial":
+        raise DesignError("frozen_theta", frozen_theta, "'ideal' or 'initial'")
+    scalar = np.ndim(design.theta_f0) == 0 and np.ndim(design.theta_g0) == 0
+    if not scalar or (design.kind != "ohinf" and float(design.theta_f0) != 0):
+        raise DesignError("adaptation.theta_f0", design.theta_f0,
+                          "scalar theta_f0 and theta_g0 (0 for the competitor's theta_f0) for the sampled check "
+                          "at theta(0): f-hat and g-hat are then constants")
+    return np.zeros(design.n + design.m), float(design.theta_g0)
+
+
+def _law_rows(design: Design, point: OperatingPoint, frozen_theta: str = "ideal") -> tuple:
     """``(Lw, Lv)``: ``w_k = Lw·s_k`` and ``δv_k = Lv·s_k`` for ``s = (δx, δx̂, δū)``."""
     n, m = design.n, design.m
     N = 2 * n + m
@@ -175,15 +201,15 @@ def _law_rows(design: Design, point: OperatingPoint) -> tuple:
         inv_lam = 1.0 / float(design.lam)
         Lw[n] += inv_lam
         Lw[0] -= inv_lam
-    J = point.jacobian
+    Jc, gc = _controller_model(design, point, frozen_theta)
     Lv = Lw.copy()
-    Lv[:n] -= J[:n]                                # r = 0 at the sample: J·(δx_k, δū_k) + g* δv_k = w_k
-    Lv[2 * n:] -= J[n:]
-    return Lw, Lv / point.g
+    Lv[:n] -= Jc[:n]                               # ideal: r = 0 at the sample, J·(δx_k, δū_k) + g* δv_k = w_k
+    Lv[2 * n:] -= Jc[n:]
+    return Lw, Lv / gc
 
 
 def sampled_loop_matrix(design: Design, sample_time: float, substeps: int | None = None,
-                        point: OperatingPoint | None = None) -> np.ndarray:
+                        point: OperatingPoint | None = None, frozen_theta: str = "ideal") -> np.ndarray:
     """Φ of ``s_{k+1} = Φ s_k``, ``s = (δx, δx̂, δū)``: the linear loop over one sample period.
 
     Parameters
@@ -196,6 +222,10 @@ def sampled_loop_matrix(design: Design, sample_time: float, substeps: int | None
         must then be an integer: :func:`fuzzyhinf.controller_part.substep_count`).
     point : OperatingPoint, optional
         Default :func:`operating_point`.
+    frozen_theta : {"ideal", "initial"}, default "ideal"
+        θ frozen at the ideal θ* (the controller's f̂, ĝ are the nominal plant's f, g: the
+        approximation is exact) or at θ(0) (scalar ``theta_f0``, ``theta_g0``: f̂, ĝ constants,
+        the plant's own dynamics stay in the loop uncancelled).
 
     Returns
     -------
@@ -215,7 +245,9 @@ def sampled_loop_matrix(design: Design, sample_time: float, substeps: int | None
     K0 = design.observer_gain_array.reshape(n, 1)
     J = point.jacobian.reshape(1, n + m)
     Jx, Ju = J[:, :n], J[:, n:]
-    Lw, Lv = (row.reshape(1, N) for row in _law_rows(design, point))
+    Jc = _controller_model(design, point, frozen_theta)[0].reshape(1, n + m)
+    Jcx, Jcu = Jc[:, :n], Jc[:, n:]
+    Lw, Lv = (row.reshape(1, N) for row in _law_rows(design, point, frozen_theta))
     x1 = np.zeros((1, N))
     x1[0, 0] = 1.0
     # the plant over the period, exact: (δx, δū, s_k)
@@ -230,13 +262,13 @@ def sampled_loop_matrix(design: Design, sample_time: float, substeps: int | None
     if design.observer_form == "error":
         Q[:n, :n] = linear.state_feedback_matrix(design.K) - K0 @ C.T
         Q[:n, n + m:] = K0 @ x1
-    else:  # f̂ + ĝ v_k = w_k at the sample, moving with (x̂, ū) by the same J
+    else:  # f̂ + ĝ v_k = w_k at the sample, moving with (x̂, ū) by the controller's Jacobian
         sel_xh, sel_u = np.zeros((n, N)), np.zeros((m, N))
         sel_xh[:, n:2 * n] = np.eye(n)
         sel_u[:, 2 * n:] = np.eye(m)
-        Q[:n, :n] = A0 + B @ Jx - K0 @ C.T
-        Q[:n, n:n + m] = B @ Ju
-        Q[:n, n + m:] = B @ (Lw - Jx @ sel_xh - Ju @ sel_u) + K0 @ x1
+        Q[:n, :n] = A0 + B @ Jcx - K0 @ C.T
+        Q[:n, n:n + m] = B @ Jcu
+        Q[:n, n + m:] = B @ (Lw - Jcx @ sel_xh - Jcu @ sel_u) + K0 @ x1
     Q[n:n + m, n:n + m] = Am
     Q[n:n + m, n + m:] = Bm @ Lv
     plant_map = scipy.linalg.expm(Ts * P)
@@ -275,6 +307,8 @@ class SampledCheck:
         The linear plant's operating point.
     state_names : list of str
         ``x1..xn, xhat1..xhatn, u, u1, …`` (the order of s; ``u1 = u'``).
+    frozen_theta : str
+        ``"ideal"`` or ``"initial"`` (:func:`sampled_loop_matrix`).
     """
 
     sample_time: float
@@ -285,6 +319,7 @@ class SampledCheck:
     stable: bool
     point: OperatingPoint
     state_names: list
+    frozen_theta: str = "ideal"
 
     @property
     def slowest_rate(self) -> float:
@@ -297,11 +332,14 @@ class SampledCheck:
                 "slowest_rate": self.slowest_rate,
                 "eigenvalues": [[float(z.real), float(z.imag)] for z in self.eigenvalues],
                 "operating_point": self.point.to_dict(), "state": self.state_names,
-                "model": "frozen-theta loop of spec 7 with the hold of spec 14; nominal plant linearised at "
-                         "the reference's equilibrium, integrated exactly; controller by its RK4 substeps"}
+                "frozen_theta": self.frozen_theta,
+                "model": "frozen-theta linearised loop with the held y_m, reference and v (docs/guarantees.md, "
+                         "'Sampled data'); nominal plant linearised at the reference's equilibrium, integrated "
+                         "exactly; controller by its RK4 substeps"}
 
 
-def check_sampled_loop(design: Design, sample_time: float, substeps: int | None = None) -> SampledCheck:
+def check_sampled_loop(design: Design, sample_time: float, substeps: int | None = None,
+                       frozen_theta: str = "ideal") -> SampledCheck:
     """The sampled-data check: Φ over one period, its spectral radius and the verdict.
 
     Parameters
@@ -311,6 +349,8 @@ def check_sampled_loop(design: Design, sample_time: float, substeps: int | None 
         ``T_s``, s (an integer multiple of dt unless ``substeps`` is given).
     substeps : int, optional
         Controller RK4 substeps per period (default ``T_s/dt``).
+    frozen_theta : {"ideal", "initial"}, default "ideal"
+        Where θ is frozen (:func:`sampled_loop_matrix`).
 
     Returns
     -------
@@ -319,15 +359,16 @@ def check_sampled_loop(design: Design, sample_time: float, substeps: int | None 
     Raises
     ------
     DesignError
-        Field ``sample_time`` (not a positive multiple of dt), ``substeps``, or ``plant`` (no equilibrium).
+        Field ``sample_time`` (not a positive multiple of dt), ``substeps``, ``plant`` (no equilibrium),
+        ``frozen_theta`` or ``adaptation.theta_f0`` (``"initial"`` with per-rule θ(0)).
     """
     from .controller_part import substep_count
 
     q = substep_count(design, sample_time, substeps)
     point = operating_point(design)
-    Phi = sampled_loop_matrix(design, sample_time, q, point)
+    Phi = sampled_loop_matrix(design, sample_time, q, point, frozen_theta)
     eigs = np.linalg.eigvals(Phi)
     rho = float(np.max(np.abs(eigs)))
     chain = ["u" if k == 0 else f"u{k}" for k in range(design.m)]  # u, u1 = u', ... (as Result.to_pandas)
     names = [f"x{i + 1}" for i in range(design.n)] + [f"xhat{i + 1}" for i in range(design.n)] + chain
-    return SampledCheck(float(sample_time), q, Phi, eigs, rho, bool(rho < 1.0), point, names)
+    return SampledCheck(float(sample_time), q, Phi, eigs, rho, bool(rho < 1.0), point, names, frozen_theta)

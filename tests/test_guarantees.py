@@ -260,3 +260,18 @@ def test_tuning_seed_warning():
     assert "run 3 uses the tuning seed" in tuning_seed_warning({"tuning": {"seed": 7}}, 4, 10)
     assert tuning_seed_warning(doc, 1, 10) is None
     assert tuning_seed_warning(json.loads((DESIGNS / "trolley.json").read_text()), 0, 10) is None
+
+
+# --- docs/guarantees.md holds what docs/guarantees_table.py prints -------------------------------------------
+
+def test_guarantees_page_table_is_current(monkeypatch):
+    import importlib.util
+    import re
+
+    monkeypatch.chdir(ROOT)
+    spec = importlib.util.spec_from_file_location("guarantees_table", ROOT / "docs" / "guarantees_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    page = (ROOT / "docs" / "guarantees.md").read_text(encoding="utf-8")
+    quoted = re.search(r"<!-- table of: docs/guarantees_table.py -->\n(.*?)<!-- end of table -->", page, re.S)
+    assert quoted and quoted.group(1).strip() == module.table(), "run python docs/guarantees_table.py"

@@ -47,8 +47,10 @@ def third_order_point():
     return u_star, J, g_star
 
 
-def reference_period_map(K, K0, lam, Ts, q, J, g, form):
-    """Φ for n = 3, m = 1 written from the model: s = (δx, δx̂, δu)."""
+def reference_period_map(K, K0, lam, Ts, q, J, g, form, controller=None):
+    """Φ for n = 3, m = 1 written from the model: s = (δx, δx̂, δu).  ``controller = (Jc, gc)``: the
+    controller's ∂(f̂ + ĝv) and ĝ (default the plant's J, g: θ at θ*; (0, θ_g0) for θ frozen at θ(0))."""
+    Jc, gc = (J, g) if controller is None else controller
     n, N = 3, 7
     K, K0 = np.asarray(K, float), np.asarray(K0, float)
     A1 = companion(K)
@@ -58,7 +60,7 @@ def reference_period_map(K, K0, lam, Ts, q, J, g, form):
     def law(s):
         x, xh = s[:3], s[3:6]
         w = -(K + comp) @ xh + (xh[0] - x[0]) / lam
-        v = (w - Jx @ x - Ju * s[6]) / g
+        v = (w - Jc[:3] @ x - Jc[3] * s[6]) / gc
         return w, v
 
     # plant + chain with v held: (x, u)' = A (x, u) + Bv v, ZOH over Ts
@@ -80,7 +82,7 @@ def reference_period_map(K, K0, lam, Ts, q, J, g, form):
         def rhs(xh, u):
             if form == "error":
                 return A1 @ xh - K0 * (xh[0] - s[0])
-            drive = w + Jx @ (xh - s[3:6]) + Ju * (u - s[6])
+            drive = w + Jc[:3] @ (xh - s[3:6]) + Jc[3] * (u - s[6])
             return np.eye(3, k=1) @ xh + np.array([0, 0, drive]) - K0 * (xh[0] - s[0])
 
         for _ in range(q):  # RK4 of (x̂, u), u' = v
@@ -109,6 +111,36 @@ def test_period_map_against_an_independent_construction(form, multiple):
     ref = reference_period_map((600, 400, 100), (150, 5700, 52100), 4e-5, Ts, multiple, J, g_star, form)
     got = sampled_loop_matrix(d, Ts)
     assert np.allclose(got, ref, rtol=1e-8, atol=1e-8 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("form", ["model", "error"])
+def test_period_map_with_theta_frozen_at_theta0(form):
+    """θ(0) = (0, 1): f̂ = 0 and ĝ = θ_g0 = 1 constant, so v_k = w_k/θ_g0 and no cancellation."""
+    from fuzzyhinf.sampled_check import sampled_loop_matrix
+
+    d = load_design(DESIGNS / "third_order.json").with_changes({"controller": {"observer_form": form}})
+    u_star, J, g_star = third_order_point()
+    ref = reference_period_map((600, 400, 100), (150, 5700, 52100), 4e-5, 0.004, 4, J, g_star, form,
+                               controller=(np.zeros(4), 1.0))
+    got = sampled_loop_matrix(d, 0.004, frozen_theta="initial")
+    assert np.allclose(got, ref, rtol=1e-8, atol=1e-8 * np.abs(ref).max())
+
+
+def test_trolley_30ms_depends_on_where_theta_is_frozen(capsys):
+    """At θ* the check cancels the trolley's damping (f/m = 200) and is unstable at 30 ms; at θ(0) (f̂ = 0) not."""
+    path = str(DESIGNS / "trolley.json")
+    assert main(["check-spr", path, "--no-kyp", "--sample-time", "0.03"]) == 1
+    assert main(["check-spr", path, "--no-kyp", "--sample-time", "0.03", "--frozen-theta", "initial"]) == 0
+    capsys.readouterr()
+
+
+def test_theta0_per_rule_is_refused(tmp_path, capsys):
+    from fuzzyhinf.design import save_design
+
+    d = load_design(DESIGNS / "trolley.json").with_changes({"adaptation": {"theta_f0": [0.5] * 27}})
+    path = save_design(d, tmp_path / "per_rule.json")
+    assert main(["check-spr", str(path), "--no-kyp", "--sample-time", "0.001", "--frozen-theta", "initial"]) == 2
+    assert "--frozen-theta" in capsys.readouterr().err
 
 
 def test_continuous_limit_is_section7_plus_the_chain():

@@ -31,6 +31,10 @@ def register(subparsers) -> None:
                         "map over one period of the linearised loop with the held y_m and v (docs/guarantees.md, "
                         "'Sampled data'); unstable: exit 1 (default: the design's simulation.sampling.period, "
                         "else none)")
+    p.add_argument("--frozen-theta", choices=["ideal", "initial"], default="ideal",
+                   help="with --sample-time: freeze theta at the ideal theta* (f-hat = f, g-hat = g of the nominal "
+                        "plant, the default) or at the design's theta(0) (scalar theta_f0, theta_g0: f-hat, g-hat "
+                        "constant, the plant's own dynamics uncancelled)")
     p.add_argument("--no-kyp", action="store_true", help="skip the KYP certificate (LMI)")
     p.add_argument("--repair", action="store_true",
                    help="for a failing design, write the nearest passing one (docs/checks.md, repair: minimal "
@@ -53,8 +57,11 @@ def handler(args: argparse.Namespace) -> int:
         return repair_handler(args, design)
     sample_time = args.sample_time if args.sample_time is not None else design.sample_period
     try:
-        check = check_design(design, convention=args.convention, kyp=not args.no_kyp, sample_time=sample_time)
+        check = check_design(design, convention=args.convention, kyp=not args.no_kyp, sample_time=sample_time,
+                             frozen_theta=args.frozen_theta)
     except DesignError as err:
+        if err.field == "adaptation.theta_f0" and args.frozen_theta == "initial":
+            raise OptionError("--frozen-theta", "initial", err.expected) from None
         if err.field != "sample_time":
             raise
         raise OptionError("--sample-time", sample_time, err.expected.replace(", or give substeps", "")) from None
