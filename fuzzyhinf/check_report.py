@@ -181,19 +181,15 @@ def format_report(check) -> str:
 
 
 def _verdict_lines(check) -> list:
-    """The verdict, what it proves, and the premise warnings."""
+    """The premise warnings, what a PASS proves, and the verdict (its last line for a PASS)."""
+    warnings = check.warnings()
+    lines = ["Warnings (premise estimates, not failures):"] + [f"  - {w}" for w in warnings] if warnings else []
     if check.passed:
         sampled = "" if check.sampled is None else f", sampled loop stable at T_s = {check.sampled.sample_time:g} s"
-        lines = [f"Verdict: PASS (SPR, A1 and A2 Hurwitz, error loop stable{sampled})",
-                 "  PASS proves premises (a) and (b) and checks the frozen-theta linearised loop; it does not prove "
-                 "the design: see the other premises above"]
-    else:
-        lines = ["Verdict: FAIL"] + [f"  - {f}" for f in check.failures()]
-    warnings = check.warnings()
-    if warnings:
-        lines.append("Warnings (premise estimates, not failures):")
-        lines += [f"  - {w}" for w in warnings]
-    return lines
+        return lines + ["A PASS proves premises (a) and (b) and checks the frozen-theta linearised loop; it does not "
+                        "prove the design (the other premises above)",
+                        f"Verdict: PASS (SPR, A1 and A2 Hurwitz, error loop stable{sampled})"]
+    return lines + ["Verdict: FAIL"] + [f"  - {f}" for f in check.failures()]
 
 
 def format_markdown(check) -> str:
