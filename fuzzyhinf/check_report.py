@@ -168,8 +168,10 @@ def format_report(check) -> str:
     -------
     str
         Several lines (no trailing newline): the gains, A1/A2 Hurwitz with
-        their eigenvalues (1/s), the SPR proof of H(s)L(s), the KYP
-        certificate, the linearised error loop and the verdict.
+        their eigenvalues (1/s), the placed and the effective tracking poles,
+        the SPR proof of H(s)L(s), the KYP certificate, the linearised error
+        loop, the sampled-data loop (when checked), the premises with their
+        status, the warnings and the verdict (the last line of a PASS).
     """
     lines = _gain_lines(check) + [""] + _hurwitz_lines(check) + [""] + tracking_pole_lines(check)
     lines += [""] + _spr_lines(check) + _kyp_lines(check)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_linear import companion, lyapunov, realisable
 from scipy.stats import beta
 
 from fuzzyhinf.cli import main
@@ -21,29 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = ROOT / "design"
 
 
-# --- independent references written from the spec ----------------------------------------------------
-
-def lyapunov(A, Q):
-    """P with AᵀP + PA = −Q, by the Kronecker form (I⊗Aᵀ + Aᵀ⊗I) vec(P) = −vec(Q)."""
-    n = A.shape[0]
-    M = np.kron(np.eye(n), A.T) + np.kron(A.T, np.eye(n))
-    return np.linalg.solve(M, -Q.reshape(-1, order="F")).reshape(n, n, order="F")
-
-
-def companion(k):
-    """A0 − B kᵀ for k = (k_n, ..., k_1) (spec §4 notation)."""
-    n = len(k)
-    A = np.eye(n, k=1)
-    A[-1, :] -= np.asarray(k, float)
-    return A
-
-
-def realisable(K, K0_printed):
-    """K0′ = coefficients of det(sI − A1 + K0 Cᵀ) (spec §5)."""
-    A = companion(K)
-    A[:, 0] -= np.asarray(K0_printed, float)
-    return np.poly(A)[1:]
-
+# --- independent references written from the spec -----------------------------------------------------
 
 def reference_effective(K, K0):
     P0 = lyapunov(companion(K), np.eye(len(K)))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_linear import companion, lyapunov
 from scipy.optimize import brentq
 from scipy.signal import cont2discrete
 
@@ -20,19 +21,6 @@ from fuzzyhinf.design import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = ROOT / "design"
-
-
-def lyapunov(A, Q):
-    n = A.shape[0]
-    M = np.kron(np.eye(n), A.T) + np.kron(A.T, np.eye(n))
-    return np.linalg.solve(M, -Q.reshape(-1, order="F")).reshape(n, n, order="F")
-
-
-def companion(k):
-    n = len(k)
-    A = np.eye(n, k=1)
-    A[-1, :] -= np.asarray(k, float)
-    return A
 
 
 def third_order_point():
