@@ -60,23 +60,36 @@ its intermediate value.  The sampler of batch b is seeded with
 a study continued from its storage gives the same trials as one that was not
 interrupted (trials left RUNNING by a killed process are marked FAIL,
 ``{"interrupted": true}``, and ignored by the samplers).
+
+The design space is :mod:`fuzzyhinf.tuning_space`, the study and its
+batches :mod:`fuzzyhinf.tuning_study`; this module holds the result and the
+entry point.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import re
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .design import Design, DesignError, load_design, parse_design, to_json_number
+from .design import Design, DesignError, load_design, parse_design
 from .errors import OptionError
-from .objective import METRICS, Objective, parse_objective, parse_pareto
+from .objective import METRICS, parse_objective, parse_pareto
 from .trial_runs import Evaluator
+from .tuning_space import candidate_design, design_space, fuzzy_space_paths, is_positive, start_point
+from .tuning_study import (
+    STUDY_NAME,
+    TuneRun,
+    best_and_front,
+    check_study_file,
+    open_study,
+    run_batch,
+    screen,
+    trials_told,
+)
 
 __all__ = ["tune", "Tuning", "design_space", "fuzzy_space_paths", "screen", "candidate_design", "evaluate",
            "DEFAULT_OBJECTIVE",
@@ -84,206 +97,7 @@ __all__ = ["tune", "Tuning", "design_space", "fuzzy_space_paths", "screen", "can
 
 DEFAULT_OBJECTIVE = "MSE + 0.1*J2"
 SAMPLERS = ("tpe", "cmaes", "nsga2")
-STUDY_NAME = "fuzzyhinf-tune"
 BATCH = 16
-_ZETA = (0.3, 3.0)
-
-
-# ---------------------------------------------------------------------------
-# Design space
-# ---------------------------------------------------------------------------
-
-def _factor_poles(K) -> tuple:
-    """``(pairs, pole)``: the A1 poles of ``K`` as ``[(ω, ζ), ...]`` and the odd real pole magnitude (or None)."""
-    roots = np.roots([1.0, *[float(k) for k in K][::-1]])
-    pairs = [(float(abs(p)), float(-p.real / abs(p))) for p in roots if p.imag > 0]
-    real = sorted(float(-p.real) for p in roots if p.imag == 0)
-    pole = real.pop() if len(real) % 2 else None
-    pairs += [(math.sqrt(a * b), (a + b) / (2 * math.sqrt(a * b))) for a, b in zip(real[::2], real[1::2])]
-    return pairs, pole
-
-
-def design_space(design: Design, space: Mapping | None = None) -> dict:
-    """The search space of :func:`tune` for a starting design (see the module docstring).
-
-    Parameters
-    ----------
-    design : Design
-    space : mapping, optional
-        Overrides by parameter name: ``[low, high]`` (log range), a number
-        (fixed), a list of numbers under ``"alpha"`` (choices), and
-        ``"observer": "spr" | "free"``.  ``"theta_g0": [low, high]`` adds θ_g(0).
-
-    Returns
-    -------
-    dict
-        Parameter name -> ``("log", low, high)`` / ``("choice", values)`` /
-        ``("fixed", value)``; key ``"observer"`` -> ``"spr"`` or ``"free"``.
-
-    Raises
-    ------
-    DesignError
-        An unknown name or a bad value, naming ``space.<name>``.
-    """
-    n, alpha = design.n, float(design.alpha)
-    pairs, pole = _factor_poles(design.K)
-    out: dict = {}
-    for i, (w, z) in enumerate(pairs):
-        out[f"K.omega[{i}]"] = ("log", w / 4, w * 4)
-        out[f"K.zeta[{i}]"] = ("log", *_ZETA)
-    if pole is not None:
-        out["K.pole"] = ("log", pole / 4, pole * 4)
-    fast = float(design.observer_gain[0]) - (n - 1) * alpha
-    fast = fast if fast > 0 else alpha
-    out["K0.fast"] = ("log", fast / 4, fast * 4)
-    out["alpha"] = ("choice", (alpha / 2, alpha, alpha * 2))
-    if design.kind == "ohinf":
-        out["lambda"] = ("log", float(design.lam) / 10, float(design.lam) * 10)
-    for i, g in enumerate(design.gamma):
-        out[f"gamma[{i}]"] = ("log", float(g) / 10, float(g) * 10)
-    out["observer"] = "spr"
-    for key, value in dict(space or {}).items():
-        _override(out, design, key, value)
-    if out["observer"] == "free":
-        for i in range(n - 1):
-            out.setdefault(f"K0.ratio[{i}]", ("log", 0.25, 4.0))
-    return out
-
-
-def fuzzy_space_paths(design: Design) -> tuple:
-    """The fuzzy values a design space may include (design paths, see the module docstring)."""
-    paths = []
-    for key, inputs in (("inputs", design.fuzzy_inputs), ("g_inputs", design.g_inputs)):
-        for j, fi in enumerate(inputs or ()):
-            paths.append(f"fuzzy.{key}[{j}].width")
-            paths += [f"fuzzy.{key}[{j}].fou.{value}" for value in (fi.fou.keys if fi.fou is not None else ())]
-    if design.interval_type2 and design.type_reduction == "bmm":
-        paths.append("fuzzy.bmm_weight")
-    return tuple(paths)
-
-
-def _fuzzy_value(design: Design, path: str) -> float:
-    """The number at one of :func:`fuzzy_space_paths` in a design (η's default included)."""
-    if path == "fuzzy.bmm_weight":
-        return float(design.bmm_weight)
-    key, index, field_ = re.fullmatch(r"fuzzy\.(\w+)\[(\d+)\]\.(.+)", path).groups()
-    fi = getattr(design, "fuzzy_inputs" if key == "inputs" else "g_inputs")[int(index)]
-    return float(fi.width if field_ == "width" else getattr(fi.fou, field_.split(".")[1]))
-
-
-def _override(out: dict, design: Design, key: str, value) -> None:
-    """Apply one ``space`` entry to the default space ``out`` (checked)."""
-    name = f"space.{key}"
-    known = (set(out) | {"theta_g0"} | {f"K0.ratio[{i}]" for i in range(design.n - 1)}
-             | set(fuzzy_space_paths(design)))
-    if key == "observer":
-        if value not in ("spr", "free"):
-            raise DesignError(name, value, "'spr' (SPR by construction) or 'free' (the exact proof decides)")
-        out[key] = value
-        return
-    if key not in known:
-        raise DesignError(name, value, "one of " + ", ".join(sorted(known | {"observer"})))
-    if isinstance(value, bool):
-        raise DesignError(name, value, "[low, high] with 0 < low <= high, or a number > 0")
-    if isinstance(value, (int, float)):
-        ok = math.isfinite(value) and value > 0
-        if not ok:
-            raise DesignError(name, value, "a finite number > 0")
-        out[key] = ("fixed", float(value))
-        return
-    if key == "alpha" and isinstance(value, list) and value and all(_positive(v) for v in value):
-        out[key] = ("choice", tuple(float(v) for v in value))
-        return
-    if not (isinstance(value, list) and len(value) == 2 and all(_positive(v) for v in value)
-            and value[0] <= value[1]):
-        raise DesignError(name, value, "[low, high] with 0 < low <= high (log range), or a number > 0 (fixed)"
-                          + (", or a list of choices" if key == "alpha" else ""))
-    out[key] = ("log", float(value[0]), float(value[1]))
-
-
-def _positive(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
-
-
-def suggest(trial, space: dict) -> dict:
-    """The parameters of one Optuna trial (``trial.suggest_*`` in the space's order)."""
-    params = {}
-    for name, spec in space.items():
-        if name == "observer":
-            continue
-        if spec[0] == "log":
-            params[name] = trial.suggest_float(name, spec[1], spec[2], log=True) if spec[1] < spec[2] else spec[1]
-        elif spec[0] == "choice":
-            params[name] = trial.suggest_categorical(name, list(spec[1]))
-        else:
-            params[name] = spec[1]
-    return params
-
-
-def _pair_poles(w: float, z: float) -> list:
-    """Roots of ``s² + 2ζω s + ω²``."""
-    if z < 1:
-        d = w * math.sqrt(1 - z * z)
-        return [complex(-z * w, d), complex(-z * w, -d)]
-    d = w * math.sqrt(z * z - 1)
-    return [-z * w - d, -z * w + d]
-
-
-def candidate_design(start: Design, params: Mapping, space: dict) -> Design:
-    """The design of one point of the space (K0 written in the realisable convention).
-
-    Raises
-    ------
-    ValueError
-        Poles whose gains do not fit in double precision
-        (:class:`fuzzyhinf.placement.PlacementError`), or a design the
-        validation refuses (:class:`DesignError`).
-    """
-    from .placement import feedback_gain, observer_gain, spr_observer_poles
-
-    n = start.n
-    poles = []
-    for i in range(n // 2):
-        poles += _pair_poles(params[f"K.omega[{i}]"], params[f"K.zeta[{i}]"])
-    if n % 2:
-        poles.append(-params["K.pole"])
-    alpha = float(params["alpha"])
-    if space.get("observer") == "free":
-        observer = [-alpha * params[f"K0.ratio[{i}]"] for i in range(n - 1)] + [-params["K0.fast"]]
-    else:
-        observer = spr_observer_poles(alpha, n, params["K0.fast"])
-    ctl = {"K": [to_json_number(k) for k in feedback_gain(poles)],
-           "K0": [to_json_number(k) for k in observer_gain(observer)],
-           "observer_convention": "realizable", "alpha": alpha}
-    if "lambda" in params:
-        ctl["lambda"] = params["lambda"]
-    gammas = [params.get(f"gamma[{i}]", float(g)) for i, g in enumerate(start.gamma)]
-    ctl["gamma"] = gammas
-    changes: dict = {"controller": ctl}
-    if "theta_g0" in params:
-        changes["adaptation"] = {"theta_g0": params["theta_g0"]}
-    from .sampling import set_path
-    for name in params:
-        if name.startswith("fuzzy."):  # the sets' widths, footprints and η: entries of q (spec §13)
-            set_path(changes, start.document, name, params[name])
-    return start.with_changes(changes)
-
-
-# ---------------------------------------------------------------------------
-# Hard constraints that need no run
-# ---------------------------------------------------------------------------
-
-def screen(design: Design) -> str | None:
-    """The first hard constraint of spec §12 a design violates before any run, or None.
-
-    :func:`fuzzyhinf.checks.verdict` — the one definition of spec §7's verdict
-    (A1 Hurwitz, A2 Hurwitz, H(s)L(s) SPR by the exact proof, the linearised
-    error loop of the design's observer form stable; for the competitor the
-    loop without u_h and u_s) — and its first failure's message.
-    """
-    from .checks import verdict
-    failures = verdict(design).failures()
-    return failures[0] if failures else None
 
 
 def evaluate(design: Design, cases: Sequence[str] = ("A", "B", "C", "D", "E", "F", "G"), seed: int = 0, *,
@@ -411,220 +225,7 @@ def tuning_block(settings: dict, value, start_value, best_trial, trials: int) ->
     return block
 
 
-# ---------------------------------------------------------------------------
-# Study, sampler, batches
-# ---------------------------------------------------------------------------
-
-def _sampler(name: str, seed: int, batch: int):
-    from .progress import import_optuna
-    optuna = import_optuna()
-
-    if name == "tpe":
-        return optuna.samplers.TPESampler(seed=seed, n_startup_trials=10, multivariate=True)
-    if name == "cmaes":
-        return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False,
-                                            independent_sampler=optuna.samplers.RandomSampler(seed=seed))
-    return optuna.samplers.NSGAIISampler(seed=seed, population_size=2 * batch)
-
-
-#: Tables every Optuna RDB storage holds (optuna.storages.RDBStorage); a SQLite file without them is no study.
-OPTUNA_TABLES = frozenset({"studies", "trials", "version_info"})
-
-
-def check_study_file(path) -> None:
-    """Refuse a ``--study`` file that is not an Optuna study, before any work and without touching it.
-
-    Accepted: a path that does not exist yet, an empty file (both become a
-    new study) and a SQLite database holding Optuna's tables
-    (:data:`OPTUNA_TABLES`; a study of another tuning is refused later,
-    naming the setting that differs).  Anything else — a text file, a
-    SQLite database of something else, a folder — is a DesignError naming
-    ``--study``; the file is opened read-only (SQLite's ``immutable`` mode),
-    so its bytes stay as they were.
-    """
-    import sqlite3
-    from pathlib import Path
-
-    p = Path(path)
-    if not p.exists() and not p.is_symlink():
-        return
-    expected = "an Optuna study file (SQLite) or a new path"
-    if not p.is_file():
-        raise DesignError("--study", str(path), f"{expected}; it is not a regular file")
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(16)
-    except OSError as exc:
-        raise DesignError("--study", str(path), f"{expected}; it cannot be read ({exc.strerror})") from None
-    if not head:
-        return
-    if head != b"SQLite format 3\x00":
-        raise DesignError("--study", str(path), f"{expected}; it is not a SQLite database (left untouched)")
-    try:
-        with contextlib.closing(sqlite3.connect(p.resolve().as_uri() + "?mode=ro&immutable=1", uri=True)) as db:
-            tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    except sqlite3.Error as exc:
-        raise DesignError("--study", str(path), f"{expected}; SQLite cannot read it ({exc})") from None
-    if not OPTUNA_TABLES <= tables:
-        shown = ", ".join(sorted(tables)[:6]) + (", …" if len(tables) > 6 else "") if tables else "none"
-        raise DesignError("--study", str(path), f"{expected}; it is a SQLite database without Optuna's tables "
-                          f"(tables: {shown}), left untouched")
-
-
-def _open_study(path, directions: list, settings: dict):
-    """The Optuna study (SQLite file ``path`` or in memory), its settings checked; RUNNING trials marked FAIL."""
-    from .progress import import_optuna
-    optuna = import_optuna()
-    from optuna.trial import TrialState
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = None if path is None else f"sqlite:///{path}"
-    try:
-        study = optuna.create_study(storage=storage, study_name=STUDY_NAME, directions=directions,
-                                    load_if_exists=True)
-    except Exception as exc:  # a file that is not an Optuna SQLite database
-        reason = str(getattr(exc, "orig", None) or exc).splitlines()[0]
-        raise OptionError("--study", str(path), f"an Optuna SQLite study file or a new path ({reason})") from None
-    saved = study.user_attrs.get("fuzzyhinf.settings")
-    if saved is None:
-        study.set_user_attr("fuzzyhinf.settings", settings)
-    elif saved != settings:
-        diff = next(k for k in settings if saved.get(k) != settings[k])
-        raise OptionError("--study", str(path), f"a study of the same tuning: it holds {diff} = "
-                          f"{json.dumps(saved.get(diff))}, this command asks {json.dumps(settings[diff])}")
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):  # left by a killed process
-        optuna.trial.Trial(study, t._trial_id).set_user_attr("fuzzyhinf", {"interrupted": True})
-        study.tell(t.number, state=TrialState.FAIL)
-    return study
-
-
-def _told(study) -> tuple:
-    """``(trials done, next batch index)``: trials told by a batch (not interrupted ones)."""
-    done = [t.user_attrs["fuzzyhinf"]["batch"] for t in study.get_trials(deepcopy=False)
-            if "batch" in t.user_attrs.get("fuzzyhinf", {})]
-    return len(done), (max(done) + 1 if done else 0)
-
-
-@dataclass
-class _Run:
-    """What one :func:`tune` call shares between batches."""
-
-    start: Design
-    space: dict
-    objectives: tuple
-    cases: tuple
-    start_metrics: dict
-    evaluator: Evaluator
-    settings: dict
-    seed: int
-    batch: int
-    time: dict = field(default_factory=lambda: {"sampler": 0.0, "checks": 0.0})
-
-    def normalised(self, objective: Objective, metrics: Mapping, cases=None) -> float:
-        from .objective import normalised_value
-        return normalised_value(objective, metrics, self.start_metrics, cases)
-
-
-def _candidates(run: _Run, trials: list) -> tuple:
-    """``(designs, reasons)`` of asked trials: a design or the hard constraint it violates before any run."""
-    params = []
-    start = time.perf_counter()
-    for trial in trials:
-        params.append(suggest(trial, run.space))
-    run.time["sampler"] += time.perf_counter() - start
-    start = time.perf_counter()
-    designs, reasons = [], []
-    for p in params:
-        try:
-            d = candidate_design(run.start, p, run.space)
-        except ValueError as exc:  # PlacementError, DesignError
-            designs.append(None)
-            reasons.append(f"not placeable: {exc}")
-            continue
-        reason = screen(d)
-        designs.append(None if reason else d)
-        reasons.append(reason)
-    run.time["checks"] += time.perf_counter() - start
-    return designs, reasons
-
-
-def _run_cases(run: _Run, designs: list, bound: float) -> tuple:
-    """Run the feasible designs case by case: ``(metrics, outcome)`` per design.
-
-    ``outcome`` is ``("complete",)``, ``("infeasible", reason)`` or
-    ``("pruned", step, partial)`` (single objective: the partial sum reached
-    ``bound`` before the last case).
-    """
-    metrics = [{} for _ in designs]
-    outcome: list = [("complete",) if d is not None else None for d in designs]
-    partial = [0.0] * len(designs)
-    last = len(run.cases) - 1
-    for k, case in enumerate(run.cases):
-        active = [i for i, o in enumerate(outcome) if o == ("complete",)]
-        if not active:
-            break
-        results = run.evaluator.run_case([designs[i] for i in active], case)
-        for i, values in zip(active, results):
-            if "infeasible" in values:
-                outcome[i] = ("infeasible", values["infeasible"])
-                continue
-            metrics[i][case] = {m: values[m] for m in (*METRICS, "settled")}
-            if len(run.objectives) == 1:
-                partial[i] += run.normalised(run.objectives[0], {case: metrics[i][case]}, [case])
-                if k < last and partial[i] >= bound:
-                    outcome[i] = ("pruned", k, partial[i])
-    return metrics, outcome
-
-
-def _batch(study, run: _Run, index: int, size: int, best: float) -> None:
-    """Ask ``size`` trials, evaluate them and tell them, in trial order."""
-    from optuna.trial import TrialState
-
-    start = time.perf_counter()
-    study.sampler = _sampler(run.settings["sampler"], (run.seed * 1000003 + index) % 2**32, run.batch)
-    trials = [study.ask() for _ in range(size)]
-    run.time["sampler"] += time.perf_counter() - start
-    designs, reasons = _candidates(run, trials)
-    metrics, outcome = _run_cases(run, designs, best)
-    start = time.perf_counter()
-    for trial, reason, m, o in zip(trials, reasons, metrics, outcome):
-        if o is None or o[0] == "infeasible":
-            trial.set_user_attr("fuzzyhinf", {"batch": index, "infeasible": reason if o is None else o[1]})
-            study.tell(trial, state=TrialState.FAIL)
-        elif o[0] == "pruned":
-            trial.report(o[2], step=o[1])
-            trial.set_user_attr("fuzzyhinf", {"batch": index, "pruned_after": run.cases[o[1]]})
-            study.tell(trial, state=TrialState.PRUNED)
-        else:
-            trial.set_user_attr("fuzzyhinf", {"batch": index, "metrics": m})
-            study.tell(trial, [run.normalised(obj, m) for obj in run.objectives])
-    run.time["sampler"] += time.perf_counter() - start
-
-
-def _feasible(study) -> list:
-    from optuna.trial import TrialState
-    return [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-            if "metrics" in t.user_attrs.get("fuzzyhinf", {})]
-
-
-def _best(study, pareto: bool):
-    """``(best trial or None, front)``: lowest value (ties: lowest number) or, for two objectives, the
-    front point with the lowest sum of values."""
-    trials = _feasible(study)
-    if not trials:
-        return None, []
-    if not pareto:
-        return min(trials, key=lambda t: (t.values[0], t.number)), []
-    front = [t for t in trials if not any(_dominates(o.values, t.values) for o in trials)]
-    front.sort(key=lambda t: (t.values[0], t.number))
-    return min(front, key=lambda t: (sum(t.values), t.number)), front
-
-
-def _dominates(a, b) -> bool:
-    return all(x <= y for x, y in zip(a, b)) and any(x < y for x, y in zip(a, b))
-
-
-def _trial_design(run: _Run, trial) -> Design:
+def _trial_design(run: TuneRun, trial) -> Design:
     params = {k: v for k, v in trial.params.items()}
     for name, spec in run.space.items():  # fixed values (and log ranges of one point) are not suggested
         if name != "observer" and name not in params and spec[0] in ("fixed", "log"):
@@ -632,7 +233,7 @@ def _trial_design(run: _Run, trial) -> Design:
     return candidate_design(run.start, params, run.space)
 
 
-def _tuned_design(run: _Run, trial, start_value, trials: int) -> Design:
+def _tuned_design(run: TuneRun, trial, start_value, trials: int) -> Design:
     """The trial's design with its ``tuning`` block, after the full checks of §7 (exact SPR proof)."""
     from .checks import check_design
 
@@ -682,7 +283,7 @@ def _checked_options(trials, seed, workers, sampler, pareto, bounds, batch) -> t
             raise DesignError(f"bounds.{key}", value, "max_u or max_v")
         if value is None:
             continue
-        if not _positive(value):
+        if not is_positive(value):
             raise OptionError(f"--{key.replace('_', '-')}", value, "a finite number > 0")
         out[key] = float(value)
     return trials, seed, workers, sampler, out, batch
@@ -796,10 +397,10 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
         evaluator.prebuild(design, bar.compiling if bar else None)
         start_metrics = _start_metrics(evaluator, design, objectives)
         settings = _settings(design, objectives, pareto, cases, sampler, seed, space, bounds, batch)
-        run = _Run(design, space, objectives, cases, start_metrics, evaluator, settings, seed, batch)
+        run = TuneRun(design, space, objectives, cases, start_metrics, evaluator, settings, seed, batch)
         start_values = [run.normalised(o, start_metrics) for o in objectives]
         start_value = start_values[0] if len(objectives) == 1 else start_values
-        st = _open_study(study, ["minimize"] * len(objectives), settings)
+        st = open_study(study, ["minimize"] * len(objectives), settings)
         _loop(st, run, trials, start_value, out, bar or progress)
         return _result(st, run, trials, start_value, out, clock)
 
@@ -845,43 +446,15 @@ def _report_progress(progress, done: int, total: int, best, rate: float) -> None
         progress(done, total, best)
 
 
-def start_point(design: Design, space: dict) -> dict:
-    """The point of the space nearest the starting design, the first trial of a new study.
-
-    Its A1 poles, ``K0.fast = K0[0] − (n−1)α`` (the sum of the observer poles
-    with n − 1 of them at −α), α, λ, γ, each clipped into its range (the
-    starting K0 itself is in the space only when its poles are of that form).
-    """
-    pairs, pole = _factor_poles(design.K)
-    fast = float(design.observer_gain[0]) - (design.n - 1) * float(design.alpha)
-    values = {f"K.omega[{i}]": w for i, (w, _) in enumerate(pairs)}
-    values.update({f"K.zeta[{i}]": z for i, (_, z) in enumerate(pairs)})
-    values.update({"K.pole": pole, "K0.fast": fast if fast > 0 else float(design.alpha),
-                   "alpha": float(design.alpha), "lambda": float(design.lam), "theta_g0": None})
-    values.update({f"gamma[{i}]": float(g) for i, g in enumerate(design.gamma)})
-    values.update({f"K0.ratio[{i}]": 1.0 for i in range(design.n - 1)})
-    values.update({path: _fuzzy_value(design, path) for path in fuzzy_space_paths(design) if path in space})
-    out = {}
-    for name, spec in space.items():
-        v = values.get(name)
-        if name == "observer" or v is None or spec[0] == "fixed" or (spec[0] == "log" and spec[1] == spec[2]):
-            continue
-        if spec[0] == "log":
-            out[name] = min(max(v, spec[1]), spec[2])
-        elif v in spec[1]:
-            out[name] = v
-    return out
-
-
-def _loop(study, run: _Run, trials: int, start_value, out, progress) -> None:
+def _loop(study, run: TuneRun, trials: int, start_value, out, progress) -> None:
     """Batches until the study holds ``trials`` trials; the best design so far written after each one."""
     from optuna.trial import TrialState
 
     pareto = len(run.objectives) > 1
-    done, index = _told(study)
+    done, index = trials_told(study)
     if done == 0 and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
         study.enqueue_trial(start_point(run.start, run.space))  # again after an interrupted first batch
-    best_trial, _ = _best(study, pareto)
+    best_trial, _ = best_and_front(study, pareto)
     written = None
     clock, first = time.perf_counter(), done
     if isinstance(progress, _TuneProgress):  # the bar from the start (a caller's callable: after each batch)
@@ -889,9 +462,9 @@ def _loop(study, run: _Run, trials: int, start_value, out, progress) -> None:
     while done < trials:
         size = min(run.batch, trials - done)
         bound = math.inf if pareto or best_trial is None else best_trial.values[0]
-        _batch(study, run, index, size, bound)
+        run_batch(study, run, index, size, bound)
         done, index = done + size, index + 1
-        best_trial, _ = _best(study, pareto)
+        best_trial, _ = best_and_front(study, pareto)
         if out is not None and _beats_start(best_trial, start_value, pareto) and best_trial.number != written:
             _write(out, _tuned_design(run, best_trial, start_value, done))
             written = best_trial.number
@@ -912,7 +485,7 @@ def _reason_kind(reason: str) -> str:
     return reason
 
 
-def _result(study, run: _Run, trials: int, start_value, out, clock: float) -> Tuning:
+def _result(study, run: TuneRun, trials: int, start_value, out, clock: float) -> Tuning:
     """The :class:`Tuning` of a study (final file written when ``out`` is given)."""
     from optuna.trial import TrialState
 
@@ -931,8 +504,8 @@ def _result(study, run: _Run, trials: int, start_value, out, clock: float) -> Tu
             counts["pruned"] += 1
         elif t.state == TrialState.COMPLETE:
             counts["complete"] += 1
-    held = _told(study)[0]
-    best_trial, front = _best(study, pareto)
+    held = trials_told(study)[0]
+    best_trial, front = best_and_front(study, pareto)
     design = value = best = None
     if best_trial is not None:
         design = _tuned_design(run, best_trial, start_value, held)
