@@ -1,0 +1,85 @@
+"""Where the studio page's callbacks run: :class:`PageLoop`.
+
+Panel calls widget watchers without Bokeh's document lock, and a result
+comes from a worker thread; Bokeh models (the figures' data, their ranges)
+may only change under the lock, in a next-tick callback of the server's
+loop.  In a notebook there is no lock: a callback runs at once, or on the
+kernel's event loop when it comes from another thread.  A change made
+before the page is in the browser waits, and runs in order once it is.
+"""
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import threading
+from functools import partial
+from typing import Callable
+
+import panel as pn
+from panel.io.state import set_curdoc
+
+__all__ = ["PageLoop"]
+
+
+class PageLoop:
+    """The event loop of one page (server session or notebook cell).
+
+    Parameters
+    ----------
+    doc : bokeh.document.Document or None
+        The page's document (``pn.state.curdoc``).
+    on_error : callable(exception)
+        Called with what a callback raised (the page reports it; nothing propagates).
+    after : callable()
+        Called after each callback in a notebook (to push the figures' changed data).
+    """
+
+    def __init__(self, doc, on_error: Callable[[BaseException], None], after: Callable[[], None]):
+        self.doc, self._on_error, self._after = doc, on_error, after
+        self._queue_lock = threading.Lock()
+        self._queue = [] if (doc is not None and doc.session_context) else None
+        try:
+            self._loop, self._loop_thread = asyncio.get_running_loop(), threading.get_ident()
+        except RuntimeError:
+            self._loop, self._loop_thread = None, None
+
+    @property
+    def server(self) -> bool:
+        """Whether the page is a server session (else a notebook)."""
+        return self.doc is not None and self.doc.session_context is not None
+
+    @property
+    def loaded(self) -> bool:
+        """Whether the page is in the browser (always, in a notebook)."""
+        return self._queue is None
+
+    def take_waiting(self) -> list:
+        """The page has loaded: the callbacks that waited for it, in order (later ones run at once)."""
+        with self._queue_lock:
+            waiting, self._queue = self._queue or [], None
+        return waiting
+
+    def call(self, fn) -> None:
+        """Run ``fn()`` holding the document's lock: on the next tick of the server's loop, or at once."""
+        doc, loop = self.doc, self._loop
+        if doc is not None and doc.session_context is not None:
+            with self._queue_lock:
+                if self._queue is not None:  # the page is not in the browser yet: after it loads, in order
+                    self._queue.append(fn)
+                    return
+            doc.add_next_tick_callback(partial(self.run, fn))
+        elif loop is not None and loop.is_running() and threading.get_ident() != self._loop_thread:
+            loop.call_soon_threadsafe(self.run, fn)  # a notebook: the kernel's event loop
+        else:
+            self.run(fn)
+
+    def run(self, fn) -> None:
+        """``fn()`` with the page's document current and its changes sent as one message (errors reported)."""
+        server = self.server
+        with set_curdoc(self.doc), (pn.io.hold(self.doc) if server else contextlib.nullcontext()):
+            try:
+                fn()
+            except Exception as exc:  # noqa: BLE001 -- the page must survive anything a handler meets
+                self._on_error(exc)
+        if not server:
+            self._after()
