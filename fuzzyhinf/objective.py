@@ -10,7 +10,7 @@ Grammar (whitespace between tokens is ignored)::
 Nothing is evaluated: the text is split into tokens by one regular
 expression and read by a small recursive-descent parser.  Anything else
 (an unknown name, ``-``, ``(``, a missing term, a repeated metric, a weight
-of 0) raises :class:`ObjectiveError`, a :class:`~fuzzyhinf.design.DesignError`
+of 0) raises :class:`ObjectiveError`, an :class:`~fuzzyhinf.errors.OptionError`
 naming the offending token and its position (0-based character offset), so
 the command line exits 2 with that message.
 
@@ -27,7 +27,8 @@ import re
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-from .design import DesignError
+from .errors import OptionError
+from .grammar import Grammar
 
 __all__ = ["METRICS", "Objective", "ObjectiveError", "parse_objective", "parse_pareto", "normalised_value"]
 
@@ -38,8 +39,12 @@ _TOKEN = re.compile(r"\s*(?:(?P<number>(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)
                     r"|(?P<op>[+*])|(?P<other>\S))")
 
 
-class ObjectiveError(DesignError):
-    """A bad objective text; ``field`` is the option (``objective``), the message names the token."""
+class ObjectiveError(OptionError):
+    """A bad objective text; ``option`` is the option (``objective``), the message names the token."""
+
+
+_GRAMMAR = Grammar(_TOKEN, ObjectiveError, f"a sum of terms w*METRIC with w > 0 and METRIC one of "
+                                           f"{', '.join(METRICS)} (e.g. 'MSE + 0.1*J2')")
 
 
 @dataclass(frozen=True)
@@ -62,47 +67,11 @@ class Objective:
         return self.text
 
 
-def scan_tokens(text: str, pattern: re.Pattern, error) -> list:
-    """``[(kind, value, position)]`` of ``text`` by ``pattern`` (named groups, ``other`` for a bad character).
-
-    ``error(what)`` builds the exception raised for a character of group
-    ``other``; ``what`` names it and its position.  The objective and the
-    requirement grammar (:mod:`fuzzyhinf.requirements`) share this scanner.
-    """
-    out, pos = [], 0
-    while pos < len(text):
-        if text[pos:].strip() == "":
-            break
-        match = pattern.match(text, pos)
-        kind = match.lastgroup
-        start = match.start(kind)
-        if kind == "other":
-            raise error(f"character {match.group(kind)!r} at position {start}")
-        out.append((kind, match.group(kind), start))
-        pos = match.end()
-    return out
-
-
-def _tokens(text: str, field: str) -> list:
-    """``[(kind, value, position)]`` of ``text``; an unknown character raises."""
-    return scan_tokens(text, _TOKEN, lambda what: ObjectiveError(field, text, _expected(what)))
-
-
-def _expected(what: str) -> str:
-    return (f"a sum of terms w*METRIC with w > 0 and METRIC one of {', '.join(METRICS)} "
-            f"(e.g. 'MSE + 0.1*J2'); got {what}")
-
-
-def _unexpected(field: str, text: str, token, wanted: str) -> ObjectiveError:
-    got = "the end of the text" if token is None else f"{token[1]!r} at position {token[2]}"
-    return ObjectiveError(field, text, _expected(f"{got}, where {wanted} was expected"))
-
-
 def _metric(field: str, text: str, token) -> str:
     if token is None or token[0] != "name":
-        raise _unexpected(field, text, token, "a metric name")
+        raise _GRAMMAR.unexpected(field, text, token, "a metric name")
     if token[1] not in METRICS:
-        raise ObjectiveError(field, text, _expected(f"unknown metric {token[1]!r} at position {token[2]}"))
+        raise _GRAMMAR.refused(field, text, f"unknown metric {token[1]!r} at position {token[2]}")
     return token[1]
 
 
@@ -112,11 +81,11 @@ def _term(field: str, text: str, tokens: list, i: int) -> tuple:
     if tok is not None and tok[0] == "number":
         weight = float(tok[1])
         if not (math.isfinite(weight) and weight > 0):
-            raise ObjectiveError(field, text, _expected(f"weight {tok[1]!r} at position {tok[2]} (must be a "
-                                                        "finite number > 0)"))
+            raise _GRAMMAR.refused(field, text, f"weight {tok[1]!r} at position {tok[2]} (must be a "
+                                                "finite number > 0)")
         star = tokens[i + 1] if i + 1 < len(tokens) else None
         if star is None or star[1] != "*":
-            raise _unexpected(field, text, star, "'*'")
+            raise _GRAMMAR.unexpected(field, text, star, "'*'")
         nxt = tokens[i + 2] if i + 2 < len(tokens) else None
         return (weight, _metric(field, text, nxt)), i + 3
     return (1.0, _metric(field, text, tok)), i + 1
@@ -142,21 +111,21 @@ def parse_objective(text: str, field: str = "objective") -> Objective:
         Naming the offending token and its position.
     """
     if not isinstance(text, str):
-        raise ObjectiveError(field, text, _expected(f"a {type(text).__name__}, not text"))
-    tokens = _tokens(text, field)
+        raise _GRAMMAR.refused(field, text, f"a {type(text).__name__}, not text")
+    tokens = _GRAMMAR.tokens(text, field)
     terms, seen, i = [], {}, 0
     while True:
         start = tokens[i] if i < len(tokens) else None
         term, i = _term(field, text, tokens, i)
         if term[1] in seen:
-            raise ObjectiveError(field, text, _expected(f"metric {term[1]!r} a second time at position "
-                                                        f"{tokens[i - 1][2]} (first at {seen[term[1]]})"))
+            raise _GRAMMAR.refused(field, text, f"metric {term[1]!r} a second time at position "
+                                                f"{tokens[i - 1][2]} (first at {seen[term[1]]})")
         seen[term[1]] = tokens[i - 1][2] if start is not None else 0
         terms.append(term)
         if i == len(tokens):
             return Objective(tuple(terms))
         if tokens[i][1] != "+":
-            raise _unexpected(field, text, tokens[i], "'+' or the end")
+            raise _GRAMMAR.unexpected(field, text, tokens[i], "'+' or the end")
         i += 1
 
 

@@ -14,7 +14,7 @@ A requirement without a case prefix holds in every case.  As for objectives
 (:mod:`fuzzyhinf.objective`) nothing is evaluated: one regular expression
 splits the text into tokens and a small parser reads them; anything else (an
 unknown metric, ``<``, ``>=``, a limit of 0, a bound given twice for the same
-case) raises :class:`RequirementError`, a :class:`~fuzzyhinf.design.DesignError`
+case) raises :class:`RequirementError`, an :class:`~fuzzyhinf.errors.OptionError`
 naming the token and its position (0-based character offset in the text).
 
 A run *meets* a bound ``METRIC <= X`` when its value is at most X.  A run
@@ -34,9 +34,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .design import DesignError
+from .errors import OptionError
+from .grammar import Grammar
 from .objective import METRICS as RUN_METRICS
-from .objective import scan_tokens
 
 __all__ = ["METRICS", "Bound", "Requirement", "RequirementError", "parse_requirements"]
 
@@ -48,8 +48,13 @@ _TOKEN = re.compile(r"\s*(?:(?P<number>(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)
 _CASE = re.compile(r"^[A-Ja-j]$")
 
 
-class RequirementError(DesignError):
-    """A bad requirement text; ``field`` is the option (``--require``), the message names the token."""
+class RequirementError(OptionError):
+    """A bad requirement text; ``option`` is the option (``--require``), the message names the token."""
+
+
+_GRAMMAR = Grammar(_TOKEN, RequirementError, f"bounds METRIC<=X separated by commas, X > 0 and METRIC one of "
+                                             f"{', '.join(METRICS)}, optionally after a case and a colon "
+                                             "(e.g. 'MSE<=0.2, Ts<=1.5' or 'D: MSE<=0.3')")
 
 
 @dataclass(frozen=True)
@@ -127,21 +132,6 @@ class Requirement:
         return {"value": value, "metric": metric, "violated": value > 1, "violations": ratios > 1}
 
 
-def _tokens(text: str, field: str) -> list:
-    """``[(kind, value, position)]`` of ``text``; an unknown character raises."""
-    return scan_tokens(text, _TOKEN, lambda what: RequirementError(field, text, _expected(what)))
-
-
-def _expected(what: str) -> str:
-    return (f"bounds METRIC<=X separated by commas, X > 0 and METRIC one of {', '.join(METRICS)}, optionally "
-            f"after a case and a colon (e.g. 'MSE<=0.2, Ts<=1.5' or 'D: MSE<=0.3'); got {what}")
-
-
-def _unexpected(field: str, text: str, token, wanted: str) -> RequirementError:
-    got = "the end of the text" if token is None else f"{token[1]!r} at position {token[2]}"
-    return RequirementError(field, text, _expected(f"{got}, where {wanted} was expected"))
-
-
 def _at(tokens: list, i: int):
     return tokens[i] if i < len(tokens) else None
 
@@ -156,9 +146,9 @@ def _case_prefix(field: str, text: str, tokens: list) -> tuple:
         wanted = "'+'" if k % 2 else "a case letter A-J"
         ok = tok[1] == "+" if k % 2 else (tok[0] == "name" and _CASE.match(tok[1]))
         if not ok:
-            raise _unexpected(field, text, tok, wanted)
+            raise _GRAMMAR.unexpected(field, text, tok, wanted)
     if not letters or len(letters) % 2 == 0:
-        raise _unexpected(field, text, _at(tokens, colon), "a case letter A-J")
+        raise _GRAMMAR.unexpected(field, text, _at(tokens, colon), "a case letter A-J")
     return "+".join(t[1].upper() for t in letters[::2]), colon + 1
 
 
@@ -166,27 +156,27 @@ def _bound(field: str, text: str, tokens: list, i: int, case) -> tuple:
     """``(Bound, next index)`` of the bound starting at ``tokens[i]``."""
     tok = _at(tokens, i)
     if tok is None or tok[0] != "name":
-        raise _unexpected(field, text, tok, "a metric name")
+        raise _GRAMMAR.unexpected(field, text, tok, "a metric name")
     if tok[1] not in METRICS:
-        raise RequirementError(field, text, _expected(f"unknown metric {tok[1]!r} at position {tok[2]}"))
+        raise _GRAMMAR.refused(field, text, f"unknown metric {tok[1]!r} at position {tok[2]}")
     op = _at(tokens, i + 1)
     if op is None or op[1] != "<=":
-        raise _unexpected(field, text, op, "'<=' (a requirement is an upper bound)")
+        raise _GRAMMAR.unexpected(field, text, op, "'<=' (a requirement is an upper bound)")
     num = _at(tokens, i + 2)
     if num is None or num[0] != "number":
-        raise _unexpected(field, text, num, "a number")
+        raise _GRAMMAR.unexpected(field, text, num, "a number")
     limit = float(num[1])
     if not (math.isfinite(limit) and limit > 0):
-        raise RequirementError(field, text, _expected(f"limit {num[1]!r} at position {num[2]} (must be a finite "
-                                                      "number > 0)"))
+        raise _GRAMMAR.refused(field, text, f"limit {num[1]!r} at position {num[2]} (must be a finite "
+                                            "number > 0)")
     return Bound(tok[1], limit, case), i + 3
 
 
 def _parse_one(text: str, field: str) -> list:
     """``[(Bound, position)]`` of one requirement text."""
     if not isinstance(text, str):
-        raise RequirementError(field, text, _expected(f"a {type(text).__name__}, not text"))
-    tokens = _tokens(text, field)
+        raise _GRAMMAR.refused(field, text, f"a {type(text).__name__}, not text")
+    tokens = _GRAMMAR.tokens(text, field)
     case, i = _case_prefix(field, text, tokens)
     out = []
     while True:
@@ -196,7 +186,7 @@ def _parse_one(text: str, field: str) -> list:
         if i == len(tokens):
             return out
         if tokens[i][1] != ",":
-            raise _unexpected(field, text, tokens[i], "',' or the end")
+            raise _GRAMMAR.unexpected(field, text, tokens[i], "',' or the end")
         i += 1
 
 
@@ -231,8 +221,8 @@ def parse_requirements(texts, field: str = "--require") -> Requirement:
             key = (bound.metric, bound.case)
             if key in seen:
                 where = "" if bound.case is None else f" in case {bound.case}"
-                raise RequirementError(field, text, _expected(f"a second bound on {bound.metric}{where} at position "
-                                                              f"{position} (first: {seen[key]})"))
+                raise _GRAMMAR.refused(field, text, f"a second bound on {bound.metric}{where} at position "
+                                                    f"{position} (first: {seen[key]})")
             seen[key] = f"{seen.get(key, bound.text)}"
             bounds.append(bound)
     return Requirement(tuple(bounds))
