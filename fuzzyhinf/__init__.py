@@ -8,6 +8,8 @@ Main entry points
 -----------------
 load_design, save_design, parse_design
     Design files (JSON, format ``fuzzyhinf.design/1``).
+DesignError, OptionError
+    Bad input: the content of a design, or an option, argument or environment variable.
 check_design
     Hurwitz, exact SPR proof, KYP certificate, linearised error loop (spec §7).
 feedback_gain, observer_gain, spr_observer_poles
@@ -31,6 +33,7 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from .design import Design, DesignError, load_design, parse_design, save_design  # noqa: E402
+from .errors import OptionError  # noqa: E402
 
 #: Where each lazily loaded public name lives: ``name -> module`` (relative to the package).
 _LAZY = {
@@ -52,7 +55,7 @@ _LAZY = {
     "studio": "studio_app",
 }
 
-__all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design", *_LAZY]
+__all__ = ["Design", "DesignError", "OptionError", "load_design", "parse_design", "save_design", *_LAZY]
 
 
 def __getattr__(name):

@@ -66,9 +66,11 @@ from typing import Mapping
 
 import numpy as np
 
+from .arguments import integer_argument, number_argument
 from .case_batches import CaseBatches
 from .degradation import degradation_stage
-from .design import Design, DesignError, load_design
+from .design import Design, load_design
+from .errors import OptionError
 from .requirements import METRICS as REQUIREMENT_METRICS
 from .requirements import Requirement, parse_requirements
 from .sampling import unit_draws
@@ -118,7 +120,7 @@ def clopper_pearson_upper(k: int, n: int, confidence: float = CONFIDENCE) -> flo
 
     k, n = int(k), int(n)
     if not (n >= 1 and 0 <= k <= n and 0 < confidence < 1):
-        raise DesignError("confidence", confidence, f"0 < c < 1 with 0 <= k = {k} <= n = {n}, n >= 1")
+        raise OptionError("confidence", confidence, f"0 < c < 1 with 0 <= k = {k} <= n = {n}, n >= 1")
     if k == n:
         return 1.0
     return float(beta.ppf(confidence, k + 1, n - k))
@@ -131,7 +133,7 @@ def runs_needed(p_upper: float, confidence: float = CONFIDENCE) -> int:
     ``⌈ln(1 − c) / ln(1 − p_upper)⌉`` (6 905 for p_upper = 10⁻³, c = 0.999).
     """
     if not (0 < p_upper < 1 and 0 < confidence < 1):
-        raise DesignError("target", p_upper, "a probability 0 < p < 1 (and a confidence 0 < c < 1)")
+        raise OptionError("target", p_upper, "a probability 0 < p < 1 (and a confidence 0 < c < 1)")
     n = max(1, math.ceil(math.log1p(-confidence) / math.log1p(-p_upper)))
     while n > 1 and -math.expm1(math.log1p(-confidence) / (n - 1)) <= p_upper:  # rounding of the quotient
         n -= 1
@@ -253,32 +255,21 @@ def _run_case(design: Design, case: str, unc: tuple, requirement: Requirement, o
 
 def _checked(runs, confidence, target, worst_case_trials, worst_case_metric, resolution, max_scale, sobol,
              sobol_samples, seed, chunk_size) -> dict:
-    """The options of :func:`robustness`, checked (DesignError naming the option)."""
-    def integer(value, name, low):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-            raise DesignError(name, value, f"an integer >= {low}")
-        return int(value)
-
-    def number(value, name, ok, expected):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not (
-                math.isfinite(value) and ok(value)):
-            raise DesignError(name, value, expected)
-        return float(value)
-
-    o = {"runs": integer(runs, "runs", 1), "seed": integer(seed, "seed", 0),
-         "worst_case_trials": integer(worst_case_trials, "worst_case_trials", 0),
-         "chunk_size": integer(chunk_size, "chunk_size", 1),
-         "confidence": number(confidence, "confidence", lambda c: 0 < c < 1, "a confidence 0 < c < 1"),
-         "target": number(target, "target", lambda p: 0 < p < 1, "a target bound 0 < p < 1"),
-         "resolution": number(resolution, "resolution", lambda r: r > 0, "a resolution of s > 0"),
-         "max_scale": number(max_scale, "max_scale", lambda m: m >= 1, "a largest scale >= 1")}
+    """The options of :func:`robustness`, checked (OptionError naming the option)."""
+    o = {"runs": integer_argument(runs, "runs", 1), "seed": integer_argument(seed, "seed", 0),
+         "worst_case_trials": integer_argument(worst_case_trials, "worst_case_trials", 0),
+         "chunk_size": integer_argument(chunk_size, "chunk_size", 1),
+         "confidence": number_argument(confidence, "confidence", lambda c: 0 < c < 1, "a confidence 0 < c < 1"),
+         "target": number_argument(target, "target", lambda p: 0 < p < 1, "a target bound 0 < p < 1"),
+         "resolution": number_argument(resolution, "resolution", lambda r: r > 0, "a resolution of s > 0"),
+         "max_scale": number_argument(max_scale, "max_scale", lambda m: m >= 1, "a largest scale >= 1")}
     for name, metric in (("worst_case_metric", worst_case_metric), ("sobol", sobol)):
         if metric is not None and metric not in REQUIREMENT_METRICS:
-            raise DesignError(name, metric, "one of " + ", ".join(REQUIREMENT_METRICS))
+            raise OptionError(name, metric, "one of " + ", ".join(REQUIREMENT_METRICS))
     o.update(worst_case_metric=worst_case_metric, sobol=sobol,
              sobol_samples=power_of_two(sobol_samples) if sobol else int(sobol_samples))
     if o["seed"] + o["runs"] - 1 > 2**63 - 1:
-        raise DesignError("seed", seed, f"a seed <= 2**63 - {o['runs']} (run i uses the noise seed seed + i)")
+        raise OptionError("seed", seed, f"a seed <= 2**63 - {o['runs']} (run i uses the noise seed seed + i)")
     return o
 
 
@@ -342,8 +333,10 @@ def robustness(design, vary: Mapping, runs: int, require, *, cases=("A",), confi
     Raises
     ------
     DesignError
-        A bad design, distribution (naming ``vary``), requirement (naming the
-        token and its position), case, budget or option.
+        A bad design.
+    OptionError
+        A bad distribution (naming ``vary``), requirement (naming the token
+        and its position), case, budget or option.
     """
     from .ensembles import check_ensemble_size
     from .scenarios import build_scenario
@@ -353,7 +346,7 @@ def robustness(design, vary: Mapping, runs: int, require, *, cases=("A",), confi
     requirement = require if isinstance(require, Requirement) else parse_requirements(require, "require")
     cases = tuple(str(c).upper() for c in ((cases,) if isinstance(cases, str) else cases))
     if not cases:
-        raise DesignError("cases", cases, "at least one case")
+        raise OptionError("cases", cases, "at least one case")
     for case in cases:
         build_scenario(design, case)
     requirement.check_cases(cases, "require")

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import linear, spr
-from .design import Design, DesignError, to_json_number
+from .design import Design, to_json_number
+from .errors import OptionError
 
 if TYPE_CHECKING:  # annotations only; loaded on first use
     import control
@@ -193,7 +194,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     DesignCheck
     """
     if convention is not None and convention not in ("paper", "realizable"):
-        raise DesignError("convention", convention, "'paper' or 'realizable'")
+        raise OptionError("convention", convention, "'paper' or 'realizable'")
     if convention is not None and convention != design.observer_convention:
         design = design.with_changes({"controller": {"observer_convention": convention}})
     K, K0 = design.K, design.observer_gain

@@ -19,10 +19,14 @@ after every step (when the design has it on).
 """
 from __future__ import annotations
 
+import math
+import numbers
+
 import numpy as np
 
 from .design import Design, DesignError
 from .engine.step import rk4_step
+from .errors import OptionError
 
 #: Blocks of the controller state, in order.
 CONTROLLER_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
@@ -33,29 +37,33 @@ def substep_count(design: Design, sample_time: float, substeps: int | None = Non
 
     Raises
     ------
-    DesignError
-        Field ``sample_time`` when ``T_s`` is not positive, or (no
+    OptionError
+        Option ``sample_time`` when ``T_s`` is not positive, or (no
         ``substeps`` given) not an integer multiple of the design's dt (to
-        1e-9 relative); field ``substeps`` when it is not a positive integer.
+        1e-9 relative); option ``substeps`` when it is not a positive integer.
     """
-    ts = float(sample_time)
-    if not np.isfinite(ts) or ts <= 0:
-        raise DesignError("sample_time", sample_time, "a positive number of seconds")
+    try:
+        ts = float(sample_time)
+    except (TypeError, ValueError):
+        ts = math.nan
+    if isinstance(sample_time, bool) or not np.isfinite(ts) or ts <= 0:
+        raise OptionError("sample_time", sample_time, "a positive number of seconds")
     if substeps is not None:
-        if isinstance(substeps, bool) or int(substeps) != substeps or int(substeps) < 1:
-            raise DesignError("substeps", substeps, "a positive integer")
+        if isinstance(substeps, bool) or not isinstance(substeps, numbers.Real) or int(substeps) != substeps \
+                or int(substeps) < 1:
+            raise OptionError("substeps", substeps, "a positive integer")
         return int(substeps)
     ratio = ts / design.dt
     if not np.isfinite(ratio):
-        raise DesignError("sample_time", sample_time, f"an integer multiple of dt = {design.dt:g} s, or give substeps")
+        raise OptionError("sample_time", sample_time, f"an integer multiple of dt = {design.dt:g} s, or give substeps")
     q = int(round(ratio))
     if q < 1 or abs(ratio - q) > 1e-9 * max(1.0, ratio):
         if ratio < 1:
-            raise DesignError("sample_time", sample_time,
+            raise OptionError("sample_time", sample_time,
                               f"an integer multiple of dt = {design.dt:g} s; {ts:g} s is shorter than one step "
                               f"(the shortest multiple is dt itself), or give substeps")
         lower, upper = int(np.floor(ratio)), int(np.ceil(ratio))
-        raise DesignError("sample_time", sample_time,
+        raise OptionError("sample_time", sample_time,
                           f"an integer multiple of dt = {design.dt:g} s (nearest: {lower * design.dt:g} s "
                           f"or {upper * design.dt:g} s), or give substeps")
     return q

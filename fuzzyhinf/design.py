@@ -25,7 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import DesignError, short_repr
+from .errors import DesignError, OptionError, short_repr
 from .exact import ExactNumber
 from .files import atomic_write_text
 from .fuzzy import first_order_constant_indices, rule_count
@@ -1281,9 +1281,12 @@ def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:
     factor : number or decimal string, default "0.9"
         Multiplier (the paper lowers the parameters by 10 %).
     """
-    f = _exact(factor, "factor")
+    try:
+        f = _exact(factor, "factor")
+    except DesignError as exc:
+        raise OptionError("factor", factor, exc.expected) from None
     if f <= 0:
-        raise DesignError("factor", factor, "a number > 0")
+        raise OptionError("factor", factor, "a number > 0")
     ctl = design.document["controller"]
 
     def scale(v, name):

@@ -46,7 +46,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from .arguments import integer_argument
 from .design import Design, DesignError, load_design, parse_design
+from .environment import env_int
+from .errors import OptionError
 from .memo import LRU
 from .metrics import GRID_METRICS, GRID_SIGNALS
 from .sampling import apply_run, resolve_path, split_path
@@ -78,19 +81,14 @@ def max_ensemble_memory() -> int:
 
     The ensemble counterpart of :func:`fuzzyhinf.simulation.max_run_memory`
     (the limit of one run's trajectory).
-    """
-    import os
 
-    raw = os.environ.get("FUZZYHINF_MAX_ENSEMBLE_MEMORY", "").strip()
-    if not raw:
-        return MAX_ENSEMBLE_MEMORY_DEFAULT
-    try:
-        value = int(raw)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise DesignError("FUZZYHINF_MAX_ENSEMBLE_MEMORY", raw, "a positive number of bytes")
-    return value
+    Raises
+    ------
+    OptionError
+        ``$FUZZYHINF_MAX_ENSEMBLE_MEMORY`` is set to anything but an integer >= 1
+        (:func:`fuzzyhinf.environment.env_int`).
+    """
+    return env_int("FUZZYHINF_MAX_ENSEMBLE_MEMORY", MAX_ENSEMBLE_MEMORY_DEFAULT, "a positive number of bytes")
 
 
 def ensemble_memory(runs: int, inputs: int, *, cases: int = 1, signal_bytes: int = 0) -> int:
@@ -108,11 +106,11 @@ def ensemble_memory(runs: int, inputs: int, *, cases: int = 1, signal_bytes: int
 def check_ensemble_size(runs: int, inputs: int, *, cases: int = 1, signal_bytes: int = 0,
                         option: str = "runs") -> None:
     """Refuse, before any allocation, an ensemble that :func:`ensemble_memory` puts above
-    :func:`max_ensemble_memory` (DesignError naming ``option``, the memory needed and the limit)."""
+    :func:`max_ensemble_memory` (OptionError naming ``option``, the memory needed and the limit)."""
     need, limit = ensemble_memory(runs, inputs, cases=cases, signal_bytes=signal_bytes), max_ensemble_memory()
     if need > limit:
         per_run = max(1, need // max(1, int(runs)))
-        raise DesignError(option, runs, f"at most {limit // per_run:,} runs: {int(runs):,} runs would need "
+        raise OptionError(option, runs, f"at most {limit // per_run:,} runs: {int(runs):,} runs would need "
                           f"{need / 2**30:.3g} GiB, above the ensemble memory limit of {limit / 2**30:.3g} GiB "
                           f"(raise FUZZYHINF_MAX_ENSEMBLE_MEMORY, in bytes, to allow it, or split the ensemble)")
 _STATE_PATHS = {"simulation.x0": "x", "simulation.xhat0": "xhat", "simulation.u0": "ubar"}
@@ -509,7 +507,7 @@ def _seeds(rows, row_ids, seed: int) -> list:
         v = row["seed"]
         ok = not isinstance(v, (bool, str)) and isinstance(v, (int, float, np.integer, np.floating))
         if not ok or not math.isfinite(v) or int(v) != v or v < 0:
-            raise DesignError("seed", _json_ready(v), f"a non-negative integer (run {run_id} of the runs table)")
+            raise OptionError("seed", _json_ready(v), f"a non-negative integer (run {run_id} of the runs table)")
         out.append(int(v))
     return out
 
@@ -664,21 +662,23 @@ def ensemble(design, runs, case="A", seed: int = 0, *, signals=("y",), threads: 
     Raises
     ------
     DesignError
-        A bad runs table (unknown path, a structure change naming the key, a
-        value outside its field's domain naming the path and the run), case,
-        seed, signal or option.
+        A bad runs table: an unknown path, a structure change naming the key, a
+        value outside its field's domain naming the path and the run.
+    OptionError
+        A runs table of the wrong form, a bad case, seed, signal or option, an
+        ensemble above :func:`max_ensemble_memory`.
     """
     from .closedloop import SIGNALS
 
     if not isinstance(design, Design):
         design = load_design(design)
     rows, inputs, frame = _table_rows(design, runs)
-    seed = _nonnegative_int(seed, "seed")
-    chunk_size = _nonnegative_int(chunk_size, "chunk_size", positive=True)
+    seed = integer_argument(seed, "seed", 0, "a non-negative integer")
+    chunk_size = integer_argument(chunk_size, "chunk_size", 1, "a positive integer")
     signals = (signals,) if isinstance(signals, str) else tuple(signals)
     unknown = [s for s in signals if s not in SIGNALS]
     if unknown:
-        raise DesignError("signals", unknown, "names among " + ", ".join(SIGNALS))
+        raise OptionError("signals", unknown, "names among " + ", ".join(SIGNALS))
     ctx = _context(design, case)
     check_ensemble_size(len(rows), len(inputs), signal_bytes=8 * (ctx.run_design.steps + 1) * len(signals))
     _refuse_structure_changes(ctx, rows, inputs)
@@ -700,13 +700,6 @@ def ensemble(design, runs, case="A", seed: int = 0, *, signals=("y",), threads: 
             results.append(_run_rows(ctx, *chunk[2:]))
             report(sum(len(r["records"]) for r in results))
     return _assemble(design, ctx, frame, inputs, signals, results)
-
-
-def _nonnegative_int(value, name: str, positive: bool = False) -> int:
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-    if not ok or value < (1 if positive else 0):
-        raise DesignError(name, value, "a positive integer" if positive else "a non-negative integer")
-    return int(value)
 
 
 def _progress(progress, total: int, label: str, chunks) -> Callable[[int], None]:
@@ -733,17 +726,17 @@ def _table_rows(design: Design, runs) -> tuple:
         rows = [dict(r) for r in runs]
         frame = None
     else:
-        raise DesignError("runs", type(runs).__name__, "a pandas DataFrame or a list of dicts keyed by design paths")
+        raise OptionError("runs", type(runs).__name__, "a pandas DataFrame or a list of dicts keyed by design paths")
     if not rows:
-        raise DesignError("runs", [], "at least one run")
+        raise OptionError("runs", [], "at least one run")
     inputs = tuple(rows[0])
     for i, row in enumerate(rows):
         if tuple(row) != inputs and set(row) != set(inputs):
-            raise DesignError(f"runs[{i}]", sorted(row), f"the keys of runs[0] ({', '.join(inputs)}): "
+            raise OptionError(f"runs[{i}]", sorted(row), f"the keys of runs[0] ({', '.join(inputs)}): "
                               "every run sets the same paths")
     for path in inputs:
         if not isinstance(path, str) or path in ("run",):
-            raise DesignError(str(path), path, "a dotted design path or 'seed'")
+            raise OptionError(str(path), path, "a dotted design path or 'seed'")
         resolve_path(design.document, path)
     if frame is None:
         frame = pd.DataFrame({p: [row[p] for row in rows] for p in inputs})

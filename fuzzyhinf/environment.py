@@ -2,7 +2,8 @@
 
 ``$FUZZYHINF_THREADS`` (threads of a batch), ``$FUZZYHINF_CACHE_MAX``
 (libraries the cache keeps), ``$FUZZYHINF_MAX_RUN_MEMORY`` (bytes one run may
-use) are read by :func:`env_int`; a bad value is an
+use), ``$FUZZYHINF_MAX_ENSEMBLE_MEMORY`` (bytes an ensemble may use) are read
+by :func:`env_int`; a bad value is an
 :class:`~fuzzyhinf.errors.OptionError` naming the variable (exit 2 on the
 command line).
 """

@@ -61,7 +61,8 @@ import os
 
 import numpy as np
 
-from .design import Design, DesignError, load_design
+from .design import Design, load_design
+from .errors import OptionError
 
 __all__ = ["to_iosystem", "initial_state", "controller_system", "plant_system", "reference_system",
            "closed_loop_system", "PARTS", "input_chain_names", "reference_names"]
@@ -123,14 +124,14 @@ def to_iosystem(design, part: str = "controller", *, sample_time: float | None =
 
     Raises
     ------
-    DesignError
-        Field ``part``, ``case`` (noise D, data loss E, backlash I, delay J),
+    OptionError
+        Option ``part``, ``case`` (noise D, data loss E, backlash I, delay J),
         ``sample_time`` or ``substeps`` with what was expected.
     """
     if not isinstance(design, Design):
         design = load_design(os.fspath(design))
     if part not in PARTS:
-        raise DesignError("part", part, "'controller', 'plant' or 'closed_loop'")
+        raise OptionError("part", part, "'controller', 'plant' or 'closed_loop'")
     scenario = _deterministic_scenario(design, case)
     run = scenario.apply_to_design(design)
     ts = _sample_time(run, sample_time)
@@ -142,12 +143,12 @@ def to_iosystem(design, part: str = "controller", *, sample_time: float | None =
 
 
 def _deterministic_scenario(design: Design, case):
-    """The scenario of ``case``, refused (DesignError on ``case``) when it has random inputs or extra states."""
+    """The scenario of ``case``, refused (OptionError on ``case``) when it has random inputs or extra states."""
     from .scenarios import build_scenario
     scenario = build_scenario(design, case)
     bad = sorted({type(c).__name__ for c in scenario.components} - set(_SUPPORTED_COMPONENTS))
     if bad:
-        raise DesignError("case", case, "a case without random inputs or extra states (A, B, C, F, G, H and "
+        raise OptionError("case", case, "a case without random inputs or extra states (A, B, C, F, G, H and "
                           f"their combinations); {', '.join(bad)} has no python-control system form")
     return scenario
 
@@ -159,9 +160,9 @@ def _sample_time(design: Design, sample_time) -> float:
     try:
         ts = float(sample_time)
     except (TypeError, ValueError):
-        raise DesignError("sample_time", sample_time, "a number of seconds (0: continuous)") from None
+        raise OptionError("sample_time", sample_time, "a number of seconds (0: continuous)") from None
     if isinstance(sample_time, bool) or not np.isfinite(ts) or ts < 0:
-        raise DesignError("sample_time", sample_time, "a positive number of seconds (0: continuous)")
+        raise OptionError("sample_time", sample_time, "a positive number of seconds (0: continuous)")
     return ts
 
 
@@ -329,14 +330,14 @@ def initial_state(design, part: str = "closed_loop", *, case="A") -> np.ndarray:
 
     Raises
     ------
-    DesignError
-        Field ``part`` for an unknown part; ``case`` for a case the systems
+    OptionError
+        Option ``part`` for an unknown part; ``case`` for a case the systems
         cannot take.
     """
     if not isinstance(design, Design):
         design = load_design(os.fspath(design))
     if part not in PARTS:
-        raise DesignError("part", part, "'controller', 'plant' or 'closed_loop'")
+        raise OptionError("part", part, "'controller', 'plant' or 'closed_loop'")
     run = _deterministic_scenario(design, case).apply_to_design(design)
     x0 = np.asarray(run.x0, float)
     if part == "plant":

@@ -22,7 +22,7 @@ from typing import Callable
 
 import numpy as np
 
-from .design import DesignError
+from .errors import OptionError
 from .files import atomic_write_bytes
 
 __all__ = ["PartStore"]
@@ -54,8 +54,8 @@ class PartStore:
 
         Raises
         ------
-        DesignError
-            Field ``--resume``: the part holds other runs than those asked for
+        OptionError
+            Option ``--resume``: the part holds other runs than those asked for
             (it was written by another computation).
         """
         import pandas as pd
@@ -67,7 +67,7 @@ class PartStore:
         if len(table) != len(rows) or not all(c in table.columns for c in rows.columns) or not all(
                 np.array_equal(np.asarray(table[c].tolist(), dtype=object), np.asarray(rows[c].tolist(), dtype=object))
                 for c in rows.columns):
-            raise DesignError("--resume", str(path), "parts written by the same computation (this part holds "
+            raise OptionError("--resume", str(path), "parts written by the same computation (this part holds "
                                                      "other runs; start afresh without --resume)")
         self.read += 1
         return table

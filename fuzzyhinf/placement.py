@@ -26,7 +26,8 @@ from typing import Any, Sequence
 import control
 import numpy as np
 
-from .design import Design, DesignError, to_json_number
+from .design import Design, to_json_number
+from .errors import OptionError
 from .formatting import shown
 from .linear import input_vector, observer_matrix, output_vector, shift_matrix, state_feedback_matrix
 
@@ -194,35 +195,35 @@ def spr_observer_poles(alpha: float, n: int, fast: float) -> np.ndarray:
 
 
 def _positive_exact(value: Any, field: str):
-    """An exact number > 0 (sympy Rational) read by :func:`fuzzyhinf.exact.as_rational` (DesignError naming ``field``)."""
+    """An exact number > 0 (sympy Rational) read by :func:`fuzzyhinf.exact.as_rational` (OptionError naming ``field``)."""
     from .exact import as_rational
 
     try:
         exact = as_rational(value, field)
     except ValueError:
-        raise DesignError(field, value, "a number > 0") from None
+        raise OptionError(field, value, "a number > 0") from None
     if exact <= 0:
-        raise DesignError(field, value, "a number > 0")
+        raise OptionError(field, value, "a number > 0")
     return exact
 
 
 def _placed_gains(base: Design, poles: list, observer_poles: list | None, spr_observer, alpha, source) -> tuple:
-    """``(K, K0)`` for :func:`place_design`; DesignError naming ``poles`` or ``observer_poles``."""
+    """``(K, K0)`` for :func:`place_design`; OptionError naming ``poles`` or ``observer_poles``."""
     n = base.n
     if len(poles) != n:
-        raise DesignError("poles", poles, f"{n} poles (the plant order n of {source})")
+        raise OptionError("poles", poles, f"{n} poles (the plant order n of {source})")
     try:
         K = feedback_gain(poles)
     except ValueError as exc:
-        raise DesignError("poles", poles, str(exc)) from None
+        raise OptionError("poles", poles, str(exc)) from None
     if observer_poles is None:
         return K, observer_gain(spr_observer_poles(float(alpha), n, spr_observer))
     if len(observer_poles) != n:
-        raise DesignError("observer_poles", observer_poles, f"{n} poles (the plant order n)")
+        raise OptionError("observer_poles", observer_poles, f"{n} poles (the plant order n)")
     try:
         return K, observer_gain(observer_poles)
     except ValueError as exc:
-        raise DesignError("observer_poles", observer_poles, str(exc)) from None
+        raise OptionError("observer_poles", observer_poles, str(exc)) from None
 
 
 def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None = None, *,
@@ -259,10 +260,12 @@ def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None 
 
     Raises
     ------
-    DesignError
+    OptionError
         Naming ``poles``, ``observer_poles``, ``alpha``, ``lambda`` or ``gamma``: a wrong count,
         a pole that is not a number, not in the open left half-plane or not in a conjugate pair,
         gains that do not fit in double precision, a value that is not a number > 0.
+    DesignError
+        A placed design the validation refuses (naming its field).
     """
     if (observer_poles is None) == (spr_observer is None):
         raise ValueError("place_design: give exactly one of observer_poles and spr_observer")
@@ -278,7 +281,7 @@ def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None 
     if gamma is not None:
         gamma = list(gamma)
         if len(gamma) != 2:
-            raise DesignError("gamma", gamma, "two adaptation gains (gamma1, gamma2), each a number > 0")
+            raise OptionError("gamma", gamma, "two adaptation gains (gamma1, gamma2), each a number > 0")
         controller["gamma"] = [to_json_number(_positive_exact(g, "gamma")) for g in gamma]
     obs = (" ".join(str(p) for p in observer_poles) if observer_poles is not None
            else f"n-1 at -alpha, one at -{spr_observer:g}")

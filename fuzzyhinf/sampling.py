@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError
+from .errors import OptionError
 from .formatting import number_text, shown
 
 __all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "path_keys", "sample",
@@ -87,9 +88,9 @@ def _number(text: str, option: str, spec: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise DesignError(option, spec, f"numbers as the arguments (got {text.strip()!r})") from None
+        raise OptionError(option, spec, f"numbers as the arguments (got {text.strip()!r})") from None
     if not math.isfinite(value):
-        raise DesignError(option, spec, "finite numbers as the arguments")
+        raise OptionError(option, spec, "finite numbers as the arguments")
     return value
 
 
@@ -105,7 +106,7 @@ def _list_values(args: Sequence, option: str, spec) -> tuple:
 
 def _checked_number(v, option, spec) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise DesignError(option, spec, f"numbers as the values (got {shown(v)})")
+        raise OptionError(option, spec, f"numbers as the values (got {shown(v)})")
     return _number(str(float(v)), option, spec)
 
 
@@ -113,14 +114,14 @@ def _parse_text(spec: str, option: str) -> tuple:
     """``"kind(a, b, ...)"`` -> ``(kind, args)`` (a ``list`` may hold ``[..]`` vectors as JSON)."""
     m = _CALL.match(spec)
     if not m:
-        raise DesignError(option, spec, "a distribution such as 'uniform(0.8, 1.2)', 'loguniform(1e-3, 1e-1)', "
+        raise OptionError(option, spec, "a distribution such as 'uniform(0.8, 1.2)', 'loguniform(1e-3, 1e-1)', "
                                         "'normal(1, 0.1, 0.5, 1.5)' or 'list(1, 2, 3)'")
     kind, body = m.group(1), m.group(2)
     if kind == "list":
         try:
             values = json.loads("[" + body + "]")
         except json.JSONDecodeError:
-            raise DesignError(option, spec, "list(...) of numbers or of [..] vectors") from None
+            raise OptionError(option, spec, "list(...) of numbers or of [..] vectors") from None
         return kind, _list_values(values, option, spec)
     parts = [p for p in body.split(",")] if body.strip() else []
     return kind, tuple(_number(p, option, spec) for p in parts)
@@ -131,7 +132,7 @@ def parse_distribution(spec: Any, option: str = "vary") -> Distribution:
 
     Raises
     ------
-    DesignError
+    OptionError
         Naming ``option``: unknown kind, wrong number of arguments, bounds in
         the wrong order, a non-positive loguniform bound or sigma.
     """
@@ -146,7 +147,7 @@ def parse_distribution(spec: Any, option: str = "vary") -> Distribution:
         args = _list_values(spec[1:], option, spec) if kind == "list" else tuple(
             _checked_number(v, option, spec) for v in spec[1:])
     else:
-        raise DesignError(option, spec, "a distribution: text such as 'uniform(0.8, 1.2)', a tuple "
+        raise OptionError(option, spec, "a distribution: text such as 'uniform(0.8, 1.2)', a tuple "
                                         "('uniform', 0.8, 1.2) or a list of values")
     _check_arguments(kind, args, option, spec)
     return Distribution(kind, args)
@@ -154,17 +155,17 @@ def parse_distribution(spec: Any, option: str = "vary") -> Distribution:
 
 def _check_arguments(kind: str, args: tuple, option: str, spec) -> None:
     if kind not in _KINDS:
-        raise DesignError(option, spec, "one of " + ", ".join(_KINDS) + f" (not {kind!r})")
+        raise OptionError(option, spec, "one of " + ", ".join(_KINDS) + f" (not {kind!r})")
     lo, hi = _KINDS[kind]
     if len(args) < lo or (hi is not None and len(args) > hi) or (kind == "normal" and len(args) == 3):
         counts = {"uniform": "2", "loguniform": "2", "normal": "2 or 4", "list": "at least 1"}[kind]
-        raise DesignError(option, spec, f"{counts} arguments for {kind}")
+        raise OptionError(option, spec, f"{counts} arguments for {kind}")
     if kind in ("uniform", "loguniform") and not args[0] < args[1]:
-        raise DesignError(option, spec, f"{kind}(a, b) with a < b")
+        raise OptionError(option, spec, f"{kind}(a, b) with a < b")
     if kind == "loguniform" and not args[0] > 0:
-        raise DesignError(option, spec, "loguniform(a, b) with 0 < a")
+        raise OptionError(option, spec, "loguniform(a, b) with 0 < a")
     if kind == "normal" and (not args[1] > 0 or (len(args) == 4 and not args[2] < args[3])):
-        raise DesignError(option, spec, "normal(mu, sigma[, lo, hi]) with sigma > 0 and lo < hi")
+        raise OptionError(option, spec, "normal(mu, sigma[, lo, hi]) with sigma > 0 and lo < hi")
 
 
 def split_path(path: str) -> tuple[str, int | None]:
@@ -183,7 +184,7 @@ def path_keys(path: str) -> list:
 
 
 def resolve_path(document: Mapping, path: str) -> Any:
-    """The value at a dotted ``path`` of a design document (DesignError naming the path if absent).
+    """The value at a dotted ``path`` of a design document (OptionError naming the path if absent).
 
     A path names fields with dots and list items with ``[i]``: ``"controller.lambda"``,
     ``"plant.params.m"``, ``"controller.K[0]"``, ``"fuzzy.inputs[1].width"``.
@@ -191,7 +192,7 @@ def resolve_path(document: Mapping, path: str) -> Any:
     if path == "seed":
         return 0
     if not isinstance(path, str) or not _PATH.match(path):
-        raise DesignError(path, path, "a dotted design path such as 'controller.lambda', 'plant.params.m', "
+        raise OptionError(path, path, "a dotted design path such as 'controller.lambda', 'plant.params.m', "
                                       "'controller.K[0]' or 'fuzzy.inputs[1].width'")
     value: Any = document
     keys = path_keys(path)
@@ -199,12 +200,12 @@ def resolve_path(document: Mapping, path: str) -> Any:
         where = _path_text(keys[:i]) or "the design"
         if isinstance(key, int):
             if not isinstance(value, list) or key >= len(value):
-                raise DesignError(path, path, f"an index into a vector of the design (field {where} has "
+                raise OptionError(path, path, f"an index into a vector of the design (field {where} has "
                                               f"{len(value) if isinstance(value, list) else 'no'} entries)")
         elif not isinstance(value, Mapping) or key not in value:
             no_chain = (" (m = 0: there is no input chain ū, so no u0 to vary)"
                         if keys[:2] == ["simulation", "u0"] and document.get("m") == 0 else "")
-            raise DesignError(path, path, f"a path of the design ({key!r} is not a field of {where}){no_chain}")
+            raise OptionError(path, path, f"a path of the design ({key!r} is not a field of {where}){no_chain}")
         value = value[key]
     return value
 
@@ -278,7 +279,7 @@ def _draws(dims: int, n: int, method: str, seed: int) -> np.ndarray:
         return qmc.LatinHypercube(d=dims, seed=rng).random(n)
     if method == "random":
         return rng.random((n, dims))
-    raise DesignError("method", method, "'lhs' or 'random'")
+    raise OptionError("method", method, "'lhs' or 'random'")
 
 
 UNBOUNDED_PROBE = 1e100
@@ -344,16 +345,18 @@ def sample(design: Design, vary: Mapping, n: int, method: str = "lhs", seed: int
 
     Raises
     ------
+    OptionError
+        A bad distribution (naming ``vary[PATH]``), ``n``, ``vary`` or ``method``,
+        a path that is not one of the design (naming it).
     DesignError
-        A bad path, distribution, ``n`` or ``method``, or a distribution whose
-        support leaves the design's domain (its ends, ±:data:`UNBOUNDED_PROBE`
+        A distribution whose support leaves the design's domain (its ends, ±:data:`UNBOUNDED_PROBE`
         for a normal without bounds, and the drawn extremes are tried on the
-        design).
+        design), naming the path.
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise DesignError("n", n, "a positive number of runs")
+        raise OptionError("n", n, "a positive number of runs")
     if not vary:
-        raise DesignError("vary", vary, "at least one path and its distribution")
+        raise OptionError("vary", vary, "at least one path and its distribution")
     paths = list(vary)
     dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
     for path in paths:
@@ -376,7 +379,7 @@ def table_of_draws(design: Design, vary: Mapping, u: np.ndarray, check_domain: b
     dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
     u = np.asarray(u, dtype=float)
     if u.ndim != 2 or u.shape[1] != len(paths):
-        raise DesignError("u", list(u.shape), f"uniform draws of shape (runs, {len(paths)})")
+        raise OptionError("u", list(u.shape), f"uniform draws of shape (runs, {len(paths)})")
     table = {}
     for j, (path, dist) in enumerate(zip(paths, dists)):
         values = dist.ppf(u[:, j])

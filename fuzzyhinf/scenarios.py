@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from .design import Design, DesignError, sensitivity_variant, whole_steps
+from .errors import OptionError
 
 __all__ = [
     "CASE_LETTERS",
@@ -367,7 +368,7 @@ class Scenario:
     def __post_init__(self):
         for kind in (MeasurementNoise, DataLoss, DeadZone, Sensitivity, Saturation, Backlash, Delay):
             if sum(isinstance(c, kind) for c in self.components) > 1:
-                raise DesignError("case", self.label, f"at most one {kind.__name__} component")
+                raise OptionError("case", self.label, f"at most one {kind.__name__} component")
 
     def __add__(self, other: "Scenario") -> "Scenario":
         letters = tuple(dict.fromkeys(x for x in self.letters + other.letters if x != "A")) or ("A",)
@@ -491,7 +492,7 @@ class Scenario:
     def _static_actuator(self, u) -> ca.SX:
         """``sat(D(u))`` for m = 0 (cases F, H; the play operator of case I needs u', refused)."""
         if self.backlash is not None:
-            raise DesignError("case", self.label, BACKLASH_NEEDS_RATE)
+            raise OptionError("case", self.label, BACKLASH_NEEDS_RATE)
         for block in (self.dead_zone, self.saturation):
             if block is not None:
                 u = block.output(u)
@@ -620,8 +621,8 @@ def parse_case(case: str | Iterable[str]) -> tuple:
 
     Raises
     ------
-    DesignError
-        Field ``case`` for an unknown letter or an empty spec.
+    OptionError
+        Option ``case`` for an unknown letter or an empty spec.
     """
     if isinstance(case, str):
         parts = [p for chunk in case.replace(",", "+").split("+") for p in chunk.strip()]
@@ -629,17 +630,17 @@ def parse_case(case: str | Iterable[str]) -> tuple:
         try:
             parts = [str(p).strip() for p in case]
         except TypeError:
-            raise DesignError("case", case, f"a case letter {_letter_range()} or a combination such as 'D+F'") from None
+            raise OptionError("case", case, f"a case letter {_letter_range()} or a combination such as 'D+F'") from None
     letters = []
     for p in parts:
         u = p.upper()
         if u not in CASE_LETTERS:
-            raise DesignError("case", case,
+            raise OptionError("case", case,
                               f"case letters {_letter_range()}, alone or combined (e.g. 'D+F' or ['D', 'F'])")
         if u not in letters:
             letters.append(u)
     if not letters:
-        raise DesignError("case", case, f"case letters {_letter_range()}, alone or combined (e.g. 'D+F' or ['D', 'F'])")
+        raise OptionError("case", case, f"case letters {_letter_range()}, alone or combined (e.g. 'D+F' or ['D', 'F'])")
     if len(letters) > 1 and "A" in letters:
         letters.remove("A")
     return tuple(sorted(letters))
@@ -769,14 +770,16 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
 
     Raises
     ------
+    OptionError
+        ``case`` for a bad letter or a case the design cannot take (backlash
+        without an input derivative), ``on_loss`` for a bad value.
     DesignError
-        ``case`` for a bad letter; ``cases.saturation`` when case H is asked
-        of a design without that section (the other cases have defaults:
-        :func:`default_case_section`).
+        ``cases.saturation`` when case H is asked of a design without that
+        section (the other cases have defaults: :func:`default_case_section`).
     """
     letters = parse_case(case)
     if on_loss is not None and on_loss not in ("hold", "zero"):
-        raise DesignError("on_loss", on_loss, "'hold' or 'zero'")
+        raise OptionError("on_loss", on_loss, "'hold' or 'zero'")
     comps = []
     for letter in letters:
         name = CASE_LETTERS[letter][0]
@@ -784,7 +787,7 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
             continue
         if letter == "I":
             if design.m == 0:
-                raise DesignError("case", "+".join(letters), BACKLASH_NEEDS_RATE)
+                raise OptionError("case", "+".join(letters), BACKLASH_NEEDS_RATE)
             comps.append(Backlash(backlash_half_width(design)))
             continue
         if letter == "J":

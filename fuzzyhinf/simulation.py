@@ -22,6 +22,7 @@ from .closedloop import SIGNALS, ClosedLoop, structure_key
 from .design import Design, DesignError, load_design
 from .engine import RK4Integrator, SimulationDiverged
 from .environment import env_int
+from .errors import OptionError
 from .files import atomic_write_bytes
 from .memo import LRU
 from .scenarios import Scenario, build_scenario, parse_case
@@ -394,10 +395,12 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     Raises
     ------
     DesignError
-        Bad design, case letter or option (naming the field); a negative or
-        non-integer seed; a horizon whose trajectory would need more memory
-        than :func:`max_run_memory` (4 GiB unless ``$FUZZYHINF_MAX_RUN_MEMORY``
-        says otherwise), refused before anything is built.
+        Bad design (naming the field); a horizon whose trajectory would need
+        more memory than :func:`max_run_memory` (4 GiB unless
+        ``$FUZZYHINF_MAX_RUN_MEMORY`` says otherwise), refused before anything
+        is built.
+    OptionError
+        Bad case letter or option (naming it); a negative or non-integer seed.
     SimulationDiverged
         A state became non-finite or left the divergence bound, or ĝ ≤ 0
         was met; carries ``time``, ``state_name`` and ``value``.
@@ -476,7 +479,7 @@ def _reference_grid(integ: RK4Integrator, design: Design, N: int, q: np.ndarray)
 
 def _scenario(design: Design, case, on_loss) -> Scenario:
     """:func:`build_scenario` of ``design``, kept with the (immutable) design per case and on_loss."""
-    letters = parse_case(case)  # a bad on_loss is build_scenario's DesignError (nothing is kept then)
+    letters = parse_case(case)  # a bad on_loss is build_scenario's OptionError (nothing is kept then)
     return design.cached(f"simulation.scenario.{'+'.join(letters)}.{on_loss}",
                          lambda: build_scenario(design, letters, on_loss=on_loss))
 
@@ -498,7 +501,7 @@ def _replaced(q: np.ndarray, names, parameters: Mapping[str, float]) -> np.ndarr
     names = list(names)
     for name, value in parameters.items():
         if name not in names:
-            raise DesignError("parameters", name, f"an entry of the parameter column: {', '.join(names)}")
+            raise OptionError("parameters", name, f"an entry of the parameter column: {', '.join(names)}")
         q[names.index(name)] = float(value)
     return q
 
@@ -506,13 +509,13 @@ def _replaced(q: np.ndarray, names, parameters: Mapping[str, float]) -> np.ndarr
 def _seed(seed) -> int:
     """The seed as a non-negative integer (what ``numpy.random.default_rng`` accepts)."""
     if isinstance(seed, bool):
-        raise DesignError("seed", seed, "a non-negative integer")
+        raise OptionError("seed", seed, "a non-negative integer")
     try:
         value = int(seed)
     except (TypeError, ValueError, OverflowError):
-        raise DesignError("seed", seed, "a non-negative integer") from None
+        raise OptionError("seed", seed, "a non-negative integer") from None
     if value != seed or value < 0:
-        raise DesignError("seed", seed, "a non-negative integer")
+        raise OptionError("seed", seed, "a non-negative integer")
     return value
 
 
@@ -526,14 +529,14 @@ def _with_options(design: Design, *, T, dt, observer_form, compensation, diverge
             try:
                 sim[key] = float(value)
             except (TypeError, ValueError):
-                raise DesignError(key, value, "a number") from None
+                raise OptionError(key, value, "a number") from None
     if sample_time is not None:
         sim["sampling"] = {"period": _sample_time(sample_time, sim.get("dt", design.dt), sim.get("T", design.T))}
     if sim:
         changes["simulation"] = sim
     if observer_form is not None:
         if observer_form not in ("error", "model"):
-            raise DesignError("observer_form", observer_form, "'error' or 'model'")
+            raise OptionError("observer_form", observer_form, "'error' or 'model'")
         changes.setdefault("controller", {})["observer_form"] = observer_form
     if compensation is not None:
         changes.setdefault("controller", {})["compensation"] = bool(compensation)
@@ -545,8 +548,8 @@ def with_sample_time(design: Design, sample_time: float) -> Design:
 
     Raises
     ------
-    DesignError
-        Field ``sample_time`` when it is not a positive integer multiple of
+    OptionError
+        Option ``sample_time`` when it is not a positive integer multiple of
         the design's dt (the message gives the nearest multiples) or when it
         is longer than the design's horizon T.
     """
@@ -562,7 +565,7 @@ def _sample_time(value, dt: float, T: float) -> float:
         period_within_horizon(value, T, "sample_time")
         whole_steps(value, dt, "sample_time", "a sample period")
     except DesignError as err:
-        raise DesignError("sample_time", value, err.expected) from None
+        raise OptionError("sample_time", value, err.expected) from None
     return float(value)
 
 

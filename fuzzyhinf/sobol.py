@@ -10,7 +10,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .case_batches import CaseBatches
-from .design import DesignError
+from .errors import OptionError
 from .sampling import parse_distribution
 
 __all__ = ["sobol_indices", "sobol_stage", "power_of_two", "SOBOL_SAMPLES", "SOBOL_RESAMPLES"]
@@ -24,7 +24,7 @@ SOBOL_RESAMPLES = 100
 def power_of_two(samples) -> int:
     ok = isinstance(samples, (int, np.integer)) and not isinstance(samples, bool) and samples >= 8
     if not ok or int(samples) & (int(samples) - 1):
-        raise DesignError("sobol_samples", samples, "a power of two >= 8 (Saltelli's design of a Sobol' sequence)")
+        raise OptionError("sobol_samples", samples, "a power of two >= 8 (Saltelli's design of a Sobol' sequence)")
     return int(samples)
 
 
@@ -63,7 +63,7 @@ def sobol_indices(inputs: Mapping, evaluate: Callable, samples: int = SOBOL_SAMP
 
     Raises
     ------
-    DesignError
+    OptionError
         Fewer than two inputs, a bad sample size, or outputs that are not finite.
     """
     import pandas as pd
@@ -73,14 +73,14 @@ def sobol_indices(inputs: Mapping, evaluate: Callable, samples: int = SOBOL_SAMP
     names = list(inputs)
     dists = [parse_distribution(inputs[k], f"sobol[{k!r}]") for k in names]
     if len(names) < 2:
-        raise DesignError("sobol", names, "at least two uncertain inputs (one input explains all of the variance)")
+        raise OptionError("sobol", names, "at least two uncertain inputs (one input explains all of the variance)")
     samples = power_of_two(samples)
     problem = {"num_vars": len(names), "names": names, "bounds": [[0.0, 1.0]] * len(names)}
     u = saltelli.sample(problem, samples, calc_second_order=False, seed=int(seed))
     table = pd.DataFrame({k: d.ppf(u[:, j]) for j, (k, d) in enumerate(zip(names, dists))})
     y = np.asarray(evaluate(table), dtype=float)
     if y.shape != (len(table),) or not np.isfinite(y).all():
-        raise DesignError("sobol", "evaluate", f"one finite output per point ({len(table)} points)")
+        raise OptionError("sobol", "evaluate", f"one finite output per point ({len(table)} points)")
     si = analyze.analyze(problem, y, calc_second_order=False, num_resamples=int(resamples),
                          conf_level=float(confidence), seed=int(seed) + 1)  # SALib leaves a seed of 0 unseeded
     return pd.DataFrame({key: np.asarray(si[key], dtype=float) for key in ("S1", "S1_conf", "ST", "ST_conf")},

@@ -75,6 +75,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .arguments import integer_argument
 from .design import Design, DesignError, load_design, parse_design
 from .errors import OptionError
 from .objective import METRICS, parse_objective, parse_pareto
@@ -265,22 +266,17 @@ def _settings(design: Design, objectives, pareto, cases, sampler, seed, space, b
 
 
 def _checked_options(trials, seed, workers, sampler, pareto, bounds, batch) -> tuple:
-    def integer(value, name, low):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-            raise DesignError(name, value, f"an integer >= {low}")
-        return int(value)
-
-    trials, seed = integer(trials, "trials", 1), integer(seed, "seed", 0)
-    workers, batch = integer(workers, "workers", 1), integer(batch, "batch", 1)
+    trials, seed = integer_argument(trials, "trials", 1), integer_argument(seed, "seed", 0)
+    workers, batch = integer_argument(workers, "workers", 1), integer_argument(batch, "batch", 1)
     sampler = sampler or ("nsga2" if pareto else "tpe")
     if sampler not in SAMPLERS:
-        raise DesignError("sampler", sampler, "one of " + ", ".join(SAMPLERS))
+        raise OptionError("sampler", sampler, "one of " + ", ".join(SAMPLERS))
     if pareto and sampler == "cmaes":
-        raise DesignError("sampler", sampler, "'tpe' or 'nsga2' for two objectives (CMA-ES has one)")
+        raise OptionError("sampler", sampler, "'tpe' or 'nsga2' for two objectives (CMA-ES has one)")
     out = {}
     for key, value in dict(bounds or {}).items():
         if key not in ("max_u", "max_v"):
-            raise DesignError(f"bounds.{key}", value, "max_u or max_v")
+            raise OptionError(f"bounds.{key}", value, "max_u or max_v")
         if value is None:
             continue
         if not is_positive(value):
@@ -297,7 +293,7 @@ def _start_metrics(evaluator: Evaluator, design: Design, objectives) -> dict:
         for obj in objectives:
             for _, m in obj.terms:
                 if not values[m] > 0:
-                    raise DesignError("objective", obj.text, f"metrics the starting design does not make 0 "
+                    raise OptionError("objective", obj.text, f"metrics the starting design does not make 0 "
                                       f"({m} = {values[m]:g} in case {case} cannot normalise)")
     return metrics
 
@@ -370,8 +366,10 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
     Raises
     ------
     DesignError
-        Bad options (naming the option), a starting design that diverges, a
-        study file of another tuning.
+        A starting design that diverges.
+    OptionError
+        Bad options (naming the option), an objective the starting design
+        cannot normalise, a study file of another tuning.
     """
     from .scenarios import PAPER_CASES as CASES
     from .scenarios import build_scenario

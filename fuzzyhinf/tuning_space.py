@@ -13,7 +13,8 @@ from typing import Mapping
 
 import numpy as np
 
-from .design import Design, DesignError, to_json_number
+from .design import Design, to_json_number
+from .errors import OptionError
 
 __all__ = ["design_space", "fuzzy_space_paths", "suggest", "candidate_design", "start_point", "factor_poles",
            "is_positive"]
@@ -50,7 +51,7 @@ def design_space(design: Design, space: Mapping | None = None) -> dict:
 
     Raises
     ------
-    DesignError
+    OptionError
         An unknown name or a bad value, naming ``space.<name>``.
     """
     n, alpha = design.n, float(design.alpha)
@@ -106,17 +107,17 @@ def _override(out: dict, design: Design, key: str, value) -> None:
              | set(fuzzy_space_paths(design)))
     if key == "observer":
         if value not in ("spr", "free"):
-            raise DesignError(name, value, "'spr' (SPR by construction) or 'free' (the exact proof decides)")
+            raise OptionError(name, value, "'spr' (SPR by construction) or 'free' (the exact proof decides)")
         out[key] = value
         return
     if key not in known:
-        raise DesignError(name, value, "one of " + ", ".join(sorted(known | {"observer"})))
+        raise OptionError(name, value, "one of " + ", ".join(sorted(known | {"observer"})))
     if isinstance(value, bool):
-        raise DesignError(name, value, "[low, high] with 0 < low <= high, or a number > 0")
+        raise OptionError(name, value, "[low, high] with 0 < low <= high, or a number > 0")
     if isinstance(value, (int, float)):
         ok = math.isfinite(value) and value > 0
         if not ok:
-            raise DesignError(name, value, "a finite number > 0")
+            raise OptionError(name, value, "a finite number > 0")
         out[key] = ("fixed", float(value))
         return
     if key == "alpha" and isinstance(value, list) and value and all(is_positive(v) for v in value):
@@ -124,7 +125,7 @@ def _override(out: dict, design: Design, key: str, value) -> None:
         return
     if not (isinstance(value, list) and len(value) == 2 and all(is_positive(v) for v in value)
             and value[0] <= value[1]):
-        raise DesignError(name, value, "[low, high] with 0 < low <= high (log range), or a number > 0 (fixed)"
+        raise OptionError(name, value, "[low, high] with 0 < low <= high (log range), or a number > 0 (fixed)"
                           + (", or a list of choices" if key == "alpha" else ""))
     out[key] = ("log", float(value[0]), float(value[1]))
 

@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Mapping
 
-from .design import Design, DesignError
+from .design import Design
 from .errors import OptionError
 from .objective import METRICS, Objective
 from .trial_runs import Evaluator
@@ -62,7 +62,7 @@ def check_study_file(path) -> None:
     new study) and a SQLite database holding Optuna's tables
     (:data:`OPTUNA_TABLES`; a study of another tuning is refused later,
     naming the setting that differs).  Anything else — a text file, a
-    SQLite database of something else, a folder — is a DesignError naming
+    SQLite database of something else, a folder — is an OptionError naming
     ``--study``; the file is opened read-only (SQLite's ``immutable`` mode),
     so its bytes stay as they were.
     """
@@ -74,24 +74,24 @@ def check_study_file(path) -> None:
         return
     expected = "an Optuna study file (SQLite) or a new path"
     if not p.is_file():
-        raise DesignError("--study", str(path), f"{expected}; it is not a regular file")
+        raise OptionError("--study", str(path), f"{expected}; it is not a regular file")
     try:
         with open(p, "rb") as fh:
             head = fh.read(16)
     except OSError as exc:
-        raise DesignError("--study", str(path), f"{expected}; it cannot be read ({exc.strerror})") from None
+        raise OptionError("--study", str(path), f"{expected}; it cannot be read ({exc.strerror})") from None
     if not head:
         return
     if head != b"SQLite format 3\x00":
-        raise DesignError("--study", str(path), f"{expected}; it is not a SQLite database (left untouched)")
+        raise OptionError("--study", str(path), f"{expected}; it is not a SQLite database (left untouched)")
     try:
         with contextlib.closing(sqlite3.connect(p.resolve().as_uri() + "?mode=ro&immutable=1", uri=True)) as db:
             tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     except sqlite3.Error as exc:
-        raise DesignError("--study", str(path), f"{expected}; SQLite cannot read it ({exc})") from None
+        raise OptionError("--study", str(path), f"{expected}; SQLite cannot read it ({exc})") from None
     if not OPTUNA_TABLES <= tables:
         shown = ", ".join(sorted(tables)[:6]) + (", …" if len(tables) > 6 else "") if tables else "none"
-        raise DesignError("--study", str(path), f"{expected}; it is a SQLite database without Optuna's tables "
+        raise OptionError("--study", str(path), f"{expected}; it is a SQLite database without Optuna's tables "
                           f"(tables: {shown}), left untouched")
 
 

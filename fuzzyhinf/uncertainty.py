@@ -10,7 +10,8 @@ import math
 from dataclasses import dataclass
 from typing import Mapping
 
-from .design import Design, DesignError
+from .design import Design
+from .errors import OptionError
 from .sampling import Distribution, parse_distribution, resolve_path
 
 __all__ = ["Uncertain", "uncertain_inputs"]
@@ -74,33 +75,33 @@ def uncertain_inputs(design: Design, vary: Mapping, option: str = "--vary", degr
 
     Raises
     ------
-    DesignError
+    OptionError
         Naming ``option`` and ``PATH=DIST``: ``seed`` (runs take the seeds of
         their own), a path that is not one number of the design, a list or a
         normal without bounds (the worst case, s* and the indices need a
         bounded box), and with ``degradation`` a design value outside its range.
     """
     if not vary:
-        raise DesignError(option, vary, "at least one PATH=DIST")
+        raise OptionError(option, vary, "at least one PATH=DIST")
     out = []
     for path, spec in vary.items():
         text = f"{path}={spec}"
         dist = parse_distribution(spec, option)
         if path == "seed":
-            raise DesignError(option, text, "design paths only: run i of the Monte Carlo stage has the noise seed "
+            raise OptionError(option, text, "design paths only: run i of the Monte Carlo stage has the noise seed "
                                             "--seed + i, the searches the seed of the run they start from")
         value = resolve_path(design.document, path)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise DesignError(option, text, f"a path to one number of the design ({path} holds {value!r}; give one "
+            raise OptionError(option, text, f"a path to one number of the design ({path} holds {value!r}; give one "
                                             "component, e.g. simulation.x0[0])")
         if dist.kind == "list" or (dist.kind == "normal" and len(dist.args) == 2):
-            raise DesignError(option, text, "a distribution on a bounded interval: uniform(a, b), loguniform(a, b) "
+            raise OptionError(option, text, "a distribution on a bounded interval: uniform(a, b), loguniform(a, b) "
                                             "or normal(mu, sigma, lo, hi) (the worst-case search, s* and the Sobol "
                                             "indices need a box)")
         item = Uncertain(path, dist, float(value))
         low, high = item.box
         if degradation and not low <= item.nominal <= high:
-            raise DesignError(option, text, f"a range that holds the design's value {item.nominal:g} of {path} "
+            raise OptionError(option, text, f"a range that holds the design's value {item.nominal:g} of {path} "
                                             "(--degradation scales the range about it)")
         out.append(item)
     return tuple(out)

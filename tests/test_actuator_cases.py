@@ -16,6 +16,7 @@ from fuzzyhinf.closedloop import ClosedLoop, state_layout
 from fuzzyhinf.comparison import competitor_of
 from fuzzyhinf.design import DesignError, load_design
 from fuzzyhinf.engine import find_compiler
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.scenarios import Backlash, Saturation, Scenario, build_scenario
 from fuzzyhinf.simulation import simulate
 
@@ -88,7 +89,7 @@ def test_letters_h_and_i_parse_and_compose(trolley):
     s = build_scenario(trolley, "I+H+F+D")
     assert s.letters == ("D", "F", "H", "I") and s.label == "D+F+H+I"
     assert s.saturation and s.backlash and s.dead_zone and s.noise
-    with pytest.raises(DesignError, match="case letters A.."):
+    with pytest.raises(OptionError, match="case letters A.."):
         build_scenario(trolley, "Z")
 
 

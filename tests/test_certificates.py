@@ -23,7 +23,8 @@ from fuzzyhinf.certificates import (
     sobol_indices,
     uncertain_inputs,
 )
-from fuzzyhinf.design import DesignError, load_design
+from fuzzyhinf.design import load_design
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.sampling import Distribution, apply_run
 
 VARY = {"plant.params.m": "uniform(0.8,1.2)", "plant.params.k": "uniform(8,12)", "plant.params.f": "uniform(160,240)"}
@@ -87,7 +88,7 @@ def test_sobol_indices_of_the_ishigami_function():
     again = sobol_indices(box, ishigami, samples=64, seed=0)
     assert again.equals(sobol_indices(box, ishigami, samples=64, seed=0))  # the bootstrap too is seeded
     for bad in (100, 4, True):
-        with pytest.raises(DesignError, match="power of two"):
+        with pytest.raises(OptionError, match="power of two"):
             sobol_indices(box, ishigami, samples=bad)
 
 
@@ -107,9 +108,9 @@ def test_the_box_is_bounded_and_scales_about_the_design_value(short):
                          ({"simulation.x0": "uniform(0, 1)"}, "one component"),
                          ({"plant.params.m": "list(0.9, 1.1)"}, "bounded interval"),
                          ({"plant.params.m": "normal(1, 0.1)"}, "bounded interval")):
-        with pytest.raises(DesignError, match=needle):
+        with pytest.raises(OptionError, match=needle):
             uncertain_inputs(short, vary)
-    with pytest.raises(DesignError, match="holds the design's value"):
+    with pytest.raises(OptionError, match="holds the design's value"):
         uncertain_inputs(short, {"plant.params.m": "uniform(1.1, 1.3)"}, degradation=True)
     assert popsize(3) == 8 and popsize(1) == 4 and isinstance(Uncertain, type)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fuzzyhinf.commands import simulate as cmd
-from fuzzyhinf.design import DesignError
+from fuzzyhinf.errors import OptionError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,8 +41,8 @@ def test_handler_text_and_divergence(capsys):
     assert "diverged at t =" in capsys.readouterr().out
 
 
-def test_handler_bad_case_is_a_design_error():
-    with pytest.raises(DesignError) as exc:
+def test_handler_bad_case_is_an_option_error():
+    with pytest.raises(OptionError) as exc:
         cmd.handler(ns(case="K"))
     assert exc.value.field == "case"
 

@@ -146,7 +146,7 @@ def test_alpha_and_the_sine_frequency_vary_in_one_build(trolley):
 
 
 def test_an_unknown_path_is_refused(trolley):
-    with pytest.raises(DesignError, match="simulation.reference.omega"):
+    with pytest.raises(fuzzyhinf.OptionError, match="simulation.reference.omega"):
         ensemble(trolley, [{"simulation.reference.omega": 3.0}], progress=False)  # a step reference has no ω
 
 
@@ -167,7 +167,8 @@ def test_a_fuzzy_partition_change_is_refused_naming_the_sets(trolley):
     ("simulation.T", [0.05, 0.1], 1, "horizon"),
 ])
 def test_bad_values_are_refused_naming_the_path_and_the_run(trolley, path, values, run, words):
-    with pytest.raises(DesignError) as err:
+    kind = fuzzyhinf.OptionError if path == "seed" else DesignError  # a run's seed is an option, not the design
+    with pytest.raises(kind) as err:
         ensemble(trolley, [{path: v} for v in values], "E", progress=False)
     text = str(err.value)
     assert path in text or err.value.field == path

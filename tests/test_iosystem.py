@@ -14,7 +14,7 @@ import pytest
 from conftest import DESIGNS, ROOT
 
 import fuzzyhinf
-from fuzzyhinf.design import DesignError
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.iosystem import initial_state
 
 TIGHT = {"solve_ivp_method": "RK45", "solve_ivp_kwargs": {"rtol": 1e-10, "atol": 1e-12}}
@@ -148,6 +148,6 @@ def test_discrete_plant_is_the_exact_discretisation_to_rk4_error():
     ({"sample_time": "fast"}, "sample_time"),
 ])
 def test_refused_inputs_name_their_field(kwargs, field):
-    with pytest.raises(DesignError) as err:
+    with pytest.raises(OptionError) as err:
         fuzzyhinf.to_iosystem(DESIGNS / "trolley.json", **kwargs)
     assert err.value.field == field

@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 
 from fuzzyhinf import fuzzy
 from fuzzyhinf.design import DesignError, Footprint, FuzzyInput, load_design, parse_design
+from fuzzyhinf.errors import OptionError
 
 pyit2fls = pytest.importorskip("pyit2fls")  # in the dev extra: CI has it
 
@@ -446,7 +447,7 @@ def test_tuning_space_includes_the_footprints():
     assert (start["fuzzy.inputs[1].fou.lower"], start["fuzzy.inputs[1].fou.upper"]) == (0.4, 0.6)
     c = candidate_design(d, dict(start, **{"fuzzy.inputs[1].fou.upper": 0.9}), space)
     assert c.fuzzy_inputs[1].fou == Footprint("width", lower=0.4, upper=0.9)
-    with pytest.raises(DesignError, match="space.fuzzy.bmm_weight"):
+    with pytest.raises(OptionError, match="space.fuzzy.bmm_weight"):
         design_space(d, {"fuzzy.bmm_weight": [0.1, 0.9]})  # Nie–Tan has no η
     with pytest.raises(DesignError, match="fou.lower"):
         candidate_design(d, dict(start, **{"fuzzy.inputs[1].fou.lower": 0.7}), space)  # above upper

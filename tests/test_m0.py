@@ -16,6 +16,7 @@ from reference_numpy_m0 import PendulumReference
 
 import fuzzyhinf as fh
 from fuzzyhinf.design import DesignError, parse_design
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.plants import get_plant, plant_defaults
 
 REFERENCE = DESIGNS / "pendulum_reference.json"
@@ -159,7 +160,7 @@ def test_shipped_pendulum_place_step_is_what_its_notes_say(tmp_path, capsys):
 def test_case_i_is_refused_for_m0_naming_the_input_rate(doc):
     d = parse_design(short_doc(doc))
     for case in ("I", "F+I"):
-        with pytest.raises(DesignError) as info:
+        with pytest.raises(OptionError) as info:
             fh.simulate(d, case=case)
         assert info.value.field == "case" and "input rate u'" in str(info.value)
 

@@ -6,6 +6,7 @@ import pandas as pd
 import pytest
 
 from fuzzyhinf.design import DesignError
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.requirements import Bound, RequirementError, parse_requirements
 
 
@@ -41,7 +42,8 @@ def test_bounds_cases_and_canonical_text():
 def test_bad_requirements_name_the_token_and_its_position(text, needle):
     with pytest.raises(RequirementError) as exc:
         parse_requirements(text, "--require")
-    assert isinstance(exc.value, DesignError) and exc.value.field == "--require"
+    assert isinstance(exc.value, OptionError) and not isinstance(exc.value, DesignError)
+    assert exc.value.option == "--require"
     assert needle in str(exc.value), str(exc.value)
 
 

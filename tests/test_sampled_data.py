@@ -9,6 +9,7 @@ import fuzzyhinf
 from fuzzyhinf.closedloop import structure_difference
 from fuzzyhinf.controller_part import ControllerPart
 from fuzzyhinf.design import DesignError, load_design
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.scenarios import build_scenario
 from fuzzyhinf.simulation import build, simulate, with_sample_time
 
@@ -42,7 +43,7 @@ def test_a_period_that_is_not_a_multiple_of_dt_is_refused(capsys, trolley_doc, w
     refused(capsys, ["compare", str(DESIGNS / "trolley.json"), "--sample-time", "1.5e-4"], "'--sample-time'")
     refused(capsys, ["tune", str(DESIGNS / "trolley.json"), "--sample-time", "1.5e-4", "-o", "never.json"],
             "'--sample-time'")
-    with pytest.raises(DesignError, match="sample_time"):
+    with pytest.raises(OptionError, match="sample_time"):
         simulate(DESIGNS / "trolley.json", "A", T=0.001, sample_time=0.5e-4)
 
 
@@ -58,7 +59,7 @@ def test_a_period_longer_than_the_horizon_is_refused(capsys, trolley_doc, write_
     with pytest.raises(DesignError, match="no longer than the horizon") as exc:
         fuzzyhinf.load_design(write_doc(bad))
     assert exc.value.field == "simulation.sampling.period"
-    with pytest.raises(DesignError, match="no longer than the horizon"):  # --T shortens the horizon below it
+    with pytest.raises(OptionError, match="no longer than the horizon"):  # --T shortens the horizon below it
         simulate(DESIGNS / "trolley.json", "A", T=0.001, sample_time=0.002)
     assert simulate(DESIGNS / "trolley.json", "A", T=0.001, sample_time=0.001, compile=False).sample_time == 0.001
 
@@ -69,7 +70,7 @@ def test_a_period_shorter_than_dt_says_so(capsys):
     assert "0.0001 s and 0.0001 s" not in err  # the old message named the same multiple twice
     trolley = load_design(DESIGNS / "trolley.json")
     from fuzzyhinf.controller_part import substep_count
-    with pytest.raises(DesignError, match="shorter than one step") as exc:
+    with pytest.raises(OptionError, match="shorter than one step") as exc:
         substep_count(trolley, 1e-5)
     assert "0.0001 s or 0.0001 s" not in str(exc.value)
 

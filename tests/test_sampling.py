@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from fuzzyhinf.design import DesignError, load_design
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.sampling import apply_run, parse_distribution, resolve_path, sample
 
 TROLLEY = "design/trolley.json"
@@ -31,7 +32,7 @@ def test_distributions_map_uniform_draws_as_written():
                                   "normal(0, 1, 2)", "normal(0, 1, 2, 1)", "gamma(1, 2)", "uniform(a, b)",
                                   "uniform(1, inf)", "__import__('os')", "list()", "uniform 0.8 1.2", 3.0])
 def test_bad_distributions_are_refused_naming_the_option(spec):
-    with pytest.raises(DesignError) as exc:
+    with pytest.raises(OptionError) as exc:
         parse_distribution(spec, "--vary m")
     assert exc.value.field == "--vary m"
 
@@ -40,7 +41,7 @@ def test_paths_resolve_and_bad_ones_are_named(design):
     assert resolve_path(design.document, "controller.lambda") == design.document["controller"]["lambda"]
     assert resolve_path(design.document, "controller.K[1]") == design.document["controller"]["K"][1]
     for bad in ("controller.lamda", "controller.K[5]", "plant..m", "controller.lambda[0]", "x; y"):
-        with pytest.raises(DesignError) as exc:
+        with pytest.raises(OptionError) as exc:
             resolve_path(design.document, bad)
         assert exc.value.field == bad
 
@@ -74,9 +75,9 @@ def test_a_distribution_outside_the_domain_is_refused(design):
         sample(design, {"controller.lambda": "normal(0.01, 0.01)"}, 50)
     assert exc.value.field == "controller.lambda"
     for n in (0, -3, 2.5, True):
-        with pytest.raises(DesignError):
+        with pytest.raises(OptionError):
             sample(design, {"controller.lambda": "uniform(0.005, 0.02)"}, n)
-    with pytest.raises(DesignError):
+    with pytest.raises(OptionError):
         sample(design, {"controller.lambda": "uniform(0.005, 0.02)"}, 5, method="sobol")
     assert math.isfinite(sample(design, {"plant.params.m": "uniform(0.8, 1.2)"}, 5)["plant.params.m"].max())
 

@@ -5,6 +5,7 @@ import pytest
 import sympy
 
 from fuzzyhinf.design import DesignError, load_design, parse_design
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.scenarios import (
     DeadZone,
     MeasurementNoise,
@@ -28,7 +29,7 @@ def test_parse_case_spellings():
     assert parse_case("df") == ("D", "F")
     assert parse_case("A+B") == ("B",)
     for bad in ["Z", "", "D+K", ["D", "X"]]:
-        with pytest.raises(DesignError) as exc:
+        with pytest.raises(OptionError) as exc:
             parse_case(bad)
         assert exc.value.field == "case"
 
@@ -118,7 +119,7 @@ def test_data_loss_options(trolley):
     s = build_scenario(trolley, "E")
     assert s.on_loss == "hold"
     assert build_scenario(trolley, "E", on_loss="zero").on_loss == "zero"
-    with pytest.raises(DesignError):
+    with pytest.raises(OptionError):
         build_scenario(trolley, "E", on_loss="drop")
 
 

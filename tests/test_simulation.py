@@ -7,6 +7,7 @@ import pytest
 
 from fuzzyhinf.design import DesignError, load_design, parse_design
 from fuzzyhinf.engine import SimulationDiverged
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.simulation import Result, simulate
 
 TROLLEY = "design/trolley.json"
@@ -151,13 +152,13 @@ def test_result_shapes_save_pandas_summary(tmp_path):
         ["MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "design", "seed"]) <= set(s)
 
 
-def test_bad_inputs_are_design_errors():
-    with pytest.raises(DesignError) as exc:
+def test_bad_inputs_are_design_or_option_errors():
+    with pytest.raises(OptionError) as exc:
         simulate(TROLLEY, "Q")
     assert exc.value.field == "case"
     with pytest.raises(DesignError):
-        simulate(TROLLEY, "A", T=-1.0)
-    with pytest.raises(DesignError) as exc:
+        simulate(TROLLEY, "A", T=-1.0)  # the horizon of the design (simulation.T) is refused as written
+    with pytest.raises(OptionError) as exc:
         simulate(TROLLEY, "A", observer_form="kalman")
     doc = load_design(TROLLEY).to_document()
     del doc["cases"]

@@ -14,6 +14,7 @@ from conftest import DESIGNS, ROOT, refused
 
 from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
+from fuzzyhinf.errors import OptionError
 from fuzzyhinf.studio_app import analysis
 from fuzzyhinf.studio_app.state import (
     StateError,
@@ -142,14 +143,13 @@ def test_design_place_lambda_and_gamma_options(tmp_path, capsys):
 
 
 def test_invalid_state_names_the_control(trolley, base_state):
-    from fuzzyhinf.design import DesignError
     cases = [(dict(poles=("3", "-2")), "Poles of A1: every pole needs a negative real part"),
              (dict(observer_poles=("-1",)), "Observer poles: got -1; expected 2 poles"),
              (dict(poles=("-1+2j", "-1+3j")), "conjugate pairs"),
              (dict(alpha="0"), "α: got 0; expected a number > 0"),
              (dict(lam="0"), "λ: got 0; expected a number > 0")]
     for change, needle in cases:
-        with pytest.raises(DesignError) as info:
+        with pytest.raises(OptionError) as info:
             analysis.place(trolley, base_state.replace(**change), "x")
         assert needle in analysis.placement_message(info.value), analysis.placement_message(info.value)
 

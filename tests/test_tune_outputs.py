@@ -76,7 +76,7 @@ def test_study_that_is_a_text_file_is_refused_before_any_work(start, tmp_path, c
     refused(capsys, ["tune", str(start), "--study", str(text), "-o", str(tmp_path / "t.json")],
             "--study", "not a SQLite database")
     assert sha(text) == before
-    with pytest.raises(fh.DesignError, match="--study"):  # the API checks first as well
+    with pytest.raises(fh.OptionError, match="--study"):  # the API checks first as well
         fh.tune(start, study=text, trials=1)
 
 
@@ -88,7 +88,7 @@ def test_a_new_path_an_empty_file_and_an_optuna_study_are_accepted(tmp_path):
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     optuna.create_study(storage=f"sqlite:///{tmp_path / 'o.db'}", study_name="other")
     tuning.check_study_file(tmp_path / "o.db")
-    with pytest.raises(fh.DesignError, match="not a regular file"):
+    with pytest.raises(fh.OptionError, match="not a regular file"):
         tuning.check_study_file(tmp_path)
 
 

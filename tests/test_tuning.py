@@ -36,9 +36,9 @@ def test_space_from_the_starting_poles(short):
     assert space["lambda"] == ("log", pytest.approx(0.001), pytest.approx(0.1))
     assert space["gamma[1]"] == ("log", pytest.approx(0.2), pytest.approx(20))
     assert "lambda" not in tuning.design_space(competitor_of(short))
-    with pytest.raises(fh.DesignError, match="space.gama"):
+    with pytest.raises(fh.OptionError, match="space.gama"):
         tuning.design_space(short, {"gama": [1, 2]})
-    with pytest.raises(fh.DesignError, match="space.lambda"):
+    with pytest.raises(fh.OptionError, match="space.lambda"):
         tuning.design_space(short, {"lambda": [2, 1]})
 
 

@@ -25,7 +25,7 @@ def parse_cases(values, design) -> tuple:
     for t in tokens:
         try:
             build_scenario(design, t)
-        except DesignError as exc:
+        except (DesignError, OptionError) as exc:
             raise OptionError("--cases", t, exc.expected) from None
     return tuple(dict.fromkeys(t.upper() for t in tokens))
 

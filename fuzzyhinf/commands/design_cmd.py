@@ -5,7 +5,7 @@ import argparse
 import json
 import re
 
-from ..design import DesignError, load_design, save_design, to_json_number
+from ..design import load_design, save_design, to_json_number
 from ..errors import OptionError
 from ..files import check_output_file
 from ..formatting import number_text
@@ -79,7 +79,7 @@ def place_handler(args: argparse.Namespace) -> int:
     try:
         design = place_design(base, args.poles, args.observer_poles, spr_observer=args.spr_observer,
                               alpha=args.alpha, lam=args.lam, gamma=gamma, name=args.name, source=args.base)
-    except DesignError as err:  # the library names its arguments; the command line names its options
+    except OptionError as err:  # the library names its arguments; the command line names its options
         if err.field not in _OPTION_OF:
             raise
         raise OptionError(_OPTION_OF[err.field], err.value, err.expected) from None

@@ -66,16 +66,16 @@ def _no_kind(args) -> int:
 
 
 def _checked_part_options(design, args) -> None:
-    """Refuse a bad --sample-time/--substeps before any output check or build (DesignError, exit 2)."""
+    """Refuse a bad --sample-time/--substeps before any output check or build (OptionError, exit 2)."""
     from ..controller_part import substep_count
-    from ..design import DesignError
     if args.sample_time is not None:
         try:
             substep_count(design, args.sample_time, args.substeps)
-        except DesignError as exc:
-            if exc.field == "sample_time":
-                raise OptionError("--sample-time", args.sample_time, exc.expected) from None
-            raise
+        except OptionError as exc:
+            option = {"sample_time": "--sample-time", "substeps": "--substeps"}.get(exc.option)
+            if option is None:
+                raise
+            raise OptionError(option, exc.value, exc.expected) from None
 
 
 def handle_c(args) -> int:

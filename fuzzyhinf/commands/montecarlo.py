@@ -113,7 +113,7 @@ def parse_vary(values) -> dict:
             raise OptionError("--vary", value, f"each path once ({path} is given twice)")
         try:
             parse_distribution(dist, "--vary")
-        except DesignError as exc:
+        except OptionError as exc:
             raise OptionError("--vary", value, exc.expected) from None
         vary[path] = dist
     return vary
@@ -133,7 +133,7 @@ def draw_runs(design, vary: dict, n: int, method: str, seed: int):
     for path, dist in vary.items():  # one path at a time, so that the message names the culprit
         try:
             sample(design, {path: dist}, 1, method, seed)
-        except DesignError as exc:
+        except (DesignError, OptionError) as exc:
             raise OptionError("--vary", f"{path}={dist}", exc.expected) from None
     table = sample(design, vary, n, method, seed)
     if "seed" not in table.columns:

@@ -53,15 +53,14 @@ def add_sample_time(parser: argparse.ArgumentParser) -> None:
 
 
 def with_sample_time(design, args):
-    """``design`` with ``--sample-time`` applied (DesignError, exit 2, unless a multiple of dt)."""
+    """``design`` with ``--sample-time`` applied (OptionError, exit 2, unless a multiple of dt)."""
     ts = getattr(args, "sample_time", None)
     if ts is None:
         return design
-    from ..design import DesignError
     from ..simulation import with_sample_time as apply
     try:
         return apply(design, ts)
-    except DesignError as err:
+    except OptionError as err:
         if err.field != "sample_time":
             raise
         raise OptionError("--sample-time", ts, err.expected) from None

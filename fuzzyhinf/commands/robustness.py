@@ -30,7 +30,7 @@ import math
 import sys
 from pathlib import Path
 
-from ..design import DesignError
+from ..errors import OptionError
 from ..files import OutputFolder
 from . import options
 
@@ -150,7 +150,7 @@ def _settings(args) -> dict:
                                ("--sobol-samples", args.sobol_samples, args.sobol)):
         if given is not None and not needs:
             stage = "--sobol METRIC" if name == "--sobol-samples" else "--degradation"
-            raise DesignError(name, given, f"{stage} as well (it sets an option of that stage)")
+            raise OptionError(name, given, f"{stage} as well (it sets an option of that stage)")
     return {"worst_case_trials": args.worst_case_trials, "worst_case_metric": args.worst_case_metric,
             "degradation": bool(args.degradation),
             "resolution": args.resolution if args.resolution is not None else RESOLUTION,
@@ -174,12 +174,12 @@ def _inputs(args) -> tuple:
     settings = _settings(args)
     uncertain_inputs(design, vary, "--vary", settings["degradation"])
     if len(vary) < 2 and settings["sobol"]:
-        raise DesignError("--sobol", settings["sobol"], "at least two --vary inputs (one input explains all of "
+        raise OptionError("--sobol", settings["sobol"], "at least two --vary inputs (one input explains all of "
                                                         "the variance)")
     check_ensemble_size(args.runs, len(vary), cases=len(cases), option="--runs")
     draw_runs(design, vary, 1, "random", args.seed)  # the domain of each distribution, naming --vary
     if args.seed + args.runs - 1 > options.SEED_MAX:
-        raise DesignError("--seed", args.seed, f"a seed <= 2**63 - {args.runs} (run i uses the noise seed S + i)")
+        raise OptionError("--seed", args.seed, f"a seed <= 2**63 - {args.runs} (run i uses the noise seed S + i)")
     return design, cases, vary, requirement, settings
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import math
 
-from ..design import DesignError, load_design
+from ..design import load_design
 from ..errors import OptionError
 from ..files import check_output_file
 from . import options
@@ -55,7 +55,7 @@ def _sample_sweep(args, design, case, label) -> int:
     for option, given in (("--sample-time", getattr(args, "sample_time", None) is not None),
                           ("--out", bool(args.out)), ("--json", args.json)):
         if given:
-            raise DesignError(option, "given", "no " + option + " with --sample-sweep (it sweeps the "
+            raise OptionError(option, "given", "no " + option + " with --sample-sweep (it sweeps the "
                               "sample time and prints a table)")
     rows = sample_time_sweep(design, case, args.seed, compile=False, observer_form=getattr(args, "observer_form", None),
                              on_loss=getattr(args, "on_loss", None), T=getattr(args, "T", None),
@@ -73,13 +73,13 @@ def _sample_sweep(args, design, case, label) -> int:
 
 
 def handler(args) -> int:
-    """Run ``simulate``; 0 on success, 1 when the run diverged (DesignError propagates, exit 2)."""
+    """Run ``simulate``; 0 on success, 1 when the run diverged (DesignError, OptionError propagate, exit 2)."""
     from ..engine import SimulationDiverged
     from ..scenarios import parse_case
     from ..simulation import simulate
 
     design = load_design(args.design)
-    case = parse_case(args.case)  # a bad letter is a DesignError (field "case") before any build
+    case = parse_case(args.case)  # a bad letter is an OptionError (option "case") before any build
     if args.out:  # before any work: a refused output must not cost a run
         check_output_file(args.out, "--out", inputs=[args.design], force=getattr(args, "force", False),
                           written_by_fuzzyhinf=options.is_result_file)
@@ -91,7 +91,7 @@ def handler(args) -> int:
                           on_loss=getattr(args, "on_loss", None), T=getattr(args, "T", None),
                           dt=getattr(args, "dt", None), sample_time=getattr(args, "sample_time", None),
                           compile=False if getattr(args, "no_compile", False) else None)
-    except DesignError as err:  # the period is checked against the run's dt (after --dt)
+    except OptionError as err:  # the period is checked against the run's dt (after --dt)
         if err.field != "sample_time":
             raise
         raise OptionError("--sample-time", args.sample_time, err.expected) from None

@@ -5,7 +5,8 @@ import argparse
 import ipaddress
 import sys
 
-from ..design import DesignError, load_design
+from ..design import load_design
+from ..errors import OptionError
 
 
 def _port(text: str) -> int:
@@ -62,7 +63,7 @@ def handler(args: argparse.Namespace) -> int:
     try:
         from ..studio_app.server import serve
     except ImportError as exc:
-        raise DesignError("studio", str(exc), "Panel installed: pip install 'fuzzyhinf[studio]'") from None
+        raise OptionError("studio", str(exc), "Panel installed: pip install 'fuzzyhinf[studio]'") from None
 
     def ready(url: str) -> None:
         print(f"fuzzyhinf studio: serving {url} for {source} (Ctrl-C stops)", flush=True)
@@ -72,7 +73,7 @@ def handler(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:  # Ctrl-C is how a server is stopped: success
         pass
     except OSError as exc:
-        raise DesignError("--port" if exc.errno in (98, 13) else "--host", f"{args.host}:{args.port}",
+        raise OptionError("--port" if exc.errno in (98, 13) else "--host", f"{args.host}:{args.port}",
                           f"an address the server can bind ({exc.strerror or exc})") from None
     print("fuzzyhinf studio: stopped", file=sys.stderr)
     return 0

@@ -201,10 +201,11 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
     Raises
     ------
     OptionError
-        A bad ``prefix``; ``--plant-cases`` for a case that is not one of the
-        plant's; ``--with-plant`` when the plant cannot be generated as C.
+        A bad ``prefix``, ``sample_time`` or ``substeps``; ``--plant-cases``
+        for a case that is not one of the plant's; ``--with-plant`` when the
+        plant cannot be generated as C.
     DesignError
-        A bad ``sample_time`` or ``substeps`` (field named).
+        A design whose controller cannot be exported (naming the field).
     """
     from ..controller_part import ControllerPart
     from ..design import load_design

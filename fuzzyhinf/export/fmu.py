@@ -109,9 +109,7 @@ def export_fmu(design: Design, path, sample_time: float | None = None, substeps:
     Raises
     ------
     OptionError
-        A bad name (option ``-o``).
-    DesignError
-        A bad ``sample_time`` or ``substeps``.
+        A bad name (option ``-o``), ``sample_time`` or ``substeps``.
     RuntimeError
         The C compiler failed (its messages included).
     """

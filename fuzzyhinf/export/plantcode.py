@@ -102,7 +102,7 @@ def plant_cases(design, step: float, specs=None) -> tuple[list, dict]:
     for token in tokens:
         try:
             case = _plant_case(design, token, step)
-        except DesignError as exc:
+        except (DesignError, OptionError) as exc:
             if explicit:
                 raise OptionError("--plant-cases", token, exc.expected) from None
             skipped[token] = exc.expected
@@ -112,13 +112,13 @@ def plant_cases(design, step: float, specs=None) -> tuple[list, dict]:
 
 
 def _plant_case(design, spec: str, step: float) -> PlantCase:
-    """The :class:`PlantCase` of one case spec (DesignError with the reason when it cannot be one)."""
+    """The :class:`PlantCase` of one case spec (OptionError with the reason when it cannot be one)."""
     from ..design import whole_steps
     from ..scenarios import build_scenario, parse_case
     letters = parse_case(spec)
     for letter in letters:
         if letter not in PLANT_LETTERS:
-            raise DesignError("case", spec, f"plant cases {', '.join(PLANT_LETTERS)} alone or combined: "
+            raise OptionError("case", spec, f"plant cases {', '.join(PLANT_LETTERS)} alone or combined: "
                                             f"{NOT_PLANT_CASES[letter]}")
     scenario = build_scenario(design, letters)
     delay = 0

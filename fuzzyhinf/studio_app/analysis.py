@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..design import Design, DesignError
+from ..errors import OptionError
 from ..exact import as_rational
 from .state import StudioState
 
@@ -69,8 +70,10 @@ def place(base: Design, state: StudioState, source: str) -> Placed:
 
     Raises
     ------
-    DesignError
+    OptionError
         Naming ``poles``, ``observer_poles``, ``alpha``, ``lambda`` or ``gamma``.
+    DesignError
+        A placed design the validation refuses.
     """
     from ..comparison import competitor_of
     from ..placement import place_design
@@ -167,8 +170,10 @@ def run(design: Design, case: str):
     ------
     fuzzyhinf.SimulationDiverged
         When the run diverges.
-    DesignError
+    OptionError
         When the case cannot run with this design (e.g. case I for m = 0).
+    DesignError
+        When the design's case section is missing or bad.
     """
     from ..simulation import simulate
 
@@ -207,8 +212,8 @@ def frequency_curve(sweep, points: int = 600) -> tuple:
     return omega[index], re_g[index]
 
 
-def placement_message(err: DesignError) -> str:
-    """A DesignError of :func:`place` as one sentence for the page."""
+def placement_message(err: DesignError | OptionError) -> str:
+    """A DesignError or OptionError of :func:`place` as one sentence for the page."""
     names = {"poles": "Poles of A1", "observer_poles": "Observer poles", "alpha": "α", "lambda": "λ",
              "gamma": "γ"}
     if err.field not in names:

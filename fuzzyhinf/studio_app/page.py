@@ -37,6 +37,7 @@ from functools import partial
 import panel as pn
 
 from ..design import Design, DesignError, design_text, loads_design
+from ..errors import OptionError
 from ..simulation import SimulationDiverged
 from . import analysis
 from .panels import ControlsPanel, PoleMapPanel, RunPanel, VerdictPanel, title_html
@@ -287,7 +288,7 @@ class StudioPage:
         self._write_url()
         try:
             self.placed = analysis.place(self.base, state, self.source)
-        except DesignError as err:
+        except (DesignError, OptionError) as err:
             self.placed = None
             self._invalid(analysis.placement_message(err), query)
             return
@@ -352,7 +353,7 @@ class StudioPage:
             result = analysis.run(design, case)
         except SimulationDiverged as exc:
             self._later(generation, self.run_panel.show_failure, query, f"DIVERGED: {exc}")
-        except DesignError as exc:
+        except (DesignError, OptionError) as exc:
             self._later(generation, self.run_panel.show_failure, query, f"Case {case} cannot run: {exc}")
         except Exception as exc:  # noqa: BLE001
             self._later(generation, self._internal_error, exc)
