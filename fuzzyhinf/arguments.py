@@ -13,7 +13,10 @@ from typing import Callable
 
 from .errors import OptionError
 
-__all__ = ["integer_argument", "number_argument"]
+__all__ = ["integer_argument", "number_argument", "SEED_MAX"]
+
+SEED_MAX = 2**63 - 1
+"""Largest noise seed: seeds are stored in result files as 64-bit integers (run i of a study uses seed + i)."""
 
 
 def integer_argument(value, name: str, low: int = 0, expected: str | None = None) -> int:

@@ -1,7 +1,7 @@
 """The runs of one case of the robustness certificates, batch by batch: :class:`CaseBatches`.
 
 Runs tables go through :func:`fuzzyhinf.ensemble`; each batch is kept in a
-store (:class:`fuzzyhinf.parts.PartStore`) under a key, its part file, and
+store (:class:`fuzzyhinf.study_folder.PartStore`) under a key, its part file, and
 read from it when it is there, so an interrupted computation continues.
 """
 from __future__ import annotations

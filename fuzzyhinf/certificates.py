@@ -53,7 +53,7 @@ runs in :mod:`fuzzyhinf.case_batches`, the scores and the search in :mod:`fuzzyh
 s* in :mod:`fuzzyhinf.degradation`, the indices in :mod:`fuzzyhinf.sobol`; this module holds the
 statistics, the result and the entry point.
 
-Every batch of runs can be kept in a :class:`fuzzyhinf.parts.PartStore`:
+Every batch of runs can be kept in a :class:`fuzzyhinf.study_folder.PartStore`:
 the computation is deterministic, so a second call with the same inputs
 reads the batches already run and continues (``fuzzyhinf robustness
 --resume``).
@@ -66,7 +66,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .arguments import integer_argument, number_argument
+from .arguments import SEED_MAX, integer_argument, number_argument
 from .case_batches import CaseBatches
 from .degradation import degradation_stage
 from .design import Design, load_design
@@ -268,7 +268,7 @@ def _checked(runs, confidence, target, worst_case_trials, worst_case_metric, res
             raise OptionError(name, metric, "one of " + ", ".join(REQUIREMENT_METRICS))
     o.update(worst_case_metric=worst_case_metric, sobol=sobol,
              sobol_samples=power_of_two(sobol_samples) if sobol else int(sobol_samples))
-    if o["seed"] + o["runs"] - 1 > 2**63 - 1:
+    if o["seed"] + o["runs"] - 1 > SEED_MAX:
         raise OptionError("seed", seed, f"a seed <= 2**63 - {o['runs']} (run i uses the noise seed seed + i)")
     return o
 
@@ -321,7 +321,7 @@ def robustness(design, vary: Mapping, runs: int, require, *, cases=("A",), confi
         scheduler address or client, or a LocalCluster of ``workers`` processes (started once for the call).
     chunk_size : int, default 256
         Runs per batch call and per Monte Carlo part.
-    store : fuzzyhinf.parts.PartStore, optional
+    store : fuzzyhinf.study_folder.PartStore, optional
         Keep every batch of runs (and read those already kept: a resumed computation).
     progress : bool or callable, default False
         Progress lines on stderr (or ``progress(done, total, label)``).

@@ -338,8 +338,8 @@ def test_grammar_errors_and_the_part_store_are_option_errors(tmp_path):
     import pandas as pd
 
     from fuzzyhinf.objective import ObjectiveError
-    from fuzzyhinf.parts import PartStore
     from fuzzyhinf.requirements import RequirementError
+    from fuzzyhinf.study_folder import PartStore
 
     assert issubclass(RequirementError, OptionError) and issubclass(ObjectiveError, OptionError)
     assert not issubclass(RequirementError, DesignError) and not issubclass(ObjectiveError, DesignError)

@@ -1,8 +1,9 @@
 """``fuzzyhinf montecarlo DESIGN.json --vary PATH=DIST ... --runs N -o DIR [--resume]``: an ensemble (spec §13).
 
-The runs table is drawn once (:func:`fuzzyhinf.sampling.sample`) and run
-chunk by chunk with :func:`fuzzyhinf.ensembles.ensemble`.  The output folder
-holds, in the order they are written:
+The runs table is drawn once (:func:`fuzzyhinf.study_folder.draw_runs`) and run
+chunk by chunk with :func:`fuzzyhinf.ensembles.ensemble`
+(:func:`fuzzyhinf.study_folder.run_chunks`).  The output folder
+(:mod:`fuzzyhinf.study_folder`) holds, in the order they are written:
 
 ``plan.json``
     What the runs table was drawn from (design hash, ``--vary``, ``--runs``,
@@ -10,7 +11,7 @@ holds, in the order they are written:
     table; ``--resume`` refuses a folder whose plan differs.
 ``parts/CASE-00000.parquet``, ``parts/CASE-00000-y.npy``, ``parts/CASE-00000-yd.npy``
     One chunk of runs of one case: its rows of the table, and y(t) and y_d(t)
-    of its runs decimated to at most :data:`ENVELOPE_POINTS` points (for the
+    of its runs decimated to at most :data:`~fuzzyhinf.study_folder.ENVELOPE_POINTS` points (for the
     envelope of the report), each written atomically, the ``.npy`` first: a
     chunk whose ``.parquet`` exists is complete.  An interrupted ensemble loses at most the chunks in
     flight; ``--resume`` runs only the chunks that are missing.  Each file is recorded in the folder's
@@ -27,30 +28,30 @@ threads or workers, and whether the ensemble was resumed.
 from __future__ import annotations
 
 import argparse
-import hashlib
-import io
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from ..design import DesignError, load_design
-from ..errors import OptionError
-from ..files import OutputError, OutputFolder, atomic_write_bytes, atomic_write_text
+from ..files import OutputFolder, atomic_write_bytes, atomic_write_text
+from ..study_folder import (
+    MONTE_CARLO_PLAN_LABELS,
+    check_resume,
+    combine,
+    decimation,
+    design_sha256,
+    draw_runs,
+    monte_carlo_plan,
+    parquet_bytes,
+    parse_vary,
+    remove_stale,
+    run_chunks,
+)
 from . import options
 
 OUTPUT_NAMES = ("plan.json", "runs.parquet", "summary.json", "report.html", "parts/*.parquet", "parts/*.npy")
 """The files ``montecarlo -o DIR`` writes into DIR."""
-
-PLAN_FORMAT = "fuzzyhinf.montecarlo-plan/1"
-ENVELOPE_POINTS = 1000
-"""At most this many points of y(t) per run are kept for the envelope of the report."""
-
-DROPPED_COLUMNS = ("wall_time",)
-"""Columns of :attr:`Ensemble.table` left out of ``runs.parquet`` (not reproducible from run to run)."""
-
-
 
 
 def register(subparsers) -> None:
@@ -90,222 +91,15 @@ def register(subparsers) -> None:
     p.set_defaults(func=handler)
 
 
-# --- the runs table and the plan ---------------------------------------------------------------------------
-
-def parse_vary(values) -> dict:
-    """``["PATH=DIST", ...]`` -> ``{PATH: DIST text}``, each distribution parsed (never evaluated).
-
-    Raises
-    ------
-    DesignError
-        Naming ``--vary`` and the value: no ``=``, an empty path, a bad
-        distribution, a path given twice.
-    """
-    from ..sampling import parse_distribution
-
-    vary = {}
-    for value in values:
-        path, sep, dist = str(value).partition("=")
-        path, dist = path.strip(), dist.strip()
-        if not sep or not path or not dist:
-            raise OptionError("--vary", value, "PATH=DISTRIBUTION, e.g. 'plant.params.m=uniform(0.8,1.2)'")
-        if path in vary:
-            raise OptionError("--vary", value, f"each path once ({path} is given twice)")
-        try:
-            parse_distribution(dist, "--vary")
-        except OptionError as exc:
-            raise OptionError("--vary", value, exc.expected) from None
-        vary[path] = dist
-    return vary
-
-
-def draw_runs(design, vary: dict, n: int, method: str, seed: int):
-    """The runs table (:func:`fuzzyhinf.sampling.sample`) with a ``seed`` column ``seed + i`` unless varied.
-
-    Raises
-    ------
-    DesignError
-        Naming ``--vary`` and the ``PATH=DIST`` at fault: an unknown path, or a
-        distribution whose values the design cannot take (a negative mass).
-    """
-    from ..sampling import sample
-
-    for path, dist in vary.items():  # one path at a time, so that the message names the culprit
-        try:
-            sample(design, {path: dist}, 1, method, seed)
-        except (DesignError, OptionError) as exc:
-            raise OptionError("--vary", f"{path}={dist}", exc.expected) from None
-    table = sample(design, vary, n, method, seed)
-    if "seed" not in table.columns:
-        if seed + n - 1 > options.SEED_MAX:
-            raise OptionError("--seed", seed, f"a seed <= 2**63 - {n} (run i uses the noise seed S + i)")
-        table["seed"] = [seed + i for i in range(n)]
-    return table
-
+# --- the runs table -------------------------------------------------------------------------------------------
 
 def check_size(design, runs: int, inputs: int, cases: int) -> None:
     """Refuse ``--runs`` before drawing when the folder's tables and envelopes would not fit in
-    :func:`fuzzyhinf.ensembles.max_ensemble_memory` (DesignError naming ``--runs``)."""
+    :func:`fuzzyhinf.ensembles.max_ensemble_memory` (OptionError naming ``--runs``)."""
     from ..ensembles import check_ensemble_size
 
     envelope = 2 * 4 * len(decimation(design.steps))  # y and y_d, float32, per run and case
     check_ensemble_size(runs, inputs, cases=cases, signal_bytes=envelope, option="--runs")
-
-
-def _sha256(data) -> str:
-    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode("utf-8")).hexdigest()
-
-
-def design_sha256(design) -> str:
-    """SHA-256 of the design's document without ``simulation.T`` (``--T`` is compared on its own)."""
-    document = design.to_document()
-    document.get("simulation", {}).pop("T", None)
-    return _sha256(document)
-
-
-def make_plan(design, vary: dict, table, args, cases: tuple) -> dict:
-    """The plan of an output folder: what the runs table was drawn from, and the table's hash."""
-    return {"format": PLAN_FORMAT, "design_sha256": design_sha256(design), "vary": vary,
-            "runs": args.runs, "seed": args.seed, "method": args.method, "cases": list(cases),
-            "chunk_size": args.chunk_size, "T": design.T,
-            "table_sha256": _sha256(table.to_dict(orient="list"))}
-
-
-_PLAN_LABELS = {"design_sha256": "the design (its contents)", "vary": "--vary", "runs": "--runs",
-                "seed": "--seed", "method": "--method", "cases": "--cases", "chunk_size": "--chunk-size",
-                "T": "--T (the horizon)", "table_sha256": "the drawn runs table (a different scipy/numpy?)",
-                "format": "the plan format"}
-
-
-def check_resume(folder: Path, plan: dict, labels: dict | None = None, verb: str = "montecarlo") -> None:
-    """Refuse ``--resume`` unless ``folder/plan.json`` is ``plan``; the message says which input differs.
-
-    ``labels`` maps the plan's keys to what the user calls them (default: ``montecarlo``'s);
-    ``verb`` names the command in the message.
-    """
-    try:
-        old = json.loads((folder / "plan.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        raise OutputError("--resume", str(folder), f"a folder an interrupted 'fuzzyhinf {verb}' wrote "
-                                                   "(no readable plan.json in it)") from None
-    for key, label in (labels or _PLAN_LABELS).items():
-        if old.get(key) != plan[key]:
-            was = "" if key.endswith("sha256") else f": {old.get(key)!r} in plan.json, {plan[key]!r} now"
-            raise OutputError("--resume", str(folder), f"the same inputs as the interrupted run; {label} "
-                                                       f"differs{was}")
-
-
-# --- chunks ------------------------------------------------------------------------------------------------
-
-def decimation(steps: int, points: int = ENVELOPE_POINTS) -> np.ndarray:
-    """Indices of the kept grid points, at most ``points`` of ``0..steps`` (both ends included)."""
-    return np.unique(np.linspace(0, steps, min(points, steps + 1)).round().astype(int))
-
-
-def part_paths(folder: Path, case: str, k: int) -> tuple[Path, Path, Path]:
-    """``(table part, decimated y, decimated y_d)`` of chunk ``k`` of ``case``."""
-    stem = folder / "parts" / f"{case.replace('+', '_')}-{k:05d}"
-    return stem.with_suffix(".parquet"), Path(f"{stem}-y.npy"), Path(f"{stem}-yd.npy")
-
-
-def _parquet_bytes(frame) -> bytes:
-    buffer = io.BytesIO()
-    frame.to_parquet(buffer, index=False)
-    return buffer.getvalue()
-
-
-def _npy_bytes(array: np.ndarray) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, array, allow_pickle=False)
-    return buffer.getvalue()
-
-
-def _chunk_table(table, rows: range, case: str):
-    """The part of ``runs.parquet`` of one chunk: global run numbers, a ``case`` column, no wall time."""
-    table = table.drop(columns=[c for c in DROPPED_COLUMNS if c in table.columns]).reset_index(drop=True)
-    table["run"] = list(rows)
-    table.insert(1, "case", case)
-    return table
-
-
-def _groups(todo: list, group: int) -> list:
-    """``[(case, [chunk start, ...]), ...]``: the missing chunks, at most ``group`` of one case per call."""
-    out = []
-    for case, k in todo:
-        if out and out[-1][0] == case and len(out[-1][1]) < group:
-            out[-1][1].append(k)
-        else:
-            out.append((case, [k]))
-    return out
-
-
-def _write_parts(folder: Path, case: str, size: int, ranges: list, result, keep: np.ndarray,
-                 write=atomic_write_bytes) -> None:
-    """Split one :class:`Ensemble` of consecutive chunks into their part files (``.npy`` first), each
-    with ``write(path, bytes)``."""
-    offset = 0
-    for rows in ranges:
-        part = slice(offset, offset + len(rows))
-        parquet, *npys = part_paths(folder, case, rows.start // size)
-        for npy, name in zip(npys, ("y", "yd")):
-            y = np.asarray(result.signal(name))[part][:, keep].astype(np.float32)
-            write(npy, _npy_bytes(y))
-        write(parquet, _parquet_bytes(_chunk_table(result.table.iloc[part], rows, case)))
-        offset += len(rows)
-
-
-def run_chunks(design, table, cases: tuple, folder: Path, args, where: dict, report=None,
-               write=atomic_write_bytes) -> None:
-    """Run every missing chunk of every case and write its part files (with ``write(path, bytes)``).
-
-    ``where`` holds the ``threads``/``scheduler``/``workers`` of
-    :func:`fuzzyhinf.ensembles.ensemble` and ``group``, the number of chunks
-    given to one call (1 in-process; on Dask enough to keep the workers busy).
-    ``report(i, total, label)`` is called before each call and at the end,
-    ``i`` in runs.
-    """
-    from ..ensembles import ensemble
-
-    where = dict(where)
-    size, keep, group, n = args.chunk_size, decimation(design.steps), where.pop("group", 1), len(table)
-    todo = [(case, k) for case in cases for k in range(0, n, size)
-            if not part_paths(folder, case, k // size)[0].is_file()]
-    total, done = sum(min(size, n - k) for _, k in todo), 0
-    for case, starts in _groups(todo, group):
-        if report:
-            report(done, total, f"runs (case {case})")
-        ranges = [range(k, min(k + size, n)) for k in starts]
-        rows = table.iloc[[i for r in ranges for i in r]].reset_index(drop=True)
-        result = ensemble(design, rows, case=case, seed=args.seed, signals=("y", "yd"), progress=False,
-                          chunk_size=size, **where)
-        _write_parts(folder, case, size, ranges, result, keep, write)
-        done += len(rows)
-    if report:
-        report(total, total, "runs done")
-
-
-def combine(folder: Path, cases: tuple, runs: int, size: int):
-    """``(table of every run and case, {case: {"y", "yd": decimated signal (runs, K)}})`` from the parts."""
-    import pandas as pd
-
-    frames, signals = [], {}
-    for case in cases:
-        parts = [part_paths(folder, case, j) for j in range((runs + size - 1) // size)]
-        frames += [pd.read_parquet(parquet) for parquet, _, _ in parts]
-        signals[case] = {name: np.concatenate([np.load(p[i], allow_pickle=False) for p in parts])
-                         for i, name in ((1, "y"), (2, "yd"))}
-    return pd.concat(frames, ignore_index=True), signals
-
-
-def _remove_stale(folder: Path) -> None:
-    """A fresh (not resumed) run: remove the parts and results of an earlier ensemble in ``folder``.
-
-    Only files :class:`OutputFolder` has let through (written by fuzzyhinf, or ``--force``) are here.
-    """
-    for pattern in ("parts/*.parquet", "parts/*.npy", "runs.parquet", "summary.json", "report.html"):
-        for path in folder.glob(pattern):
-            if path.is_file():
-                path.unlink()
 
 
 # --- the command -------------------------------------------------------------------------------------------
@@ -328,26 +122,20 @@ def _inputs(args, design, vary: dict, cases: tuple) -> dict:
             "T": design.T, "chunk_size": args.chunk_size, "versions": _versions()}
 
 
-def _design(args):
-    design = load_design(args.design)
-    if args.T is not None:
-        design = design.with_changes({"simulation": {"T": float(args.T)}})
-    return options.with_sample_time(design, args)
-
-
 def handler(args: argparse.Namespace) -> int:
     """Run ``montecarlo``: 0, or 1 when a run diverged (after writing everything)."""
     from .compare import parse_cases
 
-    design = _design(args)
+    design = options.study_design(args)
     cases = parse_cases(args.cases, design)
     vary = parse_vary(args.vary)
     check_size(design, args.runs, len(vary), len(cases))
     table = draw_runs(design, vary, args.runs, args.method, args.seed)
     folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
-    plan = make_plan(design, vary, table, args, cases)
+    plan = monte_carlo_plan(design, vary, table, runs=args.runs, seed=args.seed, method=args.method, cases=cases,
+                            chunk_size=args.chunk_size)
     if args.resume:
-        check_resume(folder.path, plan)
+        check_resume(folder.path, plan, MONTE_CARLO_PLAN_LABELS, "montecarlo")
     fresh = not folder.path.exists()
     try:
         return _write(design, table, cases, folder, plan, args, vary)
@@ -361,10 +149,11 @@ def _write(design, table, cases: tuple, folder: OutputFolder, plan: dict, args, 
     """Write plan.json (unless resumed), the missing chunks and the results; the exit code."""
     with folder, _placement(args) as where:
         if not args.resume:
-            _remove_stale(folder.path)
+            remove_stale(folder.path, OUTPUT_NAMES[1:])
             folder.write_bytes(folder.path / "plan.json", (json.dumps(plan, indent=1) + "\n").encode("utf-8"))
         try:
-            run_chunks(design, table, cases, folder.path, args, where, _progress(args), folder.write_bytes)
+            run_chunks(design, table, cases, folder.path, chunk_size=args.chunk_size, seed=args.seed, where=where,
+                       report=_progress(args), write=folder.write_bytes)
         except Exception:  # refused before any chunk (a structure change, no scheduler): leave no plan behind
             if not args.resume and not any((folder.path / "parts").glob("*.parquet")):
                 (folder.path / "plan.json").unlink(missing_ok=True)
@@ -424,7 +213,7 @@ def _finish(design, folder: Path, cases: tuple, args, inputs: dict) -> bool:
     from ..ensemble_report import write_ensemble_report
 
     runs, envelopes = combine(folder, cases, args.runs, args.chunk_size)
-    atomic_write_bytes(folder / "runs.parquet", _parquet_bytes(runs))
+    atomic_write_bytes(folder / "runs.parquet", parquet_bytes(runs))
     summaries = {case: case_summary(design, case, runs[runs["case"] == case].reset_index(drop=True),
                                     inputs["input_columns"]) for case in cases}
     atomic_write_text(folder / "summary.json", json.dumps({"format": "fuzzyhinf.montecarlo/1", **inputs,

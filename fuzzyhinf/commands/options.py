@@ -11,10 +11,8 @@ import re
 import zipfile
 from pathlib import Path
 
+from ..arguments import SEED_MAX
 from ..errors import OptionError
-
-SEED_MAX = 2**63 - 1
-"""Largest seed: the seed is stored in result files as a 64-bit integer."""
 
 
 def seed(text: str) -> int:
@@ -64,6 +62,17 @@ def with_sample_time(design, args):
         if err.field != "sample_time":
             raise
         raise OptionError("--sample-time", ts, err.expected) from None
+
+
+def study_design(args):
+    """The design of a study verb (``montecarlo``, ``robustness``): ``args.design`` with ``--T`` and
+    ``--sample-time`` applied."""
+    from ..design import load_design
+
+    design = load_design(args.design)
+    if args.T is not None:
+        design = design.with_changes({"simulation": {"T": float(args.T)}})
+    return with_sample_time(design, args)
 
 
 def add_cluster(parser: argparse.ArgumentParser, work: str) -> None:

@@ -24,7 +24,6 @@ the order they are written:
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 import sys
@@ -37,13 +36,6 @@ from . import options
 OUTPUT_NAMES = ("plan.json", "runs.parquet", "robustness.json", "report.html", "parts/*.parquet")
 """The files ``robustness -o DIR`` writes into DIR."""
 
-PLAN_FORMAT = "fuzzyhinf.robustness-plan/1"
-PLAN_LABELS = {"format": "the plan format", "design_sha256": "the design (its contents)", "vary": "--vary",
-               "runs": "--runs", "seed": "--seed", "cases": "--cases", "requirement": "--require",
-               "chunk_size": "--chunk-size", "T": "--T (the horizon)", "worst_case_trials": "--worst-case-trials",
-               "worst_case_metric": "--worst-case-metric", "degradation": "--degradation",
-               "resolution": "--resolution", "max_scale": "--max-scale", "sobol": "--sobol",
-               "sobol_samples": "--sobol-samples"}
 
 
 def _probability(text: str) -> float:
@@ -163,10 +155,10 @@ def _inputs(args) -> tuple:
     from ..certificates import uncertain_inputs
     from ..ensembles import check_ensemble_size
     from ..requirements import parse_requirements
+    from ..study_folder import draw_runs, parse_vary
     from .compare import parse_cases
-    from .montecarlo import _design, draw_runs, parse_vary
 
-    design = _design(args)
+    design = options.study_design(args)
     cases = parse_cases(args.cases, design)
     vary = parse_vary(args.vary)
     requirement = parse_requirements(args.require, "--require")
@@ -183,24 +175,16 @@ def _inputs(args) -> tuple:
     return design, cases, vary, requirement, settings
 
 
-def make_plan(design, vary: dict, requirement, cases: tuple, settings: dict, args) -> dict:
-    """The plan of an output folder: everything the runs depend on."""
-    from .montecarlo import design_sha256
-
-    return {"format": PLAN_FORMAT, "design_sha256": design_sha256(design), "vary": vary, "runs": args.runs,
-            "seed": args.seed, "cases": list(cases), "requirement": requirement.text, "chunk_size": args.chunk_size,
-            "T": design.T, **settings}
-
-
 def handler(args: argparse.Namespace) -> int:
     """Run ``robustness``: 0, or 1 when a run violates the requirement (after writing everything)."""
-    from .montecarlo import check_resume
+    from ..study_folder import ROBUSTNESS_PLAN_LABELS, check_resume, robustness_plan
 
     design, cases, vary, requirement, settings = _inputs(args)
     folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
-    plan = make_plan(design, vary, requirement, cases, settings, args)
+    plan = robustness_plan(design, vary, requirement, cases, settings, runs=args.runs, seed=args.seed,
+                           chunk_size=args.chunk_size)
     if args.resume:
-        check_resume(folder.path, plan, PLAN_LABELS, "robustness")
+        check_resume(folder.path, plan, ROBUSTNESS_PLAN_LABELS, "robustness")
     fresh = not folder.path.exists()
     try:
         with folder:
@@ -217,13 +201,10 @@ def handler(args: argparse.Namespace) -> int:
 def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, plan: dict, args):
     """plan.json (unless resumed), then every stage with its batches kept as parts."""
     from ..certificates import robustness
-    from ..parts import PartStore
+    from ..study_folder import PartStore, remove_stale
 
     if not args.resume:
-        for path in (*folder.path.glob("parts/*.parquet"), folder.path / "runs.parquet",
-                     folder.path / "robustness.json", folder.path / "report.html"):
-            if path.is_file():  # an earlier computation's (OutputFolder let them through)
-                path.unlink()
+        remove_stale(folder.path, OUTPUT_NAMES[1:])  # an earlier computation's (OutputFolder let them through)
         folder.write_bytes("plan.json", (json.dumps(plan, indent=1) + "\n").encode("utf-8"))
     try:
         return robustness(design, vary, args.runs, requirement, cases=cases, confidence=args.confidence,
@@ -241,11 +222,10 @@ def _write_results(folder: OutputFolder, result) -> None:
     import pandas as pd
 
     from ..robustness_report import robustness_report_html
+    from ..study_folder import parquet_bytes
 
     runs = pd.concat([result.runs[c] for c in result.cases], ignore_index=True)
-    buffer = io.BytesIO()
-    runs.to_parquet(buffer, index=False)
-    folder.write_bytes("runs.parquet", buffer.getvalue())
+    folder.write_bytes("runs.parquet", parquet_bytes(runs))
     folder.write_bytes("robustness.json", (json.dumps(result.to_json(), indent=1) + "\n").encode("utf-8"))
     folder.write_bytes("report.html", robustness_report_html(result).encode("utf-8"))
 
