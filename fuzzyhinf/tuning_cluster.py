@@ -21,17 +21,17 @@ not change.
 from __future__ import annotations
 
 import contextlib
-import threading
 import time
-from collections import OrderedDict
 from typing import Mapping, Sequence
 
+from .memo import LRU
 from .trial_runs import Evaluator
 
 __all__ = ["ClusterEvaluator", "cluster_evaluator", "run_designs"]
 
-_RUNNERS: "OrderedDict[tuple, object]" = OrderedDict()
-_LOCK = threading.Lock()
+RUNNERS_KEPT = 16
+"""Closed loops (one per structure, case and seed) a worker process keeps built."""
+_RUNNERS = LRU(RUNNERS_KEPT)
 
 
 def run_designs(documents: Sequence[Mapping], case: str, seed: int, threads: int | None) -> list:
@@ -39,7 +39,8 @@ def run_designs(documents: Sequence[Mapping], case: str, seed: int, threads: int
 
     Returns what :meth:`fuzzyhinf.trial_runs.CaseRunner.run` returns for them (the §9 metrics,
     ``max_u``, ``max_v``, or ``{"diverged": message}`` per design).  The closed loop of a
-    (structure, case, seed) is built once per worker process.
+    (structure, case, seed) is built once per worker process (the :data:`RUNNERS_KEPT` most
+    recently used are kept, :class:`fuzzyhinf.memo.LRU`).
     """
     from .closedloop import structure_key
     from .design import parse_design
@@ -47,14 +48,7 @@ def run_designs(documents: Sequence[Mapping], case: str, seed: int, threads: int
 
     designs = [parse_design(doc) for doc in documents]
     key = (structure_key(designs[0]), case, int(seed))
-    with _LOCK:
-        runner = _RUNNERS.get(key)
-    if runner is None:
-        runner = CaseRunner(designs[0], case, seed)
-        with _LOCK:
-            _RUNNERS[key] = runner
-            while len(_RUNNERS) > 16:
-                _RUNNERS.popitem(last=False)
+    runner = _RUNNERS.get(key, lambda: CaseRunner(designs[0], case, seed))
     return runner.run(designs, threads)
 
 
