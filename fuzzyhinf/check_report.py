@@ -8,28 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .formatting import number_text
+from .formatting import eigenvalues_text, flag_text, number_text, value_text
 
 __all__ = ["format_report"]
-
-
-def _fmt_eigs(values) -> str:
-    return ", ".join(_fmt_c(z) for z in sorted(values, key=lambda z: (z.real, z.imag)))
-
-
-def _fmt_c(z) -> str:
-    z = complex(z)
-    if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
-        return f"{z.real:.6g}"
-    return f"{z.real:.6g}{z.imag:+.6g}j"
-
-
-def _vec(values) -> str:
-    return "(" + ", ".join(number_text(v) for v in values) + ")"
-
-
-def _yes(flag) -> str:
-    return "yes" if flag else "NO"
 
 
 def _gain_lines(check) -> list:
@@ -38,25 +19,25 @@ def _gain_lines(check) -> list:
     lines = [f"Design '{d.name}'" + (f" ({d.source})" if d.source else ""),
              f"  n = {d.n}, m = {d.m}, observer form '{d.observer_form}', alpha = {number_text(d.alpha)}, "
              f"lambda = {number_text(d.lam)}",
-             f"  K  = {_vec(d.K)}  (k_n, ..., k_1)"]
+             f"  K  = {value_text(tuple(d.K))}  (k_n, ..., k_1)"]
     if check.convention == "paper":
-        lines.append(f"  K0 = {_vec(check.K0_written)} as written, paper convention (A2 = A1 - K0 C^T)")
-        lines.append(f"     -> realisable observer gain K0' = {_vec(check.K0_realizable)} "
+        lines.append(f"  K0 = {value_text(tuple(check.K0_written))} as written, paper convention (A2 = A1 - K0 C^T)")
+        lines.append(f"     -> realisable observer gain K0' = {value_text(tuple(check.K0_realizable))} "
                      f"(A2 = A0 - K0' C^T, same H(s))")
     else:
-        lines.append(f"  K0 = {_vec(check.K0_realizable)} realisable convention (A2 = A0 - K0 C^T)")
+        lines.append(f"  K0 = {value_text(tuple(check.K0_realizable))} realisable convention (A2 = A0 - K0 C^T)")
     return lines
 
 
 def _hurwitz_lines(check) -> list:
     """A1 and A2 (and the printed A1 - K0 C^T of a paper-convention K0): Hurwitz and eigenvalues."""
-    lines = [f"A1 = A0 - B K^T    Hurwitz: {_yes(check.A1_hurwitz)}   eigenvalues: "
-             f"{_fmt_eigs(check.A1_eigenvalues)}",
-             f"A2 = A0 - K0 C^T   Hurwitz: {_yes(check.A2_hurwitz)}   eigenvalues: "
-             f"{_fmt_eigs(check.A2_eigenvalues)}"]
+    lines = [f"A1 = A0 - B K^T    Hurwitz: {flag_text(check.A1_hurwitz, 'NO')}   eigenvalues: "
+             f"{eigenvalues_text(check.A1_eigenvalues)}",
+             f"A2 = A0 - K0 C^T   Hurwitz: {flag_text(check.A2_hurwitz, 'NO')}   eigenvalues: "
+             f"{eigenvalues_text(check.A2_eigenvalues)}"]
     if check.paper_A2_eigenvalues is not None:
-        lines.append(f"printed A1 - K0 C^T Hurwitz: {_yes(check.paper_A2_hurwitz)}   eigenvalues: "
-                     f"{_fmt_eigs(check.paper_A2_eigenvalues)}")
+        lines.append(f"printed A1 - K0 C^T Hurwitz: {flag_text(check.paper_A2_hurwitz, 'NO')}   eigenvalues: "
+                     f"{eigenvalues_text(check.paper_A2_eigenvalues)}")
     return lines
 
 
@@ -103,7 +84,7 @@ def _error_loop_lines(check) -> list:
         mark = " (the design's form)" if form == check.error_loop_form else ""
         stable = bool(np.all(np.real(eigs) < 0))
         lines.append(f"Linearised error loop, {form} form{mark}: {'stable' if stable else 'UNSTABLE'}")
-        lines.append(f"  eigenvalues: {_fmt_eigs(eigs)}")
+        lines.append(f"  eigenvalues: {eigenvalues_text(eigs)}")
     return lines
 
 

@@ -19,6 +19,7 @@ from typing import Callable, Iterable
 
 from .design import Design
 from .errors import OptionError
+from .formatting import percent_text, short_text
 from .progress import ProgressBar
 from .scenarios import PAPER_CASES
 
@@ -318,14 +319,6 @@ def tune_both(design: Design, cases: Iterable[str] = CASES, *, trials: int = 200
     return tune(design, **options), tune(competitor_of(design), **options)
 
 
-def _fmt(value, kind: str = "g") -> str:
-    if value is None:
-        return "—"
-    if kind == "pct":
-        return f"{value:+.1f}"
-    return f"{value:.4g}"
-
-
 def format_table(comparison: Comparison, markdown: bool = False) -> str:
     """The paper's table form: per case, both controllers' metrics, the improvement and the claim.
 
@@ -360,14 +353,14 @@ def format_table(comparison: Comparison, markdown: bool = False) -> str:
             if r["diverged"]:
                 cells = ["diverged"] + [""] * (len(METRICS) - 1)
             else:
-                cells = [_fmt(r[m]) if not (m == "Ts" and r[m] is None) else "not settled" for m in METRICS]
+                cells = [short_text(r[m]) if not (m == "Ts" and r[m] is None) else "not settled" for m in METRICS]
             lines.append([row["case"], name, *cells])
-        lines.append([row["case"], "improvement %", *[_fmt(row["improvement"][m], "pct") for m in METRICS]])
+        lines.append([row["case"], "improvement %", *[percent_text(row["improvement"][m]) for m in METRICS]])
         if theirs != "OIAFTSFC":  # the paper's claims are against OIAFTSFC only
             continue
         claim = row["paper_claim"]
         lines.append([row["case"], "paper claims %",
-                      *([_fmt(claim[m], "pct") for m in METRICS] if claim else ["—"] * len(METRICS))])
+                      *([percent_text(claim[m]) for m in METRICS] if claim else ["—"] * len(METRICS))])
     if markdown:
         out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         out += ["| " + " | ".join(r) + " |" for r in lines]

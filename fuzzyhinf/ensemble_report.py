@@ -16,6 +16,7 @@ from typing import Mapping
 import numpy as np
 
 from .files import atomic_write_text
+from .formatting import short_text
 
 __all__ = ["HISTOGRAM_METRICS", "RESULT_COLUMNS", "metric_histograms", "output_envelope", "worst_runs",
            "input_columns", "write_ensemble_report"]
@@ -133,22 +134,10 @@ def worst_runs(table, count: int = 10):
     return table.loc[order.index[:count]]
 
 
-def _cell(value) -> str:
-    if isinstance(value, (bool, np.bool_)):
-        return "yes" if value else "no"
-    if value is None or (isinstance(value, float) and np.isnan(value)):
-        return "—"
-    if isinstance(value, (float, np.floating)):
-        return f"{value:.4g}"
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return "(" + ", ".join(_cell(v) for v in value) + ")"
-    return str(value)
-
-
 def _worst_table(doc, table) -> None:
     worst = worst_runs(table)
     head = ["run", *input_columns(table), "diverged", "t_diverged", "MSE", "J1", "Ts"]
-    doc.table(head, [[_cell(row[c]) for c in head] for _, row in worst.iterrows()])
+    doc.table(head, [[short_text(row[c]) for c in head] for _, row in worst.iterrows()])
 
 
 def _quantile_rows(summary: Mapping) -> list:
@@ -156,7 +145,7 @@ def _quantile_rows(summary: Mapping) -> list:
     rows = []
     for metric, q in (summary.get("quantiles") or {}).items():
         if isinstance(q, Mapping):
-            rows.append([_LABELS.get(metric, metric), *(_cell(v) for v in q.values())])
+            rows.append([_LABELS.get(metric, metric), *(short_text(v) for v in q.values())])
     return rows
 
 
@@ -220,7 +209,7 @@ def write_ensemble_report(path, design, table, signals: Mapping, t, summaries: M
 
     doc = ReportDocument()
     doc.h(1, f"Ensemble report: {design.name}")
-    doc.table(["input", "value"], [[k, _cell(v) if not isinstance(v, Mapping) else
+    doc.table(["input", "value"], [[k, short_text(v) if not isinstance(v, Mapping) else
                                     ", ".join(f"{a} = {b}" for a, b in v.items())] for k, v in inputs.items()])
     for case in summaries:
         rows = table[table["case"] == case].reset_index(drop=True)

@@ -14,6 +14,12 @@ vectors, mappings, flags):
   float64 (``0.0024003886179421662``), or with ``digits`` significant digits;
 * ``inf``, ``-inf`` and ``nan`` as such; complex numbers as ``a+bj``.
 
+Tables and summary lines round instead: :func:`short_text` (four significant
+digits, ``—`` for a missing value), :func:`metric_text` (four significant
+digits, trailing zeros kept: the studio's metrics), :func:`percent_text`, :func:`flag_text` (a
+check's outcome), :func:`eigenvalues_text` and :func:`eigenvalue_pairs_text`
+(a spectrum).
+
 Machine-readable outputs (design files, ``--json``) keep their exact values;
 only what is printed for reading is formatted here.  This module imports
 nothing heavy (sympy numbers are recognised through :mod:`numbers`).
@@ -24,7 +30,8 @@ import math
 import numbers
 from typing import Any, Mapping
 
-__all__ = ["number_text", "value_text", "shown", "expression_text", "json_default"]
+__all__ = ["number_text", "value_text", "shown", "expression_text", "json_default", "short_text", "metric_text",
+           "flag_text", "percent_text", "eigenvalues_text", "eigenvalue_pairs_text"]
 
 _INTEGER_LIMIT = 2 ** 53
 
@@ -176,3 +183,77 @@ def json_default(value: Any):
     if isinstance(value, numbers.Complex):
         return number_text(value)
     return str(value)
+
+
+def short_text(value: Any, digits: int = 4) -> str:
+    """A value in a table cell or a summary line: reals to ``digits`` significant digits (``%.4g``).
+
+    ``None`` and NaN → ``"—"``; a flag → ``"yes"``/``"no"``; a sequence or an
+    array → ``"(a, b)"``; an integer, a string or anything else as ``str``.
+    """
+    if value is None:
+        return "—"
+    if _is_bool(value) or isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (list, tuple)) or type(value).__name__ == "ndarray":
+        return "(" + ", ".join(short_text(v, digits) for v in value) + ")"
+    if isinstance(value, numbers.Real) and not isinstance(value, numbers.Integral):
+        x = float(value)
+        return "—" if math.isnan(x) else f"{x:.{int(digits)}g}"
+    return str(value)
+
+
+def metric_text(value: Any) -> str:
+    """A metric with four significant digits, trailing zeros kept (``0.1291``, ``1.000``, ``2.345e+04``);
+    None: ``"not settled"`` (a settling time that never came)."""
+    if value is None:
+        return "not settled"
+    value = float(value)
+    if not math.isfinite(value):
+        return str(value)
+    return f"{value:#.4g}".rstrip(".")
+
+
+def percent_text(value: Any) -> str:
+    """A change in percent with its sign and one decimal (``+12.3``); None → ``"—"``."""
+    return "—" if value is None else f"{value:+.1f}"
+
+
+def flag_text(flag: Any, no: str = "no") -> str:
+    """A check's outcome: ``"yes"``, or ``no`` (a report whose failures must stand out passes ``"NO"``)."""
+    return "yes" if flag else no
+
+
+def _complex_text(z: complex, digits: int) -> str:
+    if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
+        return f"{z.real:.{digits}g}"
+    return f"{z.real:.{digits}g}{z.imag:+.{digits}g}j"
+
+
+def eigenvalues_text(values, digits: int = 6) -> str:
+    """Eigenvalues sorted by real part, then imaginary part, each ``a`` or ``a+bj`` to ``digits``
+    significant digits (a real one: imaginary part below 1e-12 of its size): ``-10-3j, -10+3j, -50``."""
+    zs = sorted((complex(z) for z in values), key=lambda z: (z.real, z.imag))
+    return ", ".join(_complex_text(z, digits) for z in zs)
+
+
+def eigenvalue_pairs_text(values) -> str:
+    """Eigenvalues with each conjugate pair joined, four significant digits, a true minus sign:
+    ``−10.30±32.70j, −50.20`` (:func:`metric_text` of each part)."""
+    zs = sorted((complex(v) for v in _flat(values)), key=lambda v: (v.real, -v.imag))
+    out = []
+    for v in zs:
+        if v.imag < 0 and any(abs(w - v.conjugate()) < 1e-9 * (1 + abs(v)) for w in zs):
+            continue
+        re_text = metric_text(v.real).replace("-", "−")
+        out.append(re_text if v.imag == 0 else f"{re_text}±{metric_text(abs(v.imag))}j")
+    return ", ".join(out)
+
+
+def _flat(values) -> list:
+    if type(values).__name__ == "ndarray":
+        return values.ravel().tolist()
+    out = []
+    for v in values:
+        out += _flat(v) if isinstance(v, (list, tuple)) or type(v).__name__ == "ndarray" else [v]
+    return out

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from .design import Design, parse_design, to_json_number
+from .formatting import eigenvalues_text, value_text
 
 __all__ = ["Repair", "repair_design", "observer_poles", "log_pole_distance", "MARGIN", "DIGITS"]
 
@@ -118,8 +119,8 @@ class Repair:
         if not self.repaired:
             return []
         c0, c1 = self.check, self.fixed_check
-        out = [f"observer poles {_show(self.poles_before)} -> {_show(self.poles_after)}",
-               f"K0 (realisable) {_vec(c0.K0_realizable)} -> {_vec(c1.K0_realizable)}"]
+        out = [f"observer poles ({eigenvalues_text(self.poles_before)}) -> ({eigenvalues_text(self.poles_after)})",
+               f"K0 (realisable) {value_text(tuple(c0.K0_realizable))} -> {value_text(tuple(c1.K0_realizable))}"]
         if self.alpha_after != self.alpha_before:
             out.append(f"alpha {self.alpha_before:g} -> {self.alpha_after:g}")
         out.append(f"log-pole distance {self.distance:.6g}")
@@ -138,17 +139,6 @@ class Repair:
                 "K0_before": [to_json_number(k) for k in self.check.K0_realizable],
                 "K0_after": None if self.fixed is None else [to_json_number(k) for k in self.fixed.K0_written],
                 "fixed_check": None if self.fixed_check is None else self.fixed_check.to_dict()}
-
-
-def _show(values) -> str:
-    from .check_report import _fmt_eigs
-
-    return "(" + _fmt_eigs(values) + ")"
-
-
-def _vec(values) -> str:
-    from .formatting import value_text
-    return value_text(tuple(values))
 
 
 def observer_poles(K0) -> np.ndarray:

@@ -9,23 +9,15 @@ figures (they display in Jupyter; notebook 08 uses them).
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from .files import atomic_write_text
+from .formatting import short_text
 
 __all__ = ["score_figure", "degradation_figure", "sobol_figure", "bound_text", "robustness_report_html",
            "write_robustness_report"]
-
-
-def _fmt(x, digits: int = 4) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "—"
-    if isinstance(x, (float, np.floating)):
-        return f"{float(x):.{digits}g}"
-    return str(x)
 
 
 def _score_label(robust) -> str:
@@ -130,9 +122,9 @@ def bound_text(robust, case: str) -> str:
     c = 100 * r["confidence"]
     need = r["runs_needed"]
     return (f"{r['violations']} of {r['runs']} independent Monte Carlo runs violate {robust.requirement.text} "
-            f"(p̂ = {_fmt(r['p_hat'])}). Exact one-sided Clopper–Pearson bound: p_upper = {_fmt(r['p_upper'])} at "
+            f"(p̂ = {short_text(r['p_hat'])}). Exact one-sided Clopper–Pearson bound: p_upper = {short_text(r['p_upper'])} at "
             f"{c:g} % confidence — with {c:g} % confidence, a run drawn from this uncertainty violates the "
-            f"requirement with probability at most {_fmt(r['p_upper'])} (a statement about the distributions given, "
+            f"requirement with probability at most {short_text(r['p_upper'])} (a statement about the distributions given, "
             f"not about values outside them). {need['runs']:,} runs without a violation would give "
             f"p_upper = {need['p_upper']:g} at this confidence.")
 
@@ -141,8 +133,8 @@ def _worst_rows(robust, case: str) -> list:
     res = robust.results[case]
     rows = []
     for label, entry in (("Monte Carlo worst", res["worst_monte_carlo"]), ("search worst", res["worst_search"])):
-        inputs = ", ".join(f"{k} = {_fmt(v, 6)}" for k, v in entry["inputs"].items())
-        rows.append([label, _fmt(entry["value"]), entry["metric"], "yes" if entry["violated"] else "no", inputs,
+        inputs = ", ".join(f"{k} = {short_text(v, 6)}" for k, v in entry["inputs"].items())
+        rows.append([label, short_text(entry["value"]), entry["metric"], "yes" if entry["violated"] else "no", inputs,
                      entry.get("evaluations", "—")])
     return rows
 
@@ -157,7 +149,7 @@ def _case_section(doc, robust, case: str) -> None:
     ratio = res["worst_search"].get("ratio")
     doc.p(f"Score: {_score_label(robust)} (above 1 a bound is broken; no value: a run that diverged or did not "
           f"settle). CMA-ES from the Monte Carlo worst, {res['worst_search']['evaluations']} evaluations, "
-          f"ratio to the Monte Carlo worst {_fmt(ratio)}. fuzzyhinf simulate with the inputs below reproduces "
+          f"ratio to the Monte Carlo worst {short_text(ratio)}. fuzzyhinf simulate with the inputs below reproduces "
           "each value bit for bit.")
     doc.table(["", "value", "metric", "violates", "inputs", "evaluations"], _worst_rows(robust, case))
     doc.img(f"case{case}_worst.png", figure_png(score_figure(robust, case)),
@@ -173,7 +165,7 @@ def _case_section(doc, robust, case: str) -> None:
     if robust.sobol.get(case) is not None:
         doc.h(3, f"Sensitivity of {robust.options['sobol']}")
         ind = robust.sobol[case]
-        doc.table(["input", "S1", "±", "ST", "±"], [[p, *(_fmt(ind.loc[p, k], 3) for k in ind.columns)]
+        doc.table(["input", "S1", "±", "ST", "±"], [[p, *(short_text(ind.loc[p, k], 3) for k in ind.columns)]
                                                   for p in ind.index])
         doc.img(f"case{case}_sobol.png", figure_png(sobol_figure(robust, case)),
                 f"Case {case}: Sobol indices with bootstrap intervals")
@@ -192,7 +184,7 @@ def robustness_report_html(robust) -> str:
     doc.p(f"Verdict: {verdict} ({robust.requirement.text}; cases {', '.join(robust.cases)}).")
     box = "; ".join(f"{x.path} ~ {x.dist.kind}({', '.join(f'{a:g}' for a in x.dist.args)})" for x in robust.inputs)
     doc.table(["input", "value"], [["uncertain inputs", box]] + [
-        [k, _fmt(v) if not isinstance(v, list) else " ".join(map(str, v))] for k, v in robust.options.items()])
+        [k, short_text(v) if not isinstance(v, list) else " ".join(map(str, v))] for k, v in robust.options.items()])
     for case in robust.cases:
         _case_section(doc, robust, case)
     return doc.html(f"fuzzyhinf robustness: {robust.design.name}")

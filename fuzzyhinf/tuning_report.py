@@ -12,18 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .formatting import short_text
+
 __all__ = ["summary_lines", "verdict", "improvement_text", "before_after_rows", "history_figure", "importance_figure", "pareto_figure",
            "write_tuning_report"]
 
 _METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")
-
-
-def _value_text(value) -> str:
-    if value is None:
-        return "—"
-    if isinstance(value, (tuple, list)):
-        return "(" + ", ".join(f"{v:.6g}" for v in value) + ")"
-    return f"{value:.6g}"
 
 
 def summary_lines(result) -> list:
@@ -35,9 +29,9 @@ def summary_lines(result) -> list:
              f"{c['infeasible']} infeasible" + (f", {c['interrupted']} interrupted" if c["interrupted"] else "") + ")"]
     if result.reasons:
         lines.append("  infeasible: " + ", ".join(f"{k} ({v})" for k, v in sorted(result.reasons.items())))
-    lines.append(f"  starting design: {_value_text(result.start_value)}")
+    lines.append(f"  starting design: {short_text(result.start_value, 6)}")
     if result.value is not None:
-        lines.append(f"  best (trial {result.best_trial}): {_value_text(result.value)}"
+        lines.append(f"  best (trial {result.best_trial}): {short_text(result.value, 6)}"
                      + ("" if len(result.objectives) > 1 else
                         ("  (beats the start)" if result.improved else "  (does NOT beat the start)")))
     t = result.timings
@@ -61,10 +55,10 @@ def verdict(result) -> tuple:
     if len(result.objectives) > 1:
         return True, f"a Pareto front of {len(result.front)} design(s) was found."
     if result.improved:
-        return True, (f"the tuned design beats the start: objective {_value_text(result.value)} against "
-                      f"{_value_text(result.start_value)}.")
-    return False, (f"no feasible design beats the start (best {_value_text(result.value)} against "
-                   f"{_value_text(result.start_value)}); no tuned design was written.")
+        return True, (f"the tuned design beats the start: objective {short_text(result.value, 6)} against "
+                      f"{short_text(result.start_value, 6)}.")
+    return False, (f"no feasible design beats the start (best {short_text(result.value, 6)} against "
+                   f"{short_text(result.start_value, 6)}); no tuned design was written.")
 
 
 def before_after_rows(result) -> list:

@@ -39,6 +39,30 @@ def test_digits_and_structures():
     assert expression_text(40 - 19 * w) == "40 - 19*w"
 
 
+def test_table_and_spectrum_texts():
+    """The rounded texts of tables, summary lines and verdicts (each value worked out by hand)."""
+    from fuzzyhinf.formatting import (
+        eigenvalue_pairs_text,
+        eigenvalues_text,
+        flag_text,
+        metric_text,
+        percent_text,
+        short_text,
+    )
+    assert [short_text(v) for v in (0.123456, np.float32(2.5), 12345.6, 7, None, float("nan"), True, "x")] == \
+        ["0.1235", "2.5", "1.235e+04", "7", "—", "—", "yes", "x"]
+    assert short_text((1.0, np.nan, 2 / 3), 6) == "(1, —, 0.666667)" and short_text(np.array([0.5, 1.5])) == "(0.5, 1.5)"
+    assert [metric_text(v) for v in (0.12905579, 1, 2.5e4, None)] == ["0.1291", "1.000", "2.500e+04", "not settled"]
+    assert [percent_text(v) for v in (12.34, -0.05, None)] == ["+12.3", "-0.1", "—"]
+    assert (flag_text(True), flag_text(0), flag_text(False, "NO")) == ("yes", "no", "NO")
+    # s^2 + 20 s + 109 has the roots -10 ± 3j; with -50: sorted by real part, then imaginary part
+    spectrum = np.roots([1, 70, 1109, 5450])
+    assert eigenvalues_text(spectrum) == "-50, -10-3j, -10+3j"
+    assert eigenvalues_text([complex(-2, 1e-15)], digits=3) == "-2"  # an imaginary part at rounding level is real
+    assert eigenvalue_pairs_text(spectrum) == "−50.00, −10.00±3.000j"
+    assert eigenvalue_pairs_text([[-1.5, -2.25]]) == "−2.250, −1.500"
+
+
 def test_design_and_tuning_reprs_are_decimal():
     tuned = fh.load_design(DESIGNS / "trolley_tuned.json")  # gains read as long exact ratios
     text = repr(tuned)

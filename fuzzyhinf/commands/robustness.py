@@ -31,6 +31,7 @@ from pathlib import Path
 
 from ..errors import OptionError
 from ..files import OutputFolder
+from ..formatting import short_text as _fmt
 from . import options
 
 OUTPUT_NAMES = ("plan.json", "runs.parquet", "robustness.json", "report.html", "parts/*.parquet")
@@ -228,10 +229,6 @@ def _write_results(folder: OutputFolder, result) -> None:
     folder.write_bytes("runs.parquet", parquet_bytes(runs))
     folder.write_bytes("robustness.json", (json.dumps(result.to_json(), indent=1) + "\n").encode("utf-8"))
     folder.write_bytes("report.html", robustness_report_html(result).encode("utf-8"))
-
-
-def _fmt(x) -> str:
-    return "—" if x is None else f"{x:.4g}"
 
 
 def _print(result, folder: Path, args) -> None:

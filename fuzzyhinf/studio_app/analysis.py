@@ -22,6 +22,7 @@ import numpy as np
 from ..design import Design, DesignError
 from ..errors import OptionError
 from ..exact import as_rational
+from ..formatting import metric_text
 from .state import StudioState
 
 __all__ = ["Placed", "place", "QuickCheck", "quick_check", "exact_check", "kyp_certificate", "run", "metric_text",
@@ -178,16 +179,6 @@ def run(design: Design, case: str):
     from ..simulation import simulate
 
     return simulate(design, case, seed=0)
-
-
-def metric_text(value) -> str:
-    """A metric with four significant digits (``0.1291``, ``1.000``, ``2.345e+04``); None: ``not settled``."""
-    if value is None:
-        return "not settled"
-    value = float(value)
-    if not np.isfinite(value):
-        return str(value)
-    return f"{value:#.4g}".rstrip(".")
 
 
 def decimate(count: int, limit: int = 2000) -> slice:

@@ -14,6 +14,7 @@ from functools import partial
 import numpy as np
 import panel as pn
 
+from ..formatting import eigenvalue_pairs_text, flag_text, metric_text
 from . import analysis, figures
 from .controls import LogControl
 from .state import CASE_LETTERS
@@ -40,21 +41,6 @@ _CSS = """
 
 def _esc(value) -> str:
     return html.escape(str(value), quote=True)
-
-
-def _yes(flag) -> str:
-    return "yes" if flag else "no"
-
-
-def _eigen_text(values) -> str:
-    """Eigenvalues as ``-10.3±32.7j, -50.2`` (four significant digits, pairs joined)."""
-    out, z = [], sorted(np.asarray(values, complex).ravel().tolist(), key=lambda v: (v.real, -v.imag))
-    for v in z:
-        if v.imag < 0 and any(abs(w - v.conjugate()) < 1e-9 * (1 + abs(v)) for w in z):
-            continue
-        re_text = analysis.metric_text(v.real).replace("-", "−")
-        out.append(re_text if v.imag == 0 else f"{re_text}±{analysis.metric_text(abs(v.imag))}j")
-    return ", ".join(out)
 
 
 def title_html(design, source: str) -> str:
@@ -236,10 +222,10 @@ class VerdictPanel:
             f'<div class="fh-verdict" data-state="{_esc(query)}" data-phase="numeric" data-spr="{flag}">'
             f'<p class="fh-spr fh-pending">{spr}</p>'
             f"<p><i>numeric frequency sweep; the exact proof (docs/checks.md) is running…</i></p>"
-            f"<p>A1 Hurwitz: {_yes(quick.A1_hurwitz)} · A2 Hurwitz: {_yes(quick.A2_hurwitz)}</p>"
+            f"<p>A1 Hurwitz: {flag_text(quick.A1_hurwitz)} · A2 Hurwitz: {flag_text(quick.A2_hurwitz)}</p>"
             f"<p>Re G(jω) numerator: (exact proof running…)</p><p>KYP margin: (running…)</p>"
             f"<p>Error loop ({_esc(form)} form): {'stable' if quick.error_loop_stable else 'UNSTABLE'}; "
-            f"eigenvalues {_esc(_eigen_text(quick.error_loop_eigenvalues))}</p></div>")
+            f"eigenvalues {_esc(eigenvalue_pairs_text(quick.error_loop_eigenvalues))}</p></div>")
         omega, re_g = analysis.frequency_curve(quick.sweep)
         self.freq_source.data = {"omega": omega.tolist(), "re_g": re_g.tolist()}
 
@@ -253,23 +239,23 @@ class VerdictPanel:
         elif not kyp_done:
             kyp_text = "(the LMI is being solved…)"
         elif kyp is not None:
-            kyp_text = f"{analysis.metric_text(kyp.margin)} (P > 0, A2ᵀP + PA2 < 0, P B_c = C)"
+            kyp_text = f"{metric_text(kyp.margin)} (P > 0, A2ᵀP + PA2 < 0, P B_c = C)"
         else:
             kyp_text = "no certificate found (the exact proof decides)"
         reasons = "".join(f"<p class=\"fh-no\">{_esc(r)}</p>" for r in proof.reasons)
         form = check.error_loop_form
         loop = check.error_loop_eigenvalues.get(form, [])
         return (
-            f'<div class="fh-verdict" data-state="{_esc(query)}" data-phase="exact" data-spr="{_yes(spr)}" '
+            f'<div class="fh-verdict" data-state="{_esc(query)}" data-phase="exact" data-spr="{flag_text(spr)}" '
             f'data-kyp="{"done" if kyp_done else "pending"}">'
-            f'<p class="fh-spr {"fh-yes" if spr else "fh-no"}">SPR: {_yes(spr)}</p>'
+            f'<p class="fh-spr {"fh-yes" if spr else "fh-no"}">SPR: {flag_text(spr)}</p>'
             f"<p><i>exact proof (docs/checks.md; sympy, rationals); H(s)L(s) = "
             f"({_esc(shown['numerator_expr'])}) / ({_esc(shown['denominator_expr'])})</i></p>"
-            f"<p>A1 Hurwitz: {_yes(check.A1_hurwitz)} · A2 Hurwitz: {_yes(check.A2_hurwitz)}</p>"
+            f"<p>A1 Hurwitz: {flag_text(check.A1_hurwitz)} · A2 Hurwitz: {flag_text(check.A2_hurwitz)}</p>"
             f"<p>Re G(jω) numerator: p(w) = {_esc(proof.re_numerator_expr)}, w = ω²</p>{reasons}"
             f"<p>KYP margin: {_esc(kyp_text)}</p>"
             f"<p>Error loop ({_esc(form)} form): {'stable' if check.error_loop_stable else 'UNSTABLE'}; "
-            f"eigenvalues {_esc(_eigen_text(loop))}</p></div>")
+            f"eigenvalues {_esc(eigenvalue_pairs_text(loop))}</p></div>")
 
 
 class RunPanel:
@@ -297,7 +283,7 @@ class RunPanel:
     def view(query: str, result, seconds: float, kind: str) -> tuple:
         """The metrics pane and the y, u, v data of a run (built on the worker); ``kind`` the design's."""
         rows = "".join(f"<tr><th>{_esc(label)}</th><td class=\"fh-metric-{attr}\">"
-                       f"{_esc(analysis.metric_text(getattr(result, attr)))}</td></tr>"
+                       f"{_esc(metric_text(getattr(result, attr)))}</td></tr>"
                        for label, attr in analysis.METRIC_ROWS)
         who = CONTROLLER_LABELS["competitor" if kind == "oiaftsfc" else "proposed"]
         letter = result.case.split("+")[0]
