@@ -78,6 +78,12 @@ def test_report_and_tune_without_cases(bare, tmp_path, capsys):
                  "--no-progress"]) == 0
     md = (out / "report.md").read_text()
     assert "| case F (dead_zone) | m_r = 0.4, m_l = 0.4, b_r = 0.5, b_l = -0.9 (default) |" in md
+    capsys.readouterr()
+    # exit 0: the first trial (the start point of the space) already beats the start, so the file is written
     assert main(["tune", str(bare_path), "--cases", "B", "F", "--trials", "2", "-o", str(tmp_path / "t.json"),
-                 "--no-progress"]) in (0, 1)
-    assert "Tuning (tpe, seed 0) over cases B F" in capsys.readouterr().out
+                 "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "Tuning (tpe, seed 0) over cases B F" in out
+    assert "starting design: 2.2\n" in out  # the start normalises to cases · Σw = 2 · (1 + 0.1)
+    tuned = json.loads((tmp_path / "t.json").read_text())
+    assert tuned["tuning"]["cases"] == ["B", "F"] and "cases" not in tuned  # the defaults stay defaults

@@ -53,7 +53,7 @@ def test_p_upper_for_violations_is_the_clopper_pearson_bound(k, n, c):
     # the bound is the p at which seeing at most k violations has probability 1 - c (exact rationals)
     assert float(_binomial_cdf(k, n, Fraction(p))) == pytest.approx(1 - c, rel=1e-9)
     assert clopper_pearson_upper(n, n, c) == 1.0
-    assert clopper_pearson_upper(k - 1, n, c) < p < clopper_pearson_upper(k + 1, n, c) if k + 1 < n else True
+    assert clopper_pearson_upper(k - 1, n, c) < p < clopper_pearson_upper(k + 1, n, c)  # (k + 1 = n: the bound 1)
 
 
 def test_runs_needed_for_a_target_bound():
@@ -112,7 +112,11 @@ def test_the_box_is_bounded_and_scales_about_the_design_value(short):
             uncertain_inputs(short, vary)
     with pytest.raises(OptionError, match="holds the design's value"):
         uncertain_inputs(short, {"plant.params.m": "uniform(1.1, 1.3)"}, degradation=True)
-    assert popsize(3) == 8 and popsize(1) == 4 and isinstance(Uncertain, type)
+    assert all(isinstance(x, Uncertain) for x in unc.values())
+    assert m.box == (0.8, 1.2) and lam.box == (0.005, 0.02) and x0.box == (1.8, 2.2)  # normal: its bounds
+    assert (m.nominal, lam.nominal, x0.nominal) == (1.0, 0.01, 2.0)  # the design's own values
+    # 4 + floor(3 ln d) rounded up to a multiple of 4: d = 1: 4; d = 3: 4 + 3 = 7 -> 8; d = 20: 4 + 8 = 12
+    assert popsize(1) == 4 and popsize(3) == 8 and popsize(20) == 12 and popsize(60) == 16
 
 
 # --- a whole study ------------------------------------------------------------------------------------------
@@ -169,8 +173,12 @@ def test_degradation_brackets_s_star_within_the_resolution(short):
     passing = [st["s"] for st in steps if st["violated"] is False]
     failing = [st["s"] for st in steps if st["violated"] or st["domain"]]
     assert s_star == max(passing)
-    if deg["limited_by"] is None:
-        assert min(f for f in failing if f > s_star) - s_star <= 0.1
+    # this box violates at s = 1 (its worst case is above the bound): the bisection runs between the
+    # design's own values (s = 0, which pass) and s = 1, and ends by the resolution, not by a limit
+    assert deg["limited_by"] is None and 0 in passing and 1 in failing and max(passing) < min(failing)
+    at_1 = next(st for st in steps if st["s"] == 1)
+    assert at_1["value"] == max(r.results["A"]["worst_monte_carlo"]["value"], r.results["A"]["worst_search"]["value"])
+    assert 0 < min(failing) - s_star <= 0.1
     for st in steps:  # each step's verdict is its value against the bound
         if st["value"] is not None:
             assert st["violated"] == (st["value"] > 1)

@@ -23,14 +23,24 @@ def ns(**kw):
 
 
 def test_handler_json(capsys, tmp_path):
+    """--json prints the run's metrics and --out writes its signals: those of simulate(), bit for bit."""
+    from fuzzyhinf import simulate
+
     out = tmp_path / "r.npz"
     assert cmd.handler(ns(out=str(out), case="D+E", seed=4)) == 0
     info = json.loads(capsys.readouterr().out)
-    for key in ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "design", "case", "seed", "diverged"):
-        assert key in info
-    assert info["case"] == "D+E" and info["seed"] == 4 and info["diverged"] is False
+    run = simulate("design/trolley.json", "D+E", seed=4, T=0.01)
+    assert info["case"] == "D+E" and info["seed"] == 4 and info["diverged"] is False and info["design"] == "trolley"
+    assert (info["T"], info["dt"], info["steps"]) == (0.01, 1e-4, 100)
+    for key in ("MSE", "MSEhat", "MSEtilde", "J1", "J2"):
+        assert info[key] == getattr(run, key), key  # JSON keeps a float exactly
+    assert info["Ts"] is None and info["settled"] is False  # 10 ms is far too short to settle
+    assert info["final_error"] == float(run.yd[-1] - run.y[-1]) and info["out"] == str(out)
     with np.load(out) as data:
-        assert data["t"].shape == (101,)
+        assert np.array_equal(data["t"], 1e-4 * np.arange(101))  # t_i = i·dt, i = 0..N
+        for name in ("y", "yd", "u", "v", "x", "xhat", "theta_f", "theta_g"):
+            assert np.array_equal(data[name], getattr(run, name)), name
+        assert float(data["MSE"]) == run.MSE and str(data["case"]) == "D+E"
 
 
 def test_handler_text_and_divergence(capsys):

@@ -116,11 +116,13 @@ def test_chunk_size_does_not_change_the_numbers():
 @pytest.mark.parametrize("path,case,T", [("design/trolley.json", "B+D+E+F", 0.05),
                                          ("design/third_order.json", "C+D+E", 0.3)])
 def test_compiled_equals_virtual_machine(path, case, T):
+    """The compiled engine and CasADi's virtual machine give the same run to the last bit (docs/engine.md)."""
     c = simulate(path, case, seed=5, T=T, compile=True)
     v = simulate(path, case, seed=5, T=T, compile=False)
     assert c.backend == "compiled" and v.backend == "casadi-vm"
-    for name in ("x", "xhat", "u", "theta_f", "theta_g", "v", "fhat", "ghat", "y_m"):
-        np.testing.assert_allclose(getattr(c, name), getattr(v, name), rtol=1e-12, atol=1e-12)
+    for name in ("x", "xhat", "u", "theta_f", "theta_g", "v", "fhat", "ghat", "y_m", "y", "yd"):
+        np.testing.assert_array_equal(getattr(c, name), getattr(v, name), err_msg=name)
+    assert (c.MSE, c.MSEhat, c.MSEtilde, c.J1, c.J2, c.Ts) == (v.MSE, v.MSEhat, v.MSEtilde, v.J1, v.J2, v.Ts)
 
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")

@@ -28,15 +28,20 @@ from fuzzyhinf import fuzzy
 from fuzzyhinf.design import DesignError, Footprint, FuzzyInput, load_design, parse_design
 from fuzzyhinf.errors import OptionError
 
-pyit2fls = pytest.importorskip("pyit2fls")  # in the dev extra: CI has it
-
 SHIPPED = sorted(p.stem for p in DESIGNS.glob("*.json"))
 SQRT2 = math.sqrt(2.0)
 
 
 # --- the PyIT2FLS reference ----------------------------------------------------------------
 
-def _pyit2fls_set(domain, centre, fi):
+@pytest.fixture(scope="module")
+def pyit2fls():
+    """PyIT2FLS, for the reference comparison only (in the dev extra: CI has it); the field validation,
+    the hand values and the simulations below run without it."""
+    return pytest.importorskip("pyit2fls")
+
+
+def _pyit2fls_set(pyit2fls, domain, centre, fi):
     """The IT2FS of one set of an input with a footprint (σ = δ/√2)."""
     if fi.fou.kind == "width":
         lo, hi = fi.fou.lower / SQRT2, fi.fou.upper / SQRT2  # UncertStd: centre ± spread/2 of σ
@@ -45,10 +50,10 @@ def _pyit2fls_set(domain, centre, fi):
     return pyit2fls.IT2FS_Gaussian_UncertMean(domain, [centre, 2 * fi.fou.spread, fi.width / SQRT2, 1.0])
 
 
-def pyit2fls_xi(inputs, z, reduction="nie_tan", eta=0.5):
+def pyit2fls_xi(pyit2fls, inputs, z, reduction="nie_tan", eta=0.5):
     """ξ(z) by PyIT2FLS: an IT2 TSK system with rule l's consequent the unit vector e_l."""
     names = [f"z{j}" for j in range(len(inputs))]
-    sets = [[_pyit2fls_set(np.linspace(fi.lo - 1, fi.hi + 1, 3), c, fi) for c in fuzzy.set_centres(fi)]
+    sets = [[_pyit2fls_set(pyit2fls, np.linspace(fi.lo - 1, fi.hi + 1, 3), c, fi) for c in fuzzy.set_centres(fi)]
             for fi in inputs]
     tsk = pyit2fls.IT2TSK(pyit2fls.product_t_norm, pyit2fls.max_s_norm)
     for name in names:
@@ -106,25 +111,25 @@ PARTITIONS = partitions_of_shipped_designs()
 
 
 @pytest.mark.parametrize("label, inputs", PARTITIONS, ids=[p[0] for p in PARTITIONS])
-def test_nie_tan_and_bmm_against_pyit2fls_on_the_universes(label, inputs):
+def test_nie_tan_and_bmm_against_pyit2fls_on_the_universes(pyit2fls, label, inputs):
     points = universe_points(inputs, 4 if len(inputs) > 3 else 6, seed=sum(map(ord, label)))
     for reduction, eta in (("nie_tan", 0.5), ("bmm", 0.5), ("bmm", 0.2)):
         ours = fuzzy.evaluate_basis(inputs, points, reduction, eta)
         for z, xi in zip(points, ours):
-            ref = pyit2fls_xi(inputs, z, reduction, eta)
+            ref = pyit2fls_xi(pyit2fls, inputs, z, reduction, eta)
             assert np.max(np.abs(xi - ref)) <= 1e-12, (label, reduction, eta, z)
 
 
-def test_the_reference_sees_what_it_should():
+def test_the_reference_sees_what_it_should(pyit2fls):
     # a check of the reference itself: one set per input is a single rule (ξ = 1), and with
     # identical lower and upper memberships PyIT2FLS's Nie–Tan is the type-1 ξ
     one = (FuzzyInput("a", 0, 1, 1, 0.5, Footprint("width", lower=0.3, upper=0.6)),)
-    assert pyit2fls_xi(one, [0.2]) == pytest.approx([1.0])
+    assert pyit2fls_xi(pyit2fls, one, [0.2]) == pytest.approx([1.0])
     grid = (FuzzyInput("a", 0, 1, 2, 0.5, Footprint("mean", spread=0.0)),
             FuzzyInput("b", -1, 1, 3, 0.4, Footprint("mean", spread=0.0)))
     z = np.array([0.3, -0.2])
     t1 = fuzzy.evaluate_basis(tuple(FuzzyInput(f.name, f.lo, f.hi, f.sets, f.width) for f in grid), z)
-    np.testing.assert_allclose(pyit2fls_xi(grid, z), t1, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(pyit2fls_xi(pyit2fls, grid, z), t1, rtol=0, atol=1e-13)
 
 
 # --- hand values ----------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from fuzzyhinf.comparison import competitor_of
 from fuzzyhinf.design import load_design
 from fuzzyhinf.engine import RK4Integrator, find_compiler
 from fuzzyhinf.engine.csource import LANE_PRELUDE, LANES, SCALAR_PRELUDE, UnsupportedOperation, sx_function
-from fuzzyhinf.metrics import GRID_SIGNALS
+from fuzzyhinf.metrics import GRID_METRICS, GRID_SIGNALS, grid_metrics
 from fuzzyhinf.scenarios import build_scenario
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
@@ -160,8 +160,27 @@ void run(long n, const double* a, const double* b, double* out, double* out_l) {
         assert _bits_equal(out_l[k], ref), ("lanes", u, v, out_l[k], ref)
 
 
-def test_grid_signals_are_what_the_batch_metrics_read():
-    assert GRID_SIGNALS == ("y", "yd", "ehat1", "etilde1_true", "u", "v")
+@needs_cc
+def test_grid_signals_are_what_the_batch_metrics_read(tmp_path_factory):
+    """The signals the lane batch's metrics read (GRID_SIGNALS) are the run's §9 errors and inputs, taken
+    from its states (ê1 = y_d − x̂1, ẽ1 = x̂1 − y, y = x1, u = ū1), and the metrics are grid_metrics of them."""
+    cl, design = loop("trolley", "D+E", T=0.02)
+    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True, cache=tmp_path_factory.getbasetemp() / "lanes")
+    R, N = 4, design.steps
+    s0, noise, arrival, held0, q = inputs(cl, design, R, seed=9)
+    batch = integ.run_batch(s0, 0.0, N, noise, arrival, held0, bound=1e6, parameters=q, signals=GRID_SIGNALS,
+                            metrics=True, lanes=True, threads=2)
+    assert list(batch.diverged) == [False, False, True, False]  # run 2's γ = 1e9 drives ĝ <= 0
+    t = design.dt * np.arange(N + 1)
+    for r in (0, 1, 3):
+        run = integ.run(s0[r], 0.0, N, noise[r], arrival[r], held0[r], bound=1e6, parameters=q[r], signals=True)
+        sig = {k: batch.signals[k][r] for k in GRID_SIGNALS}
+        xhat1, x1 = cl.block(run.states, "xhat")[:, 0], cl.block(run.states, "x")[:, 0]
+        assert np.array_equal(sig["ehat1"], sig["yd"] - xhat1) and np.array_equal(sig["etilde1_true"], xhat1 - sig["y"])
+        assert np.array_equal(sig["y"], x1) and np.array_equal(sig["u"], cl.block(run.states, "ubar")[:, 0])
+        assert np.array_equal(sig["v"], run.signals["v"]) and np.array_equal(sig["yd"], run.signals["yd"])
+        values = grid_metrics(t, {k: s[np.newaxis] for k, s in sig.items()}, design.dt)
+        assert _bits_equal(batch.metrics[r], np.array([values[k][0] for k in GRID_METRICS]))
 
 
 @needs_cc

@@ -198,7 +198,8 @@ def test_competitor_regressor_is_3n_times_n_plus_1(doc):
 
 # --- python-control systems, sampled-data mode, export -----------------------------------------------
 def test_to_iosystem_of_the_pendulum(doc):
-    control = pytest.importorskip("control")
+    import control  # a hard dependency (pyproject): never skipped
+
     from fuzzyhinf.iosystem import initial_state
     d = parse_design(short_doc(doc, 0.1))
     ctrl = fh.to_iosystem(d, "controller")
