@@ -41,7 +41,7 @@ from ..errors import OptionError
 from ..simulation import SimulationDiverged
 from . import analysis
 from .panels import ControlsPanel, PoleMapPanel, RunPanel, VerdictPanel, title_html
-from .session import PageLoop
+from .session import PageLoop, PageURL
 from .state import StateError, StudioState, format_pole, initial_state, parse_number, parse_pole_list, parse_query
 from .worker import LatestJob
 
@@ -109,42 +109,11 @@ class StudioPage:
         self._run_worker = LatestJob("fuzzyhinf-studio-run")
         self._proof_worker = LatestJob("fuzzyhinf-studio-proof")
         self._build()
-        doc = self._events.doc
-        location = pn.state.location if (doc is not None and doc.session_context) else None
-        self._location = location
-        search = location.search if location is not None else (query or "")
-        state, errors = parse_query(search, self.state)
+        self._url = PageURL(self._events, lambda: self.state.query())
+        state, errors = parse_query(self._url.initial(query), self.state)
         self._notes = list(errors)
         self.set_state(state, origin="url")
-        if location is not None:
-            pn.state.onload(self._page_loaded)
-            location.param.watch(self._browser_url, "search")
-
-    def _page_loaded(self) -> None:
-        """The page is in the browser: write the URL (the browser sent its own as it loaded), show what waited.
-
-        Panel applies a change made before the websocket opens later, on its own schedule, and
-        would then overwrite a newer one made meanwhile; so results that arrive before the page
-        has loaded wait (:class:`~fuzzyhinf.studio_app.session.PageLoop`) and are shown in the order they came.
-        """
-        waiting = self._events.take_waiting()
-        self._events.run(self._write_url)
-        for fn in waiting:
-            self._events.run(fn)
-
-    def _browser_url(self, event) -> None:
-        """The browser sent its address (it may arrive after :meth:`_page_loaded` wrote ours): the state wins.
-
-        The page's state was read from the address it opened with; refused values were replaced by
-        the base design's, so the address must say what the page shows (a shared link reproduces it).
-        """
-        if self._events.loaded:  # otherwise _page_loaded writes it
-            self._events.call(self._write_url)
-
-    def _write_url(self) -> None:
-        """Put the state into the page's URL query (a server session; a notebook has no URL)."""
-        if self._location is not None and self._location.search != "?" + self.state.query():
-            self._location.search = "?" + self.state.query()
+        self._url.follow()
 
     # ------------------------------------------------------------------ layout
     def _build(self) -> None:
@@ -285,7 +254,7 @@ class StudioPage:
             self._notes = []
         self._show_controls()
         query = state.query()
-        self._write_url()
+        self._url.write()
         try:
             self.placed = analysis.place(self.base, state, self.source)
         except (DesignError, OptionError) as err:

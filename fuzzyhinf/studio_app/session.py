@@ -1,4 +1,4 @@
-"""Where the studio page's callbacks run: :class:`PageLoop`.
+"""Where the studio page's callbacks run (:class:`PageLoop`) and its URL (:class:`PageURL`).
 
 Panel calls widget watchers without Bokeh's document lock, and a result
 comes from a worker thread; Bokeh models (the figures' data, their ranges)
@@ -18,7 +18,7 @@ from typing import Callable
 import panel as pn
 from panel.io.state import set_curdoc
 
-__all__ = ["PageLoop"]
+__all__ = ["PageLoop", "PageURL"]
 
 
 class PageLoop:
@@ -83,3 +83,56 @@ class PageLoop:
                 self._on_error(exc)
         if not server:
             self._after()
+
+
+class PageURL:
+    """The page's URL query, which holds the state it shows (a server session; a notebook has no URL).
+
+    Parameters
+    ----------
+    events : PageLoop
+        The page's event loop.
+    query : callable() -> str
+        The query of the state shown now.
+    """
+
+    def __init__(self, events: PageLoop, query: Callable[[], str]):
+        doc = events.doc
+        self.events, self.query = events, query
+        self.location = pn.state.location if (doc is not None and doc.session_context) else None
+
+    def initial(self, given: str | None) -> str:
+        """The query the page opens with: the browser's own (a server session), else ``given``."""
+        return self.location.search if self.location is not None else (given or "")
+
+    def follow(self) -> None:
+        """Write the URL once the page has loaded, and again whenever the browser sends its own."""
+        if self.location is not None:
+            pn.state.onload(self._loaded)
+            self.location.param.watch(self._browser_url, "search")
+
+    def _loaded(self) -> None:
+        """The page is in the browser: write the URL (the browser sent its own as it loaded), show what waited.
+
+        Panel applies a change made before the websocket opens later, on its own schedule, and
+        would then overwrite a newer one made meanwhile; so results that arrive before the page
+        has loaded wait (:meth:`PageLoop.call`) and are shown in the order they came.
+        """
+        waiting = self.events.take_waiting()
+        self.events.run(self.write)
+        for fn in waiting:
+            self.events.run(fn)
+
+    def _browser_url(self, event) -> None:
+        """The browser sent its address (it may arrive after :meth:`_loaded` wrote ours): the state wins.
+
+        The page's state was read from the address it opened with; refused values were replaced by
+        the base design's, so the address must say what the page shows (a shared link reproduces it).
+        """
+        if self.events.loaded:  # otherwise _loaded writes it
+            self.events.call(self.write)
+
+    def write(self) -> None:
+        """Put the state's query into the page's URL (nothing in a notebook)."""
+        if self.location is not None and self.location.search != "?" + self.query():
+            self.location.search = "?" + self.query()
