@@ -73,20 +73,11 @@ def register(subparsers) -> None:
                    help="seed of the draws; run i has the noise seed S + i unless 'seed' is varied (default 0)")
     p.add_argument("--method", choices=["lhs", "random"], default="lhs",
                    help="Latin hypercube (default) or plain Monte Carlo")
-    p.add_argument("--T", type=options.positive_number, default=None, dest="T", metavar="SECONDS",
-                   help="horizon, s (default: the design's simulation.T)")
-    options.add_sample_time(p)
-    p.add_argument("--chunk-size", type=options.positive_int, default=256, metavar="C",
-                   help="runs per chunk: the unit of work, of a part file and of what an interruption loses "
-                        "(default 256)")
-    p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",
-                   help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
-    options.add_cluster(p, "the chunks")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
-    p.add_argument("--resume", action="store_true",
-                   help="finish an interrupted DIR: run only its missing chunks (refused when DIR/plan.json "
-                        "differs from what this command draws)")
-    options.add_force(p, "existing files in DIR")
+    options.add_study_folder(
+        p, "the chunks",
+        chunk_help="runs per chunk: the unit of work, of a part file and of what an interruption loses (default 256)",
+        resume_help="finish an interrupted DIR: run only its missing chunks (refused when DIR/plan.json differs "
+                    "from what this command draws)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=handler)
 

@@ -64,6 +64,22 @@ def with_sample_time(design, args):
         raise OptionError("--sample-time", ts, err.expected) from None
 
 
+def add_study_folder(parser: argparse.ArgumentParser, work: str, chunk_help: str, resume_help: str) -> None:
+    """The options of a study verb's run and output folder (``montecarlo``, ``robustness``): ``--T``,
+    ``--sample-time``, ``--chunk-size``, ``--threads``, where ``work`` runs (:func:`add_cluster`),
+    ``-o DIR``, ``--resume`` and ``--force``."""
+    parser.add_argument("--T", type=positive_number, default=None, dest="T", metavar="SECONDS",
+                        help="horizon, s (default: the design's simulation.T)")
+    add_sample_time(parser)
+    parser.add_argument("--chunk-size", type=positive_int, default=256, metavar="C", help=chunk_help)
+    parser.add_argument("--threads", type=positive_int, default=None, metavar="T",
+                        help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
+    add_cluster(parser, work)
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
+    parser.add_argument("--resume", action="store_true", help=resume_help)
+    add_force(parser, "existing files in DIR")
+
+
 def study_design(args):
     """The design of a study verb (``montecarlo``, ``robustness``): ``args.design`` with ``--T`` and
     ``--sample-time`` applied."""

@@ -116,19 +116,10 @@ def register(subparsers) -> None:
                    help=f"base sample size, a power of two: S*(d+2) runs (default {SOBOL_SAMPLES}; needs --sobol)")
     p.add_argument("--seed", type=options.seed, default=0,
                    help="seed of the draws, searches and bootstrap; Monte Carlo run i has the noise seed S + i")
-    p.add_argument("--T", type=options.positive_number, default=None, dest="T", metavar="SECONDS",
-                   help="horizon, s (default: the design's simulation.T)")
-    options.add_sample_time(p)
-    p.add_argument("--chunk-size", type=options.positive_int, default=256, metavar="C",
-                   help="runs per batch call and per Monte Carlo part (default 256)")
-    p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",
-                   help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
-    options.add_cluster(p, "the batches")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
-    p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted DIR: every batch already written is read, not run (refused when "
-                        "DIR/plan.json differs from this command's inputs)")
-    options.add_force(p, "existing files in DIR")
+    options.add_study_folder(
+        p, "the batches", chunk_help="runs per batch call and per Monte Carlo part (default 256)",
+        resume_help="continue an interrupted DIR: every batch already written is read, not run (refused when "
+                    "DIR/plan.json differs from this command's inputs)")
     p.add_argument("--json", action="store_true", help="print robustness.json on stdout")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=handler)
