@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 from .design import Design
+from .errors import OptionError
 
 __all__ = ["VARIANTS", "VARIANT_LABELS", "simulate_variant", "run_variant"]
 
@@ -65,13 +66,15 @@ def simulate_variant(design: Design, variant: str, case="A", seed: int = 0, **op
 
     Raises
     ------
+    OptionError
+        An unknown variant.
     ValueError
-        An unknown variant or a competitor design; as :func:`fuzzyhinf.simulate` otherwise.
+        A competitor design; as :func:`fuzzyhinf.simulate` otherwise.
     """
     from .simulation import simulate
 
     if variant not in VARIANTS:
-        raise ValueError(f"ablation variant {variant!r}: expected one of {', '.join(VARIANTS)}")
+        raise OptionError("variant", variant, "one of " + ", ".join(VARIANTS))
     if design.kind != "ohinf":
         raise ValueError(f"design {design.name!r}: the ablation is of the proposed controller (kind 'ohinf'), "
                          f"got kind {design.kind!r}")

@@ -268,7 +268,7 @@ def place_design(base: Design, poles: Sequence, observer_poles: Sequence | None 
         A placed design the validation refuses (naming its field).
     """
     if (observer_poles is None) == (spr_observer is None):
-        raise ValueError("place_design: give exactly one of observer_poles and spr_observer")
+        raise OptionError("observer_poles", observer_poles, "exactly one of observer_poles and spr_observer")
     source = source if source is not None else (base.source or base.name)
     poles = list(poles)
     observer_poles = None if observer_poles is None else list(observer_poles)

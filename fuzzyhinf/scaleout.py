@@ -45,6 +45,8 @@ import socket
 import uuid
 from typing import Any, Callable, Sequence
 
+from .errors import OptionError
+
 __all__ = ["map_chunks", "cluster", "CONNECT_TIMEOUT"]
 
 #: Seconds to wait for the scheduler given by ``scheduler="tcp://HOST:PORT"`` to answer.
@@ -80,12 +82,13 @@ def map_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: Any = None, 
 
     Raises
     ------
-    ValueError
+    OptionError
         Neither or both of ``scheduler`` and ``workers`` given (running in
         the caller's process is the caller's path), ``workers`` not a
-        positive integer, a malformed scheduler address.
+        positive integer, a malformed scheduler address or a ``scheduler``
+        of another type.
     TypeError
-        ``fn`` not callable, a chunk not a tuple, ``scheduler`` of another type.
+        ``fn`` not callable, a chunk not a tuple.
     OSError
         No scheduler answers at the address within :data:`CONNECT_TIMEOUT`.
     Exception
@@ -125,16 +128,17 @@ def _checked_chunks(fn, chunks) -> list:
 
 def _check_target(scheduler, workers) -> None:
     if scheduler is None and workers is None:
-        raise ValueError("map_chunks: give scheduler (an address tcp://HOST:PORT or a distributed.Client) "
-                         "or workers (a number of local worker processes)")
+        raise OptionError("scheduler", None, "give scheduler (an address tcp://HOST:PORT or a distributed.Client) "
+                                             "or workers (a number of local worker processes)")
     if scheduler is not None and workers is not None:
-        raise ValueError(f"map_chunks: scheduler = {scheduler!r} and workers = {workers!r} given; expected one of them")
+        raise OptionError("workers", workers, f"one of scheduler and workers, not both (scheduler = {scheduler!r} "
+                                              "is given too)")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers = {workers!r}: expected a positive integer (number of worker processes)")
+        raise OptionError("workers", workers, "a positive integer (number of worker processes)")
     if scheduler is not None and not isinstance(scheduler, str):
         from distributed import Client
         if not isinstance(scheduler, Client):
-            raise TypeError(f"scheduler = {scheduler!r}: expected an address 'tcp://HOST:PORT' or a distributed.Client")
+            raise OptionError("scheduler", scheduler, "an address 'tcp://HOST:PORT' or a distributed.Client")
 
 
 @contextlib.contextmanager
@@ -168,7 +172,7 @@ def _connect(address: str):
             socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
         return Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
     except ValueError as exc:
-        raise ValueError(f"scheduler = {address!r}: expected an address tcp://HOST:PORT ({exc})") from None
+        raise OptionError("scheduler", address, f"an address tcp://HOST:PORT ({exc})") from None
     except (OSError, TimeoutError) as exc:
         raise OSError(f"scheduler = {address!r}: no Dask scheduler answers there ({exc}; "
                       f"waited at most {CONNECT_TIMEOUT:g} s)") from None

@@ -266,12 +266,14 @@ VARY = {"plant.params.m": "uniform(0.8, 1.2)", "plant.params.k": "uniform(8, 12)
 
 
 def _calls(d, tmp):
+    from fuzzyhinf.ablation import simulate_variant
     from fuzzyhinf.certificates import clopper_pearson_upper, runs_needed, uncertain_inputs
     from fuzzyhinf.design import sensitivity_variant
     from fuzzyhinf.objective import parse_objective
     from fuzzyhinf.placement import place_design
     from fuzzyhinf.requirements import parse_requirements
     from fuzzyhinf.sampling import parse_distribution
+    from fuzzyhinf.scaleout import map_chunks
     from fuzzyhinf.scenarios import build_scenario
     from fuzzyhinf.sobol import sobol_indices
     from fuzzyhinf.tuning import design_space
@@ -305,6 +307,9 @@ def _calls(d, tmp):
         ("convention", lambda: fh.check_design(d, convention="both")),
         ("factor", lambda: sensitivity_variant(d, 0)),
         ("poles", lambda: place_design(d, ["-1"], spr_observer=30.0)),
+        ("observer_poles", lambda: place_design(d, ["-1", "-2"])),  # neither observer_poles nor spr_observer
+        ("variant", lambda: simulate_variant(d, "no_theta", T=0.001)),
+        ("workers", lambda: map_chunks(print, [(1,)], workers=0)),
         ("objective", lambda: parse_objective("MSE - J2")),
         ("--require", lambda: parse_requirements("MSE < 0.2")),
     ]

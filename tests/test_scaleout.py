@@ -113,18 +113,21 @@ def test_real_runs_on_two_workers_equal_in_process_runs(trolley_doc, tmp_path, m
     assert map_chunks(trolley_run, chunks, workers=2) == expected  # bitwise
 
 
-@pytest.mark.parametrize("kwargs, error, match", [
-    ({}, ValueError, "give scheduler"),
-    ({"workers": 2, "scheduler": "tcp://127.0.0.1:8786"}, ValueError, "expected one of them"),
-    ({"workers": 0}, ValueError, "workers = 0"),
-    ({"workers": True}, ValueError, "workers = True"),
-    ({"scheduler": 8786}, TypeError, "scheduler = 8786"),
-    ({"scheduler": "localhost"}, ValueError, "scheduler = 'localhost'"),
-    ({"scheduler": "tcp://127.0.0.1:port"}, ValueError, "scheduler = 'tcp://127.0.0.1:port'"),
+@pytest.mark.parametrize("kwargs, option, match", [
+    ({}, "scheduler", "give scheduler"),
+    ({"workers": 2, "scheduler": "tcp://127.0.0.1:8786"}, "workers", "not both"),
+    ({"workers": 0}, "workers", "got 0; expected a positive integer"),
+    ({"workers": True}, "workers", "got true; expected a positive integer"),
+    ({"scheduler": 8786}, "scheduler", "got 8786; expected an address"),
+    ({"scheduler": "localhost"}, "scheduler", "got 'localhost'; expected an address tcp://HOST:PORT"),
+    ({"scheduler": "tcp://127.0.0.1:port"}, "scheduler", "got 'tcp://127.0.0.1:port'"),
 ])
-def test_bad_options_are_refused_naming_them(kwargs, error, match):
-    with pytest.raises(error, match=match):
+def test_bad_options_are_refused_naming_them(kwargs, option, match):
+    from fuzzyhinf.errors import OptionError
+
+    with pytest.raises(OptionError, match=match) as info:
         map_chunks(square_plus, [(1, 2)], **kwargs)
+    assert info.value.option == option
 
 
 def test_no_scheduler_at_the_address_is_an_os_error_naming_it():
