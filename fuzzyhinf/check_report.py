@@ -8,33 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .formatting import number_text
+from .formatting import eigenvalues_text, flag_text, number_text, value_text
 
-__all__ = ["format_report", "format_markdown", "tracking_pole_lines", "format_poles"]
-
-
-def _fmt_eigs(values) -> str:
-    return ", ".join(_fmt_c(z) for z in sorted(values, key=lambda z: (z.real, z.imag)))
-
-
-def format_poles(values) -> str:
-    """Eigenvalues as the reports print them: sorted by real part, 6 significant digits, ``a+bj``."""
-    return _fmt_eigs(values)
-
-
-def _fmt_c(z) -> str:
-    z = complex(z)
-    if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
-        return f"{z.real:.6g}"
-    return f"{z.real:.6g}{z.imag:+.6g}j"
-
-
-def _vec(values) -> str:
-    return "(" + ", ".join(number_text(v) for v in values) + ")"
-
-
-def _yes(flag) -> str:
-    return "yes" if flag else "NO"
+__all__ = ["format_report", "format_markdown", "tracking_pole_lines"]
 
 
 def _gain_lines(check) -> list:
@@ -43,31 +19,31 @@ def _gain_lines(check) -> list:
     lines = [f"Design '{d.name}'" + (f" ({d.source})" if d.source else ""),
              f"  n = {d.n}, m = {d.m}, observer form '{d.observer_form}', alpha = {number_text(d.alpha)}, "
              f"lambda = {number_text(d.lam)}",
-             f"  K  = {_vec(d.K)}  (k_n, ..., k_1)"]
+             f"  K  = {value_text(tuple(d.K))}  (k_n, ..., k_1)"]
     if check.convention == "paper":
-        lines.append(f"  K0 = {_vec(check.K0_written)} as written, paper convention (A2 = A1 - K0 C^T)")
-        lines.append(f"     -> realisable observer gain K0' = {_vec(check.K0_realizable)} "
+        lines.append(f"  K0 = {value_text(tuple(check.K0_written))} as written, paper convention (A2 = A1 - K0 C^T)")
+        lines.append(f"     -> realisable observer gain K0' = {value_text(tuple(check.K0_realizable))} "
                      f"(A2 = A0 - K0' C^T, same H(s))")
     else:
-        lines.append(f"  K0 = {_vec(check.K0_realizable)} realisable convention (A2 = A0 - K0 C^T)")
+        lines.append(f"  K0 = {value_text(tuple(check.K0_realizable))} realisable convention (A2 = A0 - K0 C^T)")
     return lines
 
 
 def _hurwitz_lines(check) -> list:
     """A1 and A2 (and the printed A1 - K0 C^T of a paper-convention K0): Hurwitz and eigenvalues."""
-    lines = [f"A1 = A0 - B K^T    Hurwitz: {_yes(check.A1_hurwitz)}   eigenvalues: "
-             f"{_fmt_eigs(check.A1_eigenvalues)}",
-             f"A2 = A0 - K0 C^T   Hurwitz: {_yes(check.A2_hurwitz)}   eigenvalues: "
-             f"{_fmt_eigs(check.A2_eigenvalues)}"]
+    lines = [f"A1 = A0 - B K^T    Hurwitz: {flag_text(check.A1_hurwitz, 'NO')}   eigenvalues: "
+             f"{eigenvalues_text(check.A1_eigenvalues)}",
+             f"A2 = A0 - K0 C^T   Hurwitz: {flag_text(check.A2_hurwitz, 'NO')}   eigenvalues: "
+             f"{eigenvalues_text(check.A2_eigenvalues)}"]
     if check.paper_A2_eigenvalues is not None:
-        lines.append(f"printed A1 - K0 C^T Hurwitz: {_yes(check.paper_A2_hurwitz)}   eigenvalues: "
-                     f"{_fmt_eigs(check.paper_A2_eigenvalues)}")
+        lines.append(f"printed A1 - K0 C^T Hurwitz: {flag_text(check.paper_A2_hurwitz, 'NO')}   eigenvalues: "
+                     f"{eigenvalues_text(check.paper_A2_eigenvalues)}")
     return lines
 
 
 def tracking_pole_lines(check) -> list:
     """The tracking poles: placed (A1) and effective (``A0 − B(K + P0K0)ᵀ``, spec §4), and the gain P0K0."""
-    placed = f"  placed (A1 = A0 - B K^T):             {_fmt_eigs(check.A1_eigenvalues)}"
+    placed = f"  placed (A1 = A0 - B K^T):             {eigenvalues_text(check.A1_eigenvalues)}"
     if check.effective_eigenvalues is None:
         why = ("no compensation term (compensation: false)" if check.design.compensation else
                "no compensation term (the competitor)") if check.A1_hurwitz else "A1 is not Hurwitz"
@@ -75,12 +51,12 @@ def tracking_pole_lines(check) -> list:
                 f"  effective: the placed ones ({why})"]
     return ["Tracking poles (1/s): u_s = -(P0 K0)^T ehat is linear in ehat, so the law feeds back (K + P0 K0)^T ehat",
             placed,
-            f"  effective (A0 - B (K + P0 K0)^T):     {_fmt_eigs(check.effective_eigenvalues)}",
-            f"  P0 K0 = {_vec6(check.compensation_gain)}  (realisable K0, A1^T P0 + P0 A1 = -Q0)"]
+            f"  effective (A0 - B (K + P0 K0)^T):     {eigenvalues_text(check.effective_eigenvalues)}",
+            f"  P0 K0 = {_six(check.compensation_gain)}  (realisable K0, A1^T P0 + P0 A1 = -Q0)"]
 
 
-def _vec6(values) -> str:
-    return "(" + ", ".join(f"{float(v):.6g}" for v in values) + ")"
+def _six(values) -> str:
+    return value_text(tuple(values), 6)
 
 
 def premise_lines(check) -> list:
@@ -103,8 +79,8 @@ def sampled_lines(check) -> list:
     return [f"Sampled-data loop at T_s = {s.sample_time:g} s ({steps}): {'stable' if s.stable else 'UNSTABLE'}",
             f"  spectral radius of the period map: {s.spectral_radius:.6g} (its mode's rate ln(rho)/T_s = "
             f"{s.slowest_rate:.6g} 1/s)",
-            f"  linear plant: the nominal plant at the reference's equilibrium x* = {_vec6(point.x)}"
-            + (f", u* = {_vec6(point.ubar)}" if point.ubar.size else f", u* = {point.v:.6g}")
+            f"  linear plant: the nominal plant at the reference's equilibrium x* = {_six(point.x)}"
+            + (f", u* = {_six(point.ubar)}" if point.ubar.size else f", u* = {point.v:.6g}")
             + f", g* = {point.g:.6g}; held y_m, reference and v over the period",
             "  theta frozen at " + ("the ideal theta* (f-hat = f, g-hat = g at the sample)" if s.frozen_theta == "ideal"
                                     else "theta(0) (f-hat, g-hat constant: the plant's dynamics uncancelled)")]
@@ -153,7 +129,7 @@ def _error_loop_lines(check) -> list:
         mark = " (the design's form)" if form == check.error_loop_form else ""
         stable = bool(np.all(np.real(eigs) < 0))
         lines.append(f"Linearised error loop, {form} form{mark}: {'stable' if stable else 'UNSTABLE'}")
-        lines.append(f"  eigenvalues: {_fmt_eigs(eigs)}")
+        lines.append(f"  eigenvalues: {eigenvalues_text(eigs)}")
     return lines
 
 
@@ -207,19 +183,19 @@ def format_markdown(check) -> str:
         Markdown (no trailing newline).
     """
     d = check.design
-    eff = "—" if check.effective_eigenvalues is None else _fmt_eigs(check.effective_eigenvalues)
-    rows = [("H(s)L(s) SPR (exact proof)", _yes(check.spr)), ("A1 Hurwitz", _yes(check.A1_hurwitz)),
-            ("A2 Hurwitz", _yes(check.A2_hurwitz)),
-            (f"linearised error loop ({check.error_loop_form} form) stable", _yes(check.error_loop_stable))]
+    eff = "—" if check.effective_eigenvalues is None else eigenvalues_text(check.effective_eigenvalues)
+    rows = [("H(s)L(s) SPR (exact proof)", flag_text(check.spr, "NO")), ("A1 Hurwitz", flag_text(check.A1_hurwitz, "NO")),
+            ("A2 Hurwitz", flag_text(check.A2_hurwitz, "NO")),
+            (f"linearised error loop ({check.error_loop_form} form) stable", flag_text(check.error_loop_stable, "NO"))]
     if check.sampled is not None:
         rows.append((f"sampled-data loop at T_s = {check.sampled.sample_time:g} s stable "
-                     f"(spectral radius {check.sampled.spectral_radius:.6g})", _yes(check.sampled.stable)))
+                     f"(spectral radius {check.sampled.spectral_radius:.6g})", flag_text(check.sampled.stable, "NO")))
     out = [f"## Checks of design `{d.name}`", "", "| check | result |", "|---|---|"]
     out += [f"| {a} | {b} |" for a, b in rows]
     out += ["", "| tracking poles (1/s) | |", "|---|---|",
-            f"| placed, A1 = A0 − B Kᵀ | {_fmt_eigs(check.A1_eigenvalues)} |",
+            f"| placed, A1 = A0 − B Kᵀ | {eigenvalues_text(check.A1_eigenvalues)} |",
             f"| effective, A0 − B(K + P0K0)ᵀ | {eff} |",
-            f"| P0K0 | {'—' if check.compensation_gain is None else _vec6(check.compensation_gain)} |",
+            f"| P0K0 | {'—' if check.compensation_gain is None else _six(check.compensation_gain)} |",
             "", "| premise (docs/guarantees.md) | status | holds | detail |", "|---|---|---|---|"]
     for p in check.premises:
         holds = {True: "yes", False: "**warning**" if p.warning else "no", None: "unknown"}[p.holds]

@@ -358,7 +358,7 @@ def _checks_section(figures: _Figures, design: Design, check) -> None:
         ["KYP certificate", "found" if check.kyp is not None else "none"],
         ["overall", "PASS" if check.passed else "FAIL"],
     ])
-    from .check_report import format_poles
+    from .formatting import eigenvalues_text as format_poles
 
     effective = "the placed ones (no compensation term)" if check.effective_eigenvalues is None else \
         format_poles(check.effective_eigenvalues)

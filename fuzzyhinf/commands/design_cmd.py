@@ -5,7 +5,7 @@ import argparse
 import json
 import re
 
-from ..design import DesignError, load_design, save_design, to_json_number
+from ..design import load_design, save_design, to_json_number
 from ..errors import OptionError
 from ..files import check_output_file
 from ..formatting import number_text
@@ -86,7 +86,7 @@ def place_handler(args: argparse.Namespace) -> int:
         design = place_design(base, args.poles, args.observer_poles, spr_observer=args.spr_observer,
                               alpha=args.alpha, lam=args.lam, gamma=gamma, name=args.name, source=args.base,
                               effective=args.effective)
-    except DesignError as err:  # the library names its arguments; the command line names its options
+    except OptionError as err:  # the library names its arguments; the command line names its options
         if err.field not in _OPTION_OF:
             raise
         raise OptionError(_OPTION_OF[err.field], err.value, err.expected) from None
@@ -101,8 +101,8 @@ def _tracking_poles(design) -> str:
     """The placed (A1) and the effective (A0 - B (K + P0 K0)^T) tracking poles of a placed design."""
     import numpy as np
 
-    from ..check_report import format_poles
     from ..checks import effective_poles
+    from ..formatting import eigenvalues_text as format_poles
     from ..linear import state_feedback_matrix
 
     placed = format_poles(np.linalg.eigvals(state_feedback_matrix(design.K)))

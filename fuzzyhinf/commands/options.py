@@ -11,10 +11,8 @@ import re
 import zipfile
 from pathlib import Path
 
+from ..arguments import SEED_MAX
 from ..errors import OptionError
-
-SEED_MAX = 2**63 - 1
-"""Largest seed: the seed is stored in result files as a 64-bit integer."""
 
 
 def seed(text: str) -> int:
@@ -53,18 +51,44 @@ def add_sample_time(parser: argparse.ArgumentParser) -> None:
 
 
 def with_sample_time(design, args):
-    """``design`` with ``--sample-time`` applied (DesignError, exit 2, unless a multiple of dt)."""
+    """``design`` with ``--sample-time`` applied (OptionError, exit 2, unless a multiple of dt)."""
     ts = getattr(args, "sample_time", None)
     if ts is None:
         return design
-    from ..design import DesignError
     from ..simulation import with_sample_time as apply
     try:
         return apply(design, ts)
-    except DesignError as err:
+    except OptionError as err:
         if err.field != "sample_time":
             raise
         raise OptionError("--sample-time", ts, err.expected) from None
+
+
+def add_study_folder(parser: argparse.ArgumentParser, work: str, chunk_help: str, resume_help: str) -> None:
+    """The options of a study verb's run and output folder (``montecarlo``, ``robustness``): ``--T``,
+    ``--sample-time``, ``--chunk-size``, ``--threads``, where ``work`` runs (:func:`add_cluster`),
+    ``-o DIR``, ``--resume`` and ``--force``."""
+    parser.add_argument("--T", type=positive_number, default=None, dest="T", metavar="SECONDS",
+                        help="horizon, s (default: the design's simulation.T)")
+    add_sample_time(parser)
+    parser.add_argument("--chunk-size", type=positive_int, default=256, metavar="C", help=chunk_help)
+    parser.add_argument("--threads", type=positive_int, default=None, metavar="T",
+                        help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
+    add_cluster(parser, work)
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
+    parser.add_argument("--resume", action="store_true", help=resume_help)
+    add_force(parser, "existing files in DIR")
+
+
+def study_design(args):
+    """The design of a study verb (``montecarlo``, ``robustness``): ``args.design`` with ``--T`` and
+    ``--sample-time`` applied."""
+    from ..design import load_design
+
+    design = load_design(args.design)
+    if args.T is not None:
+        design = design.with_changes({"simulation": {"T": float(args.T)}})
+    return with_sample_time(design, args)
 
 
 def add_cluster(parser: argparse.ArgumentParser, work: str) -> None:

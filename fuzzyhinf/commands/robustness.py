@@ -24,26 +24,19 @@ the order they are written:
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 import sys
 from pathlib import Path
 
-from ..design import DesignError
+from ..errors import OptionError
 from ..files import OutputFolder
+from ..formatting import short_text as _fmt
 from . import options
 
 OUTPUT_NAMES = ("plan.json", "runs.parquet", "robustness.json", "report.html", "parts/*.parquet")
 """The files ``robustness -o DIR`` writes into DIR."""
 
-PLAN_FORMAT = "fuzzyhinf.robustness-plan/1"
-PLAN_LABELS = {"format": "the plan format", "design_sha256": "the design (its contents)", "vary": "--vary",
-               "runs": "--runs", "seed": "--seed", "cases": "--cases", "requirement": "--require",
-               "chunk_size": "--chunk-size", "T": "--T (the horizon)", "worst_case_trials": "--worst-case-trials",
-               "worst_case_metric": "--worst-case-metric", "degradation": "--degradation",
-               "resolution": "--resolution", "max_scale": "--max-scale", "sobol": "--sobol",
-               "sobol_samples": "--sobol-samples"}
 
 
 def _probability(text: str) -> float:
@@ -123,19 +116,10 @@ def register(subparsers) -> None:
                    help=f"base sample size, a power of two: S*(d+2) runs (default {SOBOL_SAMPLES}; needs --sobol)")
     p.add_argument("--seed", type=options.seed, default=0,
                    help="seed of the draws, searches and bootstrap; Monte Carlo run i has the noise seed S + i")
-    p.add_argument("--T", type=options.positive_number, default=None, dest="T", metavar="SECONDS",
-                   help="horizon, s (default: the design's simulation.T)")
-    options.add_sample_time(p)
-    p.add_argument("--chunk-size", type=options.positive_int, default=256, metavar="C",
-                   help="runs per batch call and per Monte Carlo part (default 256)")
-    p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",
-                   help="threads of the in-process batch (default: FUZZYHINF_THREADS or the machine's cores)")
-    options.add_cluster(p, "the batches")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
-    p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted DIR: every batch already written is read, not run (refused when "
-                        "DIR/plan.json differs from this command's inputs)")
-    options.add_force(p, "existing files in DIR")
+    options.add_study_folder(
+        p, "the batches", chunk_help="runs per batch call and per Monte Carlo part (default 256)",
+        resume_help="continue an interrupted DIR: every batch already written is read, not run (refused when "
+                    "DIR/plan.json differs from this command's inputs)")
     p.add_argument("--json", action="store_true", help="print robustness.json on stdout")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=handler)
@@ -150,7 +134,7 @@ def _settings(args) -> dict:
                                ("--sobol-samples", args.sobol_samples, args.sobol)):
         if given is not None and not needs:
             stage = "--sobol METRIC" if name == "--sobol-samples" else "--degradation"
-            raise DesignError(name, given, f"{stage} as well (it sets an option of that stage)")
+            raise OptionError(name, given, f"{stage} as well (it sets an option of that stage)")
     return {"worst_case_trials": args.worst_case_trials, "worst_case_metric": args.worst_case_metric,
             "degradation": bool(args.degradation),
             "resolution": args.resolution if args.resolution is not None else RESOLUTION,
@@ -163,10 +147,10 @@ def _inputs(args) -> tuple:
     from ..certificates import uncertain_inputs
     from ..ensembles import check_ensemble_size
     from ..requirements import parse_requirements
+    from ..study_folder import draw_runs, parse_vary
     from .compare import parse_cases
-    from .montecarlo import _design, draw_runs, parse_vary
 
-    design = _design(args)
+    design = options.study_design(args)
     cases = parse_cases(args.cases, design)
     vary = parse_vary(args.vary)
     requirement = parse_requirements(args.require, "--require")
@@ -174,33 +158,25 @@ def _inputs(args) -> tuple:
     settings = _settings(args)
     uncertain_inputs(design, vary, "--vary", settings["degradation"])
     if len(vary) < 2 and settings["sobol"]:
-        raise DesignError("--sobol", settings["sobol"], "at least two --vary inputs (one input explains all of "
+        raise OptionError("--sobol", settings["sobol"], "at least two --vary inputs (one input explains all of "
                                                         "the variance)")
     check_ensemble_size(args.runs, len(vary), cases=len(cases), option="--runs")
     draw_runs(design, vary, 1, "random", args.seed)  # the domain of each distribution, naming --vary
     if args.seed + args.runs - 1 > options.SEED_MAX:
-        raise DesignError("--seed", args.seed, f"a seed <= 2**63 - {args.runs} (run i uses the noise seed S + i)")
+        raise OptionError("--seed", args.seed, f"a seed <= 2**63 - {args.runs} (run i uses the noise seed S + i)")
     return design, cases, vary, requirement, settings
-
-
-def make_plan(design, vary: dict, requirement, cases: tuple, settings: dict, args) -> dict:
-    """The plan of an output folder: everything the runs depend on."""
-    from .montecarlo import design_sha256
-
-    return {"format": PLAN_FORMAT, "design_sha256": design_sha256(design), "vary": vary, "runs": args.runs,
-            "seed": args.seed, "cases": list(cases), "requirement": requirement.text, "chunk_size": args.chunk_size,
-            "T": design.T, **settings}
 
 
 def handler(args: argparse.Namespace) -> int:
     """Run ``robustness``: 0, or 1 when a run violates the requirement (after writing everything)."""
-    from .montecarlo import check_resume
+    from ..study_folder import ROBUSTNESS_PLAN_LABELS, check_resume, robustness_plan
 
     design, cases, vary, requirement, settings = _inputs(args)
     folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
-    plan = make_plan(design, vary, requirement, cases, settings, args)
+    plan = robustness_plan(design, vary, requirement, cases, settings, runs=args.runs, seed=args.seed,
+                           chunk_size=args.chunk_size)
     if args.resume:
-        check_resume(folder.path, plan, PLAN_LABELS, "robustness")
+        check_resume(folder.path, plan, ROBUSTNESS_PLAN_LABELS, "robustness")
     fresh = not folder.path.exists()
     try:
         with folder:
@@ -230,13 +206,10 @@ def _statements(result, design, args) -> dict:
 def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, plan: dict, args):
     """plan.json (unless resumed), then every stage with its batches kept as parts."""
     from ..certificates import robustness
-    from ..parts import PartStore
+    from ..study_folder import PartStore, remove_stale
 
     if not args.resume:
-        for path in (*folder.path.glob("parts/*.parquet"), folder.path / "runs.parquet",
-                     folder.path / "robustness.json", folder.path / "report.html"):
-            if path.is_file():  # an earlier computation's (OutputFolder let them through)
-                path.unlink()
+        remove_stale(folder.path, OUTPUT_NAMES[1:])  # an earlier computation's (OutputFolder let them through)
         folder.write_bytes("plan.json", (json.dumps(plan, indent=1) + "\n").encode("utf-8"))
     try:
         return robustness(design, vary, args.runs, requirement, cases=cases, confidence=args.confidence,
@@ -254,18 +227,13 @@ def _write_results(folder: OutputFolder, result, statements: dict) -> None:
     import pandas as pd
 
     from ..robustness_report import robustness_report_html
+    from ..study_folder import parquet_bytes
 
     runs = pd.concat([result.runs[c] for c in result.cases], ignore_index=True)
-    buffer = io.BytesIO()
-    runs.to_parquet(buffer, index=False)
-    folder.write_bytes("runs.parquet", buffer.getvalue())
+    folder.write_bytes("runs.parquet", parquet_bytes(runs))
     data = {**result.to_json(), **statements}
     folder.write_bytes("robustness.json", (json.dumps(data, indent=1) + "\n").encode("utf-8"))
     folder.write_bytes("report.html", robustness_report_html(result).encode("utf-8"))
-
-
-def _fmt(x) -> str:
-    return "—" if x is None else f"{x:.4g}"
 
 
 def _print(result, folder: Path, args, statements: dict) -> None:

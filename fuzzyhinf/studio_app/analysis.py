@@ -20,7 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..design import Design, DesignError
+from ..errors import OptionError
 from ..exact import as_rational
+from ..formatting import metric_text
 from .state import StudioState
 
 __all__ = ["Placed", "place", "QuickCheck", "quick_check", "exact_check", "kyp_certificate", "run", "metric_text",
@@ -69,8 +71,10 @@ def place(base: Design, state: StudioState, source: str) -> Placed:
 
     Raises
     ------
-    DesignError
+    OptionError
         Naming ``poles``, ``observer_poles``, ``alpha``, ``lambda`` or ``gamma``.
+    DesignError
+        A placed design the validation refuses.
     """
     from ..comparison import competitor_of
     from ..placement import place_design
@@ -167,22 +171,14 @@ def run(design: Design, case: str):
     ------
     fuzzyhinf.SimulationDiverged
         When the run diverges.
-    DesignError
+    OptionError
         When the case cannot run with this design (e.g. case I for m = 0).
+    DesignError
+        When the design's case section is missing or bad.
     """
     from ..simulation import simulate
 
     return simulate(design, case, seed=0)
-
-
-def metric_text(value) -> str:
-    """A metric with four significant digits (``0.1291``, ``1.000``, ``2.345e+04``); None: ``not settled``."""
-    if value is None:
-        return "not settled"
-    value = float(value)
-    if not np.isfinite(value):
-        return str(value)
-    return f"{value:#.4g}".rstrip(".")
 
 
 def decimate(count: int, limit: int = 2000) -> slice:
@@ -207,8 +203,8 @@ def frequency_curve(sweep, points: int = 600) -> tuple:
     return omega[index], re_g[index]
 
 
-def placement_message(err: DesignError) -> str:
-    """A DesignError of :func:`place` as one sentence for the page."""
+def placement_message(err: DesignError | OptionError) -> str:
+    """A DesignError or OptionError of :func:`place` as one sentence for the page."""
     names = {"poles": "Poles of A1", "observer_poles": "Observer poles", "alpha": "α", "lambda": "λ",
              "gamma": "γ"}
     if err.field not in names:
