@@ -49,6 +49,7 @@ import numpy as np
 
 from . import linear
 from .design import Design, DesignError
+from .errors import OptionError
 
 __all__ = ["OperatingPoint", "SampledCheck", "operating_point", "sampled_loop_matrix", "check_sampled_loop",
            "rk4_step_matrix", "FROZEN_THETA"]
@@ -178,7 +179,7 @@ def _controller_model(design: Design, point: OperatingPoint, frozen_theta: str) 
     if frozen_theta == "ideal":
         return point.jacobian, point.g
     if frozen_theta != "initial":
-        raise DesignError("frozen_theta", frozen_theta, "'ideal' or 'initial'")
+        raise OptionError("frozen_theta", frozen_theta, "'ideal' or 'initial'")
     scalar = np.ndim(design.theta_f0) == 0 and np.ndim(design.theta_g0) == 0
     if not scalar or (design.kind != "ohinf" and float(design.theta_f0) != 0):
         raise DesignError("adaptation.theta_f0", design.theta_f0,

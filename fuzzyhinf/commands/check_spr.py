@@ -59,7 +59,7 @@ def handler(args: argparse.Namespace) -> int:
     try:
         check = check_design(design, convention=args.convention, kyp=not args.no_kyp, sample_time=sample_time,
                              frozen_theta=args.frozen_theta)
-    except DesignError as err:
+    except (DesignError, OptionError) as err:
         if err.field == "adaptation.theta_f0" and args.frozen_theta == "initial":
             raise OptionError("--frozen-theta", "initial", err.expected) from None
         if err.field != "sample_time":
