@@ -76,7 +76,7 @@ ROW_BYTES = 400
 def max_ensemble_memory() -> int:
     """The memory limit of an ensemble, bytes: ``$FUZZYHINF_MAX_ENSEMBLE_MEMORY`` or 4 GiB.
 
-    The ensemble counterpart of :func:`fuzzyhinf.simulation.max_run_memory`
+    The ensemble counterpart of :func:`fuzzyhinf.builds.max_run_memory`
     (the limit of one run's trajectory).
     """
     import os
@@ -242,10 +242,10 @@ _CONTEXTS = LRU(8)
 
 
 def _context(design: Design, case) -> _Context:
-    """Build (or take from the in-process memo of :func:`fuzzyhinf.simulation.build`) a case's closed loop."""
+    """Build (or take from the in-process memo of :func:`fuzzyhinf.builds.build`) a case's closed loop."""
+    from .builds import build, check_run_size
     from .closedloop import structure_key
     from .scenarios import build_scenario
-    from .simulation import build, check_run_size
 
     scenario = build_scenario(design, case)
     run_design = scenario.apply_to_design(design)
@@ -582,7 +582,7 @@ def run_chunk(document: Mapping, case, rows: list, row_ids: list, seed: int, sig
     ----------
     document : dict
         The design document (``Design.document``); parsed and built once per
-        process (in-process memo, then :func:`fuzzyhinf.simulation.build`).
+        process (in-process memo, then :func:`fuzzyhinf.builds.build`).
     case : str or sequence of str
     rows : list of dict
         Rows of the runs table, dotted path (or ``"seed"``) -> value, all with the same keys.

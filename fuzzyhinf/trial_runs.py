@@ -26,8 +26,8 @@ class CaseRunner:
     """The closed loop of one structure under one case, and the draws of ``seed`` (shared by every row)."""
 
     def __init__(self, design: Design, case: str, seed: int):
+        from .builds import build, check_run_size
         from .scenarios import build_scenario
-        from .simulation import build, check_run_size
 
         self.case = case
         self.scenario = build_scenario(design, case)
@@ -94,9 +94,9 @@ class Evaluator:
 
     def prebuild(self, design: Design, progress=None) -> None:
         """Build (compile) the closed loop of every case of ``design``'s structure at once, the compilers in
-        parallel (:func:`fuzzyhinf.simulation.build_many`, ``progress(k, n, label)``)."""
+        parallel (:func:`fuzzyhinf.builds.build_many`, ``progress(k, n, label)``)."""
+        from .builds import build_many, check_run_size
         from .scenarios import build_scenario
-        from .simulation import build_many, check_run_size
 
         items = []
         for case in self.cases:

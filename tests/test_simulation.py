@@ -224,7 +224,7 @@ def test_projection_under_adversarial_gains():
 
 
 def test_build_cache_is_bounded_and_reused(monkeypatch):
-    from fuzzyhinf import simulation as sim
+    from fuzzyhinf import builds as sim
     sim.clear_build_cache()
     monkeypatch.setattr(sim._BUILDS, "size", 2)
     base = load_design(TROLLEY)
