@@ -12,34 +12,29 @@ export by hand::
 from __future__ import annotations
 
 import ctypes
-import os
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
+
+from ..engine.compiler import COMPILE_TIMEOUT, CompilerTimeout, find_compiler, run_compiler
 
 #: The flags every exported file is checked with (spec: C99, warning-free).
 STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
 
 
 def compiler() -> str:
-    """The C compiler: ``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH.
+    """The C compiler of the engine (:func:`fuzzyhinf.engine.compiler.find_compiler`: ``$CC``, else
+    ``gcc``, else ``cc``).
 
     Raises
     ------
     FileNotFoundError
-        When none is found.
+        When there is none.
     """
-    for name in filter(None, (os.environ.get("CC"), "cc", "gcc", "clang")):
-        found = shutil.which(name)
-        if found:
-            return found
-    raise FileNotFoundError("no C compiler found (set CC, or install cc/gcc/clang)")
-
-
-#: Seconds a compilation of an export may take before its process group is killed.
-COMPILE_TIMEOUT = 900.0
+    found = find_compiler()
+    if found is None:
+        raise FileNotFoundError("no C compiler found (set CC, or install gcc or cc)")
+    return found
 
 
 def compile_c(sources, output, *, shared: bool = True, flags=STRICT_FLAGS, include=(), cc: str | None = None,
@@ -48,8 +43,9 @@ def compile_c(sources, output, *, shared: bool = True, flags=STRICT_FLAGS, inclu
 
     The compiler (``cc``, default :func:`compiler`) runs through
     :func:`fuzzyhinf.engine.compiler.run_compiler`: its own process group, killed
-    after ``timeout`` seconds or when Python stops, so it never outlives the
-    caller.
+    after ``timeout`` seconds (default the engine's
+    :data:`~fuzzyhinf.engine.compiler.COMPILE_TIMEOUT`) or when Python stops,
+    so it never outlives the caller.
 
     Raises
     ------
@@ -57,13 +53,12 @@ def compile_c(sources, output, *, shared: bool = True, flags=STRICT_FLAGS, inclu
         With the compiler's messages when it fails (a warning fails too: ``-Werror``)
         or runs longer than ``timeout``.
     """
-    from ..engine.compiler import run_compiler
     cmd = [cc or compiler(), *flags, *(f"-I{p}" for p in include)]
     cmd += ["-fPIC", "-shared"] if shared else []
     cmd += ["-o", str(output), *map(str, sources), "-lm"]
     try:
         run = run_compiler(cmd, timeout=timeout)
-    except subprocess.TimeoutExpired:
+    except CompilerTimeout:
         raise RuntimeError(f"{' '.join(cmd)} did not finish within {timeout:g} s (killed)") from None
     if run.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{run.stderr}")
