@@ -6,6 +6,10 @@ over an abstract backend ``ops``:
 * :func:`rk4_step` — the classical fourth-order Runge–Kutta step, the one
   RK4 of the package (the closed loop, the exported controller's substeps and
   the exported plant use it);
+* :func:`rk4_period` — one sample period of spec §14: RK4 steps with the
+  inputs held, the step projection after each, case J's ring moved on after
+  each (:class:`DelayRing`): the one period of the controller on its own, the
+  exported controller and plant, and the python-control systems;
 * :func:`closed_loop_step` — one step of a closed loop (spec §6, §8, §14): the
   sample of a sampled-data controller at ``k % sample_steps == 0``, the stage
   inputs ``p = (ν, arrival, held, delayed actuator values)``, the four RK4
@@ -27,7 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["rk4_step", "closed_loop_step", "grid_point", "StepModel", "StepOutput"]
+__all__ = ["rk4_step", "rk4_period", "DelayRing", "closed_loop_step", "grid_point", "StepModel", "StepOutput"]
 
 
 def rk4_step(stage, t, x, h, fmin=None):
@@ -56,6 +60,88 @@ def rk4_step(stage, t, x, h, fmin=None):
     if g1 is None:
         return x_next, None
     return x_next, fmin(fmin(g1, g2), fmin(g3, g4))
+
+
+
+def rk4_period(stage, times, x, h, project=None, ring=None, trace=None):
+    """One sample period (spec §14): an RK4 step of ``h`` from each time of ``times``, the inputs held.
+
+    The inputs a sampled-data period holds (v_k, y_k, r_k) are what ``stage``
+    closes over; ``stage(j, t_j, x_j)`` returns ``(k_j, None)`` as for
+    :func:`rk4_step`, and may read case J's delayed actuator values from
+    ``ring`` (:meth:`DelayRing.delayed`) and record its own
+    (:meth:`DelayRing.record`).  After each step: ``ring.advance()``, then
+    ``x = project(x)`` (the step projection of spec §6), then the state is
+    appended to ``trace`` (a list, when given).
+
+    Parameters
+    ----------
+    stage : callable
+        ``stage(j, t, x) -> (x', None)``.
+    times : sequence
+        The start time of each step, s (``len(times)`` steps; the caller says
+        how a time is computed, e.g. ``h·(k + i)`` as the simulator's grid).
+    x : backend value
+        The state at the start of the period.
+    h : float or backend value
+        The step, s.
+    project, ring, trace : optional
+        See above.
+
+    Returns
+    -------
+    backend value
+        The state at the end of the period.
+    """
+    for t in times:
+        x, _ = rk4_step(stage, t, x, h)
+        if ring is not None:
+            ring.advance()
+        if project is not None:
+            x = project(x)
+        if trace is not None:
+            trace.append(x)
+    return x
+
+
+class DelayRing:
+    """Case J's ring of delayed actuator values, as a shift register (oldest step first).
+
+    ``values`` holds the actuator values (``width`` each) of the 4 RK4 stages
+    of the last ``steps`` steps.  Stage j of a step sees stage j of the step
+    ``delay`` steps before (:meth:`delayed`; ``1 ≤ delay ≤ steps``, a number
+    or a symbol such as an entry of the parameter column); after the step,
+    its own 4 stages' values (:meth:`record`) join and the oldest step's leave
+    (:meth:`advance`).
+
+    Parameters
+    ----------
+    values : backend column, length 4·width·steps
+    width : int
+        Actuator values per stage (m + 1).
+    steps : int
+    delay : int or backend value
+    vector : callable
+        ``vector(items) -> column`` of the backend (its vertcat).
+    """
+
+    def __init__(self, values, width: int, steps: int, delay, vector):
+        self.values, self.width, self.steps, self.delay, self._vector = values, width, steps, delay, vector
+        self._stages = [None] * 4
+
+    def delayed(self, j: int) -> list:
+        """The ``width`` values stage j of the step ``delay`` steps ago recorded."""
+        first = (self.steps - self.delay) * (4 * self.width) + j * self.width
+        return [self.values[first + a] for a in range(self.width)]
+
+    def record(self, j: int, value) -> None:
+        """This step's values of stage j (a column of ``width``)."""
+        self._stages[j] = value
+
+    def advance(self) -> None:
+        """This step's 4 stages in, the oldest step out."""
+        self.values = self._vector([self.values[4 * self.width:], *self._stages])
+        self._stages = [None] * 4
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,8 @@
 arithmetic is MX arithmetic, calls are calls of the closed loop's SX Functions,
 the sample of a sampled-data controller is a short-circuit ``if_else`` on a
 flag input, and the delay ring of case J is a shift register in the
-accumulator (oldest step first; the values of step k − d are read at a
+accumulator (:class:`~fuzzyhinf.engine.step.DelayRing`, as the exported
+plant's: oldest step first; the values of step k − d are read at a
 parametric offset, d from the parameter column).  :func:`step_function`
 wraps one step, :func:`point_function` a grid point without a step, and
 :class:`VMRunner` repeats the step over chunks of steps with
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .step import StepModel, closed_loop_step, grid_point
+from .step import DelayRing, StepModel, closed_loop_step, grid_point
 
 __all__ = ["MXOps", "step_function", "point_function", "VMRunner"]
 
@@ -27,6 +28,9 @@ class MXOps:
         import casadi as ca
         self.ca, self.model, self.ring, self.flag, self.delay = ca, model, ring, flag, delay
         self.ring_next = None
+        # case J: the step description's ring (stage j of step k sees stage j of step k − d)
+        self._ring = (DelayRing(ring, model.actuator_size, model.delay_max, delay, self.vector)
+                      if model.delay_max else None)
 
     def call(self, fn, args, optional=()):
         return fn.call(list(args))
@@ -49,16 +53,14 @@ class MXOps:
         return (self.ca.if_else(self.flag, s_new, s, True), self.ca.if_else(self.flag, held_new, held, True))
 
     def delayed(self, j: int) -> list:
-        m = self.model
-        if not m.delay_max:
-            return []
-        na = m.actuator_size
-        d = self.delay  # steps, an entry of q (checked to be an integer in [1, delay_max])
-        first = (m.delay_max - d) * (4 * na) + j * na
-        return [self.ring[first + a] for a in range(na)]
+        # the delay is an entry of q (checked to be an integer in [1, delay_max])
+        return self._ring.delayed(j) if self._ring is not None else []
 
     def record(self, actuators) -> None:
-        self.ring_next = self.ca.vertcat(self.ring[4 * self.model.actuator_size:], *actuators)
+        for j, values in enumerate(actuators):
+            self._ring.record(j, values)
+        self._ring.advance()
+        self.ring_next = self._ring.values
 
 
 def _symbols(model: StepModel):
