@@ -85,7 +85,7 @@ from .parameter_column import (
     parameter_names,
     unpack_parameters,
 )
-from .plant_side import control_input, input_chain_rhs
+from .plant_side import control_input, held_actuator, input_chain_rhs, plant_stage
 from .plants import Plant, accepts_symbols, check_order, get_plant, plant_defaults, plant_values, symbolic_plant
 from .scenarios import Scenario, build_scenario
 
@@ -266,16 +266,13 @@ class ClosedLoop:
         law, v, fhat, ghat = ctl["law"], ctl["v"], ctl["fhat"], ctl["ghat"]
         ehat, et1 = ctl["ehat"], ctl["et1"]
         w = block.get("w")  # the play operator's output (case I), else None
-        ub_p, v_p = scenario.actuator(ub, v, w)  # the plant behind the actuator (cases F, H, I)
-        act = None
-        if self.delay_max:  # case J: the plant sees the actuator values of delay.steps steps ago (p)
-            act = ca.vertcat(ub_p, v_p)
-            ub_p, v_p = p[3:3 + self.m], p[3 + self.m]
-        dist = scenario.disturbance(t)
-        dx = plant.dynamics(x, ub_p, v_p, dist)
-        ds = ca.vertcat(dx, ctl["ds"], ca.SX.zeros(self.slices["sampled"].stop - self.slices["sampled"].start))
-        if w is not None:  # w is the last block of the state column: its derivative comes last
-            ds = ca.vertcat(ds, scenario.backlash_rate(ub, v, w))
+        delayed = p[3:3 + self.actuator_size] if self.delay_max else None  # case J: the ring's values (p)
+        side = plant_stage(plant, scenario, t, x, ub, v, w, delayed)  # behind the actuator (cases F, H, I)
+        act = side.actuator if self.delay_max else None
+        ub_p, v_p, dist = side.ubar, side.v, side.disturbance
+        ds = ca.vertcat(side.dx, ctl["ds"], ca.SX.zeros(self.slices["sampled"].stop - self.slices["sampled"].start))
+        if side.dw is not None:  # w is the last block of the state column: its derivative comes last
+            ds = ca.vertcat(ds, side.dw)
 
         values = {
             "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": ehat[0], "etilde1": et1,
@@ -297,13 +294,9 @@ class ClosedLoop:
             s_new = ca.vertcat(s[:sl.start], ym_k, v_k, *Yd, s[sl.stop:])
             self.sample_update_parametric = ca.Function("sample_q", [t, s, p, q], [s_new, held_k],
                                                         ["t", "s", "p", "q"], ["s_sampled", "held"])
-        if self.delay_max:
-            ub = block["ubar"]
-            # u(0) held, zero derivatives; for m = 0 (no input chain) the actuator at rest, u = 0
-            ub0 = ca.vertcat(ub[0], ca.SX.zeros(self.m - 1)) if self.m else ca.SX(0, 1)
-            extra = {"w": block["w"]} if getattr(scenario, "backlash", None) is not None else {}
-            a_u, a_v = scenario.actuator(ub0, ca.SX(0.0), **extra)
-            self.delay_initial_parametric = ca.Function("delay_init_q", [s, q], [ca.vertcat(a_u, a_v)],
+        if self.delay_max:  # what the plant sees before t = τ: u(0) held
+            self.delay_initial_parametric = ca.Function("delay_init_q", [s, q],
+                                                        [held_actuator(scenario, block["ubar"], block.get("w"))],
                                                         ["s", "q"], ["actuator"])
 
     def _make_functions(self, t, s, p, q, ds, guard, sig, held_next, Yd, par, act=None) -> None:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .design import Design, DesignError
-from .engine.step import rk4_step
+from .engine.step import rk4_period
 
 #: Blocks of the controller state, in order.
 CONTROLLER_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
@@ -168,8 +168,6 @@ class ControllerPart:
             self.project = ca.Function("controller_project", [xc, q], [projected], ["xc", "q"], ["xc_projected"])
             self._select = ca.Function("controller_project_if", [xc, q, adapt],
                                        [ca.if_else(adapt != 0, projected, xc)], ["xc", "q", "adapt"], ["xc_next"])
-        self._substep_adapt = self._rk4_substep(ca)
-        self.substep = self._adapting(ca, "controller_substep", self._substep_adapt)
         self.adaptive_period_step = self._period(ca)
         self.period_step = self._adapting(ca, "controller_period", self.adaptive_period_step)
 
@@ -179,35 +177,25 @@ class ControllerPart:
         ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in() - 1)]
         return ca.Function(name, ins, fn.call(ins + [ca.MX(1.0)]), fn.name_in()[:-1], fn.name_out())
 
-    def _rk4_substep(self, ca):
-        """One RK4 step of ``h = T_s / substeps`` with held inputs, then the step projection.
+    def _period(self, ca):
+        """``(xc, y, r, q, adapt) -> (xc_next, u, v)``: v from the law at t_k, then one sample period.
 
-        The RK4 of the engine (:func:`fuzzyhinf.engine.step.rk4_step`, the one
-        RK4 of the package), so a period here and the simulator's agree to the
-        last bit.  With ``adapt = 0``
-        the θ derivatives are 0 and the projection is skipped (θ frozen).  An
-        MX Function calling the SX right-hand side four times (generated C
+        The period is :func:`fuzzyhinf.engine.step.rk4_period` (the package's
+        one period: ``substeps`` steps of the one RK4, with ``y``, ``r`` and
+        ``v`` held, the step projection after each step), so a period here and
+        the simulator's agree to the last bit.  With ``adapt = 0`` the θ
+        derivatives are 0 and the projection is skipped (θ frozen).  An MX
+        Function calling the SX right-hand side at every stage (generated C
         holds the right-hand side once).
         """
-        xc, y, r, v = ca.MX.sym("xc", self.state_size), ca.MX.sym("y"), ca.MX.sym("r", self.n + 1), ca.MX.sym("v")
-        q, adapt = ca.MX.sym("q", len(self.parameter_names)), ca.MX.sym("adapt")
-        h = self.sample_time / self.substeps
-        nxt, _ = rk4_step(lambda j, _, z: (self._rhs_adapt(z, y, r, v, q, adapt), None), 0.0, xc, h)
-        if self.project is not None:
-            nxt = self._select(nxt, q, adapt)
-        return ca.Function("controller_substep_adapt", [xc, y, r, v, q, adapt], [nxt],
-                           ["xc", "y", "r", "v", "q", "adapt"], ["xc_next"])
-
-    def _period(self, ca):
-        """``(xc, y, r, q, adapt) -> (xc_next, u, v)``: v from the law at t_k, then ``substeps`` RK4 steps."""
         xc = ca.MX.sym("xc", self.state_size)
         y, r = ca.MX.sym("y"), ca.MX.sym("r", self.n + 1)
         q = ca.MX.sym("q", len(self.parameter_names))
         adapt = ca.MX.sym("adapt")
         v, _, u, _, _ = self.law(xc, y, r, q)
-        nxt = xc
-        for _ in range(self.substeps):
-            nxt = self._substep_adapt(nxt, y, r, v, q, adapt)
+        project = (lambda z: self._select(z, q, adapt)) if self.project is not None else None
+        nxt = rk4_period(lambda j, _, z: (self._rhs_adapt(z, y, r, v, q, adapt), None), [0.0] * self.substeps, xc,
+                         self.sample_time / self.substeps, project=project)
         return ca.Function("controller_period_adapt", [xc, y, r, q, adapt], [nxt, u, v],
                            ["xc", "y", "r", "q", "adapt"], ["xc_next", "u", "v"])
 

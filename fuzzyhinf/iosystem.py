@@ -215,44 +215,34 @@ def controller_system(design: Design, sample_time: float = 0.0, substeps: int | 
                          dt=sample_time or 0, name=name)
 
 
-def _plant_rhs(design: Design, scenario):
-    """``(t, x, ū, v) -> x'``: the design's plant behind the scenario's actuator, with its d(t) (SX Function)."""
+def _plant_update(design: Design, scenario, sample_time: float, substeps: int | None):
+    """``(t, x, ū, v) -> x'`` (continuous) or ``-> x_{k+1}`` (one period): the design's plant side (SX Function).
+
+    The plant side of :func:`fuzzyhinf.plant_side.plant_stage` (the plant
+    behind the scenario's actuator, with its d(t)); a period is
+    :func:`fuzzyhinf.plant_side.plant_period` (the RK4 steps of
+    :func:`fuzzyhinf.engine.step.rk4_period`, ū from the controller's
+    ``ū(t_k)``, ``u^(m) = v_k`` held, stage times ``t + i·h``, ``+ h/2``, ``+ h``
+    for d(t)), so the plant sees the ū of the sampled-data controller inside
+    the period.
+    """
     import casadi as ca
 
+    from .plant_side import plant_period, plant_stage, plant_state_function
     from .plants import get_plant
     plant = get_plant(design.plant_model, design.plant_params)
     n, m = design.n, design.m
     t, x, ub, v = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("ubar", m), ca.SX.sym("v")
-    ub_p, v_p = scenario.actuator(ub, v)
-    dx = plant.dynamics(x, ub_p, v_p, scenario.disturbance(t))
-    return ca.Function("plant_rhs", [t, x, ub, v], [dx], ["t", "x", "ubar", "v"], ["dx"])
-
-
-def _plant_period(design: Design, rhs, sample_time: float, substeps: int | None):
-    """``(t_k, x_k, ū_k, v_k) -> x_{k+1}``: RK4 over one period of ``(x, ū)`` with ``u^(m) = v_k`` held.
-
-    The input chain ``ū' = (u', ..., u^(m−1), v_k)`` is integrated with the
-    plant (from the controller's ``ū(t_k)``), so the plant sees the ū of the
-    sampled-data controller inside the period; stage times ``t + h/2``,
-    ``t + h`` for d(t).  The RK4 of :func:`fuzzyhinf.engine.step.rk4_step`.
-    """
-    import casadi as ca
-
-    from .closedloop import input_chain_rhs
-    from .controller_part import substep_count
-    from .engine.step import rk4_step
-    q = substep_count(design, sample_time, substeps)
-    n, m = design.n, design.m
-    h = sample_time / q
-    t, x, ub, v = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("ubar", m), ca.SX.sym("v")
-
-    def f(tt, z):
-        return ca.vertcat(rhs(tt, z[:n], z[n:], v), input_chain_rhs(z[n:], v))
-
-    z = ca.vertcat(x, ub)
-    for i in range(q):
-        z, _ = rk4_step(lambda j, tt, zz: (f(tt, zz), None), t + i * h, z, h)
-    return ca.Function("plant_period", [t, x, ub, v], [z[:n]], ["t", "x", "ubar", "v"], ["x_next"])
+    if not sample_time:
+        out = plant_stage(plant, scenario, t, x, ub, v).dx
+    else:
+        from .controller_part import substep_count
+        q = substep_count(design, sample_time, substeps)
+        h = sample_time / q
+        xp = ca.vertcat(x, ub, ca.SX(0.0))  # no play operator here: w unused
+        stage_fn = plant_state_function(plant, scenario)
+        out = plant_period(stage_fn, [t + i * h for i in range(q)], xp, ub, v, h, n, m)[0][:n]
+    return ca.Function("plant_update", [t, x, ub, v], [out], ["t", "x", "ubar", "v"], ["x_next"])
 
 
 def plant_system(design: Design, scenario, sample_time: float = 0.0, substeps: int | None = None,
@@ -261,14 +251,13 @@ def plant_system(design: Design, scenario, sample_time: float = 0.0, substeps: i
 
     Inputs ``u`` (``du`` ...), ``v``; output ``y = x[0]``; states ``x[i]``.
     Continuous: ``x' = dynamics(x, ū, v, d(t))``; discrete (``dt = T_s``): one
-    period of :func:`_plant_period`.
+    period of :func:`fuzzyhinf.plant_side.plant_period`.
     """
     import casadi as ca
     import control
     n, m = design.n, design.m
-    rhs = _plant_rhs(design, scenario)
+    step = _plant_update(design, scenario, sample_time, substeps)
     t, x, w = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("w", m + 1)
-    step = rhs if not sample_time else _plant_period(design, rhs, sample_time, substeps)
     update = ca.Function("plant_update", [t, x, w], [step(t, x, w[:m], w[m])])
     output = ca.Function("plant_output", [t, x, w], [x[0]])
     return control.nlsys(_numpy(update), _numpy(output), inputs=input_chain_names(m), outputs=["y"],
@@ -280,7 +269,7 @@ def reference_system(design: Design, sample_time: float = 0.0, name: str = "refe
     import casadi as ca
     import control
 
-    from .closedloop import reference_sx
+    from .loop_signals import reference_sx
     n = design.n
     t, x, w = ca.SX.sym("t"), ca.SX.sym("x", 0), ca.SX.sym("w", 0)
     ref = ca.Function("reference", [t, x, w], [ca.vertcat(*reference_sx(design.reference, t, n))])

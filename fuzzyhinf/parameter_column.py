@@ -17,11 +17,24 @@ from . import fuzzy
 from .design import Design
 from .linear import compensation_matrix, state_feedback_matrix
 
-__all__ = ["REFERENCE_VALUES", "CONTROLLER_SCALARS", "fuzzy_parameter_names", "controller_parameter_names",
+__all__ = ["REFERENCE_VALUES", "REFERENCE_DEFAULTS", "reference_names", "reference_values", "CONTROLLER_SCALARS", "fuzzy_parameter_names", "controller_parameter_names",
            "parameter_names", "parameter_entries", "unpack_parameters", "controller_parameter_values"]
 
 #: Entries of a reference that are run-time values, by kind (``reference.<key>`` in ``q``).
 REFERENCE_VALUES = {"step": ("value",), "sine": ("amplitude", "omega", "offset")}
+#: The values of a reference entry the design leaves out.
+REFERENCE_DEFAULTS = {"value": 1.0, "offset": 0.0}
+
+
+def reference_names(reference_kind: str | None) -> tuple:
+    """``reference.<key>``: the entries of ``q`` of a reference of this kind (:data:`REFERENCE_VALUES`)."""
+    return tuple(f"reference.{key}" for key in REFERENCE_VALUES.get(reference_kind, ()))
+
+
+def reference_values(design: Design) -> np.ndarray:
+    """The numbers of the reference's entries of ``q`` (:data:`REFERENCE_VALUES` of its kind), in order."""
+    keys = REFERENCE_VALUES.get(design.reference["kind"], ())
+    return np.array([float(design.reference.get(k, REFERENCE_DEFAULTS.get(k))) for k in keys])
 
 
 #: The controller's scalar entries of ``q`` after ``K``, ``K0`` and ``P0K0`` (spec §4–§6).

@@ -74,13 +74,14 @@ def test_model_description_variables(setup):
 
 
 def loop(setup, step):
-    """A closed loop with the design's plant; ``step(y, r, k) -> v``; returns the y sequence."""
-    from fuzzyhinf.export.ccode import plant_period_function
-    d, plant = setup["design"], plant_period_function(setup["part"])
-    xp, ys = np.concatenate([d.x0, d.u0]), []
+    """A closed loop with the design's exported plant (case A); ``step(y, r, k) -> v``; returns the y sequence."""
+    from fuzzyhinf.export.plantcode import ExportedPlant
+    d, part = setup["design"], setup["part"]
+    plant, ys = ExportedPlant(d, "A", sample_time=part.sample_time, substeps=part.substeps), []
     for k in range(PERIODS):
-        ys.append(xp[0])
-        xp = np.asarray(plant(xp, step(xp[0], reference(d), k)), float).ravel()
+        ys.append(plant.output)
+        v = step(plant.output, reference(d), k)
+        assert plant.step(plant.xp[d.n:d.n + d.m], v)  # the plant's own copy of ū
     return np.array(ys)
 
 
@@ -117,7 +118,7 @@ def test_closed_loop_with_the_fmu_equals_the_c_export(setup, tmp_path, freeze):
 
 
 def test_closed_loop_matches_the_simulators_sampled_run(setup):
-    """The C controller with the plant period of the example against simulate(..., sample_time=dt), case A."""
+    """The C controller with the exported plant against simulate(..., sample_time=dt), case A."""
     from fuzzyhinf.simulation import simulate
     c = c_controller(setup)
     d = setup["design"]

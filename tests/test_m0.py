@@ -238,7 +238,7 @@ def test_fmu_of_the_pendulum_closes_the_loop_like_the_controller_part(tmp_path):
 
     from fuzzyhinf.controller_part import ControllerPart
     from fuzzyhinf.export import export_fmu
-    from fuzzyhinf.export.ccode import plant_period_function
+    from fuzzyhinf.export.plantcode import ExportedPlant
     d = fh.load_design(REFERENCE)
     path = export_fmu(d, tmp_path / "pendulum_ctrl.fmu")
     assert validate_fmu(str(path)) == []
@@ -251,15 +251,16 @@ def test_fmu_of_the_pendulum_closes_the_loop_like_the_controller_part(tmp_path):
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
     part = ControllerPart(d)
-    plant = plant_period_function(part)  # xp = x for m = 0
-    xp, xc, r = np.array(d.x0, float), part.initial_state(), [0.5, 0.0, 0.0]
+    plant = ExportedPlant(d, "A", sample_time=part.sample_time, substeps=part.substeps)  # xp = (x, w) for m = 0
+    xc, r = part.initial_state(), [0.5, 0.0, 0.0]
     for k in range(100):
-        fmu.setReal([vr["y"], vr["r[0]"], vr["r[1]"], vr["r[2]"]], [xp[0], *r])
+        fmu.setReal([vr["y"], vr["r[0]"], vr["r[1]"], vr["r[2]"]], [plant.output, *r])
         u, v = fmu.getReal([vr["u"], vr["v"]])
         fmu.doStep(currentCommunicationPoint=k * d.dt, communicationStepSize=d.dt)
-        xc, u_ref, v_ref = part.step(xc, xp[0], r)
+        xc, u_ref, v_ref = part.step(xc, plant.output, r)
         assert u == v and abs(v - v_ref) <= 1e-12 * max(1.0, abs(v_ref))
-        xp = np.asarray(plant(xp, v), float).ravel()
+        assert plant.step([], v)
+    xp = plant.xp[:d.n]
     fmu.terminate()
     fmu.freeInstance()
     assert xp.shape == (2,) and abs(xp[0]) > 0.1  # the pendulum moved towards y_d

@@ -17,8 +17,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import numpy as np
-
 from ..design import Design, DesignError
 from ..errors import OptionError
 from .ctext import c_array, header_values, render, silence_unused_parameters, single_precision
@@ -58,22 +56,6 @@ def check_prefix(prefix: str) -> str:
     return text
 
 
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 def generated_code(part, prefix: str, float32: bool = False) -> tuple[str, dict]:
     """CasADi's C code of the period step, the law and the approximators, named ``PREFIX_cg_*``.
 
@@ -98,60 +80,10 @@ def generated_code(part, prefix: str, float32: bool = False) -> tuple[str, dict]
     return (single_precision(code) if float32 else code), sizes
 
 
-def plant_period_function(part):
-    """``(xp, v) -> xp_next``: the design's plant over one sample period, as a casadi Function.
-
-    ``xp = (x, ū)``: the plant state and the plant's copy of the input chain,
-    integrated with :meth:`fuzzyhinf.plants.Plant.dynamics` (no disturbance:
-    case A) and :func:`fuzzyhinf.closedloop.input_chain_rhs` by the
-    controller's number of RK4 steps with ``v`` held — the plant side of the
-    sampled-data loop of spec §14, for demos and checks.
-    """
-    import casadi as ca
-
-    from .. import closedloop
-    from ..plants import get_plant
-    d = part.design
-    plant = get_plant(d.plant_model, d.plant_params)
-    xp, v = ca.SX.sym("xp", d.n + d.m), ca.SX.sym("v")
-    x, ub = xp[:d.n], xp[d.n:]
-    rhs = ca.Function("rhs", [xp, v], [ca.vertcat(plant.dynamics(x, ub, v), closedloop.input_chain_rhs(ub, v))])
-    from ..engine.step import rk4_step
-    h = part.sample_time / part.substeps
-    nxt = xp
-    for _ in range(part.substeps):  # the one RK4 of the package (the simulator's and the controller's)
-        nxt, _ = rk4_step(lambda j, _, z: (rhs(z, v), None), 0.0, nxt, h)
-    return ca.Function("example_plant_period", [xp, v], [nxt], ["xp", "v"], ["xp_next"])
-
-
-def example_code(part, n_steps: int) -> tuple[str, dict]:
-    """CasADi's C code of the demo's plant period and reference (``example_plant_period``, ``example_reference``).
-
-    The plant is :func:`plant_period_function`; the reference is
-    :func:`fuzzyhinf.closedloop.reference_sx` of the design.
-    """
-    import casadi as ca
-
-    from .. import closedloop
-    d = part.design
-    t = ca.SX.sym("t")
-    functions = {"PLANT": plant_period_function(part),
-                 "REF": ca.Function("example_reference", [t],
-                                    [ca.vertcat(*closedloop.reference_sx(d.reference, t, d.n))])}
-    gen = ca.CodeGenerator("example_gen", {"with_header": False, "with_export": False, "verbose": False})
-    values = {"NXP": d.n + d.m, "STEPS": n_steps, "XP0": c_array(np.concatenate([d.x0, d.u0]))}
-    for key, fn in functions.items():
-        gen.add(fn)
-        for label, size in zip(("ARG", "RES", "IW", "W"), (fn.sz_arg(), fn.sz_res(), fn.sz_iw(), fn.sz_w())):
-            values[f"SZ_{label}_{key}"] = max(1, int(size))
-    return silence_unused_parameters(gen.dump()), values
-
-
-
-
 def export_file_names(prefix: str, with_plant: bool = False) -> dict:
     """The files :func:`export_c` writes: key -> file name (the keys of its result)."""
     names = {"header": f"{prefix}.h", "source": f"{prefix}.c", "example": "example_main.c",
+             "plant_header": f"{prefix}_plant.h", "plant_source": f"{prefix}_plant.c",
              "makefile": "Makefile", "readme": "README.md"}
     if with_plant:
         from .firmware import SIL_FILES
@@ -194,8 +126,10 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
     Returns
     -------
     dict of str to Path
-        ``"header"``, ``"source"``, ``"example"``, ``"makefile"``, ``"readme"``
-        (and with ``with_plant`` the keys of
+        ``"header"``, ``"source"``, ``"example"``, ``"plant_header"``,
+        ``"plant_source"`` (the design's plant, case A, for the example: the
+        exported plant of :mod:`fuzzyhinf.export.plantcode`), ``"makefile"``,
+        ``"readme"`` (and with ``with_plant`` the keys of
         :data:`fuzzyhinf.export.firmware.SIL_FILES`).
 
     Raises
@@ -204,7 +138,8 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
         A bad ``prefix``; ``--plant-cases`` for a case that is not one of the
         plant's; ``--with-plant`` when the plant cannot be generated as C.
     DesignError
-        A bad ``sample_time`` or ``substeps`` (field named).
+        A bad ``sample_time`` or ``substeps`` (field named); ``plant.model``
+        when the example's plant cannot be generated as C (without ``with_plant``).
     """
     from ..controller_part import ControllerPart
     from ..design import load_design
@@ -216,10 +151,10 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
     part = ControllerPart(design, sample_time=sample_time, substeps=substeps)
     if with_plant:
         from .firmware import sil_texts
-        sil = sil_texts(part, prefix, float32, plant_cases)  # the plant first: its errors before any file
-    texts = controller_texts(part, prefix, float32)
-    if with_plant:
-        texts.update(sil)
+        plant = sil_texts(part, prefix, float32, plant_cases)  # the plant first: its errors before any file
+    else:
+        plant = example_texts(part, prefix)
+    texts = {**controller_texts(part, prefix, float32), **plant}
     folder = Path(directory)
     return {key: atomic_write_text(folder / name, texts[key])
             for key, name in export_file_names(prefix, with_plant).items()}
@@ -228,29 +163,45 @@ def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_t
 def _makefile_values(prefix: str, plant: str) -> dict:
     """Makefile and README values of an export without the plant (:func:`fuzzyhinf.export.firmware.makefile_values`
     gives those with it)."""
-    rows = (f"| `example_main.c` | a closed loop with the design's own plant (`{plant}`, case A), printing the "
+    rows = (f"| `{prefix}_plant.h`, `{prefix}_plant.c` | the design's plant (`{plant}`, case A) for the example: "
+            f"a model of the plant, not part of the controller |\n"
+            f"| `example_main.c` | a closed loop with the design's own plant (`{plant}`, case A), printing the "
             f"tracking error |\n| `Makefile` | `make` builds `./example`; `make lib{prefix}.so` a shared library |")
-    return {"EXAMPLE_WHAT": "a closed loop with the design's plant", "EXAMPLE_OBJS": f"example_main.o {prefix}.o",
-            "EXAMPLE_HEADERS": f"{prefix}.h", "RUN_ARGS": "", "SIL_RULES": "", "CLEAN_MORE": "",
-            "PHONY_MORE": "", "FILE_ROWS": rows}
+    return {"EXAMPLE_WHAT": "a closed loop with the design's plant",
+            "EXAMPLE_OBJS": f"example_main.o {prefix}.o {prefix}_plant.o",
+            "EXAMPLE_HEADERS": f"{prefix}.h {prefix}_plant.h", "RUN_ARGS": "", "SIL_RULES": "",
+            "CLEAN_MORE": f" {prefix}_plant.o", "PHONY_MORE": "", "FILE_ROWS": rows}
 
 
 def controller_texts(part, prefix: str, float32: bool = False) -> dict:
-    """The five files' texts (``header``, ``source``, ``example``, ``makefile``, ``readme``)."""
+    """The controller's files' texts (``header``, ``source``, ``makefile``, ``readme``)."""
     values = controller_values(part, prefix, float32)
-    n_steps = max(1, int(round(part.design.T / part.sample_time)))
+    return {"header": render("controller.h.in", values), "source": render("controller.c.in", values),
+            "makefile": render("Makefile.in", values), "readme": render("README.md.in", values)}
+
+
+def example_texts(part, prefix: str) -> dict:
+    """``example_main.c`` and the plant it closes the loop with (case A, :func:`fuzzyhinf.export.plantcode.plant_texts`).
+
+    Raises
+    ------
+    DesignError
+        Field ``plant.model`` when the design's plant cannot be generated as C.
+    """
+    from .plantcode import plant_cases, plant_texts
+    d = part.design
     try:
-        example, example_values = example_code(part, n_steps)
+        cases, _ = plant_cases(d, part.sample_time / part.substeps, ["A"])
+        texts = plant_texts(part, prefix, cases)
     except DesignError:
         raise
     except Exception as exc:  # noqa: BLE001 -- a plant of the user's own that CasADi cannot build
-        raise DesignError("plant.model", part.design.plant_model,
+        reason = exc.expected if isinstance(exc, OptionError) else f"{type(exc).__name__}: {exc}"
+        raise DesignError("plant.model", d.plant_model,
                           "a plant whose f and g are CasADi SX expressions: example_main.c closes the loop with it "
-                          f"(building its C failed: {type(exc).__name__}: {exc})") from None
-    values_example = {**values, **example_values, "GENERATED": example}
-    return {"header": render("controller.h.in", values), "source": render("controller.c.in", values),
-            "example": render("example_main.c.in", values_example), "makefile": render("Makefile.in", values),
-            "readme": render("README.md.in", values)}
+                          f"(building its C failed: {reason})") from None
+    texts["example"] = render("example_main.c.in", header_values(part, prefix, False))
+    return texts
 
 
 def controller_values(part, prefix: str, float32: bool = False) -> dict:

@@ -148,70 +148,121 @@ def _symbols(ca, prefix: str, names) -> tuple:
     return column, {name: column[i] for i, name in enumerate(names)}
 
 
-def built_plant(design, symbols: dict):
-    """The design's plant with ``symbols`` for its run-time parameters (else its numbers)."""
-    from ..plants import get_plant, symbolic_plant
-    return symbolic_plant(design.plant_model, symbols) if symbols else get_plant(design.plant_model,
-                                                                                  design.plant_params)
+def case_functions(design, case: PlantCase, step: float, substeps: int, name: str, index: int = 0) -> tuple:
+    """The generated functions of one case: its sample period and case J's initial ring.
 
-
-def case_functions(design, case: PlantCase, step: float, name: str) -> tuple:
-    """The generated functions of one case: the RK4 step and the initial actuator values.
+    The plant side is :func:`fuzzyhinf.plant_side.plant_state_rhs` (the
+    simulator's :func:`~fuzzyhinf.plant_side.plant_stage`), the period
+    :func:`fuzzyhinf.plant_side.plant_period` (the RK4 steps of
+    :func:`fuzzyhinf.engine.step.rk4_period`, case J's ring a
+    :class:`~fuzzyhinf.engine.step.DelayRing`, the simulator's ring description).
 
     Returns
     -------
-    step_fn : casadi.Function
-        ``(t, xp, v, delayed, pp) -> (xp_next, act)``: one RK4 step of
-        ``h = step`` from ``t`` (the plant's stage times ``t, t + h/2, t + h``)
-        with ``v`` held; ``delayed`` holds case J's actuator values ``(ū_plant, v_plant)`` of
-        the four stages of the step q steps earlier, ``act`` those of this
-        step's four stages; ``pp`` the plant parameters, then the case's
-        values (:meth:`~fuzzyhinf.scenarios.Scenario.value_names`).
+    period_fn : casadi.Function
+        ``(k, xp, ubar, v, ring, pp) -> (xp_next, ring_next, ok)``: one sample
+        period of ``substeps`` RK4 steps of ``h = step`` from the plant step
+        ``k`` (step i of the period starts at ``t = h·(k + i)``, the
+        simulator's grid), ``ū`` the controller's, ``v`` held; ``ring`` holds
+        case J's actuator values of the four stages of the last ``delay``
+        steps, oldest first (length 0 without a delay); ``ok`` is 1 when every
+        state of the period is finite and within the design's divergence
+        bound; ``pp`` the plant parameters, then the case's values
+        (:meth:`~fuzzyhinf.scenarios.Scenario.value_names`).  Named
+        ``NAME_period<index>`` (its stage ``NAME_stage<index>``).
     init_fn : casadi.Function
-        ``(xp, pp) -> act0``: what the plant sees before t = τ in case J (u(0)
-        held with zero derivatives, behind the other actuator blocks), as the
-        simulator's ``delay_initial_parametric``.
+        ``(xp, pp) -> ring``: case J's ring before t = τ, every entry what the
+        plant sees then (:func:`~fuzzyhinf.plant_side.held_actuator`, u(0)
+        held, as the simulator's ``delay_initial_parametric``), named ``NAME_init<index>``.
     """
     import casadi as ca
 
-    from .. import closedloop
-    from ..engine.step import rk4_step
-    n, m, scenario = design.n, design.m, case.scenario
+    from ..engine.step import DelayRing
+    from ..plant_side import held_actuator, parametric_case, plant_period, plant_state_function
+    from ..plants import get_plant
+    n, m, d, na = design.n, design.m, case.delay_steps, design.m + 1
     names, _ = plant_parameters(design)
-    pp, par = _symbols(ca, "pp", list(names) + list(scenario.value_names()))
-    plant = built_plant(design, {k: par[k] for k in names})
-    if scenario.value_names():  # every case value a run-time number, as in the simulator's q
-        scenario = scenario.with_values([par[k] for k in scenario.value_names()])
-    na = m + 1
-    t, v = ca.SX.sym("t"), ca.SX.sym("v")
-    xp, delayed = ca.SX.sym("xp", n + m + 1), ca.SX.sym("delayed", 4 * na)
-    acts = [None] * 4
+    values = case.scenario.value_names()
+    pp, par = _symbols(ca, "pp", list(names) + list(values))
+    numeric = None if names else get_plant(design.plant_model, design.plant_params)
+    plant, scenario = parametric_case(design.plant_model, numeric, {k: par[k] for k in names}, case.scenario,
+                                      [par[k] for k in values])
+    stage_fn = plant_state_function(plant, scenario, pp, bool(d), f"{name}_stage{index}")
+    k, xpm, ubm, vm = ca.MX.sym("k"), ca.MX.sym("xp", n + m + 1), ca.MX.sym("ubar", m), ca.MX.sym("v")
+    ring, ppm = ca.MX.sym("ring", 4 * na * d), ca.MX.sym("pp", pp.numel())
+    delay_ring = DelayRing(ring, na, d, d, lambda items: ca.vertcat(*items)) if d else None
+    times = [step * (k + i) for i in range(substeps)]
+    nxt, ok = plant_period(stage_fn, times, xpm, ubm, vm, step, n, m, delay_ring, design.divergence_bound, ppm)
+    period_fn = ca.Function(f"{name}_period{index}", [k, xpm, ubm, vm, ring, ppm],
+                            [nxt, delay_ring.values if d else ca.MX(0, 1), ok],
+                            ["k", "xp", "ubar", "v", "ring", "pp"], ["xp_next", "ring_next", "ok"])
+    xp = ca.SX.sym("xp", n + m + 1)
+    held = held_actuator(scenario, xp[n:n + m], xp[n + m])
+    init_fn = ca.Function(f"{name}_init{index}", [xp, pp], [ca.repmat(held, 4 * d, 1)], ["xp", "pp"], ["ring"])
+    return period_fn, init_fn
 
-    def stage(j, tt, z):
-        """Stage j (0..3) of the RK4 step: the plant's derivative, this stage's actuator values in acts[j]."""
-        x, ub, w = z[:n], z[n:n + m], z[n + m]
-        ub_p, v_p = scenario.actuator(ub, v, w if scenario.backlash is not None else None)
-        acts[j] = ca.vertcat(ub_p, v_p)
-        if case.delay_steps:  # case J: the plant sees stage j of the step delay_steps steps earlier
-            ub_p, v_p = delayed[j * na:j * na + m], delayed[j * na + m]
-        dw = scenario.backlash_rate(ub, v, w) if scenario.backlash is not None else ca.SX(0.0)
-        chain = closedloop.input_chain_rhs(ub, v) if m else ca.SX(0, 1)
-        return ca.vertcat(plant.dynamics(x, ub_p, v_p, scenario.disturbance(tt)), chain, dw), None
 
-    nxt, _ = rk4_step(stage, t, xp, step)  # the one RK4 of the package
-    step_fn = ca.Function(f"{name}_step", [t, xp, v, delayed, pp], [nxt, ca.vertcat(*acts)],
-                          ["t", "xp", "v", "delayed", "pp"], ["xp_next", "act"])
-    ub0 = ca.vertcat(xp[n:n + min(m, 1)], ca.SX.zeros(max(m - 1, 0)))
-    a_u, a_v = scenario.actuator(ub0, ca.SX(0.0), xp[n + m] if scenario.backlash is not None else None)
-    init_fn = ca.Function(f"{name}_init", [xp, pp], [ca.vertcat(a_u, a_v)], ["xp", "pp"], ["act0"])
-    return step_fn, init_fn
+class ExportedPlant:
+    """The exported plant of one case in CasADi's virtual machine: what ``PREFIX_plant.c`` computes.
+
+    The functions of :func:`case_functions` behind the C file's API
+    (``PREFIX_plant_init``, ``_step``, ``_output``, ``_time``), for closed
+    loops in Python with the exported controller or the FMU.
+
+    Parameters
+    ----------
+    design : Design
+    case : str, default "A"
+        A plant case (:func:`plant_cases`).
+    sample_time : float
+        ``T_s``, s.
+    substeps : int
+        RK4 steps per period.
+
+    Attributes
+    ----------
+    xp : ndarray, shape (n + m + 1,)
+        The plant state ``(x, ū, w)`` at the present time.
+    k : int
+        RK4 steps taken (t = k·h).
+    """
+
+    def __init__(self, design, case: str = "A", *, sample_time: float, substeps: int):
+        from ..plant_side import initial_plant_state
+        self.h = float(sample_time) / int(substeps)
+        (self.case,), _ = plant_cases(design, self.h, [case])
+        self.period, init = case_functions(design, self.case, self.h, int(substeps), "plant")
+        self.n, self.m, self.substeps = design.n, design.m, int(substeps)
+        _, base = plant_parameters(design)
+        self.pp = np.concatenate([base, np.asarray(self.case.scenario.values(), float)])
+        self.xp, self.k = initial_plant_state(design), 0
+        self.ring = np.asarray(init(self.xp, self.pp), float).ravel()
+
+    def step(self, ubar, v: float) -> bool:
+        """One sample period with the controller's ``ū(t_k)`` (m values) and ``v_k`` held; False when a
+        state of the period left the divergence bound (``PREFIX_PLANT_ERR_DIVERGED``)."""
+        nxt, ring, ok = self.period(float(self.k), self.xp, np.asarray(ubar, float), float(v), self.ring, self.pp)
+        self.xp, self.ring = np.asarray(nxt, float).ravel(), np.asarray(ring, float).ravel()
+        self.k += self.substeps
+        return float(ok) != 0
+
+    @property
+    def output(self) -> float:
+        """``y = x_1`` at the present time."""
+        return float(self.xp[0])
+
+    @property
+    def time(self) -> float:
+        """The present time ``k·h``, s."""
+        return self.h * self.k
 
 
 def reference_function(design, name: str):
     """``(t, rp) -> (y_d, ..., y_d^(n))`` with the reference's run-time values ``rp`` (as the simulator's)."""
     import casadi as ca
 
-    from ..closedloop import REFERENCE_VALUES, reference_sx
+    from ..loop_signals import reference_sx
+    from ..parameter_column import REFERENCE_VALUES
     keys = REFERENCE_VALUES.get(design.reference["kind"], ())
     rp, par = _symbols(ca, "rp", keys)
     t = ca.SX.sym("t")
@@ -219,25 +270,11 @@ def reference_function(design, name: str):
                        ["t", "rp"], ["r"])
 
 
-def reference_values(design) -> np.ndarray:
-    """The numbers of ``rp`` (:func:`reference_function`), as :meth:`ClosedLoop.parameter_values` reads them."""
-    from ..closedloop import REFERENCE_VALUES
-    defaults = {"value": 1.0, "offset": 0.0}
-    keys = REFERENCE_VALUES.get(design.reference["kind"], ())
-    return np.array([float(design.reference.get(k, defaults.get(k))) for k in keys])
+def plant_code(design, cases: list, step: float, substeps: int, prefix: str) -> tuple[str, dict]:
+    """CasADi's C code of every case's sample period and initial ring, and of the reference.
 
-
-def initial_plant_state(design) -> np.ndarray:
-    """``xp(0) = (x(0), ū(0), w(0) = u(0))`` (w as the simulator starts the play operator, spec §8 I)."""
-    w0 = design.u0[:1] if design.m else np.zeros(1)
-    return np.concatenate([design.x0, design.u0, w0]).astype(float)
-
-
-def plant_code(design, cases: list, step: float, prefix: str) -> tuple[str, dict]:
-    """CasADi's C code of every case's RK4 step and initial actuator values, and of the reference.
-
-    Functions ``PREFIX_plant_cg_step<i>``, ``PREFIX_plant_cg_init<i>`` (case i
-    of ``cases``) and ``PREFIX_plant_cg_reference``.
+    Functions ``PREFIX_plant_cg_period<i>``, ``PREFIX_plant_cg_init<i>`` (case i
+    of ``cases``, :func:`case_functions`) and ``PREFIX_plant_cg_reference``.
 
     Returns
     -------
@@ -253,12 +290,11 @@ def plant_code(design, cases: list, step: float, prefix: str) -> tuple[str, dict
     gen = ca.CodeGenerator(f"{prefix}_plant_cg", {"with_header": False, "with_export": False, "verbose": False})
     largest = [1, 1, 1, 1]
     for i, case in enumerate(cases):
-        functions = case_functions(design, case, step, f"{prefix}_plant_cg")
-        check_first_step(design, case, *functions)
+        functions = case_functions(design, case, step, substeps, f"{prefix}_plant_cg", i)
+        check_first_period(design, case, *functions)
         for fn in functions:
-            named = ca.Function(f"{fn.name()}{i}", fn.sx_in(), fn.call(fn.sx_in()), fn.name_in(), fn.name_out())
-            gen.add(named)
-            largest = [max(a, int(b)) for a, b in zip(largest, _sizes(named))]
+            gen.add(fn)
+            largest = [max(a, int(b)) for a, b in zip(largest, _sizes(fn))]
     ref = reference_function(design, f"{prefix}_plant_cg_reference")
     gen.add(ref)
     sizes = dict(zip(("ARG", "RES", "IW", "W"), largest))
@@ -266,8 +302,8 @@ def plant_code(design, cases: list, step: float, prefix: str) -> tuple[str, dict
     return silence_unused_parameters(gen.dump()), sizes
 
 
-def check_first_step(design, case: PlantCase, step_fn, init_fn) -> None:
-    """Refuse a plant whose first RK4 step from x(0) is not finite (a plant CasADi cannot represent).
+def check_first_period(design, case: PlantCase, period_fn, init_fn) -> None:
+    """Refuse a plant whose first sample period from x(0) is not finite (a plant CasADi cannot represent).
 
     A plant written with NumPy or ``math`` functions may build from CasADi
     symbols without an error and still be garbage (NaN constants).
@@ -279,12 +315,12 @@ def check_first_step(design, case: PlantCase, step_fn, init_fn) -> None:
     """
     _, base = plant_parameters(design)
     pp = np.concatenate([base, np.asarray(case.scenario.values(), float)])
+    from ..plant_side import initial_plant_state
     xp0 = initial_plant_state(design)
-    act0 = np.asarray(init_fn(xp0, pp), float).ravel()
-    nxt, _ = step_fn(0.0, xp0, 0.0, np.tile(act0, 4), pp)
+    nxt, _, _ = period_fn(0.0, xp0, design.u0, 0.0, init_fn(xp0, pp), pp)
     if not np.all(np.isfinite(np.asarray(nxt, float))):
         raise OptionError("--with-plant", design.plant_model,
-                          f"a plant whose expressions CasADi can evaluate: its RK4 step from x(0) under case "
+                          f"a plant whose expressions CasADi can evaluate: its sample period from x(0) under case "
                           f"{case.label} is not finite (f or g built with NumPy or math functions in place of "
                           f"CasADi's?)")
 
@@ -295,10 +331,12 @@ def _sizes(fn) -> tuple:
 
 def plant_texts(part, prefix: str, cases: list) -> dict:
     """The texts of ``PREFIX_plant.h`` and ``PREFIX_plant.c`` (keys ``plant_header``, ``plant_source``)."""
+    from ..parameter_column import reference_values
+    from ..plant_side import initial_plant_state
     from .ctext import c_array, c_number, header_values, render
     d = part.design
     step = part.sample_time / part.substeps
-    code, sizes = plant_code(d, cases, step, prefix)
+    code, sizes = plant_code(d, cases, step, part.substeps, prefix)
     _, base = plant_parameters(d)
     data, table, switch = [], [], []
     for i, case in enumerate(cases):
@@ -306,7 +344,7 @@ def plant_texts(part, prefix: str, cases: list) -> dict:
         data.append(f"static const double {prefix}_plant_pp{i}[{max(1, pp.size)}] = {{\n"
                     f"{c_array(pp) if pp.size else '    0.0'}\n}};")
         table.append(f'    {{"{case.label}", {case.delay_steps}L, {prefix}_plant_pp{i}}},')
-        for which, fn in enumerate(("step", "init")):
+        for which, fn in enumerate(("period", "init")):
             switch.append(f"    case {2 * i + which}:\n"
                           f"        return {prefix}_plant_cg_{fn}{i}(p->arg, p->res, p->iw, p->w, 0);")
     rp = reference_values(d)
