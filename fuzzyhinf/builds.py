@@ -12,16 +12,19 @@ a run whose trajectory would not fit in memory before anything is built.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
-from .closedloop import SIGNALS, ClosedLoop, structure_key
+import numpy as np
+
+from .closedloop import SIGNALS, ClosedLoop, resolve_loop, structure_key
 from .design import Design, DesignError
 from .engine import RK4Integrator
 from .environment import env_int
 from .memo import LRU
-from .scenarios import Scenario
+from .scenarios import Scenario, build_scenario, parse_case
 
-__all__ = ["build", "build_many", "clear_build_cache", "cached_builds", "check_run_size", "run_memory",
-           "max_run_memory", "BUILD_CACHE_SIZE", "MAX_RUN_MEMORY_DEFAULT"]
+__all__ = ["build", "build_many", "prepare_run", "Run", "case_scenario", "clear_build_cache", "cached_builds",
+           "check_run_size", "run_memory", "max_run_memory", "BUILD_CACHE_SIZE", "MAX_RUN_MEMORY_DEFAULT"]
 
 #: How many builds :func:`simulate` keeps in memory (a sweep over many designs
 #: evicts the least recently used; the compiled libraries stay on disk).
@@ -49,10 +52,12 @@ def _build_key(design: Design, scenario: Scenario, observer_form, chunk, compile
 
 def _build(design, scenario, observer_form, chunk, compile, cache, lanes=False):
     """The (closed loop, integrator) of a structure, from the in-process memo (thread-safe)."""
-    def make():
-        cl = ClosedLoop(design, scenario, observer_form=observer_form)
+    key = _build_key(design, scenario, observer_form, chunk, compile, cache, lanes)
+
+    def make():  # the loop resolved once, then built from what was resolved
+        cl = ClosedLoop(design, structure=resolve_loop(design, scenario, observer_form))
         return cl, RK4Integrator(cl, design.dt, chunk=chunk, compile=compile, cache=cache, lanes=lanes)
-    return _BUILDS.get(_build_key(design, scenario, observer_form, chunk, compile, cache, lanes), make)
+    return _BUILDS.get(key, make)
 
 
 def build(design: Design, scenario: Scenario, observer_form: str | None = None, *, chunk: int = 1000,
@@ -111,6 +116,67 @@ def build_many(items, *, lanes: bool = False, progress=None, threads: int | None
     with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
         list(pool.map(one, todo))
     return [build(d, sc, lanes=lanes) for d, sc in items]
+
+
+@dataclass(frozen=True)
+class Run:
+    """What one run of a design under a case needs, prepared (:func:`prepare_run`).
+
+    Attributes
+    ----------
+    design : Design
+        The design the run uses (the case's variant: case G lowers the gains).
+    scenario : Scenario
+    loop : ClosedLoop
+    integrator : RK4Integrator
+    q : ndarray
+        The parameter column of the run (read-only).
+    s0 : ndarray
+        The initial state (read-only).
+    """
+
+    design: Design
+    scenario: Scenario
+    loop: ClosedLoop
+    integrator: RK4Integrator
+    q: np.ndarray
+    s0: np.ndarray
+
+
+def case_scenario(design: Design, case, on_loss=None) -> Scenario:
+    """:func:`~fuzzyhinf.scenarios.build_scenario` of ``design``, kept with the (immutable) design per case
+    and on_loss."""
+    letters = parse_case(case)  # a bad on_loss is build_scenario's DesignError (nothing is kept then)
+    return design.cached(f"simulation.scenario.{'+'.join(letters)}.{on_loss}",
+                         lambda: build_scenario(design, letters, on_loss=on_loss))
+
+
+def prepare_run(design: Design, case="A", on_loss: str | None = None, *, chunk: int = 1000,
+                compile: bool | None = None, cache=None) -> Run:
+    """A run of ``design`` under ``case`` prepared: its scenario, run design, build, ``q`` and ``s0``.
+
+    The case's scenario (:func:`case_scenario`), the design it runs
+    (``scenario.apply_to_design``), refused when too large for memory
+    (:func:`check_run_size`), the build (:func:`build`, from the memo) and the
+    run's values, kept with the run design per scenario.
+
+    Raises
+    ------
+    DesignError
+        A bad case or on_loss; a run too large for :func:`max_run_memory`.
+    """
+    scenario = case_scenario(design, case, on_loss)
+    run_design = scenario.apply_to_design(design)
+    check_run_size(run_design)
+    loop, integrator = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
+
+    def values():
+        q, s0 = loop.run_values(run_design, scenario)
+        q.setflags(write=False)
+        s0.setflags(write=False)
+        return q, s0
+    q, s0 = run_design.cached(f"simulation.run_values.{scenario.label}.{scenario.on_loss}", values)
+    return Run(run_design, scenario, loop, integrator, q, s0)
 
 
 #: Default largest memory (bytes) one run may allocate for its trajectory (``$FUZZYHINF_MAX_RUN_MEMORY``

@@ -7,15 +7,15 @@ and every signal a figure or a metric needs (v, f̂, ĝ, true f and g, y_m,
 
 Where each equation lives (one function per spec section)
 --------------------------------------------------------
-§1 plant and input chain: the plant's ``dynamics`` (:mod:`fuzzyhinf.plants`)
-and :func:`input_chain_rhs` · §2 errors: :func:`tracking_errors` · §3 / §11
-fuzzy systems: :func:`fuzzy_regressors` (basis in :mod:`fuzzyhinf.fuzzy`) ·
-§4 / §11 control law, H∞ and compensation terms: :func:`control_law` · §5
-observer: :func:`observer_rhs` · §6 filters L⁻¹(s): :func:`filter_bank_rhs`; adaptive laws: :func:`adaptive_laws` with
-:func:`wang_projection` (θ_f and θ_g) and :func:`epsilon_rule`; the step
-projection after every integration step: :func:`step_projection` · §8
-measurement, noise and data loss: :func:`measured_output` (actuator and
-disturbances in :mod:`fuzzyhinf.scenarios`).
+The builder wires two descriptions, each written once: the controller's kind
+(:mod:`fuzzyhinf.controller`: §2 errors, §3 / §11 fuzzy systems, §4 / §11
+control law, §5 observer, §6 filters, adaptive laws and step projection) and
+the plant side (:mod:`fuzzyhinf.plant_side`: §1 plant and input chain, §8
+actuator blocks, disturbances and delay), from what
+:func:`fuzzyhinf.loop_structure.resolve_loop` read of the design and the
+scenario once.  §2 reference and §8 measurement: :mod:`fuzzyhinf.loop_signals`;
+the parameter column ``q``: :mod:`fuzzyhinf.parameter_column`; what fixes the
+loop's structure: :mod:`fuzzyhinf.loop_structure`.
 
 State layout (one column ``s``)
 -------------------------------
@@ -56,12 +56,14 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from . import fuzzy
 from .controller import (
     SPHERE_TOLERANCE,
+    ControllerKind,
     adaptive_laws,
     control_law,
     controller_dynamics,
+    controller_kind,
+    controller_structure,
     epsilon_rule,
     filter_bank_rhs,
     fuzzy_regressors,
@@ -70,10 +72,18 @@ from .controller import (
     tracking_errors,
     wang_projection,
 )
-from .design import Design, DesignError
-from .layout import state_blocks
+from .design import Design
+from .layout import loop_blocks
 from .loop_signals import SIGNALS, measured_output, reference_sx
-from .loop_structure import VALUE_FIELDS, is_value_path, structure_difference, structure_key, structure_view
+from .loop_structure import (
+    VALUE_FIELDS,
+    LoopStructure,
+    is_value_path,
+    resolve_loop,
+    structure_difference,
+    structure_key,
+    structure_view,
+)
 from .memo import LRU
 from .parameter_column import (
     CONTROLLER_SCALARS,
@@ -85,8 +95,8 @@ from .parameter_column import (
     parameter_names,
     unpack_parameters,
 )
-from .plant_side import control_input, held_actuator, input_chain_rhs, plant_stage
-from .plants import Plant, accepts_symbols, check_order, get_plant, plant_defaults, plant_values, symbolic_plant
+from .plant_side import control_input, held_actuator, input_chain_rhs, parametric_case, plant_stage
+from .plants import Plant
 from .scenarios import Scenario, build_scenario
 
 __all__ = ["ClosedLoop", "reference_sx", "structure_key", "structure_view", "is_value_path",
@@ -95,7 +105,8 @@ __all__ = ["ClosedLoop", "reference_sx", "structure_key", "structure_view", "is_
            "fuzzy_regressors", "control_law", "observer_rhs", "input_chain_rhs", "control_input", "filter_bank_rhs",
            "wang_projection", "epsilon_rule", "adaptive_laws", "step_projection", "controller_dynamics",
            "controller_parameter_names", "controller_parameter_values", "fuzzy_parameter_names",
-           "parameter_entries", "CONTROLLER_SCALARS", "SPHERE_TOLERANCE"]
+           "parameter_entries", "CONTROLLER_SCALARS", "SPHERE_TOLERANCE", "LoopStructure", "resolve_loop",
+           "ControllerKind", "controller_kind", "controller_structure"]
 
 
 def state_layout(design: Design, scenario: Scenario | None = None) -> tuple[dict, list, int]:
@@ -120,10 +131,10 @@ def state_layout(design: Design, scenario: Scenario | None = None) -> tuple[dict
     size : int
         Length of the state column.
     """
-    sizes = state_blocks(design.n, design.m, design.regressor_size, design.theta_g_size, design.own_g_bank,
+    blocks = loop_blocks(design.n, controller_kind(design.kind).blocks(controller_structure(design)),
                          bool(design.sample_steps), scenario is not None and scenario.backlash is not None)
     slices, names, start = {}, [], 0
-    for key, size in sizes:
+    for key, size in blocks:
         slices[key] = slice(start, start + size)
         names += [f"{key}[{i}]" for i in range(size)]
         start += size
@@ -144,6 +155,10 @@ class ClosedLoop:
     plant : Plant, optional
         Overrides the registered ``design.plant_model`` (its numbers are then
         baked into the loop: ``q`` has no plant entries).
+    structure : LoopStructure, optional
+        The loop already resolved (:func:`~fuzzyhinf.loop_structure.resolve_loop`
+        of these arguments; the build memo resolves it once); ``scenario``,
+        ``observer_form`` and ``plant`` are then not read.
 
     Attributes
     ----------
@@ -213,83 +228,70 @@ class ClosedLoop:
     """
 
     def __init__(self, design: Design, scenario: Scenario | None = None,
-                 observer_form: str | None = None, plant: Plant | None = None):
+                 observer_form: str | None = None, plant: Plant | None = None, *,
+                 structure: LoopStructure | None = None):
         self.design = design
-        self.scenario = scenario if scenario is not None else Scenario()
-        self.observer_form = observer_form or design.observer_form
-        if self.observer_form not in ("error", "model"):
-            raise DesignError("controller.observer_form", self.observer_form, "'error' or 'model'")
-        self.plant = plant if plant is not None else get_plant(design.plant_model, design.plant_params)
-        symbolic = plant is None and accepts_symbols(design.plant_model)
-        self.plant_parameters = tuple(plant_defaults(design.plant_model)) if symbolic else ()
-        check_order(self.plant.name, (self.plant.n, self.plant.m), design.n, design.m)
-        self.kind = design.kind
-        self.n, self.m = design.n, design.m
-        self._structure = structure_key(design)
+        if structure is None:
+            structure = resolve_loop(design, scenario, observer_form, plant)
+        self.structure = st = structure
+        self.scenario, self.observer_form, self.plant = st.scenario, st.controller.observer_form, st.plant
+        self.plant_parameters, self.kind, self.n, self.m = st.plant_parameters, st.controller.kind, st.n, st.m
+        self.slices, self.state_names, self.state_size = st.slices, st.state_names, st.state_size
+        self.parameter_names, (self.rules_f, self.rules_g) = st.parameter_names, st.rules
+        self.theta_f_size, self.theta_g_size = st.controller.regressor_size, st.controller.theta_g_size
+        # spec §14 sampled-data controller (RK4 steps per period, 0: continuous) and case J delay
+        self.sample_steps, self.delay_max = st.sample_steps, st.delay_max
+        self.actuator_size = self.m + 1  # (u, ..., u^(m-1), v) as the plant sees them
+        self.input_size = 3 + (self.actuator_size if self.delay_max else 0)
+        self.signal_names = SIGNALS
         self._build()
 
     # ------------------------------------------------------------------
     def _build(self) -> None:
-        """Wire the spec sections into the stage, signal and projection Functions."""
-        d = self.design
-        n = self.n
-        self.slices, self.state_names, self.state_size = state_layout(d, self.scenario)
-        self.rules_f = fuzzy.rule_count(d.fuzzy_inputs)
-        self.rules_g = fuzzy.rule_count(d.g_inputs if d.g_inputs is not None else d.fuzzy_inputs)
-        self.theta_f_size, self.theta_g_size = d.regressor_size, d.theta_g_size
-        self.parameter_names = parameter_names(d, self.plant_parameters, d.reference["kind"],
-                                               self.scenario.value_names())
-        # spec §14 sampled-data controller (RK4 steps per period, 0: continuous) and case J delay
-        self.sample_steps, self.delay_max = d.sample_steps, self.scenario.delay_max
-        self.actuator_size = self.m + 1  # (u, ..., u^(m-1), v) as the plant sees them
-        self.input_size = 3 + (self.actuator_size if self.delay_max else 0)
-        self.signal_names = SIGNALS
-        t = ca.SX.sym("t")
-        s = ca.SX.sym("s", self.state_size)
-        p = ca.SX.sym("p", self.input_size)
-        q = ca.SX.sym("q", len(self.parameter_names))
+        """Wire the controller's kind and the plant side into the stage, signal and projection Functions."""
+        st, n = self.structure, self.n
+        t, s = ca.SX.sym("t"), ca.SX.sym("s", self.state_size)
+        p, q = ca.SX.sym("p", self.input_size), ca.SX.sym("q", len(self.parameter_names))
         par = unpack_parameters(q, self.parameter_names)
         block = {key: s[sl] for key, sl in self.slices.items()}
-        x, xh, ub = (block[k] for k in ("x", "xhat", "ubar"))
+        x, ub, w = block["x"], block["ubar"], block.get("w")  # w: the play operator's output (case I)
         # the plant, the reference and the disturbances with q entries in place of their numbers
-        plant = symbolic_plant(d.plant_model, par["plant"]) if self.plant_parameters else self.plant
-        scenario = self.scenario.with_values(par["scenario"]) if par["scenario"] else self.scenario
-
-        Yd = reference_sx(d.reference, t, n, par["reference"])
-        ym, held_next = measured_output(x[0], p, self.scenario.on_loss)
+        plant, scenario = parametric_case(st.plant_model, st.plant, par["plant"], st.scenario, par["scenario"])
+        Yd = reference_sx(st.reference, t, n, par["reference"])
+        ym, held_next = measured_output(x[0], p, st.scenario.on_loss)
         Yd_c, v_held = Yd, None
         if self.sample_steps:  # the controller sees what it read at the last sample (sample_update)
             held_block = block["sampled"]
             ym, v_held, Yd_c = held_block[0], held_block[1], [held_block[2 + i] for i in range(n + 1)]
             held_next = p[2]  # the held measurement of case E changes only at a sample
-        ctl = controller_dynamics(d, self.observer_form, block, ym, Yd_c, par, v_held)
-        law, v, fhat, ghat = ctl["law"], ctl["v"], ctl["fhat"], ctl["ghat"]
-        ehat, et1 = ctl["ehat"], ctl["et1"]
-        w = block.get("w")  # the play operator's output (case I), else None
+        ctl = st.kind.equations(st.controller, block, ym, Yd_c, par, v_held)
+        v = ctl["v"]
         delayed = p[3:3 + self.actuator_size] if self.delay_max else None  # case J: the ring's values (p)
-        side = plant_stage(plant, scenario, t, x, ub, v, w, delayed)  # behind the actuator (cases F, H, I)
-        act = side.actuator if self.delay_max else None
-        ub_p, v_p, dist = side.ubar, side.v, side.disturbance
+        side = plant_stage(plant, scenario, t, x, ub, v, w, delayed)
         ds = ca.vertcat(side.dx, ctl["ds"], ca.SX.zeros(self.slices["sampled"].stop - self.slices["sampled"].start))
         if side.dw is not None:  # w is the last block of the state column: its derivative comes last
             ds = ca.vertcat(ds, side.dw)
-
+        sig = ctl["signals"]
         values = {
-            "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": ehat[0], "etilde1": et1,
-            "etilde1_true": xh[0] - x[0], "u": control_input(ub, v), "v": v, "fhat": fhat, "ghat": ghat,
-            "f": ca.SX(plant.f(x, ub_p)), "g": ca.SX(plant.g(x, ub_p)),
-            "u_plant": control_input(ub_p, v_p), "v_plant": v_p, "uh": law["uh"], "us": law["us"], "d": dist,
+            "y": x[0], "ym": ym, "yd": Yd[0], "yd_n": Yd[n], "ehat1": sig["ehat1"], "etilde1": sig["etilde1"],
+            "etilde1_true": sig["output_estimate"] - x[0], "u": control_input(ub, v), "v": v, "fhat": sig["fhat"],
+            "ghat": sig["ghat"], "f": side.f, "g": side.g,
+            "u_plant": control_input(side.ubar, side.v), "v_plant": side.v, "uh": sig["uh"], "us": sig["us"],
+            "d": side.disturbance,
         }
-        self._make_functions(t, s, p, q, ds, law["guard"], [ca.SX(values[k]) for k in SIGNALS],
-                             held_next, Yd, par, act)
-        self._make_sampled_functions(t, s, p, q, Yd, par, block, scenario)
+        self.symbols = {"t": t, "s": s, "p": p, "q": q}
+        self._make_functions(ds, ctl["guard"], [ca.SX(values[k]) for k in SIGNALS], held_next, Yd, par,
+                             side.actuator if self.delay_max else None)
+        self._make_projection(par)
+        self._make_sampled_functions(Yd, par, block, scenario)
 
-    def _make_sampled_functions(self, t, s, p, q, Yd, par, block, scenario) -> None:
+    def _make_sampled_functions(self, Yd, par, block, scenario) -> None:
         """``sample_update_parametric`` (spec §14) and ``delay_initial_parametric`` (case J), or None."""
+        t, s, p, q = (self.symbols[k] for k in "tspq")
         self.sample_update_parametric = self.delay_initial_parametric = None
         if self.sample_steps:
             ym_k, held_k = measured_output(block["x"][0], p, self.scenario.on_loss)
-            v_k = controller_dynamics(self.design, self.observer_form, block, ym_k, Yd, par)["v"]
+            v_k = self.structure.kind.equations(self.structure.controller, block, ym_k, Yd, par)["v"]
             sl = self.slices["sampled"]
             s_new = ca.vertcat(s[:sl.start], ym_k, v_k, *Yd, s[sl.stop:])
             self.sample_update_parametric = ca.Function("sample_q", [t, s, p, q], [s_new, held_k],
@@ -299,8 +301,25 @@ class ClosedLoop:
                                                         [held_actuator(scenario, block["ubar"], block.get("w"))],
                                                         ["s", "q"], ["actuator"])
 
-    def _make_functions(self, t, s, p, q, ds, guard, sig, held_next, Yd, par, act=None) -> None:
+    def _make_projection(self, par) -> None:
+        """``step_projection_parametric`` on the kind's adaptive blocks (spec §6), or None; ``projection_block``."""
+        kind, q = self.structure.kind, self.symbols["q"]
+        self.step_projection_parametric, self.projection_block = None, (0, 0)
+        if not kind.adaptive:
+            return
+        lo, hi = self.slices[kind.adaptive[0]].start, self.slices[kind.adaptive[-1]].stop
+        self.projection_block = (lo, hi)
+        theta = ca.SX.sym("theta", hi - lo)
+        part = {key: theta[self.slices[key].start - lo:self.slices[key].stop - lo] for key in kind.adaptive}
+        projected = kind.projection(self.structure.controller, part, par) if kind.projection else None
+        if projected is not None:  # on the adaptive blocks of the state only
+            self.step_projection_parametric = ca.Function("project_q", [theta, q],
+                                                          [ca.vertcat(*(projected[k] for k in kind.adaptive))],
+                                                          ["theta", "q"], ["theta_projected"])
+
+    def _make_functions(self, ds, guard, sig, held_next, Yd, par, act=None) -> None:
         """The casadi Functions of the closed loop (see the class docstring)."""
+        t, s, p, q = (self.symbols[k] for k in "tspq")
         names = ["t", "s", "p", "q"]
         extra, extra_names = ([act], ["actuator"]) if act is not None else ([], [])
         self.stage_parametric = ca.Function("stage_q", [t, s, p, q], [ds, guard] + extra, names,
@@ -311,16 +330,8 @@ class ClosedLoop:
         self.stage_signals_parametric = ca.Function("stage_signals_q", [t, s, p, q],
                                                     [ds, guard, ca.vertcat(*sig)] + extra, names,
                                                     ["ds", "guard", "signals"] + extra_names)
-        self.step_projection_parametric = None
-        lo, mid, hi = self.slices["theta_f"].start, self.slices["theta_g"].start, self.slices["theta_g"].stop
-        self.projection_block = (lo, hi)
-        if self.design.step_projection:  # on the (θ_f, θ_g) block of the state only
-            theta = ca.SX.sym("theta", hi - lo)
-            thf, thg = step_projection(theta[:mid - lo], theta[mid - lo:], self.design.epsilon_indices(), par)
-            self.step_projection_parametric = ca.Function("project_q", [theta, q], [ca.vertcat(thf, thg)],
-                                                          ["theta", "q"], ["theta_projected"])
         # the same expressions with this design's numbers in place of q
-        q0 = ca.DM(self.parameter_values())
+        q0 = ca.DM(self.structure.parameter_values(self.design, self.scenario))
         ds0, guard0 = (ca.substitute(e, q, q0) for e in (ds, guard))
         self.rhs = ca.Function("rhs", [t, s, p], [ds0], ["t", "s", "p"], ["ds"])
         self.stage = ca.Function("stage", [t, s, p], [ds0, guard0], ["t", "s", "p"], ["ds", "guard"])
@@ -328,14 +339,13 @@ class ClosedLoop:
         self.reference_parametric = ca.Function("reference_q", [t, q], [ca.vertcat(*Yd)], ["t", "q"], ["Yd"])
         self.signals = ca.Function("signals", [t, s, p], [ca.substitute(e, q, q0) for e in sig],
                                    ["t", "s", "p"], list(SIGNALS))
-        self.symbols = {"t": t, "s": s, "p": p, "q": q}
 
     # ------------------------------------------------------------------
     def _same_structure(self, design: Design | None) -> Design:
         """``design`` (default: the closed loop's own), refused when its structure differs."""
         if design is None or design is self.design:
             return self.design
-        if structure_key(design) != self._structure:
+        if structure_key(design) != structure_key(self.design):
             key = structure_difference(self.design, design)
             raise ValueError(f"design {design.name!r} has another structure than the closed loop's "
                              f"({self.design.name!r}): {key!r} differs, and it fixes the compiled loop; "
@@ -350,12 +360,12 @@ class ClosedLoop:
         is off or for the competitor), then the plant parameters (checked by
         :func:`~fuzzyhinf.plants.plant_values`), the reference values and the
         disturbance amplitudes of ``scenario``, in the order of
-        :attr:`parameter_names`.  ``design`` defaults to the closed loop's
-        own; another design must have the same structure
-        (:func:`structure_key`), which :func:`fuzzyhinf.simulate` ensures.
-        ``scenario`` defaults to the closed loop's own for its own design and
-        to the design's ``cases`` read for the closed loop's case letters for
-        another design.
+        :attr:`parameter_names` (:meth:`LoopStructure.parameter_values`).
+        ``design`` defaults to the closed loop's own; another design must
+        have the same structure (:func:`structure_key`), which
+        :func:`fuzzyhinf.simulate` ensures.  ``scenario`` defaults to the
+        closed loop's own for its own design and to the design's ``cases``
+        read for the closed loop's case letters for another design.
 
         Raises
         ------
@@ -366,23 +376,7 @@ class ClosedLoop:
             Plant parameters the plant refuses (``plant.params.<key>``).
         """
         d = self._same_structure(design)
-        values = dict(zip(self.parameter_names, self._controller_values(d)))
-        if self.plant_parameters:
-            values.update((f"plant.{k}", v) for k, v in plant_values(d.plant_model, d.plant_params).items())
-        defaults = {"value": 1.0, "offset": 0.0}
-        for key in REFERENCE_VALUES.get(d.reference["kind"], ()):
-            values[f"reference.{key}"] = float(d.reference.get(key, defaults.get(key)))
-        scenario = self._scenario_of(d, scenario)
-        values.update(zip(scenario.value_names(), scenario.values()))
-        if self.delay_max and not 1 <= values["delay.steps"] <= self.delay_max:
-            raise DesignError("cases.delay.tau", values["delay.steps"] * d.dt,
-                              f"a delay of at most {self.delay_max} steps dt (cases.delay.max_tau of the build); "
-                              "declare a larger max_tau")
-        return np.array([values[name] for name in self.parameter_names], float)
-
-    def _controller_values(self, d: Design) -> np.ndarray:
-        """The controller entries of ``q`` for a design (:func:`controller_parameter_values`)."""
-        return controller_parameter_values(d)
+        return self.structure.parameter_values(d, self._scenario_of(d, scenario))
 
     def _scenario_of(self, design: Design, scenario: Scenario | None) -> Scenario:
         """The scenario whose values go into ``q`` (see :meth:`parameter_values`)."""
@@ -390,6 +384,10 @@ class ClosedLoop:
             own = design is self.design or not self.scenario.value_names()
             scenario = self.scenario if own else build_scenario(design, self.scenario.letters,
                                                                  on_loss=self.scenario.on_loss)
+        return self._same_values(scenario)
+
+    def _same_values(self, scenario: Scenario) -> Scenario:
+        """``scenario``, refused (ValueError) when its values are not the closed loop's scenario's."""
         if scenario.value_names() != self.scenario.value_names():
             raise ValueError(f"scenario {scenario.label!r} has the values "
                              f"{list(scenario.value_names())}, the closed loop "
@@ -428,20 +426,21 @@ class ClosedLoop:
         ``x(0)``, ``x̂(0)``, ``ū(0)`` from ``simulation``; ``θ_f(0)``,
         ``θ_g(0)`` from ``adaptation`` (a scalar fills every component — for
         the competitor only the constant-term entries, spec §11); filter
-        states 0; with backlash ``w(0) = u(0)``.  ``design`` defaults to the closed loop's own (another one
-        must have the same structure, :func:`structure_key`).
+        states 0; with backlash ``w(0) = u(0)`` (:meth:`LoopStructure.initial_state`).
+        ``design`` defaults to the closed loop's own (another one must have
+        the same structure, :func:`structure_key`).
         """
-        d = self._same_structure(design)
-        s0 = np.zeros(self.state_size)
-        sl = self.slices
-        s0[sl["x"]] = d.x0
-        s0[sl["xhat"]] = d.xhat0
-        s0[sl["ubar"]] = d.u0
-        s0[sl["theta_f"]] = d.initial_theta_f()
-        s0[sl["theta_g"]] = d.initial_theta_g()
-        if "w" in sl:
-            s0[sl["w"]] = d.u0[0]  # the play starts centred on u(0) (spec §8 I)
-        return s0
+        return self.structure.initial_state(self._same_structure(design))
+
+    def run_values(self, design: Design, scenario: Scenario) -> tuple:
+        """``(q, s0)`` of a run: :meth:`parameter_values` and :meth:`initial_state` of a design of this
+        structure under the scenario the closed loop was built for (or one with the same values).
+
+        The design's structure is not checked: the caller took this closed loop from the build memo
+        for it (:func:`fuzzyhinf.builds.prepare_run`), whose key is the structure.
+        """
+        return (self.structure.parameter_values(design, self._same_values(scenario)),
+                self.structure.initial_state(design))
 
     def block(self, states: np.ndarray, name: str) -> np.ndarray:
         """The columns of one block (``"x"``, ``"theta_g"`` ...) of a (N, state_size) array."""

@@ -10,20 +10,93 @@ laws: :func:`adaptive_laws` with :func:`wang_projection` (θ_f and θ_g) and
 controller's law and its states' derivative, which the closed loop
 (:class:`fuzzyhinf.closedloop.ClosedLoop`) and the controller on its own
 (:class:`fuzzyhinf.controller_part.ControllerPart`) both use.
+
+Controller kinds
+----------------
+What the closed loop needs of a controller is one :class:`ControllerKind`:
+its state blocks, its entries of the parameter column, their numbers, its
+initial state, its law and states' derivative (:func:`controller_dynamics`
+for the adaptive fuzzy controllers) and the blocks its step projection and
+adaptation flag act on.  :data:`CONTROLLER_KINDS` maps ``controller.kind`` to
+it; the builders wire a kind with the one plant side
+(:mod:`fuzzyhinf.plant_side`), so a new kind of controller is one
+:class:`ControllerKind` added there.  The equations of a kind read the design
+through a :class:`ControllerStructure`, resolved once
+(:func:`controller_structure`).
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
 
 import casadi as ca
 import numpy as np
 
 from . import fuzzy
-from .design import Design
+from .design import Design, DesignError
+from .layout import controller_blocks
 from .linear import input_vector, shift_matrix
+from .parameter_column import controller_parameter_names, controller_parameter_values
 from .plant_side import input_chain_rhs
 
 __all__ = ["tracking_errors", "fuzzy_regressors", "control_law", "observer_rhs", "filter_bank_rhs",
            "SPHERE_TOLERANCE", "wang_projection", "epsilon_rule", "adaptive_laws", "step_projection",
-           "controller_dynamics"]
+           "controller_dynamics", "ControllerStructure", "controller_structure", "ControllerKind",
+           "ADAPTIVE_FUZZY", "CONTROLLER_KINDS", "controller_kind", "OBSERVER_FORMS"]
+
+#: The observer forms of spec §5.
+OBSERVER_FORMS = ("error", "model")
+
+
+@dataclass(frozen=True)
+class ControllerStructure:
+    """What a controller's equations need of a design, resolved once (:func:`controller_structure`).
+
+    The attributes are the :class:`~fuzzyhinf.design.Design`'s of the same
+    names (so the section functions take either), with ``observer_form``
+    the one the loop is built with.
+    """
+
+    kind: str
+    n: int
+    m: int
+    observer_form: str
+    compensation: bool
+    fuzzy_inputs: tuple
+    g_inputs: tuple | None
+    interval_type2: bool
+    type_reduction: str
+    bmm_weight: float
+    g_regressor: str
+    own_g_bank: bool
+    step_projection: bool
+    regressor_size: int
+    theta_g_size: int
+    eps_indices: tuple
+
+    def epsilon_indices(self) -> np.ndarray:
+        """The entries of θ_g the ε rule applies to (:meth:`Design.epsilon_indices`)."""
+        return np.asarray(self.eps_indices, int)
+
+
+def controller_structure(design: Design, observer_form: str | None = None) -> ControllerStructure:
+    """The :class:`ControllerStructure` of a design (``observer_form`` overrides the design's).
+
+    Raises
+    ------
+    DesignError
+        Field ``controller.observer_form`` when it is not ``"error"`` or ``"model"``.
+    """
+    form = observer_form or design.observer_form
+    if form not in OBSERVER_FORMS:
+        raise DesignError("controller.observer_form", form, "'error' or 'model'")
+    d = design
+    return ControllerStructure(
+        kind=d.kind, n=d.n, m=d.m, observer_form=form, compensation=d.compensation, fuzzy_inputs=d.fuzzy_inputs,
+        g_inputs=d.g_inputs, interval_type2=d.interval_type2, type_reduction=d.type_reduction,
+        bmm_weight=float(d.bmm_weight), g_regressor=d.g_regressor, own_g_bank=d.own_g_bank,
+        step_projection=d.step_projection, regressor_size=d.regressor_size, theta_g_size=d.theta_g_size,
+        eps_indices=tuple(int(i) for i in d.epsilon_indices()))
 
 
 def tracking_errors(Yd: list, xhat, ym):
@@ -223,14 +296,15 @@ def step_projection(theta_f, theta_g, eps_indices, par: dict):
     return thf, thg
 
 
-def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd: list, par: dict,
+def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Yd: list, par: dict,
                         v_held=None) -> dict:
     """The controller part of the loop (spec §2–§6) wired once: its law and its states' derivative.
 
     Parameters
     ----------
-    design : Design
-    observer_form : {"error", "model"}
+    design : ControllerStructure or Design
+        The loop's controller (:func:`controller_structure`; a design is read
+        with its own observer form).
     block : dict of str to SX
         The controller's state blocks ``xhat``, ``ubar``, ``theta_f``,
         ``theta_g``, ``zf``, ``zg`` (see :func:`state_layout`).
@@ -250,8 +324,13 @@ def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd:
     -------
     dict
         ``ds`` (the derivative of ``(x̂, ū, θ_f, θ_g, z_f, z_g)``, in the
-        state order), ``v`` (the v the states see), ``law``
-        (:func:`control_law`), ``fhat``, ``ghat``, ``ehat``, ``et1``.
+        state order), ``v`` (the v the states see), ``guard`` (ĝ, or 1 for the
+        competitor: :func:`control_law`), ``law`` (:func:`control_law`),
+        ``fhat``, ``ghat``, ``ehat``, ``et1``, and ``signals``: the
+        controller's outputs of :data:`fuzzyhinf.loop_signals.SIGNALS`
+        (``ehat1``, ``etilde1``, ``fhat``, ``ghat``, ``uh``, ``us``) and
+        ``output_estimate`` (x̂1, of which the loop's ``etilde1_true`` is the
+        error).
     """
     n = design.n
     xh, ub, thf, thg = (block[k] for k in ("xhat", "ubar", "theta_f", "theta_g"))
@@ -260,7 +339,7 @@ def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd:
     fhat, ghat = ca.dot(thf, xi_f), ca.dot(thg, xi_g)
     law = control_law(design, fhat, ghat, Yd[n], ehat, et1, par)
     v = law["v"] if v_held is None else v_held
-    dxh = observer_rhs(observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
+    dxh = observer_rhs(design.observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
     xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, par["alpha"], n - 1)
     if design.own_g_bank:  # with g_regressor "filtered_product" this bank filters ξ_g·v
         product = design.g_regressor == "filtered_product"
@@ -269,4 +348,86 @@ def controller_dynamics(design: Design, observer_form: str, block: dict, ym, Yd:
         phi_g, dzg = xif_filt, ca.SX(0, 1)
     dthf, dthg = adaptive_laws(design, thf, thg, xif_filt, phi_g, et1, v, par)
     ds = ca.vertcat(dxh, input_chain_rhs(ub, v), dthf, dthg, dzf, dzg)
-    return {"ds": ds, "v": v, "law": law, "fhat": fhat, "ghat": ghat, "ehat": ehat, "et1": et1}
+    signals = {"ehat1": ehat[0], "etilde1": et1, "fhat": fhat, "ghat": ghat, "uh": law["uh"], "us": law["us"],
+               "output_estimate": xh[0]}
+    return {"ds": ds, "v": v, "guard": law["guard"], "law": law, "fhat": fhat, "ghat": ghat, "ehat": ehat,
+            "et1": et1, "signals": signals}
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """One kind of controller as the closed loop wires it (see the module docstring).
+
+    Attributes
+    ----------
+    blocks : callable
+        ``blocks(cs) -> ((name, size), ...)``: the controller's state, in order,
+        between the plant's ``x`` and the ``sampled`` block.  It has a block
+        ``ubar``, the input chain ``(u, ..., u^(m−1))`` of spec §1 that the
+        plant side reads (length 0 for m = 0).
+    parameter_names : callable
+        ``parameter_names(cs) -> tuple of str``: its entries of ``q`` (the first
+        ones; :func:`fuzzyhinf.parameter_column.parameter_names` appends the
+        plant's, the reference's and the scenario's).
+    parameter_values : callable
+        ``parameter_values(design) -> ndarray``: their numbers.
+    initial_state : callable
+        ``initial_state(design) -> dict`` block name -> initial values (blocks
+        left out start at 0).
+    equations : callable
+        ``equations(cs, block, ym, Yd, par, v_held=None) -> dict`` with ``ds``
+        (the derivative of its blocks, in order), ``v`` (the v its states
+        see), ``guard`` (a stage with ``guard ≤ 0`` is a divergence) and
+        ``signals`` (see :func:`controller_dynamics`).
+    adaptive : tuple of str
+        Consecutive blocks of adapted parameters: frozen by the exported
+        controller's adaptation flag, retracted by ``projection``.
+    projection : callable or None
+        ``projection(cs, block, par) -> dict`` block -> the ``adaptive``
+        blocks after a step (spec §6 step projection), or None when the
+        design has none.
+    """
+
+    blocks: Callable
+    parameter_names: Callable
+    parameter_values: Callable
+    initial_state: Callable
+    equations: Callable
+    adaptive: tuple = ()
+    projection: Callable | None = None
+
+
+def _fuzzy_blocks(cs) -> tuple:
+    return controller_blocks(cs.n, cs.m, cs.regressor_size, cs.theta_g_size, cs.own_g_bank)
+
+
+def _fuzzy_initial_state(design: Design) -> dict:
+    """x̂(0), ū(0) from ``simulation``; θ_f(0), θ_g(0) from ``adaptation`` (filters at 0)."""
+    return {"xhat": design.xhat0, "ubar": design.u0, "theta_f": design.initial_theta_f(),
+            "theta_g": design.initial_theta_g()}
+
+
+def _fuzzy_projection(cs, block: dict, par: dict):
+    """:func:`step_projection` of θ_f and θ_g when the design has it on, else None."""
+    if not cs.step_projection:
+        return None
+    thf, thg = step_projection(block["theta_f"], block["theta_g"], cs.epsilon_indices(), par)
+    return {"theta_f": thf, "theta_g": thg}
+
+
+#: The observer-based adaptive fuzzy controllers: the proposed OH∞IAZTSFC (``"ohinf"``, spec §2–§6)
+#: and the first-order TS competitor (``"oiaftsfc"``, spec §11), one set of equations.
+ADAPTIVE_FUZZY = ControllerKind(blocks=_fuzzy_blocks, parameter_names=controller_parameter_names,
+                                parameter_values=controller_parameter_values, initial_state=_fuzzy_initial_state,
+                                equations=controller_dynamics, adaptive=("theta_f", "theta_g"),
+                                projection=_fuzzy_projection)
+
+#: ``controller.kind`` -> its :class:`ControllerKind`.
+CONTROLLER_KINDS = {"ohinf": ADAPTIVE_FUZZY, "oiaftsfc": ADAPTIVE_FUZZY}
+
+
+def controller_kind(kind: str) -> ControllerKind:
+    """The :class:`ControllerKind` of ``controller.kind`` (DesignError naming the field when unknown)."""
+    if kind not in CONTROLLER_KINDS:
+        raise DesignError("controller.kind", kind, "one of " + ", ".join(repr(k) for k in CONTROLLER_KINDS))
+    return CONTROLLER_KINDS[kind]

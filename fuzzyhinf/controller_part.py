@@ -5,9 +5,10 @@ the closed-loop state column after the plant's ``x`` (same order, same
 names; :func:`fuzzyhinf.closedloop.state_layout`).  Its inputs are the
 measured output ``y`` and the reference column ``r = (y_d, ..., y_d^(n))``;
 its outputs ``u = ū_1`` and ``v = u^(m)`` (for m = 0 there is no ū and
-``u = v``).  Every expression comes from
-:func:`fuzzyhinf.closedloop.controller_dynamics` and
-:func:`fuzzyhinf.closedloop.step_projection`, the same functions the
+``u = v``).  Every expression comes from the design's controller kind
+(:func:`fuzzyhinf.controller.controller_kind`: its law and states'
+derivative, :func:`fuzzyhinf.controller.controller_dynamics`, and its step
+projection, :func:`fuzzyhinf.controller.step_projection`), the one the
 simulator's closed loop is wired from, so the exported C code, the FMU, the
 python-control systems and the simulator compute one controller.
 
@@ -24,7 +25,7 @@ import numpy as np
 from .design import Design, DesignError
 from .engine.step import rk4_period
 
-#: Blocks of the controller state, in order.
+#: Blocks of the adaptive fuzzy controllers' state, in order (:func:`fuzzyhinf.layout.controller_blocks`).
 CONTROLLER_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
 
 
@@ -115,56 +116,60 @@ class ControllerPart:
 
     def __init__(self, design: Design, sample_time: float | None = None, substeps: int | None = None,
                  observer_form: str | None = None):
-        from . import closedloop
+        from .controller import controller_kind, controller_structure
         self.design = design
         self.n, self.m = design.n, design.m
-        self.observer_form = observer_form or design.observer_form
-        if self.observer_form not in ("error", "model"):
-            raise DesignError("controller.observer_form", self.observer_form, "'error' or 'model'")
+        self.controller = controller_structure(design, observer_form)
+        self.observer_form = self.controller.observer_form
+        self.kind = controller_kind(design.kind)
         if sample_time is None:
             sample_time = getattr(design, "sample_period", None) or design.dt
         self.substeps = substep_count(design, sample_time, substeps)
         self.sample_time = float(sample_time)
-        slices, names, _ = closedloop.state_layout(design)
-        offset = slices["xhat"].start
-        self.slices = {k: slice(slices[k].start - offset, slices[k].stop - offset) for k in CONTROLLER_BLOCKS}
-        self.state_size = self.slices["zg"].stop
-        self.state_names = names[offset:offset + self.state_size]
-        self.parameter_names = closedloop.controller_parameter_names(design)
-        self.parameters = closedloop.controller_parameter_values(design)
-        self._build(closedloop)
+        self.slices, self.state_names, start = {}, [], 0
+        for key, size in self.kind.blocks(self.controller):  # the closed loop's blocks after x, same order
+            self.slices[key], start = slice(start, start + size), start + size
+            self.state_names += [f"{key}[{i}]" for i in range(size)]
+        self.state_size = start
+        self.parameter_names = tuple(self.kind.parameter_names(self.controller))
+        self.parameters = self.kind.parameter_values(design)
+        self._build()
 
-    def _build(self, closedloop) -> None:
+    def _build(self) -> None:
         """The law, the right-hand side and the one-period step as casadi Functions."""
         import casadi as ca
-        d, n = self.design, self.n
+
+        from .parameter_column import unpack_parameters
+        from .plant_side import control_input
+        cs, kind, n = self.controller, self.kind, self.n
         xc = ca.SX.sym("xc", self.state_size)
         y, r, v = ca.SX.sym("y"), ca.SX.sym("r", n + 1), ca.SX.sym("v")
         q = ca.SX.sym("q", len(self.parameter_names))
-        par = closedloop.unpack_parameters(q, self.parameter_names)
+        par = unpack_parameters(q, self.parameter_names)
         block = {k: xc[sl] for k, sl in self.slices.items()}
         Yd = [r[i] for i in range(n + 1)]
-        own = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par)
-        held = closedloop.controller_dynamics(d, self.observer_form, block, y, Yd, par, v_held=v)
-        law = own["law"]
+        own = kind.equations(cs, block, y, Yd, par)
+        held = kind.equations(cs, block, y, Yd, par, v_held=v)
         self.law = ca.Function("controller_law", [xc, y, r, q],
-                               [own["v"], law["guard"], closedloop.control_input(block["ubar"], own["v"]),
-                                own["fhat"], own["ghat"]],
+                               [own["v"], own["guard"], control_input(block["ubar"], own["v"]),
+                                own["signals"]["fhat"], own["signals"]["ghat"]],
                                ["xc", "y", "r", "q"], ["v", "guard", "u", "fhat", "ghat"])
         self.rhs = ca.Function("controller_rhs", [xc, y, r, v, q], [held["ds"]],
                                ["xc", "y", "r", "v", "q"], ["dxc"])
-        self.approximators = ca.Function("controller_approximators", [xc, q], [own["fhat"], own["ghat"]],
-                                         ["xc", "q"], ["fhat", "ghat"])
+        self.approximators = ca.Function("controller_approximators", [xc, q],
+                                         [own["signals"]["fhat"], own["signals"]["ghat"]], ["xc", "q"],
+                                         ["fhat", "ghat"])
         adapt = ca.SX.sym("adapt")
-        th = slice(self.slices["theta_f"].start, self.slices["theta_g"].stop)
+        th = (slice(self.slices[kind.adaptive[0]].start, self.slices[kind.adaptive[-1]].stop) if kind.adaptive
+              else slice(0, 0))
         ds = held["ds"]
         self._rhs_adapt = ca.Function("controller_rhs_adapt", [xc, y, r, v, q, adapt],
                                       [ca.vertcat(ds[:th.start], adapt * ds[th], ds[th.stop:])],
                                       ["xc", "y", "r", "v", "q", "adapt"], ["dxc"])
         self.project = None
-        if d.step_projection:
-            thf, thg = closedloop.step_projection(block["theta_f"], block["theta_g"], d.epsilon_indices(), par)
-            projected = ca.vertcat(xc[:self.slices["theta_f"].start], thf, thg, xc[self.slices["theta_g"].stop:])
+        projected = kind.projection(cs, block, par) if kind.projection else None
+        if projected is not None:
+            projected = ca.vertcat(xc[:th.start], *(projected[k] for k in kind.adaptive), xc[th.stop:])
             self.project = ca.Function("controller_project", [xc, q], [projected], ["xc", "q"], ["xc_projected"])
             self._select = ca.Function("controller_project_if", [xc, q, adapt],
                                        [ca.if_else(adapt != 0, projected, xc)], ["xc", "q", "adapt"], ["xc_next"])
@@ -200,13 +205,11 @@ class ControllerPart:
                            ["xc", "y", "r", "q", "adapt"], ["xc_next", "u", "v"])
 
     def initial_state(self) -> np.ndarray:
-        """``x_c(0)`` from the design, shape (state_size,): x̂(0), ū(0), θ_f(0), θ_g(0), filters 0."""
+        """``x_c(0)`` from the design, shape (state_size,): x̂(0), ū(0), θ_f(0), θ_g(0), filters 0
+        (the kind's initial blocks, :attr:`fuzzyhinf.controller.ControllerKind.initial_state`)."""
         xc = np.zeros(self.state_size)
-        sl = self.slices
-        xc[sl["xhat"]] = self.design.xhat0
-        xc[sl["ubar"]] = self.design.u0
-        xc[sl["theta_f"]] = self.design.initial_theta_f()
-        xc[sl["theta_g"]] = self.design.initial_theta_g()
+        for key, value in self.kind.initial_state(self.design).items():
+            xc[self.slices[key]] = value
         return xc
 
     def step(self, xc, y: float, r) -> tuple[np.ndarray, float, float]:

@@ -14,7 +14,14 @@ operator's output, only with backlash (case I), last so that no other block move
 """
 from __future__ import annotations
 
-__all__ = ["state_blocks", "state_count"]
+__all__ = ["controller_blocks", "loop_blocks", "state_blocks", "state_count"]
+
+
+def controller_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool) -> tuple:
+    """``((name, size), ...)`` of the adaptive fuzzy controller's state (spec §2–§6), in order:
+    ``xhat``, ``ubar``, ``theta_f``, ``theta_g``, ``zf``, ``zg`` (see the module docstring)."""
+    return (("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
+            ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if own_g_bank else 0))
 
 
 def state_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool, sampled: bool,
@@ -34,9 +41,13 @@ def state_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool, sam
     backlash : bool
         Case I's play operator.
     """
-    blocks = (("x", n), ("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
-              ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if own_g_bank else 0),
-              ("sampled", n + 3 if sampled else 0))
+    return loop_blocks(n, controller_blocks(n, m, size_f, size_g, own_g_bank), sampled, backlash)
+
+
+def loop_blocks(n: int, controller: tuple, sampled: bool, backlash: bool) -> tuple:
+    """The state column around a controller's blocks: ``x`` (n), the ``controller`` blocks, ``sampled``
+    (n + 3 for a sampled-data controller, else 0), then ``w`` (1) with backlash (case I)."""
+    blocks = (("x", n),) + tuple(controller) + (("sampled", n + 3 if sampled else 0),)
     return blocks + ((("w", 1),) if backlash else ())
 
 

@@ -5,16 +5,31 @@ two designs of one structure have the same SX expressions, differ only in
 the parameter column ``q`` (:mod:`fuzzyhinf.parameter_column`) and the
 initial state, and share one built and compiled closed loop
 (:func:`structure_key` is the key of the build memo, :mod:`fuzzyhinf.builds`).
+
+:func:`resolve_loop` reads once, from a design and a scenario, everything the
+closed-loop builder needs (a :class:`LoopStructure`: the controller's kind and
+structure, the plant, the scenario's blocks, the reference, the state column
+and the parameter column's layout), so that the builder asks the design, the
+plant registry and the scenario nothing more.
 """
 from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
+from functools import cached_property
 
-from .design import Design
-from .plants import accepts_symbols
+import numpy as np
 
-__all__ = ["VALUE_FIELDS", "structure_view", "is_value_path", "structure_key", "structure_difference"]
+from .controller import ControllerKind, ControllerStructure, controller_kind, controller_structure
+from .design import Design, DesignError
+from .layout import loop_blocks
+from .parameter_column import parameter_names, reference_names, reference_values
+from .plants import Plant, accepts_symbols, check_order, get_plant, plant_defaults, plant_values
+from .scenarios import Scenario
+
+__all__ = ["VALUE_FIELDS", "structure_view", "is_value_path", "structure_key", "structure_difference",
+           "LoopStructure", "resolve_loop"]
 
 
 #: Design fields that enter the closed loop only as numbers — through the
@@ -136,3 +151,144 @@ def _first_difference(a, b, path: str) -> str | None:
         return None
     same = json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
     return None if same else (path or "(the document)")
+
+
+
+@dataclass(frozen=True, eq=False)
+class LoopStructure:
+    """A design's closed loop under a scenario, resolved once (:func:`resolve_loop`).
+
+    Attributes
+    ----------
+    design_name : str
+    controller : ControllerStructure
+        What the controller's equations read of the design.
+    kind : ControllerKind
+        The controller's kind (:data:`fuzzyhinf.controller.CONTROLLER_KINDS`).
+    plant : Plant
+        The plant with the design's numbers.
+    plant_model : str
+    plant_parameters : tuple of str
+        The plant parameters that are entries ``plant.<key>`` of ``q``
+        (empty when the plant's numbers are constants of the loop).
+    scenario : Scenario
+    reference : dict
+        ``simulation.reference``.
+    sample_steps : int
+        RK4 steps per sample period (spec §14), 0 for continuous control.
+    blocks : tuple of (str, int)
+        The state column's blocks, in order (:func:`fuzzyhinf.layout.loop_blocks`).
+    parameter_names : tuple of str
+        The entries of ``q`` (:func:`fuzzyhinf.parameter_column.parameter_names`).
+    rules : tuple of int
+        The rules of f̂'s and of ĝ's partition.
+    """
+
+    design_name: str
+    controller: ControllerStructure
+    kind: ControllerKind
+    plant: Plant
+    plant_model: str
+    plant_parameters: tuple
+    scenario: Scenario
+    reference: dict
+    sample_steps: int
+    blocks: tuple
+    parameter_names: tuple
+    rules: tuple
+
+    @property
+    def n(self) -> int:
+        return self.controller.n
+
+    @property
+    def m(self) -> int:
+        return self.controller.m
+
+    @property
+    def delay_max(self) -> int:
+        """Case J: the ring's length in steps (0 without a delay)."""
+        return self.scenario.delay_max
+
+    @cached_property
+    def slices(self) -> dict:
+        """Block name -> its slice of the state column."""
+        out, start = {}, 0
+        for key, size in self.blocks:
+            out[key], start = slice(start, start + size), start + size
+        return out
+
+    @cached_property
+    def state_names(self) -> list:
+        """``"x[0]"``, ``"theta_g[3]"`` ... one per entry of the state column."""
+        return [f"{key}[{i}]" for key, size in self.blocks for i in range(size)]
+
+    @property
+    def state_size(self) -> int:
+        return sum(size for _, size in self.blocks)
+
+    def parameter_values(self, design: Design, scenario: Scenario) -> np.ndarray:
+        """The numbers of ``q`` for a design of this structure under ``scenario`` (its values
+        :meth:`~fuzzyhinf.scenarios.Scenario.value_names` those of this structure's scenario).
+
+        The controller's (its kind's ``parameter_values``), the plant
+        parameters (checked by :func:`~fuzzyhinf.plants.plant_values`), the
+        reference values and the scenario's, in the order of
+        :attr:`parameter_names`.
+
+        Raises
+        ------
+        DesignError
+            Plant parameters the plant refuses; a delay longer than the ring (``cases.delay.tau``).
+        """
+        values = dict(zip(self.parameter_names, self.kind.parameter_values(design)))
+        if self.plant_parameters:
+            values.update((f"plant.{k}", v) for k, v in plant_values(design.plant_model, design.plant_params).items())
+        values.update(zip(reference_names(design.reference["kind"]), reference_values(design)))
+        values.update(zip(scenario.value_names(), scenario.values()))
+        if self.delay_max and not 1 <= values["delay.steps"] <= self.delay_max:
+            raise DesignError("cases.delay.tau", values["delay.steps"] * design.dt,
+                              f"a delay of at most {self.delay_max} steps dt (cases.delay.max_tau of the build); "
+                              "declare a larger max_tau")
+        return np.array([values[name] for name in self.parameter_names], float)
+
+    def initial_state(self, design: Design) -> np.ndarray:
+        """The state column at t = 0 for a design of this structure: ``x(0)``, the controller kind's
+        initial blocks (the others 0), with backlash ``w(0) = u(0)`` (the play starts centred, spec §8 I)."""
+        s0 = np.zeros(self.state_size)
+        s0[self.slices["x"]] = design.x0
+        for key, value in self.kind.initial_state(design).items():
+            s0[self.slices[key]] = value
+        if "w" in self.slices:
+            s0[self.slices["w"]] = design.u0[0]
+        return s0
+
+
+def resolve_loop(design: Design, scenario: Scenario | None = None, observer_form: str | None = None,
+                 plant: Plant | None = None) -> LoopStructure:
+    """The :class:`LoopStructure` of a design under a scenario (default case A).
+
+    ``observer_form`` overrides the design's; ``plant`` the registered
+    ``design.plant_model`` (its numbers are then constants of the loop: ``q``
+    has no plant entries).
+
+    Raises
+    ------
+    DesignError
+        A bad observer form, unknown plant or controller kind, or a plant
+        whose order is not the design's n, m.
+    """
+    scenario = scenario if scenario is not None else Scenario()
+    cs = controller_structure(design, observer_form)
+    kind = controller_kind(design.kind)
+    numbers = plant if plant is not None else get_plant(design.plant_model, design.plant_params)
+    symbolic = plant is None and accepts_symbols(design.plant_model)
+    plant_parameters = tuple(plant_defaults(design.plant_model)) if symbolic else ()
+    check_order(numbers.name, (numbers.n, numbers.m), design.n, design.m)
+    names = parameter_names(cs, plant_parameters, design.reference["kind"], scenario.value_names(),
+                            controller=kind.parameter_names(cs))
+    blocks = loop_blocks(design.n, kind.blocks(cs), bool(design.sample_steps), scenario.backlash is not None)
+    return LoopStructure(design_name=design.name, controller=cs, kind=kind, plant=numbers,
+                         plant_model=design.plant_model, plant_parameters=plant_parameters, scenario=scenario,
+                         reference=design.reference, sample_steps=design.sample_steps, blocks=blocks,
+                         parameter_names=names, rules=(design.rules, design.rules_g))

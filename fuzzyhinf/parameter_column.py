@@ -86,18 +86,22 @@ def controller_parameter_names(design: Design) -> tuple:
                  + [f"P0K0[{i}]" for i in range(n)] + list(CONTROLLER_SCALARS)) + fuzzy_parameter_names(design)
 
 
-def parameter_names(design: Design, plant=(), reference_kind: str | None = None, scenario=()) -> tuple:
+def parameter_names(design: Design, plant=(), reference_kind: str | None = None, scenario=(),
+                    controller=None) -> tuple:
     """Entries of the closed loop's parameter column ``q``, in order (the one definition of its layout).
 
-    :func:`controller_parameter_names`; then ``plant.<key>`` for each name in
-    ``plant``; ``reference.<key>`` for the run-time entries of a reference
-    of ``reference_kind`` (:data:`REFERENCE_VALUES`); then the scenario's
-    values ``scenario`` (:meth:`fuzzyhinf.scenarios.Scenario.value_names`:
+    The controller's entries ``controller`` (default
+    :func:`controller_parameter_names` of ``design``, the adaptive fuzzy
+    controllers'); then ``plant.<key>`` for each name in ``plant``;
+    ``reference.<key>`` for the run-time entries of a reference of
+    ``reference_kind`` (:data:`REFERENCE_VALUES`); then the scenario's values
+    ``scenario`` (:meth:`fuzzyhinf.scenarios.Scenario.value_names`:
     disturbance amplitudes and times, dead-zone, saturation and backlash
     parameters).
     """
-    return (controller_parameter_names(design) + tuple(f"plant.{key}" for key in plant)
-            + tuple(f"reference.{key}" for key in REFERENCE_VALUES.get(reference_kind, ())) + tuple(scenario))
+    controller = controller_parameter_names(design) if controller is None else tuple(controller)
+    return (controller + tuple(f"plant.{key}" for key in plant)
+            + reference_names(reference_kind) + tuple(scenario))
 
 
 #: Design paths whose values are entries of ``q`` (vector paths: one name per entry).

@@ -63,6 +63,8 @@ class PlantStage:
         ``(ū, v)`` as the plant sees them (after the delay).
     disturbance : SX
         d(t).
+    f, g : SX
+        The true ``f(x, ū)`` and ``g(x, ū)`` as the plant sees them (behind the actuator blocks).
     """
 
     dx: object
@@ -71,6 +73,8 @@ class PlantStage:
     ubar: object
     v: object
     disturbance: object
+    f: object
+    g: object
 
 
 def plant_stage(plant, scenario, t, x, ubar, v, w=None, delayed=None) -> PlantStage:
@@ -98,7 +102,8 @@ def plant_stage(plant, scenario, t, x, ubar, v, w=None, delayed=None) -> PlantSt
         ub_p, v_p = delayed[:m], delayed[m]
     d = scenario.disturbance(t)
     dw = scenario.backlash_rate(ubar, v, w) if scenario.backlash is not None else None
-    return PlantStage(plant.dynamics(x, ub_p, v_p, d), dw, actuator, ub_p, v_p, d)
+    return PlantStage(plant.dynamics(x, ub_p, v_p, d), dw, actuator, ub_p, v_p, d, ca.SX(plant.f(x, ub_p)),
+                      ca.SX(plant.g(x, ub_p)))
 
 
 def held_actuator(scenario, ubar, w=None):

@@ -19,21 +19,20 @@ from typing import Any, Mapping
 import numpy as np
 
 from .builds import (
-    _build,
+    Run,
     build,
     build_many,
     cached_builds,
     check_run_size,
     clear_build_cache,
     max_run_memory,
+    prepare_run,
     run_memory,
 )
-from .closedloop import ClosedLoop
 from .design import Design, DesignError, load_design
-from .engine import RK4Integrator, SimulationDiverged
+from .engine import SimulationDiverged
 from .files import atomic_write_bytes
 from .memo import LRU
-from .scenarios import Scenario, build_scenario, parse_case
 
 __all__ = ["simulate", "build", "build_many", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
            "cached_builds", "check_run_size", "run_memory", "max_run_memory"]
@@ -307,24 +306,14 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     seed = _seed(seed)
     design = _with_options(design, T=T, dt=dt, observer_form=observer_form, compensation=compensation,
                            divergence_bound=divergence_bound, sample_time=sample_time)
-    scenario = _scenario(design, case, on_loss)
-    run_design = scenario.apply_to_design(design)
-    check_run_size(run_design)
-    cl, integ = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
-    N = run_design.steps
-    t = _grid(N, run_design.dt)
-    q, s0 = _run_values(cl, run_design, scenario)
-    if parameters:
-        q = _replaced(q, cl.parameter_names, parameters)
-    if scenario.draws:
-        yd = _reference_grid(integ, run_design, N, q) if scenario.noise is not None else None  # noise power
-        noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
-    else:  # nothing is drawn: ν = 0 and every measurement arrives
-        noise, arrival = _constant_inputs(N)
-    traj = integ.run(s0, 0.0, N, noise, arrival, float(run_design.x0[0]), bound=run_design.divergence_bound,
-                     parameters=q, signals=True, metrics=True, dt=run_design.dt)
+    run = prepare_run(design, case, on_loss, chunk=chunk, compile=compile, cache=cache)
+    q = _replaced(run.q, run.loop.parameter_names, parameters) if parameters else run.q
+    noise, arrival = _step_inputs(run, seed, q)
+    d, N = run.design, run.design.steps
+    traj = run.integrator.run(run.s0, 0.0, N, noise, arrival, float(d.x0[0]), bound=d.divergence_bound,
+                              parameters=q, signals=True, metrics=True, dt=d.dt)
     traj.signals.update(noise=noise, arrival=arrival, held=traj.held)
-    return _result(cl, integ, run_design, scenario, seed, t, traj)
+    return _result(run, seed, traj)
 
 
 #: Time grids and constant step inputs of recent horizons (read-only arrays, shared by the Results).
@@ -352,31 +341,19 @@ def _constant_inputs(N: int) -> tuple:
     return _shared(("inputs", N), lambda: (np.zeros(N + 1), np.ones(N + 1)))
 
 
-def _reference_grid(integ: RK4Integrator, design: Design, N: int, q: np.ndarray) -> np.ndarray:
-    """y_d on the grid (for case D's noise power), kept with the design per horizon and parameter column."""
-    def compute():
-        yd = integ.reference_grid(N, q, dt=design.dt)[0]
+def _step_inputs(run: Run, seed: int, q: np.ndarray) -> tuple:
+    """``(ν, arrival)`` of the run's steps: the scenario's draws (case D's noise power from y_d on the grid,
+    kept with the design per horizon and parameter column), or zeros and ones without draws."""
+    scenario, d, N = run.scenario, run.design, run.design.steps
+    if not scenario.draws:  # nothing is drawn: ν = 0 and every measurement arrives
+        return _constant_inputs(N)
+
+    def reference():
+        yd = run.integrator.reference_grid(N, q, dt=d.dt)[0]
         yd.setflags(write=False)
         return yd
-    return design.cached(f"simulation.reference_grid.{N}.{q.tobytes().hex()}", compute)
-
-
-def _scenario(design: Design, case, on_loss) -> Scenario:
-    """:func:`build_scenario` of ``design``, kept with the (immutable) design per case and on_loss."""
-    letters = parse_case(case)  # a bad on_loss is build_scenario's DesignError (nothing is kept then)
-    return design.cached(f"simulation.scenario.{'+'.join(letters)}.{on_loss}",
-                         lambda: build_scenario(design, letters, on_loss=on_loss))
-
-
-def _run_values(cl: ClosedLoop, design: Design, scenario: Scenario) -> tuple:
-    """``(q, s0)`` of a run: the parameter column (everything of the run that is not structure) and the
-    initial state, kept with the (immutable) design per scenario, read-only."""
-    def compute():
-        q, s0 = cl.parameter_values(design, scenario), cl.initial_state(design)
-        q.setflags(write=False)
-        s0.setflags(write=False)
-        return q, s0
-    return design.cached(f"simulation.run_values.{scenario.label}.{scenario.on_loss}", compute)
+    yd = d.cached(f"simulation.reference_grid.{N}.{q.tobytes().hex()}", reference) if scenario.noise is not None else None
+    return scenario.sample(np.random.default_rng(seed), N, yd)
 
 
 def _replaced(q: np.ndarray, names, parameters: Mapping[str, float]) -> np.ndarray:
@@ -453,20 +430,17 @@ def _sample_time(value, dt: float, T: float) -> float:
     return float(value)
 
 
-def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scenario, seed: int,
-            t: np.ndarray, traj) -> Result:
+def _result(run: Run, seed: int, traj) -> Result:
     """A :class:`Result` with the metrics of spec §9 from a trajectory and its signals."""
-    sig, states, h = traj.signals, traj.states, design.dt
-    y = sig["y"]
-    xhat = cl.block(states, "xhat")
+    cl, design, sig, states = run.loop, run.design, traj.signals, traj.states
     # the §9 metrics (ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals): metrics.grid_metrics bit for bit
     mse, msehat, msetilde, j1, j2, ts = traj.metrics[:6].tolist()
     return Result(
-        t=t, y=y, y_m=sig["ym"], yd=sig["yd"], x=cl.block(states, "x"), xhat=xhat,
-        u=cl.block(states, "ubar"), v=sig["v"], fhat=sig["fhat"], ghat=sig["ghat"], f=sig["f"],
-        g=sig["g"], theta_f=cl.block(states, "theta_f"), theta_g=cl.block(states, "theta_g"),
+        t=_grid(design.steps, design.dt), y=sig["y"], y_m=sig["ym"], yd=sig["yd"], x=cl.block(states, "x"),
+        xhat=cl.block(states, "xhat"), u=cl.block(states, "ubar"), v=sig["v"], fhat=sig["fhat"], ghat=sig["ghat"],
+        f=sig["f"], g=sig["g"], theta_f=cl.block(states, "theta_f"), theta_g=cl.block(states, "theta_g"),
         MSE=mse, MSEhat=msehat, MSEtilde=msetilde, J1=j1, J2=j2, Ts=None if math.isnan(ts) else ts,
-        design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
-        observer_form=cl.observer_form, dt=h, signals=sig, sample_time=design.sample_period,
+        design=design.name, case=run.scenario.label, seed=seed, backend=run.integrator.backend,
+        observer_form=cl.observer_form, dt=design.dt, signals=sig, sample_time=design.sample_period,
         plant_model=design.plant_model,
     )

@@ -286,7 +286,7 @@ def test_build_memo_is_thread_safe_and_hands_every_thread_the_stored_build(monke
     import threading
     import time
 
-    from fuzzyhinf import simulation as sim
+    from fuzzyhinf import builds as sim
     from fuzzyhinf.scenarios import build_scenario
     sim.clear_build_cache()
     real = sim.ClosedLoop
