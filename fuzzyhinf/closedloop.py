@@ -184,12 +184,10 @@ class ClosedLoop:
         registered defaults' names when the factory accepts symbols,
         :func:`~fuzzyhinf.plants.accepts_symbols`; else empty).
     parameter_names : tuple of str
-        Entries of the parameter column ``q`` (:func:`parameter_names`):
-        ``K[i]``, ``K0[i]``, ``P0K0[i]``, ``lambda``, ``gamma[0]``,
-        ``gamma[1]``, ``M_f``, ``M_g``, ``epsilon``, then ``plant.<key>``,
-        ``reference.value`` (step) or ``reference.amplitude``,
-        ``reference.offset`` (sine), then ``sine_disturbance.amplitude`` /
-        ``pulse_disturbance.amplitude`` when case B / C is in the scenario.
+        Entries of the parameter column ``q`` (:func:`parameter_names`: the
+        controller's, ``plant.<key>``, ``reference.<key>``, the scenario's).
+    structure : LoopStructure
+        What the loop was built from.
     stage_parametric, signals_parametric : casadi.Function
         ``stage`` and ``signals`` with ``q`` as a fourth input
         ``(t, s, p, q)``; ``stage``, ``rhs`` and ``signals`` are these with
@@ -355,17 +353,12 @@ class ClosedLoop:
     def parameter_values(self, design: Design | None = None, scenario: Scenario | None = None) -> np.ndarray:
         """Numeric value of the parameter column ``q`` for a design, shape (len(parameter_names),).
 
-        ``(K, K0, P0 K0, λ, γ1, γ2, M_f, M_g, ε)`` (K0 the realisable gain, P0
-        from ``A1ᵀP0 + P0A1 = −Q0``; ``P0 K0 = 0`` when the compensation term
-        is off or for the competitor), then the plant parameters (checked by
-        :func:`~fuzzyhinf.plants.plant_values`), the reference values and the
-        disturbance amplitudes of ``scenario``, in the order of
-        :attr:`parameter_names` (:meth:`LoopStructure.parameter_values`).
+        :meth:`LoopStructure.parameter_values` (the controller's numbers, the
+        plant parameters, the reference's and the scenario's values).
         ``design`` defaults to the closed loop's own; another design must
-        have the same structure (:func:`structure_key`), which
-        :func:`fuzzyhinf.simulate` ensures.  ``scenario`` defaults to the
-        closed loop's own for its own design and to the design's ``cases``
-        read for the closed loop's case letters for another design.
+        have the same structure (:func:`structure_key`).  ``scenario``
+        defaults to the closed loop's own for its own design and to the
+        design's ``cases`` read for the closed loop's case letters for another.
 
         Raises
         ------
@@ -421,15 +414,9 @@ class ClosedLoop:
 
     # ------------------------------------------------------------------
     def initial_state(self, design: Design | None = None) -> np.ndarray:
-        """Initial state column from the design, shape (state_size,).
-
-        ``x(0)``, ``x̂(0)``, ``ū(0)`` from ``simulation``; ``θ_f(0)``,
-        ``θ_g(0)`` from ``adaptation`` (a scalar fills every component — for
-        the competitor only the constant-term entries, spec §11); filter
-        states 0; with backlash ``w(0) = u(0)`` (:meth:`LoopStructure.initial_state`).
-        ``design`` defaults to the closed loop's own (another one must have
-        the same structure, :func:`structure_key`).
-        """
+        """Initial state column from the design, shape (state_size,) (:meth:`LoopStructure.initial_state`:
+        ``x(0)``, the controller's initial blocks, ``w(0) = u(0)`` with backlash).  ``design`` defaults to
+        the closed loop's own (another one must have the same structure, :func:`structure_key`)."""
         return self.structure.initial_state(self._same_structure(design))
 
     def run_values(self, design: Design, scenario: Scenario) -> tuple:

@@ -1,28 +1,28 @@
-"""The design's plant as C for software-in-the-loop tests (``fuzzyhinf export c --with-plant``).
+"""The design's plant as C, for the example and for software-in-the-loop tests (``fuzzyhinf export c``).
 
-``PREFIX_plant.c`` holds CasADi's code generation of the plant of a design,
-behind the actuator and disturbance blocks of each plant-side case of spec §8
-(A, B, C, F, H, I, J, alone or combined), advanced over one RK4 step by
-:func:`fuzzyhinf.engine.step.rk4_step` — the one RK4 step of the
-toolbox — from the expressions the simulator integrates:
-:meth:`fuzzyhinf.plants.Plant.dynamics`,
-:meth:`fuzzyhinf.scenarios.Scenario.actuator`,
-:meth:`~fuzzyhinf.scenarios.Scenario.disturbance`,
-:meth:`~fuzzyhinf.scenarios.Scenario.backlash_rate` and
-:func:`fuzzyhinf.closedloop.input_chain_rhs`.  The plant parameters, every
-value of the case (:meth:`fuzzyhinf.scenarios.Scenario.value_names`: the
-disturbances' amplitudes and times, the dead-zone, saturation and backlash
-parameters) and the reference values enter as run-time numbers (``static
-const`` arrays), as in the simulator's parameter column ``q``, so the
-generated arithmetic is the simulator's operation for operation.
+``PREFIX_plant.c`` holds CasADi's code generation of one sample period of
+the plant of a design, behind the actuator and disturbance blocks of each
+plant-side case of spec §8 (A, B, C, F, H, I, J, alone or combined; case A
+alone without ``--with-plant``): the simulator's plant side
+(:func:`fuzzyhinf.plant_side.plant_stage`, through
+:func:`~fuzzyhinf.plant_side.plant_state_rhs`) over the toolbox's one
+sample period (:func:`fuzzyhinf.plant_side.plant_period`, the RK4 steps of
+:func:`fuzzyhinf.engine.step.rk4_period`), case J's ring of delayed
+actuator values a :class:`fuzzyhinf.engine.step.DelayRing` (the virtual
+machine's) and u(0) held before τ :func:`~fuzzyhinf.plant_side.held_actuator`
+(the simulator's).  The plant parameters, every value of the case
+(:meth:`fuzzyhinf.scenarios.Scenario.value_names`: the disturbances'
+amplitudes and times, the dead-zone, saturation and backlash parameters)
+and the reference values enter as run-time numbers (``static const``
+arrays), as in the simulator's parameter column ``q``, so the generated
+arithmetic is the simulator's operation for operation.
 
 The plant state is ``xp = (x, ū, w)``: the plant's n states, its copy of
 the input chain ``ū = (u, ..., u^(m−1))`` and the play operator's output w
-(case I; unused, derivative 0, in the other cases).  Over a sample period
-the wrapper (``templates/plant.c.in``) sets ``ū(t_k)`` to the controller's,
-holds ``v_k = u^(m)(t_k)`` and repeats the generated RK4 step ``Q`` times,
-keeping the ring buffer of case J's delayed actuator values exactly as the
-simulator's driver does (stage j of step k sees stage j of step k − q).
+(case I; unused, derivative 0, in the other cases).  A sample period starts
+from the controller's ``ū(t_k)`` and holds ``v_k = u^(m)(t_k)``; the
+wrapper (``templates/plant.c.in``) only moves numbers in and out.
+:class:`ExportedPlant` runs the same functions in CasADi's virtual machine.
 
 Cases D and E act on the measurement (random draws of NumPy's generator)
 and case G on the controller's gains: they are not plant cases
