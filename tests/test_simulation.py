@@ -225,7 +225,7 @@ def test_projection_under_adversarial_gains():
 
 
 def test_build_cache_is_bounded_and_reused(monkeypatch):
-    from fuzzyhinf import simulation as sim
+    from fuzzyhinf import builds as sim
     sim.clear_build_cache()
     monkeypatch.setattr(sim._BUILDS, "size", 2)
     base = load_design(TROLLEY)
@@ -287,7 +287,7 @@ def test_build_memo_is_thread_safe_and_hands_every_thread_the_stored_build(monke
     import threading
     import time
 
-    from fuzzyhinf import simulation as sim
+    from fuzzyhinf import builds as sim
     from fuzzyhinf.scenarios import build_scenario
     sim.clear_build_cache()
     real = sim.ClosedLoop
