@@ -20,7 +20,7 @@ PACKAGE = ROOT / "fuzzyhinf"
 DESIGN_KEYS = frozenset(json.loads((PACKAGE / "schema" / "design-1.json").read_text())["properties"]) | {"", "design"}
 #: First arguments that are not followed further: the field of a DesignError being re-raised with more
 #: context (it was checked where it was raised), and the schema path of a jsonschema error.
-RE_RAISED = ("exc.field", "err.field", "self.field", "_path(")
+RE_RAISED = ("exc.field", "err.field", "self.field", "json_path(")
 
 
 # --- the source ---------------------------------------------------------------------------------------------
@@ -33,7 +33,7 @@ BY_CONSTRUCTION = {
     ("fuzzyhinf/ensembles.py", "_check_projection_sets", "column"): "the varied column of a projection-rule field",
     ("fuzzyhinf/ensembles.py", "_row_design", "key"): "closedloop.structure_difference: the design field that differs",
     ("fuzzyhinf/sampling.py", "_check_domain", "path"): "a varied path, accepted by resolve_path before the draws",
-    ("fuzzyhinf/design.py", "_check_projection_sets", "field"): "projection_set_violation: an adaptation.* field",
+    ("fuzzyhinf/projection_sets.py", "check_projection_sets", "field"): "projection_set_violation: an adaptation.* field",
 }
 
 
