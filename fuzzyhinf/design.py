@@ -1196,7 +1196,7 @@ def load_design(path: str | os.PathLike) -> Design:
     Parameters
     ----------
     path : str or path-like
-        A JSON file of format ``fuzzyhinf.design/1``.
+        A JSON file of format ``fuzzyhinf.design/1``, or a shipped example's name (``"trolley"``; a path wins).
 
     Returns
     -------
@@ -1208,7 +1208,8 @@ def load_design(path: str | os.PathLike) -> Design:
         When the file cannot be read, is not JSON, or violates the schema or
         the dimensions; the message names the field and what was expected.
     """
-    p = Path(path)
+    from .examples import resolve_design  # a shipped example's name where no file of that name exists
+    p = resolve_design(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -1,8 +1,8 @@
 """``fuzzyhinf demo [--out DIR] [--designs FILE ...]``: the README's main job.
 
-Runs ``check-spr`` and case A on each shipped design (``design/trolley.json``
-and ``design/third_order.json``), prints the verdicts and metrics and writes the run
-figures as PNG into a folder it names.
+Runs ``check-spr`` and case A on the shipped examples ``trolley`` and
+``third_order`` (package data: any install, any folder), prints the verdicts and metrics
+and writes the run figures as PNG into a folder it names.
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 
 from ..design import load_design
-from ..errors import OptionError
+from ..examples import resolve_design
 from ..files import OutputFolder
 from . import options
 
@@ -21,17 +21,10 @@ OUTPUT_NAMES = ("*_caseA_*.png",)
 
 
 def shipped_designs() -> list[Path]:
-    """The example designs ``trolley.json`` and ``third_order.json``.
+    """The shipped examples ``trolley`` and ``third_order`` (package data, :mod:`fuzzyhinf.examples`)."""
+    from ..examples import example_path
 
-    Looked up in ``./design`` and then in the ``design/`` folder of the
-    checkout fuzzyhinf is installed from (editable install).
-    """
-    names = ("trolley.json", "third_order.json")
-    for folder in (Path.cwd() / "design", Path(__file__).resolve().parents[2] / "design"):
-        if all((folder / n).is_file() for n in names):
-            return [folder / n for n in names]
-    raise OptionError("--designs", None, "design files: the shipped examples were not found in ./design "
-                      "or next to the installed package; pass --designs FILE ...")
+    return [example_path("trolley"), example_path("third_order")]
 
 
 def file_stem(name: str) -> str:
@@ -47,7 +40,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("demo", help="check and simulate the paper's two examples, write figures",
                               description=__doc__.splitlines()[0].split(": ", 1)[1])
     p.add_argument("--out", default="fuzzyhinf-demo", help="folder for the figures (default: ./fuzzyhinf-demo)")
-    p.add_argument("--designs", nargs="+", default=None, help="design files (default: the shipped examples)")
+    p.add_argument("--designs", nargs="+", default=None,
+                   help="design files or shipped examples' names (default: trolley third_order)")
     p.add_argument("--json", action="store_true", help="print one JSON object with every verdict and metric")
     options.add_force(p, "existing figures in --out")
     p.set_defaults(func=handler)
@@ -56,7 +50,7 @@ def register(subparsers) -> None:
 def handler(args: argparse.Namespace) -> int:
     """Run ``demo``: 0 when every design passes its checks and case A runs, else 1."""
     out = Path(args.out)
-    paths = [Path(p) for p in args.designs] if args.designs else shipped_designs()
+    paths = [resolve_design(p) for p in args.designs] if args.designs else shipped_designs()
     designs = [load_design(p) for p in paths]
     folder = OutputFolder(out, "--out", OUTPUT_NAMES, inputs=paths, force=args.force)  # before any work
     with folder:
