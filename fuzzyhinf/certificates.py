@@ -63,6 +63,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError, load_design
+from .extras import require
 from .requirements import METRICS as REQUIREMENT_METRICS
 from .requirements import Requirement, parse_requirements
 from .sampling import Distribution, parse_distribution, resolve_path, table_of_draws, unit_draws
@@ -267,7 +268,7 @@ class _Batches:
         """The results table of each runs table in ``blocks`` (stored under ``keys``; its ``run`` column
         numbered from ``first``, default 0), the missing ones run in one ensemble call (chunk by chunk on
         Dask)."""
-        import pandas as pd
+        pd = require("pandas")
 
         out = [self.store.load(k, b) if self.store is not None else None for k, b in zip(keys, blocks)]
         todo = [i for i, t in enumerate(out) if t is None]
@@ -298,7 +299,7 @@ class _Batches:
     def run_chunked(self, prefix: str, rows, label: str, group: int = 1):
         """``rows`` in parts of ``chunk_size`` (keys ``prefix00000`` ...), ``group`` parts per call; the
         results in one table with ``run`` the row number."""
-        import pandas as pd
+        pd = require("pandas")
 
         size, n = self.chunk_size, len(rows)
         starts = list(range(0, n, size))
@@ -370,8 +371,8 @@ def _search(batches: _Batches, distributions, u0, seed_noise: int, trials: int, 
     """
     from .progress import import_optuna
     optuna = import_optuna()
-    import pandas as pd
-    from optuna.distributions import FloatDistribution
+    pd = require("pandas")
+    FloatDistribution = require("optuna.distributions", "FloatDistribution")
 
     d = len(distributions)
     size = popsize(d)
@@ -569,9 +570,9 @@ def sobol_indices(inputs: Mapping, evaluate: Callable, samples: int = SOBOL_SAMP
     DesignError
         Fewer than two inputs, a bad sample size, or outputs that are not finite.
     """
-    import pandas as pd
-    from SALib.analyze import sobol as analyze
-    from SALib.sample import sobol as saltelli
+    pd = require("pandas")
+    analyze = require("SALib.analyze.sobol")
+    saltelli = require("SALib.sample.sobol")
 
     names = list(inputs)
     dists = [parse_distribution(inputs[k], f"sobol[{k!r}]") for k in names]
@@ -732,7 +733,7 @@ def _run_case(design: Design, case: str, unc: tuple, requirement: Requirement, o
 
 def _degradation_stage(batches, unc, requirement, u_worst, search, evaluations, runs, o, seed, results):
     """s* of one case (into ``results``); the steps as a DataFrame."""
-    import pandas as pd
+    pd = require("pandas")
 
     starts = [u_worst] + ([np.array([x.unit(search["inputs"][x.path]) for x in unc])]
                           if search["evaluations"] else [])

@@ -26,7 +26,7 @@ from pathlib import Path
 from . import __version__, commands
 from .design import DesignError
 from .engine.libcache import cache_limit
-from .errors import OptionError
+from .errors import MissingExtraError, OptionError
 from .files import OutputError
 
 EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -94,7 +94,8 @@ def _exit_code(exc: BaseException, command) -> int:
 
     Bad input of every kind (DesignError, OptionError, OutputError, other ValueErrors from
     option values, OSError on inputs and outputs, MemoryError of a too large
-    run) is exit 2 with the message; an unexpected exception (a bug, or bad
+    run) and a missing optional library (MissingExtraError: the extra to
+    install) is exit 2 with the message; an unexpected exception (a bug, or bad
     input the checks missed) is also exit 2, with its type, the hint
     ``FUZZYHINF_DEBUG=1`` for the traceback, and a request to report it.
     Interrupted (Ctrl-C): 130.
@@ -102,8 +103,8 @@ def _exit_code(exc: BaseException, command) -> int:
     if isinstance(exc, KeyboardInterrupt):
         print(f"fuzzyhinf{' ' + command if command else ''}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    if isinstance(exc, (DesignError, OptionError, OutputError)):
-        _say(command, exc)
+    if isinstance(exc, (DesignError, OptionError, OutputError, MissingExtraError)):
+        _say(command, exc)  # MissingExtraError: an optional library not installed, with its pip install line
     elif isinstance(exc, MemoryError):
         _say(command, "out of memory (a shorter --T, a larger --dt or fewer fuzzy sets need less)")
     elif isinstance(exc, OSError):
@@ -161,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(exc, SystemExit):
             return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
         if os.environ.get("FUZZYHINF_DEBUG") and not isinstance(exc, (DesignError, OptionError, OutputError,
-                                                                       KeyboardInterrupt)):
+                                                                       MissingExtraError, KeyboardInterrupt)):
             raise
         return _exit_code(exc, command)
 

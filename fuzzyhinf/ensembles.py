@@ -47,6 +47,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError, load_design, parse_design
+from .extras import require
 from .memo import LRU
 from .metrics import GRID_METRICS, GRID_SIGNALS
 from .sampling import apply_run, resolve_path, split_path
@@ -722,7 +723,7 @@ def _progress(progress, total: int, label: str, chunks) -> Callable[[int], None]
 
 def _table_rows(design: Design, runs) -> tuple:
     """``(rows, inputs, frame)``: the runs as dicts, the column names, the runs as a DataFrame (checked)."""
-    import pandas as pd
+    pd = require("pandas")
 
 
     if isinstance(runs, pd.DataFrame):
@@ -765,7 +766,7 @@ def _refuse_structure_changes(ctx: _Context, rows, inputs) -> None:
 
 def _assemble(design: Design, ctx: _Context, frame, inputs: tuple, signals: tuple, results: list) -> Ensemble:
     """The :class:`Ensemble` of the chunks' results (in run order)."""
-    import pandas as pd
+    pd = require("pandas")
 
     records = [rec for res in results for rec in res["records"]]
     order = ["run", *inputs] + (["seed"] if "seed" not in inputs else []) + list(METRICS) + [

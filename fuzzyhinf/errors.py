@@ -2,9 +2,11 @@
 
 :class:`DesignError` for the content of a design; :class:`OptionError` for a
 command-line option, a function argument that plays the same part, or an
-environment variable.  Kept apart from :mod:`fuzzyhinf.design` so that the
-modules the design loader uses (plants, the expression parser) can raise them
-without importing the loader.
+environment variable; :class:`MissingExtraError` for a feature whose optional
+dependencies (an extra of the package, ``fuzzyhinf[tune]``) are not installed.
+Kept apart from :mod:`fuzzyhinf.design` so that the modules the design loader
+uses (plants, the expression parser) can raise them without importing the
+loader.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from typing import Any
 
 from .formatting import json_default, number_text
 
-__all__ = ["DesignError", "OptionError", "short_repr"]
+__all__ = ["DesignError", "OptionError", "MissingExtraError", "short_repr"]
 
 
 class DesignError(ValueError):
@@ -71,6 +73,35 @@ class OptionError(ValueError):
     def field(self) -> str:
         """The option, as :attr:`DesignError.field` names a field (for code that reports either)."""
         return self.option
+
+
+class MissingExtraError(ImportError):
+    """A feature whose optional dependencies are not installed: the extra to install, named.
+
+    Raised by :func:`fuzzyhinf.extras.require` (the one place that knows which
+    extra brings which library); an :class:`ImportError`, so ``except
+    ImportError`` still catches it.  The message ends with the line that
+    installs it, ``pip install 'fuzzyhinf[tune]'``.
+
+    Attributes
+    ----------
+    extra : str
+        The extra of the package that brings the library (``"tune"``).
+    module : str
+        The module that could not be imported (``"optuna"``).
+    feature : str
+        What needed it (``"tuning"``).
+    """
+
+    def __init__(self, extra: str, module: str, feature: str = "this feature"):
+        self.extra, self.module, self.feature = extra, module, feature
+        super().__init__(f"{feature} needs {module}, which is not installed: pip install 'fuzzyhinf[{extra}]'",
+                         name=module)
+
+    @property
+    def install(self) -> str:
+        """The command that installs the extra: ``pip install 'fuzzyhinf[tune]'``."""
+        return f"pip install 'fuzzyhinf[{self.extra}]'"
 
 
 def short_repr(value: Any) -> str:

@@ -23,6 +23,7 @@ from typing import Callable
 import numpy as np
 
 from .design import DesignError
+from .extras import require
 from .files import atomic_write_bytes
 
 __all__ = ["PartStore"]
@@ -58,7 +59,7 @@ class PartStore:
             Field ``--resume``: the part holds other runs than those asked for
             (it was written by another computation).
         """
-        import pandas as pd
+        pd = require("pandas")
 
         path = self.path(key)
         if not path.is_file():

@@ -5,6 +5,8 @@ import sys
 import time
 from typing import Callable
 
+from .extras import require
+
 __all__ = ["ProgressBar", "format_duration", "import_optuna"]
 
 
@@ -19,7 +21,7 @@ def import_optuna():
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="IProgress not found")
-        import optuna
+        optuna = require("optuna")
     return optuna
 
 

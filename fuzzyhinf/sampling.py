@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .design import Design, DesignError
+from .extras import require
 from .formatting import number_text, shown
 
 __all__ = ["Distribution", "parse_distribution", "resolve_path", "set_path", "split_path", "path_keys", "sample",
@@ -371,7 +372,7 @@ def table_of_draws(design: Design, vary: Mapping, u: np.ndarray, check_domain: b
     :meth:`Distribution.ppf` of ``u[:, j]``, domain-checked as in :func:`sample` (which is this function
     on :func:`unit_draws`) unless ``check_domain`` is False (a caller that checked the distributions
     already)."""
-    import pandas as pd
+    pd = require("pandas")
     paths = list(vary)
     dists = [parse_distribution(vary[p], f"vary[{p!r}]") for p in paths]
     u = np.asarray(u, dtype=float)

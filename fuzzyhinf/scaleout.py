@@ -45,6 +45,8 @@ import socket
 import uuid
 from typing import Any, Callable, Sequence
 
+from .extras import require
+
 __all__ = ["map_chunks", "cluster", "CONNECT_TIMEOUT"]
 
 #: Seconds to wait for the scheduler given by ``scheduler="tcp://HOST:PORT"`` to answer.
@@ -132,7 +134,7 @@ def _check_target(scheduler, workers) -> None:
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers = {workers!r}: expected a positive integer (number of worker processes)")
     if scheduler is not None and not isinstance(scheduler, str):
-        from distributed import Client
+        Client = require("distributed", "Client")
         if not isinstance(scheduler, Client):
             raise TypeError(f"scheduler = {scheduler!r}: expected an address 'tcp://HOST:PORT' or a distributed.Client")
 
@@ -140,7 +142,7 @@ def _check_target(scheduler, workers) -> None:
 @contextlib.contextmanager
 def _client_for(scheduler, workers):
     """A ``distributed.Client`` for the call; closes what it started (cluster, client) on the way out."""
-    from distributed import Client, LocalCluster
+    Client, LocalCluster = require("distributed", "Client", "LocalCluster")
     if workers is not None:
         # No dashboard; the scheduler's small HTTP server (health, metrics) on a free loopback port, not 8787.
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -157,9 +159,9 @@ def _client_for(scheduler, workers):
 
 def _connect(address: str):
     """A client of the scheduler at ``address`` (ValueError when malformed, OSError when nobody answers)."""
-    from distributed import Client
-    from distributed.comm import parse_address
-    from distributed.comm.addressing import parse_host_port
+    Client = require("distributed", "Client")
+    parse_address = require("distributed.comm", "parse_address")
+    parse_host_port = require("distributed.comm.addressing", "parse_host_port")
     try:
         scheme, location = parse_address(address, strict=True)
         if scheme != "inproc":
@@ -181,7 +183,7 @@ def _call(chunk: tuple, fn: Callable):
 
 def _run(client, fn, chunks: list, progress) -> list:
     """Submit every chunk, gather as they finish (driving ``progress``), cancel what is left on the way out."""
-    from distributed import as_completed
+    as_completed = require("distributed", "as_completed")
     total = len(chunks)
     name = getattr(fn, "__name__", "chunk").replace("<", "").replace(">", "") or "chunk"
     run_id = uuid.uuid4().hex

@@ -22,6 +22,7 @@ from .closedloop import SIGNALS, ClosedLoop, structure_key
 from .design import Design, DesignError, load_design
 from .engine import RK4Integrator, SimulationDiverged
 from .environment import env_int
+from .extras import require
 from .files import atomic_write_bytes
 from .memo import LRU
 from .scenarios import Scenario, build_scenario, parse_case
@@ -269,13 +270,10 @@ class Result:
 
         Columns: ``y, y_m, yd, v, fhat, ghat, f, g``, ``x1..xn``,
         ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1; for m = 0 ``u``
-        equals ``v``).  Needs pandas
-        (``pip install 'fuzzyhinf[pandas]'``; the ``dev`` extra has it).
+        equals ``v``).  Needs pandas (``pip install 'fuzzyhinf[studies]'``;
+        without it :class:`~fuzzyhinf.MissingExtraError` says so).
         """
-        try:
-            import pandas as pd
-        except ImportError:
-            raise ImportError("Result.to_pandas() needs pandas: pip install 'fuzzyhinf[pandas]'") from None
+        pd = require("pandas", feature="Result.to_pandas()")
 
         cols = {k: getattr(self, k) for k in ("y", "y_m", "yd", "v", "fhat", "ghat", "f", "g")}
         for i in range(self.x.shape[1]):

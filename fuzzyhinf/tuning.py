@@ -75,6 +75,7 @@ import numpy as np
 
 from .design import Design, DesignError, load_design, parse_design, to_json_number
 from .errors import OptionError
+from .extras import require
 from .objective import METRICS, Objective, parse_objective, parse_pareto
 from .trial_runs import Evaluator
 
@@ -475,7 +476,7 @@ def _open_study(path, directions: list, settings: dict):
     """The Optuna study (SQLite file ``path`` or in memory), its settings checked; RUNNING trials marked FAIL."""
     from .progress import import_optuna
     optuna = import_optuna()
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = None if path is None else f"sqlite:///{path}"
@@ -578,7 +579,7 @@ def _run_cases(run: _Run, designs: list, bound: float) -> tuple:
 
 def _batch(study, run: _Run, index: int, size: int, best: float) -> None:
     """Ask ``size`` trials, evaluate them and tell them, in trial order."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     start = time.perf_counter()
     study.sampler = _sampler(run.settings["sampler"], (run.seed * 1000003 + index) % 2**32, run.batch)
@@ -602,7 +603,7 @@ def _batch(study, run: _Run, index: int, size: int, best: float) -> None:
 
 
 def _feasible(study) -> list:
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
     return [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
             if "metrics" in t.user_attrs.get("fuzzyhinf", {})]
 
@@ -875,7 +876,7 @@ def start_point(design: Design, space: dict) -> dict:
 
 def _loop(study, run: _Run, trials: int, start_value, out, progress) -> None:
     """Batches until the study holds ``trials`` trials; the best design so far written after each one."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     pareto = len(run.objectives) > 1
     done, index = _told(study)
@@ -914,7 +915,7 @@ def _reason_kind(reason: str) -> str:
 
 def _result(study, run: _Run, trials: int, start_value, out, clock: float) -> Tuning:
     """The :class:`Tuning` of a study (final file written when ``out`` is given)."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     pareto = len(run.objectives) > 1
     counts = {"complete": 0, "pruned": 0, "infeasible": 0, "interrupted": 0}

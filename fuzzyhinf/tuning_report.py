@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .extras import require
+
 __all__ = ["summary_lines", "verdict", "improvement_text", "before_after_rows", "history_figure", "importance_figure", "pareto_figure",
            "write_tuning_report"]
 
@@ -89,7 +91,7 @@ def before_after_rows(result) -> list:
 
 def _trial_values(result) -> tuple:
     """``(numbers, values)`` of the complete feasible trials (first objective)."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     pts = [(t.number, t.values[0]) for t in result.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
            if "metrics" in t.user_attrs.get("fuzzyhinf", {})]
@@ -142,7 +144,7 @@ def importance_figure(result):
 
 def pareto_figure(result):
     """The feasible trials, the Pareto front and the starting design (two objectives)."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     from .plotting import new_figure
 

@@ -109,6 +109,8 @@ def handler(args: argparse.Namespace) -> int:
     """Run ``compare``: 0, or 1 when a run diverged (after writing and printing everything)."""
     from ..comparison import compare, format_table
 
+    if args.tune_both:
+        options.require_extras(args, "fuzzyhinf compare --tune-both", "optuna")
     design = options.with_sample_time(load_design(args.design), args)
     cases = parse_cases(args.cases, design)
     if args.tune_both and args.json:

@@ -125,6 +125,8 @@ def handle_fmu(args) -> int:
     """Run ``export fmu``; 0 when written (bad input raises, exit 2)."""
     from ..export.ccode import check_prefix
     from ..export.fmu import export_fmu
+
+    options.require_extras(args, "fuzzyhinf export fmu", "fmpy")
     design = load_design(args.design)
     target = Path(args.out)
     if target.suffix != ".fmu":

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..design import DesignError, load_design
 from ..errors import OptionError
+from ..extras import require
 from ..files import OutputError, OutputFolder, atomic_write_bytes, atomic_write_text
 from . import options
 
@@ -286,7 +287,7 @@ def run_chunks(design, table, cases: tuple, folder: Path, args, where: dict, rep
 
 def combine(folder: Path, cases: tuple, runs: int, size: int):
     """``(table of every run and case, {case: {"y", "yd": decimated signal (runs, K)}})`` from the parts."""
-    import pandas as pd
+    pd = require("pandas")
 
     frames, signals = [], {}
     for case in cases:
@@ -339,6 +340,7 @@ def handler(args: argparse.Namespace) -> int:
     """Run ``montecarlo``: 0, or 1 when a run diverged (after writing everything)."""
     from .compare import parse_cases
 
+    options.require_extras(args, "fuzzyhinf montecarlo", "pandas", "pyarrow")
     design = _design(args)
     cases = parse_cases(args.cases, design)
     vary = parse_vary(args.vary)
@@ -399,7 +401,7 @@ class _placement:
             return {"threads": args.threads}
         import logging
 
-        from distributed import Client, LocalCluster
+        Client, LocalCluster = require("distributed", "Client", "LocalCluster")
         self.cluster = LocalCluster(n_workers=args.dask_workers, threads_per_worker=1, processes=True,
                                     host="127.0.0.1", dashboard_address=None, silence_logs=logging.WARNING)
         self.client = Client(self.cluster, set_as_default=False)

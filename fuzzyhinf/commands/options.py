@@ -77,6 +77,21 @@ def add_cluster(parser: argparse.ArgumentParser, work: str) -> None:
                             "cluster')")
 
 
+def require_extras(args, feature: str, *modules: str) -> None:
+    """Before any work: import the optional libraries a verb needs, ``distributed`` too with a cluster option.
+
+    Raises :class:`fuzzyhinf.errors.MissingExtraError` (exit 2, one line with
+    ``pip install 'fuzzyhinf[EXTRA]'``) for the first one missing
+    (:func:`fuzzyhinf.extras.require`).
+    """
+    from ..extras import require
+
+    for module in modules:
+        require(module, feature=feature)
+    if getattr(args, "dask_workers", None) is not None or getattr(args, "scheduler", None) is not None:
+        require("distributed", feature=f"{feature} on a Dask cluster (--dask-workers, --scheduler)")
+
+
 def add_force(parser: argparse.ArgumentParser, what: str) -> None:
     """The ``--force`` option: replace existing output files fuzzyhinf did not write."""
     parser.add_argument("--force", action="store_true",

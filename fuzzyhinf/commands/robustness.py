@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 
 from ..design import DesignError
+from ..extras import require
 from ..files import OutputFolder
 from . import options
 
@@ -196,6 +197,9 @@ def handler(args: argparse.Namespace) -> int:
     """Run ``robustness``: 0, or 1 when a run violates the requirement (after writing everything)."""
     from .montecarlo import check_resume
 
+    search = ["optuna", "cmaes"] if args.worst_case_trials else []  # the worst-case search (CMA-ES)
+    options.require_extras(args, "fuzzyhinf robustness", "pandas", "pyarrow", *search,
+                           *(["SALib"] if args.sobol else []))
     design, cases, vary, requirement, settings = _inputs(args)
     folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
     plan = make_plan(design, vary, requirement, cases, settings, args)
@@ -238,7 +242,7 @@ def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, p
 
 
 def _write_results(folder: OutputFolder, result) -> None:
-    import pandas as pd
+    pd = require("pandas")
 
     from ..robustness_report import robustness_report_html
 

@@ -6,6 +6,7 @@ import ipaddress
 import sys
 
 from ..design import DesignError, load_design
+from . import options
 
 
 def _port(text: str) -> int:
@@ -37,7 +38,7 @@ def register(subparsers) -> None:
                     "map, Re H(jw)L(jw), the error loop and a simulation with its metrics. The state lives in "
                     "the URL query. Runs until Ctrl-C (exit 0).")
     p.add_argument("design", nargs="?", default=None,
-                   help="base design file (default: the shipped design/trolley.json)")
+                   help="base design file or shipped example's name (default: the shipped trolley)")
     p.add_argument("--port", type=_port, default=5006, help="TCP port (default 5006; 0: any free port)")
     p.add_argument("--host", type=_host, default="127.0.0.1",
                    help="address to bind (default 127.0.0.1, this machine only; anything else exposes the "
@@ -50,19 +51,14 @@ def _base(args) -> tuple:
     """The base design and how to name it (the path as given)."""
     if args.design is not None:
         return load_design(args.design), args.design
-    from .demo import shipped_designs
-
-    path = shipped_designs()[0]
-    return load_design(path), str(path)
+    return load_design("trolley"), "trolley"
 
 
 def handler(args: argparse.Namespace) -> int:
     """Run ``studio`` until Ctrl-C (then exit 0); bad input (a design, a port in use) exits 2 before serving."""
+    options.require_extras(args, "fuzzyhinf studio", "panel", "bokeh")
     design, source = _base(args)
-    try:
-        from ..studio_app.server import serve
-    except ImportError as exc:
-        raise DesignError("studio", str(exc), "Panel installed: pip install 'fuzzyhinf[studio]'") from None
+    from ..studio_app.server import serve
 
     def ready(url: str) -> None:
         print(f"fuzzyhinf studio: serving {url} for {source} (Ctrl-C stops)", flush=True)

@@ -111,6 +111,7 @@ def handler(args: argparse.Namespace) -> int:
     """Run ``tune``: 0 when the tuned design beats the start, 1 when none does, 2 on bad input."""
     from ..tuning import DEFAULT_OBJECTIVE, check_study_file, tune
 
+    options.require_extras(args, "fuzzyhinf tune", "optuna", *(["cmaes"] if args.sampler == "cmaes" else []))
     if args.study:
         check_study_file(args.study)  # a file that is not an Optuna study: refused first, left untouched
     design, cases, space, bounds = _inputs(args)

@@ -25,6 +25,7 @@ from xml.sax.saxutils import escape
 
 from ..design import Design
 from ..errors import OptionError
+from ..extras import require
 from .ccode import check_prefix, controller_texts
 from .ctext import header_values, render
 
@@ -33,7 +34,7 @@ FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 def fmi_headers() -> Path:
     """The folder of the FMI 2.0 headers shipped with FMPy (``fmpy/c-code``)."""
-    import fmpy
+    fmpy = require("fmpy")
     folder = Path(os.path.dirname(fmpy.__file__)) / "c-code"
     if not all((folder / h).is_file() for h in FMI2_HEADERS):
         raise FileNotFoundError(f"FMI 2.0 headers not found in {folder} (is FMPy installed?)")
@@ -85,7 +86,7 @@ def fmu_files(part, name: str) -> dict:
 
 def _platform() -> tuple[str, str]:
     """FMI platform folder and shared-library suffix (``linux64``, ``.so``) of this machine."""
-    import fmpy
+    fmpy = require("fmpy")
     return fmpy.platform, fmpy.sharedLibraryExtension
 
 

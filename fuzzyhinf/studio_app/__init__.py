@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import os
 
+from ..extras import require
+
 __all__ = ["studio"]
 
 
@@ -43,15 +45,12 @@ def studio(design, query: str | None = None):
 
     Raises
     ------
-    ImportError
-        Without Panel: ``pip install 'fuzzyhinf[studio]'``.
+    MissingExtraError
+        Without Panel (an ImportError): ``pip install 'fuzzyhinf[studio]'``.
     DesignError
         When ``design`` is a file that cannot be read as a design.
     """
-    try:
-        import panel as pn
-    except ImportError:
-        raise ImportError("fuzzyhinf.studio needs Panel: pip install 'fuzzyhinf[studio]'") from None
+    pn = require("panel", feature="fuzzyhinf.studio")
     from ..design import Design, load_design
     from .page import StudioPage
 

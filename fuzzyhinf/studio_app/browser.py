@@ -18,6 +18,8 @@ import shutil
 import tempfile
 import time
 
+from ..extras import require
+
 __all__ = ["Browser", "CHROMIUM", "CHROMEDRIVER", "CHROMIUM_FLAGS", "DEEP_QUERY", "browser_available"]
 
 CHROMIUM = "/usr/bin/chromium"
@@ -77,8 +79,8 @@ class Browser:
 
     def __init__(self, download_dir=None):
         os.environ.setdefault("SE_OFFLINE", "true")  # Selenium Manager: never download a driver
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
+        webdriver = require("selenium.webdriver")
+        Service = require("selenium.webdriver.chrome.service", "Service")
 
         self._profile = tempfile.mkdtemp(prefix="fuzzyhinf-chromium-")
         self.download_dir = str(download_dir or tempfile.mkdtemp(prefix="fuzzyhinf-downloads-"))
@@ -135,7 +137,7 @@ class Browser:
 
     def drag(self, start: tuple, end: tuple, steps: int = 12) -> None:
         """Move the mouse to viewport pixel ``start``, press it, move it to ``end`` in ``steps``, release it there."""
-        from selenium.webdriver.common.actions.action_builder import ActionBuilder
+        ActionBuilder = require("selenium.webdriver.common.actions.action_builder", "ActionBuilder")
 
         actions = ActionBuilder(self.driver, duration=0)
         pointer = actions.pointer_action

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+from ..extras import require
+
 __all__ = ["LogControl", "LOG_RANGES", "slider_value_text"]
 
 #: ``(low, high)`` of each log slider (a typed value outside widens the slider).
@@ -40,8 +42,8 @@ class LogControl:
     """
 
     def __init__(self, key: str, label: str, text: str, on_value: Callable[[str, str], None]):
-        import panel as pn
-        from bokeh.models import CustomJSTickFormatter
+        pn = require("panel")
+        CustomJSTickFormatter = require("bokeh.models", "CustomJSTickFormatter")
 
         low, high = LOG_RANGES[key]
         self.key, self._on_value, self._setting, self._position = key, on_value, False, None

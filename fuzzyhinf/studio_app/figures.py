@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..extras import require
+
 __all__ = ["pole_map", "frequency_figure", "response_figures", "points", "pole_ranges"]
 
 _BLUE, _RED, _GREY, _GREEN = "#1f5fa8", "#c0392b", "#7f8c8d", "#1e8449"
@@ -30,8 +32,9 @@ def pole_map():
     tool : bokeh.models.PointDrawTool
         The drag tool (no adding: poles are typed or dragged, never tapped into existence).
     """
-    from bokeh.models import ColumnDataSource, HoverTool, PointDrawTool, Range1d, Span
-    from bokeh.plotting import figure
+    ColumnDataSource, HoverTool, PointDrawTool, Range1d, Span = require(
+        "bokeh.models", "ColumnDataSource", "HoverTool", "PointDrawTool", "Range1d", "Span")
+    figure = require("bokeh.plotting", "figure")
 
     sources = {key: ColumnDataSource(data={"x": [], "y": []}) for key in ("poles", "observer", "loop", "zeros")}
     fig = figure(title="Pole map (drag a pole; conjugates follow)", height=400, sizing_mode="stretch_width",
@@ -78,8 +81,8 @@ def frequency_figure():
     figure, source
         ``source`` has columns ``omega`` (rad/s) and ``re_g``.
     """
-    from bokeh.models import ColumnDataSource, Span
-    from bokeh.plotting import figure
+    ColumnDataSource, Span = require("bokeh.models", "ColumnDataSource", "Span")
+    figure = require("bokeh.plotting", "figure")
 
     source = ColumnDataSource(data={"omega": [], "re_g": []})
     fig = figure(title="Re H(jω)L(jω)", height=260, sizing_mode="stretch_width", x_axis_type="log",
@@ -99,8 +102,8 @@ def response_figures():
     source : ColumnDataSource
         Columns ``t`` (s), ``y``, ``yd``, ``u``, ``v``.
     """
-    from bokeh.models import ColumnDataSource
-    from bokeh.plotting import figure
+    ColumnDataSource = require("bokeh.models", "ColumnDataSource")
+    figure = require("bokeh.plotting", "figure")
 
     source = ColumnDataSource(data={k: [] for k in ("t", "y", "yd", "u", "v")})
     figs = []

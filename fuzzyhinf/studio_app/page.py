@@ -33,10 +33,9 @@ import time
 from functools import partial
 
 import numpy as np
-import panel as pn
-from panel.io.state import set_curdoc
 
 from ..design import Design, DesignError, design_text, loads_design
+from ..extras import require
 from ..simulation import SimulationDiverged
 from . import analysis, figures
 from .controls import LogControl
@@ -51,6 +50,9 @@ from .state import (
     parse_query,
 )
 from .worker import LatestJob
+
+pn = require("panel", feature="the studio")
+set_curdoc = require("panel.io.state", "set_curdoc")
 
 __all__ = ["StudioPage", "MAX_DESIGN_BYTES"]
 

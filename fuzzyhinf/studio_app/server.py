@@ -17,6 +17,7 @@ import threading
 from typing import Callable
 
 from ..design import Design
+from ..extras import require
 
 __all__ = ["serve", "free_port", "websocket_origins", "DEFAULT_PORT", "DEFAULT_HOST"]
 
@@ -98,7 +99,7 @@ def serve(design: Design, source: str, *, port: int = DEFAULT_PORT, host: str = 
     on_ready : callable(url), optional
         Called with the page's address once the server listens (the command line prints it).
     """
-    import panel as pn
+    pn = require("panel")
 
     from .page import StudioPage
 
