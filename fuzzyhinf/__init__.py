@@ -7,7 +7,9 @@ controller of Hassani & Akbarzadeh-T (Int. J. Fuzzy Syst. 25, 1400–1413,
 Main entry points
 -----------------
 load_design, save_design, parse_design
-    Design files (JSON, format ``fuzzyhinf.design/1``).
+    Design files (JSON, format ``fuzzyhinf.design/1``); ``load_design("trolley")``
+    reads a shipped example (``example_names`` lists them, ``copy_examples``
+    copies them for editing).
 check_design
     Hurwitz, exact SPR proof, KYP certificate, linearised error loop (spec §7).
 feedback_gain, observer_gain, spr_observer_poles
@@ -28,9 +30,35 @@ compare, write_report, ensemble, export_c, export_fmu, register_plant, ...
 """
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from .design import Design, DesignError, load_design, parse_design, save_design
+from .errors import MissingExtraError
 
-from .design import Design, DesignError, load_design, parse_design, save_design  # noqa: E402
+
+def _version() -> str:
+    """The installed distribution's version (its metadata), else the source tree's ``pyproject.toml``.
+
+    One version string, ``[project] version`` of ``pyproject.toml``: an
+    installed fuzzyhinf (wheel or editable) reads it from its metadata; a
+    checkout on ``sys.path`` without an install reads the file itself; and
+    anything else (a copied package folder) is ``"0+unknown"``.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("fuzzyhinf")
+    except PackageNotFoundError:
+        pass
+    import tomllib
+    from pathlib import Path
+
+    try:
+        project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text("utf-8"))["project"]
+        return str(project["version"]) if project.get("name") == "fuzzyhinf" else "0+unknown"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "0+unknown"
+
+
+__version__ = _version()
 
 #: Where each lazily loaded public name lives: ``name -> module`` (relative to the package).
 _LAZY = {
@@ -50,9 +78,10 @@ _LAZY = {
     "export_c": "export", "export_fmu": "export",
     "robustness": "certificates", "Robustness": "certificates",
     "studio": "studio_app",
+    "example_names": "examples", "example_path": "examples", "copy_examples": "examples",
 }
 
-__all__ = ["Design", "DesignError", "load_design", "parse_design", "save_design", *_LAZY]
+__all__ = ["Design", "DesignError", "MissingExtraError", "load_design", "parse_design", "save_design", *_LAZY]
 
 
 def __getattr__(name):
