@@ -1,5 +1,7 @@
 import json
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -8,6 +10,51 @@ ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = ROOT / "design"
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def _session_home() -> Path:
+    """One temporary folder for the whole test session, shared by the pytest-xdist workers.
+
+    The first process to import this file (pytest itself, or the xdist
+    controller) makes it and records it in ``$FUZZYHINF_TEST_HOME``; the
+    workers it starts inherit the variable and use the same folder.
+    """
+    given = os.environ.get("FUZZYHINF_TEST_HOME")
+    if given and Path(given).is_dir():
+        return Path(given)
+    folder = Path(tempfile.mkdtemp(prefix="fuzzyhinf-tests-"))  # mode 0700: the library cache accepts it
+    os.environ["FUZZYHINF_TEST_HOME"] = str(folder)
+    os.environ["FUZZYHINF_TEST_HOME_OWNER"] = str(os.getpid())
+    return folder
+
+
+#: Where the suite keeps what tools would write into the user's home: the compiled-library cache
+#: (shared by the xdist workers; its writes are atomic and verified), Matplotlib's, IPython's,
+#: Jupyter's and JupyterLab's folders, the XDG cache and Selenium's cache.
+SESSION_HOME = _session_home()
+HOME_VARIABLES = {
+    "FUZZYHINF_CACHE": "fuzzyhinf-cache",
+    "MPLCONFIGDIR": "matplotlib",
+    "IPYTHONDIR": "ipython",
+    "JUPYTER_CONFIG_DIR": "jupyter/config",
+    "JUPYTER_DATA_DIR": "jupyter/data",
+    "JUPYTER_RUNTIME_DIR": "jupyter/runtime",
+    "JUPYTERLAB_SETTINGS_DIR": "jupyterlab/settings",
+    "JUPYTERLAB_WORKSPACES_DIR": "jupyterlab/workspaces",
+    "XDG_CACHE_HOME": "xdg-cache",
+    "XDG_CONFIG_HOME": "xdg-config",
+    "SE_CACHE_PATH": "selenium",
+}
+for _variable, _sub in HOME_VARIABLES.items():
+    (SESSION_HOME / _sub).mkdir(parents=True, exist_ok=True)
+    os.environ[_variable] = str(SESSION_HOME / _sub)
+
+
+def pytest_unconfigure(config):
+    """The process that made the session folder removes it (not an xdist worker)."""
+    if hasattr(config, "workerinput") or os.environ.get("FUZZYHINF_TEST_HOME_OWNER") != str(os.getpid()):
+        return
+    shutil.rmtree(SESSION_HOME, ignore_errors=True)
 
 
 @pytest.fixture

@@ -5,13 +5,14 @@ from fuzzyhinf.cli import main
 
 
 def test_demo_checks_simulates_and_writes_figures(tmp_path, capsys, monkeypatch):
-    from conftest import ROOT
-    monkeypatch.chdir(ROOT)
+    monkeypatch.chdir(tmp_path)  # any folder: the shipped examples are package data (fuzzyhinf.examples)
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     names = [d["design"] for d in data["designs"]]
     assert names == ["trolley", "third_order"]
+    from fuzzyhinf.examples import example_path
+    assert [d["file"] for d in data["designs"]] == [str(example_path(n)) for n in names]
     for d in data["designs"]:
         assert d["check_spr"]["passed"] is True
         assert d["case_A"]["MSE"] < 0.2 and d["case_A"]["Ts"] is not None

@@ -60,8 +60,8 @@ window.deepOne = window.deepOne || function (selector) {
 def browser_available() -> bool:
     """Whether Debian's chromium and chromedriver and the selenium package are installed."""
     try:
-        import selenium  # noqa: F401
-    except ImportError:
+        require("selenium")
+    except ImportError:  # MissingExtraError
         return False
     return os.access(CHROMIUM, os.X_OK) and os.access(CHROMEDRIVER, os.X_OK)
 
