@@ -185,7 +185,8 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=20000)
     ap.add_argument("--rounds", type=int, default=7)
     args = ap.parse_args()
-    print(f"{'design':12} {'variant':20} {'stage µs':>9} {'ratio':>6} {'export µs':>10} {'ratio':>6}")
+    print(f"{'design':12} {'variant':20} {'stage µs':>9} {'÷ T1':>6} {'export µs':>10} {'÷ T1':>6}   (÷ T1: the variant's "
+          "time over the type-1 design's)")
     for name in args.designs:
         designs = variants(name)
         t1 = designs["type-1"]

@@ -73,7 +73,8 @@ def main() -> None:
     print(f"tune: {args.trials} trials in {total:.1f} s = {args.trials / total:.2f} trials/s "
           f"(target >= 20; seed {args.seed}, {args.workers} workers, load average now {os.getloadavg()[0]:.2f})")
     print(f"  counts: {r.counts}; reasons: {r.reasons}")
-    print(f"  best {r.value:.6g} (trial {r.best_trial}) from {r.start_value:.6g}")
+    print(f"  best normalised objective {r.value:.6g} (trial {r.best_trial}) from {r.start_value:.6g} (each metric "
+          f"divided by the starting design's, summed over the cases)")
     print("  time: " + ", ".join(f"{k} {t[k]:.1f} s ({100 * t[k] / total:.0f} %)"
                                  for k in ("simulation", "inputs", "checks", "sampler", "build"))
           + f", other {other:.1f} s ({100 * other / total:.0f} %)")

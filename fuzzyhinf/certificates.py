@@ -341,10 +341,18 @@ def _inputs_of(table, i: int, paths: Sequence[str]) -> dict:
 
 
 def _worst(table, score: dict, paths: Sequence[str]) -> dict:
-    """The run with the largest score (the first of equals): ``run``, ``value``, ``metric``, ``inputs``."""
+    """The run with the largest score (the first of equals): ``run``, ``value``, ``metric``, ``metric_value``,
+    ``inputs``.
+
+    ``value`` is the score of spec §13.1 (the largest normalised bound excess ``metric / bound``, or the
+    chosen metric); ``metric_value`` is that metric's own value in the run (``None`` for a run without one:
+    diverged, or Ts not settled).
+    """
     i = int(np.argmax(score["value"]))
-    return {"run": int(table["run"].iloc[i]), "value": _json_number(score["value"][i]), "metric": score["metric"][i],
-            "diverged": bool(table["diverged"].iloc[i]), "violated": bool(score["violated"][i]),
+    metric = score["metric"][i]
+    own = _json_number(table[metric].iloc[i]) if metric in table.columns else None
+    return {"run": int(table["run"].iloc[i]), "value": _json_number(score["value"][i]), "metric": metric,
+            "metric_value": own, "diverged": bool(table["diverged"].iloc[i]), "violated": bool(score["violated"][i]),
             "inputs": _inputs_of(table, i, paths), "_score": float(score["value"][i])}
 
 

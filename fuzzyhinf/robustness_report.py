@@ -142,8 +142,8 @@ def _worst_rows(robust, case: str) -> list:
     rows = []
     for label, entry in (("Monte Carlo worst", res["worst_monte_carlo"]), ("search worst", res["worst_search"])):
         inputs = ", ".join(f"{k} = {_fmt(v, 6)}" for k, v in entry["inputs"].items())
-        rows.append([label, _fmt(entry["value"]), entry["metric"], "yes" if entry["violated"] else "no", inputs,
-                     entry.get("evaluations", "—")])
+        rows.append([label, entry["metric"], _fmt(entry.get("metric_value")), _fmt(entry["value"]),
+                     "yes" if entry["violated"] else "no", inputs, entry.get("evaluations", "—")])
     return rows
 
 
@@ -159,7 +159,8 @@ def _case_section(doc, robust, case: str) -> None:
           f"settle). CMA-ES from the Monte Carlo worst, {res['worst_search']['evaluations']} evaluations, "
           f"ratio to the Monte Carlo worst {_fmt(ratio)}. fuzzyhinf simulate with the inputs below reproduces "
           "each value bit for bit.")
-    doc.table(["", "value", "metric", "violates", "inputs", "evaluations"], _worst_rows(robust, case))
+    score = "score" if robust.options.get("worst_case_metric") else "score (metric / bound)"
+    doc.table(["", "metric", "its value", score, "violates", "inputs", "evaluations"], _worst_rows(robust, case))
     doc.img(f"case{case}_worst.png", figure_png(score_figure(robust, case)),
             f"Case {case}: scores of the Monte Carlo runs and the search's evaluations")
     if "degradation" in res:

@@ -28,8 +28,21 @@ def _value_text(value) -> str:
     return f"{value:.6g}"
 
 
+def _metric_lines(result) -> list:
+    """The objectives' metrics themselves, start -> best, one line per case: ``case A: MSE 0.1291 -> 0.05``."""
+    if result.best is None:
+        return []
+    metrics = list(dict.fromkeys(m for o in result.objectives for m in o.metrics))
+    return [f"    case {c}: " + ", ".join(f"{m} {result.start[c][m]:.4g} -> {result.best[c][m]:.4g}" for m in metrics)
+            for c in result.cases]
+
+
 def summary_lines(result) -> list:
-    """What ``fuzzyhinf tune`` prints: objective, counts, start and best value, where the time went."""
+    """What ``fuzzyhinf tune`` prints: objective, counts, start and best value, where the time went.
+
+    The value optimised is normalised (spec §12: each metric divided by the starting design's, summed
+    over the cases, so the start scores ``len(cases)·Σw``); the metrics themselves follow, start -> best.
+    """
     objective = ", ".join(o.text for o in result.objectives)
     c = result.counts
     lines = [f"Tuning ({result.sampler}, seed {result.seed}) over cases {' '.join(result.cases)}: {objective}",
@@ -37,11 +50,14 @@ def summary_lines(result) -> list:
              f"{c['infeasible']} infeasible" + (f", {c['interrupted']} interrupted" if c["interrupted"] else "") + ")"]
     if result.reasons:
         lines.append("  infeasible: " + ", ".join(f"{k} ({v})" for k, v in sorted(result.reasons.items())))
+    lines.append(f"  objective values normalised: each metric divided by the starting design's, summed over the "
+                 f"{len(result.cases)} case(s)")
     lines.append(f"  starting design: {_value_text(result.start_value)}")
     if result.value is not None:
         lines.append(f"  best (trial {result.best_trial}): {_value_text(result.value)}"
                      + ("" if len(result.objectives) > 1 else
                         ("  (beats the start)" if result.improved else "  (does NOT beat the start)")))
+        lines += _metric_lines(result)
     t = result.timings
     lines.append("  time: " + ", ".join(f"{k} {t[k]:.2f} s" for k in
                                         ("simulation", "inputs", "checks", "sampler", "build", "total") if k in t))

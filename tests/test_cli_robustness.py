@@ -83,6 +83,15 @@ def test_a_violated_requirement_is_exit_1_after_writing_everything(design, tmp_p
     case = json.loads((out / "robustness.json").read_text())["cases"]["A"]
     assert 0 < case["violations"] < 20 and case["worst_search"]["evaluations"] == 0
     assert "Verdict: FAIL" in (out / "report.html").read_text()
+    # say what a number is (issue 26, item 7): the metric's own value beside spec §13.1's metric / bound
+    worst = case["worst_monte_carlo"]
+    runs = pd.read_parquet(out / "runs.parquet").set_index("run")
+    limit = {"MSE": 0.79, "max_abs_u": 10}[worst["metric"]]
+    assert worst["metric_value"] == runs.loc[worst["run"], worst["metric"]]
+    assert worst["value"] == pytest.approx(worst["metric_value"] / limit, rel=1e-12)
+    assert (f"worst {worst['metric']} {worst['metric_value']:.4g} = {worst['value']:.4g} × the bound (Monte Carlo)"
+            in captured.out), captured.out
+    assert "its value" in (out / "report.html").read_text()
 
 
 @pytest.mark.parametrize("extra, needles", [

@@ -106,3 +106,24 @@ def test_the_tuning_report_counts_improvement_as_compare_does_and_marks_regressi
     # lower is better: MSE halved is +50 % (was "-50.0"), J2 up by half is a regression
     assert change["MSE"] == "+50.0" and change["J2"] == "-50.0 (worse)" and change["J1"] == "+0.0"
     assert improvement(1.0, 2.0) == 50.0  # compare's convention: proposed 1 against competitor 2
+
+
+def test_the_summary_says_the_value_is_normalised_and_gives_the_metrics_themselves():
+    # issue 26, item 7: "starting design: 2.2" was read as a value of MSE + 0.1*J2; it is spec §12's normalised sum
+    from types import SimpleNamespace
+
+    from fuzzyhinf.objective import parse_objective
+    from fuzzyhinf.tuning_report import summary_lines
+
+    start = {"A": {"MSE": 0.1291, "J2": 2.116}, "D": {"MSE": 0.1292, "J2": 2.115}}
+    best = {"A": {"MSE": 0.05395, "J2": 6.01}, "D": {"MSE": 0.05397, "J2": 6.013}}
+    result = SimpleNamespace(objectives=(parse_objective("MSE + 0.1*J2", "--objective"),), sampler="tpe", seed=0,
+                             cases=("A", "D"), counts={"complete": 4, "pruned": 0, "infeasible": 0, "interrupted": 0},
+                             trials=4, reasons={}, start_value=2.2, value=1.40443, best_trial=3, improved=True,
+                             start=start, best=best, timings={"total": 1.0})
+    lines = summary_lines(result)
+    assert "  objective values normalised: each metric divided by the starting design's, summed over the 2 case(s)" \
+        in lines
+    assert "  starting design: 2.2" in lines and "  best (trial 3): 1.40443  (beats the start)" in lines
+    assert "    case A: MSE 0.1291 -> 0.05395, J2 2.116 -> 6.01" in lines
+    assert "    case D: MSE 0.1292 -> 0.05397, J2 2.115 -> 6.013" in lines

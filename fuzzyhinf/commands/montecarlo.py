@@ -435,8 +435,11 @@ def _finish(design, folder: Path, cases: tuple, args, inputs: dict) -> bool:
     write_ensemble_report(folder / "report.html", design, runs, envelopes, t, summaries, inputs)
     for case in cases:
         s = summaries[case]
-        print(f"case {case}: {s.get('runs')} runs, success rate {100 * s.get('success_rate', float('nan')):.1f} %, "
-              f"{int(runs.loc[runs['case'] == case, 'diverged'].sum())} diverged")
+        mse = (s.get("quantiles") or {}).get("MSE") or {}
+        spread = (f"; MSE median {mse['50']:.4g} (5-95 %: {mse['5']:.4g} to {mse['95']:.4g})"
+                  if all(isinstance(mse.get(q), float) for q in ("5", "50", "95")) else "")
+        print(f"case {case}: {s.get('runs')} runs, success rate {100 * s.get('success_rate', float('nan')):.1f} % "
+              f"(settled, not diverged), {int(runs.loc[runs['case'] == case, 'diverged'].sum())} diverged{spread}")
     print(f"wrote {folder / 'runs.parquet'}, {folder / 'summary.json'} and {folder / 'report.html'}")
     n_diverged = int(runs["diverged"].sum())
     if n_diverged:

@@ -258,17 +258,32 @@ def _fmt(x) -> str:
     return "—" if x is None else f"{x:.4g}"
 
 
+def worst_text(entry: dict, normalised: bool = True) -> str:
+    """A worst case in words: ``MSE 0.1302 = 1.008 × the bound`` (the metric's value, then the score).
+
+    ``normalised``: the score is spec §13.1's largest ``metric / bound`` (False: ``--worst-case-metric``,
+    the score is the metric itself).
+    """
+    metric, own = entry["metric"], entry.get("metric_value")
+    if metric == "diverged":
+        return "a run that diverged"
+    if own is None:
+        return f"{metric} without a value (not settled)"
+    return f"{metric} {_fmt(own)}" + (f" = {_fmt(entry['value'])} × the bound" if normalised else "")
+
+
 def _print(result, folder: Path, args) -> None:
     if args.json:
         print(json.dumps(result.to_json(), indent=1))
         return
+    normalised = not result.options.get("worst_case_metric")
     for case in result.cases:
         r = result.results[case]
         w, m = r["worst_search"], r["worst_monte_carlo"]
         line = (f"case {case}: {r['violations']} of {r['runs']} runs violate {result.requirement.text}; "
                 f"p_hat {r['p_hat']:.4g}, p_upper {r['p_upper']:.4g} at {100 * r['confidence']:g} %; "
-                f"worst {_fmt(m['value'])} (Monte Carlo), {_fmt(w['value'])} (search, {w['evaluations']} "
-                f"evaluations, ratio {_fmt(w['ratio'])})")
+                f"worst {worst_text(m, normalised)} (Monte Carlo), {worst_text(w, normalised)} (search, "
+                f"{w['evaluations']} evaluations, ratio {_fmt(w['ratio'])})")
         if "s_star" in r:
             line += f"; s* = {r['s_star']:.4g} (resolution {r['degradation']['resolution']:g})"
         print(line)
