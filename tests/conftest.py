@@ -50,6 +50,20 @@ for _variable, _sub in HOME_VARIABLES.items():
     os.environ[_variable] = str(SESSION_HOME / _sub)
 
 
+#: Test modules whose module-scoped fixtures are costly (a served page and a browser, a robustness study, a
+#: Dask cluster, compiled exports, a written report): with ``--dist loadgroup`` (pyproject.toml) all their
+#: tests run in one xdist worker, so the fixture is built once; every other test goes where a worker is free.
+XDIST_TOGETHER = ("test_studio_browser", "test_certificates", "test_scaleout", "test_export_c", "test_export_fmu",
+                  "test_report")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        module = item.module.__name__.rpartition(".")[2] if item.module is not None else ""
+        if module in XDIST_TOGETHER:
+            item.add_marker(pytest.mark.xdist_group(module))
+
+
 def pytest_unconfigure(config):
     """The process that made the session folder removes it (not an xdist worker)."""
     if hasattr(config, "workerinput") or os.environ.get("FUZZYHINF_TEST_HOME_OWNER") != str(os.getpid()):
