@@ -1,7 +1,9 @@
 """The example designs shipped with the package: list them, find one by name, copy them.
 
 The examples are package data (``fuzzyhinf/designs/NAME.json``; in a
-checkout ``design/`` is a link to that folder), so every install has them.
+checkout ``fuzzyhinf/designs`` is a link to the repository's ``design/``,
+whose files setuptools copies into the sdist and the wheel), so every
+install has them.
 Wherever a design file is read (:func:`fuzzyhinf.load_design` and every verb
 that takes a design), a shipped example's name may stand for it:
 ``fuzzyhinf check-spr trolley`` reads the shipped ``trolley.json``.

@@ -13,10 +13,12 @@ NAMES = sorted(p.stem for p in DESIGNS.glob("*.json"))
 
 
 def test_the_checkout_design_folder_is_the_package_folder():
-    # one copy of each example: design/ is a relative link to fuzzyhinf/designs/, which setuptools ships
-    link = ROOT / "design"
-    assert link.is_symlink() and os.readlink(link) == "fuzzyhinf/designs"
-    assert link.resolve() == EXAMPLES.resolve() == (ROOT / "fuzzyhinf" / "designs").resolve()
+    # one copy of each example: fuzzyhinf/designs is a relative link to design/ (setuptools copies its files
+    # into the sdist and the wheel, tests/test_packaging.py), so the paths design/NAME.json stay as they were
+    link = ROOT / "fuzzyhinf" / "designs"
+    assert link.is_symlink() and os.readlink(link) == "../design"
+    assert (ROOT / "design").is_dir() and not (ROOT / "design").is_symlink()
+    assert link.resolve() == EXAMPLES.resolve() == (ROOT / "design").resolve()
     assert example_names() == NAMES and len(NAMES) >= 10
     assert {"trolley", "third_order", "rate_actuator", "pendulum"} <= set(NAMES)
 
