@@ -57,11 +57,23 @@ XDIST_TOGETHER = ("test_studio_browser", "test_certificates", "test_scaleout", "
                   "test_report")
 
 
+#: The modules of the longest tests (the notebooks' executions, the browser, the property and fuzz tests, the
+#: docs' quoted outputs, the firmware under QEMU): collected first, so that the workers do not end on one of
+#: them while the other waits.  Within a module the order stays the file's.
+SLOW_FIRST = ("test_notebooks", "test_studio_browser", "test_spr_property", "test_fuzz_cli", "test_docs_outputs",
+              "test_export_mcu")
+
+
+def _module(item) -> str:
+    return item.module.__name__.rpartition(".")[2] if getattr(item, "module", None) is not None else ""
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        module = item.module.__name__.rpartition(".")[2] if item.module is not None else ""
-        if module in XDIST_TOGETHER:
-            item.add_marker(pytest.mark.xdist_group(module))
+        if _module(item) in XDIST_TOGETHER:
+            item.add_marker(pytest.mark.xdist_group(_module(item)))
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(_module(item), len(rank)))  # stable: the rest keep their order
 
 
 def pytest_unconfigure(config):

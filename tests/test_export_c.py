@@ -249,8 +249,8 @@ def test_float32_build_runs_and_its_deviation(tmp_path_factory, record_property)
         assert code == 0
         du = max(du, abs(u32 - u) / max(1.0, abs(u)))
         dx = max(dx, np.max(np.abs(c32.xc - x) / np.maximum(1.0, np.abs(x))))
-    record_property("float32_max_relative_deviation_u", du)
-    record_property("float32_max_relative_deviation_state", dx)
+    record_property("float32_max_relative_deviation_u", float(du))  # a plain float: xdist sends it to the
+    record_property("float32_max_relative_deviation_state", float(dx))  # controller, which has no NumPy types
     print(f"float32 vs double over {len(ym)} periods: max relative deviation u {du:.3g}, state {dx:.3g}")
     assert 0 < dx < 1e-3 and du < 1e-3
 

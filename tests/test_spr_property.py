@@ -43,11 +43,23 @@ def _q(x: Fraction) -> sp.Rational:
 
 
 def _even_odd(poly_s: sp.Poly):
-    """f(jω) = R(ω²) + jω I(ω²), by substituting s = jω symbolically."""
-    val = sp.expand(poly_s.as_expr().subs(S, sp.I * OMEGA))
-    re, im = sp.expand(sp.re(val)), sp.expand(sp.im(val))
-    R = sp.Poly(re.subs(OMEGA, sp.sqrt(W)), W) if re != 0 else sp.Poly(0, W)
-    I = sp.Poly(sp.expand(im / OMEGA).subs(OMEGA, sp.sqrt(W)), W) if im != 0 else sp.Poly(0, W)
+    """f(jω) = R(ω²) + jω I(ω²), by substituting s = jω symbolically.
+
+    The polynomial in ω that the substitution gives has Gaussian-rational
+    coefficients; the even powers hold the real ones, the odd powers the
+    imaginary ones (splitting the numbers, not the expression: sympy's
+    ``re``/``im`` of the whole expression gave the same polynomials three
+    times slower).
+    """
+    f = sp.Poly(sp.expand(poly_s.as_expr().subs(S, sp.I * OMEGA)), OMEGA)
+    R, I = sp.Poly(0, W), sp.Poly(0, W)
+    for (k,), c in f.terms():
+        re, im = c.as_real_imag()
+        assert (im if k % 2 == 0 else re) == 0  # i^k is real for even k, imaginary for odd k
+        if k % 2 == 0:
+            R += sp.Poly(re * W ** (k // 2), W)
+        else:
+            I += sp.Poly(im * W ** ((k - 1) // 2), W)
     return R, I
 
 
