@@ -46,7 +46,17 @@ def _unknown(text: str) -> DesignError:
 
 
 def example_path(name: str) -> Path:
-    """The file of the shipped example ``name`` (``"trolley"`` or ``"trolley.json"``).
+    """The file of the shipped example ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A shipped example's name, ``"trolley"`` or ``"trolley.json"`` (:func:`example_names`).
+
+    Returns
+    -------
+    Path
+        ``fuzzyhinf/designs/NAME.json`` of the installed package.
 
     Raises
     ------
