@@ -11,6 +11,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .design import Design
+from .extras import require
 from .sampling import Distribution, table_of_draws
 
 __all__ = ["CaseBatches"]
@@ -43,7 +44,7 @@ class CaseBatches:
         """The results table of each runs table in ``blocks`` (stored under ``keys``; its ``run`` column
         numbered from ``first``, default 0), the missing ones run in one ensemble call (chunk by chunk on
         Dask)."""
-        import pandas as pd
+        pd = require("pandas")
 
         out = [self.store.load(k, b) if self.store is not None else None for k, b in zip(keys, blocks)]
         todo = [i for i, t in enumerate(out) if t is None]
@@ -74,7 +75,7 @@ class CaseBatches:
     def run_chunked(self, prefix: str, rows, label: str, group: int = 1):
         """``rows`` in parts of ``chunk_size`` (keys ``prefix00000`` ...), ``group`` parts per call; the
         results in one table with ``run`` the row number."""
-        import pandas as pd
+        pd = require("pandas")
 
         size, n = self.chunk_size, len(rows)
         starts = list(range(0, n, size))

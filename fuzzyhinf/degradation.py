@@ -12,6 +12,7 @@ import numpy as np
 
 from .case_batches import CaseBatches
 from .design import DesignError
+from .extras import require
 from .requirements import Requirement
 from .worst_case import cma_search, json_number, run_scores
 
@@ -119,7 +120,7 @@ class Degradation:
 
 def degradation_stage(batches, unc, requirement, u_worst, search, evaluations, runs, o, seed, results):
     """s* of one case (into ``results``); the steps as a DataFrame."""
-    import pandas as pd
+    pd = require("pandas")
 
     starts = [u_worst] + ([np.array([x.unit(search["inputs"][x.path]) for x in unc])]
                           if search["evaluations"] else [])

@@ -11,6 +11,7 @@ import numpy as np
 
 from .case_batches import CaseBatches
 from .errors import OptionError
+from .extras import require
 from .sampling import parse_distribution
 
 __all__ = ["sobol_indices", "sobol_stage", "power_of_two", "SOBOL_SAMPLES", "SOBOL_RESAMPLES"]
@@ -66,9 +67,9 @@ def sobol_indices(inputs: Mapping, evaluate: Callable, samples: int = SOBOL_SAMP
     OptionError
         Fewer than two inputs, a bad sample size, or outputs that are not finite.
     """
-    import pandas as pd
-    from SALib.analyze import sobol as analyze
-    from SALib.sample import sobol as saltelli
+    pd = require("pandas")
+    analyze = require("SALib.analyze.sobol")
+    saltelli = require("SALib.sample.sobol")
 
     names = list(inputs)
     dists = [parse_distribution(inputs[k], f"sobol[{k!r}]") for k in names]

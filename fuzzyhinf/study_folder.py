@@ -38,6 +38,7 @@ import numpy as np
 from .arguments import SEED_MAX
 from .design import DesignError
 from .errors import OptionError
+from .extras import require
 from .files import OutputError, atomic_write_bytes
 
 __all__ = ["parse_vary", "draw_runs", "design_sha256", "monte_carlo_plan", "robustness_plan", "check_resume",
@@ -230,7 +231,7 @@ class PartStore:
             Option ``--resume``: the part holds other runs than those asked for
             (it was written by another computation).
         """
-        import pandas as pd
+        pd = require("pandas")
 
         path = self.path(key)
         if not path.is_file():
@@ -336,7 +337,7 @@ def run_chunks(design, table, cases: tuple, folder: Path, *, chunk_size: int, se
 
 def combine(folder: Path, cases: tuple, runs: int, size: int):
     """``(table of every run and case, {case: {"y", "yd": decimated signal (runs, K)}})`` from the parts."""
-    import pandas as pd
+    pd = require("pandas")
 
     frames, signals = [], {}
     for case in cases:

@@ -78,6 +78,7 @@ import numpy as np
 from .arguments import integer_argument
 from .design import Design, DesignError, load_design, parse_design
 from .errors import OptionError
+from .extras import require
 from .objective import METRICS, parse_objective, parse_pareto
 from .trial_runs import Evaluator
 from .tuning_space import candidate_design, design_space, fuzzy_space_paths, is_positive, start_point
@@ -446,7 +447,7 @@ def _report_progress(progress, done: int, total: int, best, rate: float) -> None
 
 def _loop(study, run: TuneRun, trials: int, start_value, out, progress) -> None:
     """Batches until the study holds ``trials`` trials; the best design so far written after each one."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     pareto = len(run.objectives) > 1
     done, index = trials_told(study)
@@ -485,7 +486,7 @@ def _reason_kind(reason: str) -> str:
 
 def _result(study, run: TuneRun, trials: int, start_value, out, clock: float) -> Tuning:
     """The :class:`Tuning` of a study (final file written when ``out`` is given)."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     pareto = len(run.objectives) > 1
     counts = {"complete": 0, "pruned": 0, "infeasible": 0, "interrupted": 0}

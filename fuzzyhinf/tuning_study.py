@@ -15,6 +15,7 @@ from typing import Mapping
 
 from .design import Design
 from .errors import OptionError
+from .extras import require
 from .objective import METRICS, Objective
 from .trial_runs import Evaluator
 from .tuning_space import candidate_design, suggest
@@ -99,7 +100,7 @@ def open_study(path, directions: list, settings: dict):
     """The Optuna study (SQLite file ``path`` or in memory), its settings checked; RUNNING trials marked FAIL."""
     from .progress import import_optuna
     optuna = import_optuna()
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = None if path is None else f"sqlite:///{path}"
@@ -202,7 +203,7 @@ def _run_cases(run: TuneRun, designs: list, bound: float) -> tuple:
 
 def run_batch(study, run: TuneRun, index: int, size: int, best: float) -> None:
     """Ask ``size`` trials, evaluate them and tell them, in trial order."""
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
 
     start = time.perf_counter()
     study.sampler = _sampler(run.settings["sampler"], (run.seed * 1000003 + index) % 2**32, run.batch)
@@ -226,7 +227,7 @@ def run_batch(study, run: TuneRun, index: int, size: int, best: float) -> None:
 
 
 def _feasible(study) -> list:
-    from optuna.trial import TrialState
+    TrialState = require("optuna.trial", "TrialState")
     return [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
             if "metrics" in t.user_attrs.get("fuzzyhinf", {})]
 

@@ -14,6 +14,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .case_batches import CaseBatches
+from .extras import require
 from .requirements import Requirement
 
 __all__ = ["run_scores", "worst_run", "cma_search", "worst_search", "popsize", "json_number", "SIGMA0"]
@@ -51,10 +52,18 @@ def inputs_of(table, i: int, paths: Sequence[str]) -> dict:
 
 
 def worst_run(table, score: dict, paths: Sequence[str]) -> dict:
-    """The run with the largest score (the first of equals): ``run``, ``value``, ``metric``, ``inputs``."""
+    """The run with the largest score (the first of equals): ``run``, ``value``, ``metric``, ``metric_value``,
+    ``inputs``.
+
+    ``value`` is the score of spec §13.1 (the largest normalised bound excess ``metric / bound``, or the
+    chosen metric); ``metric_value`` is that metric's own value in the run (``None`` for a run without one:
+    diverged, or Ts not settled).
+    """
     i = int(np.argmax(score["value"]))
-    return {"run": int(table["run"].iloc[i]), "value": json_number(score["value"][i]), "metric": score["metric"][i],
-            "diverged": bool(table["diverged"].iloc[i]), "violated": bool(score["violated"][i]),
+    metric = score["metric"][i]
+    own = json_number(table[metric].iloc[i]) if metric in table.columns else None
+    return {"run": int(table["run"].iloc[i]), "value": json_number(score["value"][i]), "metric": metric,
+            "metric_value": own, "diverged": bool(table["diverged"].iloc[i]), "violated": bool(score["violated"][i]),
             "inputs": inputs_of(table, i, paths), "_score": float(score["value"][i])}
 
 
@@ -81,8 +90,8 @@ def cma_search(batches: CaseBatches, distributions, u0, seed_noise: int, trials:
     """
     from .progress import import_optuna
     optuna = import_optuna()
-    import pandas as pd
-    from optuna.distributions import FloatDistribution
+    pd = require("pandas")
+    FloatDistribution = require("optuna.distributions", "FloatDistribution")
 
     d = len(distributions)
     size = popsize(d)

@@ -1,5 +1,7 @@
 import json
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -8,6 +10,77 @@ ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = ROOT / "design"
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def _session_home() -> Path:
+    """One temporary folder for the whole test session, shared by the pytest-xdist workers.
+
+    The first process to import this file (pytest itself, or the xdist
+    controller) makes it and records it in ``$FUZZYHINF_TEST_HOME``; the
+    workers it starts inherit the variable and use the same folder.
+    """
+    given = os.environ.get("FUZZYHINF_TEST_HOME")
+    if given and Path(given).is_dir():
+        return Path(given)
+    folder = Path(tempfile.mkdtemp(prefix="fuzzyhinf-tests-"))  # mode 0700: the library cache accepts it
+    os.environ["FUZZYHINF_TEST_HOME"] = str(folder)
+    os.environ["FUZZYHINF_TEST_HOME_OWNER"] = str(os.getpid())
+    return folder
+
+
+#: Where the suite keeps what tools would write into the user's home: the compiled-library cache
+#: (shared by the xdist workers; its writes are atomic and verified), Matplotlib's, IPython's,
+#: Jupyter's and JupyterLab's folders, the XDG cache and Selenium's cache.
+SESSION_HOME = _session_home()
+HOME_VARIABLES = {
+    "FUZZYHINF_CACHE": "fuzzyhinf-cache",
+    "MPLCONFIGDIR": "matplotlib",
+    "IPYTHONDIR": "ipython",
+    "JUPYTER_CONFIG_DIR": "jupyter/config",
+    "JUPYTER_DATA_DIR": "jupyter/data",
+    "JUPYTER_RUNTIME_DIR": "jupyter/runtime",
+    "JUPYTERLAB_SETTINGS_DIR": "jupyterlab/settings",
+    "JUPYTERLAB_WORKSPACES_DIR": "jupyterlab/workspaces",
+    "XDG_CACHE_HOME": "xdg-cache",
+    "XDG_CONFIG_HOME": "xdg-config",
+    "SE_CACHE_PATH": "selenium",
+}
+for _variable, _sub in HOME_VARIABLES.items():
+    (SESSION_HOME / _sub).mkdir(parents=True, exist_ok=True)
+    os.environ[_variable] = str(SESSION_HOME / _sub)
+
+
+#: Test modules whose module-scoped fixtures are costly (a served page and a browser, a robustness study, a
+#: Dask cluster, compiled exports, a written report): with ``--dist loadgroup`` (pyproject.toml) all their
+#: tests run in one xdist worker, so the fixture is built once; every other test goes where a worker is free.
+XDIST_TOGETHER = ("test_studio_browser", "test_certificates", "test_scaleout", "test_export_c", "test_export_fmu",
+                  "test_report")
+
+
+#: The modules of the longest tests (the notebooks' executions, the browser, the property and fuzz tests, the
+#: docs' quoted outputs, the firmware under QEMU): collected first, so that the workers do not end on one of
+#: them while the other waits.  Within a module the order stays the file's.
+SLOW_FIRST = ("test_notebooks", "test_studio_browser", "test_spr_property", "test_fuzz_cli", "test_docs_outputs",
+              "test_export_mcu")
+
+
+def _module(item) -> str:
+    return item.module.__name__.rpartition(".")[2] if getattr(item, "module", None) is not None else ""
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if _module(item) in XDIST_TOGETHER:
+            item.add_marker(pytest.mark.xdist_group(_module(item)))
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(_module(item), len(rank)))  # stable: the rest keep their order
+
+
+def pytest_unconfigure(config):
+    """The process that made the session folder removes it (not an xdist worker)."""
+    if hasattr(config, "workerinput") or os.environ.get("FUZZYHINF_TEST_HOME_OWNER") != str(os.getpid()):
+        return
+    shutil.rmtree(SESSION_HOME, ignore_errors=True)
 
 
 @pytest.fixture

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..extras import require
 from ..files import OutputFolder, atomic_write_bytes, atomic_write_text
 from ..study_folder import (
     MONTE_CARLO_PLAN_LABELS,
@@ -117,6 +118,7 @@ def handler(args: argparse.Namespace) -> int:
     """Run ``montecarlo``: 0, or 1 when a run diverged (after writing everything)."""
     from .compare import parse_cases
 
+    options.require_extras(args, "fuzzyhinf montecarlo", "pandas", "pyarrow")
     design = options.study_design(args)
     cases = parse_cases(args.cases, design)
     vary = parse_vary(args.vary)
@@ -179,7 +181,7 @@ class _placement:
             return {"threads": args.threads}
         import logging
 
-        from distributed import Client, LocalCluster
+        Client, LocalCluster = require("distributed", "Client", "LocalCluster")
         self.cluster = LocalCluster(n_workers=args.dask_workers, threads_per_worker=1, processes=True,
                                     host="127.0.0.1", dashboard_address=None, silence_logs=logging.WARNING)
         self.client = Client(self.cluster, set_as_default=False)
@@ -213,8 +215,11 @@ def _finish(design, folder: Path, cases: tuple, args, inputs: dict) -> bool:
     write_ensemble_report(folder / "report.html", design, runs, envelopes, t, summaries, inputs)
     for case in cases:
         s = summaries[case]
-        print(f"case {case}: {s.get('runs')} runs, success rate {100 * s.get('success_rate', float('nan')):.1f} %, "
-              f"{int(runs.loc[runs['case'] == case, 'diverged'].sum())} diverged")
+        mse = (s.get("quantiles") or {}).get("MSE") or {}
+        spread = (f"; MSE median {mse['50']:.4g} (5-95 %: {mse['5']:.4g} to {mse['95']:.4g})"
+                  if all(isinstance(mse.get(q), float) for q in ("5", "50", "95")) else "")
+        print(f"case {case}: {s.get('runs')} runs, success rate {100 * s.get('success_rate', float('nan')):.1f} % "
+              f"(settled, not diverged), {int(runs.loc[runs['case'] == case, 'diverged'].sum())} diverged{spread}")
     print(f"wrote {folder / 'runs.parquet'}, {folder / 'summary.json'} and {folder / 'report.html'}")
     n_diverged = int(runs["diverged"].sum())
     if n_diverged:

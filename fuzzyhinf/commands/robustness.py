@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 
 from ..errors import OptionError
+from ..extras import require
 from ..files import OutputFolder
 from ..formatting import short_text as _fmt
 from . import options
@@ -171,6 +172,9 @@ def handler(args: argparse.Namespace) -> int:
     """Run ``robustness``: 0, or 1 when a run violates the requirement (after writing everything)."""
     from ..study_folder import ROBUSTNESS_PLAN_LABELS, check_resume, robustness_plan
 
+    search = ["optuna", "cmaes"] if args.worst_case_trials else []  # the worst-case search (CMA-ES)
+    options.require_extras(args, "fuzzyhinf robustness", "pandas", "pyarrow", *search,
+                           *(["SALib"] if args.sobol else []))
     design, cases, vary, requirement, settings = _inputs(args)
     folder = OutputFolder(args.output, "--output", OUTPUT_NAMES, inputs=[args.design], force=args.force)
     plan = robustness_plan(design, vary, requirement, cases, settings, runs=args.runs, seed=args.seed,
@@ -224,7 +228,7 @@ def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, p
 
 
 def _write_results(folder: OutputFolder, result, statements: dict) -> None:
-    import pandas as pd
+    pd = require("pandas")
 
     from ..robustness_report import robustness_report_html
     from ..study_folder import parquet_bytes
@@ -236,6 +240,20 @@ def _write_results(folder: OutputFolder, result, statements: dict) -> None:
     folder.write_bytes("report.html", robustness_report_html(result).encode("utf-8"))
 
 
+def worst_text(entry: dict, normalised: bool = True) -> str:
+    """A worst case in words: ``MSE 0.1302 = 1.008 × the bound`` (the metric's value, then the score).
+
+    ``normalised``: the score is spec §13.1's largest ``metric / bound`` (False: ``--worst-case-metric``,
+    the score is the metric itself).
+    """
+    metric, own = entry["metric"], entry.get("metric_value")
+    if metric == "diverged":
+        return "a run that diverged"
+    if own is None:
+        return f"{metric} without a value (not settled)"
+    return f"{metric} {_fmt(own)}" + (f" = {_fmt(entry['value'])} × the bound" if normalised else "")
+
+
 def _print(result, folder: Path, args, statements: dict) -> None:
     from ..joint_bound import joint_text
 
@@ -244,13 +262,14 @@ def _print(result, folder: Path, args, statements: dict) -> None:
     if args.json:
         print(json.dumps({**result.to_json(), **statements}, indent=1))
         return
+    normalised = not result.options.get("worst_case_metric")
     for case in result.cases:
         r = result.results[case]
         w, m = r["worst_search"], r["worst_monte_carlo"]
         line = (f"case {case}: {r['violations']} of {r['runs']} runs violate {result.requirement.text}; "
                 f"p_hat {r['p_hat']:.4g}, p_upper {r['p_upper']:.4g} at {100 * r['confidence']:g} %; "
-                f"worst {_fmt(m['value'])} (Monte Carlo), {_fmt(w['value'])} (search, {w['evaluations']} "
-                f"evaluations, ratio {_fmt(w['ratio'])})")
+                f"worst {worst_text(m, normalised)} (Monte Carlo), {worst_text(w, normalised)} (search, "
+                f"{w['evaluations']} evaluations, ratio {_fmt(w['ratio'])})")
         if "s_star" in r:
             line += f"; s* = {r['s_star']:.4g} (resolution {r['degradation']['resolution']:g})"
         print(line)

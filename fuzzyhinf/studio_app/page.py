@@ -34,16 +34,18 @@ import time
 from contextlib import contextmanager
 from functools import partial
 
-import panel as pn
-
 from ..design import Design, DesignError, design_text, loads_design
 from ..errors import OptionError
+from ..extras import require
 from ..simulation import SimulationDiverged
 from . import analysis
 from .panels import ControlsPanel, PoleMapPanel, RunPanel, VerdictPanel, title_html
 from .session import PageLoop, PageURL
 from .state import StateError, StudioState, format_pole, initial_state, parse_number, parse_pole_list, parse_query
 from .worker import LatestJob
+
+pn = require("panel", feature="the studio")
+set_curdoc = require("panel.io.state", "set_curdoc")
 
 __all__ = ["StudioPage", "MAX_DESIGN_BYTES"]
 

@@ -12,12 +12,14 @@ import html
 from functools import partial
 
 import numpy as np
-import panel as pn
 
+from ..extras import require
 from ..formatting import eigenvalue_pairs_text, flag_text, metric_text
 from . import analysis, figures
 from .controls import LogControl
 from .state import CASE_LETTERS
+
+pn = require("panel", feature="the studio")
 
 __all__ = ["ControlsPanel", "PoleMapPanel", "VerdictPanel", "RunPanel", "title_html", "CASE_NAMES",
            "CONTROLLER_LABELS"]

@@ -12,11 +12,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import threading
+
+from ..extras import require
+
+pn = require("panel", feature="the studio")
+set_curdoc = require("panel.io.state", "set_curdoc")
 from functools import partial
 from typing import Callable
-
-import panel as pn
-from panel.io.state import set_curdoc
 
 __all__ = ["PageLoop", "PageURL"]
 
