@@ -37,7 +37,7 @@ from fuzzyhinf import (  # noqa: E402
     simulate,
     simulation,  # noqa: E402
 )
-from fuzzyhinf.engine import integrator  # noqa: E402
+from fuzzyhinf.engine import compiled, integrator  # noqa: E402
 from fuzzyhinf.scenarios import build_scenario  # noqa: E402
 
 DESIGN = Path(__file__).resolve().parents[1] / "design" / "trolley.json"
@@ -102,7 +102,7 @@ def ensemble_overhead(design, case: str, runs: int, repeat: int) -> dict:
     """Medians (s) of the ensemble call, of its run_batch call and of the compiled batch call inside."""
     rows = [{"controller.lambda": float(lam)} for lam in np.linspace(0.005, 0.02, runs)]
     sink: dict = {}
-    wrapped = [(integrator.RK4Integrator, "_batch_compiled"), (integrator.RK4Integrator, "run_batch")]
+    wrapped = [(compiled.CompiledBackend, "batch"), (integrator.RK4Integrator, "run_batch")]
     originals = [_timing(cls, name, sink) for cls, name in wrapped]
     try:
         ensemble(design, rows, case=case, progress=False)  # warm-up (builds)
@@ -149,7 +149,7 @@ def main() -> None:
     for case in ("A", "D"):
         t = ensemble_overhead(design, case, args.runs, args.ensemble_repeat)
         per = lambda seconds: seconds / args.runs * 1e6  # noqa: E731
-        c = t["_batch_compiled"]
+        c = t["batch"]
         print(f"   case {case}: ensemble {t['ensemble'] * 1e3:.1f} ms, compiled batch {c * 1e3:.1f} ms (the runs and "
               f"their §9 metrics); Python {per(t['ensemble'] - c):.0f} µs/run = run_batch's own "
               f"{per(t['run_batch'] - c):.0f} + the rest (rows, draws, table) {per(t['ensemble'] - t['run_batch']):.0f}")

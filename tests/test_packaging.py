@@ -37,4 +37,4 @@ def test_every_data_file_is_package_data():
 
 def test_the_engine_sources_are_among_them():
     names = {p.name for p in _data_files()}
-    assert {"driver.c", "abi.h", "design-1.json"} <= names
+    assert {"driver.c", "design-1.json"} <= names  # the C interface is generated (engine/abi.py)

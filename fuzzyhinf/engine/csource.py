@@ -42,11 +42,10 @@ from __future__ import annotations
 
 import math
 
+from .abi import LANES
+
 __all__ = ["sx_function", "literal", "UnsupportedOperation", "OPERATIONS", "LANES", "LANE_PRELUDE",
            "SCALAR_PRELUDE", "element_type"]
-
-#: Runs per SIMD block (the vector width: 4 doubles, one AVX register).
-LANES = 4
 
 
 class UnsupportedOperation(ValueError):

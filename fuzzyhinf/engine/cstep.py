@@ -2,7 +2,7 @@
 
 :func:`model_source` writes the C translation unit of a *model library*: the
 closed loop's SX Functions (:func:`fuzzyhinf.engine.csource.sx_function`),
-and the functions of the interface ``abi.h`` — ``step`` (one step,
+and the functions of the interface (:mod:`fuzzyhinf.engine.abi`) — ``step`` (one step,
 :func:`~fuzzyhinf.engine.step.closed_loop_step`), ``point`` (a grid point
 without a step, :func:`~fuzzyhinf.engine.step.grid_point`), ``delay_init``,
 ``signals``, ``reference`` — over one run (``double``) and, with
@@ -18,15 +18,10 @@ arithmetic.
 """
 from __future__ import annotations
 
-from pathlib import Path
-
-from . import csource
+from . import abi, csource
 from .step import StepModel, closed_loop_step, grid_point
 
-__all__ = ["model_source", "COps", "ABI_HEADER"]
-
-#: The interface header shared with the driver.
-ABI_HEADER = Path(__file__).with_name("abi.h")
+__all__ = ["model_source", "COps"]
 
 
 class _Value:
@@ -339,7 +334,7 @@ def model_source(model: StepModel, lanes: bool = False) -> str:
     fuzzyhinf.engine.csource.UnsupportedOperation
         A Function of the closed loop holds an operation without a C form.
     """
-    parts = [ABI_HEADER.read_text(), csource.SCALAR_PRELUDE]
+    parts = [abi.header(), csource.SCALAR_PRELUDE]
     if lanes:
         parts.append(csource.LANE_PRELUDE)
     scalar_names, lane_names = {}, {}
@@ -363,17 +358,19 @@ def model_source(model: StepModel, lanes: bool = False) -> str:
 
 
 def _descriptor(model: StepModel, lanes: bool, work: int, lane_work: int) -> str:
-    """The exported ``fzh_model_descriptor()``."""
+    """The exported ``fzh_model_descriptor()``: a designated initialiser of the interface's ``fzh_model``."""
     def fn(name, present=True):
         return name if present else "0"
     delay = bool(model.delay_max)
     nr = model.reference.numel_out(0) if model.reference is not None else 0
-    fields = [
-        "FZH_ABI", str(int(lanes)), str(model.state_size), str(model.parameter_size), str(len(model.signal_names)),
-        str(model.input_size), str(nr), str(model.ring_size), str(work), str(lane_work), str(model.sample_steps),
-        "fzh_step", "fzh_point", fn("fzh_delay_init", delay), "fzh_signals", fn("fzh_reference", nr > 0),
-        fn("fzh_lane_step", lanes), fn("fzh_lane_point", lanes), fn("fzh_lane_delay_init", lanes and delay)]
+    values = dict(
+        abi="FZH_ABI", lanes=int(lanes), lane_width="FZH_LANES", ns=model.state_size, nq=model.parameter_size,
+        nsig=len(model.signal_names), np=model.input_size, nr=nr, ring=model.ring_size, work=work,
+        lane_work=lane_work, sample_steps=model.sample_steps, step="fzh_step", point="fzh_point",
+        delay_init=fn("fzh_delay_init", delay), signals="fzh_signals", reference=fn("fzh_reference", nr > 0),
+        lane_step=fn("fzh_lane_step", lanes), lane_point=fn("fzh_lane_point", lanes),
+        lane_delay_init=fn("fzh_lane_delay_init", lanes and delay))
     return ("#if defined(_WIN32)\n#define FZH_EXPORT __declspec(dllexport)\n#else\n"
             "#define FZH_EXPORT __attribute__((visibility(\"default\")))\n#endif\n"
             "FZH_EXPORT const fzh_model* fzh_model_descriptor(void) {\n"
-            f"  static const fzh_model model = {{{', '.join(fields)}}};\n  return &model;\n}}\n")
+            f"  static const fzh_model model = {abi.initialiser('fzh_model', values)};\n  return &model;\n}}\n")

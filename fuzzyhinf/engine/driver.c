@@ -8,7 +8,8 @@
  * arrivals with NumPy's own C distributions when asked (pinned by tests/test_batch.py), and runs
  * batches of runs on POSIX threads, blocks of FZH_LANES runs at a time in the model's lane functions.
  *
- * Every entry point takes one struct (fzh_job, mirrored by native.Job).
+ * Every entry point takes one struct (fzh_job); the structs are declared in the header put in at the
+ * @ABI@ mark below, generated with native.Job and native.ModelDescriptor from one table (abi.py).
  */
 #include <math.h>
 #include <pthread.h>
@@ -32,6 +33,7 @@ extern void random_standard_uniform_fill(struct bitgen* state, intptr_t cnt, dou
 
 #define FZH_NMETRICS 8 /* outputs of fzh_metrics */
 #define FZH_LANE_MIN 3 /* a block of lanes costs about as much as this many single runs */
+#define FZH_BLOCK 32    /* grid points per block of a thread's signal ring */
 #define L FZH_LANES
 
 /* @ABI@ */
@@ -134,72 +136,71 @@ FZH_API int fzh_grid_metrics(long long R, long long n, double dt, const double* 
 }
 
 
-/* ---- the job: what every entry point reads and writes ------------------------------------------ */
+/* ---- a job's outputs --------------------------------------------------------------------------- */
 
-typedef struct {
-  const fzh_model* model;
-  long long runs, steps;       /* R, N */
-  double t0, dt, bound;        /* s, s; divergence bound on |s_i| */
-  const double* s0;            /* R x ns */
-  const double* held0;         /* R */
-  const double* nu;            /* R x (N+1), or one row for all (input_stride 0): entry N read for the signals */
-  const double* arrival;
-  long long input_stride;      /* N + 1, or 0 */
-  const double* q;             /* R x nq */
-  const long long* signal_index; /* K indices into the model's signals: the ones kept */
-  long long signal_count;      /* K */
-  double* signals;             /* K x R x (N+1), or NULL: NaN after the step at which a run stopped */
-  const long long* metric_index; /* 6 indices (y, y_d, ê1, ẽ1, u, v) into the signals, or NULL */
-  double* metrics;             /* R x FZH_NMETRICS: fzh_metrics of the runs that ran all steps, else NaN */
-  double* states;              /* R x (N+1) x ns, or NULL: the trajectory (row k after a sample at k) */
-  double* held;                /* R x (N+1), or NULL: the held measurement at each grid point */
-  double* guards;              /* R x N, or NULL: each step's smallest stage guard */
-  double* final_state;         /* R x ns: after the last step run (for a stopped run, its stop step) */
-  double* last_guard;          /* R: the guard of the last step run (NaN when none ran) */
-  int* status;                 /* R: on entry 0 to run the run, else skip it; on return 0 (all steps ran),
-                                  1 (stopped at stop_step: non-finite or beyond bound, or guard not > 0) */
-  long long* stop_step;        /* R */
-  long long threads;           /* threads to use, the calling one included (at most R) */
-  int lanes;                   /* nonzero: blocks of runs in the model's lane functions (when it has them) */
-  const int64_t* bitgen;       /* NULL, or R addresses of NumPy bitgen_t: run r draws its own nu, arrival */
-  const double* sigma;         /* R: σ of the noise (NaN: no noise) */
-  const double* prob;          /* R: arrival probability (NaN: no data loss) */
-} fzh_job;
-
-/* what the threads of one fzh_run share */
+/* what the threads of one fzh_run share: the job, where the metrics find their six signals, the next run */
 typedef struct {
   const fzh_job* job;
-  long long next; /* the next run nobody claimed (under lock) */
+  long long kept[6]; /* metric signal j: its row among the kept signals, or -1 (then a thread's msig row j) */
+  int own;           /* 1 when some metric signal is not kept (the threads keep it in msig) */
+  long long next;    /* the next run nobody claimed (under lock) */
   pthread_mutex_t lock;
 } fzh_shared;
 
 /* the largest finite bound: |s_i| <= it fails for NaN and ±inf only */
 static double fzh_limit(double bound) { return bound < 1.7976931348623157e308 ? bound : 1.7976931348623157e308; }
 
-/* what a run keeps of grid point k: the requested signals (NaN when sig is 0) and the metrics' six */
-static void fzh_keep(const fzh_job* b, double* msig, long long r, long long k, const double* sig, long long stride) {
+/* Signals stream: the model writes grid point k's signals as one contiguous row k % FZH_BLOCK of a
+ * thread's ring (nsig x w doubles a row: w = 1, or FZH_LANES entry-major in the lane code); every
+ * FZH_BLOCK points the block is transposed into the kept signal rows and the metric rows (each written
+ * contiguously).  Points k0 .. k0 + count of run r, lane l of the ring: */
+static void fzh_flush(const fzh_shared* sh, const double* ring, double* msig, long long r, int l, int w,
+                      long long k0, long long count) {
+  const fzh_job* b = sh->job;
+  const long long n = b->steps + 1, row = b->model->nsig * w;
+  long long j, i;
+  for (j = 0; j < b->signal_count; ++j) {
+    double* out = b->signals + (j * b->runs + r) * n + k0;
+    const double* in = ring + b->signal_index[j] * w + l;
+    for (i = 0; i < count; ++i) out[i] = in[i * row];
+  }
+  for (j = 0; msig && j < 6; ++j)
+    if (sh->kept[j] < 0) {
+      double* out = msig + j * n + k0;
+      const double* in = ring + b->metric_index[j] * w + l;
+      for (i = 0; i < count; ++i) out[i] = in[i * row];
+    }
+}
+
+/* the trajectory's row k of run r: the kept state entries (a copy; none when the step wrote the row
+ * in place) and the held measurement */
+static void fzh_keep_state(const fzh_job* b, long long r, long long k, const double* s, long long stride,
+                           double held) {
   const long long n = b->steps + 1;
   long long j;
-  if (b->signal_count) {
-    double* out = b->signals + r * n + k;
-    for (j = 0; j < b->signal_count; ++j) out[j * b->runs * n] = sig ? sig[b->signal_index[j] * stride] : NAN;
+  if (b->states && b->state_index) {
+    double* row = b->states + (r * n + k) * b->state_count;
+    for (j = 0; j < b->state_count; ++j) row[j] = s[b->state_index[j] * stride];
   }
-  if (msig && sig)
-    for (j = 0; j < 6; ++j) msig[j * n + k] = sig[b->metric_index[j] * stride];
+  if (b->held) b->held[r * n + k] = held;
 }
 
 /* the end of run r: NaN signals after point `from`, its metrics (when it ran all steps), final state */
-static void fzh_finish(const fzh_job* b, double* msig, long long r, long long from, int complete, const double* s,
-                       long long stride, double guard, int status) {
+static void fzh_finish(const fzh_shared* sh, double* msig, long long r, long long from, int complete,
+                       const double* s, long long stride, double guard, int status) {
+  const fzh_job* b = sh->job;
   const long long n = b->steps + 1, ns = b->model->ns;
   long long k, j;
-  for (k = from; b->signal_count && k < n; ++k) fzh_keep(b, 0, r, k, 0, 1);
+  for (j = 0; j < b->signal_count; ++j)
+    for (k = from; k < n; ++k) b->signals[(j * b->runs + r) * n + k] = NAN;
   if (b->metric_index) {
-    if (complete)
-      fzh_metrics(n, b->dt, msig, msig + n, msig + 2 * n, msig + 3 * n, msig + 4 * n, msig + 5 * n,
-                  b->metrics + r * FZH_NMETRICS);
-    else
+    if (complete) {
+      const double* row[6];
+      for (j = 0; j < 6; ++j) row[j] = sh->kept[j] >= 0 ? b->signals + (sh->kept[j] * b->runs + r) * n : msig + j * n;
+      fzh_metrics(n, b->dt, row[0], row[1], row[2], row[3], row[4], row[5], b->metrics + r * FZH_NMETRICS);
+    } else {
       for (j = 0; j < FZH_NMETRICS; ++j) b->metrics[r * FZH_NMETRICS + j] = NAN;
+    }
   }
   for (j = 0; j < ns; ++j) b->final_state[r * ns + j] = s[j * stride];
   b->last_guard[r] = guard;
@@ -238,7 +239,7 @@ static void fzh_inputs(const fzh_job* b, long long r, double* buf, const double*
 /* ---- one run at a time ------------------------------------------------------------------------ */
 
 typedef struct {
-  double *s, *s_next, *work, *ring, *sig, *msig, *draws;
+  double *s, *s_next, *work, *ring, *sig, *msig, *draws; /* sig: the signal ring, FZH_BLOCK rows */
 } fzh_mem;
 
 static void* fzh_alloc(size_t count) { /* 64-byte aligned doubles (the lane code reads vectors) */
@@ -257,32 +258,36 @@ static void fzh_mem_free(fzh_mem* m) {
 }
 
 /* work memory of one thread (for one run, or L runs in lanes); 0 on failure (then nothing is held) */
-static int fzh_mem_alloc(const fzh_job* b, fzh_mem* m) {
+static int fzh_mem_alloc(const fzh_shared* sh, fzh_mem* m) {
+  const fzh_job* b = sh->job;
   const fzh_model* md = b->model;
   const long long n = b->steps + 1, work = md->work > md->lane_work ? md->work : md->lane_work;
+  const int msig = b->metric_index && sh->own;
   memset(m, 0, sizeof *m);
   m->s = fzh_alloc(md->ns);
   m->s_next = fzh_alloc(md->ns);
   m->work = fzh_alloc(work);
   m->ring = fzh_alloc(md->ring);
-  m->sig = fzh_alloc(md->nsig);
-  m->msig = b->metric_index ? fzh_alloc(6 * n) : 0;
+  m->sig = fzh_alloc(FZH_BLOCK * md->nsig);
+  m->msig = msig ? fzh_alloc(6 * n) : 0;
   m->draws = b->bitgen ? fzh_alloc(2 * n) : 0;
-  if (m->s && m->s_next && m->work && m->ring && m->sig && (m->msig || !b->metric_index) &&
-      (m->draws || !b->bitgen))
+  if (m->s && m->s_next && m->work && m->ring && m->sig && (m->msig || !msig) && (m->draws || !b->bitgen))
     return 1;
   fzh_mem_free(m);
   return 0;
 }
 
-/* run r: N steps from s0 (keeping the trajectory when b->states), then its last grid point */
-static void fzh_run_one(const fzh_job* b, fzh_mem* m, long long r) {
+/* run r: N steps from s0 (keeping the trajectory when b->states), then its last grid point.  With every
+ * state entry kept the step reads row k of the trajectory and writes row k + 1 (no copy). */
+static void fzh_run_one(const fzh_shared* sh, fzh_mem* m, long long r) {
+  const fzh_job* b = sh->job;
   const fzh_model* md = b->model;
-  const long long N = b->steps, ns = md->ns, n = N + 1;
+  const long long N = b->steps, ns = md->ns, n = N + 1, nsig = md->nsig;
   const double limit = fzh_limit(b->bound), *nu, *arrival;
   const int want = b->signal_count > 0 || b->metric_index != 0;
-  double held, held_next, guard = NAN, *s = m->s, *s_next = m->s_next, *tmp;
-  double* msig = (b->metric_index ? m->msig : 0);
+  double* const rows = b->states && !b->state_index ? b->states + r * n * ns : 0;
+  double held, held_next, guard = NAN, *s = rows ? rows : m->s, *s_next = m->s_next, *tmp;
+  double* msig = m->msig;
   fzh_step_io io;
   long long k, i;
   int bad = 0;
@@ -298,20 +303,18 @@ static void fzh_run_one(const fzh_job* b, fzh_mem* m, long long r) {
   io.held_next = &held_next;
   io.guard = &guard;
   for (k = 0; k < N; ++k) {
+    if (rows) s = rows + k * ns, s_next = s + ns;
     io.k = k;
     io.t = b->t0 + b->dt * (double)k;
     io.s = s;
     io.s_next = s_next;
     io.nu = nu + k;
     io.arrival = arrival + k;
-    io.sig = want ? m->sig : 0;
+    io.sig = want ? m->sig + (k % FZH_BLOCK) * nsig : 0;
     md->step(&io);
-    if (b->states) { /* row k: the state the step started from (after its sample) */
-      memcpy(b->states + (r * n + k) * ns, s, (size_t)ns * sizeof(double));
-      b->held[r * n + k] = held;
-      b->guards[r * N + k] = guard;
-    }
-    if (want) fzh_keep(b, msig, r, k, m->sig, 1);
+    fzh_keep_state(b, r, k, s, 1, held); /* row k: the state the step started from (after its sample) */
+    if (b->guards) b->guards[r * N + k] = guard;
+    if (want && k % FZH_BLOCK == FZH_BLOCK - 1) fzh_flush(sh, m->sig, msig, r, 0, 1, k + 1 - FZH_BLOCK, FZH_BLOCK);
     bad = !(guard > 0);
     for (i = 0; i < ns; ++i) bad |= !(fabs(s_next[i]) <= limit);
     tmp = s, s = s_next, s_next = tmp;
@@ -319,12 +322,10 @@ static void fzh_run_one(const fzh_job* b, fzh_mem* m, long long r) {
     if (bad) break;
   }
   if (bad) {
-    if (b->states) {
-      memcpy(b->states + (r * n + k + 1) * ns, s, (size_t)ns * sizeof(double));
-      b->held[r * n + k + 1] = held;
-    }
+    fzh_keep_state(b, r, k + 1, s, 1, held);
     b->stop_step[r] = k;
-    fzh_finish(b, msig, r, k + 1, 0, s, 1, guard, 1);
+    if (want) fzh_flush(sh, m->sig, msig, r, 0, 1, k - k % FZH_BLOCK, k % FZH_BLOCK + 1);
+    fzh_finish(sh, msig, r, k + 1, 0, s, 1, guard, 1);
     return;
   }
   io.k = N; /* the last grid point: its sample, then its signals */
@@ -332,14 +333,11 @@ static void fzh_run_one(const fzh_job* b, fzh_mem* m, long long r) {
   io.s = s;
   io.nu = nu + N;
   io.arrival = arrival + N;
-  io.sig = want ? m->sig : 0;
+  io.sig = want ? m->sig + (N % FZH_BLOCK) * nsig : 0;
   md->point(&io);
-  if (b->states) {
-    memcpy(b->states + (r * n + N) * ns, s, (size_t)ns * sizeof(double));
-    b->held[r * n + N] = held;
-  }
-  if (want) fzh_keep(b, msig, r, N, m->sig, 1);
-  fzh_finish(b, msig, r, n, 1, s, 1, guard, 0);
+  fzh_keep_state(b, r, N, s, 1, held);
+  if (want) fzh_flush(sh, m->sig, msig, r, 0, 1, N - N % FZH_BLOCK, N % FZH_BLOCK + 1);
+  fzh_finish(sh, msig, r, n, 1, s, 1, guard, 0);
 }
 
 /* ---- blocks of runs in the model's lane functions ---------------------------------------------- */
@@ -356,13 +354,15 @@ static void fzh_lane_copy(const fzh_model* md, fzh_mem* m, double* q, double* he
   arrival[l] = arrival[from];
 }
 
-/* runs[0..count) (FZH_LANE_MIN <= count <= L, all to be run) as one block: what fzh_run_one does for each */
-static void fzh_run_lanes(const fzh_job* b, fzh_mem* m, double* q, const long long* runs, int count) {
+/* runs[0..count) (FZH_LANE_MIN <= count <= L, all to be run) as one block: what fzh_run_one does for each
+ * (no trajectory: batches keep signals only) */
+static void fzh_run_lanes(const fzh_shared* sh, fzh_mem* m, double* q, const long long* runs, int count) {
+  const fzh_job* b = sh->job;
   const fzh_model* md = b->model;
-  const long long N = b->steps, ns = md->ns, n = N + 1;
+  const long long N = b->steps, ns = md->ns, n = N + 1, row = md->nsig * L;
   const double limit = fzh_limit(b->bound);
   const int want = b->signal_count > 0 || b->metric_index != 0;
-  double held[L], held_next[L], guard[L], nuv[L], arv[L], *tmp;
+  double held[L], held_next[L], guard[L], nuv[L], arv[L], *tmp, *msig[L];
   const double *nu[L], *arrival[L];
   long long k, i;
   int l, live[L], source[L], n_live = count;
@@ -376,6 +376,7 @@ static void fzh_run_lanes(const fzh_job* b, fzh_mem* m, double* q, const long lo
     else nu[l] = nu[0], arrival[l] = arrival[0]; /* (drawing again would advance run 0's generator) */
     live[l] = l < count;
     source[l] = l < count ? l : 0;
+    msig[l] = m->msig ? m->msig + l * 6 * n : 0;
   }
   if (md->ring) md->lane_delay_init(m->s, q, m->ring);
   io.h = b->dt, io.q = q, io.ring = m->ring, io.work = m->work;
@@ -386,14 +387,14 @@ static void fzh_run_lanes(const fzh_job* b, fzh_mem* m, double* q, const long lo
     io.t = b->t0 + b->dt * (double)k;
     io.s = m->s;
     io.s_next = m->s_next;
-    io.sig = want ? m->sig : 0;
+    io.sig = want ? m->sig + (k % FZH_BLOCK) * row : 0;
     for (l = 0; l < L; ++l) nuv[l] = nu[l][k], arv[l] = arrival[l][k];
     if (k == N) { /* the last grid point: its sample and signals */
       md->lane_point(&io);
       for (l = 0; l < count; ++l)
         if (live[l]) {
-          if (want) fzh_keep(b, m->msig ? m->msig + l * 6 * n : 0, runs[l], N, m->sig + l, L);
-          fzh_finish(b, m->msig ? m->msig + l * 6 * n : 0, runs[l], n, 1, m->s + l, L, guard[l], 0);
+          if (want) fzh_flush(sh, m->sig, msig[l], runs[l], l, L, N - N % FZH_BLOCK, N % FZH_BLOCK + 1);
+          fzh_finish(sh, msig[l], runs[l], n, 1, m->s + l, L, guard[l], 0);
         }
       break;
     }
@@ -401,16 +402,19 @@ static void fzh_run_lanes(const fzh_job* b, fzh_mem* m, double* q, const long lo
     for (l = 0; l < count; ++l) {
       int bad;
       if (!live[l]) continue;
-      if (want) fzh_keep(b, m->msig ? m->msig + l * 6 * n : 0, runs[l], k, m->sig + l, L);
       bad = !(guard[l] > 0);
       for (i = 0; i < ns; ++i) bad |= !(fabs(m->s_next[i * L + l]) <= limit);
       if (!bad) continue;
       b->stop_step[runs[l]] = k;
-      fzh_finish(b, 0, runs[l], k + 1, 0, m->s_next + l, L, guard[l], 1);
+      if (want) fzh_flush(sh, m->sig, msig[l], runs[l], l, L, k - k % FZH_BLOCK, k % FZH_BLOCK + 1);
+      fzh_finish(sh, msig[l], runs[l], k + 1, 0, m->s_next + l, L, guard[l], 1);
       live[l] = 0;
       stopped = 1;
       --n_live;
     }
+    if (want && k % FZH_BLOCK == FZH_BLOCK - 1)
+      for (l = 0; l < count; ++l)
+        if (live[l]) fzh_flush(sh, m->sig, msig[l], runs[l], l, L, k + 1 - FZH_BLOCK, FZH_BLOCK);
     tmp = m->s, m->s = m->s_next, m->s_next = tmp;
     for (l = 0; l < L; ++l) held[l] = held_next[l];
     for (l = 0; stopped && n_live > 0 && l < L; ++l) /* lanes of stopped runs repeat a live run */
@@ -433,8 +437,9 @@ static long long fzh_claim(fzh_shared* sh, long long* runs, int want) {
   return c;
 }
 
-static void fzh_skip(const fzh_job* b, long long r) { /* a run not to be run: NaN signals, final state s0 */
-  fzh_finish(b, 0, r, 0, 0, b->s0 + r * b->model->ns, 1, NAN, b->status[r]);
+static void fzh_skip(const fzh_shared* sh, long long r) { /* a run not to be run: NaN signals, final state s0 */
+  const fzh_job* b = sh->job;
+  fzh_finish(sh, 0, r, 0, 0, b->s0 + r * b->model->ns, 1, NAN, b->status[r]);
 }
 
 /* one thread: its own memory, blocks of runs claimed one after the other */
@@ -442,11 +447,11 @@ static void* fzh_worker(void* arg) {
   fzh_shared* sh = (fzh_shared*)arg;
   const fzh_job* b = sh->job;
   const fzh_model* md = b->model;
-  const int lanes = b->lanes && md->lanes;
+  const int lanes = b->lanes && md->lanes && !b->states && !b->held && !b->guards;
   fzh_mem m;
   double* q = 0;
   long long runs[L], todo[L], c, i, count;
-  if (!fzh_mem_alloc(b, &m)) return 0; /* the other threads take the runs */
+  if (!fzh_mem_alloc(sh, &m)) return 0; /* the other threads take the runs */
   if (lanes && !(q = fzh_alloc(md->nq))) {
     fzh_mem_free(&m);
     return 0;
@@ -454,10 +459,10 @@ static void* fzh_worker(void* arg) {
   while ((c = fzh_claim(sh, runs, lanes ? L : 1)) > 0) {
     for (i = count = 0; i < c; ++i) {
       if (b->status[runs[i]] == 0) todo[count++] = runs[i];
-      else fzh_skip(b, runs[i]);
+      else fzh_skip(sh, runs[i]);
     }
-    if (count >= FZH_LANE_MIN) fzh_run_lanes(b, &m, q, todo, (int)count);
-    else for (i = 0; i < count; ++i) fzh_run_one(b, &m, todo[i]);
+    if (count >= FZH_LANE_MIN) fzh_run_lanes(sh, &m, q, todo, (int)count);
+    else for (i = 0; i < count; ++i) fzh_run_one(sh, &m, todo[i]);
   }
   free(q);
   fzh_mem_free(&m);
@@ -465,17 +470,26 @@ static void* fzh_worker(void* arg) {
 }
 
 /* The runs of a job (see fzh_job).  Returns 0, -1 for a model of another ABI, -2 when no thread could
- * allocate its memory (runs left undone), -3 for draws without NumPy's distributions. */
+ * allocate its memory (runs left undone), -3 for draws without NumPy's distributions, -4 for a model of
+ * another lane width. */
 FZH_API int fzh_run(const fzh_job* b) {
   fzh_shared sh;
   pthread_t* threads;
-  long long i, started = 0, nthreads = b->threads;
+  long long i, j, started = 0, nthreads = b->threads;
   if (b->model->abi != FZH_ABI) return -1;
+  if (b->model->lane_width != FZH_LANES) return -4;
 #ifndef FZH_NPYRANDOM
   if (b->bitgen) return -3;
 #endif
   sh.job = b;
   sh.next = 0;
+  sh.own = 0;
+  for (j = 0; j < 6; ++j) { /* a metric signal that is kept is read from its row, else the thread keeps it */
+    sh.kept[j] = -1;
+    for (i = 0; b->metric_index && i < b->signal_count; ++i)
+      if (b->signal_index[i] == b->metric_index[j]) sh.kept[j] = i;
+    sh.own |= b->metric_index && sh.kept[j] < 0;
+  }
   if (pthread_mutex_init(&sh.lock, 0)) return -2;
   if (nthreads > b->runs) nthreads = b->runs;
   if (nthreads < 1) nthreads = 1;

@@ -1,25 +1,27 @@
 """Fixed-step RK4 of a closed loop: :class:`RK4Integrator`, compiled or in CasADi's virtual machine.
 
 One step of the closed loop is described once (:mod:`fuzzyhinf.engine.step`);
-the two backends interpret that description:
+two backends interpret that description behind one interface
+(:class:`Backend`):
 
-``"compiled"``
-    :mod:`fuzzyhinf.engine.cstep` prints the step as C (scalar, and with
-    ``lanes=True`` also over SIMD lanes of runs), compiled into a *model
-    library* per closed-loop structure (cached on disk by the SHA-256 of its
-    source, :mod:`fuzzyhinf.engine.libcache`); the *driver* (``driver.c``,
-    compiled once) loops over the steps, keeps the trajectory or the requested
-    signals, checks for divergence, computes the §9 metrics and runs batches on
-    threads (:mod:`fuzzyhinf.engine.native`).
-``"casadi-vm"``
-    :mod:`fuzzyhinf.engine.vm` builds the step as a CasADi MX Function and
-    repeats it over chunks of steps in CasADi's virtual machine (no compiler
-    needed).
+``"compiled"`` — :class:`fuzzyhinf.engine.compiled.CompiledBackend`
+    the step printed as C (:mod:`fuzzyhinf.engine.cstep`), compiled into a
+    model library per closed-loop structure and run by the driver
+    (``driver.c``, compiled once: steps, outputs, divergence, §9 metrics,
+    threads and SIMD lanes of batches).
+``"casadi-vm"`` — :class:`fuzzyhinf.engine.vm.VMBackend`
+    the step as a CasADi MX Function, repeated over chunks of steps in
+    CasADi's virtual machine (no compiler needed).
 
 Both give the same numbers to the last bit (the C is compiled without FMA
 contraction and performs the virtual machine's operations in its order).
 The step length dt, like everything in the parameter column, is a run-time
 value: one library serves every run of a structure.
+
+What a run keeps is chosen per call: the trajectory (every state, some state
+entries, or none), any of the signals, the §9 metrics; and a previous call's
+result of the same layout can be passed as ``out`` to be written again
+(no fresh arrays: a tuner or a page that runs the same horizon again).
 
 Divergence: a non-finite state, a state beyond the divergence bound, or a
 ĝ ≤ 0 at a stage stops the run at that step (:class:`SimulationDiverged`; a
@@ -27,19 +29,21 @@ batch records it instead and goes on with the other runs).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Protocol
+
 import numpy as np
 
-from .. import metrics as metrics_module
 from ..environment import env_int
 from ..errors import OptionError
-from ..metrics import GRID_METRICS, GRID_SIGNALS
+from ..metrics import GRID_SIGNALS
 from . import native
 from .compiler import find_compiler
-from .results import BatchTrajectory, SimulationDiverged, Trajectory, divergence, initial_divergence, out_of_bounds
+from .results import BatchTrajectory, SimulationDiverged, Trajectory, initial_divergence, out_of_bounds
 from .step import StepModel
 
-__all__ = ["RK4Integrator", "step_model", "batch_threads", "THREADS_ENV", "SimulationDiverged", "Trajectory",
-           "BatchTrajectory"]
+__all__ = ["RK4Integrator", "Backend", "Outputs", "step_model", "batch_threads", "THREADS_ENV",
+           "SimulationDiverged", "Trajectory", "BatchTrajectory"]
 
 #: Environment variable with the default number of threads of :meth:`RK4Integrator.run_batch`.
 THREADS_ENV = "FUZZYHINF_THREADS"
@@ -99,6 +103,43 @@ def _plain_model(loop) -> StepModel:
     return StepModel(loop.state_size, 0, (), stage, loop.held_update)
 
 
+@dataclass(frozen=True)
+class Outputs:
+    """What one run keeps: the trajectory (``states``; all entries, or ``state_index``), the signals
+    ``names``, and the §9 ``metrics``."""
+
+    states: bool
+    state_index: tuple | None
+    names: tuple
+    metrics: bool
+
+
+class Backend(Protocol):
+    """What :class:`RK4Integrator` asks of a backend (arguments checked and converted by it)."""
+
+    name: str
+    library: object
+    compile_flags: object
+    lanes: int
+    batch_draws: bool
+
+    def run(self, s0, t0, dt, N, noise, arrival, held0, bound, q, keep: Outputs, out=None) -> Trajectory:
+        """One run of N steps; raises :class:`SimulationDiverged`."""
+
+    def batch(self, s0, t0, dt, N, nu, ar, held, bound, q, names, skip, threads, lanes, drawn, metrics,
+              out=None) -> BatchTrajectory:
+        """R runs; a run that diverges is recorded in the result."""
+
+    def grid_metrics(self, arrays, h: float) -> np.ndarray:
+        """The §9 metrics of one run from its grid signals."""
+
+    def signals_at(self, t, states, p, q) -> dict:
+        """The signals at given points."""
+
+    def reference_grid(self, N: int, q, h: float) -> np.ndarray:
+        """The reference and its derivatives on the grid."""
+
+
 class RK4Integrator:
     """Fixed-step RK4 of a closed loop (see the module docstring).
 
@@ -119,13 +160,14 @@ class RK4Integrator:
         numbers equal to the virtual machine's).
     lanes : bool, default False
         Also compile the lane functions (:meth:`run_batch` then advances
-        blocks of :data:`fuzzyhinf.engine.csource.LANES` runs at once); about
+        blocks of :data:`fuzzyhinf.engine.abi.LANES` runs at once); about
         doubles the compile time, hence off for single runs.
 
     Attributes
     ----------
     backend : str
-        ``"compiled"`` or ``"casadi-vm"``.
+        ``"compiled"`` or ``"casadi-vm"`` (the :class:`Backend` in use: :attr:`engine`).
+    engine : Backend
     model : StepModel
     library : pathlib.Path or None
         The model library in use.
@@ -149,38 +191,54 @@ class RK4Integrator:
                                       if set(GRID_SIGNALS) <= set(self._signal_names) else [], np.int64)
         values = getattr(closed_loop, "parameter_values", None)
         self._default_parameters = np.asarray(values() if values else [], float)
-        self.library, self.lanes, self.batch_draws = None, 0, False
         compiler = find_compiler()
         if compile is True and compiler is None:
             raise RuntimeError("compile=True but no C compiler was found (set $CC or install gcc)")
-        self.backend = "compiled" if (compile is None and compiler) or compile else "casadi-vm"
-        self._vm = None
-        if self.backend == "compiled":
-            self._build_compiled(compiler, cache, tuple(optimization_flags), bool(lanes))
+        self.engine: Backend | None = None
+        if (compile is None and compiler) or compile:
+            self.engine = self._compiled(compiler, cache, tuple(optimization_flags), bool(lanes))
+        if self.engine is None:
+            from .vm import VMBackend
+            self.engine = VMBackend(self.model, self.chunk, closed_loop, closed_loop.state_names)
 
-    def _build_compiled(self, compiler, cache, flags, lanes) -> None:
+    def _compiled(self, compiler, cache, flags, lanes):
+        """The compiled backend, or None when the closed loop has an operation without a C form."""
+        from .compiled import CompiledBackend
         from .csource import LANES, UnsupportedOperation
         from .cstep import model_source
         try:
             source = model_source(self.model, lanes=lanes)
         except UnsupportedOperation as exc:  # an operation without a C form: the virtual machine runs it
             import warnings
-            warnings.warn(f"fuzzyhinf: {exc}; running in CasADi's virtual machine", RuntimeWarning, stacklevel=3)
-            self.backend = "casadi-vm"
-            return
-        self._driver = native.driver(compiler, cache)
-        lib, self._descriptor = native.compile_model(source, compiler, cache, flags)
-        self._handle, self.library, self.compile_flags = lib.handle, lib.path, lib.flags
-        self.lanes = LANES if lanes else 0
-        self.batch_draws = bool(self._driver.fzh_draws())
+            warnings.warn(f"fuzzyhinf: {exc}; running in CasADi's virtual machine", RuntimeWarning, stacklevel=4)
+            return None
+        return CompiledBackend(self.model, source, compiler, cache, flags, LANES if lanes else 0, self._metric_index,
+                               self.closed_loop.state_names)
 
     @property
-    def vm(self):
-        """The virtual machine's runner (built on first use)."""
-        if self._vm is None:
-            from .vm import VMRunner
-            self._vm = VMRunner(self.model, self.chunk)
-        return self._vm
+    def backend(self) -> str:
+        """``"compiled"`` or ``"casadi-vm"``."""
+        return self.engine.name
+
+    @property
+    def library(self):
+        """The model library in use (None in the virtual machine)."""
+        return self.engine.library
+
+    @property
+    def compile_flags(self):
+        """The model library's compiler flags (None in the virtual machine)."""
+        return self.engine.compile_flags
+
+    @property
+    def lanes(self) -> int:
+        """Runs per SIMD block of :meth:`run_batch` (0: no lane functions)."""
+        return self.engine.lanes
+
+    @property
+    def batch_draws(self) -> bool:
+        """Whether :meth:`run_batch` can draw noise and arrivals in its threads."""
+        return self.engine.batch_draws
 
     # -- inputs -----------------------------------------------------------------------------------
     def _parameters(self, parameters) -> np.ndarray:
@@ -188,14 +246,32 @@ class RK4Integrator:
         if q.size != self.parameter_size:
             raise ValueError(f"parameters has {q.size} entries, expected {self.parameter_size} "
                              f"({', '.join(getattr(self.closed_loop, 'parameter_names', ()))})")
-        return np.ascontiguousarray(q, float)
+        return q
 
     def _step(self, dt) -> float:
         return self.dt if dt is None else float(dt)
 
+    def _outputs(self, signals, states, metrics) -> Outputs:
+        """The :class:`Outputs` of :meth:`run`'s ``signals``, ``states`` and ``metrics`` (checked)."""
+        if signals is True:
+            names = tuple(self._signal_names)
+            if not names:
+                raise ValueError("signals=True, but the closed loop has no signals function")
+        else:
+            names = self._signal_names_of(signals or ())
+        if metrics and not self._metric_index.size:
+            raise ValueError(f"metrics=True, but the closed loop has not the signals {', '.join(GRID_SIGNALS)}")
+        index = None
+        if states is not True and states is not False:
+            index = tuple(int(i) for i in np.asarray(states, np.int64).reshape(-1))
+            if any(not 0 <= i < self.state_size for i in index):
+                raise ValueError(f"states: indices {index} outside 0..{self.state_size - 1}")
+        return Outputs(states is not False, index, names, bool(metrics))
+
     # -- one run ----------------------------------------------------------------------------------
     def run(self, s0, t0: float, steps: int, noise, arrival, held0: float, bound: float = 1e6, parameters=None,
-            signals: bool = False, metrics: bool = False, dt: float | None = None) -> Trajectory:
+            signals=False, metrics: bool = False, dt: float | None = None, states=True,
+            out: Trajectory | None = None) -> Trajectory:
         """Integrate ``steps`` RK4 steps from ``s0`` at ``t0``.
 
         Parameters
@@ -206,7 +282,7 @@ class RK4Integrator:
         steps : int
             N.
         noise, arrival : array_like, shape (≥ N,)
-            ν_k and arrival flags (1.0/0.0) per step; with ``signals=True``
+            ν_k and arrival flags (1.0/0.0) per step; with signals or metrics
             shape (≥ N+1,), the last entries for the signals at ``t_N``.
         held0 : float
             Held measurement before the first step.
@@ -214,83 +290,44 @@ class RK4Integrator:
             Divergence bound on ``|state|``.
         parameters : ndarray, shape (parameter_size,), optional
             The parameter column ``q`` (default: the closed loop's own design).
-        signals : bool, default False
-            Also return the signals on the grid (:attr:`Trajectory.signals`).
+        signals : bool or sequence of str, default False
+            Also return the signals on the grid (:attr:`Trajectory.signals`):
+            ``True`` every one, or the names to keep.
         metrics : bool, default False
-            With ``signals``, also the run's §9 metrics (:attr:`Trajectory.metrics`).
+            Also the run's §9 metrics (:attr:`Trajectory.metrics`; computed
+            from the signals whether they are kept or not).
         dt : float, optional
             Step, s (default: the integrator's).
+        states : bool or sequence of int, default True
+            Keep the trajectory (:attr:`Trajectory.states`, ``held``,
+            ``guard``): ``True`` every state entry, a sequence the entries to
+            keep (the columns of ``states``, in that order), ``False`` none.
+        out : Trajectory, optional
+            The result of an earlier call with the same steps and outputs: its
+            arrays are written again and it is returned (no fresh arrays;
+            a result of another layout is not used).
 
         Raises
         ------
         SimulationDiverged
         """
         N, ns, h = int(steps), self.state_size, self._step(dt)
-        noise, arrival = _inputs(noise, arrival, N + 1 if signals else N)
+        keep = self._outputs(signals, states, metrics)
+        noise, arrival = _inputs(noise, arrival, N + 1 if keep.names or keep.metrics else N)
         s0 = np.ascontiguousarray(s0, float).reshape(-1)
         if s0.size != ns:
             raise ValueError(f"s0 has {s0.size} entries, expected the state size {ns}")
-        if metrics and not signals:
-            raise ValueError("metrics=True needs signals=True (the metrics are computed from the signals)")
-        if signals and not self._signal_names:
-            raise ValueError("signals=True, but the closed loop has no signals function")
-        if metrics and not self._metric_index.size:
-            raise ValueError(f"metrics=True, but the closed loop has not the signals {', '.join(GRID_SIGNALS)}")
         diverged = initial_divergence(s0, self.closed_loop.state_names, bound, t0)
         if diverged is not None:
             raise diverged
-        q = self._parameters(parameters)
-        if self.backend == "compiled":
-            return self._run_compiled(s0, float(t0), h, N, noise, arrival, float(held0), float(bound), q, signals,
-                                      metrics)
-        states, held, guards, sig, stop = self.vm.run(s0, float(t0), h, N, noise, arrival, float(held0),
-                                                      float(bound), q)
-        if stop is not None:
-            raise divergence(states[stop + 1], guards[stop], stop, t0, h, bound, self.closed_loop.state_names)
-        traj = Trajectory(states, held, guards)
-        if signals:
-            traj.signals = dict(zip(self._signal_names, sig))
-        if metrics:
-            traj.metrics = self.grid_metrics(traj.signals, h)
-        return traj
-
-    def _job(self, R: int, N: int, t0: float, dt: float, bound: float, s0, held0, nu, arrival, q, **fields):
-        """A :class:`native.Job` over the arrays (kept alive by the caller)."""
-        job = native.Job(model=self._descriptor, runs=R, steps=N, t0=t0, dt=dt, bound=bound, s0=native.ptr(s0),
-                         held0=native.ptr(held0), nu=native.ptr(nu), arrival=native.ptr(arrival),
-                         input_stride=(N + 1) if nu.ndim == 2 and nu.shape[0] > 1 else 0, q=native.ptr(q))
-        for key, value in fields.items():
-            setattr(job, key, value)
-        return job
-
-    def _run_compiled(self, s0, t0, dt, N, noise, arrival, held0, bound, q, signals, metrics) -> Trajectory:
-        ns, nsig = self.state_size, len(self._signal_names)
-        states, held, guards = np.empty((N + 1, ns)), np.empty(N + 1), np.empty(N)
-        sig = np.empty((nsig, N + 1)) if signals else None
-        index = np.arange(nsig, dtype=np.int64)
-        values = np.full(len(GRID_METRICS), np.nan) if metrics else None
-        final, last, status, stop = np.empty(ns), np.empty(1), np.zeros(1, np.intc), np.full(1, -1, np.int64)
-        nu, ar, h0 = _padded(noise, N + 1, 0.0), _padded(arrival, N + 1, 1.0), np.array([held0])
-        job = self._job(1, N, t0, dt, bound, s0, h0, nu, ar, q, states=native.ptr(states), held=native.ptr(held),
-                        guards=native.ptr(guards), final_state=native.ptr(final), last_guard=native.ptr(last),
-                        status=status.ctypes.data_as(native.ctypes.POINTER(native.ctypes.c_int)),
-                        stop_step=native.i64(stop), threads=1, signal_index=native.i64(index) if signals else None,
-                        signal_count=nsig if signals else 0, signals=native.ptr(sig),
-                        metric_index=native.i64(self._metric_index) if metrics else None,
-                        metrics=native.ptr(values))
-        _check(self._driver.fzh_run(native.ctypes.byref(job)), "RK4 run")
-        if status[0] == 1:
-            k = int(stop[0])
-            raise divergence(final, float(last[0]), k, t0, dt, bound, self.closed_loop.state_names)
-        traj = Trajectory(states, held, guards, metrics=values)
-        if signals:
-            traj.signals = dict(zip(self._signal_names, sig))
-        return traj
+        nu, ar = _padded(noise, N + 1, 0.0), _padded(arrival, N + 1, 1.0)
+        return self.engine.run(s0, float(t0), h, N, nu, ar, float(held0), float(bound), self._parameters(parameters),
+                               keep, out)
 
     # -- batches ----------------------------------------------------------------------------------
     def run_batch(self, s0, t0: float, steps: int, noise, arrival, held0, *, bound: float, parameters=None,
                   signals=("y",), threads=None, metrics: bool = False, lanes: bool = True, draws=None,
-                  dt: float | None = None) -> BatchTrajectory:
+                  dt: float | None = None, out: BatchTrajectory | None = None) -> BatchTrajectory:
         """R independent runs of ``steps`` RK4 steps from ``t0``, in one call.
 
         Run r computes what ``run(s0[r], t0, steps, noise[r], arrival[r],
@@ -325,9 +362,12 @@ class RK4Integrator:
             generator.  Needs :attr:`batch_draws`.
         dt : float, optional
             Step, s (default: the integrator's).
+        out : BatchTrajectory, optional
+            The result of an earlier call with the same runs, steps, signals
+            and metrics: written again and returned (no fresh arrays).
         """
         N, bound, h = int(steps), float(bound), self._step(dt)
-        names = self._batch_signal_names(signals)
+        names = self._signal_names_of(signals)
         nthreads = batch_threads(threads)
         s0 = np.asarray(s0, float)
         if s0.ndim != 2 or s0.shape[1] != self.state_size:
@@ -341,60 +381,14 @@ class RK4Integrator:
         if nu.shape[0] != ar.shape[0]:
             nu, ar = (np.ascontiguousarray(np.broadcast_to(a, (R, N + 1))) for a in (nu, ar))
         held, q = _batch_column("held0", held0, R), self._batch_parameters(parameters, R)
-        block = np.empty((len(names), R, N + 1))
-        out = BatchTrajectory.empty(block, names, self.state_size, bound)
-        if metrics:
-            out.metrics = np.full((R, len(GRID_METRICS)), np.nan)
         skip = out_of_bounds(s0, bound).any(axis=1)
+        result = self.engine.batch(np.ascontiguousarray(s0), float(t0), h, N, nu, ar, held, bound, q, names, skip,
+                                   nthreads, bool(lanes) and self.lanes > 0, drawn, bool(metrics), out)
         for r in np.flatnonzero(skip):
-            out.record(r, initial_divergence(s0[r], self.closed_loop.state_names, bound, float(t0)))
-        s0 = np.ascontiguousarray(s0)
-        if self.backend == "compiled":
-            self._batch_compiled(out, block, s0, float(t0), h, N, nu, ar, held, bound, q, names, skip,
-                                 nthreads, bool(lanes) and self.lanes > 0, drawn)
-        else:
-            self._batch_vm(out, block, s0, float(t0), h, N, nu, ar, held, bound, q, names, skip)
-        return out
+            result.record(r, initial_divergence(s0[r], self.closed_loop.state_names, bound, float(t0)))
+        return result
 
-    def _batch_compiled(self, out, block, s0, t0, dt, N, nu, ar, held, bound, q, names, skip, nthreads, lanes,
-                        drawn) -> None:
-        R = s0.shape[0]
-        last, status, stop = np.empty(R), skip.astype(np.intc), np.full(R, -1, np.int64)
-        index = np.array([self._signal_names.index(n) for n in names], np.int64)
-        fields = dict(signal_index=native.i64(index) if names else None, signal_count=len(names),
-                      signals=native.ptr(block) if names else None, final_state=native.ptr(out.final_states),
-                      last_guard=native.ptr(last), status=status.ctypes.data_as(native.ctypes.POINTER(native.ctypes.c_int)),
-                      stop_step=native.i64(stop), threads=nthreads, lanes=int(lanes))
-        if out.metrics is not None:
-            fields.update(metric_index=native.i64(self._metric_index), metrics=native.ptr(out.metrics))
-        if drawn is not None:
-            fields.update(bitgen=native.i64(drawn[0]), sigma=native.ptr(drawn[1]), prob=native.ptr(drawn[2]))
-        job = self._job(R, N, t0, dt, bound, s0, held, nu, ar, q, **fields)
-        _check(self._driver.fzh_run(native.ctypes.byref(job)), "RK4 batch")
-        for r in np.flatnonzero((status == 1) & ~skip):
-            out.record(r, divergence(out.final_states[r], float(last[r]), int(stop[r]), t0, dt, bound,
-                                     self.closed_loop.state_names))
-
-    def _batch_vm(self, out, block, s0, t0, dt, N, nu, ar, held, bound, q, names, skip) -> None:
-        index = [self._signal_names.index(n) for n in names]
-        for r in range(s0.shape[0]):
-            if skip[r]:
-                out.final_states[r], block[:, r] = s0[r], np.nan
-                continue
-            i = r if nu.shape[0] > 1 else 0
-            states, _, guards, sig, stop = self.vm.run(s0[r], t0, dt, N, nu[i], ar[i], held[r], bound, q[r])
-            block[:, r] = sig[index]
-            if stop is None:
-                out.final_states[r] = states[N]
-                if out.metrics is not None:
-                    out.metrics[r] = self.grid_metrics(dict(zip(self._signal_names, sig)), dt)
-                continue
-            out.final_states[r] = states[stop + 1]
-            block[:, r, stop + 1:] = np.nan
-            out.record(r, divergence(states[stop + 1], guards[stop], stop, t0, dt, bound,
-                                     self.closed_loop.state_names))
-
-    def _batch_signal_names(self, signals) -> tuple:
+    def _signal_names_of(self, signals) -> tuple:
         names = (signals,) if isinstance(signals, str) else tuple(signals)
         unknown = [n for n in names if n not in self._signal_names]
         if unknown:
@@ -439,13 +433,10 @@ class RK4Integrator:
         if any(a.shape != (n,) for a in arrays):
             raise ValueError(f"grid_metrics: expected the signals {', '.join(GRID_SIGNALS)} as arrays of one "
                              f"shape (N+1,), got {[a.shape for a in arrays]}")
-        if self.backend != "compiled" or n == 0:
-            values = metrics_module.grid_metrics(h * np.arange(n), {k: a[np.newaxis] for k, a in
-                                                                  zip(GRID_SIGNALS, arrays)}, h)
-            return np.array([values[k][0] if n else np.nan for k in GRID_METRICS])
-        out = np.empty(len(GRID_METRICS))
-        self._driver.fzh_grid_metrics(1, n, h, *(native.ptr(a) for a in arrays), native.ptr(out))
-        return out
+        if n == 0:
+            from .vm import VMBackend
+            return VMBackend.grid_metrics(arrays, h)
+        return self.engine.grid_metrics(arrays, h)
 
     def evaluate_signals(self, t, states, p, parameters=None) -> dict:
         """The closed loop's signals at given points ``(t_i, s_i, p_i)``; dict of (N,) arrays.
@@ -456,24 +447,11 @@ class RK4Integrator:
         t = np.ascontiguousarray(t, float).reshape(-1)
         states = np.ascontiguousarray(states, float).reshape(t.size, self.state_size)
         p = np.ascontiguousarray(p, float).reshape(t.size, self.input_size)
-        if self.backend == "compiled":
-            out = np.empty((len(self._signal_names), t.size))
-            _check(self._driver.fzh_signals_at(self._descriptor, t.size, native.ptr(t), native.ptr(states),
-                                               native.ptr(p), native.ptr(q), native.ptr(out)), "signals")
-            return dict(zip(self._signal_names, out))
-        fun = self.closed_loop.signals_parametric
-        outs = fun.map(t.size)(t.reshape(1, -1), states.T, p.T, np.tile(q.reshape(-1, 1), (1, t.size)))
-        return {k: np.array(o).reshape(-1) for k, o in zip(self._signal_names, outs)}
+        return self.engine.signals_at(t, states, p, q)
 
     def reference_grid(self, steps: int, parameters=None, dt: float | None = None) -> np.ndarray:
         """``(y_d, ..., y_d^(n))`` at ``t_k = k·dt``, k = 0..steps, shape (n + 1, steps + 1)."""
-        N, q, h = int(steps) + 1, self._parameters(parameters), self._step(dt)
-        if self.backend != "compiled":
-            return self.closed_loop.reference_grid(h * np.arange(N), q)
-        out = np.empty((self.model.reference.numel_out(0), N))
-        _check(self._driver.fzh_reference_grid(self._descriptor, N, 0.0, h, native.ptr(q), native.ptr(out)),
-               "reference grid")
-        return out
+        return self.engine.reference_grid(int(steps) + 1, self._parameters(parameters), self._step(dt))
 
 
 def _inputs(noise, arrival, need: int) -> tuple:
@@ -487,7 +465,9 @@ def _inputs(noise, arrival, need: int) -> tuple:
 
 def _padded(values: np.ndarray, n: int, fill: float) -> np.ndarray:
     """The first n entries of ``values`` (one more than given filled with ``fill``), C-contiguous."""
-    if values.size >= n:
+    if values.size == n:
+        return np.ascontiguousarray(values)
+    if values.size > n:
         return np.ascontiguousarray(values[:n])
     return np.ascontiguousarray(np.append(values[:n - 1], fill))
 
@@ -513,13 +493,3 @@ def _batch_column(name: str, values, runs: int) -> np.ndarray:
     if a.shape != (runs,):
         raise ValueError(f"{name} has shape {a.shape}, expected a number or ({runs},) for {runs} runs")
     return np.ascontiguousarray(a)
-
-
-def _check(status: int, what: str) -> None:
-    if status == -2:
-        raise MemoryError(f"{what}: the compiled engine could not allocate its work memory")
-    if status == -1:
-        raise RuntimeError(f"{what}: the model library does not match the driver (another fuzzyhinf version)")
-    if status < 0:
-        raise RuntimeError(f"{what}: the driver reported {status}")
-

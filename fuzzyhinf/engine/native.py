@@ -7,9 +7,10 @@ that batch threads draw noise and arrivals with NumPy's own C functions.
 A *model library* holds the C of one closed-loop structure
 (:func:`fuzzyhinf.engine.cstep.model_source`), scalar and, when a batch asks
 for them, lane functions; it is compiled on first use and cached by the
-SHA-256 of its source.  The two meet through ``abi.h``: the model library's
-``fzh_model_descriptor()`` and the driver's entry points, each of which takes
-one struct (:class:`Job`, the mirror of ``fzh_job``).
+SHA-256 of its source.  The two meet through the interface of
+:mod:`fuzzyhinf.engine.abi`: the model library's ``fzh_model_descriptor()`` and
+the driver's entry points, each of which takes one struct (``fzh_job``; its
+ctypes class :class:`Job` is generated from the same table as the C).
 """
 from __future__ import annotations
 
@@ -19,14 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from ..memo import LRU
+from . import abi
 from .compiler import DEFAULT_OPTIMIZATION_FLAGS
 from .libcache import compiled_library, load_library
 
-__all__ = ["Job", "driver", "load_model", "compile_model", "ptr", "i64", "numpy_random_library",
+__all__ = ["Job", "ModelDescriptor", "driver", "load_model", "compile_model", "ptr", "i64", "address", "numpy_random_library",
            "DRIVER_SOURCE", "MODEL_FLAGS"]
 
 DRIVER_SOURCE = Path(__file__).with_name("driver.c")
-ABI_SOURCE = Path(__file__).with_name("abi.h")
 
 #: Optimisation flags of the model libraries (a structure's stage and step): no FMA contraction (the
 #: numbers equal the virtual machine's), code for the host CPU, calls between the generated functions
@@ -35,48 +36,40 @@ ABI_SOURCE = Path(__file__).with_name("abi.h")
 #: docs/performance.md, the last table).
 MODEL_FLAGS = ("-O3", "-fno-tree-slp-vectorize", "-ffp-contract=off", "-fno-semantic-interposition", "-march=native")
 
-_P = ctypes.POINTER(ctypes.c_double)
-_I64 = ctypes.POINTER(ctypes.c_longlong)
+#: The ``fzh_job`` of the interface (:mod:`fuzzyhinf.engine.abi`): every pointer a ``c_void_p`` (an address).
+Job = abi.ctypes_struct("fzh_job", "Job")
+#: The ``fzh_model`` of the interface: the sizes, then the function pointers.
+ModelDescriptor = abi.ctypes_struct("fzh_model", "ModelDescriptor")
+
+_VP = ctypes.c_void_p
 
 
-class Job(ctypes.Structure):
-    """The ``fzh_job`` of ``driver.c`` (same fields, same order; see its comments)."""
-
-    _fields_ = [("model", ctypes.c_void_p), ("runs", ctypes.c_longlong), ("steps", ctypes.c_longlong),
-                ("t0", ctypes.c_double), ("dt", ctypes.c_double), ("bound", ctypes.c_double),
-                ("s0", _P), ("held0", _P), ("nu", _P), ("arrival", _P), ("input_stride", ctypes.c_longlong),
-                ("q", _P), ("signal_index", _I64), ("signal_count", ctypes.c_longlong), ("signals", _P),
-                ("metric_index", _I64), ("metrics", _P), ("states", _P), ("held", _P), ("guards", _P),
-                ("final_state", _P), ("last_guard", _P), ("status", ctypes.POINTER(ctypes.c_int)),
-                ("stop_step", _I64), ("threads", ctypes.c_longlong), ("lanes", ctypes.c_int),
-                ("bitgen", _I64), ("sigma", _P), ("prob", _P)]
-
-
-class ModelDescriptor(ctypes.Structure):
-    """The leading size fields of ``fzh_model`` (``abi.h``); the function pointers follow them."""
-
-    _fields_ = [("abi", ctypes.c_int), ("lanes", ctypes.c_int), ("ns", ctypes.c_longlong),
-                ("nq", ctypes.c_longlong), ("nsig", ctypes.c_longlong), ("np", ctypes.c_longlong),
-                ("nr", ctypes.c_longlong), ("ring", ctypes.c_longlong), ("work", ctypes.c_longlong),
-                ("lane_work", ctypes.c_longlong), ("sample_steps", ctypes.c_longlong)]
-
-
-def ptr(a: np.ndarray | None):
-    """A double pointer to a C-contiguous float64 array (None: NULL)."""
+def ptr(a: np.ndarray | None) -> int | None:
+    """The address of a C-contiguous float64 array (None: NULL)."""
     if a is None:
         return None
     if a.dtype != np.float64 or not a.flags.c_contiguous:
         raise TypeError(f"internal: expected a C-contiguous float64 array, got {a.dtype} {a.flags}")
-    return a.ctypes.data_as(_P)
+    return a.ctypes.data
 
 
-def i64(a: np.ndarray | None):
-    """A long long pointer to a C-contiguous int64 array (None: NULL)."""
+def i64(a: np.ndarray | None) -> int | None:
+    """The address of a C-contiguous int64 array (None: NULL)."""
     if a is None:
         return None
     if a.dtype != np.int64 or not a.flags.c_contiguous:
         raise TypeError(f"internal: expected a C-contiguous int64 array, got {a.dtype} {a.flags}")
-    return a.ctypes.data_as(_I64)
+    return a.ctypes.data
+
+
+_ADDRESSABLE = (np.dtype(np.float64), np.dtype(np.int64), np.dtype(np.intc))
+
+
+def address(a: np.ndarray) -> int:
+    """The address of a C-contiguous float64, int64 or C-int array (what a ``c_void_p`` field takes)."""
+    if a.dtype not in _ADDRESSABLE or not a.flags.c_contiguous:
+        raise TypeError(f"internal: expected a C-contiguous float64, int64 or int array, got {a.dtype} {a.flags}")
+    return a.ctypes.data
 
 
 def numpy_random_library() -> Path | None:
@@ -86,9 +79,9 @@ def numpy_random_library() -> Path | None:
 
 
 def _source(path: Path) -> bytes:
-    """A C source of the engine with ``abi.h`` put in at its ``@ABI@`` mark."""
-    text = path.read_text()
-    return text.replace("/* @ABI@ */", ABI_SOURCE.read_text()).encode() if "@ABI@" in text else text.encode()
+    """A C source of the engine with the interface's header (:func:`fuzzyhinf.engine.abi.header`) put in
+    at its ``/* @ABI@ */`` mark."""
+    return path.read_text().replace("/* @ABI@ */", abi.header()).encode()
 
 
 #: The driver library per compiler and cache folder (loaded once per process).
@@ -122,12 +115,11 @@ def _load_driver(compiler: str, cache):
     handle.fzh_run.argtypes = [ctypes.POINTER(Job)]
     handle.fzh_draws.restype = ctypes.c_int
     handle.fzh_signals_at.restype = ctypes.c_int
-    handle.fzh_signals_at.argtypes = [ctypes.c_void_p, ctypes.c_longlong, _P, _P, _P, _P, _P]
+    handle.fzh_signals_at.argtypes = [_VP, ctypes.c_longlong, _VP, _VP, _VP, _VP, _VP]
     handle.fzh_reference_grid.restype = ctypes.c_int
-    handle.fzh_reference_grid.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double, ctypes.c_double,
-                                          _P, _P]
+    handle.fzh_reference_grid.argtypes = [_VP, ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _VP, _VP]
     handle.fzh_grid_metrics.restype = ctypes.c_int
-    handle.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_P] * 7
+    handle.fzh_grid_metrics.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [_VP] * 7
     return handle
 
 

@@ -1,11 +1,14 @@
 """What a run of the engine returns: trajectories, batches, and the divergence of a run."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["SimulationDiverged", "Trajectory", "BatchTrajectory", "divergence", "out_of_bounds"]
+from ..metrics import GRID_METRICS
+
+__all__ = ["SimulationDiverged", "Trajectory", "BatchTrajectory", "divergence", "out_of_bounds", "run_outputs",
+           "batch_outputs", "output_offsets"]
 
 
 class SimulationDiverged(RuntimeError):
@@ -44,30 +47,73 @@ class SimulationDiverged(RuntimeError):
 
 @dataclass
 class Trajectory:
-    """States on the time grid produced by :meth:`~fuzzyhinf.engine.RK4Integrator.run`.
+    """What :meth:`~fuzzyhinf.engine.RK4Integrator.run` keeps of a run on the time grid.
 
     Attributes
     ----------
-    states : ndarray, shape (N+1, state_size)
+    states : ndarray, shape (N+1, state_size) or (N+1, K), or None
         ``s(t_i)``, i = 0..N (at a sample of a sampled-data controller, spec
-        §14, the state after the sample: what step i starts from).
-    held : ndarray, shape (N+1,)
-        Held measurement at grid point i (after its sample).
-    guard : ndarray, shape (N,)
-        Smallest ĝ met in each step (1 for the competitor).
+        §14, the state after the sample: what step i starts from); with
+        ``run(..., states=index)`` only the K columns ``index``; None with
+        ``states=False``.
+    held : ndarray, shape (N+1,), or None
+        Held measurement at grid point i (after its sample); None with ``states=False``.
+    guard : ndarray, shape (N,), or None
+        Smallest ĝ met in each step (1 for the competitor); None with ``states=False``.
     signals : dict of str to ndarray, shape (N+1,), or None
-        The closed loop's signals at the grid points (``run(..., signals=True)``),
-        those of the first RK4 stage of the step that starts there.
+        The closed loop's signals at the grid points (``run(..., signals=True)``
+        or the names asked for), those of the first RK4 stage of the step that
+        starts there.
     metrics : ndarray, shape (8,), or None
         With ``run(..., metrics=True)``: :data:`fuzzyhinf.metrics.GRID_METRICS`
         of the run (Ts NaN when not settled).
+    layout : tuple
+        What was kept (steps, state columns, signal names, metrics): a later
+        ``run(..., out=this)`` of the same layout writes into these arrays.
     """
 
-    states: np.ndarray
-    held: np.ndarray
-    guard: np.ndarray
+    states: np.ndarray | None
+    held: np.ndarray | None
+    guard: np.ndarray | None
     signals: dict | None = None
     metrics: np.ndarray | None = None
+    layout: tuple = field(default=(), repr=False, compare=False)
+    buffer: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+
+def run_outputs(steps: int, state_count: int | None, names: tuple, metrics: bool, out=None) -> Trajectory:
+    """The output arrays of one run, views of one buffer (``out``'s when it has the same layout).
+
+    ``state_count`` None keeps no trajectory (no states, held measurements
+    or guards); ``names`` the signals kept.  The buffer holds, in order, the
+    states ((N+1) x state_count), the held measurements (N+1), the guards
+    (N), the signals (K x (N+1)) and the metrics, so that the compiled
+    engine passes one address (and a reused ``out`` none at all).
+    """
+    N, n = int(steps), int(steps) + 1
+    layout = (N, None if state_count is None else int(state_count), tuple(names), bool(metrics))
+    if out is not None and out.layout == layout and out.buffer is not None:
+        return out
+    ends = np.cumsum([0] + _sizes(layout))
+    buffer = np.empty(int(ends[-1]))
+    part = [buffer[a:b] for a, b in zip(ends[:-1], ends[1:])]
+    kept = state_count is not None
+    return Trajectory(part[0].reshape(n, int(state_count)) if kept else None, part[1] if kept else None,
+                      part[2] if kept else None, dict(zip(names, part[3].reshape(len(names), n))) if names else None,
+                      part[4] if metrics else None, layout, buffer)
+
+
+def _sizes(layout: tuple) -> list:
+    """Entries of the states, held measurements, guards, signals and metrics of a run's buffer."""
+    N, state_count, names, metrics = layout
+    n, kept = N + 1, state_count is not None
+    return [n * state_count if kept else 0, n if kept else 0, N if kept else 0, len(names) * n,
+            len(GRID_METRICS) if metrics else 0]
+
+
+def output_offsets(layout: tuple) -> list:
+    """Where the five parts of a run's buffer start (entries; see :func:`run_outputs`)."""
+    return np.cumsum([0] + _sizes(layout))[:-1].tolist()
 
 
 @dataclass
@@ -112,12 +158,24 @@ class BatchTrajectory:
     bound: float
     metrics: np.ndarray | None = None
 
+    block: np.ndarray | None = field(default=None, repr=False, compare=False)
+
     @classmethod
     def empty(cls, block: np.ndarray, names, state_size: int, bound: float) -> "BatchTrajectory":
         """R runs, none diverged, on ``block`` (K, R, N+1) of signals (values not set)."""
         R = block.shape[1]
         return cls(dict(zip(names, block)), np.empty((R, state_size)), np.zeros(R, bool), np.full(R, -1, np.int64),
-                   np.full(R, np.nan), np.full(R, np.nan), [None] * R, [None] * R, float(bound))
+                   np.full(R, np.nan), np.full(R, np.nan), [None] * R, [None] * R, float(bound), block=block)
+
+    def reset(self, bound: float) -> None:
+        """Mark every run as not diverged again (before this result's arrays are reused)."""
+        self.diverged[:] = False
+        self.step[:] = -1
+        self.time[:] = np.nan
+        self.value[:] = np.nan
+        self.state_name[:] = [None] * len(self.state_name)
+        self.reason[:] = [None] * len(self.reason)
+        self.bound = float(bound)
 
     def error(self, run: int) -> SimulationDiverged | None:
         """The :class:`SimulationDiverged` that ``run`` raises for this run, or None."""
@@ -134,6 +192,23 @@ class BatchTrajectory:
         self.value[run] = diverged.value
         self.state_name[run] = diverged.state_name
         self.reason[run] = diverged.reason
+
+
+def batch_outputs(runs: int, steps: int, names: tuple, state_size: int, bound: float, metrics: bool,
+                  out=None) -> BatchTrajectory:
+    """The outputs of a batch: a fresh :class:`BatchTrajectory`, or ``out`` (reset) when it has the same shape."""
+    R, n, names = int(runs), int(steps) + 1, tuple(names)
+    if (out is not None and out.block is not None and out.block.shape == (len(names), R, n)
+            and tuple(out.signals) == names and out.final_states.shape == (R, state_size)
+            and (out.metrics is not None) == bool(metrics)):
+        out.reset(bound)
+        if metrics:
+            out.metrics[:] = np.nan
+        return out
+    out = BatchTrajectory.empty(np.empty((len(names), R, n)), names, state_size, bound)
+    if metrics:
+        out.metrics = np.full((R, len(GRID_METRICS)), np.nan)
+    return out
 
 
 def out_of_bounds(values: np.ndarray, bound: float) -> np.ndarray:

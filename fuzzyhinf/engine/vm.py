@@ -17,7 +17,7 @@ import numpy as np
 
 from .step import StepModel, closed_loop_step, grid_point
 
-__all__ = ["MXOps", "step_function", "point_function", "VMRunner"]
+__all__ = ["MXOps", "step_function", "point_function", "VMRunner", "VMBackend"]
 
 
 class MXOps:
@@ -179,3 +179,101 @@ def _padded(values, lo: int, L: int, fill: float) -> np.ndarray:
 
 def _at(values, k: int, fill: float) -> float:
     return float(values[k]) if len(values) > k else fill
+
+
+class VMBackend:
+    """The virtual-machine backend of :class:`~fuzzyhinf.engine.RK4Integrator` (no compiler needed).
+
+    Runs :class:`VMRunner` (built on first use); the same numbers as
+    :class:`~fuzzyhinf.engine.compiled.CompiledBackend` to the last bit, and
+    the same outputs (it computes every signal and state, and keeps those asked for).
+
+    Parameters
+    ----------
+    model : StepModel
+    chunk : int
+        Steps per call of the chunk Function.
+    closed_loop : object
+        Its ``signals_parametric`` and ``reference_grid`` serve :meth:`signals_at` and :meth:`reference_grid`.
+    state_names : sequence of str
+    """
+
+    name = "casadi-vm"
+    library = None
+    compile_flags = None
+    lanes = 0
+    batch_draws = False
+
+    def __init__(self, model: StepModel, chunk: int, closed_loop, state_names):
+        self.model, self.chunk, self.closed_loop, self.state_names = model, int(chunk), closed_loop, list(state_names)
+        self._runner = None
+
+    @property
+    def runner(self) -> VMRunner:
+        """The virtual machine's runner (built on first use)."""
+        if self._runner is None:
+            self._runner = VMRunner(self.model, self.chunk)
+        return self._runner
+
+    def run(self, s0, t0, dt, N, noise, arrival, held0, bound, q, keep, out=None):
+        """One run (see :meth:`RK4Integrator.run`): a :class:`~fuzzyhinf.engine.results.Trajectory`."""
+        from ..metrics import GRID_SIGNALS
+        from .results import divergence, run_outputs
+        states, held, guards, sig, stop = self.runner.run(s0, t0, dt, N, noise, arrival, held0, bound, q)
+        if stop is not None:
+            raise divergence(states[stop + 1], guards[stop], stop, t0, dt, bound, self.state_names)
+        ns = self.model.state_size
+        count = None if not keep.states else (ns if keep.state_index is None else len(keep.state_index))
+        traj = run_outputs(N, count, keep.names, keep.metrics, out)
+        if count is not None:
+            traj.states[:] = states if keep.state_index is None else states[:, list(keep.state_index)]
+            traj.held[:], traj.guard[:] = held, guards
+        names = list(self.model.signal_names)
+        for name in keep.names:
+            traj.signals[name][:] = sig[names.index(name)]
+        if keep.metrics:
+            traj.metrics[:] = self.grid_metrics([sig[names.index(n)] for n in GRID_SIGNALS], dt)
+        return traj
+
+    def batch(self, s0, t0, dt, N, nu, ar, held, bound, q, names, skip, threads, lanes, drawn, metrics, out=None):
+        """R runs one after the other (see :meth:`RK4Integrator.run_batch`)."""
+        from ..metrics import GRID_SIGNALS
+        from .results import batch_outputs, divergence
+        result = batch_outputs(s0.shape[0], N, names, self.model.state_size, bound, metrics, out)
+        block, signal_names = result.block, list(self.model.signal_names)
+        index = [signal_names.index(n) for n in names]
+        for r in range(s0.shape[0]):
+            if skip[r]:
+                result.final_states[r], block[:, r] = s0[r], np.nan
+                continue
+            i = r if nu.shape[0] > 1 else 0
+            states, _, guards, sig, stop = self.runner.run(s0[r], t0, dt, N, nu[i], ar[i], held[r], bound, q[r])
+            block[:, r] = sig[index]
+            if stop is None:
+                result.final_states[r] = states[N]
+                if metrics:
+                    result.metrics[r] = self.grid_metrics([sig[signal_names.index(n)] for n in GRID_SIGNALS], dt)
+                continue
+            result.final_states[r] = states[stop + 1]
+            block[:, r, stop + 1:] = np.nan
+            result.record(r, divergence(states[stop + 1], guards[stop], stop, t0, dt, bound, self.state_names))
+        return result
+
+    @staticmethod
+    def grid_metrics(arrays, h: float) -> np.ndarray:
+        """:func:`fuzzyhinf.metrics.grid_metrics` of one run's :data:`~fuzzyhinf.metrics.GRID_SIGNALS`."""
+        from ..metrics import GRID_METRICS, GRID_SIGNALS, grid_metrics
+        n = arrays[0].size
+        values = grid_metrics(h * np.arange(n), {k: np.asarray(a)[np.newaxis] for k, a in zip(GRID_SIGNALS, arrays)},
+                              h)
+        return np.array([values[k][0] if n else np.nan for k in GRID_METRICS])
+
+    def signals_at(self, t, states, p, q) -> dict:
+        """The signals at the points ``(t_i, s_i, p_i)`` (the closed loop's signals Function, mapped)."""
+        fun = self.closed_loop.signals_parametric
+        outs = fun.map(t.size)(t.reshape(1, -1), states.T, p.T, np.tile(q.reshape(-1, 1), (1, t.size)))
+        return {k: np.array(o).reshape(-1) for k, o in zip(self.model.signal_names, outs)}
+
+    def reference_grid(self, N: int, q, h: float) -> np.ndarray:
+        """``(y_d, ..., y_d^(n))`` at ``t_k = k·h``, k < N (the closed loop's own)."""
+        return self.closed_loop.reference_grid(h * np.arange(N), q)
