@@ -119,8 +119,9 @@ def test_compiled_equals_virtual_machine(path, case, T):
     c = simulate(path, case, seed=5, T=T, compile=True)
     v = simulate(path, case, seed=5, T=T, compile=False)
     assert c.backend == "compiled" and v.backend == "casadi-vm"
-    for name in ("x", "xhat", "u", "theta_f", "theta_g", "v", "fhat", "ghat", "y_m"):
-        np.testing.assert_allclose(getattr(c, name), getattr(v, name), rtol=1e-12, atol=1e-12)
+    for name in ("x", "xhat", "u", "theta_f", "theta_g", "v", "fhat", "ghat", "y_m", "y", "yd", "f", "g"):
+        np.testing.assert_array_equal(getattr(c, name), getattr(v, name))  # to the last bit (docs/engine.md)
+    assert c.metrics() == v.metrics()
 
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")
