@@ -206,6 +206,9 @@ class Result:
     plant_model : str or None
         The design's ``plant_model`` (where :mod:`fuzzyhinf.plotting` finds
         the plant's units).
+
+    An array the run was not asked to keep (``simulate(..., outputs=...)``)
+    is None; ``t`` and the metrics are always there.
     """
 
     t: np.ndarray
@@ -261,7 +264,8 @@ class Result:
         out.update({"settled": self.Ts is not None, "backend": self.backend,
                     "observer_form": self.observer_form, "dt": self.dt, "sample_time": self.sample_time,
                     "T": float(self.t[-1]),
-                    "steps": int(self.t.size - 1), "final_error": float(self.yd[-1] - self.y[-1])})
+                    "steps": int(self.t.size - 1),
+                    "final_error": None if self.y is None or self.yd is None else float(self.yd[-1] - self.y[-1])})
         return out
 
     def to_pandas(self):
@@ -290,7 +294,7 @@ class Result:
     def save(self, path) -> os.PathLike:
         """Write the run to an ``.npz`` file atomically.
 
-        Arrays under the attribute names above, the metrics as 0-d arrays
+        Arrays under the attribute names above (those kept), the metrics as 0-d arrays
         (``Ts`` NaN when not settled, plus ``settled``), and ``design``,
         ``case``, ``seed``, ``backend``, ``observer_form``, ``dt`` and
         ``sample_time`` (NaN for continuous control) as 0-d arrays.
@@ -305,7 +309,7 @@ class Result:
         os.PathLike
             The path written.
         """
-        data = {k: getattr(self, k) for k in self.ARRAYS}
+        data = {k: getattr(self, k) for k in self.ARRAYS if getattr(self, k) is not None}
         for k, v in self.metrics().items():
             data[k] = np.array(np.nan if v is None else v)
         data["settled"] = np.array(self.Ts is not None)
@@ -324,7 +328,7 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
              compensation: bool | None = None, on_loss: str | None = None,
              divergence_bound: float | None = None, compile: bool | None = None,
              chunk: int = 1000, cache=None, sample_time: float | None = None,
-             parameters: Mapping[str, float] | None = None) -> Result:
+             parameters: Mapping[str, float] | None = None, outputs=None) -> Result:
     """Simulate a design under a case of spec §8 with fixed-step RK4.
 
     The cases (docs/simulation.md; their parameters come from the design's
@@ -386,6 +390,18 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         ``"gamma[0]"``, ``"plant.m"`` ...), for studies that need a value no
         design can hold, such as λ = ∞ (no u_h) in :mod:`fuzzyhinf.ablation`.
         An unknown name is a DesignError.
+    outputs : sequence of str, optional
+        The arrays of the :class:`Result` to keep (default: all of them):
+        names among :attr:`Result.ARRAYS` (``"y"``, ``"yd"``, ``"u"``, ``"v"``,
+        ``"x"``, ``"theta_f"`` ...) and the signals of
+        :data:`fuzzyhinf.closedloop.SIGNALS` and ``"held"`` (into
+        :attr:`Result.signals`).  The others are None (and absent from
+        ``signals``); ``t``, ``signals["noise"]``, ``signals["arrival"]`` and the
+        metrics are always there, the same numbers as a full run to the last
+        bit.  A page or a tuner that shows y, u and v asks for
+        ``("y", "yd", "u", "v")``: the run then keeps 3 of the 18 signals and
+        the m columns of ū instead of the whole trajectory (docs/simulation.md).
+        An unknown name is an OptionError.
 
     Returns
     -------
@@ -418,8 +434,8 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     if not isinstance(design, Design):
         design = load_design(design)
     seed = _seed(seed)
-    design = _with_options(design, T=T, dt=dt, observer_form=observer_form, compensation=compensation,
-                           divergence_bound=divergence_bound, sample_time=sample_time)
+    design = _with_options_kept(design, T=T, dt=dt, observer_form=observer_form, compensation=compensation,
+                                divergence_bound=divergence_bound, sample_time=sample_time)
     scenario = _scenario(design, case, on_loss)
     run_design = scenario.apply_to_design(design)
     check_run_size(run_design)
@@ -434,10 +450,14 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         noise, arrival = scenario.sample(np.random.default_rng(seed), N, yd)
     else:  # nothing is drawn: ν = 0 and every measurement arrives
         noise, arrival = _constant_inputs(N)
+    names, state_index, columns = _kept(cl, outputs)
     traj = integ.run(s0, 0.0, N, noise, arrival, float(run_design.x0[0]), bound=run_design.divergence_bound,
-                     parameters=q, signals=True, metrics=True, dt=run_design.dt)
-    traj.signals.update(noise=noise, arrival=arrival, held=traj.held)
-    return _result(cl, integ, run_design, scenario, seed, t, traj)
+                     parameters=q, signals=names, metrics=True, dt=run_design.dt,
+                     states=True if state_index is None else state_index)
+    traj.signals = dict(traj.signals or {}, noise=noise, arrival=arrival)
+    if traj.held is not None and (outputs is None or "held" in outputs):
+        traj.signals["held"] = traj.held
+    return _result(cl, integ, run_design, scenario, seed, t, traj, columns)
 
 
 #: Time grids and constant step inputs of recent horizons (read-only arrays, shared by the Results).
@@ -472,6 +492,53 @@ def _reference_grid(integ: RK4Integrator, design: Design, N: int, q: np.ndarray)
         yd.setflags(write=False)
         return yd
     return design.cached(f"simulation.reference_grid.{N}.{q.tobytes().hex()}", compute)
+
+
+#: The Result arrays that are signals of the closed loop (name in the Result: signal name).
+_SIGNAL_ARRAYS = {"y": "y", "y_m": "ym", "yd": "yd", "v": "v", "fhat": "fhat", "ghat": "ghat", "f": "f", "g": "g"}
+#: The Result arrays that are blocks of the state (name in the Result: block of the closed loop's state).
+_STATE_ARRAYS = {"x": "x", "xhat": "xhat", "u": "ubar", "theta_f": "theta_f", "theta_g": "theta_g"}
+
+
+def _kept(cl: ClosedLoop, outputs) -> tuple:
+    """``(signal names, state entries, columns)`` a run keeps for :func:`simulate`'s ``outputs``: None
+    keeps every signal and the whole state (state entries None); else the signals asked for and the
+    entries of the state blocks asked for, ``columns`` their slices among the kept entries."""
+    if outputs is None:
+        return True, None, None
+    names = (outputs,) if isinstance(outputs, str) else tuple(outputs)
+    known = set(Result.ARRAYS) | set(cl.signal_names) | {"held"}
+    for name in names:
+        if name not in known:
+            from .errors import OptionError
+            raise OptionError("outputs", name, "names among the Result's arrays (" + ", ".join(Result.ARRAYS)
+                              + "), the signals (" + ", ".join(cl.signal_names) + ") and 'held'")
+    signals = [_SIGNAL_ARRAYS.get(n, n) for n in names if n in _SIGNAL_ARRAYS or n in cl.signal_names]
+    index, columns = [], {}
+    for name in dict.fromkeys(n for n in names if n in _STATE_ARRAYS):
+        entries = range(cl.state_size)[cl.slices[_STATE_ARRAYS[name]]]
+        columns[name] = slice(len(index), len(index) + len(entries))
+        index += entries
+    return tuple(dict.fromkeys(signals)), index if index or "held" in names else False, columns
+
+
+#: The run design of recent option values per design (``simulate(d, T=...)`` repeated: no new design).
+_OPTIONS_KEPT = 8
+
+
+def _with_options_kept(design: Design, **options) -> Design:
+    """:func:`_with_options`, kept with the design for its :data:`_OPTIONS_KEPT` most recent option values,
+    so that a repeated keyword (``simulate(d, "A", T=0.1)`` in a loop) reuses the validated design and its
+    caches (the scenario, the parameter column) instead of building and validating a new one each call."""
+    if all(value is None for value in options.values()):
+        return design
+    try:
+        key = tuple(sorted(options.items()))
+        hash(key)
+    except TypeError:  # an unhashable value: _with_options refuses it or converts it
+        return _with_options(design, **options)
+    kept = design.cached("simulation.with_options", lambda: LRU(_OPTIONS_KEPT))
+    return kept.get(key, lambda: _with_options(design, **options))
 
 
 def _scenario(design: Design, case, on_loss) -> Scenario:
@@ -567,17 +634,20 @@ def _sample_time(value, dt: float, T: float) -> float:
 
 
 def _result(cl: ClosedLoop, integ: RK4Integrator, design: Design, scenario: Scenario, seed: int,
-            t: np.ndarray, traj) -> Result:
-    """A :class:`Result` with the metrics of spec §9 from a trajectory and its signals."""
-    sig, states, h = traj.signals, traj.states, design.dt
-    y = sig["y"]
-    xhat = cl.block(states, "xhat")
+            t: np.ndarray, traj, columns=None) -> Result:
+    """A :class:`Result` with the metrics of spec §9 from a trajectory and its signals (``columns``: the
+    state blocks kept and their columns in ``traj.states``, None for the whole state; arrays not kept None)."""
+    sig, h = traj.signals, design.dt
+    arrays = {k: sig.get(name) for k, name in _SIGNAL_ARRAYS.items()}
+    for k, block in _STATE_ARRAYS.items():
+        if columns is None:
+            arrays[k] = cl.block(traj.states, block)
+        else:
+            arrays[k] = traj.states[:, columns[k]] if k in columns else None
     # the §9 metrics (ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals): metrics.grid_metrics bit for bit
     mse, msehat, msetilde, j1, j2, ts = traj.metrics[:6].tolist()
     return Result(
-        t=t, y=y, y_m=sig["ym"], yd=sig["yd"], x=cl.block(states, "x"), xhat=xhat,
-        u=cl.block(states, "ubar"), v=sig["v"], fhat=sig["fhat"], ghat=sig["ghat"], f=sig["f"],
-        g=sig["g"], theta_f=cl.block(states, "theta_f"), theta_g=cl.block(states, "theta_g"),
+        t=t, **arrays,
         MSE=mse, MSEhat=msehat, MSEtilde=msetilde, J1=j1, J2=j2, Ts=None if math.isnan(ts) else ts,
         design=design.name, case=scenario.label, seed=seed, backend=integ.backend,
         observer_form=cl.observer_form, dt=h, signals=sig, sample_time=design.sample_period,

@@ -51,6 +51,10 @@ def test_fewer_outputs_are_the_full_run_s_numbers(trolley, compile, tmp_path_fac
     for name in ("v", "y"):
         np.testing.assert_array_equal(some.signals[name], full.signals[name])
     np.testing.assert_array_equal(some.metrics, full.metrics)
+    held = integ.run(*args, bound=1e6, states=[])  # no state entry: the held measurements and guards only
+    assert held.states.shape == (args[2] + 1, 0)
+    np.testing.assert_array_equal(held.held, full.held)
+    np.testing.assert_array_equal(held.guard, full.guard)
     bare = integ.run(*args, bound=1e6, metrics=True, states=False)
     assert bare.states is None and bare.held is None and bare.signals is None
     np.testing.assert_array_equal(bare.metrics, full.metrics)  # the metrics' signals kept by the driver alone

@@ -419,3 +419,35 @@ def test_a_structure_change_is_refused_naming_the_key():
     with pytest.raises(ValueError, match=r"'simulation\.reference\.kind' differs"):
         cl.parameter_values(base.with_changes({"simulation": {"reference": {
             "kind": "sine", "amplitude": 1, "omega": 2}}}))
+
+
+def test_outputs_keeps_what_is_asked_for_with_the_full_run_s_numbers():
+    from fuzzyhinf.errors import OptionError
+
+    full = simulate("design/trolley.json", "D+E", seed=3, T=0.05)
+    some = simulate("design/trolley.json", "D+E", seed=3, T=0.05, outputs=("y", "yd", "u", "v", "theta_g"))
+    for name in ("y", "yd", "u", "v", "theta_g"):
+        np.testing.assert_array_equal(getattr(some, name), getattr(full, name))
+    assert some.x is None and some.xhat is None and some.theta_f is None and some.fhat is None
+    assert set(some.signals) == {"y", "yd", "u", "v", "noise", "arrival"}
+    np.testing.assert_array_equal(some.signals["noise"], full.signals["noise"])
+    assert some.metrics() == full.metrics() and some.summary() == full.summary()
+    held = simulate("design/trolley.json", "D+E", seed=3, T=0.05, outputs=("held", "uh"))
+    np.testing.assert_array_equal(held.signals["held"], full.signals["held"])
+    np.testing.assert_array_equal(held.signals["uh"], full.signals["uh"])
+    assert held.y is None and held.summary()["final_error"] is None
+    with pytest.raises(OptionError, match="outputs"):
+        simulate("design/trolley.json", "A", T=0.01, outputs=("bogus",))
+
+
+def test_a_repeated_keyword_reuses_the_design_it_made():
+    from fuzzyhinf.design import load_design
+
+    design = load_design("design/trolley.json")
+    a = simulate(design, "A", T=0.02)
+    b = simulate(design, "A", T=0.02)
+    c = simulate(design.with_changes({"simulation": {"T": 0.02}}), "A")
+    np.testing.assert_array_equal(a.y, c.y)
+    np.testing.assert_array_equal(b.y, c.y)
+    kept = design.cached("simulation.with_options", lambda: None)
+    assert len(kept) == 1  # one run design for T = 0.02, made once

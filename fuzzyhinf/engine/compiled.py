@@ -95,9 +95,14 @@ class CompiledBackend:
 
     # -- the job ----------------------------------------------------------------------------------
     def _state(self, kind: str) -> _JobState:
+        """This thread's job of ``kind`` ("run" or "batch"), built on its first call."""
         state = getattr(self._local, kind, None)
         if state is None:
             state = _JobState(self.descriptor, self.model.state_size)
+            if kind == "run":  # what every single run has in common
+                state.set(dict(runs=1, input_stride=0, held0=state.scratch["held0"],
+                               final_state=state.scratch["final"], last_guard=state.scratch["last"],
+                               status=state.scratch["status"], stop_step=state.scratch["stop"], threads=1))
             setattr(self._local, kind, state)
         return state
 
@@ -106,12 +111,17 @@ class CompiledBackend:
         with self._lock:
             kept = self._indices.get(key)
             if kept is None:
+                if len(self._indices) >= 256:  # (a job sets its index pointers before every call)
+                    self._indices = {}
                 array = np.ascontiguousarray(values, np.int64)
                 kept = self._indices[key] = (array, native.address(array) if array.size else 0)
             return kept
 
     def _signal_index(self, names: tuple) -> int:
-        return self._index(("signals", names), [self._signal_names.index(n) for n in names])[1] if names else 0
+        kept = self._indices.get(("signals", names))  # (a dict read needs no lock)
+        if kept is None:
+            kept = self._index(("signals", names), [self._signal_names.index(n) for n in names])
+        return kept[1] if names else 0
 
     def _metrics_pointer(self) -> int:
         return self._index("metrics", self._metric_index)[1]
@@ -128,17 +138,15 @@ class CompiledBackend:
         st.held0[0], st.status[0], st.stop[0] = held0, 0, -1
         kept = count is not None
         st.set(dict(
-            runs=1, steps=N, t0=t0, dt=dt, bound=bound, s0=st.address("s0", s0), held0=st.scratch["held0"],
-            nu=st.address("nu", noise), arrival=st.address("arrival", arrival), input_stride=0,
-            q=st.address("q", q), signal_index=self._signal_index(keep.names), signal_count=len(keep.names),
+            steps=N, t0=t0, dt=dt, bound=bound, s0=st.address("s0", s0), nu=st.address("nu", noise),
+            arrival=st.address("arrival", arrival), q=st.address("q", q),
+            signal_index=self._signal_index(keep.names), signal_count=len(keep.names),
             signals=off[3] if keep.names else 0, metric_index=self._metrics_pointer() if keep.metrics else 0,
             metrics=off[4] if keep.metrics else 0,
             state_index=(self._index(("states", keep.state_index), keep.state_index)[1]
                          if kept and keep.state_index is not None else 0),
-            state_count=count or 0, states=off[0] if kept else 0, held=off[1] if kept else 0,
-            guards=off[2] if kept and N else 0, final_state=st.scratch["final"], last_guard=st.scratch["last"],
-            status=st.scratch["status"], stop_step=st.scratch["stop"], threads=1, lanes=0, bitgen=0, sigma=0,
-            prob=0))
+            state_count=count or 0, states=off[0] if count else 0, held=off[1] if kept else 0,
+            guards=off[2] if kept and N else 0))
         check_status(self.driver.fzh_run(native.ctypes.byref(st.job)), "RK4 run")
         if st.status[0] == 1:
             raise divergence(st.final.copy(), float(st.last[0]), int(st.stop[0]), t0, dt, bound, self.state_names)

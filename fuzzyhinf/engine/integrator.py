@@ -242,7 +242,7 @@ class RK4Integrator:
 
     # -- inputs -----------------------------------------------------------------------------------
     def _parameters(self, parameters) -> np.ndarray:
-        q = self._default_parameters if parameters is None else np.ascontiguousarray(parameters, float).reshape(-1)
+        q = self._default_parameters if parameters is None else _flat(parameters)
         if q.size != self.parameter_size:
             raise ValueError(f"parameters has {q.size} entries, expected {self.parameter_size} "
                              f"({', '.join(getattr(self.closed_loop, 'parameter_names', ()))})")
@@ -314,7 +314,7 @@ class RK4Integrator:
         N, ns, h = int(steps), self.state_size, self._step(dt)
         keep = self._outputs(signals, states, metrics)
         noise, arrival = _inputs(noise, arrival, N + 1 if keep.names or keep.metrics else N)
-        s0 = np.ascontiguousarray(s0, float).reshape(-1)
+        s0 = _flat(s0)
         if s0.size != ns:
             raise ValueError(f"s0 has {s0.size} entries, expected the state size {ns}")
         diverged = initial_divergence(s0, self.closed_loop.state_names, bound, t0)
@@ -454,9 +454,14 @@ class RK4Integrator:
         return self.engine.reference_grid(int(steps) + 1, self._parameters(parameters), self._step(dt))
 
 
+def _flat(values) -> np.ndarray:
+    """``values`` as a C-contiguous float64 vector (the array itself when it is one: its address is known)."""
+    a = np.ascontiguousarray(values, float)
+    return a if a.ndim == 1 else a.reshape(-1)
+
+
 def _inputs(noise, arrival, need: int) -> tuple:
-    noise = np.asarray(noise, float).reshape(-1)
-    arrival = np.asarray(arrival, float).reshape(-1)
+    noise, arrival = _flat(noise), _flat(arrival)
     for name, arr in (("noise", noise), ("arrival", arrival)):
         if arr.size < need:
             raise ValueError(f"{name} has {arr.size} entries, expected at least {need}")

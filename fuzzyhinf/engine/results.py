@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import accumulate
 
 import numpy as np
 
@@ -94,8 +95,8 @@ def run_outputs(steps: int, state_count: int | None, names: tuple, metrics: bool
     layout = (N, None if state_count is None else int(state_count), tuple(names), bool(metrics))
     if out is not None and out.layout == layout and out.buffer is not None:
         return out
-    ends = np.cumsum([0] + _sizes(layout))
-    buffer = np.empty(int(ends[-1]))
+    ends = list(accumulate(_sizes(layout), initial=0))
+    buffer = np.empty(ends[-1])
     part = [buffer[a:b] for a, b in zip(ends[:-1], ends[1:])]
     kept = state_count is not None
     return Trajectory(part[0].reshape(n, int(state_count)) if kept else None, part[1] if kept else None,
@@ -113,7 +114,7 @@ def _sizes(layout: tuple) -> list:
 
 def output_offsets(layout: tuple) -> list:
     """Where the five parts of a run's buffer start (entries; see :func:`run_outputs`)."""
-    return np.cumsum([0] + _sizes(layout))[:-1].tolist()
+    return list(accumulate(_sizes(layout), initial=0))[:-1]
 
 
 @dataclass
