@@ -41,7 +41,9 @@ the instructions can change without changing any value).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
+from . import cblocks
 from .abi import LANES
 
 __all__ = ["sx_function", "literal", "UnsupportedOperation", "OPERATIONS", "LANES", "LANE_PRELUDE",
@@ -99,6 +101,12 @@ static inline fzh_v fzh_splat(double x) {{
 }}
 /* a comparison's -1/0 lanes as 1.0/0.0 (C's value of a comparison) */
 static inline fzh_v fzh_bool(fzh_iv m) {{ return __builtin_convertvector(-m, fzh_v); }}
+/* whether the mask is set in some lane */
+static inline int fzh_any(fzh_iv m) {{
+  int l, any = 0;
+  for (l = 0; l < FZH_L; ++l) any |= m[l] != 0;
+  return any;
+}}
 /* c ? x : 0 lane by lane: x where the mask is set, +0.0 elsewhere */
 static inline fzh_v fzh_mask(fzh_iv m, fzh_v x) {{ return (fzh_v)((fzh_iv)x & m); }}
 
@@ -126,14 +134,36 @@ def _op_names() -> dict:
     return {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
 
+@dataclass(frozen=True)
+class Call:
+    """What an ``OP_CALL`` record holds: the Function called (``fn``, ``key`` its identity) and the value
+    ids of its outputs (one per output entry, all outputs flattened)."""
+
+    fn: object
+    key: int
+    outs: tuple
+
+    def sizes(self) -> tuple:
+        """``(input sizes, output sizes)`` of the called Function (entries)."""
+        fn = self.fn
+        return tuple(fn.nnz_in(j) for j in range(fn.n_in())), tuple(fn.nnz_out(j) for j in range(fn.n_out()))
+
+
 def _instructions(fun) -> list:
     """``[(op, inputs, outputs, constant), ...]`` of an SX Function, operands as SSA value ids.
 
     CasADi reuses work slots; here every instruction's result is value id k
-    (its index), and an operand is the id the slot held when it was read.
+    (its index), and an operand is the id the slot held when it was read.  A
+    call of another Function (``OP_CALL``, a CasADi call node: a ``map`` or
+    ``mapaccum`` of a Function with ``never_inline``) is a record with a
+    :class:`Call`, and each output entry it has that is used a record
+    ``("OP_CALLOUT", (k,), id, (k, entry))`` with a fresh id (beyond the
+    instruction indices).
     """
     ops = _op_names()
     slot, out = {}, []
+    fresh = fun.n_instructions()
+    nodes = None
     for k in range(fun.n_instructions()):
         op = ops.get(fun.instruction_id(k), "?")
         i, o = fun.instruction_input(k), fun.instruction_output(k)
@@ -145,11 +175,32 @@ def _instructions(fun) -> list:
         elif op == "OP_CONST":
             out.append((op, (), k, float(fun.instruction_constant(k))))
             slot[o[0]] = k
+        elif op == "OP_CALL":
+            nodes = fun.instructions_sx() if nodes is None else nodes
+            fn = nodes[k].which_function()
+            if not fn.is_a("SXFunction"):
+                raise UnsupportedOperation(f"{fun.name()!r} calls {fn.name()!r}, which is not an SX Function")
+            ids = tuple(range(fresh, fresh + len(o)))
+            fresh += len(o)
+            out.append((op, tuple(slot[j] for j in i), k, Call(fn, hash(fn), ids)))
+            for entry, (w, value) in enumerate(zip(o, ids)):
+                if w >= 0:
+                    out.append(("OP_CALLOUT", (k,), value, (k, entry)))
+                    slot[w] = value
         else:
             if op not in OPERATIONS:
                 raise UnsupportedOperation(f"operation {op} of {fun.name()!r} has no C form in fuzzyhinf.engine")
             out.append((op, tuple(slot[j] for j in i), k, None))
             slot[o[0]] = k
+    return out
+
+
+def _split(values: tuple, sizes: tuple) -> list:
+    """``values`` cut into consecutive pieces of ``sizes``."""
+    out, at = [], 0
+    for n in sizes:
+        out.append(tuple(values[at:at + n]))
+        at += n
     return out
 
 
@@ -170,21 +221,83 @@ def _needed(instructions: list, outputs) -> set:
 class _Printer:
     """C text of instructions, with the kind of each value: a number or a truth value."""
 
-    def __init__(self, lanes: bool):
+    def __init__(self, lanes: bool, functions: dict | None = None):
         self.lanes = lanes
         self.truth: set = set()  # value ids holding a truth value (int or lane mask)
+        self.names: dict = {}  # value id -> C expression, for the outputs of calls (entries of arrays)
+        self.functions = functions or {}  # Call.key -> C name of the called Function
+        self.places: dict = {}  # value id -> (array, index) of an output of a call
+        self.count = 0
+
+    def var(self, k) -> str:
+        return self.names.get(k) or f"v{k}"
 
     def real(self, k: int) -> str:
         """Value k as a number (a truth value as 1.0/0.0)."""
         if k not in self.truth:
-            return f"v{k}"
+            return self.var(k)
         return f"fzh_bool(v{k})" if self.lanes else f"((double)v{k})"
 
     def cond(self, k: int) -> str:
         """Value k as a truth value (a number is true unless it is 0; NaN is true, as in C)."""
         if k in self.truth:
             return f"v{k}"
-        return f"(v{k} != fzh_splat(0.))" if self.lanes else f"(v{k} != 0)"
+        return f"({self.var(k)} != fzh_splat(0.))" if self.lanes else f"({self.var(k)} != 0)"
+
+    def calls(self, calls: list, records: dict) -> list:
+        """C lines of calls of one Function (``OP_CALL`` records, in order): one call, or a ``for`` loop
+        over them when there are several (``map``: independent calls; ``mapaccum``: an input of call r
+        is an output of call r − 1, carried in the output array).  Inputs that are entries of the
+        function's own inputs at a stride, or the same for every call, are read where they are;
+        others are gathered into an array first.  Each output entry becomes an array entry."""
+        R, P = ("fzh_v", "fzh_vu") if self.lanes else ("double", "double")
+        info = calls[0][3]
+        n_in, n_out = info.sizes()
+        M, tag = len(calls), f"g{calls[0][2]}"
+        args = [_split(c[1], n_in) for c in calls]
+        outs = [_split(c[3].outs, n_out) for c in calls]
+        carried = {j: jo for j in range(len(n_in)) for jo in range(len(n_out))
+                   if M > 1 and n_out[jo] == n_in[j] and all(args[r][j] == outs[r - 1][jo] for r in range(1, M))}
+        shift = {jo: 1 if jo in carried.values() else 0 for jo in range(len(n_out))}
+        lines = [f"  {R} {tag}_o{jo}[{(M + shift[jo]) * m}];" for jo, m in enumerate(n_out) if m]
+        pointers = []
+        for j, n in enumerate(n_in):
+            if j in carried:
+                jo = carried[j]
+                lines += [f"  {tag}_o{jo}[{e}] = {self.real(a)};" for e, a in enumerate(args[0][j])]
+                pointers.append(f"(const {P}*)({tag}_o{jo} + r * {n})")
+            else:
+                pointers.append(self._operand(args, j, n, records, f"{tag}_i{j}", lines))
+        pointers += [f"({P}*)({tag}_o{jo} + (r + {shift[jo]}) * {m})" if m else "0" for jo, m in enumerate(n_out)]
+        name = self.functions[info.key]
+        loop = f"for (r = 0; r < {M}; ++r) " if M > 1 else "r = 0; "
+        lines.append(f"  {{ int r; {loop}{name}({', '.join(pointers)}); }}")
+        for r in range(M):
+            for jo, m in enumerate(n_out):
+                for e, value in enumerate(outs[r][jo]):
+                    self.names[value] = f"{tag}_o{jo}[{(r + shift[jo]) * m + e}]"
+                    self.places[value] = (f"{tag}_o{jo}", (r + shift[jo]) * m + e)
+        return lines
+
+    def _operand(self, args: list, j: int, n: int, records: dict, name: str, lines: list) -> str:
+        """The pointer (in terms of ``r``) of input j of the calls: into an input, one array, or a gathered one."""
+        R, P = ("fzh_v", "fzh_vu") if self.lanes else ("double", "double")
+        M = len(args)
+        entries = [args[r][j] for r in range(M)]
+        places = [[(f"i{records[a][1][0]}", records[a][1][1]) if records[a][0] == "OP_INPUT" else self.places.get(a)
+                   for a in row] for row in entries]  # an input's entry, or an entry of an earlier call's outputs
+        if n and all(None not in row for row in places):
+            (a0, base), stride = places[0][0], (places[1][0][1] - places[0][0][1]) if M > 1 else 0
+            if all(places[r][e] == (a0, base + r * stride + e) for r in range(M) for e in range(n)):
+                return f"(const {P}*)({a0} + {base} + r * {stride})"
+        if all(row == entries[0] for row in entries):  # the same for every call
+            if n == 1 and entries[0][0] not in self.truth and entries[0][0] not in self.names:
+                return f"(const {P}*)&v{entries[0][0]}"
+            lines.append(f"  const {R} {name}[{max(n, 1)}] = {{{', '.join(self.real(a) for a in entries[0]) or '0'}}};")
+            return f"(const {P}*){name}"
+        values = ", ".join(self.real(a) for row in entries for a in row)
+        lines.append(f"  const {R} {name}[{max(M * n, 1)}] = {{{values or '0'}}};")
+        return f"(const {P}*)({name} + r * {n})"
 
     def statement(self, op: str, args: tuple, k: int, constant) -> str:
         R = "fzh_v" if self.lanes else "double"
@@ -206,6 +319,24 @@ class _Printer:
             return f"  {R} v{k};\n  for (l = 0; l < FZH_L; ++l) v{k}[l] = {CALLS[op]}({call});"
         return f"  const {R} v{k} = {CALLS[op]}({', '.join(names)});"
 
+    def block(self, block, records: dict) -> list:
+        """C lines of a :class:`~fuzzyhinf.engine.cblocks.Block`: its arm computed only where its condition
+        holds (in the lane code: in some lane), each member ``c ? x : 0`` as the instruction gives it."""
+        R = "fzh_v" if self.lanes else "double"
+        cond = self.cond(block.cond)
+        lines = [f"  {R} {', '.join(f'v{m}' for m in block.members)};",
+                 f"  if ({f'fzh_any({cond})' if self.lanes else cond}) {{"]
+        for k in block.arm:
+            op, args, _, constant = records[k]
+            lines += ["  " + line for line in self.statement(op, args, k, constant).split("\n")]
+        for m in block.members:
+            c, x = self.cond(records[m][1][0]), self.real(records[m][1][1])
+            lines.append(f"    v{m} = fzh_mask({c}, {x});" if self.lanes else f"    v{m} = {x};")
+        lines.append("  } else {")
+        lines += [f"    v{m} = {literal(0.0, self.lanes)};" for m in block.members]
+        lines.append("  }")
+        return lines
+
     def _logical(self, op: str, args: tuple) -> str:
         if op == "OP_NOT":
             return f"(~{self.cond(args[0])})" if self.lanes else f"(!{self.cond(args[0])})"
@@ -214,7 +345,7 @@ class _Printer:
         return f"({self.real(args[0])} {LOGICAL[op]} {self.real(args[1])})"
 
 
-def sx_function(fun, name: str, lanes: bool = False, optional=()) -> str:
+def sx_function(fun, name: str, lanes: bool = False, optional=(), branches: bool = True, inline: bool = False) -> str:
     """C of an SX Function (see the module docstring).
 
     Parameters
@@ -228,6 +359,12 @@ def sx_function(fun, name: str, lanes: bool = False, optional=()) -> str:
         instead of the scalar code (needs :data:`SCALAR_PRELUDE`).
     optional : sequence of int
         Outputs that may be NULL (their own instructions are skipped then).
+    branches : bool, default True
+        Print the ``if_else_zero`` of one condition and the instructions only
+        they use as a C branch (:mod:`fuzzyhinf.engine.cblocks`: the same
+        numbers, the inactive arm not computed).
+    inline : bool, default False
+        Print a ``static inline`` function (a Function that ``fun`` calls).
 
     Raises
     ------
@@ -242,18 +379,41 @@ def sx_function(fun, name: str, lanes: bool = False, optional=()) -> str:
     first = _needed(code, mandatory)
     params = [f"const {R}* restrict i{k}" for k in range(fun.n_in())]
     params += [f"{R}* restrict o{k}" for k in range(fun.n_out())]
-    lines = [f"static void {name}({', '.join(params)}) {{"]
+    called, helpers = {}, []
+    for r in code:  # the Functions it calls, printed before it (their own calls before them)
+        if r[0] == "OP_CALL" and r[3].key not in called:
+            called[r[3].key] = f"{name}_c{len(called)}"
+            helpers.append(sx_function(r[3].fn, called[r[3].key], lanes=lanes, branches=branches, inline=True))
+    lines = [f"static {'inline ' if inline else ''}void {name}({', '.join(params)}) {{"]
     if lanes:
         lines.append("  int l;")
-    printer, later = _Printer(lanes), []
-    for op, args, k, constant in code:
-        target = lines if (op == "OP_OUTPUT" and k[0] in mandatory) or (op != "OP_OUTPUT" and k in first) else later
-        if op == "OP_OUTPUT":
-            value = printer.real(args[0])
-            target.append(f"  o{k[0]}[{k[1]}] = {value};" if target is lines else
-                          f"  if (o{k[0]}) o{k[0]}[{k[1]}] = {value};")
-            continue
-        target.append(printer.statement(op, args, k, constant))
+    printer, later = _Printer(lanes, called), []
+    records = {r[2]: r for r in code if r[0] != "OP_OUTPUT"}
+    parts = ([r for r in code if (r[0] == "OP_OUTPUT" and r[2][0] in mandatory) or (r[0] != "OP_OUTPUT" and r[2] in first)],
+             [r for r in code if not ((r[0] == "OP_OUTPUT" and r[2][0] in mandatory) or
+                                      (r[0] != "OP_OUTPUT" and r[2] in first))])
+    for target, part in zip((lines, later), parts):
+        values = {r[2] for r in part if r[0] != "OP_OUTPUT"}
+        units = cblocks.call_loops(code, values) + (cblocks.branch_blocks(code, values) if branches else [])
+        for item in cblocks.schedule(part, units):
+            if isinstance(item, cblocks.Block):
+                target += printer.block(item, records)
+                continue
+            if isinstance(item, cblocks.CallLoop):
+                target += printer.calls([records[k] for k in item.calls], records)
+                continue
+            op, args, k, constant = item
+            if op == "OP_CALL":
+                target += printer.calls([item], records)
+                continue
+            if op == "OP_CALLOUT":
+                continue
+            if op == "OP_OUTPUT":
+                value = printer.real(args[0])
+                target.append(f"  o{k[0]}[{k[1]}] = {value};" if target is lines else
+                              f"  if (o{k[0]}) o{k[0]}[{k[1]}] = {value};")
+                continue
+            target.append(printer.statement(op, args, k, constant))
     if later:
         lines.append(f"  if ({' || '.join(f'o{k}' for k in optional)}) {{")
         lines += ["  " + line.replace("\n", "\n  ") for line in later]
@@ -262,4 +422,4 @@ def sx_function(fun, name: str, lanes: bool = False, optional=()) -> str:
         lines.append("  (void)l;")
     lines += [f"  (void)i{k};" for k in range(fun.n_in())]
     lines.append("}")
-    return "\n".join(lines) + "\n"
+    return "".join(helpers) + "\n".join(lines) + "\n"

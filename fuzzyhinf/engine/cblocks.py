@@ -1,0 +1,185 @@
+"""The order of a generated C function's instructions, with branches that skip an inactive arm.
+
+CasADi's SX has no branch: ``if_else(c, a, b)`` is ``if_else_zero(c, a) +
+if_else_zero(!c, b)``, and the virtual machine computes both arms.  A group of
+``if_else_zero`` with the same condition ``c``, together with the instructions
+only they use (their *exclusive* arm), can be printed as one C block::
+
+    if (c) { <the arm>; m1 = x1; m2 = x2; ... } else { m1 = 0; m2 = 0; ... }
+
+which gives every member the value ``c ? x : 0`` the virtual machine gives it,
+bit for bit (the arm's values are used by nothing else), and skips the arm's
+arithmetic when ``c`` is false (in the lane code: when it is false in every
+lane).  The step projection's θ_g ball (its root of a quadratic, half of the
+projection's instructions) and the norm rule's sphere term (27 products per
+bank and stage) are such arms: inactive at almost every step.
+
+:func:`schedule` orders the instructions of one part of a function (its
+mandatory or its optional outputs) with such blocks: a topological order that
+keeps the instructions' own order where it can.
+"""
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+__all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_ARM"]
+
+#: A block is printed only when its arm has at least this many instructions (a branch costs a few).
+MIN_ARM = 4
+
+
+@dataclass(frozen=True)
+class Block:
+    """``if_else_zero`` members of one condition and their exclusive arm (value ids, in instruction order)."""
+
+    cond: int
+    members: tuple
+    arm: tuple
+
+    def owned(self) -> tuple:
+        return self.arm + self.members
+
+
+@dataclass(frozen=True)
+class CallLoop:
+    """The calls of one Function in one part of a function (``OP_CALL`` value ids, in order) and their
+    used output entries (``OP_CALLOUT`` ids): printed as one ``for`` loop."""
+
+    calls: tuple
+    outs: tuple
+
+    def owned(self) -> tuple:
+        return self.calls + self.outs
+
+
+def call_loops(code: list, part: set) -> list:
+    """A :class:`CallLoop` per Function called more than once by the instructions ``part`` of ``code``."""
+    groups: dict = {}
+    for r in code:
+        if r[0] == "OP_CALL" and r[2] in part:
+            groups.setdefault(r[3].key, []).append(r[2])
+    outs: dict = {}
+    for r in code:
+        if r[0] == "OP_CALLOUT" and r[2] in part:
+            outs.setdefault(r[1][0], []).append(r[2])
+    return [CallLoop(tuple(calls), tuple(v for c in calls for v in outs.get(c, ())))
+            for calls in groups.values() if len(calls) > 1]
+
+
+def _deps(record) -> tuple:
+    op, args, _, _ = record
+    return () if op in ("OP_INPUT", "OP_CONST") else args
+
+
+def _ancestors(value: int, deps: dict) -> set:
+    seen, todo = set(), [value]
+    while todo:
+        k = todo.pop()
+        if k not in seen:
+            seen.add(k)
+            todo.extend(deps.get(k, ()))
+    return seen
+
+
+def branch_blocks(code: list, part: set) -> list:
+    """The :class:`Block` s of the instructions ``part`` (value ids) of ``code`` (``csource._instructions``).
+
+    A value is in a block's arm when every use of it (anywhere in ``code``)
+    is a member of the block or in its arm, and the condition does not need it.
+    Blocks do not overlap (the larger arm first); one whose arm has fewer than
+    :data:`MIN_ARM` instructions is not made.
+    """
+    deps = {k: _deps(r) for r in code if r[0] != "OP_OUTPUT" for k in (r[2],)}
+    kinds = {r[2]: r[0] for r in code if r[0] != "OP_OUTPUT"}
+    uses: dict = {}
+    for r in code:
+        for a in _deps(r) if r[0] != "OP_OUTPUT" else r[1]:
+            uses.setdefault(a, []).append(r[2] if r[0] != "OP_OUTPUT" else None)
+    groups: dict = {}
+    for r in code:
+        if r[0] == "OP_IF_ELSE_ZERO" and r[2] in part:
+            groups.setdefault(r[1][0], []).append(r[2])
+    found = []
+    for cond, members in groups.items():
+        inside, arm, todo = set(members), set(), [deps[m][1] for m in members]
+        barred = _ancestors(cond, deps)
+        while todo:
+            j = todo.pop()
+            if (j in arm or j in inside or j in barred or j not in part
+                    or kinds[j] in ("OP_INPUT", "OP_CONST", "OP_CALL", "OP_CALLOUT")):
+                continue
+            if all(u is not None and (u in arm or u in inside) for u in uses.get(j, ())):
+                arm.add(j)
+                todo.extend(deps[j])
+        found.append(Block(cond, tuple(sorted(members)), tuple(sorted(arm))))
+    blocks, claimed = [], set()
+    for b in sorted(found, key=lambda b: -len(b.arm)):
+        if len(b.arm) < MIN_ARM or claimed & (set(b.arm) | set(b.members)):
+            continue
+        blocks.append(b)
+        claimed |= set(b.arm) | set(b.members)
+    return blocks
+
+
+def schedule(records: list, units: list) -> list:
+    """``records`` (one part of a function, in instruction order) as a list of records and units.
+
+    ``units`` are :class:`CallLoop` s and :class:`Block` s, most important
+    first.  A topological order (a unit after everything it reads, before
+    everything that reads what it holds), each unit where its last
+    instruction was, the records in their order where they can; a unit
+    that cannot be placed (it would have to come both before and after
+    another instruction) is left out (the least important first), its
+    instructions then printed one by one.
+    """
+    while True:
+        order = _topological(records, units)
+        if order is not None:
+            return order
+        units = units[:-1]
+
+
+def _topological(records: list, units: list):
+    owner = {}
+    for u in units:
+        for k in u.owned():
+            owner[k] = u
+    nodes, key, position = [], {}, {}
+    for pos, r in enumerate(records):
+        value = r[2] if r[0] != "OP_OUTPUT" else ("out", pos)
+        position[value] = pos
+        node = owner.get(value, value)
+        if node not in key:
+            nodes.append(node)
+        key[node] = pos  # a unit where its last instruction was: its values live no longer than they did
+
+    def reads(node) -> set:
+        if isinstance(node, (Block, CallLoop)):
+            values = set(node.owned())
+            return {a for k in values for a in _reads(records[position[k]])} - values
+        return set(_reads(records[position[node]]))
+
+    deps = {n: {owner.get(a, a) for a in reads(n) if a in position} - {n} for n in nodes}
+    waiting = {n: len(d) for n, d in deps.items()}
+    users: dict = {}
+    for n, d in deps.items():
+        for m in d:
+            users.setdefault(m, []).append(n)
+    index = {n: i for i, n in enumerate(nodes)}
+    heap = [(key[n], index[n], n) for n in nodes if waiting[n] == 0]
+    heapq.heapify(heap)
+    order = []
+    while heap:
+        _, _, n = heapq.heappop(heap)
+        order.append(n if isinstance(n, (Block, CallLoop)) else records[position[n]])
+        for u in users.get(n, ()):
+            waiting[u] -= 1
+            if waiting[u] == 0:
+                heapq.heappush(heap, (key[u], index[u], u))
+    return order if len(order) == len(nodes) else None
+
+
+def _reads(record) -> tuple:
+    op, args, _, _ = record
+    return args if op == "OP_OUTPUT" else _deps(record)
