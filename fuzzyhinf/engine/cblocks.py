@@ -100,10 +100,8 @@ def branch_blocks(code: list, part: set) -> list:
     for r in code:
         if r[0] == "OP_IF_ELSE_ZERO" and r[2] in part:
             groups.setdefault(r[1][0], []).append(r[2])
-    found = []
-    for cond, members in groups.items():
+    def arm_of(members, barred) -> set:
         inside, arm, todo = set(members), set(), [deps[m][1] for m in members]
-        barred = _ancestors(cond, deps)
         while todo:
             j = todo.pop()
             if (j in arm or j in inside or j in barred or j not in part
@@ -112,6 +110,15 @@ def branch_blocks(code: list, part: set) -> list:
             if all(u is not None and (u in arm or u in inside) for u in uses.get(j, ())):
                 arm.add(j)
                 todo.extend(deps[j])
+        return arm
+
+    found = []
+    for cond, members in groups.items():
+        arm = arm_of(members, ())
+        if len(arm) >= MIN_ARM:  # what the condition needs cannot wait for it (rare: then the arm again)
+            barred = _ancestors(cond, deps)
+            if barred & arm:
+                arm = arm_of(members, barred)
         found.append(Block(cond, tuple(sorted(members)), tuple(sorted(arm))))
     blocks, claimed = [], set()
     for b in sorted(found, key=lambda b: -len(b.arm)):
