@@ -15,9 +15,17 @@
 5. ``fuzzyhinf tune design/third_order.json --trials 30 --seed 0`` from an empty cache: total time (target ≤
    60 s) and the time to its first "compiling" progress line (target ≤ 2 s).
 
+6. Issue #30's targets, in this process: ``simulate(design/trolley.json, "A")`` against the constant-folded
+   Numba kernel of ``bench_engine_split.py`` at T = 1 s (target ≤ 1.2) and T = 0.1 s (≤ 1.5), a keyword
+   override ``simulate(d, "A", T=...)`` against the same run with T in the design (≤ 1.05), and the 100-run
+   ensemble against Numba ``prange`` (≤ 0.7); the split of a run (``bench_engine_split.py`` has the
+   before/after comparison).
+7. The generated C's branches (``engine/cblocks.py``: ``if_else_zero`` of one condition and the arm only they
+   use as one C branch) on and off: the integrator alone, trolley and third order, interleaved.
+
 Needs numba (``pip install -e .[bench]``).  Run from the repository root::
 
-    python benchmarks/bench_engine.py [--repeat 7] [--parts 1,2,3,4,5]
+    python benchmarks/bench_engine.py [--repeat 7] [--parts 1,2,3,4,5,6,7]
 """
 from __future__ import annotations
 
@@ -175,16 +183,66 @@ def part5() -> None:
               f"{first if first is not None else float('nan'):.2f} s (target <= 2 s); exit {proc.returncode}")
 
 
+def part6(repeat: int) -> None:
+    import bench_engine_split as split
+
+    print("6. issue #30: simulate against the constant-folded Numba kernel (median thread CPU time; the ensemble "
+          "process CPU time)")
+    result = split.probe(repeat)
+    for T, target in ((1.0, 1.2), (0.1, 1.5), (5.0, None)):
+        s = split.split(result[f"T={T:g}"])
+        goal = f" (target <= {target:g})" if target else ""
+        print(f"   T = {T:g} s: simulate / folded {s['simulate/folded']:.2f}{goal}; stage / folded "
+              f"{s['stage/folded']:.2f}; keyword / file {s['keyword/simulate']:.3f} (target <= 1.05); split ms: "
+              f"stage {s['stage'] * 1e3:.3f}, storage {s['storage'] * 1e3:.3f}, Python {s['Python'] * 1e3:.3f}, "
+              f"per call {s['per call'] * 1e3:.3f}; folded y == simulate y: {result[f'T={T:g}']['bitwise']}")
+    e = result["ensemble"]
+    print(f"   100-run ensemble / Numba prange: {e['ensemble'] / e['prange']:.2f} (target <= 0.7)")
+
+
+def _branch_variants(design, cache) -> dict:
+    """Integrator runs of ``design`` (case A) with the generated C's branches on and off."""
+    from fuzzyhinf.engine import csource
+    scenario = build_scenario(design, "A")
+    cl = ClosedLoop(design, scenario)
+    original, runs = csource.sx_function, {}
+    N, q, s0 = design.steps, cl.parameter_values(), cl.initial_state()
+    nu, ar = np.zeros(N + 1), np.ones(N + 1)
+    for label, on in (("branches", True), ("straight", False)):
+        csource.sx_function = lambda *a, _on=on, **k: original(*a, **dict(k, branches=_on))
+        try:
+            integ = RK4Integrator(cl, design.dt, compile=True, cache=cache)
+        finally:
+            csource.sx_function = original
+        runs[label] = (lambda i=integ: i.run(s0, 0.0, N, nu, ar, float(design.x0[0]), bound=design.divergence_bound,
+                                             parameters=q, signals=True))
+    return runs
+
+
+def part7(repeat: int) -> None:
+    print("7. the generated C's branches on and off (integrator alone, median thread CPU time, interleaved)")
+    with tempfile.TemporaryDirectory() as cache:
+        for name in ("trolley", "third_order"):
+            runs = _branch_variants(load_design(f"design/{name}.json"), cache)
+            a, b = runs["branches"](), runs["straight"]()
+            same = np.array_equal(a.states, b.states) and all(np.array_equal(a.signals[k], b.signals[k])
+                                                               for k in a.signals)
+            t = interleaved(runs, 3 * repeat)
+            print(f"   {name}: branches {t['branches'] * 1e3:.2f} ms, straight {t['straight'] * 1e3:.2f} ms: "
+                  f"ratio {t['branches'] / t['straight']:.3f}; bitwise equal: {same}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--parts", default="1,2,3,4,5")
+    ap.add_argument("--parts", default="1,2,3,4,5,6,7")
     args = ap.parse_args()
     parts = {int(p) for p in args.parts.split(",")}
     print(f"fuzzyhinf {fuzzyhinf.__version__}, numpy {np.__version__}, numba {be.numba.__version__}, "
           f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     for k, fn in ((1, lambda: part1(args.repeat)), (2, lambda: part2(args.repeat)), (3, part3),
-                  (4, lambda: part4(args.repeat)), (5, part5)):
+                  (4, lambda: part4(args.repeat)), (5, part5), (6, lambda: part6(args.repeat)),
+                  (7, lambda: part7(args.repeat))):
         if k in parts:
             fn()
 

@@ -147,16 +147,16 @@ def shared_condition_function():
     """A projection-like if_else: every entry scaled when the norm exceeds a bound (a shared condition)."""
     x, bound = ca.SX.sym("x", 6), ca.SX.sym("bound")
     norm = ca.sqrt(ca.sumsqr(x))
-    scaled = ca.if_else(norm > bound, x * (bound / norm), x)
+    scaled = ca.if_else(norm > bound, x * (bound / norm) + ca.sin(x) * ca.exp(-x), x)
     return ca.Function("project", [x, bound], [scaled, ca.if_else(x[0] > 0, x[1] * x[2], x[3])])
 
 
 def test_a_shared_condition_is_one_branch():
     f = shared_condition_function()
     blocks = cblocks.branch_blocks(*_parts(f))
-    assert len(blocks) == 1 and len(blocks[0].members) == 6 and len(blocks[0].arm) >= 7  # the division, 6 products
+    assert len(blocks) == 1 and len(blocks[0].members) == 6 and len(blocks[0].arm) == 1 + 6 * 6  # only they use
     text = sx_function(f, "p")
-    assert text.count("  if (") == 1 and "} else {" in text
+    assert text.count("  if (") == 1 and "} else {" in text  # not the second if_else: too small an arm
     assert "  if (" not in sx_function(f, "p", branches=False)
 
 

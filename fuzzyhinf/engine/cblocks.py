@@ -25,8 +25,12 @@ from dataclasses import dataclass
 
 __all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_ARM"]
 
-#: A block is printed only when its arm has at least this many instructions (a branch costs a few).
-MIN_ARM = 4
+#: A block is printed only when its arm has at least this many instructions, and at least
+#: :data:`ARM_PER_MEMBER` per member: a branch costs a few instructions, and moving many cheap
+#: instructions out of the straight line costs gcc's scheduling more than skipping them saves
+#: (measured: ``benchmarks/bench_engine.py``, part 7; docs/performance.md).
+MIN_ARM = 16
+ARM_PER_MEMBER = 2
 
 
 @dataclass(frozen=True)
@@ -122,7 +126,7 @@ def branch_blocks(code: list, part: set) -> list:
         found.append(Block(cond, tuple(sorted(members)), tuple(sorted(arm))))
     blocks, claimed = [], set()
     for b in sorted(found, key=lambda b: -len(b.arm)):
-        if len(b.arm) < MIN_ARM or claimed & (set(b.arm) | set(b.members)):
+        if len(b.arm) < max(MIN_ARM, ARM_PER_MEMBER * len(b.members)) or claimed & (set(b.arm) | set(b.members)):
             continue
         blocks.append(b)
         claimed |= set(b.arm) | set(b.members)
