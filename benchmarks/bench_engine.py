@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -42,6 +41,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import bench_ensemble as be  # noqa: E402  (the Numba kernels)
+from bench_engine_split import interleaved  # noqa: E402  (median of interleaved rounds)
 
 import fuzzyhinf  # noqa: E402
 from fuzzyhinf.closedloop import ClosedLoop  # noqa: E402
@@ -50,19 +50,6 @@ from fuzzyhinf.engine import RK4Integrator  # noqa: E402
 from fuzzyhinf.scenarios import build_scenario  # noqa: E402
 
 V1 = {"adaptation": {"g_regressor": "spec", "step_projection": False}}
-
-
-def interleaved(funs: dict, repeat: int, clock=time.thread_time) -> dict:
-    """Median seconds of each function over ``repeat`` rounds, the functions interleaved in every round."""
-    for f in funs.values():
-        f()
-    samples = {k: [] for k in funs}
-    for _ in range(repeat):
-        for k, f in funs.items():
-            t = clock()
-            f()
-            samples[k].append(clock() - t)
-    return {k: statistics.median(v) for k, v in samples.items()}
 
 
 def engine_run(design):

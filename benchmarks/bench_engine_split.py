@@ -74,7 +74,13 @@ def folded_kernel(design, v1: bool = False):
     PAR = tuple(float(x) for x in pars[0])  # a tuple and arrays in the closure: frozen, folded by LLVM
     CEN, WID = centres.copy(), widths.copy()
     AF, BF, CF, DT, BOUND, M = float(af), float(bf), float(cf), float(dt), float(bound), be.M_RULES
-    stage_v2, stage_v1, project = be.nb_stage, be.nb_stage_v1, be.nb_project
+    project = be.nb_project
+
+    @numba.njit(cache=False, inline="always")
+    def stage_v1(s, par, cen, wid, af, bf, cf, ds, xi, xif, phig, mu):  # the v2 stage's arguments
+        return be.nb_stage_v1(s, par, cen, wid, af, bf, cf, ds, xi, xif, mu)
+
+    stage = stage_v1 if v1 else be.nb_stage
 
     @numba.njit(cache=False)
     def run(s0, N, y, final):
@@ -87,30 +93,18 @@ def folded_kernel(design, v1: bool = False):
         diverged = False
         for k in range(N):
             y[k] = cur[0]
-            if v1:
-                g = stage_v1(cur, PAR, CEN, WID, AF, BF, CF, k1, xi, xif, mu)
-            else:
-                g = stage_v2(cur, PAR, CEN, WID, AF, BF, CF, k1, xi, xif, phig, mu)
+            g = stage(cur, PAR, CEN, WID, AF, BF, CF, k1, xi, xif, phig, mu)
             for i in range(n):
                 tmp[i] = cur[i] + h2 * k1[i]
-            if v1:
-                g = min(g, stage_v1(tmp, PAR, CEN, WID, AF, BF, CF, k2, xi, xif, mu))
-            else:
-                g = min(g, stage_v2(tmp, PAR, CEN, WID, AF, BF, CF, k2, xi, xif, phig, mu))
+            g = min(g, stage(tmp, PAR, CEN, WID, AF, BF, CF, k2, xi, xif, phig, mu))
             for i in range(n):
                 acc[i] = k1[i] + 2.0 * k2[i]
                 tmp[i] = cur[i] + h2 * k2[i]
-            if v1:
-                g = min(g, stage_v1(tmp, PAR, CEN, WID, AF, BF, CF, k3, xi, xif, mu))
-            else:
-                g = min(g, stage_v2(tmp, PAR, CEN, WID, AF, BF, CF, k3, xi, xif, phig, mu))
+            g = min(g, stage(tmp, PAR, CEN, WID, AF, BF, CF, k3, xi, xif, phig, mu))
             for i in range(n):
                 acc[i] = acc[i] + 2.0 * k3[i]
                 tmp[i] = cur[i] + DT * k3[i]
-            if v1:
-                g = min(g, stage_v1(tmp, PAR, CEN, WID, AF, BF, CF, k4, xi, xif, mu))
-            else:
-                g = min(g, stage_v2(tmp, PAR, CEN, WID, AF, BF, CF, k4, xi, xif, phig, mu))
+            g = min(g, stage(tmp, PAR, CEN, WID, AF, BF, CF, k4, xi, xif, phig, mu))
             bad = not (g > 0)
             for i in range(n):
                 cur[i] = cur[i] + h6 * (acc[i] + k4[i])
