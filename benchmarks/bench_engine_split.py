@@ -24,12 +24,15 @@ neither side alone):
 ``keyword``
     ``fuzzyhinf.simulate(design, "A", T=T)``, T as a keyword;
 ``percall``
-    ``RK4Integrator.run`` of one step (the fixed cost of a call: arguments, the job, the arrays);
+    ``RK4Integrator.run`` of one step (the fixed cost of a call: arguments, the job, the arrays),
+    interleaved with the others (cold caches), and 300 calls back to back (warm, ``per call, warm``);
 ``few``, ``reuse`` (revisions that have them)
     ``simulate(..., outputs=("y", "yd", "u", "v"))``, and ``RK4Integrator.run(..., out=previous)``.
 
 The split printed: stage = ``stage``; storage = ``run − stage``; Python =
-``simulate − run``; keyword = ``keyword − simulate``; per call = ``percall``.
+``simulate − run``; keyword = ``keyword − simulate``; per call = ``percall``;
+from the median rounds and from the fastest rounds (on a shared machine the
+other tenants can only add CPU time: the fastest round is the least disturbed).
 And the 100-run λ sweep, ``fuzzyhinf.ensemble`` on 2 threads against the
 Numba ``prange`` kernel on 2 threads (process CPU time, medians of rounds).
 
@@ -123,8 +126,9 @@ def folded_kernel(design, v1: bool = False):
     return run, (s0[:5 + 3 * M] if v1 else s0)
 
 
-def interleaved(funs: dict, repeat: int, clock=time.thread_time) -> dict:
-    """Median seconds of each function over ``repeat`` rounds, the functions interleaved in every round."""
+def interleaved(funs: dict, repeat: int, clock=time.thread_time, stat=statistics.median) -> dict:
+    """``stat`` (the median) of the seconds of each function over ``repeat`` rounds, the functions
+    interleaved in every round."""
     for f in funs.values():
         f()
     samples: dict = {k: [] for k in funs}
@@ -133,7 +137,18 @@ def interleaved(funs: dict, repeat: int, clock=time.thread_time) -> dict:
             t = clock()
             f()
             samples[k].append(clock() - t)
-    return {k: statistics.median(v) for k, v in samples.items()}
+    return {k: stat(v) for k, v in samples.items()}
+
+
+def back_to_back(fun, calls: int = 300) -> float:
+    """Median thread CPU seconds of ``calls`` calls of ``fun`` one after the other (warm caches)."""
+    fun()
+    samples = []
+    for _ in range(calls):
+        t = time.thread_time()
+        fun()
+        samples.append(time.thread_time() - t)
+    return statistics.median(samples)
 
 
 def _single_run_probes(design, T: float) -> tuple:
@@ -189,8 +204,11 @@ def probe(repeat: int) -> dict:
     out: dict = {}
     for T in HORIZONS:
         probes, same = _single_run_probes(design, T)
-        times = interleaved(probes, repeat if T < 5 else max(3, repeat // 2))
-        out[f"T={T:g}"] = dict(times, steps=design.with_changes({"simulation": {"T": T}}).steps, bitwise=same)
+        rounds = repeat if T < 5 else max(3, repeat // 2)
+        times = interleaved(probes, rounds)
+        fastest = interleaved(probes, rounds, stat=min)  # contention only adds CPU time: the fastest round
+        out[f"T={T:g}"] = dict(times, steps=design.with_changes({"simulation": {"T": T}}).steps, bitwise=same,
+                               fastest=fastest, percall_hot=back_to_back(probes["percall"]))
     lambdas = np.linspace(0.005, 0.02, 100)
     inputs = be.numba_inputs(design, lambdas)
     be.numba_sweep(inputs)
@@ -202,8 +220,10 @@ def probe(repeat: int) -> dict:
 
 def split(r: dict) -> dict:
     """The split of one horizon's probes: ms per call and ratios (see the module docstring)."""
+    hot = r.get("percall_hot", r["percall"])
     s = {"stage": r["stage"], "storage": r["run"] - r["stage"], "Python": r["simulate"] - r["run"],
-         "keyword": r["keyword"] - r["simulate"], "per call": r["percall"], "simulate": r["simulate"],
+         "keyword": r["keyword"] - r["simulate"], "per call": r["percall"], "per call, warm": hot,
+         "simulate": r["simulate"],
          "folded": r["folded"], "simulate/folded": r["simulate"] / r["folded"],
          "stage/folded": r["stage"] / r["folded"], "keyword/simulate": r["keyword"] / r["simulate"],
          "numba/folded": r["numba"] / r["folded"]}
@@ -213,19 +233,22 @@ def split(r: dict) -> dict:
 
 
 def report(label: str, runs: list) -> None:
-    """Print the medians over processes of the split and the ratios of one revision."""
+    """Print the medians over processes of the split and the ratios of one revision (of the median
+    rounds, and of the fastest rounds)."""
     print(f"== {label} ({len(runs)} processes; medians over them)")
     for T in HORIZONS:
         key = f"T={T:g}"
-        rows = [split(r[key]) for r in runs]
-        med = {k: statistics.median(row[k] for row in rows) for k in rows[0]}
         steps = runs[0][key]["steps"]
-        ms = ", ".join(f"{k} {med[k] * 1e3:.3f}" for k in ("stage", "storage", "Python", "keyword", "per call",
-                                                             "simulate", "folded"))
-        ratios = ", ".join(f"{k} {med[k]:.2f}" for k in med if "/" in k)
-        print(f"   {key} ({steps} steps; folded y == simulate y bit for bit: "
-              f"{all(r[key]['bitwise'] for r in runs)}): ms {ms}")
-        print(f"      ratios: {ratios}")
+        print(f"   {key} ({steps} steps; folded y == simulate y bit for bit: {all(r[key]['bitwise'] for r in runs)})")
+        for kind, rows in (("median rounds", [split(r[key]) for r in runs]),
+                           ("fastest rounds", [split(dict(r[key]["fastest"], percall_hot=r[key]["percall_hot"]))
+                                               for r in runs])):
+            med = {k: statistics.median(row[k] for row in rows) for k in rows[0]}
+            ms = ", ".join(f"{k} {med[k] * 1e3:.3f}" for k in ("stage", "storage", "Python", "keyword", "per call",
+                                                                 "per call, warm", "simulate", "folded"))
+            ratios = ", ".join(f"{k} {med[k]:.2f}" for k in med if "/" in k)
+            print(f"      {kind}: ms {ms}")
+            print(f"         ratios: {ratios}")
     ens = [r["ensemble"] for r in runs]
     e, p = (statistics.median(x[k] for x in ens) for k in ("ensemble", "prange"))
     ratio = statistics.median(x["ensemble"] / x["prange"] for x in ens)
