@@ -123,8 +123,20 @@ def _timed_build(design, cache, lanes=False) -> float:
     return time.perf_counter() - t
 
 
+def source_sizes() -> None:
+    """Characters of the generated C of each design's case-A model library (scalar; with the lane functions)."""
+    from fuzzyhinf.engine import cstep
+    from fuzzyhinf.engine.integrator import step_model
+    for name in ("trolley", "third_order"):
+        design = load_design(f"design/{name}.json")
+        model = step_model(ClosedLoop(design, build_scenario(design, "A")))
+        print(f"   {name}: generated C {len(cstep.model_source(model)):,} characters; with the lane functions "
+              f"{len(cstep.model_source(model, lanes=True)):,}")
+
+
 def part3() -> None:
     print("3. cold builds (an empty cache folder; wall time of closed loop + C + compile + load)")
+    source_sizes()
     with tempfile.TemporaryDirectory() as cache:
         from fuzzyhinf.engine import find_compiler, native
         t = time.perf_counter()
