@@ -436,6 +436,8 @@ def test_outputs_keeps_what_is_asked_for_with_the_full_run_s_numbers():
     np.testing.assert_array_equal(held.signals["held"], full.signals["held"])
     np.testing.assert_array_equal(held.signals["uh"], full.signals["uh"])
     assert held.y is None and held.summary()["final_error"] is None
+    bare = simulate("design/trolley.json", "D+E", seed=3, T=0.05, outputs=())  # the metrics alone
+    assert bare.metrics() == full.metrics() and bare.x is None and set(bare.signals) == {"noise", "arrival"}
     with pytest.raises(OptionError, match="outputs"):
         simulate("design/trolley.json", "A", T=0.01, outputs=("bogus",))
 
