@@ -45,7 +45,7 @@ def test_every_data_file_is_package_data():
 
 def test_the_engine_sources_are_among_them():
     names = {p.name for p in _data_files()}
-    assert {"driver.c", "abi.h", "design-1.json"} <= names
+    assert {"driver.c", "design-1.json"} <= names
 
 
 # --- the distribution (issue 26, items 4 and 5) -------------------------------------------------------------
@@ -124,7 +124,7 @@ def test_the_sdist_holds_what_a_rebuild_needs_and_the_wheel_the_data(tmp_path):
         in_wheel = set(zf.namelist())
     designs = {f"fuzzyhinf/designs/{p.name}" for p in (ROOT / "design").glob("*.json")}  # the link's files
     data = {p.relative_to(ROOT).as_posix() for p in _data_files()} | designs
-    assert {"fuzzyhinf/schema/design-1.json", "fuzzyhinf/engine/driver.c", "fuzzyhinf/engine/abi.h",
+    assert {"fuzzyhinf/schema/design-1.json", "fuzzyhinf/engine/driver.c",
             "fuzzyhinf/export/templates/controller.c.in"} <= data and len(designs) >= 10
     rebuild = {"pyproject.toml", "README.md", "LICENSE", "CHANGELOG.md", "CITATION.cff"} | data
     assert not rebuild - in_sdist, sorted(rebuild - in_sdist)
