@@ -9,8 +9,10 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 from conftest import DESIGNS, ROOT, refused
+from reference_linear import companion, lyapunov
 
 from fuzzyhinf.cli import main
 from fuzzyhinf.design import load_design
@@ -46,7 +48,7 @@ def test_issue_query_is_read_exactly(base_state):
     state, errors = parse_query(ISSUE_QUERY, base_state)
     assert errors == []
     assert state == StudioState(("-10", "-12"), ("-30", "-40"), "20", "0.01", ("1", "2"), "A", "proposed")
-    assert state.query() == ISSUE_QUERY[1:] + "&controller=proposed"
+    assert state.query() == ISSUE_QUERY[1:] + "&controller=proposed&sample_time="  # empty: continuous
     assert parse_query(state.query(), base_state) == (state, [])
 
 
@@ -69,6 +71,8 @@ def test_complex_poles_keep_their_plus_sign(base_state):
     ("gamma=1", "2 numbers"),
     ("case=Z", "one of the case letters"),
     ("controller=rival", "'proposed' or 'competitor'"),
+    ("sample_time=5ms", "a sample time in seconds"),
+    ("sample_time", "has no value"),
     ("colour=red", "unknown parameter 'colour'"),
     ("alpha", "has no value"),
     ("alpha=20&alpha=30", "given twice"),
@@ -181,6 +185,65 @@ def test_competitor_runs_the_twin(trolley, base_state):
     assert placed.run_design.K == placed.design.K
 
 
+def test_sample_time_in_the_state_and_the_url(trolley, base_state):
+    assert base_state.sample_time == ""  # the trolley is continuous
+    state, errors = parse_query("sample_time=0.005", base_state)
+    assert errors == [] and state.sample_time == "0.005" and state.query().endswith("&sample_time=0.005")
+    assert parse_query(state.query(), base_state) == (state, [])
+    assert parse_query("sample_time=", state) == (base_state, [])  # empty: continuous
+    sampled_base = trolley.with_changes({"simulation": {"sampling": {"period": 0.002}}})
+    assert initial_state(sampled_base).sample_time == "0.002"
+    # the sample time is the run's and the checks': the saved design is design place's (the base's sampling)
+    continuous = analysis.place(sampled_base, initial_state(sampled_base).replace(sample_time=""), "x")
+    assert continuous.run_design.sample_period is None and continuous.design.sample_period == 0.002
+    placed = analysis.place(trolley, base_state.replace(sample_time="0.005"), "x")
+    assert placed.run_design.sample_period == 0.005 and placed.design.sample_period is None
+    for text, needle in (("0.00015", "nearest multiples: 0.0001 s and 0.0002 s"), ("-1", "got -1; expected"),
+                         ("2", "no longer than the horizon T = 1 s")):
+        with pytest.raises(OptionError) as info:
+            analysis.place(trolley, base_state.replace(sample_time=text), "x")
+        message = analysis.placement_message(info.value)
+        assert message.startswith("Sample time: ") and needle in message, message
+
+
+def test_effective_poles_against_numpy(trolley, base_state):
+    # poles -10, -12: s² + 22 s + 120, K = (120, 22); observer poles -30, -40: s² + 70 s + 1200, K0' = (70, 1200)
+    placed = analysis.place(trolley, base_state.replace(poles=("-10", "-12"), observer_poles=("-30", "-40")), "x")
+    quick = analysis.quick_check(placed.run_design)
+    P0 = lyapunov(companion((120, 22)), np.eye(2))  # A1ᵀP0 + P0A1 = −I (Q0 = I), Kronecker form
+    gain = P0 @ np.array([70.0, 1200.0])
+    effective = np.linalg.eigvals(companion(np.array([120.0, 22.0]) + gain))  # A0 − B(K + P0K0)ᵀ
+    assert np.allclose(quick.compensation_gain, gain, rtol=1e-10)
+    assert np.allclose(np.sort_complex(quick.effective_eigenvalues), np.sort_complex(effective), rtol=1e-10)
+    assert np.allclose(np.sort_complex(quick.A1_eigenvalues), [-12, -10], rtol=1e-12)
+    check = analysis.exact_check(placed.run_design)
+    assert np.array_equal(check.effective_eigenvalues, quick.effective_eigenvalues)
+    # the competitor has no u_s: the effective poles are the placed ones, and the page says so
+    twin = analysis.quick_check(analysis.place(trolley, base_state.replace(controller="competitor"), "x").run_design)
+    assert twin.effective_eigenvalues is None
+    from fuzzyhinf.studio_app.panels import VerdictPanel
+    assert "effective: the placed ones" in VerdictPanel.tracking_html(twin.A1_eigenvalues, None, None)
+
+
+@pytest.mark.parametrize("name, sample_time, stable", [
+    ("third_order", "0.02", False), ("third_order", "0.001", True), ("trolley", "0.005", True),
+])
+def test_sampled_verdict_is_check_designs(name, sample_time, stable):
+    from fuzzyhinf.checks import check_design
+
+    design = load_design(DESIGNS / f"{name}.json")
+    placed = analysis.place(design, initial_state(design).replace(sample_time=sample_time), "x")
+    quick = analysis.quick_check(placed.run_design)
+    library = check_design(design, kyp=False, sample_time=float(sample_time)).sampled
+    assert quick.sampled_error is None and quick.sampled.stable is stable is library.stable
+    assert quick.sampled.spectral_radius == pytest.approx(library.spectral_radius, rel=1e-12)
+    assert quick.sampled.substeps == library.substeps == round(float(sample_time) / design.dt)
+    exact = analysis.exact_check(placed.run_design)
+    assert exact.sampled.spectral_radius == pytest.approx(library.spectral_radius, rel=1e-12)
+    assert exact.passed is (stable and check_design(design, kyp=False).passed)
+    assert analysis.quick_check(analysis.place(design, initial_state(design), "x").run_design).sampled is None
+
+
 def test_metric_text_has_four_significant_digits():
     assert [analysis.metric_text(v) for v in (0.12905579, 1, 1234.4, 12345.6, 3e-7, None)] == \
         ["0.1291", "1.000", "1234", "1.235e+04", "3.000e-07", "not settled"]
@@ -231,6 +294,48 @@ def test_page_shows_the_cheap_verdict_while_the_proof_runs(trolley, monkeypatch)
         assert page._save_file().read().decode() == __import__("fuzzyhinf").design.design_text(page.placed.design)
     finally:
         gate.set()
+        page.close()
+
+
+def test_page_shows_both_tracking_poles_the_premise_warnings_and_the_sampled_verdict(trolley):
+    pytest.importorskip("panel")
+    from fuzzyhinf import simulate
+    from fuzzyhinf.checks import check_design
+    from fuzzyhinf.formatting import eigenvalue_pairs_text
+    from fuzzyhinf.studio_app.page import StudioPage
+
+    page = StudioPage(trolley, "design/trolley.json", query="sample_time=0.005")
+    try:
+        check = check_design(trolley, kyp=False, sample_time=0.005)  # the library's numbers for the same design
+        quick = html.unescape(page.verdict.object)
+        placed, effective = (eigenvalue_pairs_text(v) for v in (check.A1_eigenvalues, check.effective_eigenvalues))
+        assert (placed, effective) == ("−30.00±10.00j", "−34.44±18.02j")  # the issue's numbers
+        assert f"placed (A1) {placed}; effective (A0 − B(K + P0K0)ᵀ, u_s on) {effective}" in quick
+        assert "P0K0 = (511.2, 8.889)" in quick
+        assert f"spectral radius {check.sampled.spectral_radius:.6g}, stable" in quick
+        assert 'data-sampled="stable"' in quick
+        source = page.pole_map.sources["effective"].data
+        shown = np.array(source["x"]) + 1j * np.array(source["y"])
+        assert np.allclose(np.sort_complex(shown), np.sort_complex(check.effective_eigenvalues), rtol=1e-12)
+        _wait(lambda: 'data-phase="exact"' in page.verdict.object)
+        exact = html.unescape(page.verdict.object)
+        # |θ*_g| ≈ 200·√27 ≈ 1039 > M_g = 1000: a warning, and the verdict stays SPR: yes
+        assert check.warnings() and all(f'class="fh-warning">Warning (a premise estimate, not a failed check): {w}<'
+                                        in exact for w in check.warnings())
+        assert "|θ*_g| ≈ 1039 exceeds M_g = 1000" in exact and "SPR: yes" in exact and "fh-yes" in exact
+        assert f"spectral radius {check.sampled.spectral_radius:.6g}, stable" in exact
+        _wait(lambda: 'data-phase="run"' in page.metrics.object)
+        assert "sampled every 0.005 s" in page.metrics.object
+        mse = simulate(trolley, "A", sample_time=0.005).MSE
+        assert mse != simulate(trolley, "A").MSE
+        assert f'fh-metric-MSE">{analysis.metric_text(mse)}<' in page.metrics.object
+        page.controls.sample_time_text.value = ""  # back to continuous: no sampled verdict
+        assert page.state.sample_time == "" and "fh-sampled" not in page.verdict.object
+        assert page.state.query().endswith("&sample_time=")
+        page.controls.sample_time_text.value = "0.00015"
+        assert "Sample time: got 0.00015" in html.unescape(page.messages.object)
+        assert 'data-phase="invalid"' in page.verdict.object
+    finally:
         page.close()
 
 

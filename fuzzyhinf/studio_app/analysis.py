@@ -26,7 +26,7 @@ from ..formatting import metric_text
 from .state import StudioState
 
 __all__ = ["Placed", "place", "QuickCheck", "quick_check", "exact_check", "kyp_certificate", "run", "metric_text",
-           "METRIC_ROWS", "decimate", "frequency_curve", "placement_message"]
+           "METRIC_ROWS", "decimate", "frequency_curve", "placement_message", "with_sampling", "sampled_check"]
 
 #: The metrics table's rows: (label, Result attribute), spec §9.
 METRIC_ROWS = (("MSE", "MSE"), ("MSÊ", "MSEhat"), ("MSẼ", "MSEtilde"), ("J1", "J1"), ("J2", "J2"),
@@ -43,7 +43,8 @@ class Placed:
         The placed design of the base's kind: the document "Save design" downloads and
         ``fuzzyhinf design place`` writes (:attr:`command`).
     run_design : Design
-        The design the chosen controller runs: ``design`` or its OIAFTSFC twin.
+        The design the chosen controller runs: ``design`` or its OIAFTSFC twin, sampled every
+        ``state.sample_time`` seconds (:func:`with_sampling`).
     command : tuple of str
         The ``fuzzyhinf design place`` arguments that write :attr:`design` (``-o`` last, with
         ``OUT.json`` for the output).
@@ -69,10 +70,14 @@ def place(base: Design, state: StudioState, source: str) -> Placed:
     when they differ from the base's values, exactly as the command :attr:`Placed.command`
     does without ``--lambda``/``--gamma``.
 
+    The sample time is, as the case, a value of the run and of the checks, not of the saved
+    design: ``design place`` has no such option, so :attr:`Placed.design` keeps the base's
+    ``simulation.sampling`` and only :attr:`Placed.run_design` samples as the state says.
+
     Raises
     ------
     OptionError
-        Naming ``poles``, ``observer_poles``, ``alpha``, ``lambda`` or ``gamma``.
+        Naming ``poles``, ``observer_poles``, ``alpha``, ``lambda``, ``gamma`` or ``sample_time``.
     DesignError
         A placed design the validation refuses.
     """
@@ -96,7 +101,32 @@ def place(base: Design, state: StudioState, source: str) -> Placed:
         run_design = competitor_of(design)
     else:
         run_design = design
+    run_design = with_sampling(run_design, state.sample_time)
     return Placed(design=design, run_design=run_design, command=tuple(command))
+
+
+def with_sampling(design: Design, sample_time: str) -> Design:
+    """``design`` with the sampled-data controller of period ``sample_time`` (s; ``""``: continuous).
+
+    Raises
+    ------
+    OptionError
+        Option ``sample_time`` when it is not a positive integer multiple of dt no longer than T
+        (:func:`fuzzyhinf.simulation.with_sample_time`).
+    """
+    from ..design import parse_design
+    from ..simulation import with_sample_time
+
+    if sample_time:
+        try:
+            return with_sample_time(design, float(sample_time))
+        except OptionError as err:  # the value as typed, not as a float
+            raise OptionError("sample_time", sample_time, err.expected) from None
+    if design.sample_period is None:
+        return design
+    document = design.to_document()
+    del document["simulation"]["sampling"]
+    return parse_design(document, source=design.source)
 
 
 @dataclass(frozen=True)
@@ -115,6 +145,15 @@ class QuickCheck:
         Of the linearised error loop in the design's observer form (empty when A1 is not Hurwitz).
     error_loop_stable : bool
     observer_form : str
+    effective_eigenvalues : ndarray of complex, shape (n,), or None
+        The effective tracking poles, eigenvalues of ``A0 − B(K + P0K0)ᵀ`` (spec §4); None
+        without the compensation term (:func:`fuzzyhinf.checks.effective_poles`).
+    compensation_gain : ndarray, shape (n,), or None
+        ``P0K0``.
+    sampled : fuzzyhinf.sampled_check.SampledCheck or None
+        The sampled-data check at the design's sample period (None: continuous, or not computable).
+    sampled_error : str or None
+        Why the sampled-data check could not be computed.
     """
 
     A1_eigenvalues: np.ndarray
@@ -125,33 +164,63 @@ class QuickCheck:
     error_loop_eigenvalues: np.ndarray
     error_loop_stable: bool
     observer_form: str
+    effective_eigenvalues: np.ndarray | None = None
+    compensation_gain: np.ndarray | None = None
+    sampled: object = None
+    sampled_error: str | None = None
 
 
 def quick_check(design: Design) -> QuickCheck:
-    """The checks of spec §7 that take milliseconds: Hurwitz, the numeric SPR sweep, the error loop."""
+    """The checks of spec §7 that take milliseconds: Hurwitz, the numeric SPR sweep, the error loop,
+    the effective tracking poles (a Lyapunov solve) and, for a sampled design, the sampled-data
+    check (a matrix exponential)."""
     from .. import linear, spr
-    from ..checks import error_loops, hurwitz_exact
+    from ..checks import effective_poles, error_loops, hurwitz_exact
 
     K, K0 = design.K, design.observer_gain
     A1_hurwitz = hurwitz_exact(tuple(K[::-1]))
     _, loops, stable = error_loops(design, A1_hurwitz)
+    gain, effective = effective_poles(design)
+    sampled, sampled_error = sampled_check(design)
     return QuickCheck(
         A1_eigenvalues=np.linalg.eigvals(linear.state_feedback_matrix(K)),
         A2_eigenvalues=np.linalg.eigvals(linear.observer_matrix(K0)),
         A1_hurwitz=A1_hurwitz, A2_hurwitz=hurwitz_exact(K0),
         sweep=spr.spr_frequency_sweep(K0, design.alpha),
         error_loop_eigenvalues=loops.get(design.observer_form, np.zeros(0, complex)),
-        error_loop_stable=stable, observer_form=design.observer_form)
+        error_loop_stable=stable, observer_form=design.observer_form, effective_eigenvalues=effective,
+        compensation_gain=gain, sampled=sampled, sampled_error=sampled_error)
+
+
+def sampled_check(design: Design) -> tuple:
+    """``(SampledCheck, None)`` of the design's sample period, ``(None, None)`` for continuous control, or
+    ``(None, why)`` when the check cannot be computed (:func:`fuzzyhinf.sampled_check.check_sampled_loop`,
+    θ frozen at θ*, the run's RK4 substeps ``T_s/dt``)."""
+    from ..sampled_check import check_sampled_loop
+
+    if design.sample_period is None:
+        return None, None
+    try:
+        return check_sampled_loop(design, design.sample_period), None
+    except (DesignError, OptionError) as err:
+        return None, str(err)
 
 
 def exact_check(design: Design):
-    """:func:`fuzzyhinf.checks.check_design` without the KYP search: the exact proof, Hurwitz, the error loop.
+    """:func:`fuzzyhinf.checks.check_design` without the KYP search: the exact proof, Hurwitz, the error loop,
+    and for a sampled design the sampled-data check at its period (left out when it cannot be computed:
+    :func:`sampled_check` says why).
 
     The proof takes milliseconds for the paper's designs; the KYP certificate (an LMI solved with
     cvxpy, 0.1–1 s) comes separately from :func:`kyp_certificate`.
     """
     from ..checks import check_design
 
+    if design.sample_period is not None:
+        try:
+            return check_design(design, kyp=False, sample_time=design.sample_period)
+        except (DesignError, OptionError):
+            pass  # the sampled part: the page shows sampled_check's reason
     return check_design(design, kyp=False)
 
 
@@ -206,7 +275,7 @@ def frequency_curve(sweep, points: int = 600) -> tuple:
 def placement_message(err: DesignError | OptionError) -> str:
     """A DesignError or OptionError of :func:`place` as one sentence for the page."""
     names = {"poles": "Poles of A1", "observer_poles": "Observer poles", "alpha": "α", "lambda": "λ",
-             "gamma": "γ"}
+             "gamma": "γ", "sample_time": "Sample time"}
     if err.field not in names:
         return str(err)
     what = names[err.field]

@@ -9,7 +9,7 @@ import numpy as np
 
 __all__ = ["pole_map", "frequency_figure", "response_figures", "points", "pole_ranges"]
 
-_BLUE, _RED, _GREY, _GREEN = "#1f5fa8", "#c0392b", "#7f8c8d", "#1e8449"
+_BLUE, _RED, _GREY, _GREEN, _ORANGE = "#1f5fa8", "#c0392b", "#7f8c8d", "#1e8449", "#d35400"
 
 
 def points(values) -> dict:
@@ -26,14 +26,17 @@ def pole_map():
     figure : bokeh.plotting.figure
     sources : dict of str to ColumnDataSource
         ``"poles"`` (A1, draggable), ``"observer"`` (A2, draggable), ``"loop"`` (the
-        linearised error loop's eigenvalues) and ``"zeros"`` (the zeros of L(s), at -α).
+        linearised error loop's eigenvalues), ``"zeros"`` (the zeros of L(s), at -α) and
+        ``"effective"`` (the effective tracking poles of A0 − B(K + P0K0)ᵀ, read-only; the
+        renderer is named ``"effective_poles"``).
     tool : bokeh.models.PointDrawTool
         The drag tool (no adding: poles are typed or dragged, never tapped into existence).
     """
     from bokeh.models import ColumnDataSource, HoverTool, PointDrawTool, Range1d, Span
     from bokeh.plotting import figure
 
-    sources = {key: ColumnDataSource(data={"x": [], "y": []}) for key in ("poles", "observer", "loop", "zeros")}
+    sources = {key: ColumnDataSource(data={"x": [], "y": []})
+               for key in ("poles", "observer", "loop", "zeros", "effective")}
     fig = figure(title="Pole map (drag a pole; conjugates follow)", height=400, sizing_mode="stretch_width",
                  x_axis_label="Re s (1/s)", y_axis_label="Im s (1/s)", tools="pan,wheel_zoom,reset",
                  x_range=Range1d(-50, 5), y_range=Range1d(-20, 20), name="polemap")
@@ -43,12 +46,15 @@ def pole_map():
                        legend_label="error loop")
     zeros = fig.scatter("x", "y", source=sources["zeros"], marker="circle", size=10, fill_color="white",
                         line_color=_GREEN, line_width=2, legend_label="zeros of L(s) (−α)")
+    effective = fig.scatter("x", "y", source=sources["effective"], marker="triangle", size=13, fill_color="white",
+                            line_color=_ORANGE, line_width=2.5, legend_label="effective A0 − B(K + P0K0)ᵀ",
+                            name="effective_poles")
     poles = fig.scatter("x", "y", source=sources["poles"], marker="x", size=16, line_width=3, color=_BLUE,
-                        legend_label="poles of A1 (K)")
+                        legend_label="placed poles of A1 (K)")
     observer = fig.scatter("x", "y", source=sources["observer"], marker="circle", size=12, color=_RED,
                            fill_alpha=0.8, legend_label="observer poles (K0)")
     tool = PointDrawTool(renderers=[poles, observer], add=False, description="Drag a pole")
-    fig.add_tools(tool, HoverTool(renderers=[poles, observer, loop, zeros],
+    fig.add_tools(tool, HoverTool(renderers=[poles, observer, loop, zeros, effective],
                                   tooltips=[("s", "@x{0.[000]} + @y{0.[000]}j")]))
     fig.toolbar.active_drag = tool
     fig.toolbar.active_tap = tool

@@ -42,7 +42,16 @@ from ..simulation import SimulationDiverged
 from . import analysis
 from .panels import ControlsPanel, PoleMapPanel, RunPanel, VerdictPanel, title_html
 from .session import PageLoop, PageURL
-from .state import StateError, StudioState, format_pole, initial_state, parse_number, parse_pole_list, parse_query
+from .state import (
+    StateError,
+    StudioState,
+    format_pole,
+    initial_state,
+    parse_number,
+    parse_pole_list,
+    parse_query,
+    parse_sample_time,
+)
 from .worker import LatestJob
 
 __all__ = ["StudioPage", "MAX_DESIGN_BYTES"]
@@ -120,7 +129,7 @@ class StudioPage:
         self.controls = ControlsPanel(self.state, partial(self._guarded, self._typed_poles),
                                       partial(self._guarded, self._typed_number),
                                       partial(self._guarded, self._chose), partial(self._guarded, self._loaded),
-                                      self._save_file)
+                                      self._save_file, partial(self._guarded, self._typed_sample_time))
         self.pole_map = PoleMapPanel(self._guarded_bokeh)
         self.verdict_panel, self.run_panel = VerdictPanel(), RunPanel()
         c = self.controls
@@ -200,6 +209,15 @@ class StudioPage:
             changes = {"alpha" if key == "alpha" else "lam": value}
         self.set_state(self.state.replace(**changes), origin="typed")
 
+    def _typed_sample_time(self, event) -> None:
+        try:
+            value = parse_sample_time(event.new, "Sample time")
+        except StateError as err:
+            self._refused("sample_time", err)
+            return
+        self._input_errors.pop("sample_time", None)
+        self.set_state(self.state.replace(sample_time=value), origin="typed")
+
     def _chose(self, field: str, event) -> None:
         self.set_state(self.state.replace(**{field: event.new}), origin="typed")
 
@@ -268,7 +286,7 @@ class StudioPage:
         run_design = self.placed.run_design
         quick = analysis.quick_check(run_design)
         self.verdict_panel.show_quick(quick, query)
-        self._show_poles(quick.error_loop_eigenvalues, run_design.alpha, origin)
+        self._show_poles(quick.error_loop_eigenvalues, run_design.alpha, origin, quick.effective_eigenvalues)
         started = time.perf_counter()
         ran = threading.Event()
         self._run_worker.submit(partial(self._run_job, generation, query, run_design, state.case, started, ran))
@@ -296,10 +314,10 @@ class StudioPage:
             items.append(self._placement_error)
         self.controls.show_messages(items)
 
-    def _show_poles(self, loop=None, alpha=None, origin: str = "typed") -> None:
+    def _show_poles(self, loop=None, alpha=None, origin: str = "typed", effective=None) -> None:
         """The pole map of the state (:meth:`PoleMapPanel.show`), its callbacks quiet."""
         with self._quiet():
-            self.pole_map.show(self.state, self.base.n, loop, alpha, origin)
+            self.pole_map.show(self.state, self.base.n, loop, alpha, origin, effective)
 
     # ------------------------------------------------------------ background
     def _later(self, generation: int, show, *args) -> None:

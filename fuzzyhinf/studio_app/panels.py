@@ -36,6 +36,7 @@ _CSS = """
 .fh-metrics th, .fh-metrics td {border-bottom: 1px solid #ddd; padding: 2px 10px; text-align: left;}
 .fh-metrics td {font-family: monospace;}
 .fh-command code {font-size: 0.85em; word-break: break-all;}
+.fh-warning {color: #7e5109; background: #fef5e7; border-left: 4px solid #e67e22; padding: 2px 8px;}
 """
 
 
@@ -68,9 +69,11 @@ class ControlsPanel:
         A design file was chosen for Load.
     save_file : callable() -> file-like
         The file Save downloads.
+    on_sample_time : callable(event), optional
+        A sample time was typed (the box is shown only with it).
     """
 
-    def __init__(self, state, on_poles, on_number, on_choice, on_load, save_file):
+    def __init__(self, state, on_poles, on_number, on_choice, on_load, save_file, on_sample_time=None):
         self.poles_text = pn.widgets.TextInput(label="Poles of A1 (give K)", css_classes=["fh-text-poles"],
                                                sizing_mode="stretch_width")
         self.observer_text = pn.widgets.TextInput(label="Observer poles (give K0)",
@@ -86,6 +89,12 @@ class ControlsPanel:
         self.case_select = pn.widgets.Select(label="Case (docs/simulation.md)", css_classes=["fh-case"],
                                              options={f"{c}: {CASE_NAMES[c]}": c for c in CASE_LETTERS})
         self.case_select.param.watch(partial(on_choice, "case"), "value")
+        self.sample_time_text = pn.widgets.TextInput(
+            label="Sample time (s), empty = continuous", placeholder="continuous", css_classes=["fh-text-sample_time"],
+            description="Run the sampled-data controller (docs/deployment.md) and check its loop over one period "
+                        "(docs/guarantees.md): an integer multiple of dt", sizing_mode="stretch_width")
+        if on_sample_time is not None:
+            self.sample_time_text.param.watch(on_sample_time, "value")
         self.controller_choice = pn.widgets.RadioButtonGroup(
             label="Controller", options={v: k for k, v in CONTROLLER_LABELS.items()}, css_classes=["fh-controller"])
         self.controller_choice.param.watch(partial(on_choice, "controller"), "value")
@@ -98,7 +107,7 @@ class ControlsPanel:
         self.command = pn.pane.HTML("", sizing_mode="stretch_width", stylesheets=[_CSS])
         self.layout = pn.Column(
             self.poles_text, self.observer_text, *(c.layout for c in self.logs.values()), self.case_select,
-            pn.pane.HTML("<b>Controller</b>"), self.controller_choice,
+            *([self.sample_time_text] if on_sample_time is not None else []), pn.pane.HTML("<b>Controller</b>"), self.controller_choice,
             pn.Row(self.save_button, pn.Column(pn.pane.HTML("<b>Load design</b>"), self.load_input)),
             self.messages, self.command, width=380)
 
@@ -113,6 +122,8 @@ class ControlsPanel:
             if key not in input_errors:
                 self.logs[key].show(text)
         self.case_select.value = state.case
+        if "sample_time" not in input_errors:
+            self.sample_time_text.value = state.sample_time
         self.controller_choice.value = state.controller
         self.controller_choice.disabled = competitor_only
 
@@ -148,8 +159,9 @@ class PoleMapPanel:
         for key in ("poles", "observer"):
             self.sources[key].on_change("data", partial(on_drag, key))
 
-    def show(self, state, n: int, loop=None, alpha=None, origin: str = "typed") -> None:
-        """A1's and the observer's poles, the error loop's eigenvalues, the zeros of L(s) (at −α, for n ≥ 2).
+    def show(self, state, n: int, loop=None, alpha=None, origin: str = "typed", effective=None) -> None:
+        """A1's and the observer's poles, the error loop's eigenvalues, the zeros of L(s) (at −α, for n ≥ 2)
+        and the effective tracking poles (``effective``, read-only; none without u_s).
 
         The view follows the points, except after a drag that kept every point in view.
         """
@@ -161,6 +173,7 @@ class PoleMapPanel:
                 values[key] = []
         values["loop"] = [] if loop is None else list(loop)
         values["zeros"] = [] if alpha is None or n < 2 else [complex(-float(alpha), 0.0)]
+        values["effective"] = [] if effective is None else list(effective)
         for key, vals in values.items():
             self.sources[key].data = figures.points(vals)
         everything = [z for vals in values.values() for z in vals]
@@ -201,7 +214,7 @@ class VerdictPanel:
     """The verdict of the checks (numeric at once, then the exact proof and the KYP margin) and Re G(jω)."""
 
     def __init__(self):
-        self.pane = pn.pane.HTML("", sizing_mode="stretch_width", height=215, stylesheets=[_CSS])
+        self.pane = pn.pane.HTML("", sizing_mode="stretch_width", height=300, stylesheets=[_CSS])
         self.freq_fig, self.freq_source = figures.frequency_figure()
 
     def show(self, text: str) -> None:
@@ -225,7 +238,9 @@ class VerdictPanel:
             f"<p>A1 Hurwitz: {flag_text(quick.A1_hurwitz)} · A2 Hurwitz: {flag_text(quick.A2_hurwitz)}</p>"
             f"<p>Re G(jω) numerator: (exact proof running…)</p><p>KYP margin: (running…)</p>"
             f"<p>Error loop ({_esc(form)} form): {'stable' if quick.error_loop_stable else 'UNSTABLE'}; "
-            f"eigenvalues {_esc(eigenvalue_pairs_text(quick.error_loop_eigenvalues))}</p></div>")
+            f"eigenvalues {_esc(eigenvalue_pairs_text(quick.error_loop_eigenvalues))}</p>"
+            f"{self.tracking_html(quick.A1_eigenvalues, quick.effective_eigenvalues, quick.compensation_gain)}"
+            f"{self.sampled_html(quick.sampled, quick.sampled_error)}</div>")
         omega, re_g = analysis.frequency_curve(quick.sweep)
         self.freq_source.data = {"omega": omega.tolist(), "re_g": re_g.tolist()}
 
@@ -255,7 +270,47 @@ class VerdictPanel:
             f"<p>Re G(jω) numerator: p(w) = {_esc(proof.re_numerator_expr)}, w = ω²</p>{reasons}"
             f"<p>KYP margin: {_esc(kyp_text)}</p>"
             f"<p>Error loop ({_esc(form)} form): {'stable' if check.error_loop_stable else 'UNSTABLE'}; "
-            f"eigenvalues {_esc(eigenvalue_pairs_text(loop))}</p></div>")
+            f"eigenvalues {_esc(eigenvalue_pairs_text(loop))}</p>"
+            f"{VerdictPanel.tracking_html(check.A1_eigenvalues, check.effective_eigenvalues, check.compensation_gain)}"
+            f"{VerdictPanel.sampled_html(*VerdictPanel._sampled_of(check))}"
+            f"{VerdictPanel.warnings_html(check.warnings())}</div>")
+
+    @staticmethod
+    def tracking_html(placed, effective, gain) -> str:
+        """The tracking poles: placed (A1) and effective (``A0 − B(K + P0K0)ᵀ``, spec §4) with P0K0."""
+        text = f"Tracking poles: placed (A1) {eigenvalue_pairs_text(placed)}; "
+        if effective is None:
+            text += "effective: the placed ones (no compensation term u_s)"
+        else:
+            text += (f"effective (A0 − B(K + P0K0)ᵀ, u_s on) {eigenvalue_pairs_text(effective)}, "
+                     f"P0K0 = ({', '.join(metric_text(float(g)) for g in gain)})")
+        return f'<p class="fh-poles">{_esc(text)}</p>'
+
+    @staticmethod
+    def sampled_html(sampled, error) -> str:
+        """The sampled-data verdict (:func:`fuzzyhinf.sampled_check.check_sampled_loop`); nothing when continuous."""
+        if error is not None:
+            return f'<p class="fh-sampled" data-sampled="error">Sampled-data check: cannot be computed: {_esc(error)}</p>'
+        if sampled is None:
+            return ""
+        stable = sampled.stable
+        return (f'<p class="fh-sampled {"fh-yes" if stable else "fh-no"}" data-sampled="{"stable" if stable else "unstable"}" '
+                f'data-radius="{sampled.spectral_radius!r}">Sampled-data loop at T_s = {sampled.sample_time:g} s '
+                f"({sampled.substeps} RK4 substeps, linearised, θ = θ*): spectral radius "
+                f"{sampled.spectral_radius:.6g}, {'stable' if stable else 'UNSTABLE'}</p>")
+
+    @staticmethod
+    def _sampled_of(check) -> tuple:
+        """``(sampled, error)`` of an exact check: its own sampled check, or why there is none."""
+        if check.sampled is not None or check.design.sample_period is None:
+            return check.sampled, None
+        return analysis.sampled_check(check.design)
+
+    @staticmethod
+    def warnings_html(warnings) -> str:
+        """The theorem's premises estimated to fail (:meth:`fuzzyhinf.checks.DesignCheck.warnings`): warnings."""
+        return "".join(f'<p class="fh-warning">Warning (a premise estimate, not a failed check): {_esc(w)}</p>'
+                       for w in warnings)
 
 
 class RunPanel:
@@ -290,7 +345,9 @@ class RunPanel:
         text = (
             f'<div class="fh-metrics" data-state="{_esc(query)}" data-phase="run">'
             f"<p><b>Case {_esc(result.case)}</b> ({_esc(CASE_NAMES.get(letter, ''))}), {_esc(who)}, "
-            f"seed 0: {result.t.size - 1} RK4 steps of {result.dt:g} s, {_esc(result.backend)}, "
+            f"seed 0: {result.t.size - 1} RK4 steps of {result.dt:g} s, "
+            f"{'continuous control' if result.sample_time is None else f'sampled every {result.sample_time:g} s'}, "
+            f"{_esc(result.backend)}, "
             f"{1000 * seconds:.0f} ms</p><table>{rows}</table>"
             f"<p>Ts: 2 % settling time, s; J1 = ∫u² dt, J2 = ∫v² dt</p></div>")
         cut = analysis.decimate(result.t.size)

@@ -8,7 +8,7 @@ built from it (:func:`fuzzyhinf.placement.place_design`, the same function
 
 The query of the page's URL carries the same state::
 
-    ?poles=-10,-12&observer_poles=-30,-40&alpha=20&lambda=0.01&gamma=1,2&case=A&controller=proposed
+    ?poles=-10,-12&observer_poles=-30,-40&alpha=20&lambda=0.01&gamma=1,2&case=A&controller=proposed&sample_time=
 
 Every value is read with a strict grammar (decimal numbers, complex poles
 ``a+bj``), never evaluated as code; ``+`` stays a plus sign (a pole
@@ -24,7 +24,7 @@ import urllib.parse
 from dataclasses import dataclass
 
 __all__ = ["StudioState", "QUERY_KEYS", "CASE_LETTERS", "CONTROLLERS", "StateError", "parse_query",
-           "parse_number", "parse_pole", "parse_pole_list", "parse_number_list", "initial_state",
+           "parse_number", "parse_pole", "parse_pole_list", "parse_number_list", "parse_sample_time", "initial_state",
            "format_number", "format_pole", "number_text", "MAX_QUERY_LENGTH"]
 
 #: The cases of spec §8 the page offers.
@@ -32,7 +32,7 @@ CASE_LETTERS = tuple("ABCDEFGHIJ")
 #: The controllers: the paper's OH∞IAZTSFC and the OIAFTSFC competitor of spec §11.
 CONTROLLERS = ("proposed", "competitor")
 #: Keys of the URL query, in the order the page writes them.
-QUERY_KEYS = ("poles", "observer_poles", "alpha", "lambda", "gamma", "case", "controller")
+QUERY_KEYS = ("poles", "observer_poles", "alpha", "lambda", "gamma", "case", "controller", "sample_time")
 #: A longer query is refused whole (no design needs more).
 MAX_QUERY_LENGTH = 2000
 #: Largest number of entries of one list (poles, gains): more than any design the page can place.
@@ -88,6 +88,9 @@ class StudioState:
         One of :data:`CASE_LETTERS`.
     controller : str
         One of :data:`CONTROLLERS`.
+    sample_time : str
+        The sampled-data controller's period T_s, s (spec §14), for the run and the sampled-data
+        check; ``""`` for continuous control.
     """
 
     poles: tuple
@@ -97,6 +100,7 @@ class StudioState:
     gamma: tuple
     case: str = "A"
     controller: str = "proposed"
+    sample_time: str = ""
 
     def replace(self, **changes) -> "StudioState":
         """A copy with ``changes`` (lists become tuples)."""
@@ -107,7 +111,7 @@ class StudioState:
         """The URL query (without ``?``) that :func:`parse_query` reads back to this state."""
         values = {"poles": ",".join(self.poles), "observer_poles": ",".join(self.observer_poles),
                   "alpha": self.alpha, "lambda": self.lam, "gamma": ",".join(self.gamma),
-                  "case": self.case, "controller": self.controller}
+                  "case": self.case, "controller": self.controller, "sample_time": self.sample_time}
         return "&".join(f"{k}={urllib.parse.quote(values[k], safe=',-.')}" for k in QUERY_KEYS)
 
 
@@ -129,6 +133,18 @@ def parse_pole(text, field: str) -> str:
         raise StateError(field, text, "poles such as -10 or -3+4j (a real part, optionally +/- an imaginary part "
                                       "ending in j)")
     return value
+
+
+def parse_sample_time(text, field: str) -> str:
+    """A sample time's text: a decimal number (:func:`parse_number`), or ``""`` (continuous control)."""
+    value = str(text).strip()
+    if not value:
+        return ""
+    try:
+        return parse_number(value, field)
+    except StateError:
+        raise StateError(field, text, "a sample time in seconds such as 0.005, or nothing for continuous "
+                                      "control") from None
 
 
 def _items(text, field: str) -> list:
@@ -164,6 +180,8 @@ def _parse_value(key: str, text: str):
         return ("alpha" if key == "alpha" else "lam"), parse_number(text, key)
     if key == "gamma":
         return "gamma", parse_number_list(text, key, 2)
+    if key == "sample_time":
+        return "sample_time", parse_sample_time(text, key)
     if key == "case":
         value = text.strip().upper()
         if value not in CASE_LETTERS:
@@ -254,7 +272,8 @@ def _roots(coefficients) -> list:
 
 
 def initial_state(design, digits: int = 15) -> StudioState:
-    """The state that shows ``design``: its poles of A1 and A2, α, λ, γ, case A, its controller.
+    """The state that shows ``design``: its poles of A1 and A2, α, λ, γ, case A, its controller and
+    its sample period (``simulation.sampling.period``; none: continuous).
 
     The poles are the exact roots of ``det(sI - A1)`` and ``det(sI - A2)`` written with
     ``digits`` significant digits; placing them again gives the design's K and K0 back to the
@@ -268,7 +287,8 @@ def initial_state(design, digits: int = 15) -> StudioState:
         observer_poles=tuple(format_pole(p, digits) for p in observer),
         alpha=number_text(design.alpha), lam=number_text(design.lam),
         gamma=tuple(number_text(g) for g in design.gamma), case="A",
-        controller="competitor" if design.kind == "oiaftsfc" else "proposed")
+        controller="competitor" if design.kind == "oiaftsfc" else "proposed",
+        sample_time="" if design.sample_period is None else format_number(design.sample_period))
 
 
 def number_text(value) -> str:
