@@ -14,7 +14,7 @@ records it in ``tuning.seed``).
 """
 from __future__ import annotations
 
-__all__ = ["joint_statement", "joint_text", "tuning_seed_warning"]
+__all__ = ["joint_statement", "joint_text", "tuning_seed_warning", "robustness_statements"]
 
 
 def joint_statement(results: dict, confidence: float) -> dict:
@@ -84,3 +84,25 @@ def tuning_seed_warning(document: dict, seed: int, runs: int) -> str | None:
     avoid = f"other than {tuned}" if lo == tuned else f"outside {lo}..{tuned}"
     return (f"the design was tuned with seed {tuned} (tuning.seed) and {which}: runs that saw the noise the "
             f"design was chosen on make the bounds optimistic; certify with a --seed {avoid}")
+
+
+def robustness_statements(robust) -> dict:
+    """What ``robustness`` says beside the per-case bounds (robustness.json, the text and report.html).
+
+    Parameters
+    ----------
+    robust : fuzzyhinf.certificates.Robustness
+
+    Returns
+    -------
+    dict
+        ``joint`` (:func:`joint_statement` at the per-case confidence, only over two cases or more)
+        and ``warnings`` (a list: :func:`tuning_seed_warning`'s, when there is one).
+    """
+    options = robust.options
+    out = {}
+    if len(robust.cases) > 1:
+        out["joint"] = joint_statement({c: robust.results[c] for c in robust.cases}, options["confidence"])
+    warning = tuning_seed_warning(robust.design.document, options["seed"], options["runs"])
+    out["warnings"] = [warning] if warning else []
+    return out

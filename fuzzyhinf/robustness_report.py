@@ -1,11 +1,13 @@
 """The HTML report of ``fuzzyhinf robustness`` (spec §13.1): :func:`write_robustness_report`.
 
 One self-contained page (figures embedded, the style of :mod:`fuzzyhinf.report`): the verdict,
-the inputs, and per case the Clopper–Pearson bound and what it means, the worst case found by the
-search against the Monte Carlo worst (a histogram of the runs' scores with both marked, and the
-search's progress), the degradation curve (worst case against the scale s of the box, s* marked)
-and a Sobol bar chart with the bootstrap intervals.  The figure functions return pyplot-free
-figures (they display in Jupyter; notebook 08 uses them).
+the warnings (the certifying runs include the tuning seed), the inputs, over several cases their
+joint statement (the union bound, :mod:`fuzzyhinf.joint_bound`), and per case the Clopper–Pearson
+bound and what it means, the worst case found by the search against the Monte Carlo worst (a
+histogram of the runs' scores with both marked, and the search's progress), the degradation curve
+(worst case against the scale s of the box, s* marked) and a Sobol bar chart with the bootstrap
+intervals.  The figure functions return pyplot-free figures (they display in Jupyter; notebook 08
+uses them).
 """
 from __future__ import annotations
 
@@ -16,8 +18,8 @@ import numpy as np
 from .files import atomic_write_text
 from .formatting import short_text
 
-__all__ = ["score_figure", "degradation_figure", "sobol_figure", "bound_text", "robustness_report_html",
-           "write_robustness_report"]
+__all__ = ["score_figure", "degradation_figure", "sobol_figure", "bound_text", "joint_text_html",
+           "robustness_report_html", "write_robustness_report"]
 
 
 def _score_label(robust) -> str:
@@ -129,6 +131,27 @@ def bound_text(robust, case: str) -> str:
             f"p_upper = {need['p_upper']:g} at this confidence.")
 
 
+def joint_text_html(joint: dict) -> str:
+    """The joint statement (:func:`fuzzyhinf.joint_bound.joint_statement`) in words, for the report."""
+    C, c = joint["cases"], joint["confidence"]
+    return (f"Each case's Clopper–Pearson bound (its section below) holds for that case with {100 * c:g} % "
+            f"confidence. The {C} statements hold together with confidence at least 1 − {C}·(1 − {c:g}) = "
+            f"{100 * joint['joint_confidence']:.4g} % (the union bound: each fails with probability at most "
+            f"1 − {c:g}). For all {C} statements to hold together with {100 * c:g} % confidence, each case needs "
+            f"its Clopper–Pearson bound at 1 − (1 − {c:g})/{C} = {100 * joint['per_case_confidence_for_joint']:.4g} %, "
+            f"the last column below.")
+
+
+def _joint_section(doc, robust, joint: dict) -> None:
+    doc.h(2, f"Cases {', '.join(robust.cases)} together (union bound)")
+    doc.p(joint_text_html(joint))
+    c, cj = 100 * joint["confidence"], 100 * joint["per_case_confidence_for_joint"]
+    doc.table(["case", "violations / runs", f"p_upper at {c:g} %", f"p_upper at {cj:.4g} % (joint {c:g} %)"],
+              [[case, f"{robust.results[case]['violations']} / {robust.results[case]['runs']}",
+                short_text(robust.results[case]["p_upper"]), short_text(p)]
+               for case, p in joint["p_upper_for_joint"].items()])
+
+
 def _worst_rows(robust, case: str) -> list:
     res = robust.results[case]
     rows = []
@@ -173,23 +196,37 @@ def _case_section(doc, robust, case: str) -> None:
         doc.p(f"Sobol indices: {res.get('sobol_note', 'not defined')}")
 
 
-def robustness_report_html(robust) -> str:
-    """The HTML page of a :class:`fuzzyhinf.certificates.Robustness`."""
+def robustness_report_html(robust, statements: dict | None = None) -> str:
+    """The HTML page of a :class:`fuzzyhinf.certificates.Robustness`.
+
+    Parameters
+    ----------
+    robust : fuzzyhinf.certificates.Robustness
+    statements : dict, optional
+        ``joint`` and ``warnings`` as in robustness.json (default:
+        :func:`fuzzyhinf.joint_bound.robustness_statements` of ``robust``).
+    """
+    from .joint_bound import robustness_statements
     from .report import ReportDocument
 
+    statements = robustness_statements(robust) if statements is None else statements
     doc = ReportDocument()
     doc.h(1, f"Robustness report: {robust.design.name}")
     verdict = "FAIL: a run violates the requirement" if robust.violated else \
         "PASS: no run found violates the requirement"
     doc.p(f"Verdict: {verdict} ({robust.requirement.text}; cases {', '.join(robust.cases)}).")
+    for warning in statements.get("warnings", []):
+        doc.p(f"Warning: {warning}.")
     box = "; ".join(f"{x.path} ~ {x.dist.kind}({', '.join(f'{a:g}' for a in x.dist.args)})" for x in robust.inputs)
     doc.table(["input", "value"], [["uncertain inputs", box]] + [
         [k, short_text(v) if not isinstance(v, list) else " ".join(map(str, v))] for k, v in robust.options.items()])
+    if "joint" in statements:
+        _joint_section(doc, robust, statements["joint"])
     for case in robust.cases:
         _case_section(doc, robust, case)
     return doc.html(f"fuzzyhinf robustness: {robust.design.name}")
 
 
-def write_robustness_report(path, robust) -> Path:
+def write_robustness_report(path, robust, statements: dict | None = None) -> Path:
     """Write :func:`robustness_report_html` to ``path`` (atomically)."""
-    return atomic_write_text(path, robustness_report_html(robust))
+    return atomic_write_text(path, robustness_report_html(robust, statements))

@@ -85,6 +85,45 @@ def test_a_violated_requirement_is_exit_1_after_writing_everything(design, tmp_p
     assert "Verdict: FAIL" in (out / "report.html").read_text()
 
 
+def test_report_holds_the_joint_statement_and_the_tuning_seed_warning(tmp_path, capsys):
+    """Over two cases report.html states the union bound, with the numbers of robustness.json, and warns when the
+    certifying runs include the seed the design was tuned with (trolley_tuned.json: tuning.seed = 0)."""
+    import html
+
+    from scipy.stats import beta
+
+    from fuzzyhinf.formatting import short_text
+
+    tuned = tmp_path / "in" / "trolley_tuned.json"
+    tuned.parent.mkdir()
+    tuned.write_bytes((DESIGNS / "trolley_tuned.json").read_bytes())
+    out = tmp_path / "rob"
+    code = main(["robustness", str(tuned), *VARY, "--runs", "20", "--require", "MSE<=0.6", "--cases", "A", "B",
+                 "--confidence", "0.95", *FAST, "--worst-case-trials", "0", "-o", str(out)])
+    captured = capsys.readouterr()
+    doc = json.loads((out / "robustness.json").read_text())
+    assert code == (1 if any(doc["cases"][c]["violations"] for c in "AB") else 0)
+    assert "warning: the design was tuned with seed 0" in captured.err and "joint (union bound over 2" in captured.out
+    page = html.unescape((out / "report.html").read_text())
+    assert "Warning: the design was tuned with seed 0 (tuning.seed) and the certifying seed is the tuning seed" in page
+    assert "Cases A, B together (union bound)" in page
+    assert "1 − 2·(1 − 0.95) = 90 %" in page and "1 − (1 − 0.95)/2 = 97.5 %" in page
+    for case in "AB":  # the Clopper–Pearson bound at 1 − 0.05/2, written from its definition
+        k, n = doc["cases"][case]["violations"], doc["cases"][case]["runs"]
+        expected = 1 - 0.025 ** (1 / n) if k == 0 else beta.ppf(0.975, k + 1, n - k)
+        assert doc["joint"]["p_upper_for_joint"][case] == pytest.approx(expected, rel=1e-9)
+        assert doc["joint"]["p_upper_for_joint"][case] > doc["cases"][case]["p_upper"]
+        row = (f"<tr><td>{case}</td><td>{k} / {n}</td><td>{short_text(doc['cases'][case]['p_upper'])}</td>"
+               f"<td>{short_text(expected)}</td></tr>")
+        assert row in page.replace("<td class='num'>", "<td>"), page
+    single = tmp_path / "one"
+    main(["robustness", str(DESIGNS / "trolley.json"), *VARY, "--runs", "10", "--require", "MSE<=0.82", *FAST,
+          "--worst-case-trials", "0", "-o", str(single)])
+    capsys.readouterr()
+    page = (single / "report.html").read_text()
+    assert "union bound" not in page and "Warning:" not in page  # one case, no tuning seed
+
+
 @pytest.mark.parametrize("extra, needles", [
     (["--require", "MSE<0.2"], ["'--require'", "'<' at position 3"]),
     (["--require", "MSE<=0.2", "--require", "E: J1<=1"], ["'--require'", "case E is not among them"]),

@@ -169,6 +169,7 @@ def _inputs(args) -> tuple:
 
 def handler(args: argparse.Namespace) -> int:
     """Run ``robustness``: 0, or 1 when a run violates the requirement (after writing everything)."""
+    from ..joint_bound import robustness_statements
     from ..study_folder import ROBUSTNESS_PLAN_LABELS, check_resume, robustness_plan
 
     design, cases, vary, requirement, settings = _inputs(args)
@@ -181,7 +182,7 @@ def handler(args: argparse.Namespace) -> int:
     try:
         with folder:
             result = _compute(design, cases, vary, requirement, settings, folder, plan, args)
-            statements = _statements(result, design, args)
+            statements = robustness_statements(result)
             _write_results(folder, result, statements)
     except Exception:
         if fresh and folder.path.is_dir() and not any(folder.path.iterdir()):
@@ -189,18 +190,6 @@ def handler(args: argparse.Namespace) -> int:
         raise
     _print(result, folder.path, args, statements)
     return 1 if result.violated else 0
-
-
-def _statements(result, design, args) -> dict:
-    """``joint`` (the union bound over several cases) and ``warnings`` (the tuning seed), for the JSON and the text."""
-    from ..joint_bound import joint_statement, tuning_seed_warning
-
-    out = {}
-    if len(result.cases) > 1:
-        out["joint"] = joint_statement({c: result.results[c] for c in result.cases}, args.confidence)
-    warning = tuning_seed_warning(design.document, args.seed, args.runs)
-    out["warnings"] = [warning] if warning else []
-    return out
 
 
 def _compute(design, cases, vary, requirement, settings, folder: OutputFolder, plan: dict, args):
@@ -233,7 +222,7 @@ def _write_results(folder: OutputFolder, result, statements: dict) -> None:
     folder.write_bytes("runs.parquet", parquet_bytes(runs))
     data = {**result.to_json(), **statements}
     folder.write_bytes("robustness.json", (json.dumps(data, indent=1) + "\n").encode("utf-8"))
-    folder.write_bytes("report.html", robustness_report_html(result).encode("utf-8"))
+    folder.write_bytes("report.html", robustness_report_html(result, statements).encode("utf-8"))
 
 
 def _print(result, folder: Path, args, statements: dict) -> None:
