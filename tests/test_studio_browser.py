@@ -186,6 +186,54 @@ def test_slider_pole_drag_and_controller_match_simulate(server, browser, shots):
     assert _mse(browser) == _reference_mse(poles, ["-30", "-40"], lam=lam, competitor=True)
 
 
+def _effective_points(b) -> list:
+    """The effective tracking poles the pole map draws (its read-only renderer's data), as complex."""
+    data = b.run("const r = Bokeh.documents[0].get_model_by_name('effective_poles'); "
+                 "return [Array.from(r.data_source.data.x), Array.from(r.data_source.data.y)];")
+    return [complex(x, y) for x, y in zip(*data)]
+
+
+def test_tracking_poles_premise_warnings_and_the_sampled_verdict(server, browser, shots):
+    import numpy as np
+
+    from fuzzyhinf import simulate
+    from fuzzyhinf.checks import check_design
+    from fuzzyhinf.design import load_design
+    from fuzzyhinf.formatting import eigenvalue_pairs_text
+    from fuzzyhinf.placement import place_design
+    from fuzzyhinf.studio_app.analysis import metric_text
+
+    url, _, _ = server
+    state = _open(browser, url)
+    design = place_design(load_design(TROLLEY), ["-10", "-12"], ["-30", "-40"])  # as design place writes it
+    check = check_design(design, kyp=False)
+    shown = browser.text(".fh-poles")
+    assert f"placed (A1) {eigenvalue_pairs_text(check.A1_eigenvalues)}" in shown
+    assert f"effective (A0 − B(K + P0K0)ᵀ, u_s on) {eigenvalue_pairs_text(check.effective_eigenvalues)}" in shown
+    assert np.allclose(np.sort_complex(_effective_points(browser)), np.sort_complex(check.effective_eigenvalues),
+                       rtol=1e-12)
+    warnings = browser.run("return window.deepAll('.fh-warning').map((e) => e.textContent);")
+    assert warnings == [f"Warning (a premise estimate, not a failed check): {w}" for w in check.warnings()]
+    assert any("|θ*_g| ≈ 1039 exceeds M_g = 1000" in w for w in warnings)  # a warning: still SPR: yes
+    assert browser.text(".fh-spr") == "SPR: yes" and browser.find(".fh-sampled") is None
+    assert _query(browser).get("sample_time", "") == ""
+
+    _type(browser, ".fh-text-sample_time", "0.005")
+    state = _changed(browser, state)
+    assert _query(browser)["sample_time"] == "0.005" and "sample_time=0.005" in state
+    sampled = check_design(design, kyp=False, sample_time=0.005).sampled
+    assert browser.attribute(".fh-sampled", "data-sampled") == "stable"
+    assert f"spectral radius {sampled.spectral_radius:.6g}, stable" in browser.text(".fh-sampled")
+    assert "sampled every 0.005 s" in browser.text(".fh-metrics")
+    assert _mse(browser) == metric_text(simulate(design, "A", sample_time=0.005).MSE)
+    _shoot(browser, shots, "studio-sampled.png")
+    _type(browser, ".fh-text-sample_time", "0.1")  # this design's linear check: stable at 50 ms, unstable at 0.1 s
+    _changed(browser, state)
+    unstable = check_design(design, kyp=False, sample_time=0.1).sampled
+    assert not unstable.stable and browser.attribute(".fh-sampled", "data-sampled") == "unstable"
+    assert f"spectral radius {unstable.spectral_radius:.6g}, UNSTABLE" in browser.text(".fh-sampled")
+
+
 def test_save_downloads_what_design_place_writes(server, browser, tmp_path):
     url, _, _ = server
     _open(browser, url, ISSUE_QUERY.replace("lambda=0.01", "lambda=0.02").replace("gamma=1,2", "gamma=1,3"))
