@@ -8,8 +8,16 @@ trolley's page at the issue's state (poles -10, -12, observer poles -30, -40, α
 * ``lambda slider``: drags the λ slider's handle 25 px and releases it (λ is a run-time value);
 * ``observer typed``: types new observer poles and presses Enter (K0 is run-time);
 * ``pole dragged``: drags a pole of A1 on the pole map (K is run-time);
-* ``alpha slider``: drags the α slider (``--alpha-repeat`` times; a new α still builds and compiles
-  a new closed loop until the engine makes α a run-time value, spec v3 §13).
+* ``alpha slider``: drags the α slider (``--alpha-repeat`` times; α is a run-time value, spec v3 §13);
+* ``sample time typed``: types a sample time (5 ms and 2 ms in turn, each run once before: a new
+  period builds its closed loop once, the period being structure) and presses Enter: the sampled-data
+  check and the sampled run;
+* ``observer, sampled``: types observer poles while the sample time is 5 ms (every control then
+  also computes the sampled-data check);
+* ``new period``: types a sample time not run before (4 ms): the build of its closed loop, once.
+
+``quick checks`` (in this process, no browser) times :func:`fuzzyhinf.studio_app.analysis.quick_check`
+(the checks the page computes at once, effective poles included) continuous and at T_s = 5 ms.
 
 The times are taken in the browser (``performance.now()``): from the release (``pointerup`` or the
 Enter ``keydown``, captured on the document) to the moment the page's DOM holds, for the new state,
@@ -136,11 +144,11 @@ def slider_action(b, key, sign):
     return lambda: b.drag((x, y), (x + sign * 25, y))
 
 
-def typed_action(b, text):
+def typed_action(b, text, field="observer_poles"):
     from selenium.webdriver.common.keys import Keys
 
     def act():  # erase what the box holds and type (clear() would send an empty value first)
-        box = b.find(".fh-text-observer_poles >> input")
+        box = b.find(f".fh-text-{field} >> input")
         old = box.get_attribute("value") or ""
         box.send_keys(Keys.END + Keys.BACKSPACE * len(old) + text + Keys.ENTER)
     return act
@@ -150,6 +158,27 @@ def pole_action(b, target):
     pole = float(query(b)["poles"].split(",")[0])
     start, end = b.plot_point("polemap", pole, 0), b.plot_point("polemap", target, 0)
     return lambda: b.drag(start, end)
+
+
+def check_times(repeat: int = 50) -> dict:
+    """Median ms of the page's at-once checks (``quick_check``) of the benchmark's state, continuous and sampled."""
+    from fuzzyhinf.design import load_design
+    from fuzzyhinf.studio_app import analysis
+    from fuzzyhinf.studio_app.state import initial_state, parse_query
+
+    base = load_design(DESIGN)
+    state, _ = parse_query(QUERY, initial_state(base))
+    out = {}
+    for label, ts in (("continuous", ""), ("T_s = 5 ms", "0.005")):
+        design = analysis.place(base, state.replace(sample_time=ts), str(DESIGN)).run_design
+        analysis.quick_check(design)
+        times = []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            analysis.quick_check(design)
+            times.append(1000 * (time.perf_counter() - t))
+        out[label] = statistics.median(times)
+    return out
 
 
 def summary(rows: list) -> dict:
@@ -184,12 +213,23 @@ def main() -> int:
             for name, make, count in plan:
                 print(f"{name} ...", file=sys.stderr, flush=True)
                 results[name] = summary([measure(b, make(i)) for i in range(count)])
+            print("sample time ...", file=sys.stderr, flush=True)
+            for ts in ("0.002", "0.005"):  # each period's closed loop built once, before it is timed
+                measure(b, typed_action(b, ts, "sample_time"))
+            sampled = [("sample time typed", lambda i: typed_action(b, "0.002" if i % 2 == 0 else "0.005",
+                                                                      "sample_time"), args.repeat),
+                       ("observer, sampled", lambda i: typed_action(b, "-36, -46" if i % 2 == 0 else "-32, -42"),
+                        args.repeat),
+                       ("new period", lambda i: typed_action(b, "0.004", "sample_time"), 1)]
+            for name, make, count in sampled:
+                results[name] = summary([measure(b, make(i)) for i in range(count)])
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=30)
     load = os.getloadavg()
+    checks = check_times()
     report = {"design": "design/trolley.json", "target_ms": 300, "load_average": list(load), "controls": results,
-              "server_traceback": "Traceback" in log.read_text()}
+              "quick_checks_ms": checks, "server_traceback": "Traceback" in log.read_text()}
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
@@ -201,6 +241,7 @@ def main() -> int:
                  for k in ("numeric", "exact", "run", "both", "server run")]
         print(f"  {name:<16}{r['repeats']:>3}  " + "  ".join(f"{c:>15}" for c in cells))
     print("  median (max); target: both <= 300 ms")
+    print("  quick checks (in process, median of 50): " + ", ".join(f"{k} {v:.2f} ms" for k, v in checks.items()))
     return 0
 
 

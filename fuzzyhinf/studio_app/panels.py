@@ -214,7 +214,7 @@ class VerdictPanel:
     """The verdict of the checks (numeric at once, then the exact proof and the KYP margin) and Re G(jω)."""
 
     def __init__(self):
-        self.pane = pn.pane.HTML("", sizing_mode="stretch_width", height=300, stylesheets=[_CSS])
+        self.pane = pn.pane.HTML("", sizing_mode="stretch_width", height=320, stylesheets=[_CSS])
         self.freq_fig, self.freq_source = figures.frequency_figure()
 
     def show(self, text: str) -> None:
