@@ -262,7 +262,7 @@ class ClosedLoop:
             held_block = block["sampled"]
             ym, v_held, Yd_c = held_block[0], held_block[1], [held_block[2 + i] for i in range(n + 1)]
             held_next = p[2]  # the held measurement of case E changes only at a sample
-        ctl = st.kind.equations(st.controller, block, ym, Yd_c, par, v_held)
+        ctl = st.kind.equations(st.controller, block, ym, Yd_c, par, v_held, plant=plant)
         v = ctl["v"]
         delayed = p[3:3 + self.actuator_size] if self.delay_max else None  # case J: the ring's values (p)
         side = plant_stage(plant, scenario, t, x, ub, v, w, delayed)
@@ -281,15 +281,15 @@ class ClosedLoop:
         self._make_functions(ds, ctl["guard"], [ca.SX(values[k]) for k in SIGNALS], held_next, Yd, par,
                              side.actuator if self.delay_max else None)
         self._make_projection(par)
-        self._make_sampled_functions(Yd, par, block, scenario)
+        self._make_sampled_functions(Yd, par, block, scenario, plant)
 
-    def _make_sampled_functions(self, Yd, par, block, scenario) -> None:
+    def _make_sampled_functions(self, Yd, par, block, scenario, plant) -> None:
         """``sample_update_parametric`` (spec §14) and ``delay_initial_parametric`` (case J), or None."""
         t, s, p, q = (self.symbols[k] for k in "tspq")
         self.sample_update_parametric = self.delay_initial_parametric = None
         if self.sample_steps:
             ym_k, held_k = measured_output(block["x"][0], p, self.scenario.on_loss)
-            v_k = self.structure.kind.equations(self.structure.controller, block, ym_k, Yd, par)["v"]
+            v_k = self.structure.kind.equations(self.structure.controller, block, ym_k, Yd, par, plant=plant)["v"]
             sl = self.slices["sampled"]
             s_new = ca.vertcat(s[:sl.start], ym_k, v_k, *Yd, s[sl.stop:])
             self.sample_update_parametric = ca.Function("sample_q", [t, s, p, q], [s_new, held_k],
@@ -430,8 +430,12 @@ class ClosedLoop:
                 self.structure.initial_state(design))
 
     def block(self, states: np.ndarray, name: str) -> np.ndarray:
-        """The columns of one block (``"x"``, ``"theta_g"`` ...) of a (N, state_size) array."""
-        return np.asarray(states)[..., self.slices[name]]
+        """The columns of one block (``"x"``, ``"theta_g"`` ...) of a (N, state_size) array; no columns
+        for a block the loop's controller does not have (a baseline's ``xhat``, ``theta_f`` ..., spec §15)."""
+        states = np.asarray(states)
+        if name not in self.slices:
+            return states[..., :0]
+        return states[..., self.slices[name]]
 
     def evaluate_signals(self, t, states, p) -> dict:
         """Evaluate :attr:`signals` along a trajectory.

@@ -22,7 +22,10 @@ it; the builders wire a kind with the one plant side
 (:mod:`fuzzyhinf.plant_side`), so a new kind of controller is one
 :class:`ControllerKind` added there.  The equations of a kind read the design
 through a :class:`ControllerStructure`, resolved once
-(:func:`controller_structure`).
+(:func:`controller_structure`).  Five kinds: :data:`ADAPTIVE_FUZZY` (``ohinf``,
+``oiaftsfc``) and the baselines of spec §15 (:data:`PID`, :data:`SMC`,
+:data:`FL`, their equations in :mod:`fuzzyhinf.baselines`); what each knows of
+the plant and whether it is realisable: :data:`fuzzyhinf.kinds.KIND_FACTS`.
 """
 from __future__ import annotations
 
@@ -32,8 +35,9 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from . import fuzzy
+from . import baselines, fuzzy
 from .design import Design, DesignError
+from .kinds import KIND_FACTS, KindFacts
 from .layout import controller_blocks
 from .linear import input_vector, shift_matrix
 from .parameter_column import controller_parameter_names, controller_parameter_values
@@ -42,7 +46,7 @@ from .plant_side import input_chain_rhs
 __all__ = ["tracking_errors", "fuzzy_regressors", "control_law", "observer_rhs", "filter_bank_rhs",
            "SPHERE_TOLERANCE", "wang_projection", "epsilon_rule", "adaptive_laws", "step_projection",
            "controller_dynamics", "ControllerStructure", "controller_structure", "ControllerKind",
-           "ADAPTIVE_FUZZY", "CONTROLLER_KINDS", "controller_kind", "OBSERVER_FORMS"]
+           "ADAPTIVE_FUZZY", "PID", "SMC", "FL", "CONTROLLER_KINDS", "controller_kind", "OBSERVER_FORMS"]
 
 #: The observer forms of spec §5.
 OBSERVER_FORMS = ("error", "model")
@@ -54,7 +58,11 @@ class ControllerStructure:
 
     The attributes are the :class:`~fuzzyhinf.design.Design`'s of the same
     names (so the section functions take either), with ``observer_form``
-    the one the loop is built with.
+    the one the loop is built with.  The baselines (spec §15) add
+    ``plant_model``, ``nominal`` (smc: the nominal model's parameters, every
+    one of the plant's, as ``(key, value)`` pairs), ``symbolic_nominal``
+    (those are entries ``nominal.<key>`` of ``q``, the plant taking run-time
+    parameters; else numbers of the loop) and ``anti_windup`` (pid).
     """
 
     kind: str
@@ -73,6 +81,10 @@ class ControllerStructure:
     regressor_size: int
     theta_g_size: int
     eps_indices: tuple
+    plant_model: str = ""
+    nominal: tuple = ()
+    symbolic_nominal: bool = False
+    anti_windup: bool = False
 
     def epsilon_indices(self) -> np.ndarray:
         """The entries of θ_g the ε rule applies to (:meth:`Design.epsilon_indices`)."""
@@ -87,6 +99,8 @@ def controller_structure(design: Design, observer_form: str | None = None) -> Co
     DesignError
         Field ``controller.observer_form`` when it is not ``"error"`` or ``"model"``.
     """
+    if design.is_baseline:
+        return _baseline_structure(design, observer_form)
     form = observer_form or design.observer_form
     if form not in OBSERVER_FORMS:
         raise DesignError("controller.observer_form", form, "'error' or 'model'")
@@ -97,6 +111,28 @@ def controller_structure(design: Design, observer_form: str | None = None) -> Co
         bmm_weight=float(d.bmm_weight), g_regressor=d.g_regressor, own_g_bank=d.own_g_bank,
         step_projection=d.step_projection, regressor_size=d.regressor_size, theta_g_size=d.theta_g_size,
         eps_indices=tuple(int(i) for i in d.epsilon_indices()))
+
+
+def _baseline_structure(design: Design, observer_form: str | None) -> ControllerStructure:
+    """:func:`controller_structure` of a baseline (spec §15): no fuzzy system; smc's nominal model."""
+    from .plants import accepts_symbols, plant_values
+    if observer_form is not None and observer_form != design.observer_form:
+        raise DesignError("controller.observer_form", observer_form,
+                          f"no observer form for controller.kind {design.kind!r} (smc's observer is the model form "
+                          "of spec §15.2; pid and fl have none)")
+    d, nominal = design, ()
+    if d.kind == "smc":
+        try:
+            nominal = tuple(plant_values(d.plant_model, d.smc.nominal).items())
+        except DesignError as exc:  # the nominal model is checked as a plant's parameters are
+            raise DesignError(exc.field.replace("plant.params", "controller.smc.nominal"), exc.value,
+                              exc.expected) from None
+    return ControllerStructure(
+        kind=d.kind, n=d.n, m=d.m, observer_form=d.observer_form, compensation=False, fuzzy_inputs=(),
+        g_inputs=None, interval_type2=False, type_reduction="nie_tan", bmm_weight=0.5, g_regressor=d.g_regressor,
+        own_g_bank=False, step_projection=False, regressor_size=0, theta_g_size=0, eps_indices=(),
+        plant_model=d.plant_model, nominal=nominal, symbolic_nominal=accepts_symbols(d.plant_model),
+        anti_windup=d.kind == "pid" and d.pid.anti_windup is not None)
 
 
 def tracking_errors(Yd: list, xhat, ym):
@@ -297,7 +333,7 @@ def step_projection(theta_f, theta_g, eps_indices, par: dict):
 
 
 def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Yd: list, par: dict,
-                        v_held=None) -> dict:
+                        v_held=None, plant=None) -> dict:
     """The controller part of the loop (spec §2–§6) wired once: its law and its states' derivative.
 
     Parameters
@@ -319,6 +355,9 @@ def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Y
         The v the states are integrated with; default the law's own v (the
         continuous loop).  A sampled-data controller (spec §14) holds the v of
         the last sample.
+    plant : Plant, optional
+        The loop's plant (not read: the fuzzy controllers know nothing of it;
+        :func:`fuzzyhinf.baselines.fl_equations` needs it).
 
     Returns
     -------
@@ -375,10 +414,12 @@ class ControllerKind:
         ``initial_state(design) -> dict`` block name -> initial values (blocks
         left out start at 0).
     equations : callable
-        ``equations(cs, block, ym, Yd, par, v_held=None) -> dict`` with ``ds``
-        (the derivative of its blocks, in order), ``v`` (the v its states
-        see), ``guard`` (a stage with ``guard ≤ 0`` is a divergence) and
-        ``signals`` (see :func:`controller_dynamics`).
+        ``equations(cs, block, ym, Yd, par, v_held=None, plant=None) -> dict``
+        with ``ds`` (the derivative of its blocks, in order), ``v`` (the v its
+        states see), ``guard`` (a stage with ``guard ≤ 0`` is a divergence)
+        and ``signals`` (see :func:`controller_dynamics`).  ``block`` holds
+        every block of the state column (the plant's ``x`` too, which only fl
+        reads), ``plant`` the loop's plant with its run-time parameters.
     adaptive : tuple of str
         Consecutive blocks of adapted parameters: frozen by the exported
         controller's adaptation flag, retracted by ``projection``.
@@ -386,6 +427,14 @@ class ControllerKind:
         ``projection(cs, block, par) -> dict`` block -> the ``adaptive``
         blocks after a step (spec §6 step projection), or None when the
         design has none.
+    initial_state_paths : tuple of str
+        Design paths other than the initial-state fields whose values enter
+        ``initial_state`` (pid's ``x_D(0) = y_d(0) − y(0)`` reads ``simulation.x0``
+        and the reference): an ensemble that varies one of them builds each
+        run's initial state from its design.
+    needs_plant_state : bool
+        Whether the equations read the plant's true state and model (fl): no
+        controller part of its own, so no export.
     """
 
     blocks: Callable
@@ -395,6 +444,12 @@ class ControllerKind:
     equations: Callable
     adaptive: tuple = ()
     projection: Callable | None = None
+    initial_state_paths: tuple = ()
+    needs_plant_state: bool = False
+
+    def facts(self, kind: str) -> KindFacts:
+        """What ``controller.kind`` ``kind`` (one this entry serves) knows and is (:data:`~fuzzyhinf.kinds.KIND_FACTS`)."""
+        return KIND_FACTS[kind]
 
 
 def _fuzzy_blocks(cs) -> tuple:
@@ -422,8 +477,23 @@ ADAPTIVE_FUZZY = ControllerKind(blocks=_fuzzy_blocks, parameter_names=controller
                                 equations=controller_dynamics, adaptive=("theta_f", "theta_g"),
                                 projection=_fuzzy_projection)
 
+#: The filtered PID of spec §15.1 (``"pid"``): states ``x_I``, ``x_D`` and the roll-off chain ū.
+PID = ControllerKind(blocks=baselines.kind_blocks, parameter_names=baselines.baseline_parameter_names,
+                     parameter_values=baselines.baseline_parameter_values,
+                     initial_state=baselines.baseline_initial_state, equations=baselines.pid_equations,
+                     initial_state_paths=("simulation.x0", "simulation.reference"))
+#: Sliding mode with the model-form observer on the nominal model, spec §15.2 (``"smc"``): states x̂, ū.
+SMC = ControllerKind(blocks=baselines.kind_blocks, parameter_names=baselines.baseline_parameter_names,
+                     parameter_values=baselines.baseline_parameter_values,
+                     initial_state=baselines.baseline_initial_state, equations=baselines.smc_equations)
+#: Feedback linearisation with the exact model and the true state, spec §15.3 (``"fl"``; the bound, not
+#: realisable): state ū only.
+FL = ControllerKind(blocks=baselines.kind_blocks, parameter_names=baselines.baseline_parameter_names,
+                    parameter_values=baselines.baseline_parameter_values, initial_state=baselines.baseline_initial_state,
+                    equations=baselines.fl_equations, needs_plant_state=True)
+
 #: ``controller.kind`` -> its :class:`ControllerKind`.
-CONTROLLER_KINDS = {"ohinf": ADAPTIVE_FUZZY, "oiaftsfc": ADAPTIVE_FUZZY}
+CONTROLLER_KINDS = {"ohinf": ADAPTIVE_FUZZY, "oiaftsfc": ADAPTIVE_FUZZY, "pid": PID, "smc": SMC, "fl": FL}
 
 
 def controller_kind(kind: str) -> ControllerKind:

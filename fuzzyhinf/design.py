@@ -30,6 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import design_fields as fields
+from .baseline_fields import PIDGains, SlidingMode, baseline_controller_fields, is_baseline, keep_nominal
 from .design_fields import (
     G_REGRESSOR_DEFAULT,
     MAX_STEPS,
@@ -47,7 +48,7 @@ from .design_sizes import MAX_RULES, MAX_STATES, check_rule_count, constant_entr
 from .errors import DesignError, OptionError, short_repr
 from .files import atomic_write_text
 from .fuzzy import rule_count
-from .layout import state_count
+from .layout import baseline_state_count, state_count
 from .projection_sets import check_projection_sets, projection_set_violation
 
 # jsonschema and fuzzyhinf.linear load on first use,
@@ -102,8 +103,14 @@ class Design:
     plant_params : dict of str to float
     n, m : int
         Plant order and order of the highest input derivative.
-    kind : {"ohinf", "oiaftsfc"}
-        The proposed controller or the first-order TS competitor (spec §11).
+    kind : {"ohinf", "oiaftsfc", "pid", "smc", "fl"}
+        The proposed controller, the first-order TS competitor (spec §11) or
+        a baseline of spec §15 (:mod:`fuzzyhinf.kinds`).  A baseline design
+        has no fuzzy systems and no adaptation: its fuzzy and adaptation
+        fields are neutral (no inputs, empty θ, α, λ and the projection
+        bounds None, γ empty), ``K`` is fl's gain (empty for pid and smc),
+        ``observer_gain`` smc's K0 (empty for pid and fl), and ``observer_form``
+        is ``"model"`` for smc and ``"none"`` for pid and fl.
     K : tuple of Fraction
         State-feedback gain ``K = (k_n, ..., k_1)``.
     K0_written : tuple of Fraction
@@ -160,6 +167,11 @@ class Design:
         The validated JSON document this design was built from.
     source : str or None
         File it was loaded from.
+    pid : PIDGains or None
+        ``controller.pid`` of a ``"pid"`` design (spec §15.1).
+    smc : SlidingMode or None
+        ``controller.smc`` of an ``"smc"`` design (spec §15.2; its nominal
+        model's parameters in ``smc.nominal``).
     """
 
     name: str
@@ -200,15 +212,26 @@ class Design:
     cases: dict
     document: dict = field(repr=False, compare=False)
     source: str | None = field(default=None, compare=False)
+    pid: PIDGains | None = field(default=None, compare=False)
+    smc: SlidingMode | None = field(default=None, compare=False)
 
     def __repr__(self) -> str:
         """The design's identity and gains, every number a decimal (:mod:`fuzzyhinf.formatting`)."""
         from .formatting import number_text, value_text
         fields = [("name", repr(self.name)), ("plant", repr(self.plant_model)), ("n", self.n), ("m", self.m),
-                  ("kind", repr(self.kind)), ("K", value_text(self.K)), ("K0", value_text(self.observer_gain)),
-                  ("observer_form", repr(self.observer_form)), ("alpha", number_text(self.alpha)),
-                  ("lambda", number_text(self.lam)), ("gamma", value_text(self.gamma)), ("rules", self.rules),
-                  ("dt", number_text(self.dt)), ("T", number_text(self.T))]
+                  ("kind", repr(self.kind))]
+        if self.is_baseline:
+            gains = {"pid": lambda: [("pid", value_text(self.document["controller"]["pid"]))],
+                     "smc": lambda: [("smc", value_text({k: v for k, v in self.document["controller"]["smc"].items()
+                                                         if k != "nominal"})),
+                                     ("K0", value_text(self.observer_gain))],
+                     "fl": lambda: [("K", value_text(self.K))]}[self.kind]()
+            fields += gains
+        else:
+            fields += [("K", value_text(self.K)), ("K0", value_text(self.observer_gain)),
+                       ("observer_form", repr(self.observer_form)), ("alpha", number_text(self.alpha)),
+                       ("lambda", number_text(self.lam)), ("gamma", value_text(self.gamma)), ("rules", self.rules)]
+        fields += [("dt", number_text(self.dt)), ("T", number_text(self.T))]
         if self.source:
             fields.append(("source", repr(str(self.source))))
         return "Design(" + ", ".join(f"{k}={v}" for k, v in fields) + ")"
@@ -231,9 +254,15 @@ class Design:
         return np.array([float(k) for k in self.observer_gain])
 
     @property
+    def is_baseline(self) -> bool:
+        """Whether the controller is a baseline of spec §15 (``"pid"``, ``"smc"``, ``"fl"``: no fuzzy systems)."""
+        return is_baseline(self.kind)
+
+    @property
     def rules(self) -> int:
-        """Number of rules ``M = Π q_j`` of the f̂ partition (:func:`fuzzyhinf.fuzzy.rule_count`)."""
-        return rule_count(self.fuzzy_inputs)
+        """Number of rules ``M = Π q_j`` of the f̂ partition (:func:`fuzzyhinf.fuzzy.rule_count`); 0 for a
+        baseline, which has no fuzzy system."""
+        return 0 if self.is_baseline else rule_count(self.fuzzy_inputs)
 
     @property
     def rules_g(self) -> int:
@@ -265,6 +294,8 @@ class Design:
     def state_count(self) -> int:
         """Length of the closed loop's state column (:func:`fuzzyhinf.layout.state_blocks`), without
         case I's play operator state (one more)."""
+        if self.is_baseline:
+            return baseline_state_count(self.kind, self.n, self.m, bool(self.sample_steps), backlash=False)
         return state_count(self.n, self.m, self.regressor_size, self.theta_g_size, self.own_g_bank,
                            bool(self.sample_steps), backlash=False)
 
@@ -404,6 +435,8 @@ def parse_design(document: Mapping, source: str | None = None, *, _valid_section
         was expected.
     """
     doc = validated_document(document, _valid_sections)
+    if is_baseline(doc["controller"].get("kind", "ohinf")):
+        return _baseline_design(doc, source)
     n, m = int(doc["n"]), int(doc["m"])
     ctl = fields.controller_fields(doc)
     fuzzy_fields = fields.fuzzy_fields(doc, ctl["kind"])
@@ -423,6 +456,23 @@ def parse_design(document: Mapping, source: str | None = None, *, _valid_section
     return design
 
 
+
+
+def _baseline_design(doc: dict, source: str | None) -> Design:
+    """The :class:`Design` of a baseline (spec §15; :mod:`fuzzyhinf.baseline_fields`): its controller's
+    fields, neutral fuzzy and adaptation fields, the simulation and the cases as for any design.  smc's
+    nominal model is kept in the document (:func:`~fuzzyhinf.baseline_fields.keep_nominal`)."""
+    keep_nominal(doc)
+    n, m = int(doc["n"]), int(doc["m"])
+    ctl = baseline_controller_fields(doc)
+    sim = fields.simulation_fields(doc)
+    return Design(
+        name=doc["name"], plant_model=fields.plant_model(doc, ctl["kind"], None, None, sim["u0"]),
+        plant_params={k: float_value(v, f"plant.params.{k}") for k, v in doc["plant"].get("params", {}).items()},
+        n=n, m=m, **ctl, fuzzy_inputs=(), g_inputs=None, fuzzy_type="type1", type_reduction="nie_tan",
+        bmm_weight=0.5, theta_f0=0.0, theta_g0=0.0, M_f=None, M_g=None, epsilon=None,
+        g_regressor=G_REGRESSOR_DEFAULT, step_projection=False, **sim, cases=fields.checked_cases(doc),
+        document=doc, source=source)
 
 
 def load_design(path: str | os.PathLike) -> Design:
@@ -505,6 +555,11 @@ def design_text(design: Design | Mapping) -> str:
 def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:
     """Case G of spec §8: every component of K, K0, γ, and α, λ times ``factor``.
 
+    For a baseline (spec §15) the gains it names
+    (:data:`fuzzyhinf.baseline_fields.SENSITIVITY_ENTRIES`: pid K_P, K_I, K_D;
+    smc K0, the surface's coefficients, k_l, k_s; fl K), time constants and φ
+    unchanged.
+
     The scaling is applied to the design *as written* and exactly: for a
     paper-convention design the printed K0 is lowered and then converted
     (with the lowered K).  ``P0`` follows from the lowered K wherever it is
@@ -522,6 +577,9 @@ def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:
         raise OptionError("factor", factor, exc.expected) from None
     if f <= 0:
         raise OptionError("factor", factor, "a number > 0")
+    if design.is_baseline:  # the gains spec §15 names (baseline_fields.SENSITIVITY_ENTRIES)
+        from .baseline_fields import sensitivity_document
+        return parse_design(sensitivity_document(design, f), source=design.source)
     ctl = design.document["controller"]
 
     def scale(v, name):

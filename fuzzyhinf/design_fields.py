@@ -385,11 +385,23 @@ def simulation_fields(doc: dict) -> dict:
     return dict(
         dt=dt, T=T,
         x0=_float_vector(doc, ["simulation", "x0"], n, "the initial plant state x(0)"),
-        xhat0=_float_vector(doc, ["simulation", "xhat0"], n, "the initial observer state x̂(0)"),
+        xhat0=_initial_estimate(doc, n),
         u0=_initial_inputs(doc, m),
         reference=_reference(sim),
         divergence_bound=_positive_float(sim.get("divergence_bound", 1e6), "simulation.divergence_bound"),
     )
+
+
+def _initial_estimate(doc: dict, n: int) -> np.ndarray:
+    """``simulation.xhat0``, shape (n,); shape (0,) for the controllers without an observer (pid, fl, spec §15),
+    which refuse the field."""
+    kind = doc["controller"].get("kind", "ohinf")
+    if kind in ("pid", "fl"):
+        if "xhat0" in doc["simulation"]:
+            raise DesignError("simulation.xhat0", doc["simulation"]["xhat0"], f"no xhat0 for controller.kind "
+                              f"{kind!r} (it has no observer; {'it feeds back the true state x' if kind == 'fl' else 'it feeds back the measured error'})")
+        return np.zeros(0)
+    return _float_vector(doc, ["simulation", "xhat0"], n, "the initial observer state x̂(0)")
 
 
 def _initial_inputs(doc: dict, m: int) -> np.ndarray:

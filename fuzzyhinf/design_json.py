@@ -125,9 +125,10 @@ def _validator(valid: frozenset = frozenset()):
     """The (cached) jsonschema validator of :func:`design_schema`.
 
     ``valid`` names top-level sections already known to satisfy their part of
-    the schema: their subschemas are replaced by ``{}`` (the schema has no
-    constraint across sections, so the verdict and the errors on a document
-    are those of the full schema).
+    the schema: their subschemas are replaced by ``{}`` (the one constraint
+    across sections, the top-level ``allOf`` that asks for ``fuzzy`` and
+    ``adaptation`` unless ``controller.kind`` is a baseline, is kept whole,
+    so the verdict and the errors on a document are those of the full schema).
     """
     jsonschema = _jsonschema()
 

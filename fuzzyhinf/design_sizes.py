@@ -21,6 +21,7 @@ import numpy as np
 
 from .errors import DesignError
 from .fuzzy import first_order_constant_indices, rule_count
+from .kinds import BASELINE_KINDS
 from .layout import state_count
 
 __all__ = ["MAX_RULES", "MAX_STATES", "entries_per_rule", "theta_sizes", "own_g_bank", "constant_entries",
@@ -46,13 +47,16 @@ def theta_sizes(kind: str, n: int, m: int, fuzzy_inputs, g_inputs=None) -> tuple
 
     Parameters
     ----------
-    kind : {"ohinf", "oiaftsfc"}
+    kind : {"ohinf", "oiaftsfc", "pid", "smc", "fl"}
+        (0, 0) for a baseline (spec §15).
     n, m : int
     fuzzy_inputs : sequence of FuzzyInput
         f̂'s partition (and ĝ's when ``g_inputs`` is None).
     g_inputs : sequence of FuzzyInput, optional
         ĝ's own partition.
     """
+    if kind in BASELINE_KINDS:  # spec §15: no fuzzy systems, no θ
+        return 0, 0
     per_rule = entries_per_rule(kind, n, m)
     rules_f = rule_count(fuzzy_inputs)
     rules_g = rule_count(g_inputs) if g_inputs is not None else rules_f

@@ -307,6 +307,8 @@ def _classify(ctx: _Context, path: str) -> _Column:
         return _Column(path, "full")  # case G scales the gains as written
     if base == "simulation.u0" and "w" in ctx.cl.slices:
         return _Column(path, "full")  # case I: the play state starts at u(0) too (initial_state)
+    if any(base == p or base.startswith((p + ".", p + "[")) for p in ctx.cl.structure.kind.initial_state_paths):
+        return _Column(path, "full")  # the controller's initial state reads it too (pid: x_D(0) = y_d(0) − y(0))
     names = _q_names(ctx, base)
     if base in _STATE_PATHS:
         block = ctx.cl.slices[_STATE_PATHS[base]]

@@ -11,10 +11,15 @@ when θ_g has a filter bank of its own (its own partition, or the v2 regressor
 ``L⁻¹(s)(ξ_g v)``) · ``sampled`` (n + 3: ``(y_m,k, v_k, y_d(t_k), ...,
 y_d^(n)(t_k))``) only for a sampled-data controller · ``w`` (1) the play
 operator's output, only with backlash (case I), last so that no other block moves.
+
+The baselines of spec §15 have their own controller blocks (:func:`baseline_blocks`):
+``pid``: ``x_I`` (1) the integral, ``x_D`` (1) the derivative's filter state, ``ubar`` (m) the roll-off
+chain; ``smc``: ``xhat`` (n) its observer, ``ubar`` (m); ``fl``: ``ubar`` (m) only.
 """
 from __future__ import annotations
 
-__all__ = ["controller_blocks", "loop_blocks", "state_blocks", "state_count"]
+__all__ = ["controller_blocks", "baseline_blocks", "loop_blocks", "state_blocks", "state_count",
+           "baseline_state_count"]
 
 
 def controller_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool) -> tuple:
@@ -22,6 +27,17 @@ def controller_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool
     ``xhat``, ``ubar``, ``theta_f``, ``theta_g``, ``zf``, ``zg`` (see the module docstring)."""
     return (("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
             ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if own_g_bank else 0))
+
+
+def baseline_blocks(kind: str, n: int, m: int) -> tuple:
+    """``((name, size), ...)`` of a baseline controller's state (spec §15), in order (see the module docstring)."""
+    return {"pid": (("x_I", 1), ("x_D", 1), ("ubar", m)), "smc": (("xhat", n), ("ubar", m)),
+            "fl": (("ubar", m),)}[kind]
+
+
+def baseline_state_count(kind: str, n: int, m: int, sampled: bool, backlash: bool) -> int:
+    """Length of the state column of a baseline's closed loop (:func:`baseline_blocks` in :func:`loop_blocks`)."""
+    return sum(size for _, size in loop_blocks(n, baseline_blocks(kind, n, m), sampled, backlash))
 
 
 def state_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool, sampled: bool,

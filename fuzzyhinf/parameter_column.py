@@ -10,6 +10,8 @@ controller's numbers of a design.
 """
 from __future__ import annotations
 
+import re
+
 import casadi as ca
 import numpy as np
 
@@ -160,8 +162,12 @@ def unpack_parameters(q, names) -> dict:
     Returns
     -------
     dict
-        ``K``, ``K0``, ``P0K0`` (SX columns of length n), ``lambda``,
-        ``gamma1``, ``gamma2``, ``M_f``, ``M_g``, ``epsilon``, ``alpha``;
+        ``K``, ``K0``, ``P0K0`` (SX columns of length n, or 0 where the
+        column has none), ``lambda``, ``gamma1``, ``gamma2``, ``M_f``,
+        ``M_g``, ``epsilon``, ``alpha`` (where the column has them);
+        ``pid``, ``smc`` and ``nominal`` (dicts key -> SX: the baselines'
+        entries ``pid.<key>``, ``smc.<key>`` with ``smc["c"]`` the list of
+        ``smc.c[i]``, and the nominal model's ``nominal.<key>``, spec §15);
         ``fuzzy`` (partition key -> per input ``(centres, width)``, or
         ``(centres, width, footprint)`` for an interval type-2 system, what
         :func:`fuzzyhinf.fuzzy.basis_sx` takes; key ``"bmm_weight"`` -> η
@@ -171,17 +177,33 @@ def unpack_parameters(q, names) -> dict:
     """
     names = tuple(names)
     at = {name: q[i] for i, name in enumerate(names)}
-    n = sum(name.startswith("K[") for name in names)
-    out = {key: ca.vertcat(*[at[f"{key}[{i}]"] for i in range(n)]) for key in ("K", "K0", "P0K0")}
-    out.update({"lambda": at["lambda"], "gamma1": at["gamma[0]"], "gamma2": at["gamma[1]"], "M_f": at["M_f"],
-                "M_g": at["M_g"], "epsilon": at["epsilon"], "alpha": at["alpha"]})
-    out.update(fuzzy=_unpack_fuzzy(names, at), plant={}, reference={}, scenario=[])
-    for name in names[names.index("alpha") + 1:]:
+    out = {key: ca.vertcat(*_indexed(at, key)) for key in ("K", "K0", "P0K0")}
+    out.update({key: at[name] for key, name in _SCALARS.items() if name in at})
+    out.update(fuzzy=_unpack_fuzzy(names, at), plant={}, reference={}, scenario=[], pid={}, smc={}, nominal={})
+    for name in names:
         head, _, key = name.partition(".")
-        if head in ("plant", "reference"):
+        if name in _CONTROLLER_NAMES or re.fullmatch(r"(K|K0|P0K0)\[\d+\]", name) or head == "fuzzy":
+            continue
+        if head in ("plant", "reference", "pid", "smc", "nominal"):
             out[head][key] = at[name]
-        elif head != "fuzzy":
+        else:
             out["scenario"].append(at[name])
+    if "c[0]" in out["smc"] or "k_linear" in out["smc"]:  # the sliding surface's coefficients as a list
+        out["smc"]["c"] = _indexed(at, "smc.c")
+    return out
+
+
+#: The scalar entries of the fuzzy controllers' ``q`` and their keys in :func:`unpack_parameters`.
+_SCALARS = {"lambda": "lambda", "gamma1": "gamma[0]", "gamma2": "gamma[1]", "M_f": "M_f", "M_g": "M_g",
+            "epsilon": "epsilon", "alpha": "alpha"}
+_CONTROLLER_NAMES = frozenset(_SCALARS.values())
+
+
+def _indexed(at: dict, key: str) -> list:
+    """``[at["key[0]"], at["key[1]"], ...]`` while the entries exist."""
+    out = []
+    while f"{key}[{len(out)}]" in at:
+        out.append(at[f"{key}[{len(out)}]"])
     return out
 
 

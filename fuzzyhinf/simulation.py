@@ -33,6 +33,7 @@ from .design import Design, DesignError, load_design
 from .engine import SimulationDiverged
 from .errors import OptionError
 from .files import atomic_write_bytes
+from .kinds import kind_facts
 from .memo import LRU
 from .universes import fuzzy_input_excursions
 
@@ -79,7 +80,8 @@ class Result:
         read-only arrays shared by the Results of the same horizon (copy them
         to modify them).
     MSE, MSEhat, MSEtilde, J1, J2 : float
-        Metrics of spec §9.
+        Metrics of spec §9; ``MSEhat`` and ``MSEtilde`` are None for a
+        controller without an observer (pid, fl: spec §15), absent, not 0.
     Ts : float or None
         2 % settling time, s; ``None`` when not settled.
     design, case : str
@@ -97,7 +99,10 @@ class Result:
     universes : dict of str to dict
         Per fuzzy input, the fraction of the run outside its universe and
         the largest excursion (:func:`fuzzyhinf.universes.universe_excursions`;
-        spec §16 (c)).
+        spec §16 (c)); empty for a baseline, which has no fuzzy inputs.
+    controller : str
+        The design's ``controller.kind`` (:mod:`fuzzyhinf.kinds`: what it
+        knows, whether it is realisable).
     """
 
     t: np.ndarray
@@ -130,6 +135,7 @@ class Result:
     sample_time: float | None = None
     plant_model: str | None = None
     universes: dict = field(default_factory=dict)
+    controller: str = "ohinf"
 
     ARRAYS = ("t", "y", "y_m", "yd", "x", "xhat", "u", "v", "fhat", "ghat", "f", "g",
               "theta_f", "theta_g")
@@ -143,13 +149,17 @@ class Result:
                 f"dt={number_text(self.dt)}{sampled}, {metrics}, backend={self.backend!r})")
 
     def metrics(self) -> dict:
-        """``{"MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts"}``."""
+        """``{"MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts"}`` (None where absent: Ts not settled, MSÊ
+        and MSẼ of a controller without an observer)."""
         return {"MSE": self.MSE, "MSEhat": self.MSEhat, "MSEtilde": self.MSEtilde,
                 "J1": self.J1, "J2": self.J2, "Ts": self.Ts}
 
     def summary(self) -> dict:
-        """JSON-ready dict: metrics, design, case, seed, backend, horizon."""
-        out = {"design": self.design, "case": self.case, "seed": int(self.seed), "diverged": False}
+        """JSON-ready dict: metrics (None where absent), design, case, seed, the controller's kind, what it
+        knows and whether it is realisable (spec §15), backend, horizon."""
+        facts = kind_facts(self.controller)
+        out = {"design": self.design, "case": self.case, "seed": int(self.seed), "diverged": False,
+               "controller": self.controller, "knows": facts.knows, "realisable": facts.realisable}
         out.update(self.metrics())
         out.update({"settled": self.Ts is not None, "backend": self.backend,
                     "observer_form": self.observer_form, "dt": self.dt, "sample_time": self.sample_time,
@@ -445,6 +455,8 @@ def _result(run: Run, seed: int, traj) -> Result:
     cl, design, sig, states = run.loop, run.design, traj.signals, traj.states
     # the §9 metrics (ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals): metrics.grid_metrics bit for bit
     mse, msehat, msetilde, j1, j2, ts = traj.metrics[:6].tolist()
+    if not kind_facts(design.kind).observer:  # pid, fl (spec §15): no x̂, so no MSÊ, MSẼ (absent, not 0)
+        msehat = msetilde = None
     return Result(
         t=_grid(design.steps, design.dt), y=sig["y"], y_m=sig["ym"], yd=sig["yd"], x=cl.block(states, "x"),
         xhat=cl.block(states, "xhat"), u=cl.block(states, "ubar"), v=sig["v"], fhat=sig["fhat"], ghat=sig["ghat"],
@@ -454,4 +466,5 @@ def _result(run: Run, seed: int, traj) -> Result:
         observer_form=cl.observer_form, dt=design.dt, signals=sig, sample_time=design.sample_period,
         plant_model=design.plant_model,
         universes=fuzzy_input_excursions(design, cl.block(states, "xhat"), cl.block(states, "ubar")),
+        controller=design.kind,
     )

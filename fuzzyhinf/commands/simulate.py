@@ -7,6 +7,7 @@ import math
 from ..design import load_design
 from ..errors import OptionError
 from ..files import check_output_file
+from ..kinds import BASELINE_KINDS, kind_facts
 from . import options
 
 
@@ -74,8 +75,19 @@ def _sample_sweep(args, design, case, label) -> int:
     return 0
 
 
-def universe_lines(universes: dict) -> list:
-    """The text lines of :attr:`fuzzyhinf.simulation.Result.universes`: inputs that leave their universe."""
+def controller_line(kind: str) -> str:
+    """``controller: PID (knows nothing of the plant)`` — and for fl, that it is the bound, not realisable."""
+    facts = kind_facts(kind)
+    knows = "nothing of the plant" if facts.knows == "nothing" else facts.knows
+    tail = "; the bound of model-based control, NOT a realisable controller" if not facts.realisable else ""
+    return f"controller: {facts.label} ({kind}; knows {knows}{tail})"
+
+
+def universe_lines(universes: dict, kind: str = "ohinf") -> list:
+    """The text lines of :attr:`fuzzyhinf.simulation.Result.universes`: inputs that leave their universe
+    (none for a baseline: it has no fuzzy inputs)."""
+    if not universes and kind in BASELINE_KINDS:
+        return []
     out = [(name, u) for name, u in universes.items() if u["fraction_outside"] > 0]
     if not out:
         return ["  universes: every fuzzy input stays inside its universe (premise (c))"]
@@ -111,7 +123,9 @@ def handler(args) -> int:
             raise
         raise OptionError("--sample-time", args.sample_time, err.expected) from None
     except SimulationDiverged as exc:
+        facts = kind_facts(design.kind)
         info = {"design": design.name, "case": label, "seed": args.seed, "diverged": True,
+                "controller": design.kind, "knows": facts.knows, "realisable": facts.realisable,
                 "time": exc.time, "state": exc.state_name, "value": _number(exc.value),
                 "message": str(exc),
                 "MSE": None, "MSEhat": None, "MSEtilde": None, "J1": None, "J2": None, "Ts": None}
@@ -120,6 +134,7 @@ def handler(args) -> int:
         else:
             print(f"Design '{design.name}', case {label}, seed {args.seed}: DIVERGED")
             print(f"  {exc}")
+            print(f"  {controller_line(design.kind)}")
         return 1
     summary = result.summary()
     if args.out:
@@ -127,18 +142,21 @@ def handler(args) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
+        observer = "no observer" if summary["observer_form"] == "none" else f"{summary['observer_form']} observer"
         print(f"Design '{design.name}', case {label}, seed {args.seed} "
-              f"({summary['steps']} RK4 steps of {summary['dt']:g} s, {summary['observer_form']} observer, "
+              f"({summary['steps']} RK4 steps of {summary['dt']:g} s, {observer}, "
               + (f"sampled every {summary['sample_time']:g} s, " if summary["sample_time"] else "")
               + f"{summary['backend']})")
+        print(f"  {controller_line(design.kind)}")
         print(f"  MSE      = {summary['MSE']:.6g}")
-        print(f"  MSEhat   = {summary['MSEhat']:.6g}")
-        print(f"  MSEtilde = {summary['MSEtilde']:.6g}")
+        for key in ("MSEhat", "MSEtilde"):
+            value = summary[key]
+            print(f"  {key:<8} = " + (f"{value:.6g}" if value is not None else "absent (no observer)"))
         print(f"  J1       = {summary['J1']:.6g}")
         print(f"  J2       = {summary['J2']:.6g}")
         ts = summary["Ts"]
         print(f"  Ts       = {ts:.6g} s" if ts is not None else "  Ts       = not settled (2 % band)")
-        for line in universe_lines(summary["universes"]):
+        for line in universe_lines(summary["universes"], design.kind):
             print(line)
         if args.out:
             print(f"  written: {summary['out']}")
