@@ -136,10 +136,11 @@ def _number(value: Any, name: str, *, positive: bool = False):
 def check_baseline_sections(doc: dict, kind: str) -> None:
     """Refuse what a baseline design cannot have: a ``fuzzy`` or ``adaptation`` section, a controller field
     of another kind (naming it and the kind's own fields)."""
-    for section in ("fuzzy", "adaptation"):
-        if section in doc:
-            raise DesignError(section, "{...}", f"no {section} section for controller.kind {kind!r} (a baseline "
-                              "has no fuzzy systems and adapts nothing, docs/baselines.md)")
+    why = f"for controller.kind {kind!r} (a baseline has no fuzzy systems and adapts nothing, docs/baselines.md)"
+    if "fuzzy" in doc:
+        raise DesignError("fuzzy", "{...}", f"no fuzzy section {why}")
+    if "adaptation" in doc:
+        raise DesignError("adaptation", "{...}", f"no adaptation section {why}")
     own = BASELINE_CONTROLLER_FIELDS[kind]
     for key, value in doc["controller"].items():
         if key not in own:

@@ -350,6 +350,7 @@ def robustness(design, vary: Mapping, runs: int, require, *, cases=("A",), confi
     for case in cases:
         build_scenario(design, case)
     requirement.check_cases(cases, "require")
+    requirement.check_metrics(design.kind, "require")
     o = _checked(runs, confidence, target, worst_case_trials, worst_case_metric, resolution, max_scale, sobol,
                  sobol_samples, seed, chunk_size)
     unc = uncertain_inputs(design, vary, "vary", degradation)

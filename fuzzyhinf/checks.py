@@ -22,7 +22,8 @@ from .errors import OptionError
 if TYPE_CHECKING:  # annotations only; loaded on first use
     import control
 
-__all__ = ["DesignCheck", "check_design", "Verdict", "verdict", "error_loops", "hurwitz_exact", "effective_poles"]
+__all__ = ["DesignCheck", "check_design", "Verdict", "verdict", "error_loops", "hurwitz_exact", "effective_poles",
+           "refuse_baseline"]
 
 
 def hurwitz_exact(coefficients) -> bool:
@@ -240,7 +241,15 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     Returns
     -------
     DesignCheck
+
+    Raises
+    ------
+    DesignError
+        Field ``controller.kind`` for a baseline (spec §15), naming the
+        checks that apply to it (:func:`fuzzyhinf.baseline_checks.baseline_checks`).
     """
+    refuse_baseline(design, "the design checks of spec §7 (H(s)L(s) SPR, the KYP certificate, the linearised "
+                    "error loop of the adaptive law)")
     if convention is not None and convention not in ("paper", "realizable"):
         raise OptionError("convention", convention, "'paper' or 'realizable'")
     if convention is not None and convention != design.observer_convention:
@@ -329,6 +338,16 @@ class Verdict:
     def failures(self) -> list[str]:
         """The checks that failed, in the order of spec §7 (empty when :attr:`passed`)."""
         return _failures(self.A1_hurwitz, self.A2_hurwitz, self.proof, self.error_loop_stable, self.error_loop_form)
+
+
+def refuse_baseline(design: Design, what: str) -> None:
+    """DesignError (field ``controller.kind``) for a baseline design: ``what`` applies to the fuzzy controllers
+    only; the message names the checks that apply to the baseline (:mod:`fuzzyhinf.baseline_checks`)."""
+    if design.is_baseline:
+        from .baseline_checks import applicable_checks_text
+        from .errors import DesignError
+        raise DesignError("controller.kind", design.kind, f"a fuzzy controller (ohinf, oiaftsfc) for {what}; "
+                          + applicable_checks_text(design.kind))
 
 
 def verdict(design: Design) -> Verdict:

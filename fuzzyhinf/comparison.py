@@ -94,6 +94,9 @@ def competitor_of(design: Design, gain: str = "paper") -> Design:
         raise OptionError("--competitor-gain", gain, "'paper' or 'effective'")
     if design.kind == "oiaftsfc":
         return design
+    if design.is_baseline:
+        raise OptionError("--rival", None, f"a rival design file for a {design.kind} design (the OIAFTSFC twin is "
+                          "made from a fuzzy design's partition; --rival takes a design of any kind)")
     if design.interval_type2:  # the competitor stays type-1 (spec §3.1, §11): the sets of width δ
         design = type1_twin(design)
     doc = design.to_document()
@@ -149,8 +152,12 @@ def type1_twin(design: Design) -> Design:
 
 
 def controller_label(design: Design) -> str:
-    """How a table names a design's controller: ``"OIAFTSFC"`` (spec §11), ``"OH∞IAZTSFC"`` (type-1) or
-    ``"IT2 OH∞IAZTSFC (Nie–Tan)"`` / ``"IT2 OH∞IAZTSFC (BMM η = 0.5)"`` (spec §3.1)."""
+    """How a table names a design's controller: ``"OIAFTSFC"`` (spec §11), ``"OH∞IAZTSFC"`` (type-1),
+    ``"IT2 OH∞IAZTSFC (Nie–Tan)"`` / ``"IT2 OH∞IAZTSFC (BMM η = 0.5)"`` (spec §3.1), or a baseline's label
+    (spec §15: ``"PID"``, ``"SMC"``, ``"FL (bound)"``, :data:`fuzzyhinf.kinds.KIND_FACTS`)."""
+    if design.is_baseline:
+        from .kinds import kind_facts
+        return kind_facts(design.kind).label
     if design.kind == "oiaftsfc":
         return "OIAFTSFC"
     if not design.interval_type2:
@@ -207,6 +214,9 @@ class Comparison:
     labels : tuple of str
         How the tables name the design's controller and its rival
         (:func:`controller_label`; default ``("OH∞IAZTSFC", "OIAFTSFC")``).
+    kinds : tuple of str
+        ``controller.kind`` of the design and of its rival (what each knows and whether it is realisable:
+        :data:`fuzzyhinf.kinds.KIND_FACTS`).
     competitor_gain : str
         ``"paper"`` (the twin runs with the design's K) or ``"effective"`` (with ``K + P0K0′``).
     """
@@ -222,6 +232,8 @@ class Comparison:
     """How the tables name the design's controller and its rival (:func:`controller_label`)."""
     competitor_gain: str = "paper"
     """The twin's K: the design's (``"paper"``) or ``K + P0K0′`` (``"effective"``)."""
+    kinds: tuple = ("ohinf", "oiaftsfc")
+    """``controller.kind`` of the design and of its rival."""
 
     def rows(self) -> list[dict]:
         """One dict per case with both controllers' metrics, the improvements and the paper's claims
@@ -247,8 +259,11 @@ class Comparison:
     def to_dict(self) -> dict:
         """The comparison as JSON-ready data: design, seed, cases, the improvement's definition and
         :meth:`rows` (what ``fuzzyhinf compare --json`` prints)."""
+        from .kinds import kind_facts
         return {"design": self.design, "seed": self.seed, "cases": list(self.cases),
                 "labels": {"proposed": self.labels[0], "competitor": self.labels[1]},
+                "controllers": {"proposed": kind_facts(self.kinds[0]).to_dict(),
+                                "competitor": kind_facts(self.kinds[1]).to_dict()},
                 "competitor_gain": self.competitor_gain,
                 "improvement_definition": "100*(competitor - proposed)/competitor; positive = proposed lower",
                 "rows": self.rows()}
@@ -325,7 +340,7 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
         report(total, total, f"{design.name} done")
     return Comparison(design.name, cases, seed, results["proposed"], results["competitor"],
                       ablation={v: results[v] for v in variants}, labels=_labels(design, rival),
-                      competitor_gain=competitor_gain)
+                      competitor_gain=competitor_gain, kinds=(design.kind, rival.kind))
 
 
 def _labels(design: Design, rival: Design) -> tuple:

@@ -1,8 +1,10 @@
 """The controller of a design on its own (spec §14): what a deployed controller computes.
 
-The controller's state is ``x_c = (x̂, ū, θ_f, θ_g, z_f, z_g)``, the blocks of
-the closed-loop state column after the plant's ``x`` (same order, same
-names; :func:`fuzzyhinf.closedloop.state_layout`).  Its inputs are the
+The controller's state is ``x_c = (x̂, ū, θ_f, θ_g, z_f, z_g)`` (a baseline's:
+pid ``(x_I, x_D, ū)``, smc ``(x̂, ū)``, spec §15), the blocks of the
+closed-loop state column after the plant's ``x`` (same order, same names;
+:func:`fuzzyhinf.closedloop.state_layout`).  fl, which feeds back the true
+state, has no controller part (refused: it is the bound, not realisable).  Its inputs are the
 measured output ``y`` and the reference column ``r = (y_d, ..., y_d^(n))``;
 its outputs ``u = ū_1`` and ``v = u^(m)`` (for m = 0 there is no ū and
 ``u = v``).  Every expression comes from the design's controller kind
@@ -127,9 +129,15 @@ class ControllerPart:
         from .controller import controller_kind, controller_structure
         self.design = design
         self.n, self.m = design.n, design.m
+        self.kind = controller_kind(design.kind)
+        if self.kind.needs_plant_state:  # fl (spec §15.3): the bound, not a controller of y alone
+            from .design import DesignError
+            raise DesignError("controller.kind", design.kind, "a realisable controller (ohinf, oiaftsfc, pid, smc): "
+                              f"{design.kind!r} feeds back the true state x and the exact model, which a deployed "
+                              "controller does not have (it measures y only); it is the bound of model-based "
+                              "control, not a controller to deploy (docs/baselines.md)")
         self.controller = controller_structure(design, observer_form)
         self.observer_form = self.controller.observer_form
-        self.kind = controller_kind(design.kind)
         if sample_time is None:
             sample_time = getattr(design, "sample_period", None) or design.dt
         self.substeps = substep_count(design, sample_time, substeps)

@@ -205,10 +205,12 @@ def write_ensemble_report(path, design, table, signals: Mapping, t, summaries: M
     -------
     Path
     """
+    from .kinds import kind_facts
     from .report import ReportDocument
 
     doc = ReportDocument()
     doc.h(1, f"Ensemble report: {design.name}")
+    doc.p(f"Controller: {kind_facts(design.kind).sentence()}.")
     doc.table(["input", "value"], [[k, short_text(v) if not isinstance(v, Mapping) else
                                     ", ".join(f"{a} = {b}" for a, b in v.items())] for k, v in inputs.items()])
     for case in summaries:

@@ -48,6 +48,7 @@ import numpy as np
 
 from .arguments import integer_argument
 from .design import Design, DesignError, load_design, parse_design
+from .kinds import kind_facts
 from .environment import env_int
 from .errors import OptionError
 from .memo import LRU
@@ -181,12 +182,16 @@ class Ensemble:
         {"5": .., "25": .., "50": .., "75": .., "95": ..} over the runs with
         a finite value, None when none has), ``worst`` (metric -> the run
         with the largest finite value: ``run``, ``value``, ``inputs``) and
-        ``diverged_runs`` (the first 20 run indices that diverged).
+        ``diverged_runs`` (the first 20 run indices that diverged); ``controller``,
+        ``knows`` and ``realisable``: the design's kind and its facts
+        (:mod:`fuzzyhinf.kinds`; MSÊ and MSẼ are None without an observer).
         """
         tab = self.table
         diverged = tab["diverged"].to_numpy(bool)
         settled = tab["settled"].to_numpy(bool)
-        out = {"design": self.design.name, "case": self.case, "runs": int(len(tab)),
+        facts = kind_facts(self.design.kind)
+        out = {"design": self.design.name, "controller": facts.kind, "knows": facts.knows,
+               "realisable": facts.realisable, "case": self.case, "runs": int(len(tab)),
                "diverged": int(diverged.sum()), "settled": int(settled.sum()),
                "success_rate": float(np.mean(~diverged & settled)) if len(tab) else math.nan,
                "quantiles": {}, "worst": {}, "diverged_runs": [int(r) for r in tab["run"][diverged][:20]]}

@@ -62,6 +62,12 @@ class KindFacts:
     observer: bool
     adaptive: bool
 
+    def sentence(self) -> str:
+        """``PID (pid; knows nothing of the plant)``; for fl also that it is the bound, not realisable."""
+        knows = "nothing of the plant" if self.knows == "nothing" else self.knows
+        tail = "; the bound of model-based control, NOT a realisable controller" if not self.realisable else ""
+        return f"{self.label} ({self.kind}; knows {knows}{tail})"
+
     def to_dict(self) -> dict:
         """The facts as JSON-ready data."""
         return {"kind": self.kind, "label": self.label, "title": self.title, "knows": self.knows,

@@ -347,15 +347,22 @@ def estimate_plot(result, units: dict | None = None, title: str | None = None):
         ax.legend(fontsize=8)
         ax.set_ylabel(rf"${name}$, $\hat{{{name}}}$ ({units[name]})")
     axes[1, 0].set_xlabel(f"t ({units['t']})")
-    fig.suptitle(f"{title or _default_title(result)}: fuzzy estimates")
+    nominal = getattr(result, "controller", "ohinf") == "smc"  # smc's f̂, ĝ are the nominal f0, g0 (spec §15.2)
+    fig.suptitle(f"{title or _default_title(result)}: " + ("the nominal model f0, g0 (dashed)" if nominal
+                                                           else "fuzzy estimates"))
     return fig
 
 
+#: The run figures of each controller kind: pid and fl have no observer and no estimates (spec §15).
+RUN_FIGURES = {"pid": ("tracking", "inputs"), "fl": ("tracking", "inputs")}
+
+
 def run_figures(result, units: dict | None = None, title: str | None = None) -> dict:
-    """The four run figures, keyed ``tracking``, ``observer``, ``inputs``, ``estimates``."""
-    return {name: plot(result, units=units, title=title) for name, plot in
-            (("tracking", tracking_plot), ("observer", observer_plot), ("inputs", input_plot),
-             ("estimates", estimate_plot))}
+    """The run figures, keyed ``tracking``, ``observer``, ``inputs``, ``estimates`` (pid and fl: the first
+    and the third only, :data:`RUN_FIGURES`; smc's estimates are its nominal model)."""
+    plots = {"tracking": tracking_plot, "observer": observer_plot, "inputs": input_plot, "estimates": estimate_plot}
+    keys = RUN_FIGURES.get(getattr(result, "controller", "ohinf"), tuple(plots))
+    return {name: plots[name](result, units=units, title=title) for name in keys}
 
 
 # --- fuzzy sets ----------------------------------------------------------------

@@ -219,8 +219,40 @@ def _plant_rows(d: Design) -> list:
     return [("plant", f"{d.plant_model} ({_value(d.plant_params) if d.plant_params else 'default parameters'})")]
 
 
+def _baseline_rows(d: Design) -> list:
+    """The controller's rows of a baseline's design table (spec §15)."""
+    ctl = d.document["controller"]
+    if d.kind == "pid":
+        p = ctl["pid"]
+        rows = [("K_P, K_I, K_D", ", ".join(_number(getattr(d.pid, k)) for k in ("kp", "ki", "kd"))),
+                ("T_f (derivative filter)", f"{_number(d.pid.tf)} s")]
+        if d.m:
+            rows.append(("T_r (roll-off, u = u_c/(T_r s + 1)^m)", f"{_number(d.pid.tr)} s"))
+        rows.append(("anti-windup", _value(p["anti_windup"]) if "anti_windup" in p else "off"))
+        return rows
+    if d.kind == "fl":
+        return [("K = (k_n..k_1)", _value(d.K)), ("uses", "the run's own f, g and the true state x")]
+    s = d.smc
+    surface = _value(ctl["smc"]["poles"]) if "poles" in ctl["smc"] else "—"
+    return [("sliding poles", surface), ("surface coefficients (c_1..c_(n−1))", _value(s.coefficients)),
+            ("k_l, k_s, φ", f"{_number(s.k_linear)}, {_number(s.k_switch)}, {_number(s.boundary)}"),
+            ("K0 realisable (model-form observer)", _value(d.observer_gain)),
+            ("nominal model f0, g0", f"{d.plant_model} ({_value(s.nominal) if s.nominal else 'default parameters'})")]
+
+
 def _design_rows(d: Design) -> list:
     """Rows ``[field, value]`` of the design table, every value formatted for reading."""
+    if d.is_baseline:
+        from .kinds import kind_facts
+        rows = [("name", d.name), *_plant_rows(d), ("n, m", f"{d.n}, {d.m}"),
+                ("controller", kind_facts(d.kind).sentence()), *_baseline_rows(d),
+                ("dt, T", f"{_number(d.dt)} s, {_number(d.T)} s ({d.steps} RK4 steps)"),
+                ("x(0)" + (", x̂(0)" if d.kind == "smc" else "") + ", ū(0)",
+                 f"{_value(d.x0)}, " + (f"{_value(d.xhat0)}, " if d.kind == "smc" else "")
+                 + (_value(d.u0) if d.m else "none (m = 0: no input chain, u = v)")),
+                ("reference", _value(d.reference)), ("divergence bound", _number(d.divergence_bound)),
+                *_case_rows(d)]
+        return [list(r) for r in rows]
     rows = [
         ("name", d.name), *_plant_rows(d), ("n, m", f"{d.n}, {d.m}"),
         ("controller", d.kind), ("K = (k_n..k_1)", _value(d.K)),
@@ -386,6 +418,19 @@ def _checks_section(figures: _Figures, design: Design, check) -> None:
     figures.add("re_g.png", re_g_plot(check, title=design.name), "Re H(jω)L(jω) over frequency")
 
 
+def _baseline_checks_section(figures: _Figures, design: Design, check) -> None:
+    """The checks of a baseline (:mod:`fuzzyhinf.baseline_checks`): those of its kind, or none for pid."""
+    from .baseline_checks import applicable_checks_text
+    doc = figures.doc
+    doc.h(2, "Checks (docs/baselines.md)")
+    doc.p("Spec §7's checks (H(s)L(s) SPR, the KYP certificate, the adaptive law's error loop) belong to the fuzzy "
+          "controllers; " + applicable_checks_text(design.kind) + ".")
+    if check.items:
+        doc.table(["check", "verdict", "detail"],
+                  [[name, "yes" if ok else "NO", detail] for name, ok, detail in check.items]
+                  + [["overall", "PASS" if check.passed else "FAIL", ""]])
+
+
 def _case_title(case: str) -> str:
     from .scenarios import CASE_LETTERS
     parts = [CASE_LETTERS[c][1] for c in case.split("+") if c in CASE_LETTERS]
@@ -394,7 +439,7 @@ def _case_title(case: str) -> str:
 
 def _metric_row(case: str, s: dict) -> list:
     ts = "not settled" if s["Ts"] is None else f"{s['Ts']:.4g}"
-    return [case, *(f"{s[k]:.4g}" for k in ("MSE", "MSEhat", "MSEtilde", "J1", "J2")), ts]
+    return [case, *("—" if s[k] is None else f"{s[k]:.4g}" for k in ("MSE", "MSEhat", "MSEtilde", "J1", "J2")), ts]
 
 
 def _case_section(figures: _Figures, design: Design, case: str, seed: int, options: dict) -> list:
@@ -410,13 +455,14 @@ def _case_section(figures: _Figures, design: Design, case: str, seed: int, optio
         return [case, "diverged", "", "", "", "", ""]
     row = _metric_row(case, r.summary())
     figures.doc.table(_METRIC_HEAD, [row])
-    figures.doc.table(["fuzzy input", "universe", "time outside", "largest excursion (value reached)"],
-                      _universe_rows(r.universes))
+    if not design.is_baseline:  # a baseline has no fuzzy inputs
+        figures.doc.table(["fuzzy input", "universe", "time outside", "largest excursion (value reached)"],
+                          _universe_rows(r.universes))
     runs = run_figures(r, units=signal_units(design), title=f"{design.name}, case {case}")
     captions = _captions(r)
     for key, fig in runs.items():
         figures.add(f"case{case.replace('+', '')}_{key}.png", fig, f"Case {case}: {captions[key]}")
-    note = estimate_note(r)
+    note = None if design.is_baseline else estimate_note(r)
     if note:
         figures.doc.p(note)
     return row
@@ -617,17 +663,25 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     out, cases, report = Path(out_dir), tuple(cases), _progress_reporter(progress)
     figures = _Figures(out, ReportDocument())
     doc = figures.doc
+    from .kinds import kind_facts
+
     doc.h(1, f"Design report: {design.name}")
+    doc.p(f"Controller: {kind_facts(design.kind).sentence()}.")
     if design.document.get("description"):
         doc.p(design.document["description"])
     verdict_at = len(doc.parts)  # the verdict goes here once the checks and the runs are known
     doc.h(2, "Design")
     doc.table(["field", "value"], _design_rows(design))
-    from .plotting import membership_plot
-    figures.add("fuzzy_sets.png", membership_plot(design),
-                "The fuzzy sets of every input" + (" (upper and lower memberships)" if design.interval_type2 else ""))
-    check = check_design(design)
-    _checks_section(figures, design, check)
+    if design.is_baseline:  # spec §15: no fuzzy sets, its own checks
+        from .baseline_checks import baseline_checks
+        check = baseline_checks(design)
+        _baseline_checks_section(figures, design, check)
+    else:
+        from .plotting import membership_plot
+        figures.add("fuzzy_sets.png", membership_plot(design), "The fuzzy sets of every input"
+                    + (" (upper and lower memberships)" if design.interval_type2 else ""))
+        check = check_design(design)
+        _checks_section(figures, design, check)
     doc.h(2, "Simulations")
     rows = []
     sweep = bool(sample_sweep and cases)
@@ -640,7 +694,8 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     doc.table(_METRIC_HEAD, rows)
     doc.p(f"Seed {seed}. MSE = mean((y_d − y)²), MSÊ = mean(ê1²), MSẼ = mean(ẽ1²), J1 = ∫u² dt, "
           f"J2 = ∫(u^(m))² dt over the N+1 grid points; Ts: settling time into the ±2 % band "
-          f"(docs/equations.md §9).")
+          f"(docs/equations.md §9)" + ("; — : absent (the controller has no observer)"
+                                       if not kind_facts(design.kind).observer else "") + ".")
     if sweep:
         if report:
             report(len(cases), steps, f"{design.name} sample-time sweep")

@@ -105,6 +105,15 @@ class Requirement:
             if not self.for_case(case):
                 raise RequirementError(field, self.text, f"at least one bound that holds in case {case}")
 
+    def check_metrics(self, kind: str, field: str = "--require") -> None:
+        """Refuse a bound on MSÊ or MSẼ for a controller without an observer (pid, fl: spec §15), which has
+        neither."""
+        from .kinds import kind_facts
+        absent = [b.metric for b in self.bounds if b.metric in ("MSEhat", "MSEtilde")]
+        if absent and not kind_facts(kind).observer:
+            raise RequirementError(field, self.text, f"bounds on metrics controller.kind {kind!r} has ({absent[0]} "
+                                   "is absent: it has no observer)")
+
     def assess(self, table, case: str) -> dict:
         """Score the runs of ``table`` (one row per run, the metric columns and ``diverged``) in ``case``.
 

@@ -175,10 +175,12 @@ def _case_section(doc, robust, case: str) -> None:
 
 def robustness_report_html(robust) -> str:
     """The HTML page of a :class:`fuzzyhinf.certificates.Robustness`."""
+    from .kinds import kind_facts
     from .report import ReportDocument
 
     doc = ReportDocument()
     doc.h(1, f"Robustness report: {robust.design.name}")
+    doc.p(f"Controller: {kind_facts(robust.design.kind).sentence()}.")
     verdict = "FAIL: a run violates the requirement" if robust.violated else \
         "PASS: no run found violates the requirement"
     doc.p(f"Verdict: {verdict} ({robust.requirement.text}; cases {', '.join(robust.cases)}).")

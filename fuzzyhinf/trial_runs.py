@@ -34,6 +34,8 @@ class CaseRunner:
         run_design = self.scenario.apply_to_design(design)
         check_run_size(run_design)
         self.cl, self.integ = build(run_design, self.scenario, lanes=True)  # batches: SIMD lanes
+        from .kinds import kind_facts
+        self.observer = kind_facts(design.kind).observer
         self.steps, self.dt, self.T = run_design.steps, run_design.dt, run_design.T
         self.bound = run_design.divergence_bound
         self.t = run_design.dt * np.arange(self.steps + 1)
@@ -68,6 +70,8 @@ class CaseRunner:
             return {"diverged": f"the case {self.case} run diverged at t = {float(batch.time[r]):.6g} s "
                                 f"({batch.state_name[r]})"}
         out = dict(zip(GRID_METRICS, batch.metrics[r].tolist()))  # computed in the batch call
+        if not self.observer:  # pid, fl (spec §15): no x̂, so MSÊ and MSẼ are absent
+            out.update(MSEhat=None, MSEtilde=None)
         settled = not math.isnan(out["Ts"])
         out.update(Ts=out["Ts"] if settled else self.T, settled=settled)
         return out

@@ -239,17 +239,22 @@ def _tuned_design(run: TuneRun, trial, start_value, trials: int) -> Design:
     from .checks import check_design
 
     d = _trial_design(run, trial)
-    check = check_design(d, kyp=False)
-    proven = check.spr and check.A1_hurwitz and check.A2_hurwitz and screen(d) is None
+    if d.is_baseline:  # its own checks (spec §15.4), exact
+        from .baseline_checks import baseline_checks
+        check = baseline_checks(d)
+        proven = check.passed
+    else:
+        check = check_design(d, kyp=False)
+        proven = check.spr and check.A1_hurwitz and check.A2_hurwitz and screen(d) is None
     if not proven:  # cannot happen after screen(); refuse to write rather than return an unproven design
-        raise RuntimeError(f"trial {trial.number} passed the search checks but not check_design: "
+        raise RuntimeError(f"trial {trial.number} passed the search checks but not its design checks: "
                            + "; ".join(check.failures()))
     value = trial.values[0] if len(trial.values) == 1 else list(trial.values)
     block = tuning_block(run.settings, value, start_value, trial.number, trials)
     name = f"{run.start.name}_tuned"
     text = (f"{run.start.name} tuned by fuzzyhinf tune ({run.settings['sampler']}, {trials} trials, seed "
-            f"{run.settings['seed']}) over cases {' '.join(run.cases)} for {run.settings['objective']}; "
-            "K0 in the realisable convention.")
+            f"{run.settings['seed']}) over cases {' '.join(run.cases)} for {run.settings['objective']}"
+            + ("; K0 in the realisable convention." if d.kind in ("ohinf", "oiaftsfc", "smc") else "."))
     return d.with_changes({"name": name, "description": text, "tuning": block})
 
 
@@ -292,6 +297,9 @@ def _start_metrics(evaluator: Evaluator, design: Design, objectives) -> dict:
     for case, values in metrics.items():
         for obj in objectives:
             for _, m in obj.terms:
+                if values[m] is None:
+                    raise OptionError("objective", obj.text, f"metrics controller.kind {design.kind!r} has ({m} "
+                                      "is absent: it has no observer)")
                 if not values[m] > 0:
                     raise OptionError("objective", obj.text, f"metrics the starting design does not make 0 "
                                       f"({m} = {values[m]:g} in case {case} cannot normalise)")

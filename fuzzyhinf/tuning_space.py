@@ -53,7 +53,13 @@ def design_space(design: Design, space: Mapping | None = None) -> dict:
     ------
     OptionError
         An unknown name or a bad value, naming ``space.<name>``.
+
+    A baseline design (spec §15) has its own space
+    (:func:`fuzzyhinf.baseline_space.baseline_space`).
     """
+    if design.is_baseline:
+        from .baseline_space import baseline_space
+        return baseline_space(design, space)
     n, alpha = design.n, float(design.alpha)
     pairs, pole = factor_poles(design.K)
     out: dict = {}
@@ -168,6 +174,9 @@ def candidate_design(start: Design, params: Mapping, space: dict) -> Design:
         (:class:`fuzzyhinf.placement.PlacementError`), or a design the
         validation refuses (:class:`DesignError`).
     """
+    if start.is_baseline:
+        from .baseline_space import baseline_candidate
+        return baseline_candidate(start, params, space)
     from .placement import feedback_gain, observer_gain, spr_observer_poles
 
     n = start.n
@@ -205,6 +214,9 @@ def start_point(design: Design, space: dict) -> dict:
     with n − 1 of them at −α), α, λ, γ, each clipped into its range (the
     starting K0 itself is in the space only when its poles are of that form).
     """
+    if design.is_baseline:
+        from .baseline_space import baseline_start_point
+        return baseline_start_point(design, space)
     pairs, pole = factor_poles(design.K)
     fast = float(design.observer_gain[0]) - (design.n - 1) * float(design.alpha)
     values = {f"K.omega[{i}]": w for i, (w, _) in enumerate(pairs)}

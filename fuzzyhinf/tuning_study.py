@@ -31,8 +31,15 @@ def screen(design: Design) -> str | None:
     :func:`fuzzyhinf.checks.verdict` — the one definition of spec §7's verdict
     (A1 Hurwitz, A2 Hurwitz, H(s)L(s) SPR by the exact proof, the linearised
     error loop of the design's observer form stable; for the competitor the
-    loop without u_h and u_s) — and its first failure's message.
+    loop without u_h and u_s) — and its first failure's message; for a
+    baseline (spec §15.4) its own checks
+    (:func:`fuzzyhinf.baseline_checks.baseline_checks`: A2 Hurwitz and the
+    sliding polynomial Hurwitz for smc, A1 Hurwitz for fl, none for pid).
     """
+    if design.is_baseline:
+        from .baseline_checks import baseline_checks
+        failures = baseline_checks(design).failures()
+        return failures[0] if failures else None
     from .checks import verdict
     failures = verdict(design).failures()
     return failures[0] if failures else None

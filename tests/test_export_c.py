@@ -13,6 +13,7 @@ from the rule count, x_c(0) from the design's numbers, a frozen θ staying
 bitwise constant, the return codes, the example's tracking.
 """
 import functools
+import json
 import re
 import shutil
 import subprocess
@@ -26,8 +27,10 @@ from fuzzyhinf.design import load_design
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler (cc)")
 
-#: Every shipped design (design/*.json).
-SHIPPED = sorted(p.stem for p in DESIGNS.glob("*.json"))
+#: Every shipped design of the fuzzy controllers (design/*.json; the baselines' export, spec §15, is
+#: tests/test_baselines_export.py).
+SHIPPED = sorted(p.stem for p in DESIGNS.glob("*.json")
+                 if json.loads(p.read_text())["controller"].get("kind", "ohinf") in ("ohinf", "oiaftsfc"))
 #: Short horizons (s) of the simulations whose y_m sequences are fed to the C code: 400 sample periods for
 #: the paper's two designs, 100 for the other shipped ones (each costs a compilation).
 HORIZON = {"trolley.json": 0.04, "third_order.json": 0.4}

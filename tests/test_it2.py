@@ -28,7 +28,9 @@ from fuzzyhinf import fuzzy
 from fuzzyhinf.design import DesignError, Footprint, FuzzyInput, load_design, parse_design
 from fuzzyhinf.errors import OptionError
 
-SHIPPED = sorted(p.stem for p in DESIGNS.glob("*.json"))
+#: The shipped designs with fuzzy systems (the baselines of spec §15 have none).
+SHIPPED = sorted(p.stem for p in DESIGNS.glob("*.json")
+                 if json.loads(p.read_text())["controller"].get("kind", "ohinf") in ("ohinf", "oiaftsfc"))
 SQRT2 = math.sqrt(2.0)
 
 

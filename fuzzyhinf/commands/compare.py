@@ -9,6 +9,7 @@ import sys
 from ..design import DesignError, load_design
 from ..errors import OptionError
 from ..files import OutputFolder, atomic_write_text
+from ..kinds import kind_facts
 from . import options
 
 OUTPUT_NAMES = ("comparison.json", "comparison.md", "comparison.txt")
@@ -51,9 +52,11 @@ def register(subparsers) -> None:
                    help="also run the proposed controller without u_h (lambda -> inf), without u_s and without "
                         "adaptation (gamma = 0, the same loop as theta frozen at theta(0)); one row each per case")
     p.add_argument("--rival", default=None, metavar="RIVAL.json",
-                   help="the rival's design file instead of the design's OIAFTSFC twin: a competitor "
-                        "(controller.kind 'oiaftsfc', e.g. a tuned one), or another design of the proposed "
-                        "controller for the same plant (e.g. the type-1 design an interval type-2 one was made from)")
+                   help="the rival's design file instead of the design's OIAFTSFC twin: a design of any controller "
+                        "kind for the same plant — a competitor (controller.kind 'oiaftsfc', e.g. a tuned one), "
+                        "another design of the proposed controller (e.g. the type-1 design an interval type-2 one "
+                        "was made from), or a baseline pid, smc, fl (docs/baselines.md); required for a baseline "
+                        "design, which has no OIAFTSFC twin")
     p.add_argument("--competitor-gain", choices=["paper", "effective"], default="paper",
                    help="the competitor's K: 'paper' (default), the design's K as the paper compares; 'effective', "
                         "K + P0 K0' (realisable K0'), the feedback the proposed law applies with its compensation "
@@ -137,10 +140,10 @@ def handler(args: argparse.Namespace) -> int:
         rival = options.with_sample_time(load_design(args.rival), args)
         same_plant = (rival.plant_model, rival.n, rival.m) == (design.plant_model, design.n, design.m)
         if args.tune_both or not same_plant or rival.kind == design.kind == "oiaftsfc":
-            raise OptionError("--rival", args.rival, "a competitor design (controller.kind 'oiaftsfc') or another "
-                              f"design of the proposed controller for the same plant ({design.plant_model!r}, "
-                              f"n = {design.n}, m = {design.m}; e.g. the type-1 twin of an interval type-2 "
-                              "design), and not with --tune-both")
+            raise OptionError("--rival", args.rival, "a design of any controller kind (ohinf, oiaftsfc, pid, smc, "
+                              f"fl) for the same plant ({design.plant_model!r}, n = {design.n}, m = {design.m}; "
+                              "e.g. a competitor, the type-1 twin of an interval type-2 design, a baseline of "
+                              "docs/baselines.md), not a competitor against a competitor, and not with --tune-both")
     result = compare(design, cases, seed=args.seed, progress=not args.no_progress, ablation=args.ablation,
                      rival=rival, competitor_gain=args.competitor_gain, **opts)
     data = result.to_dict()
@@ -160,6 +163,10 @@ def handler(args: argparse.Namespace) -> int:
         if args.competitor_gain == "effective":
             print(f"  the competitor runs with K + P0 K0' = ({', '.join(f'{float(k):.6g}' for k in result_gain(design))}) "
                   "in place of the design's K")
+        for kind, label in zip(result.kinds, result.labels):
+            if not kind_facts(kind).realisable:
+                print(f"  {label}: the bound of model-based control (exact model and true state), NOT a realisable "
+                      "controller")
         if args.markdown:
             print()
         print(text)

@@ -77,10 +77,7 @@ def _sample_sweep(args, design, case, label) -> int:
 
 def controller_line(kind: str) -> str:
     """``controller: PID (knows nothing of the plant)`` — and for fl, that it is the bound, not realisable."""
-    facts = kind_facts(kind)
-    knows = "nothing of the plant" if facts.knows == "nothing" else facts.knows
-    tail = "; the bound of model-based control, NOT a realisable controller" if not facts.realisable else ""
-    return f"controller: {facts.label} ({kind}; knows {knows}{tail})"
+    return f"controller: {kind_facts(kind).sentence()}"
 
 
 def universe_lines(universes: dict, kind: str = "ohinf") -> list:

@@ -141,12 +141,26 @@ def header_values(part, prefix: str, float32: bool) -> dict:
 
     from .. import __version__
     d, sl = part.design, part.slices
+    # a block the controller does not have (a baseline's, spec §15) has length 0 and offset 0
+    sizes = {k: sl[k].stop - sl[k].start if k in sl else 0 for k in FUZZY_BLOCKS}
+    offsets = {f"OFF_{k.upper()}": sl[k].start if k in sl else 0 for k in FUZZY_BLOCKS}
+    baseline = d.is_baseline
     return {"PREFIX": prefix, "GUARD": f"{prefix.upper()}_H_INCLUDED", "DESIGN": d.name, "VERSION": __version__,
-            "CASADI_VERSION": ca.__version__, "KIND": d.kind, "OBSERVER": part.observer_form,
+            "CASADI_VERSION": ca.__version__, "KIND": d.kind,
+            "OBSERVER": "no" if part.observer_form == "none" else part.observer_form,
             "N": d.n, "M": d.m, "NR": d.n + 1, "NX": part.state_size, "RULES": d.rules,
-            "NTHETA_F": sl["theta_f"].stop - sl["theta_f"].start,
-            "NTHETA_G": sl["theta_g"].stop - sl["theta_g"].start,
+            "RULES_TEXT": "no fuzzy rules (a baseline of spec section 15)" if baseline else f"{d.rules} fuzzy rules",
+            "BLOCKS": ", ".join(_C_BLOCK_NAMES.get(k, k) for k in sl),
+            "NXHAT": sizes["xhat"], "NTHETA_F": sizes["theta_f"], "NTHETA_G": sizes["theta_g"],
             "SAMPLE_TIME": repr(part.sample_time), "SAMPLE_TIME_C": c_number(part.sample_time),
             "SUBSTEPS": part.substeps, "H": f"{part.sample_time / part.substeps:.6g}",
             "REAL": "float" if float32 else "double", "PLANT": d.plant_model,
-            **{f"OFF_{k.upper()}": sl[k].start for k in sl}}
+            "EXTRA_OFFSETS": "".join(f"#define {prefix}_{k.upper()}_OFFSET {sl[k].start}\n" for k in sl
+                                     if k not in FUZZY_BLOCKS),
+            **offsets}
+
+
+#: The blocks of the fuzzy controllers' state, whose offsets the header always defines.
+FUZZY_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
+#: How the header's comment names a block.
+_C_BLOCK_NAMES = {"zf": "z_f", "zg": "z_g"}
