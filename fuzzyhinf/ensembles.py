@@ -48,9 +48,9 @@ import numpy as np
 
 from .arguments import integer_argument
 from .design import Design, DesignError, load_design, parse_design
-from .kinds import kind_facts
 from .environment import env_int
 from .errors import OptionError
+from .kinds import kind_facts
 from .memo import LRU
 from .metrics import GRID_METRICS, GRID_SIGNALS
 from .sampling import apply_run, resolve_path, split_path

@@ -48,9 +48,7 @@ def register(subparsers) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
-    from ..checks import check_design
-
-    from ..checks import refuse_baseline
+    from ..checks import check_design, refuse_baseline
 
     design = load_design(args.design)
     refuse_baseline(design, "check-spr (the SPR proof and the checks of spec §7)")  # exit 2, naming its own checks
