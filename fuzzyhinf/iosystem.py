@@ -12,7 +12,11 @@ controller
     derivatives); outputs the input chain ``u`` (``du``, ``d2u`` ... when
     m > 1) and ``v = u^(m)``, or for m = 0 the one output ``u`` (= the law's
     v, no input chain); states :attr:`ControllerPart.state_names`
-    (``xhat[0]``, ``ubar[0]``, ``theta_f[3]`` ...).
+    (``xhat[0]``, ``ubar[0]``, ``theta_f[3]`` ...; pid ``x_I[0]``,
+    ``x_D[0]``, ``ubar[0]``; smc ``xhat[i]``, ``ubar[0]``, spec §15).  fl
+    (spec §15.3, not realisable) is a state feedback: inputs ``x[0] ..
+    x[n-1]`` in place of ``y`` (:func:`state_feedback_system`), and its
+    plant system outputs them.
 plant
     inputs ``u`` (``du`` ...) and ``v`` as the controller sends them (``u``
     alone for m = 0; the
@@ -202,6 +206,8 @@ def controller_system(design: Design, sample_time: float = 0.0, substeps: int | 
     import control
 
     from .controller_part import ControllerPart
+    if design.kind == "fl":
+        return state_feedback_system(design, sample_time, substeps, name)
     part = ControllerPart(design, sample_time=sample_time or None, substeps=substeps if sample_time else None,
                           observer_form=observer_form)
     n, size = design.n, part.state_size
@@ -213,6 +219,48 @@ def controller_system(design: Design, sample_time: float = 0.0, substeps: int | 
     output = ca.Function("controller_output", [t, xc, w], [ca.vertcat(xc[part.slices["ubar"]], v)]).expand()
     return control.nlsys(_numpy(update), _numpy(output), inputs=["y"] + reference_names(n),
                          outputs=input_chain_names(design.m), states=list(part.state_names),
+                         dt=sample_time or 0, name=name)
+
+
+def state_feedback_system(design: Design, sample_time: float = 0.0, substeps: int | None = None,
+                          name: str = "controller"):
+    """fl (spec §15.3) as a python-control system: a state feedback, not a controller of y alone.
+
+    Inputs ``x[0] .. x[n-1]`` (the plant's true state, which the plant system
+    of an fl design outputs) and ``r[0] .. r[n]``; states its input chain
+    ``ubar[i]``; outputs ``u`` (...), ``v``.  The law is
+    :func:`fuzzyhinf.baselines.fl_equations` with the design's plant (its
+    parameters as numbers).  Discrete (``dt = T_s``): v_k at the sample, the
+    chain integrated over the period with it held, by the one RK4 period.
+    """
+    import casadi as ca
+    import control
+
+    from .baselines import fl_equations
+    from .controller import controller_structure
+    from .engine.step import rk4_period
+    from .parameter_column import unpack_parameters
+    from .plant_side import control_input, input_chain_rhs
+    from .plants import get_plant
+    n, m = design.n, design.m
+    t, xs, w = ca.SX.sym("t"), ca.SX.sym("ubar", m), ca.SX.sym("w", 2 * n + 1)
+    x, r = w[:n], w[n:]
+    q = ca.SX.sym("q", n)
+    par = unpack_parameters(q, [f"K[{i}]" for i in range(n)])
+    law = fl_equations(controller_structure(design), {"x": x, "ubar": xs}, None, [r[i] for i in range(n + 1)],
+                       par, plant=get_plant(design.plant_model, design.plant_params))
+    v = ca.substitute(law["v"], q, ca.DM(design.K_array))
+    if not sample_time:
+        nxt = input_chain_rhs(xs, v)
+    else:
+        from .controller_part import substep_count
+        steps = substep_count(design, sample_time, substeps)
+        nxt = rk4_period(lambda j, _, z: (input_chain_rhs(z, v), None), [0.0] * steps, xs, sample_time / steps)
+    outputs = ca.vertcat(xs, v) if m else ca.vertcat(control_input(xs, v))
+    update = ca.Function("fl_update", [t, xs, w], [nxt])
+    output = ca.Function("fl_output", [t, xs, w], [outputs])
+    return control.nlsys(_numpy(update), _numpy(output), inputs=[f"x[{i}]" for i in range(n)] + reference_names(n),
+                         outputs=input_chain_names(m), states=[f"ubar[{i}]" for i in range(m)],
                          dt=sample_time or 0, name=name)
 
 
@@ -250,7 +298,8 @@ def plant_system(design: Design, scenario, sample_time: float = 0.0, substeps: i
                  name: str = "plant"):
     """The design's plant (with the case's actuator and disturbance) as a python-control system.
 
-    Inputs ``u`` (``du`` ...), ``v``; output ``y = x[0]``; states ``x[i]``.
+    Inputs ``u`` (``du`` ...), ``v``; output ``y = x[0]`` (for an fl design also
+    ``x[0] .. x[n-1]``, the state its law feeds back); states ``x[i]``.
     Continuous: ``x' = dynamics(x, ū, v, d(t))``; discrete (``dt = T_s``): one
     period of :func:`fuzzyhinf.plant_side.plant_period`.
     """
@@ -260,8 +309,10 @@ def plant_system(design: Design, scenario, sample_time: float = 0.0, substeps: i
     step = _plant_update(design, scenario, sample_time, substeps)
     t, x, w = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("w", m + 1)
     update = ca.Function("plant_update", [t, x, w], [step(t, x, w[:m], w[m])])
-    output = ca.Function("plant_output", [t, x, w], [x[0]])
-    return control.nlsys(_numpy(update), _numpy(output), inputs=input_chain_names(m), outputs=["y"],
+    state_out = design.kind == "fl"  # fl feeds back the true state: the plant gives it (spec §15.3)
+    output = ca.Function("plant_output", [t, x, w], [ca.vertcat(x[0], x) if state_out else x[0]])
+    outputs = ["y"] + ([f"x[{i}]" for i in range(n)] if state_out else [])
+    return control.nlsys(_numpy(update), _numpy(output), inputs=input_chain_names(m), outputs=outputs,
                          states=[f"x[{i}]" for i in range(n)], dt=sample_time or 0, name=name)
 
 
@@ -332,5 +383,5 @@ def initial_state(design, part: str = "closed_loop", *, case="A") -> np.ndarray:
     if part == "plant":
         return x0
     from .controller_part import ControllerPart
-    xc0 = ControllerPart(run).initial_state()
+    xc0 = np.asarray(run.u0, float) if run.kind == "fl" else ControllerPart(run).initial_state()
     return xc0 if part == "controller" else np.concatenate([x0, xc0])

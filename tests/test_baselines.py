@@ -240,3 +240,40 @@ def test_facts_of_every_kind():
         "ohinf": "nothing", "oiaftsfc": "nothing", "pid": "nothing", "smc": "the nominal model",
         "fl": "the exact model and state"}
     assert [k for k, f in KIND_FACTS.items() if not f.observer] == ["pid", "fl"]
+
+
+@pytest.mark.parametrize("name", ["trolley_pid", "trolley_smc", "trolley_fl"])
+def test_to_iosystem_closed_loop_equals_simulate_sample_time(name):
+    import control
+
+    from fuzzyhinf.iosystem import initial_state, to_iosystem
+    d = design(name).with_changes({"simulation": {"T": 0.05}})
+    loop = to_iosystem(d, "closed_loop", sample_time=1e-3)
+    resp = control.input_output_response(loop, np.arange(51) * 1e-3, 0, initial_state(d))
+    run = fh.simulate(d, "A", sample_time=1e-3, compile=False)
+    assert np.array_equal(resp.outputs[0], run.y[::10][:51])
+    if name == "trolley_fl":  # a state feedback: its controller reads the plant's state, not y
+        assert to_iosystem(d, "controller").input_labels[:2] == ["x[0]", "x[1]"]
+
+
+@pytest.mark.parametrize("kind", ["pid", "smc", "fl"])
+def test_studio_buttons_run_each_baseline_and_say_what_it_knows(kind):
+    pytest.importorskip("panel")
+    from fuzzyhinf.studio_app import analysis
+    from fuzzyhinf.studio_app.panels import CONTROLLER_LABELS, RunPanel
+    from fuzzyhinf.studio_app.state import CONTROLLERS, initial_state, parse_query
+    assert set(CONTROLLERS) == set(CONTROLLER_LABELS) == {"proposed", "competitor", "pid", "smc", "fl"}
+    base = design("trolley").with_changes({"simulation": {"T": 0.05}})
+    state, errors = parse_query(f"controller={kind}", initial_state(base))
+    assert not errors and state.controller == kind
+    placed = analysis.place(base, state, "design/trolley.json")
+    assert placed.design.kind == "ohinf" and placed.run_design.kind == kind
+    html_text, data = RunPanel.view("q", analysis.run(placed.run_design, "A"), 0.1, kind)
+    knows = {"pid": "knows nothing of the plant", "smc": "knows the nominal model",
+             "fl": "NOT a realisable controller"}[kind]
+    assert knows in html_text and len(data["y"]) > 10
+    assert ("— (no observer)" in html_text) == (kind != "smc")
+
+
+def test_studio_refuses_a_baseline_base_design(capsys):
+    refused(capsys, ["studio", str(DESIGNS / "trolley_pid.json"), "--no-browser"], "design", "pid button")

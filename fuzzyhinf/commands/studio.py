@@ -50,7 +50,12 @@ def register(subparsers) -> None:
 def _base(args) -> tuple:
     """The base design and how to name it (the path as given)."""
     if args.design is not None:
-        return load_design(args.design), args.design
+        design = load_design(args.design)
+        if design.is_baseline:
+            raise OptionError("design", args.design, "a design of a fuzzy controller (the page edits the poles of "
+                              f"A1 and of the observer, α, λ and γ; a {design.kind} design has none): start from "
+                              f"one and choose the {design.kind} button, which runs its baseline")
+        return design, args.design
     from .demo import shipped_designs
 
     path = shipped_designs()[0]

@@ -43,7 +43,9 @@ class Placed:
         The placed design of the base's kind: the document "Save design" downloads and
         ``fuzzyhinf design place`` writes (:attr:`command`).
     run_design : Design
-        The design the chosen controller runs: ``design`` or its OIAFTSFC twin.
+        The design the chosen controller runs: ``design``, its OIAFTSFC twin, or its baseline
+        (:func:`fuzzyhinf.baseline_design`: pid by the rule from the nominal model, smc and fl from
+        the placed poles).
     command : tuple of str
         The ``fuzzyhinf design place`` arguments that write :attr:`design` (``-o`` last, with
         ``OUT.json`` for the output).
@@ -94,6 +96,9 @@ def place(base: Design, state: StudioState, source: str) -> Placed:
     command += ["-o", "OUT.json"]
     if state.controller == "competitor" and design.kind != "oiaftsfc":
         run_design = competitor_of(design)
+    elif state.controller in ("pid", "smc", "fl"):
+        from ..baseline_start import baseline_design
+        run_design = baseline_design(design, state.controller)
     else:
         run_design = design
     return Placed(design=design, run_design=run_design, command=tuple(command))

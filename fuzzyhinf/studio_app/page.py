@@ -69,6 +69,10 @@ def read_upload(data: bytes, name: str) -> tuple:
         return None, f"Load {name}: not UTF-8 text; expected a design file (JSON)"
     except DesignError as err:
         return None, f"Load {name}: {err}"
+    if design.is_baseline:
+        return None, (f"Load {name}: a {design.kind} design has no poles of A1 and of the observer, α, λ and γ for "
+                      "the page to edit; load a design of a fuzzy controller and choose the "
+                      f"{design.kind} button (its baseline, docs/baselines.md)")
     return design, f"Loaded {name}: design '{design.name}'"
 
 
@@ -266,13 +270,15 @@ class StudioPage:
         self._show_title()
         self.controls.show_placed(self.placed, _file_name(self.placed.design.name))
         run_design = self.placed.run_design
-        quick = analysis.quick_check(run_design)
+        # a baseline has none of spec §7's checks: the verdict stays the placed fuzzy design's
+        checked = self.placed.design if run_design.is_baseline else run_design
+        quick = analysis.quick_check(checked)
         self.verdict_panel.show_quick(quick, query)
-        self._show_poles(quick.error_loop_eigenvalues, run_design.alpha, origin)
+        self._show_poles(quick.error_loop_eigenvalues, checked.alpha, origin)
         started = time.perf_counter()
         ran = threading.Event()
         self._run_worker.submit(partial(self._run_job, generation, query, run_design, state.case, started, ran))
-        self._proof_worker.submit(partial(self._proof_job, generation, query, run_design, ran))
+        self._proof_worker.submit(partial(self._proof_job, generation, query, checked, ran))
 
     def _invalid(self, message: str, query: str) -> None:
         self._placement_error = message

@@ -25,7 +25,12 @@ __all__ = ["ControlsPanel", "PoleMapPanel", "VerdictPanel", "RunPanel", "title_h
 CASE_NAMES = {"A": "ideal", "B": "sine disturbance", "C": "pulse disturbance", "D": "measurement noise",
               "E": "data loss", "F": "dead-zone", "G": "sensitivity (×0.9)", "H": "saturation",
               "I": "backlash", "J": "input delay"}
-CONTROLLER_LABELS = {"proposed": "OH∞IAZTSFC (proposed)", "competitor": "OIAFTSFC (competitor)"}
+CONTROLLER_LABELS = {"proposed": "OH∞IAZTSFC (proposed)", "competitor": "OIAFTSFC (competitor)", "pid": "PID",
+                     "smc": "SMC", "fl": "FL (bound)"}
+#: What each button's controller knows of the plant (:data:`fuzzyhinf.kinds.KIND_FACTS`), shown beside the buttons.
+_KNOWS = "".join(f"<li><b>{label}</b>: {facts}</li>" for label, facts in (
+    ("OH∞IAZTSFC, OIAFTSFC", "know nothing of the plant (they learn f and g)"), ("PID", "knows nothing of the plant"),
+    ("SMC", "knows the nominal model"), ("FL", "knows the exact model and the true state: the bound, not realisable")))
 
 _CSS = """
 .fh-verdict p, .fh-metrics p {margin: 0.2em 0;}
@@ -99,6 +104,7 @@ class ControlsPanel:
         self.layout = pn.Column(
             self.poles_text, self.observer_text, *(c.layout for c in self.logs.values()), self.case_select,
             pn.pane.HTML("<b>Controller</b>"), self.controller_choice,
+            pn.pane.HTML(f'<ul class="fh-knows" style="margin:0;font-size:0.85em">{_KNOWS}</ul>'),
             pn.Row(self.save_button, pn.Column(pn.pane.HTML("<b>Load design</b>"), self.load_input)),
             self.messages, self.command, width=380)
 
@@ -282,10 +288,16 @@ class RunPanel:
     @staticmethod
     def view(query: str, result, seconds: float, kind: str) -> tuple:
         """The metrics pane and the y, u, v data of a run (built on the worker); ``kind`` the design's."""
-        rows = "".join(f"<tr><th>{_esc(label)}</th><td class=\"fh-metric-{attr}\">"
-                       f"{_esc(metric_text(getattr(result, attr)))}</td></tr>"
+        def shown(attr):
+            value = getattr(result, attr)
+            return "— (no observer)" if value is None and attr != "Ts" else metric_text(value)
+        rows = "".join(f"<tr><th>{_esc(label)}</th><td class=\"fh-metric-{attr}\">{_esc(shown(attr))}</td></tr>"
                        for label, attr in analysis.METRIC_ROWS)
-        who = CONTROLLER_LABELS["competitor" if kind == "oiaftsfc" else "proposed"]
+        from ..kinds import BASELINE_KINDS, kind_facts
+        baseline = kind in BASELINE_KINDS  # spec §15: what it knows; the checks shown are the placed design's
+        who = (kind_facts(kind).sentence() + " (the verdict is the placed fuzzy design's; a baseline has its own "
+               "checks, docs/baselines.md)") if baseline else \
+            CONTROLLER_LABELS["competitor" if kind == "oiaftsfc" else "proposed"]
         letter = result.case.split("+")[0]
         text = (
             f'<div class="fh-metrics" data-state="{_esc(query)}" data-phase="run">'
@@ -296,5 +308,6 @@ class RunPanel:
         cut = analysis.decimate(result.t.size)
         index = np.r_[np.arange(result.t.size)[cut], result.t.size - 1]
         index = np.unique(index)
-        return text, {"t": result.t[index], "y": result.y[index], "yd": result.yd[index],
-                      "u": result.u[index, 0], "v": result.v[index]}
+        u = result.u[index, 0] if result.u.shape[1] else result.v[index]  # m = 0: u is the law's v
+        return text, {"t": result.t[index], "y": result.y[index], "yd": result.yd[index], "u": u,
+                      "v": result.v[index]}

@@ -29,8 +29,9 @@ __all__ = ["StudioState", "QUERY_KEYS", "CASE_LETTERS", "CONTROLLERS", "StateErr
 
 #: The cases of spec §8 the page offers.
 CASE_LETTERS = tuple("ABCDEFGHIJ")
-#: The controllers: the paper's OH∞IAZTSFC and the OIAFTSFC competitor of spec §11.
-CONTROLLERS = ("proposed", "competitor")
+#: The controllers: the paper's OH∞IAZTSFC, the OIAFTSFC competitor of spec §11 and the baselines of
+#: spec §15 (``pid``, ``smc``, ``fl``: :func:`fuzzyhinf.baseline_design` of the placed design).
+CONTROLLERS = ("proposed", "competitor", "pid", "smc", "fl")
 #: Keys of the URL query, in the order the page writes them.
 QUERY_KEYS = ("poles", "observer_poles", "alpha", "lambda", "gamma", "case", "controller")
 #: A longer query is refused whole (no design needs more).
@@ -171,7 +172,7 @@ def _parse_value(key: str, text: str):
         return "case", value
     value = text.strip().lower()
     if value not in CONTROLLERS:
-        raise StateError(key, text, "'proposed' or 'competitor'")
+        raise StateError(key, text, "'proposed' or 'competitor', or a baseline 'pid', 'smc' or 'fl'")
     return "controller", value
 
 
