@@ -77,6 +77,11 @@ def place_handler(args: argparse.Namespace) -> int:
     from ..placement import place_design
 
     base = load_design(args.base)
+    if base.is_baseline:
+        from ..design import DesignError
+        raise DesignError("controller.kind", base.kind, "a design of a fuzzy controller (ohinf, oiaftsfc) as the "
+                          "base: design place writes K, K0, α, λ and γ; a baseline's own design is "
+                          "fuzzyhinf.baseline_design (docs/baselines.md)")
     check_output_file(args.output, "--output", inputs=[args.base], force=args.force)
     args.poles = _poles(args.poles)
     if args.observer_poles is not None:
@@ -114,6 +119,8 @@ def _tracking_poles(design) -> str:
 
 
 def validate_handler(args: argparse.Namespace) -> int:
+    from ..formatting import value_text
+    from ..kinds import kind_facts
     from ..plants import check_order, get_plant
     d = load_design(args.design)
     plant = get_plant(d.plant_model, d.plant_params)  # a registered model, parameters it accepts
@@ -128,9 +135,22 @@ def validate_handler(args: argparse.Namespace) -> int:
     }
     if d.interval_type2:
         info.update(type_reduction=d.type_reduction, bmm_weight=d.bmm_weight)
+    facts = kind_facts(d.kind)
+    info.update(knows=facts.knows, realisable=facts.realisable)
+    if d.is_baseline:
+        info["controller"] = d.document["controller"]
     if args.json:
         print(json.dumps(info, indent=2))
     else:
+        if d.is_baseline:
+            print(f"{args.design}: valid design '{d.name}' (n = {d.n}, m = {d.m}, plant '{d.plant_model}', "
+                  f"{d.steps} RK4 steps)")
+            print(f"  controller: {facts.sentence()}")
+            for key, value in d.document["controller"].items():
+                items = value.items() if isinstance(value, dict) else [(None, value)]
+                for sub, item in items if key != "kind" else ():
+                    print(f"  {key}{'.' + sub if sub else ''} = {value_text(item)}")
+            return 0
         print(f"{args.design}: valid design '{d.name}' (n = {d.n}, m = {d.m}, {d.kind}, plant '{d.plant_model}', "
               f"{d.rules} rules, {d.steps} RK4 steps)")
         print(f"  K  = {_list(d.K)}")
