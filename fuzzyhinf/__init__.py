@@ -24,6 +24,8 @@ robustness
     Robustness certificates: probability of violation with a confidence bound, worst case, s*, Sobol (spec §13.1).
 studio
     The interactive design page in Jupyter (``fuzzyhinf studio`` serves it; needs ``fuzzyhinf[studio]``).
+baseline_design, kind_facts
+    The baselines of spec §15 (pid, smc, fl) from any design, and what each controller kind knows.
 compare, write_report, ensemble, export_c, export_fmu, register_plant, ...
     ``fuzzyhinf.__all__`` lists every public name; the API reference of the
     documentation site (``docs/api.md``) has an entry for each.
@@ -53,6 +55,8 @@ _LAZY = {
     "export_c": "export", "export_fmu": "export",
     "robustness": "certificates", "Robustness": "certificates",
     "studio": "studio_app",
+    "baseline_design": "baseline_start", "baseline_checks": "baseline_checks", "BaselineChecks": "baseline_checks",
+    "kind_facts": "kinds", "KindFacts": "kinds",
 }
 
 __all__ = ["Design", "DesignError", "OptionError", "load_design", "parse_design", "save_design", *_LAZY]

@@ -63,6 +63,7 @@ class BaselineChecks:
         return [f"{name} fails ({detail})" for name, ok, detail in self.items if not ok]
 
     def to_dict(self) -> dict:
+        """The checks as JSON-ready data: ``kind``, ``passed``, ``checks`` (check, passed, detail), ``poles``."""
         def cplx(values):
             return [[float(np.real(v)), float(np.imag(v))] for v in values]
         return {"kind": self.kind, "passed": self.passed,
@@ -76,7 +77,18 @@ def _roots(monic_tail) -> np.ndarray:
 
 
 def baseline_checks(design: Design) -> BaselineChecks:
-    """The checks of :data:`APPLICABLE_CHECKS` for a baseline design (see the module docstring)."""
+    """The checks of :data:`APPLICABLE_CHECKS` for a baseline design (see the module docstring).
+
+    Parameters
+    ----------
+    design : Design
+        A design of kind ``"pid"``, ``"smc"`` or ``"fl"`` (spec §15).
+
+    Returns
+    -------
+    BaselineChecks
+        Exact Routh–Hurwitz verdicts on the decimal text's rationals, with the poles behind them.
+    """
     from .checks import hurwitz_exact
 
     out = BaselineChecks(design.kind)

@@ -190,10 +190,32 @@ def baseline_design(design: Design, kind: str, name: str | None = None) -> Desig
     """The ``kind`` baseline (``"pid"``, ``"smc"``, ``"fl"``) of a design: same plant, n, m, simulation
     and cases, the controller by the rules of the module docstring; no fuzzy and adaptation sections.
 
+    Parameters
+    ----------
+    design : Design
+        A design of any kind for the plant (a design of ``kind`` itself is returned as it is).
+    kind : {"pid", "smc", "fl"}
+        The baseline of spec §15.
+    name : str, optional
+        The new design's name (default ``"<design name>_<kind>"``).
+
+    Returns
+    -------
+    Design
+        The baseline design (docs/baselines.md: pid by the phase-margin rule on the linearised nominal
+        model, smc and fl from the design's tracking poles).
+
     Raises
     ------
     OptionError
         ``kind`` when it is not a baseline.
+
+    Examples
+    --------
+    >>> import fuzzyhinf as fh
+    >>> pid = fh.baseline_design(fh.load_design("design/trolley.json"), "pid")   # doctest: +SKIP
+    >>> pid.document["controller"]["pid"]                                          # doctest: +SKIP
+    {'kp': 0.80452, 'ki': 16.0904, 'kd': 0.0100565, 'tf': 0.00125, 'tr': 0.005}
     """
     if kind not in BASELINE_KINDS:
         raise OptionError("kind", kind, "one of " + ", ".join(repr(k) for k in BASELINE_KINDS))

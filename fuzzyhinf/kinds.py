@@ -94,7 +94,22 @@ CONTROLLER_KIND_NAMES = tuple(KIND_FACTS)
 
 
 def kind_facts(kind: str) -> KindFacts:
-    """The :class:`KindFacts` of ``controller.kind`` (DesignError naming the field when unknown)."""
+    """The :class:`KindFacts` of ``controller.kind``: what the controller knows, whether it is realisable.
+
+    Parameters
+    ----------
+    kind : {"ohinf", "oiaftsfc", "pid", "smc", "fl"}
+        A design's ``controller.kind`` (``Design.kind``).
+
+    Returns
+    -------
+    KindFacts
+
+    Raises
+    ------
+    DesignError
+        Field ``controller.kind`` when ``kind`` is none of them.
+    """
     if kind not in KIND_FACTS:
         raise DesignError("controller.kind", kind, "one of " + ", ".join(repr(k) for k in KIND_FACTS))
     return KIND_FACTS[kind]

@@ -48,7 +48,11 @@ __all__ = ["VALUE_FIELDS", "structure_view", "is_value_path", "structure_key", "
 VALUE_FIELDS = {
     "": ("name", "description", "notes", "tuning"),
     "plant": ("params",),
-    "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0", "alpha"),
+    "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0", "alpha",
+                   # the baselines' numbers (spec §15): entries pid.*, smc.*, nominal.* of q
+                   "pid.kp", "pid.ki", "pid.kd", "pid.tf", "pid.tr", "pid.anti_windup.u_min",
+                   "pid.anti_windup.u_max", "pid.anti_windup.tracking_time", "smc.poles", "smc.coefficients",
+                   "smc.k_linear", "smc.k_switch", "smc.boundary", "smc.nominal"),
     "adaptation": ("theta_f0", "theta_g0", "M_f", "M_g", "epsilon"),
     "fuzzy": ("inputs[].range", "inputs[].width", "g_inputs[].range", "g_inputs[].width",
               "inputs[].fou.lower", "inputs[].fou.upper", "inputs[].fou.spread",
@@ -75,6 +79,8 @@ def structure_view(design: Design) -> dict:
         drop = VALUE_FIELDS.get(key, ())
         if key == "plant" and not accepts_symbols(design.plant_model):
             drop = ()  # a factory that needs numbers: its parameters are baked into the loop
+        if key == "controller" and not accepts_symbols(design.plant_model):
+            drop = tuple(f for f in drop if f != "smc.nominal")  # so is smc's nominal model
         view[key] = _without(value, drop) if drop and isinstance(value, dict) else value
     # dt is a value; the steps of a sample period are structure
     view["simulation"] = dict(view.get("simulation", {}), sampling_steps=design.sample_steps)
@@ -108,6 +114,8 @@ def is_value_path(design: Design, path: str) -> bool:
         return keys[0] in VALUE_FIELDS[""]
     section, rest = keys[0], ".".join(keys[1:])
     if section == "plant" and not accepts_symbols(design.plant_model):
+        return False
+    if section == "controller" and rest.startswith("smc.nominal") and not accepts_symbols(design.plant_model):
         return False
     return any(rest == f or rest.startswith(f + ".") or rest.startswith(f + "[")
                for f in VALUE_FIELDS.get(section, ()))

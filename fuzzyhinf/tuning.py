@@ -33,6 +33,11 @@ derived from the starting design:
   exceeds its upper one is infeasible ("not placeable"), so give the two
   ranges that do not overlap (e.g. lower in [0.3, 0.5], upper in [0.5, 0.8]).
 
+A baseline design (``controller.kind`` pid, smc or fl, spec §15.4) has its own
+space (:mod:`fuzzyhinf.baseline_space`: pid's gains and time constants on log
+scales, smc's sliding and observer poles and k_l, k_s, φ, fl's poles of A1)
+and its own checks in place of §7's (:mod:`fuzzyhinf.baseline_checks`).
+
 Hard constraints (:func:`screen`, then the runs)
 ------------------------------------------------
 A1 and A2 Hurwitz (exact Routh), H(s)L(s) SPR (the exact proof of §7, on

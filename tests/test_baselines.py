@@ -277,3 +277,20 @@ def test_studio_buttons_run_each_baseline_and_say_what_it_knows(kind):
 
 def test_studio_refuses_a_baseline_base_design(capsys):
     refused(capsys, ["studio", str(DESIGNS / "trolley_pid.json"), "--no-browser"], "design", "pid button")
+
+
+def test_ensemble_rows_of_a_pid_equal_their_single_runs():
+    """x_D(0) = y_d(0) − y(0) reads x(0) and the reference: rows varying them (and the gains, run-time
+    values of one compiled loop) equal their single runs."""
+    from fuzzyhinf.loop_structure import structure_key
+    d = design("trolley_pid").with_changes({"simulation": {"T": 0.05}})
+    rows = [{"controller.pid.kp": 1.0, "simulation.x0[0]": 1.9, "simulation.reference.value": 1.0},
+            {"controller.pid.kp": 2.0, "simulation.x0[0]": 2.1, "simulation.reference.value": 0.5}]
+    ens = fh.ensemble(d, rows, "D", seed=4, progress=False)
+    for i, row in enumerate(rows):
+        single = d.with_changes({"controller": {"pid": {"kp": row["controller.pid.kp"]}},
+                                 "simulation": {"x0": [row["simulation.x0[0]"], 1.3],
+                                                "reference": {"kind": "step", "value": row["simulation.reference.value"]}}})
+        assert structure_key(single) == structure_key(d)
+        assert np.array_equal(ens.signal("y")[i], fh.simulate(single, "D", seed=4 + i).y)
+    assert ens.summary()["quantiles"]["MSEhat"] is None and ens.summary()["knows"] == "nothing"

@@ -20,7 +20,9 @@ def register(subparsers) -> None:
                     "effective tracking poles, and the premises of the paper's theorem with their status "
                     "(docs/guarantees.md); with --sample-time also the sampled-data loop. "
                     "Exit 0 when every check passes (a premise estimate that fails is a warning), 1 when one "
-                    "fails, 2 on bad input.")
+                    "fails, 2 on bad input. A baseline design (controller.kind pid, smc, fl; docs/baselines.md) "
+                    "has none of these checks: exit 2, naming the checks that apply to it (fuzzyhinf report "
+                    "shows them).")
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")
     p.add_argument("--convention", choices=["paper", "realizable"], default=None,
                    help="read the written K0 in this convention (default: the design's own)")

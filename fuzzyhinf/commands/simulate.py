@@ -131,7 +131,8 @@ def handler(args) -> int:
         else:
             print(f"Design '{design.name}', case {label}, seed {args.seed}: DIVERGED")
             print(f"  {exc}")
-            print(f"  {controller_line(design.kind)}")
+            if design.is_baseline:
+                print(f"  {controller_line(design.kind)}")
         return 1
     summary = result.summary()
     if args.out:
@@ -144,7 +145,8 @@ def handler(args) -> int:
               f"({summary['steps']} RK4 steps of {summary['dt']:g} s, {observer}, "
               + (f"sampled every {summary['sample_time']:g} s, " if summary["sample_time"] else "")
               + f"{summary['backend']})")
-        print(f"  {controller_line(design.kind)}")
+        if design.is_baseline:  # what it knows (the fuzzy controllers' output stays as it was)
+            print(f"  {controller_line(design.kind)}")
         print(f"  MSE      = {summary['MSE']:.6g}")
         for key in ("MSEhat", "MSEtilde"):
             value = summary[key]
