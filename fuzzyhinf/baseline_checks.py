@@ -118,7 +118,7 @@ def applicable_checks_text(kind: str) -> str:
     """One sentence: which design checks apply to a baseline kind (for a verb that refuses one)."""
     checks = APPLICABLE_CHECKS[kind]
     if not checks:
-        return (f"none of spec §7 applies to controller.kind {kind!r}: the PID knows nothing of the plant and has "
+        return (f"none of the checks of docs/equations.md §7 applies to controller.kind {kind!r}: the PID knows nothing of the plant and has "
                 "no observer, no filter L(s) and no adaptive law (its gains' signs and time constants are checked "
                 "when the design is loaded)")
     return (f"the checks of controller.kind {kind!r} are " + "; ".join(checks)

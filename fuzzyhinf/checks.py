@@ -248,7 +248,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
         Field ``controller.kind`` for a baseline (spec §15), naming the
         checks that apply to it (:func:`fuzzyhinf.baseline_checks.baseline_checks`).
     """
-    refuse_baseline(design, "the design checks of spec §7 (H(s)L(s) SPR, the KYP certificate, the linearised "
+    refuse_baseline(design, "the design checks of docs/equations.md §7 (H(s)L(s) SPR, the KYP certificate, the linearised "
                     "error loop of the adaptive law)")
     if convention is not None and convention not in ("paper", "realizable"):
         raise OptionError("convention", convention, "'paper' or 'realizable'")

@@ -119,7 +119,7 @@ def _baseline_structure(design: Design, observer_form: str | None) -> Controller
     if observer_form is not None and observer_form != design.observer_form:
         raise DesignError("controller.observer_form", observer_form,
                           f"no observer form for controller.kind {design.kind!r} (smc's observer is the model form "
-                          "of spec §15.2; pid and fl have none)")
+                          "of docs/baselines.md; pid and fl have none)")
     d, nominal = design, ()
     if d.kind == "smc":
         try:

@@ -77,15 +77,15 @@ class KindFacts:
 #: ``controller.kind`` -> :class:`KindFacts`, in the order tables list them.
 KIND_FACTS = {
     "ohinf": KindFacts("ohinf", "OH∞IAZTSFC", "the proposed observer-based H∞ indirect adaptive zero-order TS "
-                       "fuzzy controller (spec §2–§6)", "nothing", True, True, True),
-    "oiaftsfc": KindFacts("oiaftsfc", "OIAFTSFC", "the first-order TS competitor (spec §11)", "nothing", True,
+                       "fuzzy controller (docs/equations.md §2–6)", "nothing", True, True, True),
+    "oiaftsfc": KindFacts("oiaftsfc", "OIAFTSFC", "the first-order TS competitor (docs/equations.md §11)", "nothing", True,
                           True, True),
-    "pid": KindFacts("pid", "PID", "filtered PID with the input chain as its roll-off filter (spec §15.1)",
+    "pid": KindFacts("pid", "PID", "filtered PID with the input chain as its roll-off filter (docs/baselines.md)",
                      "nothing", True, False, False),
     "smc": KindFacts("smc", "SMC", "sliding-mode control with a model-form observer on the nominal model "
-                     "(spec §15.2)", "the nominal model", True, True, False),
-    "fl": KindFacts("fl", "FL (bound)", "feedback linearisation with the exact model and the true state (spec "
-                    "§15.3): the bound of model-based control, not a realisable controller", "the exact model and state",
+                     "(docs/baselines.md)", "the nominal model", True, True, False),
+    "fl": KindFacts("fl", "FL (bound)", "feedback linearisation with the exact model and the true state "
+                    "(docs/baselines.md): the bound of model-based control, not a realisable controller", "the exact model and state",
                     False, False, False),
 }
 FUZZY_KINDS = ("ohinf", "oiaftsfc")

@@ -423,7 +423,7 @@ def _baseline_checks_section(figures: _Figures, design: Design, check) -> None:
     from .baseline_checks import applicable_checks_text
     doc = figures.doc
     doc.h(2, "Checks (docs/baselines.md)")
-    doc.p("Spec §7's checks (H(s)L(s) SPR, the KYP certificate, the adaptive law's error loop) belong to the fuzzy "
+    doc.p("The checks of docs/equations.md §7 (H(s)L(s) SPR, the KYP certificate, the adaptive law's error loop) belong to the fuzzy "
           "controllers; " + applicable_checks_text(design.kind) + ".")
     if check.items:
         doc.table(["check", "verdict", "detail"],

@@ -172,7 +172,7 @@ class Result:
         """Time series as a ``pandas.DataFrame`` indexed by ``t``.
 
         Columns: ``y, y_m, yd, v, fhat, ghat, f, g``, ``x1..xn``,
-        ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1; for m = 0 ``u``
+        ``xhat1..xhatn`` (not for pid and fl, which have no observer), ``u`` (and ``u1..`` for m > 1; for m = 0 ``u``
         equals ``v``).  Needs pandas
         (``pip install 'fuzzyhinf[pandas]'``; the ``dev`` extra has it).
         """
@@ -184,7 +184,8 @@ class Result:
         cols = {k: getattr(self, k) for k in ("y", "y_m", "yd", "v", "fhat", "ghat", "f", "g")}
         for i in range(self.x.shape[1]):
             cols[f"x{i + 1}"] = self.x[:, i]
-            cols[f"xhat{i + 1}"] = self.xhat[:, i]
+            if i < self.xhat.shape[1]:  # pid and fl have no observer (spec §15)
+                cols[f"xhat{i + 1}"] = self.xhat[:, i]
         for k in range(self.u.shape[1]):
             cols["u" if k == 0 else f"u{k}"] = self.u[:, k]
         if self.u.shape[1] == 0:  # m = 0: no input chain, u is the control v (spec §1)

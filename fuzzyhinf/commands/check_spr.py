@@ -53,7 +53,7 @@ def handler(args: argparse.Namespace) -> int:
     from ..checks import check_design, refuse_baseline
 
     design = load_design(args.design)
-    refuse_baseline(design, "check-spr (the SPR proof and the checks of spec §7)")  # exit 2, naming its own checks
+    refuse_baseline(design, "check-spr (the SPR proof and the checks of docs/equations.md §7)")  # exit 2, naming its own checks
     if args.json and args.markdown:
         raise OptionError("--markdown", True, "one of --json and --markdown")
     if args.repair or args.output is not None:

@@ -149,7 +149,7 @@ def header_values(part, prefix: str, float32: bool) -> dict:
             "CASADI_VERSION": ca.__version__, "KIND": d.kind,
             "OBSERVER": "no" if part.observer_form == "none" else part.observer_form,
             "N": d.n, "M": d.m, "NR": d.n + 1, "NX": part.state_size, "RULES": d.rules,
-            "RULES_TEXT": "no fuzzy rules (a baseline of spec section 15)" if baseline else f"{d.rules} fuzzy rules",
+            "RULES_TEXT": "no fuzzy rules (a baseline, docs/baselines.md)" if baseline else f"{d.rules} fuzzy rules",
             "BLOCKS": ", ".join(_C_BLOCK_NAMES.get(k, k) for k in sl),
             "NXHAT": sizes["xhat"], "NTHETA_F": sizes["theta_f"], "NTHETA_G": sizes["theta_g"],
             "SAMPLE_TIME": repr(part.sample_time), "SAMPLE_TIME_C": c_number(part.sample_time),
