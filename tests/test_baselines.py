@@ -294,3 +294,72 @@ def test_ensemble_rows_of_a_pid_equal_their_single_runs():
         assert structure_key(single) == structure_key(d)
         assert np.array_equal(ens.signal("y")[i], fh.simulate(single, "D", seed=4 + i).y)
     assert ens.summary()["quantiles"]["MSEhat"] is None and ens.summary()["knows"] == "nothing"
+
+
+# -- every verb with every kind (issue 28, item 2) ---------------------------------------------------
+
+@pytest.mark.parametrize("name,needle", [("trolley_pid", "none of the checks"), ("trolley_smc", "A2 = A0"),
+                                         ("trolley_fl", "A1 = A0")])
+def test_check_spr_refuses_a_baseline_naming_the_checks_that_apply(capsys, name, needle):
+    refused(capsys, ["check-spr", str(DESIGNS / f"{name}.json")], "controller.kind", needle)
+
+
+def test_baseline_checks_are_exact_and_can_fail():
+    from fuzzyhinf.baseline_checks import baseline_checks
+    assert baseline_checks(design("trolley_pid")).items == [] and baseline_checks(design("trolley_pid")).passed
+    smc = baseline_checks(design("trolley_smc"))
+    assert smc.passed and len(smc.items) == 3
+    bad = design("trolley_smc").with_changes({"controller": {"K0": [-1, 5]}})
+    failures = baseline_checks(bad).failures()
+    assert len(failures) == 1 and "A2" in failures[0]
+    unstable = design("trolley_fl").with_changes({"controller": {"K": [1000, -1]}})
+    assert not baseline_checks(unstable).passed
+
+
+def test_report_of_each_baseline(tmp_path):
+    for name in ("trolley_pid", "trolley_smc", "trolley_fl"):
+        files = fh.write_report(design(name), tmp_path / name, cases=("A",), progress=False, sample_sweep=False,
+                                T=0.05)
+        text = files.markdown.read_text()
+        assert files.ok and "Controller: " in text and "fuzzy_sets.png" not in text
+        assert ("NOT a realisable controller" in text) == (name == "trolley_fl")
+        assert ("| A | " in text) and ("— |" in text) == (name != "trolley_smc")  # absent MSÊ, MSẼ
+
+
+def test_compare_with_a_rival_of_any_kind(capsys):
+    assert main(["compare", str(DESIGNS / "trolley.json"), "--rival", str(DESIGNS / "trolley_fl.json"), "--cases",
+                 "A", "--T", "0.05", "--json", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["labels"] == {"proposed": "OH∞IAZTSFC", "competitor": "FL (bound)"}
+    assert out["controllers"]["competitor"]["realisable"] is False
+    assert out["rows"][0]["competitor"]["MSEhat"] is None and out["rows"][0]["improvement"]["MSEhat"] is None
+    refused(capsys, ["compare", str(DESIGNS / "trolley_pid.json"), "--cases", "A", "--no-progress"], "--rival")
+
+
+@pytest.mark.parametrize("name", ["trolley_pid", "trolley_smc", "trolley_fl"])
+def test_tune_each_baseline_under_its_own_checks(tmp_path, name):
+    from fuzzyhinf.baseline_checks import baseline_checks
+    from fuzzyhinf.loop_structure import structure_key
+    start = design(name).with_changes({"simulation": {"T": 0.1}})
+    result = fh.tune(start, cases=("A",), trials=8, seed=1, out=tmp_path / "tuned.json", bounds={"max_u": 5})
+    assert result.design is not None and result.design.kind == start.kind
+    assert baseline_checks(result.design).passed and structure_key(result.design) == structure_key(start)
+    assert result.value <= result.start_value and fh.load_design(tmp_path / "tuned.json").kind == start.kind
+
+
+def test_pid_space_is_log_around_the_start():
+    from fuzzyhinf.tuning_space import design_space, start_point
+    d = design("trolley_pid")
+    space = design_space(d)
+    assert space["pid.kp"] == ("log", pytest.approx(0.080452), pytest.approx(8.0452))
+    assert space["pid.tr"] == ("log", pytest.approx(0.00125), pytest.approx(0.02))
+    gains = d.document["controller"]["pid"]
+    assert start_point(d, space) == pytest.approx({f"pid.{k}": float(gains[k]) for k in ("kp", "ki", "kd", "tf", "tr")},
+                                                  rel=1e-12)
+    with pytest.raises(fh.OptionError, match="space.lambda"):
+        design_space(d, {"lambda": [1, 2]})
+
+
+def test_robustness_refuses_a_bound_on_an_absent_metric():
+    with pytest.raises(fh.OptionError, match="MSEhat is absent"):
+        fh.robustness(design("trolley_pid"), {"plant.params.m": "uniform(0.9,1.1)"}, 4, "MSEhat<=0.1")
