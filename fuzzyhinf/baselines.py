@@ -206,7 +206,11 @@ def baseline_parameter_names(cs) -> tuple:
 
 
 def baseline_parameter_values(design: Design) -> np.ndarray:
-    """The numbers of :func:`baseline_parameter_names` for a design."""
+    """The numbers of :func:`baseline_parameter_names` for a design (computed once per design)."""
+    return design.cached(f"baselines.parameter_values.{design.kind}", lambda: _parameter_values(design)).copy()
+
+
+def _parameter_values(design: Design) -> np.ndarray:
     from .controller import controller_structure
     cs = controller_structure(design)
     if design.kind == "pid":

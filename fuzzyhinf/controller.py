@@ -37,7 +37,6 @@ import numpy as np
 
 from . import baselines, fuzzy
 from .design import Design, DesignError
-from .kinds import KIND_FACTS, KindFacts
 from .layout import controller_blocks
 from .linear import input_vector, shift_matrix
 from .parameter_column import controller_parameter_names, controller_parameter_values
@@ -446,10 +445,6 @@ class ControllerKind:
     projection: Callable | None = None
     initial_state_paths: tuple = ()
     needs_plant_state: bool = False
-
-    def facts(self, kind: str) -> KindFacts:
-        """What ``controller.kind`` ``kind`` (one this entry serves) knows and is (:data:`~fuzzyhinf.kinds.KIND_FACTS`)."""
-        return KIND_FACTS[kind]
 
 
 def _fuzzy_blocks(cs) -> tuple:

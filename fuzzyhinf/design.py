@@ -221,9 +221,9 @@ class Design:
         fields = [("name", repr(self.name)), ("plant", repr(self.plant_model)), ("n", self.n), ("m", self.m),
                   ("kind", repr(self.kind))]
         if self.is_baseline:
-            gains = {"pid": lambda: [("pid", value_text(self.document["controller"]["pid"]))],
-                     "smc": lambda: [("smc", value_text({k: v for k, v in self.document["controller"]["smc"].items()
-                                                         if k != "nominal"})),
+            gains = {"pid": lambda: [("pid", f"({value_text(self.document['controller']['pid'])})")],
+                     "smc": lambda: [("smc", "(" + value_text({k: v for k, v in self.document["controller"]["smc"].items()
+                                                               if k != "nominal"}) + ")"),
                                      ("K0", value_text(self.observer_gain))],
                      "fl": lambda: [("K", value_text(self.K))]}[self.kind]()
             fields += gains
