@@ -51,6 +51,7 @@ from .design import Design, DesignError, load_design, parse_design
 from .environment import env_int
 from .errors import OptionError
 from .extras import require
+from .kinds import kind_facts
 from .memo import LRU
 from .metrics import GRID_METRICS, GRID_SIGNALS
 from .sampling import apply_run, resolve_path, split_path
@@ -182,12 +183,16 @@ class Ensemble:
         {"5": .., "25": .., "50": .., "75": .., "95": ..} over the runs with
         a finite value, None when none has), ``worst`` (metric -> the run
         with the largest finite value: ``run``, ``value``, ``inputs``) and
-        ``diverged_runs`` (the first 20 run indices that diverged).
+        ``diverged_runs`` (the first 20 run indices that diverged); ``controller``,
+        ``knows`` and ``realisable``: the design's kind and its facts
+        (:mod:`fuzzyhinf.kinds`; MSÊ and MSẼ are None without an observer).
         """
         tab = self.table
         diverged = tab["diverged"].to_numpy(bool)
         settled = tab["settled"].to_numpy(bool)
-        out = {"design": self.design.name, "case": self.case, "runs": int(len(tab)),
+        facts = kind_facts(self.design.kind)
+        out = {"design": self.design.name, "controller": facts.kind, "knows": facts.knows,
+               "realisable": facts.realisable, "case": self.case, "runs": int(len(tab)),
                "diverged": int(diverged.sum()), "settled": int(settled.sum()),
                "success_rate": float(np.mean(~diverged & settled)) if len(tab) else math.nan,
                "quantiles": {}, "worst": {}, "diverged_runs": [int(r) for r in tab["run"][diverged][:20]]}
@@ -308,6 +313,8 @@ def _classify(ctx: _Context, path: str) -> _Column:
         return _Column(path, "full")  # case G scales the gains as written
     if base == "simulation.u0" and "w" in ctx.cl.slices:
         return _Column(path, "full")  # case I: the play state starts at u(0) too (initial_state)
+    if any(base == p or base.startswith((p + ".", p + "[")) for p in ctx.cl.structure.kind.initial_state_paths):
+        return _Column(path, "full")  # the controller's initial state reads it too (pid: x_D(0) = y_d(0) − y(0))
     names = _q_names(ctx, base)
     if base in _STATE_PATHS:
         block = ctx.cl.slices[_STATE_PATHS[base]]

@@ -208,11 +208,13 @@ def robustness_report_html(robust, statements: dict | None = None) -> str:
         :func:`fuzzyhinf.joint_bound.robustness_statements` of ``robust``).
     """
     from .joint_bound import robustness_statements
+    from .kinds import kind_facts
     from .report import ReportDocument
 
     statements = robustness_statements(robust) if statements is None else statements
     doc = ReportDocument()
     doc.h(1, f"Robustness report: {robust.design.name}")
+    doc.p(f"Controller: {kind_facts(robust.design.kind).sentence()}.")
     verdict = "FAIL: a run violates the requirement" if robust.violated else \
         "PASS: no run found violates the requirement"
     doc.p(f"Verdict: {verdict} ({robust.requirement.text}; cases {', '.join(robust.cases)}).")

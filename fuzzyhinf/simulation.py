@@ -34,6 +34,7 @@ from .engine import SimulationDiverged
 from .errors import OptionError
 from .extras import require
 from .files import atomic_write_bytes
+from .kinds import kind_facts
 from .memo import LRU
 from .universes import fuzzy_input_excursions
 
@@ -80,7 +81,8 @@ class Result:
         read-only arrays shared by the Results of the same horizon (copy them
         to modify them).
     MSE, MSEhat, MSEtilde, J1, J2 : float
-        Metrics of spec §9.
+        Metrics of spec §9; ``MSEhat`` and ``MSEtilde`` are None for a
+        controller without an observer (pid, fl: spec §15), absent, not 0.
     Ts : float or None
         2 % settling time, s; ``None`` when not settled.
     design, case : str
@@ -98,7 +100,10 @@ class Result:
     universes : dict of str to dict
         Per fuzzy input, the fraction of the run outside its universe and
         the largest excursion (:func:`fuzzyhinf.universes.universe_excursions`;
-        spec §16 (c)).
+        spec §16 (c)); empty for a baseline, which has no fuzzy inputs.
+    controller : str
+        The design's ``controller.kind`` (:mod:`fuzzyhinf.kinds`: what it
+        knows, whether it is realisable).
 
     An array the run was not asked to keep (``simulate(..., outputs=...)``)
     is None; ``t`` and the metrics are always there.
@@ -134,6 +139,7 @@ class Result:
     sample_time: float | None = None
     plant_model: str | None = None
     universes: dict = field(default_factory=dict)
+    controller: str = "ohinf"
 
     ARRAYS = ("t", "y", "y_m", "yd", "x", "xhat", "u", "v", "fhat", "ghat", "f", "g",
               "theta_f", "theta_g")
@@ -147,13 +153,17 @@ class Result:
                 f"dt={number_text(self.dt)}{sampled}, {metrics}, backend={self.backend!r})")
 
     def metrics(self) -> dict:
-        """``{"MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts"}``."""
+        """``{"MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts"}`` (None where absent: Ts not settled, MSÊ
+        and MSẼ of a controller without an observer)."""
         return {"MSE": self.MSE, "MSEhat": self.MSEhat, "MSEtilde": self.MSEtilde,
                 "J1": self.J1, "J2": self.J2, "Ts": self.Ts}
 
     def summary(self) -> dict:
-        """JSON-ready dict: metrics, design, case, seed, backend, horizon."""
-        out = {"design": self.design, "case": self.case, "seed": int(self.seed), "diverged": False}
+        """JSON-ready dict: metrics (None where absent), design, case, seed, the controller's kind, what it
+        knows and whether it is realisable (spec §15), backend, horizon."""
+        facts = kind_facts(self.controller)
+        out = {"design": self.design, "case": self.case, "seed": int(self.seed), "diverged": False,
+               "controller": self.controller, "knows": facts.knows, "realisable": facts.realisable}
         out.update(self.metrics())
         out.update({"settled": self.Ts is not None, "backend": self.backend,
                     "observer_form": self.observer_form, "dt": self.dt, "sample_time": self.sample_time,
@@ -167,7 +177,7 @@ class Result:
         """Time series as a ``pandas.DataFrame`` indexed by ``t``.
 
         Columns: ``y, y_m, yd, v, fhat, ghat, f, g``, ``x1..xn``,
-        ``xhat1..xhatn``, ``u`` (and ``u1..`` for m > 1; for m = 0 ``u``
+        ``xhat1..xhatn`` (not for pid and fl, which have no observer), ``u`` (and ``u1..`` for m > 1; for m = 0 ``u``
         equals ``v``).  Needs pandas (``pip install 'fuzzyhinf[studies]'``;
         without it :class:`~fuzzyhinf.MissingExtraError` says so).
         """
@@ -176,7 +186,8 @@ class Result:
         cols = {k: getattr(self, k) for k in ("y", "y_m", "yd", "v", "fhat", "ghat", "f", "g")}
         for i in range(self.x.shape[1]):
             cols[f"x{i + 1}"] = self.x[:, i]
-            cols[f"xhat{i + 1}"] = self.xhat[:, i]
+            if i < self.xhat.shape[1]:  # pid and fl have no observer (spec §15)
+                cols[f"xhat{i + 1}"] = self.xhat[:, i]
         for k in range(self.u.shape[1]):
             cols["u" if k == 0 else f"u{k}"] = self.u[:, k]
         if self.u.shape[1] == 0:  # m = 0: no input chain, u is the control v (spec §1)
@@ -408,7 +419,7 @@ def _kept(cl, outputs) -> tuple:
     index, columns = [], {}
     # x̂ and ū are always kept: the universes metric (spec §16 (c)) is computed from them
     for name in dict.fromkeys([n for n in names if n in _STATE_ARRAYS] + ["xhat", "u"]):
-        entries = range(cl.state_size)[cl.slices[_STATE_ARRAYS[name]]]
+        entries = range(cl.state_size)[cl.slices.get(_STATE_ARRAYS[name], slice(0))]  # a baseline's xhat: none
         columns[name] = slice(len(index), len(index) + len(entries))
         index += entries
     kept = {k: c for k, c in columns.items() if k in names}
@@ -525,10 +536,12 @@ def _result(run: Run, seed: int, traj, columns=None) -> Result:
         universes = fuzzy_input_excursions(design, traj.states[:, columns["_xhat"]], traj.states[:, columns["_u"]])
     # the §9 metrics (ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals): metrics.grid_metrics bit for bit
     mse, msehat, msetilde, j1, j2, ts = traj.metrics[:6].tolist()
+    if not kind_facts(design.kind).observer:  # pid, fl (spec §15): no x̂, so no MSÊ, MSẼ (absent, not 0)
+        msehat = msetilde = None
     return Result(
         t=_grid(design.steps, design.dt), **arrays,
         MSE=mse, MSEhat=msehat, MSEtilde=msetilde, J1=j1, J2=j2, Ts=None if math.isnan(ts) else ts,
         design=design.name, case=run.scenario.label, seed=seed, backend=run.integrator.backend,
         observer_form=cl.observer_form, dt=design.dt, signals=sig, sample_time=design.sample_period,
-        plant_model=design.plant_model, universes=universes,
+        plant_model=design.plant_model, universes=universes, controller=design.kind,
     )
