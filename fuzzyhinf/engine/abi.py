@@ -172,7 +172,7 @@ def header() -> str:
     """The C declarations of the interface (``FZH_ABI``, ``FZH_LANES`` and the three structs)."""
     lines = ["/* The engine's C interface, generated from fuzzyhinf/engine/abi.py (do not edit). */",
              "#ifndef FZH_ABI_H", "#define FZH_ABI_H", "#include <stdint.h>",
-             f"#define FZH_ABI {ABI:#010x}", f"#define FZH_LANES {LANES}", "",
+             f"#define FZH_ABI 0x{ABI:08x}", f"#define FZH_LANES {LANES}", "",
              "typedef struct fzh_step_io fzh_step_io;", "typedef struct fzh_model fzh_model;",
              "typedef struct fzh_job fzh_job;", ""]
     for s in STRUCTS:
