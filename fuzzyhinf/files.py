@@ -160,9 +160,21 @@ def _probe_writable(folder: Path, option: str, value) -> None:
     os.unlink(tmp)
 
 
+def _input_file(given) -> Path:
+    """The file an input argument stands for: the path itself, or the shipped example it names
+    (:func:`fuzzyhinf.examples.resolve_design`: ``check-spr trolley`` reads the package's file)."""
+    from .errors import DesignError
+    from .examples import resolve_design
+
+    try:
+        return resolve_design(given)
+    except DesignError:  # neither a path nor a shipped name: nothing to protect
+        return Path(given)
+
+
 def _refuse_input(target: Path, inputs: Iterable, option: str, value) -> None:
     for given in inputs:
-        if given is not None and Path(given).exists() and _same_file(target, Path(given)):
+        if given is not None and _input_file(given).exists() and _same_file(target, _input_file(given)):
             raise OutputError(option, value, f"a file other than the input file {given} "
                                              f"(fuzzyhinf never overwrites a file it was given)")
 

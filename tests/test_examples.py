@@ -106,3 +106,16 @@ def test_copy_refuses_a_file_and_the_library_call_returns_the_files(tmp_path, ca
 def test_every_verb_takes_a_name(argv, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)  # an empty folder: the names are the shipped examples
     assert main([a.replace("{tmp}", str(tmp_path)) for a in argv]) == 0, capsys.readouterr().err
+
+
+def test_a_shipped_name_given_as_input_is_never_overwritten(capsys):
+    """``check-spr trolley --repair -o <the package's trolley.json>``: the output is the input the name stands for."""
+    from fuzzyhinf.cli import main
+    from fuzzyhinf.examples import example_path
+
+    target = example_path("trolley")
+    before = target.read_bytes()
+    code = main(["check-spr", "trolley", "--convention", "realizable", "--repair", "-o", str(target), "--force"])
+    assert code == 2
+    assert "never overwrites a file it was given" in capsys.readouterr().err
+    assert target.read_bytes() == before
