@@ -64,6 +64,12 @@ SLOW_FIRST = ("test_notebooks", "test_studio_browser", "test_spr_property", "tes
               "test_export_mcu")
 
 
+def pytest_configure(config):
+    """Per-test CPU seconds when ``$FUZZYHINF_TEST_CPU`` names a JSON file (tests/cpu_record.py)."""
+    import cpu_record
+    cpu_record.register(config)
+
+
 def _module(item) -> str:
     return item.module.__name__.rpartition(".")[2] if getattr(item, "module", None) is not None else ""
 
