@@ -51,10 +51,11 @@ for _variable, _sub in HOME_VARIABLES.items():
 
 
 #: Test modules whose module-scoped fixtures are costly (a served page and a browser, a robustness study, a
-#: Dask cluster, compiled exports, a written report): with ``--dist loadgroup`` (pyproject.toml) all their
-#: tests run in one xdist worker, so the fixture is built once; every other test goes where a worker is free.
+#: Dask cluster, compiled exports and firmware kept per process, a written report): with ``--dist loadgroup``
+#: (pyproject.toml) all their tests run in one xdist worker, so the fixture is built once; every other test
+#: goes where a worker is free.
 XDIST_TOGETHER = ("test_studio_browser", "test_certificates", "test_scaleout", "test_export_c", "test_export_fmu",
-                  "test_report")
+                  "test_report", "test_export_mcu", "test_baselines_export")
 
 
 #: The modules of the longest tests (the notebooks' executions, the browser, the property and fuzz tests, the

@@ -7,7 +7,9 @@ teardown together, so that a module-scoped fixture counts in the test that build
 pytest-xdist worker sends its records to the controller (``workeroutput``), which writes one JSON file:
 
 ``tests``
-    ``{nodeid: {"cpu": s, "self": s, "children": s, "worker": id}}``
+    ``{nodeid: {"cpu": s, "self": s, "children": s, "worker": id, "compiles": [[output, s], ...]}}``
+    (``compiles``: the compiler calls made in this process through
+    :func:`fuzzyhinf.engine.compiler.run_compiler`, each with its CPU seconds; not those of subprocesses)
 ``modules``
     ``{file: total CPU seconds of its tests}``, largest first
 ``workers``
@@ -51,15 +53,35 @@ class CpuRecord:
         self.worker = getattr(config, "workerinput", {}).get("workerid", "main")
         self.tests = {}
         self.workers = {}
+        self.compiles = []
+        self._count_compiles()
+
+    def _count_compiles(self):
+        """Wrap run_compiler where the package calls it, to list each test's compiler calls."""
+        from fuzzyhinf.engine import compiler, libcache
+        from fuzzyhinf.export import native
+        original = compiler.run_compiler
+
+        def counted(command, *args, **kwargs):
+            before = cpu_seconds()[1]
+            try:
+                return original(command, *args, **kwargs)
+            finally:
+                out = command[command.index("-o") + 1] if "-o" in command else " ".join(map(str, command[:3]))
+                self.compiles.append([Path(str(out)).name, round(cpu_seconds()[1] - before, 3)])
+
+        for module in (compiler, libcache, native):
+            module.run_compiler = counted
 
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(self, item, nextitem):
+        self.compiles = []
         before = cpu_seconds()
         yield
         after = cpu_seconds()
         own, kids = after[0] - before[0], after[1] - before[1]
         self.tests[item.nodeid] = {"cpu": round(own + kids, 3), "self": round(own, 3),
-                                   "children": round(kids, 3), "worker": self.worker}
+                                   "children": round(kids, 3), "worker": self.worker, "compiles": self.compiles}
 
     def _worker_summary(self):
         whole = sum(cpu_seconds())  # since the process started: start-up and collection included

@@ -53,8 +53,10 @@ def exported(tmp_path_factory, name, float32=False, firmware=True):
         folder = tmp_path_factory.mktemp(f"mcu_{name}_{'float' if float32 else 'double'}")
         design = load_design(DESIGNS / f"{name}.json")
         written = export_c(design, folder, sample_time=TS, float32=float32, with_plant=True)
-        make(folder, "example")
-        _EXPORTS[key] = {"design": design, "folder": folder, "written": written, "firmware": False}
+        # built with gcc where there is one: the build is also test_exported_sources_compile_without_warnings[gcc]
+        example = make(folder, "example", *(("CC=gcc",) if shutil.which("gcc") else ()))
+        _EXPORTS[key] = {"design": design, "folder": folder, "written": written, "firmware": False,
+                         "example": example}
     exp = _EXPORTS[key]
     if firmware and not exp["firmware"]:
         firmware_tools()
@@ -63,15 +65,23 @@ def exported(tmp_path_factory, name, float32=False, firmware=True):
     return exp
 
 
+_SIMULATED = {}
+
+
 def simulated(design, case, samples):
     """y and u of ``simulate(design, case, sample_time=TS)`` at the samples t_k = k TS, k < samples.
 
-    u is the signal ``u`` (the input chain's first state, or v itself for m = 0).
+    u is the signal ``u`` (the input chain's first state, or v itself for m = 0).  One run per (design
+    file, case, samples) in this process (the host and the QEMU tests ask for some of the same ones).
     """
     from fuzzyhinf.simulation import simulate
-    run = simulate(design, case, sample_time=TS, T=samples * TS, compile=False)
-    q = int(round(TS / design.dt))
-    return run.y[::q][:samples], np.asarray(run.signals["u"])[::q][:samples]
+    key = (design.source, case, samples)
+    if key not in _SIMULATED:
+        run = simulate(design, case, sample_time=TS, T=samples * TS, compile=False)
+        q = int(round(TS / design.dt))
+        _SIMULATED[key] = (run.y[::q][:samples], np.asarray(run.signals["u"])[::q][:samples])
+    y, u = _SIMULATED[key]
+    return y.copy(), u.copy()
 
 
 def loop_table(exp, case, samples, where):
@@ -317,6 +327,11 @@ def _compile(cc, folder, name, extra=()):
     assert run.returncode == 0 and not run.stderr, run.stderr
 
 
+#: The flags of _compile, as the exported Makefile writes them (``-pedantic`` is GCC's and clang's other
+#: name of ``-Wpedantic``).
+STRICT = "CFLAGS = -std=c99 -O2 -Wall -Wextra -Werror -pedantic"
+
+
 @pytest.mark.parametrize("cc", ["gcc", "clang"])
 def test_exported_sources_compile_without_warnings(tmp_path_factory, cc):
     if shutil.which(cc) is None:
@@ -325,8 +340,15 @@ def test_exported_sources_compile_without_warnings(tmp_path_factory, cc):
         pytest.skip(f"needs {cc}")
     exp = exported(tmp_path_factory, "trolley", firmware=False)
     single = exported(tmp_path_factory, "trolley", float32=True, firmware=False)
-    for folder in (exp["folder"], single["folder"]):
-        for name in ("fuzzyhinf_ctrl.c", "fuzzyhinf_ctrl_plant.c", "example_main.c", "sil_io.c"):
+    sources = ("fuzzyhinf_ctrl.c", "fuzzyhinf_ctrl_plant.c", "example_main.c", "sil_io.c")
+    for folder, built in ((exp["folder"], exp), (single["folder"], single)):
+        if cc == "gcc":  # `make CC=gcc example` (exported) compiled each source with these flags: no message
+            assert STRICT in (folder / "Makefile").read_text().splitlines()
+            assert built["example"].args[-1] == "CC=gcc"
+            assert built["example"].stderr == "" and built["example"].stdout == "", built["example"].stderr
+            assert all((folder / name).with_suffix(".o").is_file() for name in sources)
+            continue
+        for name in sources:
             _compile(cc, folder, name)
     if cc == "clang":  # the firmware's own files for the Cortex-M4F (clang's ARM target, newlib's headers)
         arm = ["--target=thumbv7em-none-eabihf", "-mcpu=cortex-m4", "-mfloat-abi=hard", "-DSIL_FIRMWARE",

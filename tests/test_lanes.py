@@ -2,7 +2,8 @@
 
 The scalar and the lane C come from one generator (fuzzyhinf.engine.csource) and one step description
 (fuzzyhinf.engine.step); here each lane's run is compared with the same run alone and with CasADi's own
-evaluation of the closed loop's Functions.
+evaluation of the closed loop's Functions.  The lane libraries are built in the session's library cache
+(tests/conftest.py), once per structure for all the xdist workers.
 """
 import ctypes
 import subprocess
@@ -63,9 +64,9 @@ def same_batches(a, b):
                                                     ("third_order", "I", False), ("trolley", "J", False),
                                                     ("rate_actuator", "B+J", False)])
 @pytest.mark.parametrize("R", [3, 5, 9])
-def test_lane_blocks_equal_one_run_at_a_time(name, case, competitor, R, tmp_path_factory):
+def test_lane_blocks_equal_one_run_at_a_time(name, case, competitor, R):
     cl, design = loop(name, case, competitor=competitor)
-    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True, cache=tmp_path_factory.getbasetemp() / "lanes")
+    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True)
     assert integ.lanes == LANES
     s0, noise, arrival, held0, q = inputs(cl, design, R, seed=R)
     kwargs = dict(bound=1e6, parameters=q, signals=SIGNALS, metrics=True)
@@ -161,11 +162,11 @@ void run(long n, const double* a, const double* b, double* out, double* out_l) {
 
 
 @needs_cc
-def test_grid_signals_are_what_the_batch_metrics_read(tmp_path_factory):
+def test_grid_signals_are_what_the_batch_metrics_read():
     """The signals the lane batch's metrics read (GRID_SIGNALS) are the run's §9 errors and inputs, taken
     from its states (ê1 = y_d − x̂1, ẽ1 = x̂1 − y, y = x1, u = ū1), and the metrics are grid_metrics of them."""
     cl, design = loop("trolley", "D+E", T=0.02)
-    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True, cache=tmp_path_factory.getbasetemp() / "lanes")
+    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True)
     R, N = 4, design.steps
     s0, noise, arrival, held0, q = inputs(cl, design, R, seed=9)
     batch = integ.run_batch(s0, 0.0, N, noise, arrival, held0, bound=1e6, parameters=q, signals=GRID_SIGNALS,
@@ -185,10 +186,10 @@ def test_grid_signals_are_what_the_batch_metrics_read(tmp_path_factory):
 
 @needs_cc
 @pytest.mark.parametrize("case", ["D", "E", "D+E", "D+F"])
-def test_draws_in_the_batch_threads_are_scenario_sample_s(case, tmp_path_factory):
+def test_draws_in_the_batch_threads_are_scenario_sample_s(case):
     """run_batch(draws=...): each run draws its ν and arrivals with NumPy's C functions, as Scenario.sample."""
     cl, design = loop("trolley", case, T=0.02)
-    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True, cache=tmp_path_factory.getbasetemp() / "lanes")
+    integ = RK4Integrator(cl, design.dt, compile=True, lanes=True)
     if not integ.batch_draws:
         pytest.skip("NumPy's random library (libnpyrandom.a) is not installed")
     N, R, seeds = design.steps, 6, [7, 8, 9, 10, 11, 12]
