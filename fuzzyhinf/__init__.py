@@ -77,6 +77,7 @@ _LAZY = {
     "sample": "sampling", "apply_run": "sampling",
     "ensemble": "ensembles", "Ensemble": "ensembles",
     "tune": "tuning", "Tuning": "tuning",
+    "benchmark": "benchmark_study", "Benchmark": "benchmark_study",
     "to_iosystem": "iosystem", "initial_state": "iosystem",
     "ControllerPart": "controller_part",
     "export_c": "export", "export_fmu": "export",

@@ -54,7 +54,7 @@ for _variable, _sub in HOME_VARIABLES.items():
 #: Dask cluster, compiled exports, a written report): with ``--dist loadgroup`` (pyproject.toml) all their
 #: tests run in one xdist worker, so the fixture is built once; every other test goes where a worker is free.
 XDIST_TOGETHER = ("test_studio_browser", "test_certificates", "test_scaleout", "test_export_c", "test_export_fmu",
-                  "test_report")
+                  "test_report", "test_benchmark")
 
 
 #: The modules of the longest tests (the notebooks' executions, the browser, the property and fuzz tests, the
