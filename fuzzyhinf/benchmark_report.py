@@ -176,8 +176,8 @@ def benchmark_report_html(bench) -> str:
 
     doc = ReportDocument()
     doc.h(1, f"Benchmark: {bench.design.name}")
-    doc.p("Every controller tuned alike (spec §12's fairness: the same objective, cases, trial budget, seed and "
-          "bounds; the same noise and arrival draws), then run over the cases. What each controller knows: "
+    doc.p("Every controller tuned alike (the same objective, cases, trial budget, seed and bounds; the same noise "
+          "and arrival draws; docs/user-guide.md, \"Benchmark\"), then run over the cases. What each controller knows: "
           + "; ".join(f"{r.facts.sentence()}" for r in bench.controllers.values()) + ".")
     doc.p(f"{WINNER_MARK.strip()} marks the lowest value of a metric among the realisable controllers; FL feeds "
           "back the true state with the exact model: the bound of model-based control, never the winner.")
