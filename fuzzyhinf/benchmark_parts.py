@@ -13,8 +13,8 @@ one in the output folder when it is done (docs/user-guide.md, "Benchmark"):
     With ``vary``: the Monte Carlo batches of :func:`fuzzyhinf.robustness`
     (its own parts, keyed by controller), then the statistics of every case.
 
-plus ``parts/reference.json``, the metrics of the design as given (the common
-yardstick of the objective).  The computation is deterministic, so a second
+plus ``parts/reference.json``, the metrics of the design as given (what every
+tuning's objective is normalised by).  The computation is deterministic, so a second
 call with the same inputs reads every stage that is there and runs the rest.
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 One table per case (controller, what it knows, MSE, MSÊ, J1, J2, Ts, max|u|, max|v|; the winner of
 each metric among the realisable controllers marked ★, fl labelled the bound), the tunings (start and
-best objective, trials, the yardstick, the note of a tuning that kept its start), per case the y(t) and
+best objective on one scale, trials, the note of a tuning that kept its start), per case the y(t) and
 u(t) of every controller on one axis each, and with robustness runs the probability of violation of
 each controller (bars of p̂ and the Clopper–Pearson bound).  The figure functions return pyplot-free
 figures (they display in Jupyter; notebook 09 uses them).
@@ -17,7 +17,7 @@ from .files import atomic_write_text
 from .formatting import short_text
 
 __all__ = ["case_table", "tuning_table", "robustness_table", "response_figure", "robustness_figure",
-           "format_tables", "benchmark_report_html", "write_benchmark_report", "WINNER_MARK"]
+           "format_tables", "table_text", "benchmark_report_html", "write_benchmark_report", "WINNER_MARK"]
 
 WINNER_MARK = " ★"
 """Appended to the winning value of a metric (among the realisable controllers)."""
@@ -54,12 +54,11 @@ def case_table(bench, case: str) -> tuple:
 
 
 def tuning_table(bench) -> tuple:
-    """``(head, rows)`` of the tunings: start and best objective (each normalised by its own start), trials,
-    the objective on one yardstick (normalised by the design as given), and the note of a kept start."""
-    head = ["controller", "start", "best", "trials", "objective (one yardstick)", "note"]
-    rows = [[run.facts.label, short_text(run.tuning["start"]), short_text(run.tuning["best"]),
-             run.tuning["trials"], short_text(run.objective), run.tuning["note"] or "tuned"]
-            for run in bench.controllers.values()]
+    """``(head, rows)`` of the tunings: the objective of the start and of the best trial (one scale for all:
+    normalised by the design as given), trials, and the note of a kept start."""
+    head = ["controller", "knows", "objective: start", "best", "trials", "note"]
+    rows = [[run.facts.label, run.facts.knows, short_text(run.tuning["start"]), short_text(run.tuning["best"]),
+             run.tuning["trials"], run.tuning["note"] or "tuned"] for run in bench.controllers.values()]
     return head, rows
 
 
@@ -129,10 +128,11 @@ def robustness_figure(bench):
     return fig
 
 
-def _text_table(head, rows, markdown: bool) -> str:
+def table_text(head, rows, markdown: bool = False) -> str:
+    """A table as aligned text, or as Markdown (``|`` in a cell escaped)."""
     rows = [[str(c) for c in r] for r in rows]
     if markdown:
-        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines = ["| " + " | ".join(c.replace("|", "\\|") for c in head) + " |", "|" + "---|" * len(head)]
         return "\n".join(lines + ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows])
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
@@ -142,14 +142,14 @@ def _text_table(head, rows, markdown: bool) -> str:
 def format_tables(bench, markdown: bool = False) -> str:
     """The tunings, each case's table and the robustness runs as text (or Markdown), a title line each."""
     out = [f"Tunings ({bench.inputs['trials']} trials each, seed {bench.inputs['seed']}, objective "
-           f"{bench.inputs['objective']} over cases {' '.join(bench.cases)}):", _text_table(*tuning_table(bench),
+           f"{bench.inputs['objective']} over cases {' '.join(bench.cases)}):", table_text(*tuning_table(bench),
                                                                                           markdown)]
     for case in bench.cases:
         out += [f"Case {case} ({WINNER_MARK.strip()}: the lowest among the realisable controllers):",
-                _text_table(*case_table(bench, case), markdown)]
+                table_text(*case_table(bench, case), markdown)]
     if bench.inputs["vary"]:
         out += [f"Robustness ({bench.inputs['runs']} runs per case, requirement {bench.inputs['require']}):",
-                _text_table(*robustness_table(bench), markdown)]
+                table_text(*robustness_table(bench), markdown)]
     return "\n\n".join(out)
 
 
@@ -186,9 +186,9 @@ def benchmark_report_html(bench) -> str:
                 "no run diverged" + (" and no robustness run violates the requirement" if bench.inputs["vary"] else ""))
     doc.table(["input", "value"], _inputs_rows(bench))
     doc.h(2, "Tunings")
-    doc.p("start and best: the objective summed over the cases, each metric normalised by the controller's own "
-          "starting design (so the start scores the number of cases times the sum of the weights); the yardstick "
-          "normalises every controller's tuned metrics by the design as given, one scale for all.")
+    doc.p(f"start and best: the objective {bench.inputs['objective']} summed over the cases, each metric normalised "
+          f"by {bench.inputs['normalisation']} (lower is better; the design as given scores the number of cases "
+          "times the sum of the weights).")
     doc.table(*tuning_table(bench))
     for case in bench.cases:
         doc.h(2, f"Case {case}")

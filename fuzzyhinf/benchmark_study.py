@@ -16,10 +16,15 @@ Tuning, alike (spec §12's fairness)
     :func:`fuzzyhinf.tune` of each start with the same objective, scenario set
     (the cases), trial budget, seed and bounds on max|u|, max|v|; every run of
     every controller sees the same noise and arrival draws (the seed's: common
-    random numbers).  Each objective is normalised by its own start's metrics.
-    A tuning that finds no feasible design that beats its start (or cannot
-    start: a starting design that diverges) keeps the start, with a note: it
-    never stops the others.
+    random numbers).  The objective's metrics are normalised by those of the
+    design as given (``tune(reference=...)``), the benchmark's one starting
+    point, so that every controller minimises the same function (normalised by
+    its own start, a controller whose start spends much energy would weigh
+    energy less); when a run of the design as given diverges, or a metric of the
+    objective is 0 in it, each controller falls back to its own start.  A
+    tuning that finds no feasible design that beats its start (or cannot start:
+    a starting design that diverges) keeps the start, with a note: it never
+    stops the others.
 The cases
     :func:`fuzzyhinf.simulate` of each tuned design in every case (seed ``seed``):
     MSE, MSÊ (None for pid and fl, which have no observer), J1, J2, Ts (None when
@@ -34,9 +39,10 @@ Winners
     the lowest value (fl is the bound, never the winner; a diverged run, an absent
     metric and an unsettled Ts do not compete; a tie goes to the controller listed
     first).
-The yardstick
-    Each controller's objective normalised by the metrics of the design as given
-    (one scale for all of them, unlike the tuning's own normalisation).
+The objective
+    Each controller's objective over the cases on that one scale (the tuned
+    design's, or the start's when it was kept): lower is better, and it ranks the
+    controllers by the tuning's own measure.
 
 Every stage can be kept in a :class:`fuzzyhinf.benchmark_parts.BenchmarkStore`:
 a second call with the same inputs reads the stages already done and runs the rest
@@ -96,14 +102,15 @@ class ControllerRun:
     design : Design
         The tuned design, or the start when the tuning found nothing better (``tuning["note"]`` says why).
     tuning : dict
-        ``start`` and ``best`` (the objective normalised by the start's own metrics, summed over the cases;
+        ``start`` and ``best`` (the objective summed over the cases, normalised by the design as given;
         ``best`` None without a feasible trial), ``trials``, ``best_trial``, ``improved``, ``note`` (None,
         or why the start was kept).
     cases : dict
         Case -> ``MSE``, ``MSEhat``, ``J1``, ``J2``, ``Ts``, ``max_abs_u``, ``max_abs_v`` (None where absent:
         MSÊ without an observer, Ts not settled, every metric of a diverged run) and ``diverged``.
     objective : float or None
-        The objective of the cases normalised by the metrics of the design as given (the yardstick).
+        The objective of :attr:`cases` normalised by the metrics of the design as given (None when they cannot
+        normalise it, or a run diverged): ``tuning["best"]`` when tuned, ``tuning["start"]`` when kept.
     robustness : Robustness or None
         :func:`fuzzyhinf.robustness` of the design (with ``vary``).
     signals : dict
@@ -336,8 +343,9 @@ def _not_tuned_note(result) -> str:
             f"start {result.start_value:.6g}); the starting design is kept")
 
 
-def _tuning_stage(kind: str, start: Design, o: _Options, store, scheduler, progress: bool) -> tuple:
-    """``(design, tuning record)``: :func:`fuzzyhinf.tune` of the start, or the start with a note."""
+def _tuning_stage(kind: str, start: Design, o: _Options, reference, store, scheduler, progress: bool) -> tuple:
+    """``(design, tuning record)``: :func:`fuzzyhinf.tune` of the start (normalised by ``reference``, else by
+    its own start), or the start with a note."""
     from .tuning import tune
 
     saved = store.load(f"{kind}-tuning") if store is not None else None
@@ -345,7 +353,8 @@ def _tuning_stage(kind: str, start: Design, o: _Options, store, scheduler, progr
         return parse_design(saved["design"]), saved["tuning"]
     try:
         result = tune(start, cases=o.cases, objective=o.objective.text, trials=o.trials, seed=o.seed,
-                      bounds=o.bounds, workers=o.threads or 1, scheduler=scheduler, progress=progress)
+                      bounds=o.bounds, workers=o.threads or 1, scheduler=scheduler, progress=progress,
+                      reference=reference)
     except (DesignError, OptionError) as exc:  # the start cannot be tuned (a run diverges, a metric is 0)
         record = {"start": None, "best": None, "trials": 0, "best_trial": None, "improved": False,
                   "note": f"not tuned: {exc}"}
@@ -405,7 +414,7 @@ def _robustness_stage(kind: str, design: Design, o: _Options, store, scheduler, 
 
 
 # ---------------------------------------------------------------------------
-# Winners and the yardstick
+# Winners and the objective on one scale
 # ---------------------------------------------------------------------------
 
 def winners(controllers: Mapping, cases: Sequence[str]) -> dict:
@@ -448,7 +457,13 @@ def _reference_metrics(design: Design, o: _Options, store) -> dict | None:
     return saved["metrics"]
 
 
-def _yardstick(objective, cases: dict, reference: dict | None, T: float) -> float | None:
+def _normalises(objective, reference: dict | None) -> bool:
+    """Whether the reference metrics can normalise the objective (every used metric > 0 in every case)."""
+    return reference is not None and all((m.get(metric) or 0) > 0 for m in reference.values()
+                                         for _, metric in objective.terms)
+
+
+def _objective_value(objective, cases: dict, reference: dict | None, T: float) -> float | None:
     """The objective of a controller's cases normalised by the reference metrics (None where undefined)."""
     if reference is None or any(m["diverged"] for m in cases.values()):
         return None
@@ -478,7 +493,8 @@ class _Say:
             print(f"fuzzyhinf benchmark: [{i + 1}/{self.total}] {kind}: {text}", file=sys.stderr, flush=True)
 
 
-def _controller(i: int, kind: str, start: Design, o: _Options, store, scheduler, say: _Say) -> ControllerRun:
+def _controller(i: int, kind: str, start: Design, o: _Options, reference, store, scheduler,
+                say: _Say) -> ControllerRun:
     """Every stage of one controller, with its progress lines."""
     from .formatting import short_text
 
@@ -487,7 +503,7 @@ def _controller(i: int, kind: str, start: Design, o: _Options, store, scheduler,
     resumed = store is not None and store.has(f"{kind}-tuning")
     say(i, kind, "tuned design read back (resumed)" if resumed else
         f"tuning ({o.trials} trials over cases {' '.join(o.cases)})")
-    design, record = _tuning_stage(kind, start, o, store, scheduler, say.progress is True)
+    design, record = _tuning_stage(kind, start, o, reference, store, scheduler, say.progress is True)
     seconds["tuning"], clock = time.perf_counter() - clock, time.perf_counter()
     metrics, signals = _cases_stage(kind, design, o, store)
     seconds["cases"], clock = time.perf_counter() - clock, time.perf_counter()
@@ -590,12 +606,17 @@ def benchmark(design, *, controllers: Sequence[str] = CONTROLLERS, cases: Sequen
                                          option_name=option_name)
     say = _Say(progress, len(starts))
     with _cluster(scheduler, dask_workers) as client:
-        runs_of = {kind: _controller(i, kind, start, o, store, client, say) for i, (kind, start) in
-                   enumerate(starts.items())}
         reference = _reference_metrics(design, o, store)
+        usable = reference if _normalises(o.objective, reference) else None
+        runs_of = {kind: _controller(i, kind, start, o, usable, store, client, say) for i, (kind, start) in
+                   enumerate(starts.items())}
     for run in runs_of.values():
-        run.objective = _yardstick(o.objective, run.cases, reference, design.T)
-    return Benchmark(design, runs_of, o.cases, winners(runs_of, o.cases), benchmark_record(design, starts, o))
+        run.objective = _objective_value(o.objective, run.cases, usable, design.T)
+    record = benchmark_record(design, starts, o)
+    record["normalisation"] = ("the design as given" if usable is not None else
+                               "each controller's own starting design (the design as given has a run that "
+                               "diverges or a metric of the objective that is 0)")
+    return Benchmark(design, runs_of, o.cases, winners(runs_of, o.cases), record)
 
 
 class _cluster:

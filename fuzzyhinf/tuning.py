@@ -224,11 +224,16 @@ def tuning_block(settings: dict, value, start_value, best_trial, trials: int) ->
              "sampler": settings["sampler"], "seed": settings["seed"], "batch": settings["batch"],
              "best_trial": best_trial, "best_value": value, "start_value": start_value,
              "start_design": settings["start_design"], "space": settings["space"], "bounds": settings["bounds"],
-             "normalisation": "sum over cases of sum over terms w*metric/metric of the starting design "
-                              "(same case, same seed); Ts of an unsettled run counts as T",
+             "normalisation": ("sum over cases of sum over terms w*metric/metric of the reference metrics "
+                               "given to tune (fuzzyhinf benchmark: the design as given; same case, same seed)"
+                               if settings.get("reference") else
+                               "sum over cases of sum over terms w*metric/metric of the starting design "
+                               "(same case, same seed)") + "; Ts of an unsettled run counts as T",
              "versions": _versions()}
     if settings.get("pareto"):
         block["pareto"] = settings["pareto"]
+    if settings.get("reference"):
+        block["reference"] = settings["reference"]
     return block
 
 
@@ -296,9 +301,9 @@ def _checked_options(trials, seed, workers, sampler, pareto, bounds, batch) -> t
     return trials, seed, workers, sampler, out, batch
 
 
-def _start_metrics(evaluator: Evaluator, design: Design, objectives) -> dict:
+def _start_metrics(evaluator: Evaluator, design: Design, objectives, reference: Mapping | None = None) -> dict:
     """The starting design's metrics (it need not meet the bounds); refused when a run diverges or a used
-    metric is 0."""
+    metric is absent or, unless ``reference`` normalises instead, 0."""
     metrics = evaluate_with(evaluator, design, bounds=False)
     for case, values in metrics.items():
         for obj in objectives:
@@ -306,10 +311,31 @@ def _start_metrics(evaluator: Evaluator, design: Design, objectives) -> dict:
                 if values[m] is None:
                     raise OptionError("objective", obj.text, f"metrics controller.kind {design.kind!r} has ({m} "
                                       "is absent: it has no observer)")
-                if not values[m] > 0:
+                if reference is None and not values[m] > 0:
                     raise OptionError("objective", obj.text, f"metrics the starting design does not make 0 "
                                       f"({m} = {values[m]:g} in case {case} cannot normalise)")
     return metrics
+
+
+def _checked_reference(reference, cases, objectives) -> dict | None:
+    """``reference`` as plain floats: every case of the tuning, each metric of the objectives finite and > 0."""
+    if reference is None:
+        return None
+    out = {}
+    for case in cases:
+        values = reference.get(case) if isinstance(reference, Mapping) else None
+        if not isinstance(values, Mapping):
+            raise OptionError("reference", reference, f"a mapping case -> metrics with every case of the tuning "
+                              f"(case {case} is missing)")
+        out[case] = {}
+        for obj in objectives:
+            for _, m in obj.terms:
+                v = values.get(m)
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                    raise OptionError("reference", reference, f"a finite {m} > 0 in case {case} to normalise by "
+                                      f"(got {v!r})")
+                out[case][m] = float(v)
+    return out
 
 
 def evaluate_with(evaluator: Evaluator, design: Design, bounds: bool = True) -> dict:
@@ -327,7 +353,7 @@ def evaluate_with(evaluator: Evaluator, design: Design, bounds: bool = True) -> 
 def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str | None = None, trials: int = 200,
          seed: int = 0, sampler: str | None = None, study=None, workers: int = 1, space: Mapping | None = None,
          bounds: Mapping | None = None, out=None, batch: int = BATCH, progress=False, scheduler=None,
-         dask_workers: int | None = None) -> Tuning:
+         dask_workers: int | None = None, reference: Mapping | None = None) -> Tuning:
     """Tune a design under the hard constraints of spec §12 with Optuna.
 
     Parameters
@@ -372,6 +398,12 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
         LocalCluster of ``dask_workers`` processes started for the call.  The
         study, and so the tuned design, is the one of an in-process run with
         the same seed; a worker that dies costs only time.
+    reference : mapping, optional
+        Case -> metrics (``Ts = T`` when not settled) that normalise every term of the objective in place
+        of the starting design's own, e.g. those of another design over the same cases and seed
+        (:func:`fuzzyhinf.tuning.evaluate`): tunings of different starting designs with one reference
+        minimise one function (``fuzzyhinf.benchmark`` tunes every controller so).  The starting design's
+        value is then its objective on that scale, not ``len(cases)·Σw``.
 
     Returns
     -------
@@ -403,13 +435,17 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
     cases = tuple(CASES if cases is None else cases)
     for c in cases:
         build_scenario(design, c)
+    reference = _checked_reference(reference, cases, objectives)
     space = design_space(design, space)
     with _evaluator(cases, seed, workers, bounds, scheduler, dask_workers) as evaluator:
         bar = _progress_bar(progress)
         evaluator.prebuild(design, bar.compiling if bar else None)
-        start_metrics = _start_metrics(evaluator, design, objectives)
+        start_metrics = _start_metrics(evaluator, design, objectives, reference)
         settings = _settings(design, objectives, pareto, cases, sampler, seed, space, bounds, batch)
-        run = TuneRun(design, space, objectives, cases, start_metrics, evaluator, settings, seed, batch)
+        if reference is not None:  # a study normalised by other metrics is another tuning
+            settings["reference"] = reference
+        run = TuneRun(design, space, objectives, cases, start_metrics, evaluator, settings, seed, batch,
+                      reference=reference)
         start_values = [run.normalised(o, start_metrics) for o in objectives]
         start_value = start_values[0] if len(objectives) == 1 else start_values
         st = open_study(study, ["minimize"] * len(objectives), settings)

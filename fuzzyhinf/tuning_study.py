@@ -151,10 +151,12 @@ class TuneRun:
     seed: int
     batch: int
     time: dict = field(default_factory=lambda: {"sampler": 0.0, "checks": 0.0})
+    reference: dict | None = None
+    """The metrics every term is normalised by (``tune(reference=...)``); None: the starting design's."""
 
     def normalised(self, objective: Objective, metrics: Mapping, cases=None) -> float:
         from .objective import normalised_value
-        return normalised_value(objective, metrics, self.start_metrics, cases)
+        return normalised_value(objective, metrics, self.reference or self.start_metrics, cases)
 
 
 def _candidates(run: TuneRun, trials: list) -> tuple:

@@ -104,17 +104,35 @@ def test_each_tuned_design_re_simulates_to_the_recorded_numbers(done):
             assert float(np.max(np.abs(r.v))) == m["max_abs_v"]
 
 
-def test_the_tuned_designs_are_tuned_from_their_starting_rules(done):
-    _, doc = done
+def _objective(design, reference, cases=("A", "D")) -> float:
+    """``Σ_cases MSE/MSE_ref + 0.1·J2/J2_ref`` from single runs (the default objective on the benchmark's scale)."""
+    total = 0.0
+    for case in cases:
+        r, ref = fh.simulate(design, case, seed=0), fh.simulate(reference, case, seed=0)
+        total += r.MSE / ref.MSE + 0.1 * r.J2 / ref.J2
+    return total
+
+
+def test_every_controller_is_tuned_alike_for_one_objective(done):
+    """Same objective, cases, trials and seed for all, each metric normalised by the design as given: the
+    start's and the tuned design's values are their objectives on that one scale."""
+    out, doc = done
     trolley = fh.load_design(DESIGNS / "trolley.json")
+    starts = starting_designs(trolley)
+    assert doc["inputs"]["normalisation"] == "the design as given"
     for kind, entry in doc["controllers"].items():
         tuning = entry["design"]["tuning"]  # fuzzyhinf tune's block: every controller tuned alike
         assert tuning["trials"] == 8 and tuning["seed"] == 0 and tuning["cases"] == ["A", "D"]
         assert tuning["objective"] == "MSE + 0.1*J2" and tuning["start_design"] == f"trolley_{kind}"
-        assert entry["tuning"]["improved"] and entry["tuning"]["best"] < entry["tuning"]["start"] == pytest.approx(2.2)
-    start = starting_designs(trolley)
-    assert start["pid"].document["controller"]["pid"] == fh.baseline_design(trolley, "pid").document["controller"]["pid"]
-    assert start["oiaftsfc"].kind == "oiaftsfc" and start["ohinf"].K == trolley.K
+        assert set(tuning["reference"]) == {"A", "D"}
+        record = entry["tuning"]
+        assert record["improved"] and record["best"] < record["start"] and entry["objective"] == record["best"]
+        assert record["start"] == pytest.approx(_objective(starts[kind], trolley), rel=1e-12)
+        assert entry["objective"] == pytest.approx(_objective(fh.load_design(out / f"{kind}.json"), trolley),
+                                                   rel=1e-12)
+    assert doc["controllers"]["ohinf"]["tuning"]["start"] == pytest.approx(2.2, rel=1e-15)  # the design itself
+    assert starts["pid"].document["controller"]["pid"] == fh.baseline_design(trolley, "pid").document["controller"]["pid"]
+    assert starts["oiaftsfc"].kind == "oiaftsfc" and starts["ohinf"].K == trolley.K
 
 
 def test_the_same_seed_gives_the_same_results_as_the_api(done):

@@ -235,3 +235,20 @@ def test_cli_tunes_the_sampled_data_controller(short, tmp_path, capsys):
     assert doc["simulation"]["sampling"]["period"] == pytest.approx(5 * short.dt)
     tuned = fh.load_design(out)
     assert fh.simulate(tuned, "A").sample_time == pytest.approx(5 * short.dt)
+
+
+def test_a_reference_normalises_every_term_in_place_of_the_start(short):
+    """``tune(reference=...)`` (what ``fuzzyhinf benchmark`` gives every controller): the start's own metrics
+    as the reference give the study of no reference; twice the start's MSE halves the MSE terms."""
+    plain = tuning.tune(short, cases=["A", "D"], trials=6, batch=6, seed=1, space=FIXED_ALPHA)
+    own = {c: {"MSE": m["MSE"], "J2": m["J2"]} for c, m in plain.start.items()}
+    same = tuning.tune(short, cases=["A", "D"], trials=6, batch=6, seed=1, space=FIXED_ALPHA, reference=own)
+    assert same.value == plain.value and same.best_trial == plain.best_trial
+    assert same.design.document["tuning"]["reference"] == own and "reference" not in plain.design.document["tuning"]
+    halved = {c: {"MSE": 2 * m["MSE"], "J2": m["J2"]} for c, m in own.items()}
+    other = tuning.tune(short, cases=["A", "D"], trials=6, batch=6, seed=1, space=FIXED_ALPHA, reference=halved)
+    assert other.start_value == pytest.approx(2 * (0.5 + 0.1), rel=1e-12)
+    for bad, needle in (({"A": own["A"]}, "case D is missing"), ({**own, "D": {"MSE": 0.0, "J2": 1.0}}, "MSE > 0")):
+        with pytest.raises(fh.OptionError, match=needle) as err:
+            tuning.tune(short, cases=["A", "D"], trials=2, reference=bad)
+        assert err.value.field == "reference"
