@@ -122,9 +122,9 @@ def robustness_figure(bench):
     ax.set_xticklabels([f"case {c}" for c in bench.cases])
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("probability of violation")
-    ax.legend(loc="best", fontsize="small")
-    ax.set_title(f"{bench.inputs['require']}: p̂ (bars) and p_upper at {100 * bench.inputs['confidence']:g} % "
-                 "(whiskers)", fontsize="medium")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=len(kinds), fontsize="small", frameon=False)
+    ax.set_title(rf"{bench.inputs['require']}: $\hat p$ (bars) and $p_U$ at {100 * bench.inputs['confidence']:g} % "
+                 "(whiskers), the same draws for every controller", fontsize="medium")
     return fig
 
 

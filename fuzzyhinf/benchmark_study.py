@@ -179,6 +179,17 @@ class Benchmark:
                                f"case {case}")
         return out
 
+    def tables(self, markdown: bool = False) -> str:
+        """The tunings, each case's table and the robustness runs as text (what ``fuzzyhinf benchmark`` prints).
+
+        Parameters
+        ----------
+        markdown : bool, default False
+            Markdown tables instead of aligned text.
+        """
+        from .benchmark_report import format_tables
+        return format_tables(self, markdown)
+
     def to_json(self) -> dict:
         """The document of benchmark.json (docs/user-guide.md, "Benchmark")."""
         return {"format": FORMAT, "controllers": {k: r.to_json() for k, r in self.controllers.items()},
@@ -507,14 +518,17 @@ def _controller(i: int, kind: str, start: Design, o: _Options, reference, store,
     seconds["tuning"], clock = time.perf_counter() - clock, time.perf_counter()
     metrics, signals = _cases_stage(kind, design, o, store)
     seconds["cases"], clock = time.perf_counter() - clock, time.perf_counter()
+    tuned = (f"tuned {short_text(record['start'])} -> {short_text(record['best'])}" if record["improved"]
+             else record["note"])
+    say(i, kind, f"{tuned}; cases {' '.join(o.cases)} run; {seconds['tuning'] + seconds['cases']:.1f} s")
     rob = None
     if o.vary:
         say(i, kind, f"robustness ({o.runs} runs per case{', the batches kept read back' if resumed else ''})")
         rob = _robustness_stage(kind, design, o, store, scheduler, say.progress is True)
+        k = sum(r["violations"] for r in rob.results.values())
+        say(i, kind, f"robustness: {k} of {o.runs * len(o.cases)} runs violate {o.requirement.text}; "
+                     f"{time.perf_counter() - clock:.1f} s")
     seconds["robustness"] = time.perf_counter() - clock
-    tuned = (f"tuned {short_text(record['start'])} -> {short_text(record['best'])}" if record["improved"]
-             else record["note"])
-    say(i, kind, f"{tuned}; {sum(seconds.values()):.1f} s")
     return ControllerRun(kind, kind_facts(kind), start, design, record, metrics, robustness=rob, signals=signals,
                          seconds=seconds)
 

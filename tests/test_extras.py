@@ -130,6 +130,9 @@ def test_the_core_verbs_import_no_extra(tmp_path):
     (["montecarlo", "trolley", "--vary", "plant.params.m=uniform(0.9,1.1)", "--runs", "4", "-o", "mc"], "studies"),
     (["robustness", "trolley", "--vary", "plant.params.m=uniform(0.9,1.1)", "--runs", "4", "--require",
       "MSE<=0.2", "-o", "rob"], "studies"),
+    (["benchmark", "trolley", "--trials", "2", "-o", "bench"], "tune"),
+    (["benchmark", "trolley", "--trials", "2", "--vary", "plant.params.m=uniform(0.9,1.1)", "--runs", "4",
+      "--require", "MSE<=0.2", "-o", "bench"], "studies"),
     (["studio", "trolley", "--no-browser"], "studio"),
     (["export", "fmu", "trolley", "-o", "trolley.fmu"], "fmu"),
 ])

@@ -31,11 +31,11 @@ def images(cell) -> int:
 
 
 def plotting_cells(nb) -> list:
-    """Code cells that end by showing a fuzzyhinf figure (fuzzyhinf.plotting, the ensemble or the robustness
-    report's)."""
+    """Code cells that end by showing a fuzzyhinf figure (fuzzyhinf.plotting, the ensemble, the robustness or
+    the benchmark report's)."""
     return [c for c in nb.cells if c.cell_type == "code"
             and any(m in c.source for m in ("fuzzyhinf.plotting", "fuzzyhinf.ensemble_report",
-                                            "fuzzyhinf.robustness_report"))]
+                                            "fuzzyhinf.robustness_report", "fuzzyhinf.benchmark_report"))]
 
 
 def test_there_are_notebooks():

@@ -127,7 +127,8 @@ def handler(args: argparse.Namespace) -> int:
     from ..benchmark_study import benchmark_inputs, benchmark_record
     from ..study_folder import check_resume
 
-    options.require_extras(args, "fuzzyhinf benchmark", "optuna", *(["pandas", "pyarrow"] if args.vary else []))
+    # with --vary the studies extra first: it brings the tune extra too
+    options.require_extras(args, "fuzzyhinf benchmark", *(["pandas", "pyarrow"] if args.vary else []), "optuna")
     kwargs = _arguments(args)
     design, starts, o = benchmark_inputs(load_design(args.design), **kwargs)  # every input, before any work
     folder = OutputFolder(args.output, "--output", output_names(), inputs=[args.design], force=args.force)
