@@ -27,7 +27,8 @@ from .exact import ExactNumber
 from .memo import LRU
 
 __all__ = ["G_REGRESSOR_DEFAULT", "MAX_STEPS", "Footprint", "FuzzyInput", "exact_value", "float_value",
-           "to_json_number", "whole_steps", "period_within_horizon", "sample_steps", "controller_fields",
+           "to_json_number", "positive_value", "positive_float", "check_horizon", "whole_steps",
+           "period_within_horizon", "sample_steps", "controller_fields",
            "fuzzy_fields", "partitions", "adaptation_fields", "simulation_fields", "checked_cases", "plant_model",
            "check_plant_order", "EXPRESSION_PLANTS_KEPT"]
 
@@ -204,6 +205,30 @@ def _positive_float(value: Any, name: str) -> float:
     return x
 
 
+def positive_value(value: Any, field: str):
+    """The exact value (a Fraction) of a number that must be > 0, as ``controller.alpha``, ``lambda`` and
+    ``gamma`` are read; else a :class:`DesignError` naming ``field``."""
+    return _positive(value, field)
+
+
+def positive_float(value: Any, field: str) -> float:
+    """A number > 0 as a float64 > 0, as ``simulation.T``, ``dt`` and ``divergence_bound`` are read; else a
+    :class:`DesignError` naming ``field``."""
+    return _positive_float(value, field)
+
+
+def check_horizon(T: float, dt: float, field: str, value: Any) -> None:
+    """Refuse a horizon ``T`` (s) shorter than one step ``dt`` or of more than :data:`MAX_STEPS` steps.
+
+    A :class:`DesignError` naming ``field`` (``"simulation.T"``, or the option ``"T"``) with ``value``.
+    """
+    if T < dt:
+        raise DesignError(field, value, f"a horizon of at least one step dt = {dt}")
+    if T / dt > MAX_STEPS:
+        raise DesignError(field, value, f"at most MAX_STEPS = 2**53 RK4 steps of dt = {dt:g} s "
+                          f"(T/dt = {T / dt:.4g})")
+
+
 def _fuzzy_inputs(items: list, base: str, fuzzy_type: str = "type1") -> tuple:
     """The :class:`FuzzyInput` of each entry of ``fuzzy.inputs`` (or ``fuzzy.g_inputs``)."""
     out = []
@@ -328,9 +353,9 @@ def controller_fields(doc: dict) -> dict:
     return dict(
         kind=ctl.get("kind", "ohinf"), K=_shown(K), K0_written=_shown(K0w), observer_convention=convention,
         observer_gain=_shown(K0), observer_form=ctl.get("observer_form", "error"),
-        alpha=ExactNumber(_positive(ctl["alpha"], "controller.alpha")),
-        lam=ExactNumber(_positive(ctl["lambda"], "controller.lambda")),
-        gamma=_shown(_positive(g, f"controller.gamma[{i}]") for i, g in enumerate(ctl["gamma"])),
+        alpha=ExactNumber(positive_value(ctl["alpha"], "controller.alpha")),
+        lam=ExactNumber(positive_value(ctl["lambda"], "controller.lambda")),
+        gamma=_shown(positive_value(g, f"controller.gamma[{i}]") for i, g in enumerate(ctl["gamma"])),
         Q0=_q0_matrix(ctl.get("Q0"), n), compensation=bool(ctl.get("compensation", True)),
     )
 
@@ -370,13 +395,9 @@ def _reference(sim: dict) -> dict:
 def simulation_fields(doc: dict) -> dict:
     """The :class:`Design` fields read from ``simulation`` (horizon and step checked)."""
     n, m, sim = int(doc["n"]), int(doc["m"]), doc["simulation"]
-    dt = _positive_float(sim["dt"], "simulation.dt")
-    T = _positive_float(sim["T"], "simulation.T")
-    if T < dt:
-        raise DesignError("simulation.T", sim["T"], f"a horizon of at least one step dt = {dt}")
-    if T / dt > MAX_STEPS:
-        raise DesignError("simulation.T", sim["T"], f"at most MAX_STEPS = 2**53 RK4 steps of dt = {dt:g} s "
-                          f"(T/dt = {T / dt:.4g})")
+    dt = positive_float(sim["dt"], "simulation.dt")
+    T = positive_float(sim["T"], "simulation.T")
+    check_horizon(T, dt, "simulation.T", sim["T"])
     if sim.get("sampling") and "period" in sim["sampling"]:
         period_within_horizon(sim["sampling"]["period"], T, "simulation.sampling.period")
     sample_steps(sim.get("sampling"), dt)
@@ -388,7 +409,7 @@ def simulation_fields(doc: dict) -> dict:
         xhat0=_float_vector(doc, ["simulation", "xhat0"], n, "the initial observer state x̂(0)"),
         u0=_initial_inputs(doc, m),
         reference=_reference(sim),
-        divergence_bound=_positive_float(sim.get("divergence_bound", 1e6), "simulation.divergence_bound"),
+        divergence_bound=positive_float(sim.get("divergence_bound", 1e6), "simulation.divergence_bound"),
     )
 
 

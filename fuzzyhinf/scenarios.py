@@ -70,6 +70,7 @@ __all__ = [
     "PLANT_CASE_DEFAULTS",
     "default_case_section",
     "case_section",
+    "horizon_dependent",
 ]
 
 #: Case letter -> (design ``cases`` section it reads, description).
@@ -688,6 +689,18 @@ def default_case_section(design: Design, name: str) -> dict | None:
                "noise": {"snr_db": 40}, "data_loss": {"arrival_probability": 0.65, "on_loss": "hold"},
                "dead_zone": {"m_r": 0.4, "m_l": 0.4, "b_r": 0.25 * w, "b_l": -0.45 * w}}
     return generic.get(name)
+
+
+def horizon_dependent(design: Design, scenario: Scenario) -> bool:
+    """Whether the values of a scenario built from ``design`` depend on the design's horizon T.
+
+    Only the default pulse of case C for a plant without the paper's values
+    does (on ``[0.3 T, 0.6 T]``, :func:`default_case_section`): a run of
+    another horizon needs its scenario built again from a design of that
+    horizon (:func:`fuzzyhinf.simulate`'s ``T``).
+    """
+    return (any(isinstance(c, PulseDisturbance) for c in scenario.components)
+            and "pulse_disturbance" not in (design.cases or {}) and design.plant_model not in PLANT_CASE_DEFAULTS)
 
 
 def case_section(design: Design, name: str) -> tuple:
