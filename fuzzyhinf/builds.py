@@ -21,9 +21,10 @@ from .design import Design, DesignError
 from .engine import RK4Integrator
 from .environment import env_int
 from .memo import LRU
+from .run_options import RunOptions, design_variant
 from .scenarios import Scenario, build_scenario, parse_case
 
-__all__ = ["build", "build_many", "prepare_run", "Run", "case_scenario", "clear_build_cache", "cached_builds",
+__all__ = ["build", "build_many", "prepare_run", "Run", "case_scenario", "run_design", "clear_build_cache", "cached_builds",
            "check_run_size", "run_memory", "max_run_memory", "BUILD_CACHE_SIZE", "MAX_RUN_MEMORY_DEFAULT"]
 
 #: How many builds :func:`simulate` keeps in memory (a sweep over many designs
@@ -130,9 +131,15 @@ class Run:
     loop : ClosedLoop
     integrator : RK4Integrator
     q : ndarray
-        The parameter column of the run (read-only).
+        The parameter column of the run (read-only when it is the design's own).
     s0 : ndarray
         The initial state (read-only).
+    steps : int
+        N, the RK4 steps of the run (``round(T/dt)``).
+    dt : float
+        The RK4 step, s.
+    bound : float
+        The divergence bound on ``|state|``.
     """
 
     design: Design
@@ -141,6 +148,9 @@ class Run:
     integrator: RK4Integrator
     q: np.ndarray
     s0: np.ndarray
+    steps: int
+    dt: float
+    bound: float
 
 
 def case_scenario(design: Design, case, on_loss=None) -> Scenario:
@@ -151,32 +161,63 @@ def case_scenario(design: Design, case, on_loss=None) -> Scenario:
                          lambda: build_scenario(design, letters, on_loss=on_loss))
 
 
+def run_design(design: Design, scenario: Scenario) -> Design:
+    """The design a run of ``design`` under ``scenario`` uses (``scenario.apply_to_design``: case G's
+    sensitivity variant, kept with the design per factor; else ``design`` itself)."""
+    s = scenario.sensitivity
+    if s is None:
+        return design
+    return design.cached(f"simulation.sensitivity_variant.{s.factor}", lambda: scenario.apply_to_design(design))
+
+
 def prepare_run(design: Design, case="A", on_loss: str | None = None, *, chunk: int = 1000,
-                compile: bool | None = None, cache=None) -> Run:
+                compile: bool | None = None, cache=None, options: RunOptions | None = None) -> Run:
     """A run of ``design`` under ``case`` prepared: its scenario, run design, build, ``q`` and ``s0``.
 
     The case's scenario (:func:`case_scenario`), the design it runs
-    (``scenario.apply_to_design``), refused when too large for memory
+    (:func:`run_design`), refused when too large for memory
     (:func:`check_run_size`), the build (:func:`build`, from the memo) and the
-    run's values, kept with the run design per scenario.
+    run's values, kept with the run design per scenario.  ``options``
+    (:func:`fuzzyhinf.run_options.run_options`: simulate's ``T``, ``dt``,
+    ``divergence_bound``, ``alpha``, ``lam``, ``gamma``) are checked against
+    the design and become the run's numbers and entries of its ``q``: no new
+    design, the design's kept values reused (where one cannot be a run value
+    for this case, it is written into a design, :mod:`fuzzyhinf.run_options`).
 
     Raises
     ------
     DesignError
         A bad case or on_loss; a run too large for :func:`max_run_memory`.
+    OptionError
+        An option the design's file could not hold (naming it).
     """
     scenario = case_scenario(design, case, on_loss)
-    run_design = scenario.apply_to_design(design)
-    check_run_size(run_design)
-    loop, integrator = _build(run_design, scenario, run_design.observer_form, chunk, compile, cache)
+    if options is not None:
+        options.check(design)
+        changes, options = options.written(design, scenario)
+        if changes:
+            design = design_variant(design, changes)
+            scenario = case_scenario(design, case, on_loss)
+    used = run_design(design, scenario)
+    steps, dt, bound = options.run_numbers(used) if options is not None else (used.steps, used.dt,
+                                                                             used.divergence_bound)
+    check_run_size(used, steps, None if options is None or options.T is None else options.given["T"])
+    loop, integrator = _build(used, scenario, used.observer_form, chunk, compile, cache)
 
     def values():
-        q, s0 = loop.run_values(run_design, scenario)
+        q, s0 = loop.run_values(used, scenario)
         q.setflags(write=False)
         s0.setflags(write=False)
         return q, s0
-    q, s0 = run_design.cached(f"simulation.run_values.{scenario.label}.{scenario.on_loss}", values)
-    return Run(run_design, scenario, loop, integrator, q, s0)
+    q, s0 = used.cached(f"simulation.run_values.{scenario.label}.{scenario.on_loss}", values)
+    if options is not None and options.sets_controller:
+        column = options.parameter_column(q, loop.parameter_names, used, scenario)
+        if column is None:  # a controller whose q does not hold α, λ or γ one to one: into a design
+            changes, options = options.controller_changes()
+            return prepare_run(design_variant(design, changes), case, on_loss, chunk=chunk, compile=compile,
+                               cache=cache, options=options)
+        q = column
+    return Run(used, scenario, loop, integrator, q, s0, steps, dt, bound)
 
 
 #: Default largest memory (bytes) one run may allocate for its trajectory (``$FUZZYHINF_MAX_RUN_MEMORY``
@@ -189,23 +230,25 @@ def max_run_memory() -> int:
     return env_int("FUZZYHINF_MAX_RUN_MEMORY", MAX_RUN_MEMORY_DEFAULT, "a positive number of bytes")
 
 
-def run_memory(design: Design) -> tuple[int, int]:
+def run_memory(design: Design, steps: int | None = None) -> tuple[int, int]:
     """Grid points and bytes a run of ``design`` allocates for its trajectory.
 
     ``N + 1`` grid points of the state column, the signals and the step
-    inputs, 8 bytes each (the closed loop's layout, :func:`state_layout`).
+    inputs, 8 bytes each (the closed loop's layout, :func:`state_layout`);
+    ``steps`` is N (default the design's, ``round(T/dt)``).
     """
-    points = design.steps + 1
+    points = (design.steps if steps is None else int(steps)) + 1
     per_point = design.state_count + 1 + len(SIGNALS) + 6  # (+1: case I's play state)
     return points, points * per_point * 8
 
 
-def check_run_size(design: Design) -> None:
-    """Refuse a run whose trajectory would not fit in :func:`max_run_memory` (DesignError)."""
-    points, need = run_memory(design)
+def check_run_size(design: Design, steps: int | None = None, T: float | None = None) -> None:
+    """Refuse a run whose trajectory would not fit in :func:`max_run_memory` (DesignError naming
+    ``simulation.T``; ``steps`` as :func:`run_memory`, ``T`` the run's horizon, s, default the design's)."""
+    points, need = run_memory(design, steps)
     limit = max_run_memory()
     if need > limit:
-        raise DesignError("simulation.T", design.T,
+        raise DesignError("simulation.T", design.T if T is None else T,
                           f"a horizon whose {points:,} grid points (T/dt + 1) need at most "
                           f"{limit / 2**30:.3g} GiB; this run would need {need / 2**30:.3g} GiB "
                           f"(raise FUZZYHINF_MAX_RUN_MEMORY, in bytes, to allow it)")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import io
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -35,6 +35,7 @@ from .errors import OptionError
 from .extras import require
 from .files import atomic_write_bytes
 from .memo import LRU
+from .run_options import design_variant, run_options
 from .universes import fuzzy_input_excursions
 
 __all__ = ["simulate", "build", "build_many", "with_sample_time", "Result", "SimulationDiverged", "clear_build_cache",
@@ -219,7 +220,7 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
              T: float | None = None, dt: float | None = None, observer_form: str | None = None,
              compensation: bool | None = None, on_loss: str | None = None,
              divergence_bound: float | None = None, compile: bool | None = None,
-             chunk: int = 1000, cache=None, sample_time: float | None = None,
+             chunk: int = 1000, cache=None, sample_time: float | None = None, alpha=None, lam=None, gamma=None,
              parameters: Mapping[str, float] | None = None, outputs=None) -> Result:
     """Simulate a design under a case of spec §8 with fixed-step RK4.
 
@@ -251,7 +252,11 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     seed : int, default 0
         Seed of ``numpy.random.default_rng`` for the noise and the arrivals.
     T, dt : float, optional
-        Horizon and RK4 step, s (default: the design's ``simulation``).
+        Horizon and RK4 step, s (default: the design's ``simulation``).  Run
+        values: the design and what it keeps are reused, no new design is
+        made (a value that is structure for this design and case — dt of a
+        sampled-data controller or of case J, T of case C's default pulse —
+        goes into a design: :mod:`fuzzyhinf.run_options`).
     observer_form : {"error", "model"}, optional
         Default: the design's ``controller.observer_form``.
     compensation : bool, optional
@@ -276,12 +281,28 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         an integer multiple of dt), in place of the design's
         ``simulation.sampling.period`` (default: the design's; absent =
         continuous control).
+    alpha : number, optional
+        α > 0 of the filter ``L(s) = (s + α)^(n−1)``, 1/s, in place of the
+        design's ``controller.alpha`` (read as the file's: a decimal or ratio
+        string is read exactly).
+    lam : number, optional
+        λ > 0 of the H∞ term ``u_h = −ẽ1/λ``, in place of ``controller.lambda``.
+    gamma : pair of numbers, optional
+        ``(γ1, γ2)``, each > 0, in place of ``controller.gamma``.
+
+        ``T``, ``dt``, ``divergence_bound``, ``alpha``, ``lam`` and ``gamma``
+        give, to the last bit, the run of the design with the value written
+        in its file (case G lowers α, λ and γ by its factor as it lowers the
+        file's), at the cost of a run of the design itself: the value is a
+        number of the run or an entry of its parameter column, checked as
+        the design field is (an OptionError naming the option).
     parameters : mapping of str to float, optional
         Entries of the run's parameter column ``q`` replaced by name
         (:attr:`fuzzyhinf.closedloop.ClosedLoop.parameter_names`: ``"lambda"``,
         ``"gamma[0]"``, ``"plant.m"`` ...), for studies that need a value no
         design can hold, such as λ = ∞ (no u_h) in :mod:`fuzzyhinf.ablation`.
-        An unknown name is a DesignError.
+        An unknown name, or an entry ``alpha``, ``lam`` or ``gamma`` also
+        sets, is an OptionError.
     outputs : sequence of str, optional
         The arrays of the :class:`Result` to keep (default: all of them):
         names among :attr:`Result.ARRAYS` (``"y"``, ``"yd"``, ``"u"``, ``"v"``,
@@ -307,7 +328,9 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         ``$FUZZYHINF_MAX_RUN_MEMORY`` says otherwise), refused before anything
         is built.
     OptionError
-        Bad case letter or option (naming it); a negative or non-integer seed.
+        Bad case letter or option (naming it: ``T`` not a number > 0 or
+        shorter than one step, ``dt`` not dividing the design's sample period,
+        ``gamma`` not two numbers > 0 ...); a negative or non-integer seed.
     SimulationDiverged
         A state became non-finite or left the divergence bound, or ĝ ≤ 0
         was met; carries ``time``, ``state_name`` and ``value``.
@@ -328,15 +351,15 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
     if not isinstance(design, Design):
         design = load_design(design)
     seed = _seed(seed)
-    design = _with_options_kept(design, T=T, dt=dt, observer_form=observer_form, compensation=compensation,
-                                divergence_bound=divergence_bound, sample_time=sample_time)
-    run = prepare_run(design, case, on_loss, chunk=chunk, compile=compile, cache=cache)
-    q = _replaced(run.q, run.loop.parameter_names, parameters) if parameters else run.q
+    options = run_options(T=T, dt=dt, divergence_bound=divergence_bound, alpha=alpha, lam=lam, gamma=gamma)
+    design, options = _with_structure(design, options, observer_form=observer_form, compensation=compensation,
+                                      sample_time=sample_time)
+    run = prepare_run(design, case, on_loss, chunk=chunk, compile=compile, cache=cache, options=options)
+    q = _replaced(run.q, run.loop.parameter_names, parameters, options) if parameters else run.q
     noise, arrival = _step_inputs(run, seed, q)
-    d, N = run.design, run.design.steps
     names, state_index, columns = _kept(run.loop, outputs)
-    traj = run.integrator.run(run.s0, 0.0, N, noise, arrival, float(d.x0[0]), bound=d.divergence_bound,
-                              parameters=q, signals=names, metrics=True, dt=d.dt,
+    traj = run.integrator.run(run.s0, 0.0, run.steps, noise, arrival, float(run.design.x0[0]), bound=run.bound,
+                              parameters=q, signals=names, metrics=True, dt=run.dt,
                               states=True if state_index is None else state_index)
     traj.signals = dict(traj.signals or {}, noise=noise, arrival=arrival)
     if traj.held is not None and (outputs is None or "held" in outputs):
@@ -369,20 +392,28 @@ def _constant_inputs(N: int) -> tuple:
     return _shared(("inputs", N), lambda: (np.zeros(N + 1), np.ones(N + 1)))
 
 
+#: Reference grids (case D's noise power) kept per design, for its most recent horizons and references.
+REFERENCE_GRIDS_KEPT = 8
+
+
 def _step_inputs(run: Run, seed: int, q: np.ndarray) -> tuple:
     """``(ν, arrival)`` of the run's steps: the scenario's draws (case D's noise power from y_d on the grid,
-    kept with the design per horizon and parameter column), or zeros and ones without draws."""
-    scenario, d, N = run.scenario, run.design, run.design.steps
+    kept with the design per horizon, step and reference entries of ``q``), or zeros and ones without draws."""
+    scenario, N = run.scenario, run.steps
     if not scenario.draws:  # nothing is drawn: ν = 0 and every measurement arrives
         return _constant_inputs(N)
+    if scenario.noise is None:
+        return scenario.sample(np.random.default_rng(seed), N, None)
 
     def reference():
-        yd = run.integrator.reference_grid(N, q, dt=d.dt)[0]
+        yd = run.integrator.reference_grid(N, q, dt=run.dt)[0]
         yd.setflags(write=False)
         return yd
-    yd = d.cached(f"simulation.reference_grid.{N}.{q.tobytes().hex()}", reference) if scenario.noise is not None else None
+    names = run.loop.parameter_names  # y_d reads the reference's entries of q alone (reference_sx)
+    entries = [i for i, name in enumerate(names) if name.startswith("reference.")]
+    kept = run.design.cached("simulation.reference_grids", lambda: LRU(REFERENCE_GRIDS_KEPT))
+    yd = kept.get((N, run.dt, q[entries].tobytes()), reference)
     return scenario.sample(np.random.default_rng(seed), N, yd)
-
 
 
 #: The Result arrays that are signals of the closed loop (name in the Result: signal name).
@@ -416,32 +447,22 @@ def _kept(cl, outputs) -> tuple:
     return tuple(dict.fromkeys(signals)), index, kept
 
 
-#: The run design of recent option values per design (``simulate(d, T=...)`` repeated: no new design).
-_OPTIONS_KEPT = 8
+def _replaced(q: np.ndarray, names, parameters: Mapping[str, float], options=None) -> np.ndarray:
+    """``q`` with the entries named in ``parameters`` replaced (simulate's ``parameters``; an entry that a
+    keyword ``alpha``, ``lam`` or ``gamma`` sets too is refused)."""
+    from .parameter_column import parameter_entries
+    from .run_options import CONTROLLER_OPTIONS
 
-
-def _with_options_kept(design: Design, **options) -> Design:
-    """:func:`_with_options`, kept with the design for its :data:`_OPTIONS_KEPT` most recent option values,
-    so that a repeated keyword (``simulate(d, "A", T=0.1)`` in a loop) reuses the validated design and its
-    caches (the scenario, the parameter column) instead of building and validating a new one each call."""
-    if all(value is None for value in options.values()):
-        return design
-    try:
-        key = tuple(sorted(options.items()))
-        hash(key)
-    except TypeError:  # an unhashable value: _with_options refuses it or converts it
-        return _with_options(design, **options)
-    kept = design.cached("simulation.with_options", lambda: LRU(_OPTIONS_KEPT))
-    return kept.get(key, lambda: _with_options(design, **options))
-
-
-def _replaced(q: np.ndarray, names, parameters: Mapping[str, float]) -> np.ndarray:
-    """``q`` with the entries named in ``parameters`` replaced (simulate's ``parameters``)."""
     q = q.copy()
     names = list(names)
+    taken = {} if options is None else {entry: option for option, (path, _) in CONTROLLER_OPTIONS.items()
+                                        if getattr(options, option) is not None
+                                        for entry in parameter_entries(path, names)}
     for name, value in parameters.items():
         if name not in names:
             raise OptionError("parameters", name, f"an entry of the parameter column: {', '.join(names)}")
+        if name in taken:
+            raise OptionError("parameters", name, f"an entry the keyword {taken[name]} does not set too")
         q[names.index(name)] = float(value)
     return q
 
@@ -459,20 +480,19 @@ def _seed(seed) -> int:
     return value
 
 
-def _with_options(design: Design, *, T, dt, observer_form, compensation, divergence_bound,
-                  sample_time=None) -> Design:
-    """The design with the options of :func:`simulate` that are given (validated again)."""
+def _with_structure(design: Design, options, *, observer_form, compensation, sample_time) -> tuple:
+    """``(design, options)``: the design with simulate's options of structure that are given (an observer
+    form, the compensation, a sample period; validated again, kept with the design for recent values,
+    :func:`fuzzyhinf.run_options.design_variant`) and the run options left.  With ``sample_time`` the
+    options' T and dt are written into the design too (the period is checked against them)."""
     changes: dict = {}
-    sim = {}
-    for key, value in (("T", T), ("dt", dt), ("divergence_bound", divergence_bound)):
-        if value is not None:
-            try:
-                sim[key] = float(value)
-            except (TypeError, ValueError):
-                raise OptionError(key, value, "a number") from None
     if sample_time is not None:
+        sim = {}
+        if options is not None:
+            options.check(design, sampled=False)
+            sim = {k: getattr(options, k) for k in ("T", "dt") if getattr(options, k) is not None}
+            options = replace(options, T=None, dt=None)
         sim["sampling"] = {"period": _sample_time(sample_time, sim.get("dt", design.dt), sim.get("T", design.T))}
-    if sim:
         changes["simulation"] = sim
     if observer_form is not None:
         if observer_form not in ("error", "model"):
@@ -480,7 +500,7 @@ def _with_options(design: Design, *, T, dt, observer_form, compensation, diverge
         changes.setdefault("controller", {})["observer_form"] = observer_form
     if compensation is not None:
         changes.setdefault("controller", {})["compensation"] = bool(compensation)
-    return design.with_changes(changes) if changes else design
+    return (design_variant(design, changes) if changes else design), options
 
 
 def with_sample_time(design: Design, sample_time: float) -> Design:
@@ -493,8 +513,7 @@ def with_sample_time(design: Design, sample_time: float) -> Design:
         the design's dt (the message gives the nearest multiples) or when it
         is longer than the design's horizon T.
     """
-    return _with_options(design, T=None, dt=None, observer_form=None, compensation=None,
-                         divergence_bound=None, sample_time=sample_time)
+    return _with_structure(design, None, observer_form=None, compensation=None, sample_time=sample_time)[0]
 
 
 def _sample_time(value, dt: float, T: float) -> float:
@@ -526,9 +545,9 @@ def _result(run: Run, seed: int, traj, columns=None) -> Result:
     # the §9 metrics (ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals): metrics.grid_metrics bit for bit
     mse, msehat, msetilde, j1, j2, ts = traj.metrics[:6].tolist()
     return Result(
-        t=_grid(design.steps, design.dt), **arrays,
+        t=_grid(run.steps, run.dt), **arrays,
         MSE=mse, MSEhat=msehat, MSEtilde=msetilde, J1=j1, J2=j2, Ts=None if math.isnan(ts) else ts,
         design=design.name, case=run.scenario.label, seed=seed, backend=run.integrator.backend,
-        observer_form=cl.observer_form, dt=design.dt, signals=sig, sample_time=design.sample_period,
+        observer_form=cl.observer_form, dt=run.dt, signals=sig, sample_time=design.sample_period,
         plant_model=design.plant_model, universes=universes,
     )

@@ -156,8 +156,9 @@ def test_bad_inputs_are_design_or_option_errors():
     with pytest.raises(OptionError) as exc:
         simulate(TROLLEY, "Q")
     assert exc.value.field == "case"
-    with pytest.raises(DesignError):
-        simulate(TROLLEY, "A", T=-1.0)  # the horizon of the design (simulation.T) is refused as written
+    with pytest.raises(OptionError) as exc:
+        simulate(TROLLEY, "A", T=-1.0)  # the keyword is refused as the design's simulation.T would be, by name
+    assert exc.value.field == "T"
     with pytest.raises(OptionError) as exc:
         simulate(TROLLEY, "A", observer_form="kalman")
     doc = load_design(TROLLEY).to_document()
@@ -452,5 +453,8 @@ def test_a_repeated_keyword_reuses_the_design_it_made():
     c = simulate(design.with_changes({"simulation": {"T": 0.02}}), "A")
     np.testing.assert_array_equal(a.y, c.y)
     np.testing.assert_array_equal(b.y, c.y)
+    assert "simulation.with_options" not in design.__dict__.get("_derived", {})  # T is a run value: no design made
+    simulate(design, "A", T=0.02, observer_form="model")
+    simulate(design, "A", T=0.03, observer_form="model")
     kept = design.cached("simulation.with_options", lambda: None)
-    assert len(kept) == 1  # one run design for T = 0.02, made once
+    assert len(kept) == 1  # one design for observer_form = "model", made once (T stays a run value)
