@@ -95,7 +95,7 @@ def run_variant(design: Design, variant: str, case="A", seed: int = 0, **options
     from .simulation import SimulationDiverged
 
     try:
-        r = simulate_variant(design, variant, case=case, seed=seed, **options)
+        r = simulate_variant(design, variant, case=case, seed=seed, **{"outputs": (), **options})  # metrics alone
     except SimulationDiverged as exc:
         return {"metrics": {}, "diverged": True, "message": str(exc)}
     return {"metrics": {k: getattr(r, k) for k in ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts")},

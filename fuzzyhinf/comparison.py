@@ -310,7 +310,7 @@ def compare(design: Design, cases: Iterable[str] = CASES, seed: int = 0, *,
             if report:
                 report(i, total, label)
             try:
-                r = simulate(d, case=c, seed=seed, **simulate_options)
+                r = simulate(d, case=c, seed=seed, **{"outputs": (), **simulate_options})  # the metrics alone
             except SimulationDiverged as exc:
                 results[role][c] = Run(role, c, diverged=True, message=str(exc))
             else:

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
-           "input_plot", "actuator_name", "estimate_plot", "run_figures", "membership_plot", "save_figure",
+           "input_plot", "actuator_name", "estimate_plot", "run_figures", "RUN_FIGURE_OUTPUTS", "membership_plot", "save_figure",
            "figure_png", "new_figure"]
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
@@ -351,8 +351,13 @@ def estimate_plot(result, units: dict | None = None, title: str | None = None):
     return fig
 
 
+#: What the run figures read of a Result: :func:`fuzzyhinf.simulate`'s ``outputs`` of a run made to be drawn.
+RUN_FIGURE_OUTPUTS = ("y", "y_m", "yd", "x", "xhat", "u", "v", "f", "g", "fhat", "ghat", "d", "u_plant")
+
+
 def run_figures(result, units: dict | None = None, title: str | None = None) -> dict:
-    """The four run figures, keyed ``tracking``, ``observer``, ``inputs``, ``estimates``."""
+    """The four run figures, keyed ``tracking``, ``observer``, ``inputs``, ``estimates`` (they read the
+    arrays and signals of :data:`RUN_FIGURE_OUTPUTS`)."""
     return {name: plot(result, units=units, title=title) for name, plot in
             (("tracking", tracking_plot), ("observer", observer_plot), ("inputs", input_plot),
              ("estimates", estimate_plot))}

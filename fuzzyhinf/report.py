@@ -476,7 +476,8 @@ def sample_time_sweep(design: Design, case: str = "A", seed: int = 0, multiples=
     def run(q):
         row = {"sample_time": None if q is None else q * dt, "multiple": q}
         try:
-            r = simulate(continuous, case, seed=seed, sample_time=row["sample_time"], **simulate_options)
+            r = simulate(continuous, case, seed=seed, sample_time=row["sample_time"],
+                         **{"outputs": (), **simulate_options})  # the metrics alone
         except SimulationDiverged:
             return dict(row, MSE=None, J2=None, Ts=None, diverged=True)
         return dict(row, MSE=r.MSE, J2=r.J2, Ts=r.Ts, diverged=False)

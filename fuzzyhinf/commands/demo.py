@@ -65,7 +65,7 @@ def handler(args: argparse.Namespace) -> int:
 def _run_designs(designs, out: Path, quiet: bool) -> tuple:
     """check-spr and case A of each design, figures into ``out``; ``(summary entries, all passed)``."""
     from ..checks import check_design
-    from ..plotting import run_figures, save_figure, signal_units
+    from ..plotting import RUN_FIGURE_OUTPUTS, run_figures, save_figure, signal_units
     from ..simulation import SimulationDiverged, simulate
 
     summary, ok = [], True
@@ -82,7 +82,7 @@ def _run_designs(designs, out: Path, quiet: bool) -> tuple:
                   f"K0' = {v['K0_realizable']})")
         ok &= check.passed
         try:
-            result = simulate(d, case="A")
+            result = simulate(d, case="A", outputs=RUN_FIGURE_OUTPUTS)  # the figures' arrays, not θ
         except SimulationDiverged as exc:
             entry["case_A"] = {"diverged": True, "message": str(exc)}
             ok = False
