@@ -27,7 +27,20 @@ neither side alone):
     ``RK4Integrator.run`` of one step (the fixed cost of a call: arguments, the job, the arrays),
     interleaved with the others (cold caches), and 300 calls back to back (warm, ``per call, warm``);
 ``few``, ``reuse`` (revisions that have them)
-    ``simulate(..., outputs=("y", "yd", "u", "v"))``, and ``RK4Integrator.run(..., out=previous)``.
+    ``simulate(..., outputs=("y", "yd", "u", "v"))``, and ``RK4Integrator.run(..., out=previous)``;
+``kw T new``, ``kw alpha new``, ``kw lam new``, ``kw gamma new``
+    the keyword with a new value every call (:func:`keyword_probes`).
+
+``--keywords`` runs the keyword probes alone (no Numba needed; issue #30
+item 3: ``simulate(d, 'A', T=…)`` ≤ 1.05× the run with T in the file, for a
+new value each call), at T = 0.1 and 1 s, each keyword against the same run
+with the value in the file, interleaved in every round; it prints per probe
+the median ms, the median over rounds of the ratio to the file's run within
+the round (the probes in a shuffled order in every round), the ratio of the
+fastest rounds and the extra ms.  A revision
+without the keywords ``alpha``, ``lam``, ``gamma`` is probed the way a
+caller had to do it there: ``simulate(design.with_changes(...), "A")``
+(marked ``design`` in the output).
 
 The split printed: stage = ``stage``; storage = ``run − stage``; Python =
 ``simulate − run``; keyword = ``keyword − simulate``; per call = ``percall``;
@@ -45,6 +58,7 @@ ratio (each ratio measured within one process).  Needs numba (``pip install
 
     python benchmarks/bench_engine_split.py [--repeat 9]
     python benchmarks/bench_engine_split.py --before 3afa7c0 --after HEAD [--processes 3]
+    python benchmarks/bench_engine_split.py --keywords --before 3f8dea9 --after HEAD [--processes 3]
 """
 from __future__ import annotations
 
@@ -151,6 +165,103 @@ def back_to_back(fun, calls: int = 300) -> float:
     return statistics.median(samples)
 
 
+def keyword_probes(design, T: float) -> dict:
+    """``simulate`` at horizon T with values in the file (``file``, and ``file D`` for case D) and with each
+    run-time keyword given a new value every call (``kw ... new``; ``kw T same`` repeats one value).
+
+    Each new value keeps the number of steps (a relative change below 1e-7).  Without a keyword ``alpha``,
+    ``lam`` or ``gamma`` (an older revision) its probe makes the design of the value instead, as a caller
+    had to (``simulate(design.with_changes(...), "A")``).
+    """
+    import inspect
+    import itertools
+
+    import fuzzyhinf
+
+    simulate = fuzzyhinf.simulate
+    dT = design.with_changes({"simulation": {"T": T}})
+    count = itertools.count(1)
+
+    def tiny() -> float:
+        return 1 + (next(count) % 100_000) * 1e-12
+
+    keywords = inspect.signature(simulate).parameters
+
+    def controller(name, path, value):
+        if name in keywords:
+            return lambda: simulate(dT, "A", **{name: value()})
+        return lambda: simulate(dT.with_changes({"controller": {path: value()}}), "A")
+
+    alpha, lam, gamma = float(dT.alpha), float(dT.lam), [float(g) for g in dT.gamma]
+    return {
+        "file": lambda: simulate(dT, "A"),
+        "kw T same": lambda: simulate(design, "A", T=T),
+        "kw T new": lambda: simulate(design, "A", T=T * tiny()),
+        "kw dt new": lambda: simulate(dT, "A", dt=dT.dt * tiny()),
+        "kw bound new": lambda: simulate(dT, "A", divergence_bound=dT.divergence_bound * tiny()),
+        "kw alpha new": controller("alpha", "alpha", lambda: alpha * tiny()),
+        "kw lam new": controller("lam", "lambda", lambda: lam * tiny()),
+        "kw gamma new": controller("gamma", "gamma", lambda: [gamma[0] * tiny(), gamma[1]]),
+        "kw seed new": lambda: simulate(dT, "A", seed=next(count)),
+        "file D": lambda: simulate(dT, "D", seed=1),
+        "kw seed new D": lambda: simulate(dT, "D", seed=next(count)),
+        "kw T new D": lambda: simulate(design, "D", seed=1, T=T * tiny()),
+    }
+
+
+def keyword_rounds(design, T: float, repeat: int) -> dict:
+    """The keyword probes at horizon T over ``repeat`` interleaved rounds: per probe the median seconds, the
+    median of its ratio to the file's run in the same round, the ratio of the fastest rounds, and whether its
+    keyword exists in this revision (else it made a design per value)."""
+    import inspect
+    import random
+
+    import fuzzyhinf
+
+    funs = keyword_probes(design, T)
+    for f in funs.values():
+        f()
+    samples: dict = {k: [] for k in funs}
+    order, shuffle = list(funs), random.Random(0).shuffle
+    for _ in range(repeat):
+        shuffle(order)  # no probe always first (or after the same one) in its round
+        for k in order:
+            t = time.thread_time()
+            funs[k]()
+            samples[k].append(time.thread_time() - t)
+    keywords = inspect.signature(fuzzyhinf.simulate).parameters
+    out = {}
+    for k, v in samples.items():
+        base = samples["file D" if k.endswith(" D") else "file"]
+        out[k] = {"median": statistics.median(v), "ratio": statistics.median(a / b for a, b in zip(v, base)),
+                  "fastest": min(v) / min(base), "extra": statistics.median(v) - statistics.median(base),
+                  "keyword": not k.startswith("kw ") or k.split()[1] not in ("alpha", "lam", "gamma")
+                  or k.split()[1] in keywords}
+    return out
+
+
+def keyword_probe(repeat: int) -> dict:
+    """The keyword probes of this process's fuzzyhinf at T = 0.1 and 1 s: ``{"T=0.1": {...}, "T=1": {...}}``."""
+    from fuzzyhinf.design import load_design
+
+    design = load_design("design/trolley.json")
+    return {f"T={T:g}": keyword_rounds(design, T, repeat * (10 if T < 1 else 2)) for T in HORIZONS[:2]}
+
+
+def keyword_report(label: str, runs: list) -> None:
+    """Print per horizon and probe the medians over processes of the keyword probes of one revision."""
+    print(f"== {label} ({len(runs)} processes; medians over them; ratio = keyword / the value in the file, "
+          f"paired per round)")
+    for key in runs[0]:
+        print(f"   {key}:")
+        for probe, first in runs[0][key].items():
+            med = {m: statistics.median(r[key][probe][m] for r in runs) for m in ("median", "ratio", "fastest",
+                                                                                   "extra")}
+            how = "" if first["keyword"] else "  (no keyword here: a design per value, with_changes)"
+            print(f"      {probe:14s} {med['median'] * 1e3:7.3f} ms  ratio {med['ratio']:.3f}  fastest "
+                  f"{med['fastest']:.3f}  extra {med['extra'] * 1e3:+.3f} ms{how}")
+
+
 def _single_run_probes(design, T: float) -> tuple:
     """The probe functions at horizon T, and whether the folded kernel's y equals simulate's y bit for bit."""
     import inspect
@@ -186,6 +297,8 @@ def _single_run_probes(design, T: float) -> tuple:
         "percall": lambda: integ.run(s0, 0.0, 1, nu[:2], ar[:2], held0, bound=bound, parameters=q, signals=True,
                                      metrics=True),
     }
+    probes.update({k: f for k, f in keyword_probes(design, T).items()
+                   if k in ("kw T new", "kw alpha new", "kw lam new", "kw gamma new")})
     if "outputs" in inspect.signature(fuzzyhinf.simulate).parameters:
         previous = [integ.run(s0, 0.0, N, nu, ar, held0, bound=bound, parameters=q, signals=True, metrics=True)]
         probes["few"] = lambda: fuzzyhinf.simulate(dT, "A", outputs=("y", "yd", "u", "v"))
@@ -229,6 +342,7 @@ def split(r: dict) -> dict:
          "numba/folded": r["numba"] / r["folded"]}
     if "few" in r:
         s.update({"few/folded": r["few"] / r["folded"], "reuse/run": r["reuse"] / r["run"]})
+    s.update({f"{k[3:]}/simulate": r[k] / r["simulate"] for k in r if k.startswith("kw ")})
     return s
 
 
@@ -263,7 +377,7 @@ def _export(rev: str, where: Path) -> Path:
     return target
 
 
-def compare(revisions: list, processes: int, repeat: int) -> None:
+def compare(revisions: list, processes: int, repeat: int, keywords: bool = False) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         trees = {rev: _export(rev, Path(tmp)) for rev in revisions}
         runs: dict = {rev: [] for rev in revisions}
@@ -271,10 +385,11 @@ def compare(revisions: list, processes: int, repeat: int) -> None:
             for rev, tree in trees.items():
                 env = dict(os.environ, PYTHONPATH=str(tree), FUZZYHINF_CACHE=str(Path(tmp) / f"cache-{tree.name}"))
                 done = subprocess.run([sys.executable, str(HERE / "bench_engine_split.py"), "--probe", "--repeat",
-                                       str(repeat)], check=True, capture_output=True, text=True, env=env, cwd=tree)
+                                       str(repeat)] + (["--keywords"] if keywords else []),
+                                      check=True, capture_output=True, text=True, env=env, cwd=tree)
                 runs[rev].append(json.loads(done.stdout.strip().splitlines()[-1]))
         for rev in revisions:
-            report(rev, runs[rev])
+            (keyword_report if keywords else report)(rev, runs[rev])
 
 
 def main() -> None:
@@ -284,18 +399,25 @@ def main() -> None:
     ap.add_argument("--after", default="HEAD")
     ap.add_argument("--processes", type=int, default=3)
     ap.add_argument("--probe", action="store_true", help="print this process's probes as JSON (used by --before)")
+    ap.add_argument("--keywords", action="store_true",
+                    help="the keyword probes alone (T, dt, bound, α, λ, γ, seed: a new value each call; no Numba)")
     args = ap.parse_args()
     if args.probe:
-        print(json.dumps(probe(args.repeat)))
+        print(json.dumps(keyword_probe(args.repeat) if args.keywords else probe(args.repeat)))
         return
-    import numba
-
-    print(f"numpy {np.__version__}, numba {numba.__version__}, {os.cpu_count()} cores, load average "
-          f"{os.getloadavg()[0]:.2f}; thread CPU time (process CPU time for the 2-thread ensemble)")
-    if args.before:
-        compare([args.before, args.after], args.processes, args.repeat)
+    if args.keywords:
+        print(f"numpy {np.__version__}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
+              "thread CPU time")
     else:
-        report("this checkout", [probe(args.repeat)])
+        import numba
+
+        print(f"numpy {np.__version__}, numba {numba.__version__}, {os.cpu_count()} cores, load average "
+              f"{os.getloadavg()[0]:.2f}; thread CPU time (process CPU time for the 2-thread ensemble)")
+    if args.before:
+        compare([args.before, args.after], args.processes, args.repeat, args.keywords)
+    else:
+        (keyword_report if args.keywords else report)("this checkout", [keyword_probe(args.repeat) if args.keywords
+                                                                        else probe(args.repeat)])
 
 
 if __name__ == "__main__":
