@@ -36,8 +36,9 @@ item 3: ``simulate(d, 'A', T=…)`` ≤ 1.05× the run with T in the file, for a
 new value each call), at T = 0.1 and 1 s, each keyword against the same run
 with the value in the file, interleaved in every round; it prints per probe
 the median ms, the median over rounds of the ratio to the file's run within
-the round (the probes in a shuffled order in every round), the ratio of the
-fastest rounds and the extra ms.  A revision
+the round (the probes in a shuffled order in every round, each after a
+``gc.collect()``: none pays for the garbage of the one before), the ratio of
+the fastest rounds and the extra ms.  A revision
 without the keywords ``alpha``, ``lam``, ``gamma`` is probed the way a
 caller had to do it there: ``simulate(design.with_changes(...), "A")``
 (marked ``design`` in the output).
@@ -63,6 +64,7 @@ ratio (each ratio measured within one process).  Needs numba (``pip install
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import statistics
@@ -226,6 +228,7 @@ def keyword_rounds(design, T: float, repeat: int) -> dict:
     for _ in range(repeat):
         shuffle(order)  # no probe always first (or after the same one) in its round
         for k in order:
+            gc.collect()  # no probe pays for the garbage of the one before it
             t = time.thread_time()
             funs[k]()
             samples[k].append(time.thread_time() - t)
