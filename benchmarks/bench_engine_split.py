@@ -33,7 +33,7 @@ neither side alone):
 
 ``--keywords`` runs the keyword probes alone (no Numba needed; issue #30
 item 3: ``simulate(d, 'A', T=…)`` ≤ 1.05× the run with T in the file, for a
-new value each call), at T = 0.1 and 1 s, each keyword against the same run
+new value each call), at T = 0.01, 0.1 and 1 s, each keyword against the same run
 with the value in the file, interleaved in every round; it prints per probe
 the median ms, the median over rounds of the ratio to the file's run within
 the round (the probes in a shuffled order in every round, each after a
@@ -244,11 +244,13 @@ def keyword_rounds(design, T: float, repeat: int) -> dict:
 
 
 def keyword_probe(repeat: int) -> dict:
-    """The keyword probes of this process's fuzzyhinf at T = 0.1 and 1 s: ``{"T=0.1": {...}, "T=1": {...}}``."""
+    """The keyword probes of this process's fuzzyhinf at T = 0.01, 0.1 and 1 s (100, 1 000 and 10 000 steps;
+    at 0.01 s the fixed cost of a call dominates): ``{"T=0.01": {...}, "T=0.1": {...}, "T=1": {...}}``."""
     from fuzzyhinf.design import load_design
 
     design = load_design("design/trolley.json")
-    return {f"T={T:g}": keyword_rounds(design, T, repeat * (10 if T < 1 else 2)) for T in HORIZONS[:2]}
+    rounds = {0.01: 30, 0.1: 10, 1.0: 2}
+    return {f"T={T:g}": keyword_rounds(design, T, repeat * rounds[T]) for T in rounds}
 
 
 def keyword_report(label: str, runs: list) -> None:
