@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["signal_units", "pole_map", "re_g_plot", "tracking_plot", "observer_plot",
-           "input_plot", "actuator_name", "estimate_plot", "run_figures", "membership_plot", "save_figure",
+           "input_plot", "actuator_name", "estimate_plot", "run_figures", "RUN_FIGURE_OUTPUTS", "membership_plot", "save_figure",
            "figure_png", "new_figure"]
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
@@ -356,10 +356,14 @@ def estimate_plot(result, units: dict | None = None, title: str | None = None):
 #: The run figures of each controller kind: pid and fl have no observer and no estimates (spec §15).
 RUN_FIGURES = {"pid": ("tracking", "inputs"), "fl": ("tracking", "inputs")}
 
+#: What the run figures read of a Result: :func:`fuzzyhinf.simulate`'s ``outputs`` of a run made to be drawn.
+RUN_FIGURE_OUTPUTS = ("y", "y_m", "yd", "x", "xhat", "u", "v", "f", "g", "fhat", "ghat", "d", "u_plant")
+
 
 def run_figures(result, units: dict | None = None, title: str | None = None) -> dict:
     """The run figures, keyed ``tracking``, ``observer``, ``inputs``, ``estimates`` (pid and fl: the first
-    and the third only, :data:`RUN_FIGURES`; smc's estimates are its nominal model)."""
+    and the third only, :data:`RUN_FIGURES`; smc's estimates are its nominal model). They read the arrays
+    and signals of :data:`RUN_FIGURE_OUTPUTS`."""
     plots = {"tracking": tracking_plot, "observer": observer_plot, "inputs": input_plot, "estimates": estimate_plot}
     keys = RUN_FIGURES.get(getattr(result, "controller", "ohinf"), tuple(plots))
     return {name: plots[name](result, units=units, title=title) for name in keys}
