@@ -33,7 +33,7 @@ MIN_ARM = 16
 ARM_PER_MEMBER = 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # hashed by identity: a unit is a key of the scheduler's dicts
 class Block:
     """``if_else_zero`` members of one condition and their exclusive arm (value ids, in instruction order)."""
 
@@ -45,7 +45,7 @@ class Block:
         return self.arm + self.members
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CallLoop:
     """The calls of one Function in one part of a function (``OP_CALL`` value ids, in order) and their
     used output entries (``OP_CALLOUT`` ids): printed as one ``for`` loop."""
@@ -58,17 +58,78 @@ class CallLoop:
 
 
 def call_loops(code: list, part: set) -> list:
-    """A :class:`CallLoop` per Function called more than once by the instructions ``part`` of ``code``."""
-    groups: dict = {}
-    for r in code:
-        if r[0] == "OP_CALL" and r[2] in part:
-            groups.setdefault(r[3].key, []).append(r[2])
+    """The :class:`CallLoop` s of the calls in the instructions ``part`` of ``code``.
+
+    The calls of one Function, in instruction order, are cut into loops a
+    ``for`` can hold: a *map* (no call depends on another call of the loop)
+    or a *chain* (each call after the first reads outputs of the call before
+    it, whole outputs as whole inputs, and depends on the loop through them
+    only: a ``mapaccum``'s carry).  A call that fits neither starts a new
+    loop; a loop of one call is printed as a call.
+    """
     outs: dict = {}
     for r in code:
         if r[0] == "OP_CALLOUT" and r[2] in part:
             outs.setdefault(r[1][0], []).append(r[2])
-    return [CallLoop(tuple(calls), tuple(v for c in calls for v in outs.get(c, ())))
-            for calls in groups.values() if len(calls) > 1]
+    reach: dict = {}  # value id -> bit mask of the loops it depends on (through a call of the loop)
+    current: dict = {}  # Function key -> index of the loop being filled
+    loops = []  # [calls, kind, carry pairs]
+    for r in code:
+        op, args, k, info = r
+        if op == "OP_OUTPUT":
+            continue
+        below = 0
+        for a in (() if op in ("OP_INPUT", "OP_CONST") else args):
+            below |= reach.get(a, 0)
+        if op == "OP_CALL" and k in part:
+            index = current.get(info.key)
+            if index is None or not _joins(loops[index], r, 1 << index, reach):
+                index = len(loops)
+                loops.append([[r], None, None])
+                current[info.key] = index
+            below |= 1 << index
+        reach[k] = below
+        if op == "OP_CALL":
+            for v in info.outs:
+                reach[v] = below
+    return [CallLoop(tuple(c[2] for c in calls), tuple(v for c in calls for v in outs.get(c[2], ())))
+            for calls, *_ in loops if len(calls) > 1]
+
+
+def _joins(loop: list, record, bit: int, reach: dict) -> bool:
+    """Whether the call ``record`` can be the next call of ``loop`` (see :func:`call_loops`); adds it.
+
+    ``bit`` is the loop's bit in ``reach`` (value id -> the loops it depends on).
+    """
+    calls, kind, carry = loop
+    args = record[1]
+    if not any(reach.get(a, 0) & bit for a in args):
+        if kind in (None, "map"):
+            loop[0].append(record)
+            loop[1] = "map"
+            return True
+        return False
+    if kind not in (None, "chain"):
+        return False
+    last = calls[-1][3]
+    n_in, n_out = last.sizes()
+    pieces, prev = _pieces(args, n_in), _pieces(last.outs, n_out)
+    pairs = {(j, jo) for j in range(len(n_in)) for jo in range(len(n_out)) if n_in[j] and pieces[j] == prev[jo]}
+    pairs = pairs if carry is None else pairs & carry
+    carried = {j for j, _ in pairs}
+    if not pairs or any(reach.get(a, 0) & bit for j, piece in enumerate(pieces) if j not in carried for a in piece):
+        return False
+    loop[0].append(record)
+    loop[1], loop[2] = "chain", pairs
+    return True
+
+
+def _pieces(values: tuple, sizes: tuple) -> list:
+    out, at = [], 0
+    for n in sizes:
+        out.append(tuple(values[at:at + n]))
+        at += n
+    return out
 
 
 def _deps(record) -> tuple:

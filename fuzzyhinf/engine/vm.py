@@ -116,6 +116,9 @@ class VMRunner:
 
     def __init__(self, model: StepModel, chunk: int):
         import casadi as ca
+
+        from .inlining import written_out_model
+        model = written_out_model(model)  # a call in the virtual machine costs ~0.4 µs: the rules written out
         self.model, self.chunk = model, int(chunk)
         step = step_function(model)
         self.point = point_function(model)
@@ -272,7 +275,8 @@ class VMBackend:
 
     def signals_at(self, t, states, p, q) -> dict:
         """The signals at the points ``(t_i, s_i, p_i)`` (the closed loop's signals Function, mapped)."""
-        fun = self.closed_loop.signals_parametric
+        from .inlining import written_out
+        fun = written_out(self.closed_loop.signals_parametric)
         outs = fun.map(t.size)(t.reshape(1, -1), states.T, p.T, np.tile(q.reshape(-1, 1), (1, t.size)))
         return {k: np.array(o).reshape(-1) for k, o in zip(self.model.signal_names, outs)}
 
