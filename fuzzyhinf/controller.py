@@ -38,6 +38,7 @@ from .layout import controller_blocks
 from .linear import input_vector, shift_matrix
 from .parameter_column import controller_parameter_names, controller_parameter_values
 from .plant_side import input_chain_rhs
+from .rule_loops import rule_dots, rule_map
 
 __all__ = ["tracking_errors", "fuzzy_regressors", "control_law", "observer_rhs", "filter_bank_rhs",
            "SPHERE_TOLERANCE", "wang_projection", "epsilon_rule", "adaptive_laws", "step_projection",
@@ -172,8 +173,8 @@ def observer_rhs(form: str, xhat, yd_n, Kt_e, fhat, ghat, v, K0, et1):
     return ca.mtimes(A0, xhat) + B * drive - K0 * et1
 
 
-def filter_bank_rhs(states, regressor, alpha, order: int):
-    """Spec §6: every component of ``regressor`` through ``1/L(s) = 1/(s + α)^order`` (state space).
+def filter_bank_rhs(states, regressor, alpha, order: int, factor=None):
+    """Spec §6: every component of ``regressor`` (times ``factor``) through ``1/L(s) = 1/(s + α)^order``.
 
     The realisation is the cascade of ``order`` first-order lags ``1/(s + α)``:
 
@@ -196,22 +197,37 @@ def filter_bank_rhs(states, regressor, alpha, order: int):
         The filter pole −α (rad/s).
     order : int
         n − 1; 0 means no filter (n = 1).
+    factor : SX, optional
+        A scalar every component is multiplied by before the filter (v, for
+        the θ_g regressor ``L⁻¹(s)(ξ_g v)``); default none.
 
     Returns
     -------
     filtered, dstates : SX
-        ``L⁻¹(s) regressor`` (shape (M,)) and the filter states' derivative.
+        ``L⁻¹(s) (regressor·factor)`` (shape (M,)) and the filter states'
+        derivative, one per-rule Function for every component
+        (:func:`fuzzyhinf.rule_loops.rule_map`: a loop over the rules).
     """
     if order == 0:
-        return regressor, ca.SX(0, 1)
+        return (regressor if factor is None else regressor * factor), ca.SX(0, 1)
+    rules = regressor.numel()
+    if factor is None:
+        rates = rule_map(_lag_cascade, rules, [states, regressor], [alpha])[0]
+    else:
+        rates = rule_map(_lag_cascade_of_product, rules, [states, regressor], [alpha, factor])[0]
+    return states[order - 1::order], rates
+
+
+def _lag_cascade(z, drive, alpha):
+    """One component's cascade ``z_1' = −α z_1 + drive``, ``z_k' = −α z_k + z_{k−1}``."""
     gain = -alpha
-    filtered, rates = [], []
-    for j in range(regressor.numel()):
-        z = [states[j * order + k] for k in range(order)]
-        drive = [regressor[j]] + z[:-1]
-        rates += [gain * z[k] + drive[k] for k in range(order)]
-        filtered.append(z[-1])
-    return ca.vertcat(*filtered), ca.vertcat(*rates)
+    inputs = [drive] + [z[k] for k in range(z.numel() - 1)]
+    return [ca.vertcat(*(gain * z[k] + inputs[k] for k in range(z.numel())))]
+
+
+def _lag_cascade_of_product(z, component, alpha, factor):
+    """:func:`_lag_cascade` of ``component·factor``."""
+    return _lag_cascade(z, component * factor, alpha)
 
 
 #: Relative band ``|θ|² ≥ M²(1 − SPHERE_TOLERANCE)`` in which the norm rules treat θ as on the
@@ -234,21 +250,33 @@ def wang_projection(theta, rate, regressor, bound, sphere_tolerance: float = 0.0
     (the θ_g retraction is not radial).  The closed loop passes
     :data:`SPHERE_TOLERANCE` then, and 0 (the literal v1 rule) otherwise.
     """
-    norm2 = ca.dot(theta, theta)
-    along = ca.dot(theta, regressor)
+    norm2, along = rule_dots([(theta, theta), (theta, regressor)])
     limit = bound ** 2 if sphere_tolerance == 0 else bound ** 2 * (1.0 - sphere_tolerance)
     outward = ca.logic_and(norm2 >= limit, rate * along < 0)
-    coef = ca.if_else(outward, rate * along / ca.fmax(norm2, 1e-300), 0.0)
-    return (-rate) * regressor + coef * theta
+    radial = rate * along / ca.fmax(norm2, 1e-300)
+    return rule_map(_projected_law, theta.numel(), [regressor, theta], [rate, outward, radial])[0]
+
+
+def _projected_law(regressor, theta, rate, outward, radial):
+    """One component of :func:`wang_projection`'s law (``coef·θ`` is SX's ``outward ? radial·θ : 0``)."""
+    coef = ca.if_else(outward, radial, 0.0)
+    return [(-rate) * regressor + coef * theta]
 
 
 def epsilon_rule(theta, law, indices, eps):
     """Spec §6: a component ``θ_i ≤ ε`` (i in ``indices``) whose law would decrease it stays put."""
     rows = [law[i] for i in range(law.numel())]
-    for i in indices:
-        i = int(i)
-        rows[i] = ca.if_else(ca.logic_or(theta[i] > eps, rows[i] >= 0), rows[i], 0.0)
+    indices = [int(i) for i in indices]
+    if indices:
+        kept = rule_map(_epsilon_row, len(indices), [theta[indices], law[indices]], [eps])[0]
+        for j, i in enumerate(indices):
+            rows[i] = kept[j]
     return ca.vertcat(*rows)
+
+
+def _epsilon_row(theta, law, eps):
+    """One component of :func:`epsilon_rule`."""
+    return [ca.if_else(ca.logic_or(theta > eps, law >= 0), law, 0.0)]
 
 
 def adaptive_laws(design: Design, theta_f, theta_g, xif_filt, phi_g, et1, v, par: dict):
@@ -280,11 +308,17 @@ def step_projection(theta_f, theta_g, eps_indices, par: dict):
         The retracted parameter vectors.
     """
     Mf, Mg, eps = par["M_f"], par["M_g"], par["epsilon"]
-    nf = ca.norm_2(theta_f)
-    thf = theta_f * ca.if_else(nf > Mf, Mf / nf, 1.0)  # θ_f · 1.0 = θ_f: one scale for every component
+    nf = ca.sqrt(rule_dots([(theta_f, theta_f)])[0])  # |θ_f|, casadi.norm_2's sum
+    scale = ca.if_else(nf > Mf, Mf / nf, 1.0)  # θ_f · 1.0 = θ_f: one scale for every component
+    thf = rule_map(_scaled, theta_f.numel(), [theta_f], [scale])[0]
     mask = np.zeros(theta_g.numel())
-    mask[np.asarray(eps_indices, int)] = 1.0
-    rows = [ca.fmax(theta_g[i], eps) if mask[i] else theta_g[i] for i in range(theta_g.numel())]
+    indices = [int(i) for i in eps_indices]
+    mask[indices] = 1.0
+    rows = [theta_g[i] for i in range(theta_g.numel())]
+    if indices:
+        raised = rule_map(_floor, len(indices), [theta_g[indices]], [eps])[0]
+        for j, i in enumerate(indices):
+            rows[i] = raised[j]
     floored = ca.vertcat(*rows)
     b = ca.DM(mask) * eps
     w = floored - b
@@ -292,8 +326,18 @@ def step_projection(theta_f, theta_g, eps_indices, par: dict):
     root = ca.sqrt(beta ** 2 - a * c)
     # larger root of a r² + 2 β r + c = 0 (c < 0), in the form without cancellation
     r = ca.if_else(beta >= 0, -c / (beta + root), (root - beta) / ca.fmax(a, 1e-300))
-    thg = ca.if_else(ca.dot(floored, floored) > Mg ** 2, b + r * w, floored)
+    thg = ca.if_else(rule_dots([(floored, floored)])[0] > Mg ** 2, b + r * w, floored)
     return thf, thg
+
+
+def _scaled(theta, scale):
+    """One component of the θ_f retraction of :func:`step_projection`."""
+    return [theta * scale]
+
+
+def _floor(theta, eps):
+    """One component's floor ``max(θ_g,i, ε)`` of :func:`step_projection`."""
+    return [ca.fmax(theta, eps)]
 
 
 def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Yd: list, par: dict,
@@ -336,14 +380,14 @@ def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Y
     xh, ub, thf, thg = (block[k] for k in ("xhat", "ubar", "theta_f", "theta_g"))
     ehat, et1 = tracking_errors(Yd, xh, ym)
     xi_f, xi_g = fuzzy_regressors(design, xh, ub, par)
-    fhat, ghat = ca.dot(thf, xi_f), ca.dot(thg, xi_g)
+    fhat, ghat = _approximators(thf, thg, xi_f, xi_g)
     law = control_law(design, fhat, ghat, Yd[n], ehat, et1, par)
     v = law["v"] if v_held is None else v_held
     dxh = observer_rhs(design.observer_form, xh, Yd[n], law["Kt_e"], fhat, ghat, v, par["K0"], et1)
     xif_filt, dzf = filter_bank_rhs(block["zf"], xi_f, par["alpha"], n - 1)
     if design.own_g_bank:  # with g_regressor "filtered_product" this bank filters ξ_g·v
         product = design.g_regressor == "filtered_product"
-        phi_g, dzg = filter_bank_rhs(block["zg"], xi_g * v if product else xi_g, par["alpha"], n - 1)
+        phi_g, dzg = filter_bank_rhs(block["zg"], xi_g, par["alpha"], n - 1, v if product else None)
     else:
         phi_g, dzg = xif_filt, ca.SX(0, 1)
     dthf, dthg = adaptive_laws(design, thf, thg, xif_filt, phi_g, et1, v, par)
@@ -352,6 +396,14 @@ def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Y
                "output_estimate": xh[0]}
     return {"ds": ds, "v": v, "guard": law["guard"], "law": law, "fhat": fhat, "ghat": ghat, "ehat": ehat,
             "et1": et1, "signals": signals}
+
+
+def _approximators(theta_f, theta_g, xi_f, xi_g) -> tuple:
+    """Spec §3: ``f̂ = θ_fᵀξ_f``, ``ĝ = θ_gᵀξ_g`` (one reduction over the rules when the sizes agree)."""
+    if theta_f.numel() == theta_g.numel():
+        fhat, ghat = rule_dots([(theta_f, xi_f), (theta_g, xi_g)])
+        return fhat, ghat
+    return rule_dots([(theta_f, xi_f)])[0], rule_dots([(theta_g, xi_g)])[0]
 
 
 @dataclass(frozen=True)

@@ -198,14 +198,26 @@ def _normalised(a: list) -> tuple:
 
 
 def _grid_products(per_input: list) -> list:
-    """Products over the full grid, first input slowest (``itertools.product`` order)."""
-    xi = []
-    for combo in itertools.product(*per_input):
-        term = combo[0]
-        for factor in combo[1:]:
-            term = term * factor
-        xi.append(term)
-    return xi
+    """Products over the full grid, first input slowest (``itertools.product`` order).
+
+    Rule ``(k_1, ..., k_d)`` is ``((w_1,k_1 · w_2,k_2) · w_3,k_3) ···``, formed
+    input by input: the products over the first j inputs, each times every
+    weight of input j + 1 (one per-rule map per input,
+    :func:`fuzzyhinf.rule_loops.rule_map`: a loop over the grid's rows).
+    """
+    import casadi as ca
+
+    from .rule_loops import rule_map
+
+    prefixes = ca.vertcat(*per_input[0])
+    for weights in per_input[1:]:
+        prefixes = rule_map(_grid_row, prefixes.numel(), [prefixes], [ca.vertcat(*weights)])[0]
+    return [prefixes[i] for i in range(prefixes.numel())]
+
+
+def _grid_row(prefix, weights):
+    """One product over the first inputs times each weight of the next input (a row of the grid)."""
+    return [prefix * weights]
 
 
 def membership_bounds_sx(zj, centres: Sequence, width, fou_kind: str, footprint: Sequence) -> tuple:
@@ -249,6 +261,8 @@ def _interval_basis(z, inputs: Sequence, values: Sequence, type_reduction: str, 
     """ξ of an interval type-2 partition: ``ξ̄ + w (ξ̲ − ξ̄)`` (see the module docstring)."""
     import casadi as ca
 
+    from .rule_loops import rule_map
+
     lower, upper = [], []
     ratio, shift = 1.0, 0.0
     for j, (fi, (centres, width, footprint)) in enumerate(zip(inputs, values)):
@@ -264,8 +278,13 @@ def _interval_basis(z, inputs: Sequence, values: Sequence, type_reduction: str, 
         weight = rho / (1.0 + rho)  # Σf̲ / (Σf̲ + Σf̄)
     else:
         weight = bmm_weight
-    xi_lo, xi_hi = _grid_products(lower), _grid_products(upper)
-    return ca.vertcat(*[hi + weight * (lo - hi) for lo, hi in zip(xi_lo, xi_hi)])
+    xi_lo, xi_hi = ca.vertcat(*_grid_products(lower)), ca.vertcat(*_grid_products(upper))
+    return rule_map(_interval_mix, xi_lo.numel(), [xi_lo, xi_hi], [weight])[0]
+
+
+def _interval_mix(lo, hi, weight):
+    """One rule's type-reduced ``ξ = ξ̄ + w (ξ̲ − ξ̄)``."""
+    return [hi + weight * (lo - hi)]
 
 
 def set_parameters(inputs: Sequence) -> list:
