@@ -59,6 +59,18 @@ def chained_function(never_inline: bool):
     return ca.Function("chained", [s, c], [use.map(RULES)(w, s.T).T])
 
 
+def reused_function(never_inline: bool, chain: bool = True):
+    """One Function in a map, a second map over the first's outputs and (``chain``) a mapaccum."""
+    opts = {"never_inline": True} if never_inline else {}
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
+    f = ca.Function("mix", [a, b], [a * b + a], opts)
+    s, w = ca.SX.sym("s", RULES), ca.SX.sym("w")
+    first = f.map(RULES)(s.T, w)
+    second = f.map(RULES)(first, w)  # reads the first map's outputs: a loop of its own
+    last = f.mapaccum(RULES - 1)(s[0], s[1:].T)[-1] if chain else s[0]  # call r reads call r - 1
+    return ca.Function("reused", [s, w], [second.T, last + first[0]])
+
+
 def test_a_mapped_function_prints_as_one_loop_per_function():
     f = loop_function(True)
     text = sx_function(f, "f")
@@ -69,6 +81,9 @@ def test_a_mapped_function_prints_as_one_loop_per_function():
     assert "f_c0(" not in sx_function(loop_function(False), "g")  # no call nodes: written out
     chained = sx_function(chained_function(True), "h")
     assert chained.count("for (r = 0;") == 2 and "_i0[" not in chained.split("h_c1(")[-1]  # read in place
+    assert "(o0 + 0 + (r + 0) * 1)" in chained  # the second loop writes the caller's output in place
+    reused = sx_function(reused_function(True, chain=False), "u")
+    assert reused.count(f"for (r = 0; r < {RULES}; ++r) u_c0(") == 2  # two maps of one Function: two loops
 
 
 def _harness(functions: dict, sizes: tuple) -> str:
@@ -180,6 +195,29 @@ def test_a_branch_gives_casadi_s_numbers_bit_for_bit(tmp_path):
         ref = np.concatenate([np.array(o).ravel() for o in f(x[k, :6], x[k, 6])])
         assert _bits_equal(out[k], ref), ("scalar", k, x[k])
         assert _bits_equal(out_l[k], ref), ("lanes", k, x[k])
+
+
+def test_fewer_calls_than_a_loop_holds_are_printed_one_by_one():
+    opts = {"never_inline": True}
+    a = ca.SX.sym("a")
+    f = ca.Function("cube", [a], [a * a * a], opts)
+    s = ca.SX.sym("s", cblocks.MIN_LOOP)
+    text = sx_function(ca.Function("few", [s], [f.map(cblocks.MIN_LOOP - 1)(s[1:].T).T]), "few")
+    assert "for (r = 0;" not in text and text.count("r = 0; few_c0(") == cblocks.MIN_LOOP - 1
+    text = sx_function(ca.Function("enough", [s], [f.map(cblocks.MIN_LOOP)(s.T).T]), "enough")
+    assert text.count(f"for (r = 0; r < {cblocks.MIN_LOOP}; ++r) enough_c0(") == 1
+
+
+@needs_cc
+def test_reused_function_loops_are_casadi_s_numbers_bit_for_bit(tmp_path):
+    looped, written = reused_function(True), reused_function(False)
+    lib = _compiled(tmp_path, {"looped": looped, "written": written}, ((RULES, 1), (RULES, 1)))
+    x = _points(np.random.default_rng(4), RULES + 1, 32 * LANES)
+    for name in ("looped", "written"):
+        scalar, lanes = _run(lib, name, x, RULES + 1)
+        for k in range(x.shape[0]):
+            ref = np.concatenate([np.array(o).ravel() for o in looped(x[k, :RULES], x[k, RULES])])
+            assert _bits_equal(scalar[k], ref) and _bits_equal(lanes[k], ref), (name, k)
 
 
 @needs_cc

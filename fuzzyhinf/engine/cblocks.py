@@ -23,7 +23,7 @@ from __future__ import annotations
 import heapq
 from dataclasses import dataclass
 
-__all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_ARM"]
+__all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_ARM", "MIN_LOOP"]
 
 #: A block is printed only when its arm has at least this many instructions, and at least
 #: :data:`ARM_PER_MEMBER` per member: a branch costs a few instructions, and moving many cheap
@@ -31,6 +31,11 @@ __all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_
 #: (measured: ``benchmarks/bench_engine.py``, part 7; docs/performance.md).
 MIN_ARM = 16
 ARM_PER_MEMBER = 2
+
+#: Calls of one Function are printed as a loop only when there are at least this many; fewer are printed
+#: call by call, which gcc inlines into straight-line code (the first input's 3 sets of the trolley's
+#: grid: a loop of 3 cost ~2 % of the run, measured as in docs/performance.md).
+MIN_LOOP = 4
 
 
 @dataclass(frozen=True, eq=False)  # hashed by identity: a unit is a key of the scheduler's dicts
@@ -60,68 +65,79 @@ class CallLoop:
 def call_loops(code: list, part: set) -> list:
     """The :class:`CallLoop` s of the calls in the instructions ``part`` of ``code``.
 
-    The calls of one Function, in instruction order, are cut into loops a
-    ``for`` can hold: a *map* (no call depends on another call of the loop)
-    or a *chain* (each call after the first reads outputs of the call before
-    it, whole outputs as whole inputs, and depends on the loop through them
-    only: a ``mapaccum``'s carry).  A call that fits neither starts a new
-    loop; a loop of one call is printed as a call.
+    A call's *level* is the number of calls of the same Function on its
+    longest path of dependencies: calls of one Function and one level do
+    not depend on each other, and are one *map* loop (a ``map`` of a
+    Function over the rules is one level; a map of its outputs the next).  A
+    run of levels with one call each, each call reading outputs of the call
+    before it (whole outputs as whole inputs) and depending on the run
+    through them only, is one *chain* loop (a ``mapaccum``'s carry).  A loop
+    of fewer than :data:`MIN_LOOP` calls is printed call by call.
     """
     outs: dict = {}
     for r in code:
         if r[0] == "OP_CALLOUT" and r[2] in part:
             outs.setdefault(r[1][0], []).append(r[2])
-    reach: dict = {}  # value id -> bit mask of the loops it depends on (through a call of the loop)
-    current: dict = {}  # Function key -> index of the loop being filled
-    loops = []  # [calls, kind, carry pairs]
-    for r in code:
-        op, args, k, info = r
+    levels: dict = {}  # value id -> {Function key: the highest level of its calls the value depends on}
+    groups: dict = {}  # (Function key, level) -> OP_CALL records
+    empty: dict = {}
+    for op, args, k, info in code:
         if op == "OP_OUTPUT":
             continue
-        below = 0
+        below = empty
         for a in (() if op in ("OP_INPUT", "OP_CONST") else args):
-            below |= reach.get(a, 0)
+            d = levels.get(a, empty)
+            if d is not below and d:
+                below = d if not below else {key: max(below.get(key, -1), d.get(key, -1)) for key in below.keys() | d}
         if op == "OP_CALL" and k in part:
-            index = current.get(info.key)
-            if index is None or not _joins(loops[index], r, 1 << index, reach):
-                index = len(loops)
-                loops.append([[r], None, None])
-                current[info.key] = index
-            below |= 1 << index
-        reach[k] = below
-        if op == "OP_CALL":
+            level = below.get(info.key, -1) + 1
+            groups.setdefault((info.key, level), []).append((op, args, k, info))
+            below = {**below, info.key: level}
             for v in info.outs:
-                reach[v] = below
+                levels[v] = below
+        levels[k] = below
+    loops, by_key = [], {}
+    for (key, level), calls in groups.items():
+        by_key.setdefault(key, {})[level] = calls
+    for key, per_level in by_key.items():
+        chain: list = []
+        for level in sorted(per_level):
+            calls = per_level[level]
+            if len(calls) == 1 and chain and _carries(chain, calls[0], levels, key):
+                chain.append(calls[0])
+                continue
+            if chain:
+                loops.append(chain)
+            chain = list(calls) if len(calls) == 1 else []
+            if len(calls) > 1:
+                loops.append(list(calls))
+        if chain:
+            loops.append(chain)
     return [CallLoop(tuple(c[2] for c in calls), tuple(v for c in calls for v in outs.get(c[2], ())))
-            for calls, *_ in loops if len(calls) > 1]
+            for calls in loops if len(calls) >= MIN_LOOP]
 
 
-def _joins(loop: list, record, bit: int, reach: dict) -> bool:
-    """Whether the call ``record`` can be the next call of ``loop`` (see :func:`call_loops`); adds it.
+def _carries(chain: list, record, levels: dict, key) -> bool:
+    """Whether the call ``record`` continues ``chain`` (calls of one Function, one per level) as a carry.
 
-    ``bit`` is the loop's bit in ``reach`` (value id -> the loops it depends on).
+    It reads whole outputs of the chain's last call as whole inputs, the same
+    ones as the chain's other links, and its other inputs do not depend on
+    the chain's calls.
     """
-    calls, kind, carry = loop
-    args = record[1]
-    if not any(reach.get(a, 0) & bit for a in args):
-        if kind in (None, "map"):
-            loop[0].append(record)
-            loop[1] = "map"
-            return True
-        return False
-    if kind not in (None, "chain"):
-        return False
-    last = calls[-1][3]
+    last = chain[-1][3]
     n_in, n_out = last.sizes()
-    pieces, prev = _pieces(args, n_in), _pieces(last.outs, n_out)
+    pieces, prev = _pieces(record[1], n_in), _pieces(last.outs, n_out)
     pairs = {(j, jo) for j in range(len(n_in)) for jo in range(len(n_out)) if n_in[j] and pieces[j] == prev[jo]}
-    pairs = pairs if carry is None else pairs & carry
-    carried = {j for j, _ in pairs}
-    if not pairs or any(reach.get(a, 0) & bit for j, piece in enumerate(pieces) if j not in carried for a in piece):
+    if len(chain) > 1:
+        first = _pieces(chain[1][1], n_in)
+        before = _pieces(chain[0][3].outs, n_out)
+        pairs &= {(j, jo) for j in range(len(n_in)) for jo in range(len(n_out)) if n_in[j] and first[j] == before[jo]}
+    if not pairs:
         return False
-    loop[0].append(record)
-    loop[1], loop[2] = "chain", pairs
-    return True
+    start = levels[chain[0][2]][key]  # the chain's first level
+    carried = {j for j, _ in pairs}
+    return all(levels.get(a, {}).get(key, -1) < start for j, piece in enumerate(pieces) if j not in carried
+               for a in piece)
 
 
 def _pieces(values: tuple, sizes: tuple) -> list:

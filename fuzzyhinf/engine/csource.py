@@ -227,6 +227,8 @@ class _Printer:
         self.names: dict = {}  # value id -> C expression, for the outputs of calls (entries of arrays)
         self.functions = functions or {}  # Call.key -> C name of the called Function
         self.places: dict = {}  # value id -> (array, index) of an output of a call
+        self.targets: dict = {}  # value id -> (output, entry) it is written to (a loop may write it there)
+        self.written: set = set()  # (output, entry) a loop wrote
         self.count = 0
 
     def var(self, k) -> str:
@@ -249,7 +251,9 @@ class _Printer:
         over them when there are several (``map``: independent calls; ``mapaccum``: an input of call r
         is an output of call r − 1, carried in the output array).  Inputs that are entries of the
         function's own inputs at a stride, or the same for every call, are read where they are;
-        others are gathered into an array first.  Each output entry becomes an array entry."""
+        others are gathered into an array first.  Each output entry becomes an array entry: of the
+        caller's output when the loop's entries are consecutive entries of it (:attr:`targets`),
+        else of an array of the loop."""
         R, P = ("fzh_v", "fzh_vu") if self.lanes else ("double", "double")
         info = calls[0][3]
         n_in, n_out = info.sizes()
@@ -259,7 +263,10 @@ class _Printer:
         carried = {j: jo for j in range(len(n_in)) for jo in range(len(n_out))
                    if M > 1 and n_out[jo] == n_in[j] and all(args[r][j] == outs[r - 1][jo] for r in range(1, M))}
         shift = {jo: 1 if jo in carried.values() else 0 for jo in range(len(n_out))}
-        lines = [f"  {R} {tag}_o{jo}[{(M + shift[jo]) * m}];" for jo, m in enumerate(n_out) if m]
+        arrays = {jo: self._target(outs, jo, m) if not shift[jo] else None for jo, m in enumerate(n_out)}
+        arrays = {jo: a or (f"{tag}_o{jo}", 0) for jo, a in arrays.items()}
+        lines = [f"  {R} {tag}_o{jo}[{(M + shift[jo]) * m}];" for jo, m in enumerate(n_out)
+                 if m and arrays[jo][0] == f"{tag}_o{jo}"]
         pointers = []
         for j, n in enumerate(n_in):
             if j in carried:
@@ -268,16 +275,30 @@ class _Printer:
                 pointers.append(f"(const {P}*)({tag}_o{jo} + r * {n})")
             else:
                 pointers.append(self._operand(args, j, n, records, f"{tag}_i{j}", lines))
-        pointers += [f"({P}*)({tag}_o{jo} + (r + {shift[jo]}) * {m})" if m else "0" for jo, m in enumerate(n_out)]
+        pointers += [f"({P}*)({arrays[jo][0]} + {arrays[jo][1]} + (r + {shift[jo]}) * {m})" if m else "0"
+                     for jo, m in enumerate(n_out)]
         name = self.functions[info.key]
         loop = f"for (r = 0; r < {M}; ++r) " if M > 1 else "r = 0; "
         lines.append(f"  {{ int r; {loop}{name}({', '.join(pointers)}); }}")
         for r in range(M):
             for jo, m in enumerate(n_out):
+                array, base = arrays[jo]
                 for e, value in enumerate(outs[r][jo]):
-                    self.names[value] = f"{tag}_o{jo}[{(r + shift[jo]) * m + e}]"
-                    self.places[value] = (f"{tag}_o{jo}", (r + shift[jo]) * m + e)
+                    self.names[value] = f"{array}[{base + (r + shift[jo]) * m + e}]"
+                    self.places[value] = (array, base + (r + shift[jo]) * m + e)
+                    if array != f"{tag}_o{jo}":
+                        self.written.add(self.targets[value])
         return lines
+
+    def _target(self, outs: list, jo: int, m: int):
+        """``("o<k>", base)`` when output jo of every call goes to consecutive entries of output k, else None."""
+        values = [v for row in outs for v in row[jo]]
+        if not m or any(v not in self.targets for v in values):
+            return None
+        k, base = self.targets[values[0]]
+        if any(self.targets[v] != (k, base + i) for i, v in enumerate(values)):
+            return None
+        return f"o{k}", base
 
     def _operand(self, args: list, j: int, n: int, records: dict, name: str, lines: list) -> str:
         """The pointer (in terms of ``r``) of input j of the calls: into an input, one array, or a gathered one."""
@@ -394,6 +415,11 @@ def sx_function(fun, name: str, lanes: bool = False, optional=(), branches: bool
                                       (r[0] != "OP_OUTPUT" and r[2] in first))])
     for target, part in zip((lines, later), parts):
         values = {r[2] for r in part if r[0] != "OP_OUTPUT"}
+        printer.targets = {}
+        if target is lines:  # a loop may write the mandatory outputs in place (not an optional one: it may be NULL)
+            for r in part:
+                if r[0] == "OP_OUTPUT":
+                    printer.targets.setdefault(r[1][0], r[2])
         units = cblocks.call_loops(code, values) + (cblocks.branch_blocks(code, values) if branches else [])
         for item in cblocks.schedule(part, units):
             if isinstance(item, cblocks.Block):
@@ -409,6 +435,8 @@ def sx_function(fun, name: str, lanes: bool = False, optional=(), branches: bool
             if op == "OP_CALLOUT":
                 continue
             if op == "OP_OUTPUT":
+                if target is lines and k in printer.written:
+                    continue
                 value = printer.real(args[0])
                 target.append(f"  o{k[0]}[{k[1]}] = {value};" if target is lines else
                               f"  if (o{k[0]}) o{k[0]}[{k[1]}] = {value};")
