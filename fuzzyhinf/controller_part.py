@@ -28,6 +28,7 @@ import numpy as np
 from .design import Design
 from .engine.step import rk4_period
 from .errors import OptionError
+from .rule_loops import rules_written_out
 
 #: Blocks of the adaptive fuzzy controllers' state, in order (:func:`fuzzyhinf.layout.controller_blocks`).
 CONTROLLER_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
@@ -144,7 +145,18 @@ class ControllerPart:
         self._build()
 
     def _build(self) -> None:
-        """The law, the right-hand side and the one-period step as casadi Functions."""
+        """The law, the right-hand side and the one-period step as casadi Functions.
+
+        Built with the per-rule Functions written out
+        (:func:`fuzzyhinf.rule_loops.rules_written_out`, the same numbers as
+        the closed loop's loops): CasADi's code generator emits a per-rule
+        call as a call with its argument set-up, which made the exported C
+        2.2 times longer, and its virtual machine pays for each call.
+        """
+        with rules_written_out():
+            self._build_written_out()
+
+    def _build_written_out(self) -> None:
         import casadi as ca
 
         from .parameter_column import unpack_parameters
