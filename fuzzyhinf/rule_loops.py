@@ -5,8 +5,7 @@ system (spec §3, §6): the products of the rule-weight grid, the filter
 states' derivatives, the adaptive laws, the ε rule, the sums θᵀξ.  Written
 out, the stage holds 27 (81) copies of each.  Here such a piece is one
 *per-rule Function* (a CasADi ``Function`` of one rule with
-``never_inline``), applied to every rule with ``map`` (or ``mapaccum`` for
-a sum): the stage then holds a row of CasADi call nodes, which the engine's
+``never_inline``), applied to every rule with ``map``: the stage then holds a row of CasADi call nodes, which the engine's
 C generator prints as one ``for`` loop over the rules (docs/engine.md,
 "Loops over rules"), CasADi's code generator (the exported controller, the
 firmware) emits as calls of one C function, and the engine's virtual-machine
@@ -34,6 +33,9 @@ for that rule, in its order, so every number is the same:
   to its arguments themselves), so nothing SX would fold is left to run time;
 * a sum starts from its first term (:func:`rule_sums`: SX writes ``0 + x`` as
   ``x``, and a fold from 0 would turn a first term −0 into +0).
+
+The additions of a sum stay written out (:func:`rule_sums`); the products
+that feed them are a map.
 
 ``tests/test_rule_loops.py`` checks the closed loops of the shipped designs
 against the same code written rule by rule (:func:`rules_written_out`), bit
@@ -155,12 +157,15 @@ def rule_map(body: Callable, rules: int, per_rule: Sequence, shared: Sequence = 
     return [ca.vertcat(*(row[j] for row in rows)) for j in range(len(rows[0]))] if rows else []
 
 
-def _add(acc, term):
-    return [acc + term]
-
-
 def rule_sums(terms, count: int = 1):
     """``Σ_r t_r`` of each of ``count`` sums, in rule order, starting from the first term.
+
+    The additions are written out: a sum is a chain of dependent additions
+    that gcc cannot vectorise, and as a loop (a ``mapaccum``, its carry
+    through memory) they made the trolley's run slower than written out,
+    where the processor overlaps the chains with the loops around them
+    (measured while writing it, docs/engine.md).  The products of
+    :func:`rule_dots` are a loop.
 
     Parameters
     ----------
@@ -168,28 +173,20 @@ def rule_sums(terms, count: int = 1):
         Rule r's terms at ``r·count .. r·count + count − 1`` (the layout
         :func:`rule_map` returns).
     count : int, default 1
-        The number of sums formed side by side (one reduction: their
-        additions interleave).
+        The number of sums formed side by side.
 
     Returns
     -------
     SX, shape (count,)
         ``((t_0 + t_1) + t_2) + ...`` per sum: the sequential sum the
         written-out ``casadi.dot`` forms (SX writes its ``0 + t_0`` as
-        ``t_0``), a ``mapaccum`` of one addition per rule after the first.
+        ``t_0``; a fold from 0 would turn a first term −0 into +0).
     """
     import casadi as ca
 
     terms = terms if isinstance(terms, ca.SX) else ca.SX(terms)
-    rules = terms.numel() // count
-    if rules == 1:
-        return terms
-    if not is_written_out() and not _has_constant(terms):
-        fold = _function(_add, (count, count), ()).mapaccum(rules - 1)
-        history = fold.call([terms[0:count], ca.reshape(terms[count:], count, rules - 1)])[0]
-        return history[:, -1]
     acc = terms[0:count]
-    for r in range(1, rules):
+    for r in range(1, terms.numel() // count):
         acc = acc + terms[r * count:(r + 1) * count]
     return acc
 
@@ -213,8 +210,8 @@ def rule_dots(pairs: Sequence) -> list:
     -------
     list of SX
         One scalar per pair.  The products are one per-rule map (independent
-        rules: what gcc vectorises), the sums one reduction of all pairs side
-        by side (:func:`rule_sums`).
+        rules: what gcc vectorises), the sums written out, all pairs side by
+        side (:func:`rule_sums`).
     """
     import casadi as ca
 

@@ -123,7 +123,7 @@ def test_a_rule_whose_argument_is_a_number_is_written_out():
     assert str(rates[1]) == "law"  # θ·0 + law written out: SX folds it, as the written-out code does
     assert has_calls(ca.Function("f", [theta, z[0], z[2], law], [rates[0], rates[2]]))  # the other rules call
     total = rule_loops.rule_sums(ca.vertcat(theta[0], ca.SX(0.0), theta[2]))
-    assert str(total) == "(theta_0+theta_2)"  # a sum with a number among its terms is written out
+    assert str(total) == "(theta_0+theta_2)"  # a sum from its first term, a 0 among them folded
     assert str(rule_loops.rule_map(_affine, 1, [theta[0], z[0]], [0.0])[0]) == "rule_affine(theta_0,z0){0}"
 
 

@@ -33,8 +33,8 @@ MIN_ARM = 16
 ARM_PER_MEMBER = 2
 
 #: Calls of one Function are printed as a loop only when there are at least this many; fewer are printed
-#: call by call, which gcc inlines into straight-line code (the first input's 3 sets of the trolley's
-#: grid: a loop of 3 cost ~2 % of the run, measured as in docs/performance.md).
+#: call by call, which gcc inlines into straight-line code (a loop over the 3 sets of the trolley's first
+#: fuzzy input was slower than the 3 calls inlined, measured while writing it).
 MIN_LOOP = 4
 
 

@@ -113,6 +113,12 @@ static inline fzh_v fzh_mask(fzh_iv m, fzh_v x) {{ return (fzh_v)((fzh_iv)x & m)
 """
 
 
+#: Loops of at most this many calls are unrolled (``#pragma GCC unroll``, after gcc's vectoriser): in
+#: the lane code the runs, not the rules, are the vector width, and the trolley's batches ran faster
+#: with its loops over 27 rules unrolled (measured while writing it); the scalar code's loops stay vectors.
+UNROLL = 32
+
+
 def element_type(lanes: bool) -> str:
     """``"double"`` or ``"fzh_v"``: the C type of one value of the generated code."""
     return "fzh_v" if lanes else "double"
@@ -279,6 +285,8 @@ class _Printer:
                      for jo, m in enumerate(n_out)]
         name = self.functions[info.key]
         loop = f"for (r = 0; r < {M}; ++r) " if M > 1 else "r = 0; "
+        if 1 < M <= UNROLL:  # a short loop unrolled (after gcc's vectoriser: the scalar code's loops stay vectors)
+            loop = f'_Pragma("GCC unroll {UNROLL}") ' + loop
         lines.append(f"  {{ int r; {loop}{name}({', '.join(pointers)}); }}")
         for r in range(M):
             for jo, m in enumerate(n_out):
