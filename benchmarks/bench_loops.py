@@ -16,7 +16,12 @@ through this checkout's driver, so that the two differ in their C alone:
   calling thread's CPU time, median of ``--repeat`` rounds, the revisions
   interleaved in every round (another process on the machine slows neither
   side alone), and the ratio this checkout / before;
-* whether the two give the same states, signals and metrics bit for bit.
+* whether the two give the same states, signals and metrics bit for bit;
+* the exported controller's C (``fuzzyhinf.export.ccode.generated_code``, CasADi's code generator; this
+  checkout builds it with the per-rule Functions written out) in characters, and in this checkout
+  with the per-rule calls kept;
+* a run in CasADi's virtual machine (``compile=False``, T = 0.05 s) with the per-rule calls written
+  out (what the virtual-machine backend runs) and with the calls kept, interleaved.
 
 The two revisions must share the C interface of ``engine/abi.py`` (checked:
 ``FZH_ABI``).  Needs no numba.  Run from the repository root::
@@ -47,12 +52,16 @@ from fuzzyhinf.scenarios import build_scenario
 out = sys.argv[1]
 import re
 print(re.search(r"#define FZH_ABI\s+(\S+)", abi.header()).group(1))
+from fuzzyhinf.controller_part import ControllerPart
+from fuzzyhinf.export.ccode import generated_code
 for name in sys.argv[2].split(","):
     d = load_design(f"design/{name}.json")
     model = step_model(ClosedLoop(d, build_scenario(d, "A")))
     for lanes in (0, 1):
         with open(f"{out}/{name}-{lanes}.c", "w") as f:
             f.write(cstep.model_source(model, lanes=bool(lanes)))
+    with open(f"{out}/{name}-export.c", "w") as f:
+        f.write(generated_code(ControllerPart(d), "fzh")[0])
 """
 
 
@@ -83,6 +92,47 @@ def integrators(design, folder: Path, cache: Path, lanes: bool):
         cstep.model_source = original
 
 
+def exported_with_calls(design) -> int:
+    """Characters of this checkout's exported controller C with the per-rule calls kept (not written out)."""
+    import contextlib
+
+    from fuzzyhinf import controller_part
+    from fuzzyhinf.export.ccode import generated_code
+
+    original = controller_part.rules_written_out
+    controller_part.rules_written_out = contextlib.nullcontext
+    try:
+        return len(generated_code(controller_part.ControllerPart(design), "fzh")[0])
+    finally:
+        controller_part.rules_written_out = original
+
+
+def virtual_machine(design, repeat: int) -> None:
+    """A T = 0.05 s run in CasADi's virtual machine, the per-rule calls written out and kept (interleaved)."""
+    from fuzzyhinf.closedloop import ClosedLoop
+    from fuzzyhinf.engine import RK4Integrator, inlining
+    from fuzzyhinf.scenarios import build_scenario
+
+    cl = ClosedLoop(design, build_scenario(design, "A"))
+    N, q, s0 = 500, cl.parameter_values(), cl.initial_state()
+    nu, ar = np.zeros(N + 1), np.ones(N + 1)
+    runs = {}
+    for label, keep in (("written out", False), ("calls", True)):
+        original = inlining.written_out_model
+        if keep:
+            inlining.written_out_model = lambda model: model
+        try:
+            integ = RK4Integrator(cl, design.dt, compile=False)
+            integ.run(s0, 0.0, 1, nu, ar, float(design.x0[0]), bound=design.divergence_bound, parameters=q)  # the runner is built on first use
+        finally:
+            inlining.written_out_model = original
+        runs[label] = lambda integ=integ: integ.run(s0, 0.0, N, nu, ar, float(design.x0[0]), bound=design.divergence_bound,
+                                                        parameters=q)
+    t = interleaved(runs, max(3, repeat // 3))
+    print(f"   CasADi's virtual machine, {N} steps: per-rule calls written out {t['written out'] * 1e3:.1f} ms, kept "
+          f"{t['calls'] * 1e3:.1f} ms: {t['calls'] / t['written out']:.2f} times")
+
+
 def interleaved(funs: dict, repeat: int) -> dict:
     for f in funs.values():
         f()
@@ -106,9 +156,12 @@ def compare(name: str, folders: dict, work: Path, repeat: int, builds: int) -> N
     design = load_design(f"design/{name}.json")
     print(f"== {name} (case A, {design.steps} steps)")
     for label, folder in folders.items():
-        scalar, lanes = ((folder / f"{name}-{k}.c").read_text() for k in (0, 1))
+        scalar, lanes, export = ((folder / f"{name}-{k}.c").read_text() for k in (0, 1, "export"))
         print(f"   {label}: C {len(scalar):,} characters, {scalar.count(chr(10)):,} lines; with the lane functions "
-              f"{len(lanes):,} characters")
+              f"{len(lanes):,} characters; the exported controller's C {len(export):,} characters")
+    print(f"   this checkout, the exported controller's C with the per-rule calls kept: {exported_with_calls(design):,} "
+          "characters")
+    virtual_machine(design, repeat)
     seconds: dict = {(label, lanes): [] for label in folders for lanes in (False, True)}
     for b in range(builds):
         for label, folder in folders.items():
