@@ -23,7 +23,7 @@ from __future__ import annotations
 import heapq
 from dataclasses import dataclass
 
-__all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_ARM"]
+__all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_ARM", "MIN_LOOP"]
 
 #: A block is printed only when its arm has at least this many instructions, and at least
 #: :data:`ARM_PER_MEMBER` per member: a branch costs a few instructions, and moving many cheap
@@ -32,8 +32,13 @@ __all__ = ["Block", "CallLoop", "branch_blocks", "call_loops", "schedule", "MIN_
 MIN_ARM = 16
 ARM_PER_MEMBER = 2
 
+#: Calls of one Function are printed as a loop only when there are at least this many; fewer are printed
+#: call by call, which gcc inlines into straight-line code (a loop over the 3 sets of the trolley's first
+#: fuzzy input was slower than the 3 calls inlined, measured while writing it).
+MIN_LOOP = 4
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)  # hashed by identity: a unit is a key of the scheduler's dicts
 class Block:
     """``if_else_zero`` members of one condition and their exclusive arm (value ids, in instruction order)."""
 
@@ -45,7 +50,7 @@ class Block:
         return self.arm + self.members
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CallLoop:
     """The calls of one Function in one part of a function (``OP_CALL`` value ids, in order) and their
     used output entries (``OP_CALLOUT`` ids): printed as one ``for`` loop."""
@@ -58,17 +63,89 @@ class CallLoop:
 
 
 def call_loops(code: list, part: set) -> list:
-    """A :class:`CallLoop` per Function called more than once by the instructions ``part`` of ``code``."""
-    groups: dict = {}
-    for r in code:
-        if r[0] == "OP_CALL" and r[2] in part:
-            groups.setdefault(r[3].key, []).append(r[2])
+    """The :class:`CallLoop` s of the calls in the instructions ``part`` of ``code``.
+
+    A call's *level* is the number of calls of the same Function on its
+    longest path of dependencies: calls of one Function and one level do
+    not depend on each other, and are one *map* loop (a ``map`` of a
+    Function over the rules is one level; a map of its outputs the next).  A
+    run of levels with one call each, each call reading outputs of the call
+    before it (whole outputs as whole inputs) and depending on the run
+    through them only, is one *chain* loop (a ``mapaccum``'s carry).  A loop
+    of fewer than :data:`MIN_LOOP` calls is printed call by call.
+    """
     outs: dict = {}
     for r in code:
         if r[0] == "OP_CALLOUT" and r[2] in part:
             outs.setdefault(r[1][0], []).append(r[2])
-    return [CallLoop(tuple(calls), tuple(v for c in calls for v in outs.get(c, ())))
-            for calls in groups.values() if len(calls) > 1]
+    levels: dict = {}  # value id -> {Function key: the highest level of its calls the value depends on}
+    groups: dict = {}  # (Function key, level) -> OP_CALL records
+    empty: dict = {}
+    for op, args, k, info in code:
+        if op == "OP_OUTPUT":
+            continue
+        below = empty
+        for a in (() if op in ("OP_INPUT", "OP_CONST") else args):
+            d = levels.get(a, empty)
+            if d is not below and d:
+                below = d if not below else {key: max(below.get(key, -1), d.get(key, -1)) for key in below.keys() | d}
+        if op == "OP_CALL" and k in part:
+            level = below.get(info.key, -1) + 1
+            groups.setdefault((info.key, level), []).append((op, args, k, info))
+            below = {**below, info.key: level}
+            for v in info.outs:
+                levels[v] = below
+        levels[k] = below
+    loops, by_key = [], {}
+    for (key, level), calls in groups.items():
+        by_key.setdefault(key, {})[level] = calls
+    for key, per_level in by_key.items():
+        chain: list = []
+        for level in sorted(per_level):
+            calls = per_level[level]
+            if len(calls) == 1 and chain and _carries(chain, calls[0], levels, key):
+                chain.append(calls[0])
+                continue
+            if chain:
+                loops.append(chain)
+            chain = list(calls) if len(calls) == 1 else []
+            if len(calls) > 1:
+                loops.append(list(calls))
+        if chain:
+            loops.append(chain)
+    return [CallLoop(tuple(c[2] for c in calls), tuple(v for c in calls for v in outs.get(c[2], ())))
+            for calls in loops if len(calls) >= MIN_LOOP]
+
+
+def _carries(chain: list, record, levels: dict, key) -> bool:
+    """Whether the call ``record`` continues ``chain`` (calls of one Function, one per level) as a carry.
+
+    It reads whole outputs of the chain's last call as whole inputs, the same
+    ones as the chain's other links, and its other inputs do not depend on
+    the chain's calls.
+    """
+    last = chain[-1][3]
+    n_in, n_out = last.sizes()
+    pieces, prev = _pieces(record[1], n_in), _pieces(last.outs, n_out)
+    pairs = {(j, jo) for j in range(len(n_in)) for jo in range(len(n_out)) if n_in[j] and pieces[j] == prev[jo]}
+    if len(chain) > 1:
+        first = _pieces(chain[1][1], n_in)
+        before = _pieces(chain[0][3].outs, n_out)
+        pairs &= {(j, jo) for j in range(len(n_in)) for jo in range(len(n_out)) if n_in[j] and first[j] == before[jo]}
+    if not pairs:
+        return False
+    start = levels[chain[0][2]][key]  # the chain's first level
+    carried = {j for j, _ in pairs}
+    return all(levels.get(a, {}).get(key, -1) < start for j, piece in enumerate(pieces) if j not in carried
+               for a in piece)
+
+
+def _pieces(values: tuple, sizes: tuple) -> list:
+    out, at = [], 0
+    for n in sizes:
+        out.append(tuple(values[at:at + n]))
+        at += n
+    return out
 
 
 def _deps(record) -> tuple:
