@@ -15,7 +15,9 @@ through this checkout's driver, so that the two differ in their C alone:
   batch of 8 runs in SIMD lanes on one thread (``run_batch``, y kept): the
   calling thread's CPU time, median of ``--repeat`` rounds, the revisions
   interleaved in every round (another process on the machine slows neither
-  side alone), and the ratio this checkout / before;
+  side alone), in ``--processes`` fresh processes (a process on a shared VM
+  sometimes runs its compiled code slower for its whole life); the ratio this
+  checkout / before of each process and their median;
 * whether the two give the same states, signals and metrics bit for bit;
 * the exported controller's C (``fuzzyhinf.export.ccode.generated_code``, CasADi's code generator; this
   checkout builds it with the per-rule Functions written out) in characters, and in this checkout
@@ -26,11 +28,12 @@ through this checkout's driver, so that the two differ in their C alone:
 The two revisions must share the C interface of ``engine/abi.py`` (checked:
 ``FZH_ABI``).  Needs no numba.  Run from the repository root::
 
-    python benchmarks/bench_loops.py --before 3f8dea9 [--repeat 15] [--builds 5]
+    python benchmarks/bench_loops.py --before 3f8dea9 [--repeat 15] [--builds 5] [--processes 3]
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -123,11 +126,12 @@ def virtual_machine(design, repeat: int) -> None:
             inlining.written_out_model = lambda model: model
         try:
             integ = RK4Integrator(cl, design.dt, compile=False)
-            integ.run(s0, 0.0, 1, nu, ar, float(design.x0[0]), bound=design.divergence_bound, parameters=q)  # the runner is built on first use
+            integ.run(s0, 0.0, 1, nu, ar, float(design.x0[0]), bound=design.divergence_bound,
+                      parameters=q)  # the runner is built on first use
         finally:
             inlining.written_out_model = original
-        runs[label] = lambda integ=integ: integ.run(s0, 0.0, N, nu, ar, float(design.x0[0]), bound=design.divergence_bound,
-                                                        parameters=q)
+        runs[label] = lambda integ=integ: integ.run(s0, 0.0, N, nu, ar, float(design.x0[0]),
+                                                    bound=design.divergence_bound, parameters=q)
     t = interleaved(runs, max(3, repeat // 3))
     print(f"   CasADi's virtual machine, {N} steps: per-rule calls written out {t['written out'] * 1e3:.1f} ms, kept "
           f"{t['calls'] * 1e3:.1f} ms: {t['calls'] / t['written out']:.2f} times")
@@ -150,7 +154,34 @@ def same(a, b) -> bool:
             and np.array_equal(a.metrics, b.metrics, equal_nan=True))
 
 
-def compare(name: str, folders: dict, work: Path, repeat: int, builds: int) -> None:
+def timed(name: str, folders: dict, work: Path, repeat: int) -> dict:
+    """This process's interleaved times (s) of a single run and a lane batch of each revision's C, and
+    whether they agree bit for bit."""
+    from fuzzyhinf.design import load_design
+
+    design = load_design(f"design/{name}.json")
+    runs, results = {}, {}
+    for label, folder in folders.items():
+        cl, integ, _ = integrators(design, Path(folder), work / f"cache-{label}-False", False)
+        _, batch, _ = integrators(design, Path(folder), work / f"cache-{label}-True", True)
+        N, q, s0 = design.steps, cl.parameter_values(), cl.initial_state()
+        nu, ar, held, bound = np.zeros(N + 1), np.ones(N + 1), float(design.x0[0]), design.divergence_bound
+        S0, Q = np.tile(s0, (8, 1)), np.tile(q, (8, 1))
+
+        def run(integ=integ):
+            return integ.run(s0, 0.0, N, nu, ar, held, bound=bound, parameters=q, signals=True, metrics=True)
+
+        def lanes(batch=batch):
+            return batch.run_batch(S0, 0.0, N, nu, ar, held, bound=bound, parameters=Q, signals=("y",), threads=1,
+                                   lanes=True)
+        runs[f"{label} run"], runs[f"{label} lanes"] = run, lanes
+        results[label] = (run(), lanes().signals["y"])
+    first = next(iter(folders))
+    same_bits = all(same(results[first][0], r[0]) and np.array_equal(results[first][1], r[1]) for r in results.values())
+    return dict(interleaved(runs, repeat), bitwise=same_bits)
+
+
+def compare(name: str, folders: dict, work: Path, repeat: int, builds: int, processes: int) -> None:
     from fuzzyhinf.design import load_design
 
     design = load_design(f"design/{name}.json")
@@ -166,46 +197,44 @@ def compare(name: str, folders: dict, work: Path, repeat: int, builds: int) -> N
     for b in range(builds):
         for label, folder in folders.items():
             for lanes in (False, True):
-                seconds[label, lanes].append(integrators(design, folder, work / f"cache-{label}-{lanes}-{b}",
+                seconds[label, lanes].append(integrators(design, folder, work / f"build-{label}-{lanes}-{b}",
                                                          lanes)[2])
     print("   compile and load, empty cache (median s): " + "; ".join(
         f"{label} {statistics.median(seconds[label, False]):.2f} (lanes {statistics.median(seconds[label, True]):.2f})"
         for label in folders))
-    runs, results = {}, {}
-    for label, folder in folders.items():
-        cl, integ, _ = integrators(design, folder, work / f"cache-{label}-False-0", False)
-        _, batch, _ = integrators(design, folder, work / f"cache-{label}-True-0", True)
-        N, q, s0 = design.steps, cl.parameter_values(), cl.initial_state()
-        nu, ar, held, bound = np.zeros(N + 1), np.ones(N + 1), float(design.x0[0]), design.divergence_bound
-        S0, Q = np.tile(s0, (8, 1)), np.tile(q, (8, 1))
-
-        def run(integ=integ):
-            return integ.run(s0, 0.0, N, nu, ar, held, bound=bound, parameters=q, signals=True, metrics=True)
-
-        def lanes(batch=batch):
-            return batch.run_batch(S0, 0.0, N, nu, ar, held, bound=bound, parameters=Q, signals=("y",), threads=1,
-                                   lanes=True)
-        runs[f"{label} run"], runs[f"{label} lanes"] = run, lanes
-        results[label] = (run(), lanes().signals["y"])
+    probes = []
+    for p in range(processes):
+        done = subprocess.run([sys.executable, __file__, "--probe", name, "--repeat", str(repeat), "--work",
+                               str(work / f"probe-{p}")] + [f"{k}={v}" for k, v in folders.items()],
+                              check=True, capture_output=True, text=True)
+        probes.append(json.loads(done.stdout.strip().splitlines()[-1]))
     first, *others = folders
-    for label in others:
-        print(f"   {label} == {first} bit for bit: run {same(results[first][0], results[label][0])}, lanes "
-              f"{np.array_equal(results[first][1], results[label][1])}")
-    t = interleaved(runs, repeat)
-    for kind in ("run", "lanes"):
-        ms = ", ".join(f"{label} {t[f'{label} {kind}'] * 1e3:.2f} ms" for label in folders)
-        ratios = ", ".join(f"{label} / {first} {t[f'{label} {kind}'] / t[f'{first} {kind}']:.3f}" for label in others)
-        what = "single run (signals, metrics)" if kind == "run" else "8 runs in lanes, 1 thread"
-        print(f"   {what}: {ms}; {ratios}")
+    print(f"   bit for bit equal in every process: {all(r['bitwise'] for r in probes)}")
+    for kind, what in (("run", "single run (signals, metrics)"), ("lanes", "8 runs in lanes, 1 thread")):
+        for label in others:
+            ratios = [r[f"{label} {kind}"] / r[f"{first} {kind}"] for r in probes]
+            ms = ", ".join(f"{k} {statistics.median(r[f'{k} {kind}'] for r in probes) * 1e3:.2f} ms" for k in folders)
+            print(f"   {what}: {ms}; {label} / {first}: median {statistics.median(ratios):.3f} over {len(probes)} "
+                  f"processes ({', '.join(f'{x:.3f}' for x in ratios)})")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--before", required=True, help="the revision to compare with (git)")
+    ap.add_argument("--before", help="the revision to compare with (git)")
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--builds", type=int, default=5)
+    ap.add_argument("--processes", type=int, default=3, help="fresh processes timing the runs (ratios: medians)")
+    ap.add_argument("--probe", help=argparse.SUPPRESS)  # a design: time its runs in this process (JSON)
+    ap.add_argument("--work", help=argparse.SUPPRESS)
+    ap.add_argument("folders", nargs="*", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; thread CPU time, one process")
+    if args.probe:
+        folders = dict(f.split("=", 1) for f in args.folders)
+        print(json.dumps(timed(args.probe, folders, Path(args.work), args.repeat)))
+        return
+    if not args.before:
+        ap.error("--before REV is required")
+    print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; thread CPU time")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         tree = work / "before"
@@ -218,7 +247,7 @@ def main() -> None:
                              "bench_engine_split.py --before instead")
         folders = {args.before: work / "c-before", "this checkout": work / "c-after"}
         for name in DESIGNS:
-            compare(name, folders, work, args.repeat, args.builds)
+            compare(name, folders, work, args.repeat, args.builds, args.processes)
 
 
 if __name__ == "__main__":
