@@ -61,7 +61,7 @@ import numpy as np
 try:
     import numba
 except ImportError:  # pragma: no cover - a message instead of a traceback
-    raise SystemExit("bench_ensemble.py needs numba: pip install -e .[bench]  (or: pip install numba)")
+    raise SystemExit("bench_ensemble.py needs numba: pip install -e .[bench]  (or: pip install numba)") from None
 
 from timing import median_time  # benchmarks/timing.py (scripts run from the repository root)
 

@@ -280,7 +280,7 @@ def main():
     print(f"  vs NumPy RK4 loop:                          {t_np / t_fz:7.1f}x  ({t_np / t_int:.1f}x)")
     if t_equal is not None:
         print(f"  vs python-control at equal accuracy:        {t_equal / t_fz:7.1f}x  ({t_equal / t_int:.1f}x)")
-    for rtol, atol, _, t_c, e_y, _ in rows:
+    for rtol, _atol, _, t_c, e_y, _ in rows:
         print(f"  vs python-control, RK45 rtol {rtol:5.0e}:        {t_c / t_fz:7.1f}x  ({t_c / t_int:.1f}x)"
               f"  [y error {e_y:.1e} vs {err_fz:.1e}]")
     print(f"  vs python-control, RK45 held to dt:         {t_ctf / t_fz:7.1f}x  ({t_ctf / t_int:.1f}x)"

@@ -70,7 +70,7 @@ def column(name: str) -> dict:
            "loop": f"{check.error_loop_form} form: {'stable' if p['loop'].holds else '**unstable**'}",
            "c": _universes(fh.simulate(design, "A")),
            "e": f"γ = ({', '.join(f'{float(g):g}' for g in design.gamma)}): not checkable",
-           "f": "not covered (direct, n = %d)" % design.n if design.n > 1 else "covered (n = 1)",
+           "f": f"not covered (direct, n = {design.n})" if design.n > 1 else "covered (n = 1)",
            "g": "yes (error form)" if design.observer_form == "error" else "**no**: model form (separation)",
            "h": _sampled(design)}
     d = p["d"].detail.split(" (estimates: ")[0].split("; f and g")[0]

@@ -25,7 +25,7 @@ A1 Hurwitz for fl), then the runs (no divergence, the user bounds).
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

@@ -82,7 +82,7 @@ def response_figure(bench, case: str):
     fig = new_figure(5.0)
     top, bottom = fig.subplots(2, 1, sharex=True)
     reference = False
-    for i, (kind, run) in enumerate(bench.controllers.items()):
+    for i, run in enumerate(bench.controllers.values()):
         s = run.signals.get(case) or {}
         style = "--" if not run.facts.realisable else "-"
         if "t" not in s:

@@ -6,7 +6,8 @@ read from it when it is there, so an interrupted computation continues.
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

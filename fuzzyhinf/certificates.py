@@ -61,8 +61,8 @@ reads the batches already run and continues (``fuzzyhinf robustness
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 

@@ -14,8 +14,8 @@ values, never used to produce them.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
 
 from .design import Design
 from .errors import OptionError

@@ -29,8 +29,8 @@ the plant and whether it is realisable: :data:`fuzzyhinf.kinds.KIND_FACTS`.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import casadi as ca
 import numpy as np

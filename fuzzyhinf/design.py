@@ -23,9 +23,10 @@ from __future__ import annotations
 import copy
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -371,7 +372,7 @@ class Design:
             memo[name] = compute()
         return memo[name]
 
-    def with_changes(self, changes: Mapping) -> "Design":
+    def with_changes(self, changes: Mapping) -> Design:
         """A new design from this one's document with ``changes`` merged in.
 
         ``changes`` is a nested mapping merged key by key into a copy of the

@@ -13,8 +13,9 @@ from __future__ import annotations
 import copy
 import json
 import math
+from collections.abc import Mapping
 from importlib import resources
-from typing import Any, Mapping
+from typing import Any
 
 from .errors import DesignError
 

@@ -10,8 +10,8 @@ return pyplot-free figures (they display in Jupyter).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 

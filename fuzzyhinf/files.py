@@ -33,8 +33,8 @@ import hashlib
 import json
 import os
 import stat
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Callable, Iterable
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "resolve_output", "file_sha256", "OutputError", "check_output_file",
            "OutputFolder", "MANIFEST", "JOURNAL"]
@@ -340,7 +340,7 @@ class OutputFolder:
                                                   f"replace {shown} (not written by fuzzyhinf, or changed since)")
         return foreign
 
-    def __enter__(self) -> "OutputFolder":
+    def __enter__(self) -> OutputFolder:
         return self
 
     def _name(self, path) -> str:
@@ -366,7 +366,7 @@ class OutputFolder:
         fd = os.open(self.path / JOURNAL, os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_CLOEXEC", 0),
                      0o666)
         try:
-            os.write(fd, f"\n{digest} {name}\n".encode("utf-8"))  # a torn earlier line ends here
+            os.write(fd, f"\n{digest} {name}\n".encode())  # a torn earlier line ends here
             os.fsync(fd)
         finally:
             os.close(fd)

@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 __all__ = ["number_text", "value_text", "shown", "expression_text", "json_default", "short_text", "metric_text",
            "flag_text", "percent_text", "eigenvalues_text", "eigenvalue_pairs_text"]

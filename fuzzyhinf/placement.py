@@ -24,7 +24,8 @@ strictly positive real by construction.
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import control
 import numpy as np

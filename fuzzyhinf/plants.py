@@ -60,9 +60,9 @@ which differ in ``plant.params`` get a build each.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from numbers import Real
-from typing import Callable, Mapping
 
 import casadi as ca
 import numpy as np

@@ -102,7 +102,7 @@ def _units_for(result, units) -> dict:
     return {**generic, "x": ["a.u."] * n, "ubar": ["a.u."] * m}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _figure_class():
     from matplotlib.figure import Figure
 
@@ -399,7 +399,7 @@ def membership_plot(design, title: str | None = None, points: int = 401):
         reach = 3 * max(fi.width, fi.fou.upper if fi.fou is not None and fi.fou.kind == "width" else 0.0) + spread
         z = np.linspace(fi.lo - reach, fi.hi + reach, points)
         lower, upper = membership_bounds(fi, z)
-        for k, c in enumerate(set_centres(fi)):
+        for k in range(len(set_centres(fi))):
             colour = f"C{k % 10}"
             ax.plot(z, upper[:, k], color=colour, lw=1.3)
             if fi.fou is not None:

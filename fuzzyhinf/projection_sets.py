@@ -7,8 +7,8 @@ table); :func:`check_projection_sets` applies it to a design as written.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from fractions import Fraction
-from typing import Mapping
 
 import numpy as np
 

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 __all__ = ["rule_map", "rule_sums", "rule_dots", "rules_written_out", "is_written_out"]
 

@@ -43,7 +43,8 @@ import contextlib
 import logging
 import socket
 import uuid
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from .errors import OptionError
 from .extras import require

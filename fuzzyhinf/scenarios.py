@@ -38,8 +38,8 @@ composes two scenarios.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
-from typing import Iterable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -371,7 +371,7 @@ class Scenario:
             if sum(isinstance(c, kind) for c in self.components) > 1:
                 raise OptionError("case", self.label, f"at most one {kind.__name__} component")
 
-    def __add__(self, other: "Scenario") -> "Scenario":
+    def __add__(self, other: Scenario) -> Scenario:
         letters = tuple(dict.fromkeys(x for x in self.letters + other.letters if x != "A")) or ("A",)
         return Scenario(self.components + other.components, letters)
 
@@ -604,7 +604,7 @@ class Scenario:
         return tuple(float(getattr(c, key)) for c in self.components if type(c) in PARAMETER_FIELDS
                      for key in PARAMETER_FIELDS[type(c)])
 
-    def with_values(self, values) -> "Scenario":
+    def with_values(self, values) -> Scenario:
         """The scenario with the component values replaced (numbers or SX symbols, in the order of
         :meth:`value_names`)."""
         values = list(values)
@@ -807,7 +807,7 @@ def build_scenario(design: Design, case: str | Sequence[str] = "A", on_loss: str
             comps.append(_delay(design))
             continue
         sec = _section(design, name, letter)
-        f = lambda key: _num(sec[key], f"cases.{name}.{key}")  # noqa: E731
+        f = lambda key, sec=sec, name=name: _num(sec[key], f"cases.{name}.{key}")  # noqa: E731
         if letter == "B":
             comps.append(SineDisturbance(f("amplitude"), f("omega")))
         elif letter == "C":

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 from .memo import LRU
 from .trial_runs import Evaluator

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -63,7 +63,7 @@ def design_space(design: Design, space: Mapping | None = None) -> dict:
     n, alpha = design.n, float(design.alpha)
     pairs, pole = factor_poles(design.K)
     out: dict = {}
-    for i, (w, z) in enumerate(pairs):
+    for i, (w, _zeta) in enumerate(pairs):
         out[f"K.omega[{i}]"] = ("log", w / 4, w * 4)
         out[f"K.zeta[{i}]"] = ("log", *_ZETA)
     if pole is not None:

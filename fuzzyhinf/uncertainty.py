@@ -7,8 +7,8 @@ about which the degradation scales the box (:meth:`Uncertain.scaled`).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 from .design import Design
 from .errors import OptionError

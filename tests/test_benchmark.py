@@ -49,7 +49,7 @@ def test_the_done_means_command_writes_benchmark_json_in_the_format(done):
         assert {"start", "best", "trials"} <= set(entry["tuning"]) and entry["tuning"]["trials"] == 8
         assert entry["robustness"] is None  # no --vary
         assert list(entry["cases"]) == ["A", "D"]
-        for case, m in entry["cases"].items():
+        for m in entry["cases"].values():
             assert set(m) == CASE_KEYS and m["diverged"] is False
             assert (m["MSEhat"] is None) is (kind in ("pid", "fl"))  # absent, not 0, without an observer
             assert all(m[k] > 0 for k in ("MSE", "J1", "J2", "max_abs_u", "max_abs_v"))

@@ -93,7 +93,7 @@ def controller(exp):
     return CController(exp["lib"], "fuzzyhinf_ctrl", exp["part"].state_size, float32=exp["float32"])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _sampled_run(path, case, T, sample_time):
     from fuzzyhinf.simulation import simulate
     return simulate(load_design(path), case, T=T, sample_time=sample_time, compile=False)

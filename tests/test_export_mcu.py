@@ -406,7 +406,7 @@ int main(void) { double x; char out[40]; int d;
     run = subprocess.run([str(exe)], input=values.astype("<f8").tobytes(), capture_output=True, timeout=120)
     assert run.returncode == 0
     got = run.stdout.decode().split()
-    want = [("%.*g" % (d, x)) for x in values for d in range(1, 18)]
+    want = [("%.*g" % (d, x)) for x in values for d in range(1, 18)]  # noqa: UP031 (C printf's %.*g, the reference)
     assert got == want
 
 

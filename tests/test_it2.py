@@ -226,7 +226,7 @@ def test_degenerate_footprint_gives_the_type1_run_bit_for_bit(trolley_short, com
 
 # --- ξ ≥ 0 and Σξ = 1 for any footprint, far outside the universes too -------------------------
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def symbolic_basis(kinds: tuple, reduction: str):
     """ξ(z, footprints, η) with the footprints and η as inputs (run-time values, as in the closed loop)
     over a 3×2×3 grid: centres (0, 1, 2), (−1, 1), (−2, 0, 2), width δ per input an input too."""

@@ -110,7 +110,7 @@ def test_input_plot_shows_the_actuator_output_only_when_it_differs():
 @pytest.mark.parametrize("n, m", [(2, 1), (3, 2)])
 def test_every_run_figure_has_units_a_title_and_displays(n, m):
     figs = run_figures(fake_result(n=n, m=m), title="demo, case B")
-    for name, fig in figs.items():
+    for fig in figs.values():
         assert isinstance(fig, matplotlib.figure.Figure)
         assert fig.get_suptitle().startswith("demo, case B: ")
         assert ylabels_have_units(fig) and any(ax.get_xlabel() == "t (s)" for ax in fig.axes)

@@ -67,7 +67,7 @@ def reference_period_map(K, K0, lam, Ts, q, J, g, form, controller=None):
         plant = Ad @ np.r_[s[:3], s[6]] + Bd[:, 0] * v
         xh, u = s[3:6].copy(), s[6]
 
-        def rhs(xh, u):
+        def rhs(xh, u, s=s, w=w):
             if form == "error":
                 return A1 @ xh - K0 * (xh[0] - s[0])
             drive = w + Jc[:3] @ (xh - s[3:6]) + Jc[3] * (u - s[6])

@@ -162,7 +162,7 @@ class BatchTrajectory:
     block: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @classmethod
-    def empty(cls, block: np.ndarray, names, state_size: int, bound: float) -> "BatchTrajectory":
+    def empty(cls, block: np.ndarray, names, state_size: int, bound: float) -> BatchTrajectory:
         """R runs, none diverged, on ``block`` (K, R, N+1) of signals (values not set)."""
         R = block.shape[1]
         return cls(dict(zip(names, block)), np.empty((R, state_size)), np.zeros(R, bool), np.full(R, -1, np.int64),

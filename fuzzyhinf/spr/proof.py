@@ -14,8 +14,9 @@ from __future__ import annotations
 import dataclasses
 import fractions
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import sympy
@@ -129,7 +130,7 @@ def _poly_text(desc: Sequence, var: sympy.Symbol = _S) -> str:
     return expression_text(sympy.Poly(list(desc), var).as_expr())
 
 
-def re_numerator_text(proof: "SPRProof") -> str:
+def re_numerator_text(proof: SPRProof) -> str:
     """``p(w)`` of a proof for reading: :attr:`SPRProof.re_numerator_expr` with decimal coefficients."""
     return _poly_text(proof.re_numerator[::-1], W)
 

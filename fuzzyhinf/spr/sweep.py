@@ -1,8 +1,9 @@
 """A numerical (float64) frequency sweep of ``Re H(jω)L(jω)``: evidence beside the exact proof (spec §7)."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -178,7 +179,7 @@ def _max_pole_real_ratio(poles: np.ndarray) -> float:
     return float(np.max(ratios)) if ratios.size else -1.0
 
 
-def _default_grid(g: "_FloatG", scales: list) -> tuple:
+def _default_grid(g: _FloatG, scales: list) -> tuple:
     """ω = 0 and 20000 log-spaced ω from 1e-4·min(scales) to 1e6·max(scales), refined at the minima.
 
     Returns ``(omega, re_g, rel)``, each of shape (N,).
@@ -190,7 +191,7 @@ def _default_grid(g: "_FloatG", scales: list) -> tuple:
     return _refine(g, grid, re_g, rel)
 
 
-def _high_frequency_product(g: "_FloatG", grid, re_g, given_grid: bool) -> tuple:
+def _high_frequency_product(g: _FloatG, grid, re_g, given_grid: bool) -> tuple:
     """``(ω² Re G at the top ω, settled)``: settled when it matches its value a decade lower to 1 %."""
     w_top = grid[-1]
     hf = float(w_top**2 * re_g[-1])

@@ -8,7 +8,7 @@ significant digits (``20``, ``0.0123``); typing gives the number as typed.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 from ..extras import require
 

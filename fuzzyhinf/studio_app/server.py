@@ -14,7 +14,7 @@ import logging
 import socket
 import sys
 import threading
-from typing import Callable
+from collections.abc import Callable
 
 from ..design import Design
 from ..extras import require

@@ -17,8 +17,8 @@ from ..extras import require
 
 pn = require("panel", feature="the studio")
 set_curdoc = require("panel.io.state", "set_curdoc")
+from collections.abc import Callable
 from functools import partial
-from typing import Callable
 
 __all__ = ["PageLoop", "PageURL"]
 

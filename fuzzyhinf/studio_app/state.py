@@ -103,7 +103,7 @@ class StudioState:
     controller: str = "proposed"
     sample_time: str = ""
 
-    def replace(self, **changes) -> "StudioState":
+    def replace(self, **changes) -> StudioState:
         """A copy with ``changes`` (lists become tuples)."""
         changes = {k: tuple(v) if isinstance(v, list) else v for k, v in changes.items()}
         return dataclasses.replace(self, **changes)
