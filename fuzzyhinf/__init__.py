@@ -13,21 +13,22 @@ load_design, save_design, parse_design
 DesignError, OptionError, MissingExtraError
     Bad input: the content of a design, or an option, argument or environment variable; a missing extra.
 check_design
-    Hurwitz, exact SPR proof, KYP certificate, linearised error loop (spec §7).
+    Hurwitz, exact SPR proof, KYP certificate, linearised error loop (docs/equations.md §7).
 feedback_gain, observer_gain, spr_observer_poles
     Pole placement with python-control.
 simulate
-    The closed loop in CasADi, integrated with fixed-step RK4 (spec §8–§9).
+    The closed loop in CasADi, integrated with fixed-step RK4 (docs/equations.md §8–§9).
 to_iosystem
     The controller, the plant or the closed loop as a python-control system.
 tune
-    Constrained tuning of the gains with Optuna (spec §12).
+    Constrained tuning of the gains with Optuna (docs/equations.md §12).
 robustness
-    Robustness certificates: probability of violation with a confidence bound, worst case, s*, Sobol (spec §13.1).
+    Robustness certificates: probability of violation with a confidence bound, worst case, s*, Sobol
+    (docs/equations.md §13.1).
 studio
     The interactive design page in Jupyter (``fuzzyhinf studio`` serves it; needs ``fuzzyhinf[studio]``).
 baseline_design, kind_facts
-    The baselines of spec §15 (pid, smc, fl) from any design, and what each controller kind knows.
+    The baselines of docs/equations.md §15 (pid, smc, fl) from any design, and what each controller kind knows.
 compare, write_report, ensemble, export_c, export_fmu, register_plant, ...
     ``fuzzyhinf.__all__`` lists every public name; the API reference of the
     documentation site (``docs/api.md``) has an entry for each.

@@ -1,6 +1,6 @@
 """Ablation of the proposed control law: what each term of §4 and §6 contributes.
 
-The law of spec §4 is ``v = (−f̂ + y_d^(n) + Kᵀê − u_h − u_s) / ĝ`` with the
+The law of docs/equations.md §4 is ``v = (−f̂ + y_d^(n) + Kᵀê − u_h − u_s) / ĝ`` with the
 H∞ term ``u_h = −ẽ1/λ``, the compensation term ``u_s = −(P0K0)ᵀê`` and the
 fuzzy systems ``f̂ = θ_fᵀξ_f``, ``ĝ = θ_gᵀξ_g`` adapted by the laws of §6
 (rates proportional to γ1, γ2).  The variants (:data:`VARIANTS`) take one

@@ -1,6 +1,6 @@
-"""The design checks that apply to the baselines of spec §15 (docs/baselines.md, "Checks").
+"""The design checks that apply to the baselines of docs/equations.md §15 (docs/baselines.md, "Checks").
 
-Spec §7's checks (H(s)L(s) SPR, the KYP certificate, the linearised error
+docs/equations.md §7's checks (H(s)L(s) SPR, the KYP certificate, the linearised error
 loop of the adaptive law) belong to the fuzzy controllers; a baseline has its
 own, exact (Routh–Hurwitz on the decimal text's rationals):
 
@@ -27,7 +27,7 @@ from .design import Design
 
 __all__ = ["APPLICABLE_CHECKS", "BaselineChecks", "baseline_checks", "applicable_checks_text"]
 
-#: The checks each baseline kind has (spec §15), in the order :func:`baseline_checks` runs them.
+#: The checks each baseline kind has (docs/equations.md §15), in the order :func:`baseline_checks` runs them.
 APPLICABLE_CHECKS = {
     "pid": (),
     "smc": ("A2 = A0 − K0 Cᵀ Hurwitz (the observer)", "sliding polynomial Hurwitz (the motion on s = 0)",
@@ -82,7 +82,7 @@ def baseline_checks(design: Design) -> BaselineChecks:
     Parameters
     ----------
     design : Design
-        A design of kind ``"pid"``, ``"smc"`` or ``"fl"`` (spec §15).
+        A design of kind ``"pid"``, ``"smc"`` or ``"fl"`` (:ref:`§15 <eq-s15>`).
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""The design fields of the baseline controllers (spec §15), read and checked.
+"""The design fields of the baseline controllers (docs/equations.md §15), read and checked.
 
 A baseline design (``controller.kind`` ``"pid"``, ``"smc"`` or ``"fl"``) has
 no ``fuzzy`` and no ``adaptation`` section, and its ``controller`` section
@@ -17,8 +17,8 @@ rules, no θ, no α, λ, γ), :func:`check_baseline_sections` refuses the
 sections and fields a kind does not have, naming them, and
 :func:`keep_nominal` copies ``plant.params`` into ``controller.smc.nominal``
 when the file leaves it out, so that the nominal model stays what the file
-said when a run varies the plant (spec §15.2).  :func:`sensitivity_document`
-is case G for a baseline (spec §15: the gains times the factor, time
+said when a run varies the plant (docs/equations.md §15.2).  :func:`sensitivity_document`
+is case G for a baseline (docs/equations.md §15: the gains times the factor, time
 constants and φ unchanged).  No CasADi here: the design loader stays light.
 """
 from __future__ import annotations
@@ -41,8 +41,8 @@ __all__ = ["AntiWindup", "PIDGains", "SlidingMode", "BASELINE_CONTROLLER_FIELDS"
 BASELINE_CONTROLLER_FIELDS = {"pid": ("kind", "pid"), "smc": ("kind", "smc", "K0", "observer_convention"),
                               "fl": ("kind", "K")}
 
-#: What case G lowers for each baseline kind (spec §15: "every gain named", time constants and φ unchanged),
-#: as the design paths it scales.
+#: What case G lowers for each baseline kind (docs/equations.md §15: "every gain named", time constants and φ
+#: unchanged), as the design paths it scales.
 SENSITIVITY_ENTRIES = {
     "pid": ("controller.pid.kp", "controller.pid.ki", "controller.pid.kd"),
     "smc": ("controller.K0", "controller.smc.coefficients", "controller.smc.k_linear", "controller.smc.k_switch"),
@@ -52,7 +52,7 @@ SENSITIVITY_ENTRIES = {
 
 @dataclass(frozen=True)
 class AntiWindup:
-    """Back-calculation anti-windup of the PID (spec §15.1): ``x_I' = e_y + (sat(u) − u)/(K_I T_t)``.
+    """Back-calculation anti-windup of the PID (docs/equations.md §15.1): ``x_I' = e_y + (sat(u) − u)/(K_I T_t)``.
 
     Attributes
     ----------
@@ -69,7 +69,7 @@ class AntiWindup:
 
 @dataclass(frozen=True)
 class PIDGains:
-    """``controller.pid`` (spec §15.1), exact numbers.
+    """``controller.pid`` (docs/equations.md §15.1), exact numbers.
 
     Attributes
     ----------
@@ -92,7 +92,7 @@ class PIDGains:
 
 @dataclass(frozen=True)
 class SlidingMode:
-    """``controller.smc`` (spec §15.2), exact numbers.
+    """``controller.smc`` (docs/equations.md §15.2), exact numbers.
 
     Attributes
     ----------
@@ -154,7 +154,7 @@ def keep_nominal(doc: dict) -> None:
     The nominal model is then part of the document: a design derived from it
     (:meth:`~fuzzyhinf.design.Design.with_changes`, a Monte Carlo row that
     varies ``plant.params``) keeps the nominal values, and only the plant
-    moves (spec §15.2).
+    moves (docs/equations.md §15.2).
     """
     smc = doc["controller"].get("smc")
     if smc is not None and "nominal" not in smc:
@@ -316,5 +316,5 @@ def sensitivity_document(design, factor) -> dict:
 
 
 def is_baseline(kind: str) -> bool:
-    """Whether ``controller.kind`` is one of the baselines of spec §15."""
+    """Whether ``controller.kind`` is one of the baselines of docs/equations.md §15."""
     return kind in BASELINE_KINDS

@@ -1,4 +1,4 @@
-"""The design spaces of the baselines for :func:`fuzzyhinf.tune` (spec §15.4; docs/baselines.md, "Tuning").
+"""The design spaces of the baselines for :func:`fuzzyhinf.tune` (docs/equations.md §15.4; docs/baselines.md, "Tuning").
 
 Each entry is an Optuna parameter as in :mod:`fuzzyhinf.tuning_space`
 (``("log", low, high)``, ``("fixed", value)``), derived from the starting
@@ -19,7 +19,7 @@ design:
 
 Every pole parametrisation is Hurwitz by construction; the kind's own
 checks (:func:`fuzzyhinf.baseline_checks.baseline_checks`) screen every
-candidate all the same (spec §15.4's hard constraints: A2 Hurwitz for smc,
+candidate all the same (docs/equations.md §15.4's hard constraints: A2 Hurwitz for smc,
 A1 Hurwitz for fl), then the runs (no divergence, the user bounds).
 """
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""A baseline design from any design of the same plant, by documented rules (spec §15.4; docs/baselines.md).
+"""A baseline design from any design of the same plant, by documented rules (docs/equations.md §15.4).
+
+The rules are in docs/baselines.md.
 
 :func:`baseline_design` turns a design of any kind into a ``pid``, ``smc``
 or ``fl`` design for the same plant, simulation and cases (the starting
@@ -195,7 +197,7 @@ def baseline_design(design: Design, kind: str, name: str | None = None) -> Desig
     design : Design
         A design of any kind for the plant (a design of ``kind`` itself is returned as it is).
     kind : {"pid", "smc", "fl"}
-        The baseline of spec §15.
+        The baseline of :ref:`§15 <eq-s15>`.
     name : str, optional
         The new design's name (default ``"<design name>_<kind>"``).
 

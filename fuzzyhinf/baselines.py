@@ -1,4 +1,4 @@
-"""The baseline controllers of spec §15 in CasADi SX, one function per equation.
+"""The baseline controllers of docs/equations.md §15 in CasADi SX, one function per equation.
 
 §15.1 ``pid`` (knows nothing of the plant): the measured error
 :func:`output_error`, the filtered PID :func:`pid_output` with its states'
@@ -7,7 +7,7 @@ back-calculation anti-windup), and the roll-off of the input chain
 :func:`roll_off_rate` (``u = u_c/(T_r s + 1)^m``).  §15.2 ``smc`` (knows the
 nominal model): the sliding variable :func:`sliding_variable`, the law
 :func:`sliding_mode_law` and the model-form observer with f0, g0
-(:func:`fuzzyhinf.controller.observer_rhs`, the one observer of spec §5).
+(:func:`fuzzyhinf.controller.observer_rhs`, the one observer of docs/equations.md §5).
 §15.3 ``fl`` (knows the exact model and the true state):
 :func:`feedback_linearising_law`.
 
@@ -51,12 +51,12 @@ _NAN = float("nan")
 
 
 def output_error(Yd: list, ym):
-    """Spec §15: the measured tracking error ``e_y = y_d − y_m``."""
+    """docs/equations.md §15: the measured tracking error ``e_y = y_d − y_m``."""
     return Yd[0] - ym
 
 
 def pid_output(e_y, x_I, x_D, par: dict):
-    """Spec §15.1: ``u_c = K_P e_y + K_I x_I + K_D (e_y − x_D)/T_f`` and the filtered derivative
+    """docs/equations.md §15.1: ``u_c = K_P e_y + K_I x_I + K_D (e_y − x_D)/T_f`` and the filtered derivative
     ``(e_y − x_D)/T_f`` (which is also ``x_D'``)."""
     p = par["pid"]
     derivative = (e_y - x_D) / p["tf"]
@@ -64,7 +64,7 @@ def pid_output(e_y, x_I, x_D, par: dict):
 
 
 def roll_off_rate(u_c, ubar, tr):
-    """Spec §15.1, m ≥ 1: ``v = u^(m) = (u_c − Σ_{k=0}^{m−1} C(m,k) T_r^k u^(k)) / T_r^m``.
+    """docs/equations.md §15.1, m ≥ 1: ``v = u^(m) = (u_c − Σ_{k=0}^{m−1} C(m,k) T_r^k u^(k)) / T_r^m``.
 
     With ``ū = (u, ..., u^(m−1))`` the input chain's states, so that
     ``u = u_c/(T_r s + 1)^m``.
@@ -80,7 +80,7 @@ def saturation(u, lower, upper):
 
 
 def pid_states_rhs(e_y, derivative, u, par: dict, anti_windup: bool):
-    """Spec §15.1: ``(x_I', x_D')``; ``x_I' = e_y``, with back-calculation anti-windup
+    """docs/equations.md §15.1: ``(x_I', x_D')``; ``x_I' = e_y``, with back-calculation anti-windup
     ``x_I' = e_y + (sat_[u_min,u_max](u) − u)/(K_I T_t)``; ``x_D' = (e_y − x_D)/T_f``."""
     rate = e_y
     if anti_windup:
@@ -90,13 +90,13 @@ def pid_states_rhs(e_y, derivative, u, par: dict, anti_windup: bool):
 
 
 def sliding_variable(ehat, coefficients):
-    """Spec §15.2: ``s = Σ_{i=1}^{n} c_i ê_i`` with ``c_n = 1`` (``coefficients`` = c_1..c_{n−1})."""
+    """docs/equations.md §15.2: ``s = Σ_{i=1}^{n} c_i ê_i`` with ``c_n = 1`` (``coefficients`` = c_1..c_{n−1})."""
     n = ehat.numel()
     return sum((coefficients[i] * ehat[i] for i in range(n - 1)), ca.SX(0.0)) + ehat[n - 1]
 
 
 def sliding_mode_law(yd_n, f0, g0, ehat, et1, s, coefficients, K0, par: dict):
-    """Spec §15.2: ``v = (y_d^(n) − f0 + Σ_{i<n} c_i ê_{i+1} + (c̄ᵀK0) ẽ1 + k_l s + k_s sat(s/φ)) / g0``.
+    """docs/equations.md §15.2: ``v = (y_d^(n) − f0 + Σ_{i<n} c_i ê_{i+1} + (c̄ᵀK0) ẽ1 + k_l s + k_s sat(s/φ)) / g0``.
 
     ``c̄ = (c_1, ..., c_{n−1}, 1)``; v is NaN where ``g0 ≤ 0`` (the run is
     then diverged, ``guard = g0``).  Returns ``(v, guard)``.
@@ -111,7 +111,7 @@ def sliding_mode_law(yd_n, f0, g0, ehat, et1, s, coefficients, K0, par: dict):
 
 
 def feedback_linearising_law(yd_n, f, g, e, K):
-    """Spec §15.3: ``v = (y_d^(n) − f(x, ū) + Kᵀe) / g(x, ū)``, ``e = Y_d − x`` the true error; NaN where
+    """docs/equations.md §15.3: ``v = (y_d^(n) − f(x, ū) + Kᵀe) / g(x, ū)``, ``e = Y_d − x`` the true error; NaN where
     ``g ≤ 0`` (``guard = g``).  Returns ``(v, guard)``."""
     return ca.if_else(g > 0, (yd_n - f + ca.dot(K, e)) / g, _NAN), g
 
@@ -129,9 +129,9 @@ def _signals(**given) -> dict:
 
 
 def pid_equations(cs, block: dict, ym, Yd: list, par: dict, v_held=None, plant=None) -> dict:
-    """Spec §15.1 wired: the PID's law and its states' derivative (``x_I``, ``x_D``, ``ū``).
+    """docs/equations.md §15.1 wired: the PID's law and its states' derivative (``x_I``, ``x_D``, ``ū``).
 
-    ``v_held`` (a sampled-data controller, spec §14) is the v the roll-off
+    ``v_held`` (a sampled-data controller, docs/equations.md §14) is the v the roll-off
     chain integrates (and the u the anti-windup sees for m = 0).
     """
     e_y = output_error(Yd, ym)
@@ -144,7 +144,7 @@ def pid_equations(cs, block: dict, ym, Yd: list, par: dict, v_held=None, plant=N
 
 
 def nominal_plant(cs, par: dict):
-    """The nominal model of spec §15.2: the design's plant with ``controller.smc.nominal``'s values
+    """The nominal model of docs/equations.md §15.2: the design's plant with ``controller.smc.nominal``'s values
     (the ``nominal.<key>`` entries of ``q`` for a plant that takes run-time parameters, else the numbers)."""
     from .plants import get_plant, symbolic_plant
     if par.get("nominal"):
@@ -153,7 +153,7 @@ def nominal_plant(cs, par: dict):
 
 
 def smc_equations(cs, block: dict, ym, Yd: list, par: dict, v_held=None, plant=None) -> dict:
-    """Spec §15.2 wired: the sliding-mode law and its model-form observer on the nominal f0, g0."""
+    """docs/equations.md §15.2 wired: the sliding-mode law and its model-form observer on the nominal f0, g0."""
     from .controller import observer_rhs, tracking_errors
     n = cs.n
     xh, ub = block["xhat"], block["ubar"]
@@ -170,7 +170,7 @@ def smc_equations(cs, block: dict, ym, Yd: list, par: dict, v_held=None, plant=N
 
 
 def fl_equations(cs, block: dict, ym, Yd: list, par: dict, v_held=None, plant=None) -> dict:
-    """Spec §15.3 wired: feedback linearisation with the run's own plant ``plant`` and the true state
+    """docs/equations.md §15.3 wired: feedback linearisation with the run's own plant ``plant`` and the true state
     ``block["x"]`` (ym is not read: the bound does not measure, it knows)."""
     if plant is None or "x" not in block:
         raise ValueError("fl needs the plant and its true state: it is the bound of model-based control, "
@@ -235,7 +235,7 @@ def reference_start(design: Design) -> float:
 
 def baseline_initial_state(design: Design) -> dict:
     """Initial blocks: ``ū(0)`` from ``simulation.u0``; pid ``x_I(0) = 0``, ``x_D(0) = y_d(0) − y(0)``
-    (spec §15.1: no derivative kick at t = 0; y(0) = x1(0), the measurement without the noise of the first
+    (docs/equations.md §15.1: no derivative kick at t = 0; y(0) = x1(0), the measurement without the noise of the first
     step, docs/baselines.md); smc ``x̂(0)`` from ``simulation.xhat0``."""
     out = {"ubar": design.u0}
     if design.kind == "pid":

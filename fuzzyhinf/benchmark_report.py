@@ -1,4 +1,4 @@
-"""The tables and the HTML report of a benchmark (spec §15.4): :func:`write_benchmark_report`.
+"""The tables and the HTML report of a benchmark (docs/equations.md §15.4): :func:`write_benchmark_report`.
 
 One table per case (controller, what it knows, MSE, MSÊ, J1, J2, Ts, max|u|, max|v|; the winner of
 each metric among the realisable controllers marked ★, fl labelled the bound), the tunings (start and

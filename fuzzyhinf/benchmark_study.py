@@ -1,4 +1,4 @@
-"""The benchmark of spec §15.4: every controller tuned alike, then run over the cases: :func:`benchmark`.
+"""The benchmark of docs/equations.md §15.4: every controller tuned alike, then run over the cases: :func:`benchmark`.
 
 (``fuzzyhinf.benchmark`` is the function; this module is named for what it holds, so that importing it
 never hides the function.)
@@ -12,7 +12,7 @@ Starting designs (:func:`starting_designs`)
     (the documented rules of docs/baselines.md).  A baseline design as the input
     starts only the baselines (and itself): the fuzzy controllers need a fuzzy
     partition.
-Tuning, alike (spec §12's fairness)
+Tuning, alike (docs/equations.md §12's fairness)
     :func:`fuzzyhinf.tune` of each start with the same objective, scenario set
     (the cases), trial budget, seed and bounds on max|u|, max|v|; every run of
     every controller sees the same noise and arrival draws (the seed's: common
@@ -33,7 +33,7 @@ Robustness (with ``vary``)
     :func:`fuzzyhinf.robustness` of each tuned design: ``runs`` plain Monte Carlo
     draws of the ``vary`` box per case, the same draws and noise seeds for every
     controller (common random numbers), the requirement's probability of violation
-    ``p_hat`` and its Clopper–Pearson bound ``p_upper`` (spec §13.1).
+    ``p_hat`` and its Clopper–Pearson bound ``p_upper`` (docs/equations.md §13.1).
 Winners
     Per case and metric of :data:`WINNER_METRICS` the realisable controller with
     the lowest value (fl is the bound, never the winner; a diverged run, an absent
@@ -71,7 +71,7 @@ FORMAT = "fuzzyhinf.benchmark/1"
 CONTROLLERS = CONTROLLER_KIND_NAMES
 #: The metrics of every case of every controller (benchmark.json's ``cases``).
 CASE_METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts", "max_abs_u", "max_abs_v")
-#: The metrics with a winner (spec §15.4: MSE, J1, J2, Ts, max|u|).
+#: The metrics with a winner (docs/equations.md §15.4: MSE, J1, J2, Ts, max|u|).
 WINNER_METRICS = ("MSE", "J1", "J2", "Ts", "max_abs_u")
 #: The statistics of each case of :func:`fuzzyhinf.robustness` a benchmark keeps.
 ROBUSTNESS_KEYS = ("p_hat", "p_upper", "violations", "runs")
@@ -551,7 +551,9 @@ def benchmark(design, *, controllers: Sequence[str] = CONTROLLERS, cases: Sequen
               confidence: float = CONFIDENCE, T: float | None = None, threads: int | None = None, scheduler=None,
               dask_workers: int | None = None, store=None, progress: bool | Callable = False,
               option_name: Callable[[str], str] | None = None) -> Benchmark:
-    """Every controller tuned alike on one plant, then run over the cases (spec §15.4; the module docstring).
+    """Every controller tuned alike on one plant, then run over the cases (:ref:`§15.4 <eq-s15-4>`).
+
+    See the module docstring.
 
     Parameters
     ----------

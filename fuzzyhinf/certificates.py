@@ -1,4 +1,4 @@
-"""Robustness certificates beyond Monte Carlo (spec §13.1): :func:`robustness`, :class:`Robustness`.
+"""Robustness certificates beyond Monte Carlo (docs/equations.md §13.1): :func:`robustness`, :class:`Robustness`.
 
 (``fuzzyhinf.robustness`` is the function; this module is named for what it gives, so that importing it
 never hides the function.)
@@ -279,7 +279,7 @@ def robustness(design, vary: Mapping, runs: int, require, *, cases=("A",), confi
                sobol: str | None = None, sobol_samples: int = SOBOL_SAMPLES, seed: int = 0,
                threads: int | None = None, scheduler=None, workers: int | None = None, chunk_size: int = CHUNK_SIZE,
                store=None, progress=False) -> Robustness:
-    """Robustness certificates of a design over an uncertainty box (spec §13.1; the module docstring).
+    """Robustness certificates of a design over an uncertainty box (:ref:`§13.1 <eq-s13-1>`; the module docstring).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The human-readable report of the spec §7 design checks.
+"""The human-readable report of the docs/equations.md §7 design checks.
 
 :func:`format_report` renders a :class:`fuzzyhinf.checks.DesignCheck` as the
 text that ``fuzzyhinf check-spr`` prints and that the design report
@@ -42,7 +42,7 @@ def _hurwitz_lines(check) -> list:
 
 
 def tracking_pole_lines(check) -> list:
-    """The tracking poles: placed (A1) and effective (``A0 − B(K + P0K0)ᵀ``, spec §4), and the gain P0K0."""
+    """The tracking poles: placed (A1) and effective (``A0 − B(K + P0K0)ᵀ``, docs/equations.md §4), and P0K0."""
     placed = f"  placed (A1 = A0 - B K^T):             {eigenvalues_text(check.A1_eigenvalues)}"
     if check.effective_eigenvalues is None:
         why = ("no compensation term (compensation: false)" if check.design.compensation else
@@ -60,7 +60,7 @@ def _six(values) -> str:
 
 
 def premise_lines(check) -> list:
-    """The premises of the theorem (spec §16) with their status: one line each, the detail below."""
+    """The premises of the theorem (docs/equations.md §16) with their status: one line each, the detail below."""
     lines = ["Premises of the theorem (docs/guarantees.md):"]
     for p in check.premises:
         mark = {True: "holds", False: "WARNING" if p.warning else "NO", None: "unknown"}[p.holds]
@@ -70,7 +70,7 @@ def premise_lines(check) -> list:
 
 
 def sampled_lines(check) -> list:
-    """The sampled-data check (spec §7 with the §14 hold), when one was run."""
+    """The sampled-data check (docs/equations.md §7 with the §14 hold), when one was run."""
     s = check.sampled
     if s is None:
         return []
@@ -112,7 +112,7 @@ def _spr_lines(check) -> list:
 
 
 def _kyp_lines(check) -> list:
-    """The KYP certificate P (spec §7), or why there is none."""
+    """The KYP certificate P (docs/equations.md §7), or why there is none."""
     k = check.kyp
     if k is None:
         return ["  KYP certificate: not computed or not found numerically"] if check.spr else []

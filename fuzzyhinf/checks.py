@@ -1,4 +1,4 @@
-"""Design checks of spec §7: Hurwitz, exact SPR proof, KYP certificate, error loop.
+"""Design checks of docs/equations.md §7: Hurwitz, exact SPR proof, KYP certificate, error loop.
 
 :func:`check_design` runs every check on a :class:`~fuzzyhinf.design.Design`
 and returns a :class:`DesignCheck`.  The SPR verdict is an exact proof
@@ -44,7 +44,7 @@ def hurwitz_exact(coefficients) -> bool:
 
 @dataclass
 class DesignCheck:
-    """Result of :func:`check_design` (spec §7).
+    """Result of :func:`check_design` (:ref:`§7 <eq-s7>`).
 
     Attributes
     ----------
@@ -83,7 +83,7 @@ class DesignCheck:
         off (``compensation: false``, the competitor) or A1 is not Hurwitz.
     effective_eigenvalues : ndarray of complex, shape (n,), or None
         Eigenvalues of ``A0 − B(K + P0K0)ᵀ``, the tracking poles the law
-        really feeds back (spec §4); None when :attr:`compensation_gain` is.
+        really feeds back (:ref:`§4 <eq-s4>`); None when :attr:`compensation_gain` is.
         With u_s off the effective poles are A1's.
     sampled : fuzzyhinf.sampled_check.SampledCheck or None
         The sampled-data check (``check_design(..., sample_time=TS)``).
@@ -142,7 +142,10 @@ class DesignCheck:
 
     @property
     def premises(self) -> list:
-        """The premises of the theorem (spec §16) with their status (:func:`fuzzyhinf.premises.design_premises`)."""
+        """The premises of the theorem (:ref:`§16 <eq-s16>`) with their status.
+
+        :func:`fuzzyhinf.premises.design_premises` of this check.
+        """
         from .premises import design_premises
         cached = self.__dict__.get("_premises")
         if cached is None or cached[0] is not self.sampled:
@@ -219,7 +222,7 @@ class DesignCheck:
 def check_design(design: Design, convention: str | None = None, *, kyp: bool = True,
                  sample_time: float | None = None, substeps: int | None = None,
                  frozen_theta: str = "ideal") -> DesignCheck:
-    """Run every design check of spec §7 (and the sampled-data check when a sample time is given).
+    """Run every design check of :ref:`§7 <eq-s7>` (and the sampled-data check when a sample time is given).
 
     Parameters
     ----------
@@ -245,7 +248,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     Raises
     ------
     DesignError
-        Field ``controller.kind`` for a baseline (spec §15), naming the
+        Field ``controller.kind`` for a baseline (:ref:`§15 <eq-s15>`), naming the
         checks that apply to it (:func:`fuzzyhinf.baseline_checks.baseline_checks`).
     """
     refuse_baseline(design, "the design checks of docs/equations.md §7 (H(s)L(s) SPR, the KYP certificate, the linearised "
@@ -259,7 +262,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     paper_eigs = paper_ok = None
     if design.observer_convention == "paper":
         paper_eigs = np.linalg.eigvals(linear.paper_observer_matrix(K, design.K0_written))
-        paper_ok = v.A2_hurwitz  # same characteristic polynomial by construction (spec §5)
+        paper_ok = v.A2_hurwitz  # same characteristic polynomial by construction (docs/equations.md §5)
     sweep = spr.spr_frequency_sweep(K0, design.alpha)
     cert = spr.kyp_certificate_for(K0, design.alpha) if (kyp and v.proof.spr) else None
     gain, effective = effective_poles(design)
@@ -281,7 +284,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
 
 
 def effective_poles(design: Design) -> tuple:
-    """``(P0K0, eig(A0 − B(K + P0K0)ᵀ))`` of a design (spec §4), or ``(None, None)`` without u_s.
+    """``(P0K0, eig(A0 − B(K + P0K0)ᵀ))`` of a design (docs/equations.md §4), or ``(None, None)`` without u_s.
 
     Parameters
     ----------
@@ -305,7 +308,7 @@ def effective_poles(design: Design) -> tuple:
 
 @dataclass(frozen=True)
 class Verdict:
-    """The pass/fail part of spec §7 (what :func:`check_design` decides :attr:`DesignCheck.passed` by).
+    """The pass/fail part of docs/equations.md §7 (what :func:`check_design` decides :attr:`DesignCheck.passed` by).
 
     Attributes
     ----------
@@ -336,7 +339,7 @@ class Verdict:
         return bool(self.proof.spr and self.A1_hurwitz and self.A2_hurwitz and self.error_loop_stable)
 
     def failures(self) -> list[str]:
-        """The checks that failed, in the order of spec §7 (empty when :attr:`passed`)."""
+        """The checks that failed, in the order of docs/equations.md §7 (empty when :attr:`passed`)."""
         return _failures(self.A1_hurwitz, self.A2_hurwitz, self.proof, self.error_loop_stable, self.error_loop_form)
 
 
@@ -351,12 +354,12 @@ def refuse_baseline(design: Design, what: str) -> None:
 
 
 def verdict(design: Design) -> Verdict:
-    """Spec §7's hard checks of a design: A1, A2 Hurwitz, H(s)L(s) SPR (exact), error loop stable.
+    """docs/equations.md §7's hard checks of a design: A1, A2 Hurwitz, H(s)L(s) SPR (exact), error loop stable.
 
     The one definition of the verdict: :func:`check_design` reports it with
     the numerical cross-checks, and the tuner screens its candidates with it.
     For the competitor (``kind = "oiaftsfc"``), which has neither u_h nor u_s,
-    the loop is §7's with ``1/λ = 0`` and ``P0K0 = 0`` (spec §11).
+    the loop is §7's with ``1/λ = 0`` and ``P0K0 = 0`` (docs/equations.md §11).
     """
     K, K0 = design.K, design.observer_gain
     A1_hurwitz = hurwitz_exact(_charpoly_feedback(K))
@@ -379,7 +382,7 @@ def _failures(A1_hurwitz, A2_hurwitz, proof, stable, form) -> list[str]:
 
 
 def error_loops(design: Design, A1_hurwitz: bool | None = None) -> tuple:
-    """The linearised error loop of spec §7 for both observer forms.
+    """The linearised error loop of docs/equations.md §7 for both observer forms.
 
     Parameters
     ----------
@@ -393,7 +396,7 @@ def error_loops(design: Design, A1_hurwitz: bool | None = None) -> tuple:
         Solution of ``A1ᵀP0 + P0A1 = -Q0``; None when A1 is not Hurwitz (then no loop is formed).
     eigenvalues : dict of str to ndarray of complex, shape (2n,)
         Per form, ``"error"`` and ``"model"`` (empty without P0).  The competitor's law
-        (spec §11) has neither u_h (1/λ → 0) nor u_s.
+        (docs/equations.md §11) has neither u_h (1/λ → 0) nor u_s.
     stable : bool
         Whether the loop of the design's own observer form is stable.
     """

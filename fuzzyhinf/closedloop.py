@@ -1,12 +1,12 @@
-"""The closed loop of spec §1, §4–§6 (and the competitor of §11) in CasADi SX.
+"""The closed loop of docs/equations.md §1, §4–§6 (and the competitor of §11) in CasADi SX.
 
 :class:`ClosedLoop` builds, once, the symbolic right-hand side of the whole
 loop — plant, observer, input chain, L⁻¹(s) filter bank and adaptive laws —
 and every signal a figure or a metric needs (v, f̂, ĝ, true f and g, y_m,
 ...) from the same SX expressions.  Nothing is re-implemented in NumPy.
 
-Where each equation lives (one function per spec section)
---------------------------------------------------------
+Where each equation lives (one function per section of docs/equations.md)
+-------------------------------------------------------------------------
 The builder wires two descriptions, each written once: the controller's kind
 (:mod:`fuzzyhinf.controller`: §2 errors, §3 / §11 fuzzy systems, §4 / §11
 control law, §5 observer, §6 filters, adaptive laws and step projection) and
@@ -21,7 +21,7 @@ State layout (one column ``s``)
 -------------------------------
 ``x`` (n) plant state · ``xhat`` (n) observer · ``ubar`` (m) controller
 input chain ``(u, ..., u^(m−1))`` (a block of length 0 for m = 0, whose
-control law's v is u itself: no integrator chain, spec v3 §1) · ``theta_f`` (M_f) · ``theta_g`` (M_g) ·
+control law's v is u itself: no integrator chain, docs/equations.md §1) · ``theta_f`` (M_f) · ``theta_g`` (M_g) ·
 ``zf`` ((n−1)·M_f) filter states of ``L⁻¹(s) ξ_f`` · ``zg`` ((n−1)·M_g), only
 when ĝ has its own partition or the design asks for the θ_g regressor
 ``L⁻¹(s)(ξ_g v)`` (``adaptation.g_regressor: "filtered_product"``; otherwise
@@ -42,7 +42,7 @@ actuator blocks) that the plant sees at this stage: those of the same RK4
 stage ``delay.steps`` (an entry of ``q``) steps earlier, which the engine keeps in a ring
 buffer (the stage function returns the current ones as its last output).
 
-Sampled-data controller (spec §14)
+Sampled-data controller (docs/equations.md §14)
 ----------------------------------
 With ``simulation.sampling.period = q_s·dt`` the state column ends (before
 ``w``) with the block ``sampled = (y_m,k, v_k, y_d(t_k), ..., y_d^(n)(t_k))``
@@ -117,14 +117,14 @@ def state_layout(design: Design, scenario: Scenario | None = None) -> tuple[dict
     design : Design
     scenario : Scenario, optional
         With a backlash component (case I) the column ends with ``w`` (1
-        entry, the play operator's output, spec §8 I; no ``w`` key otherwise).
+        entry, the play operator's output, docs/equations.md §8 I; no ``w`` key otherwise).
 
     Returns
     -------
     slices : dict of str to slice
         ``x``, ``xhat``, ``ubar``, ``theta_f``, ``theta_g``, ``zf``, ``zg``,
         ``sampled`` (the values a sampled-data controller holds over a
-        period, spec §14: ``(y_m,k, v_k, y_d(t_k), ..., y_d^(n)(t_k))``, n + 3
+        period, docs/equations.md §14: ``(y_m,k, v_k, y_d(t_k), ..., y_d^(n)(t_k))``, n + 3
         entries with zero derivative; empty for a continuous controller).
     names : list of str
         ``"x[0]"``, ``"theta_g[3]"`` ... one per entry.
@@ -169,7 +169,7 @@ class ClosedLoop:
     slices : dict of str to slice
         Where each block lives in the state column.
     rhs : casadi.Function
-        ``(t, s, p) -> ds``, the right-hand side (spec §1, §4–§6).
+        ``(t, s, p) -> ds``, the right-hand side (docs/equations.md §1, §4–§6).
     stage : casadi.Function
         ``(t, s, p) -> (ds, guard)``; ``guard`` is ĝ for the proposed
         controller (v is NaN when ĝ ≤ 0, reported as a divergence) and 1 for
@@ -203,7 +203,7 @@ class ClosedLoop:
         (unchanged over a step for a sampled-data controller: it changes at
         the samples only).
     sample_steps : int
-        RK4 steps per sample period (spec §14), 0 for continuous control.
+        RK4 steps per sample period (docs/equations.md §14), 0 for continuous control.
     sample_update_parametric : casadi.Function or None
         ``(t, s, p, q) -> (s', held')``: the sample at t: the controller reads
         ``y_m`` (noise, loss) and ``y_d, ..., y_d^(n)`` and computes ``v_k``
@@ -237,7 +237,7 @@ class ClosedLoop:
         self.slices, self.state_names, self.state_size = st.slices, st.state_names, st.state_size
         self.parameter_names, (self.rules_f, self.rules_g) = st.parameter_names, st.rules
         self.theta_f_size, self.theta_g_size = st.controller.regressor_size, st.controller.theta_g_size
-        # spec §14 sampled-data controller (RK4 steps per period, 0: continuous) and case J delay
+        # docs/equations.md §14 sampled-data controller (RK4 steps per period, 0: continuous) and case J delay
         self.sample_steps, self.delay_max = st.sample_steps, st.delay_max
         self.actuator_size = self.m + 1  # (u, ..., u^(m-1), v) as the plant sees them
         self.input_size = 3 + (self.actuator_size if self.delay_max else 0)
@@ -284,7 +284,7 @@ class ClosedLoop:
         self._make_sampled_functions(Yd, par, block, scenario, plant)
 
     def _make_sampled_functions(self, Yd, par, block, scenario, plant) -> None:
-        """``sample_update_parametric`` (spec §14) and ``delay_initial_parametric`` (case J), or None."""
+        """``sample_update_parametric`` (docs/equations.md §14) and ``delay_initial_parametric`` (case J), or None."""
         t, s, p, q = (self.symbols[k] for k in "tspq")
         self.sample_update_parametric = self.delay_initial_parametric = None
         if self.sample_steps:
@@ -300,7 +300,8 @@ class ClosedLoop:
                                                         ["s", "q"], ["actuator"])
 
     def _make_projection(self, par) -> None:
-        """``step_projection_parametric`` on the kind's adaptive blocks (spec §6), or None; ``projection_block``."""
+        """Set ``step_projection_parametric`` on the kind's adaptive blocks (docs/equations.md §6), or None,
+        and ``projection_block``."""
         kind, q = self.structure.kind, self.symbols["q"]
         self.step_projection_parametric, self.projection_block = None, (0, 0)
         if not kind.adaptive:
@@ -431,7 +432,8 @@ class ClosedLoop:
 
     def block(self, states: np.ndarray, name: str) -> np.ndarray:
         """The columns of one block (``"x"``, ``"theta_g"`` ...) of a (N, state_size) array; no columns
-        for a block the loop's controller does not have (a baseline's ``xhat``, ``theta_f`` ..., spec §15)."""
+        for a block the loop's controller does not have (a baseline's ``xhat``, ``theta_f`` ...,
+        docs/equations.md §15)."""
         states = np.asarray(states)
         if name not in self.slices:
             return states[..., :0]

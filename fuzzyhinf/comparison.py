@@ -1,6 +1,6 @@
 """The paper's comparison: OH∞IAZTSFC against OIAFTSFC over cases A–G (Tables 1–2).
 
-:func:`competitor_of` turns a design into its OIAFTSFC twin (spec §11: same
+:func:`competitor_of` turns a design into its OIAFTSFC twin (docs/equations.md §11: same
 plant, observer form, gains, filters and adaptation; first-order TS
 approximators over x̂; no H∞ and no compensation term).  :func:`compare`
 runs both over the cases and returns a :class:`Comparison` whose table gives
@@ -57,12 +57,12 @@ PAPER_CLAIMS = {
 
 
 #: How the competitor's K is chosen (``compare --competitor-gain``): the design's K (the paper's
-#: comparison) or the feedback the proposed law really applies, ``K + P0K0′`` (spec §4).
+#: comparison) or the feedback the proposed law really applies, ``K + P0K0′`` (docs/equations.md §4).
 COMPETITOR_GAINS = ("paper", "effective")
 
 
 def competitor_of(design: Design, gain: str = "paper") -> Design:
-    """The OIAFTSFC twin of a design (spec §11).
+    """The OIAFTSFC twin of a design (:ref:`§11 <eq-s11>`).
 
     Same document with ``controller.kind = "oiaftsfc"`` and the fuzzy
     partition restricted to the x̂ inputs (the first n entries of
@@ -72,7 +72,7 @@ def competitor_of(design: Design, gain: str = "paper") -> Design:
     per-rule lists cannot, and are replaced by their mean with a note in the
     document.
 
-    The competitor stays type-1 (spec §3.1): the twin of an interval type-2
+    The competitor stays type-1 (:ref:`§3.1 <eq-s3-1>`): the twin of an interval type-2
     design is that of its :func:`type1_twin` (the sets of width δ, the
     footprints and the type reducer dropped).
 
@@ -83,7 +83,7 @@ def competitor_of(design: Design, gain: str = "paper") -> Design:
     gain : {"paper", "effective"}, default "paper"
         The twin's K: the design's K (the paper's comparison, "the same gains"), or
         ``K + P0K0′`` (K0′ the realisable gain), the feedback the proposed law
-        applies with its compensation term on (spec §4), so that both
+        applies with its compensation term on (:ref:`§4 <eq-s4>`), so that both
         controllers feed back the same linear gain on ê.
 
     Returns
@@ -97,7 +97,7 @@ def competitor_of(design: Design, gain: str = "paper") -> Design:
     if design.is_baseline:
         raise OptionError("--rival", None, f"a rival design file for a {design.kind} design (the OIAFTSFC twin is "
                           "made from a fuzzy design's partition; --rival takes a design of any kind)")
-    if design.interval_type2:  # the competitor stays type-1 (spec §3.1, §11): the sets of width δ
+    if design.interval_type2:  # the competitor stays type-1 (docs/equations.md §3.1, §11): the sets of width δ
         design = type1_twin(design)
     doc = design.to_document()
     n = design.n
@@ -113,7 +113,7 @@ def competitor_of(design: Design, gain: str = "paper") -> Design:
     from .scenarios import backlash_half_width, default_case_section
     if design.m and "h" not in doc.get("cases", {}).get("backlash", {}):
         # case I's default h comes from the u universe, which the twin no longer has: pin it
-        # (m = 0 has neither a u universe nor a case I, spec §1)
+        # (m = 0 has neither a u universe nor a case I, docs/equations.md §1)
         changes["cases"] = {"backlash": {"h": backlash_half_width(design)}}
     if "dead_zone" not in doc.get("cases", {}):  # so is case F's default for a plant without paper values
         changes.setdefault("cases", {})["dead_zone"] = default_case_section(design, "dead_zone")
@@ -135,7 +135,7 @@ def _effective_gain(design: Design) -> list:
 
 
 def type1_twin(design: Design) -> Design:
-    """The type-1 design of an interval type-2 one (spec §3.1): same document without ``fuzzy.type``,
+    """The type-1 design of an interval type-2 one (docs/equations.md §3.1): same document without ``fuzzy.type``,
     ``type_reduction``, ``bmm_weight`` and the inputs' ``fou``, so every set is the Gaussian of width
     ``width``; a type-1 design is returned as it is."""
     from .design import parse_design
@@ -152,9 +152,9 @@ def type1_twin(design: Design) -> Design:
 
 
 def controller_label(design: Design) -> str:
-    """How a table names a design's controller: ``"OIAFTSFC"`` (spec §11), ``"OH∞IAZTSFC"`` (type-1),
-    ``"IT2 OH∞IAZTSFC (Nie–Tan)"`` / ``"IT2 OH∞IAZTSFC (BMM η = 0.5)"`` (spec §3.1), or a baseline's label
-    (spec §15: ``"PID"``, ``"SMC"``, ``"FL (bound)"``, :data:`fuzzyhinf.kinds.KIND_FACTS`)."""
+    """How a table names a design's controller: ``"OIAFTSFC"`` (docs/equations.md §11), ``"OH∞IAZTSFC"`` (type-1),
+    ``"IT2 OH∞IAZTSFC (Nie–Tan)"`` / ``"IT2 OH∞IAZTSFC (BMM η = 0.5)"`` (docs/equations.md §3.1), or a baseline's label
+    (docs/equations.md §15: ``"PID"``, ``"SMC"``, ``"FL (bound)"``, :data:`fuzzyhinf.kinds.KIND_FACTS`)."""
     if design.is_baseline:
         from .kinds import kind_facts
         return kind_facts(design.kind).label
@@ -207,7 +207,7 @@ class Comparison:
         Seed of the random signals of every run.
     proposed, competitor : dict of str to Run
         ``{case: Run}`` of the OH∞IAZTSFC and of the OIAFTSFC competitor
-        (spec §11): each run's metrics, or how it diverged.
+        (:ref:`§11 <eq-s11>`): each run's metrics, or how it diverged.
     ablation : dict
         ``{variant: {case: Run}}`` of :mod:`fuzzyhinf.ablation` (empty unless
         ``compare(..., ablation=True)``).
@@ -352,7 +352,7 @@ def _labels(design: Design, rival: Design) -> tuple:
 def tune_both(design: Design, cases: Iterable[str] = CASES, *, trials: int = 200, seed: int = 0,
               objective: str | None = None, workers: int = 1, progress: bool | Callable = False) -> tuple:
     """Tune the proposed controller and its competitor with the same objective, cases, budget and seed
-    (spec §12, fairness).
+    (docs/equations.md §12, fairness).
 
     Each is tuned from its own starting design (the design and
     :func:`competitor_of` it) by :func:`fuzzyhinf.tune`, so each objective is

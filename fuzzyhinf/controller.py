@@ -1,4 +1,4 @@
-"""The controller of the closed loop, one function per spec section (§2–§6, §11).
+"""The controller of the closed loop, one function per section of docs/equations.md (§2–§6, §11).
 
 §2 errors: :func:`tracking_errors` · §3 / §11 fuzzy systems:
 :func:`fuzzy_regressors` (basis in :mod:`fuzzyhinf.fuzzy`) · §4 / §11 control
@@ -23,7 +23,7 @@ it; the builders wire a kind with the one plant side
 :class:`ControllerKind` added there.  The equations of a kind read the design
 through a :class:`ControllerStructure`, resolved once
 (:func:`controller_structure`).  Five kinds: :data:`ADAPTIVE_FUZZY` (``ohinf``,
-``oiaftsfc``) and the baselines of spec §15 (:data:`PID`, :data:`SMC`,
+``oiaftsfc``) and the baselines of docs/equations.md §15 (:data:`PID`, :data:`SMC`,
 :data:`FL`, their equations in :mod:`fuzzyhinf.baselines`); what each knows of
 the plant and whether it is realisable: :data:`fuzzyhinf.kinds.KIND_FACTS`.
 """
@@ -48,7 +48,7 @@ __all__ = ["tracking_errors", "fuzzy_regressors", "control_law", "observer_rhs",
            "controller_dynamics", "ControllerStructure", "controller_structure", "ControllerKind",
            "ADAPTIVE_FUZZY", "PID", "SMC", "FL", "CONTROLLER_KINDS", "controller_kind", "OBSERVER_FORMS"]
 
-#: The observer forms of spec §5.
+#: The observer forms of docs/equations.md §5.
 OBSERVER_FORMS = ("error", "model")
 
 
@@ -58,7 +58,7 @@ class ControllerStructure:
 
     The attributes are the :class:`~fuzzyhinf.design.Design`'s of the same
     names (so the section functions take either), with ``observer_form``
-    the one the loop is built with.  The baselines (spec §15) add
+    the one the loop is built with.  The baselines (docs/equations.md §15) add
     ``plant_model``, ``nominal`` (smc: the nominal model's parameters, every
     one of the plant's, as ``(key, value)`` pairs), ``symbolic_nominal``
     (those are entries ``nominal.<key>`` of ``q``, the plant taking run-time
@@ -114,7 +114,7 @@ def controller_structure(design: Design, observer_form: str | None = None) -> Co
 
 
 def _baseline_structure(design: Design, observer_form: str | None) -> ControllerStructure:
-    """:func:`controller_structure` of a baseline (spec §15): no fuzzy system; smc's nominal model."""
+    """:func:`controller_structure` of a baseline (docs/equations.md §15): no fuzzy system; smc's nominal model."""
     from .plants import accepts_symbols, plant_values
     if observer_form is not None and observer_form != design.observer_form:
         raise DesignError("controller.observer_form", observer_form,
@@ -136,14 +136,14 @@ def _baseline_structure(design: Design, observer_form: str | None) -> Controller
 
 
 def tracking_errors(Yd: list, xhat, ym):
-    """Spec §2: ``ê = Y_d − x̂`` (column) and the measured ``ẽ1 = x̂1 − y_m``."""
+    """docs/equations.md §2: ``ê = Y_d − x̂`` (column) and the measured ``ẽ1 = x̂1 − y_m``."""
     n = xhat.numel()
     ehat = ca.vertcat(*Yd[:n]) - xhat
     return ehat, xhat[0] - ym
 
 
 def fuzzy_regressors(design: Design, xhat, ubar, par: dict | None = None):
-    """Spec §3 (zero-order TS basis ξ(z), z = (x̂, ū)), §3.1 (interval type-2) or §11 (first-order regressor).
+    """docs/equations.md §3 (zero-order TS basis ξ(z), z = (x̂, ū)), §3.1 (interval type-2) or §11 (first order).
 
     ``par`` is :func:`unpack_parameters` of the parameter column: the set
     centres and widths, the footprints and η are its entries
@@ -170,7 +170,7 @@ def fuzzy_regressors(design: Design, xhat, ubar, par: dict | None = None):
 
 
 def control_law(design: Design, fhat, ghat, yd_n, ehat, et1, par: dict) -> dict:
-    """Spec §4 (OH∞IAZTSFC) or §11 (competitor): v = u^(m) and its robust terms.
+    """docs/equations.md §4 (OH∞IAZTSFC) or §11 (competitor): v = u^(m) and its robust terms.
 
     ``v = (−f̂ + y_d^(n) + Kᵀê − u_h − u_s) / ĝ`` with ``u_h = −ẽ1/λ`` and
     ``u_s = −(P0K0)ᵀê`` (``P0K0`` from the parameter column, 0 when the
@@ -196,7 +196,7 @@ def control_law(design: Design, fhat, ghat, yd_n, ehat, et1, par: dict) -> dict:
 
 
 def observer_rhs(form: str, xhat, yd_n, Kt_e, fhat, ghat, v, K0, et1):
-    """Spec §5: ``x̂'`` of the "error" or the "model" observer form.
+    """docs/equations.md §5: ``x̂'`` of the "error" or the "model" observer form.
 
     ``error``: ``A0 x̂ + B (y_d^(n) + Kᵀê) − K0 ẽ1``;
     ``model``: ``A0 x̂ + B (f̂ + ĝ v) − K0 ẽ1`` (K0 the realisable gain).
@@ -209,7 +209,7 @@ def observer_rhs(form: str, xhat, yd_n, Kt_e, fhat, ghat, v, K0, et1):
 
 
 def filter_bank_rhs(states, regressor, alpha, order: int, factor=None):
-    """Spec §6: every component of ``regressor`` (times ``factor``) through ``1/L(s) = 1/(s + α)^order``.
+    """docs/equations.md §6: every component of ``regressor`` (times ``factor``) through ``1/L(s) = 1/(s + α)^order``.
 
     The realisation is the cascade of ``order`` first-order lags ``1/(s + α)``:
 
@@ -218,7 +218,7 @@ def filter_bank_rhs(states, regressor, alpha, order: int, factor=None):
     so state ``z_k`` is ``ξ`` filtered k times.  α enters each state once and
     linearly (no binomial coefficients, no powers of α: every α is exact, and
     the states are scaled alike for a large α), and α is a run-time entry of
-    the parameter column (spec §13); the realisation is the same
+    the parameter column (docs/equations.md §13); the realisation is the same
     ``1/(s + α)^order`` as any other (RK4 is invariant under a linear change
     of the state coordinates, so another realisation differs in rounding only).
 
@@ -271,7 +271,7 @@ SPHERE_TOLERANCE = 1e-12
 
 
 def wang_projection(theta, rate, regressor, bound, sphere_tolerance: float = 0.0):
-    """Spec §6: the law ``θ' = −rate · regressor`` kept inside the ball ``|θ| ≤ bound``.
+    """docs/equations.md §6: the law ``θ' = −rate · regressor`` kept inside the ball ``|θ| ≤ bound``.
 
     When ``|θ| ≥ bound`` and the law points outward (``rate·θᵀregressor < 0``)
     its radial part is removed: ``θ' = −rate·regressor + rate·θ θᵀregressor/|θ|²``.
@@ -299,7 +299,7 @@ def _projected_law(regressor, theta, rate, outward, radial):
 
 
 def epsilon_rule(theta, law, indices, eps):
-    """Spec §6: a component ``θ_i ≤ ε`` (i in ``indices``) whose law would decrease it stays put."""
+    """docs/equations.md §6: a component ``θ_i ≤ ε`` (i in ``indices``) whose law would decrease it stays put."""
     rows = [law[i] for i in range(law.numel())]
     indices = [int(i) for i in indices]
     if indices:
@@ -315,7 +315,7 @@ def _epsilon_row(theta, law, eps):
 
 
 def adaptive_laws(design: Design, theta_f, theta_g, xif_filt, phi_g, et1, v, par: dict):
-    """Spec §6: ``θ_f'`` and ``θ_g'`` with the Wang projection (norm rule first, ε rule last).
+    """docs/equations.md §6: ``θ_f'`` and ``θ_g'`` with the Wang projection (norm rule first, ε rule last).
 
     ``phi_g`` is ``ξ_g'`` (``g_regressor = "spec"``, multiplied by v in the
     law) or ``φ_g = L⁻¹(s)(ξ_g v)`` (``"filtered_product"``, the v2 default).
@@ -329,7 +329,7 @@ def adaptive_laws(design: Design, theta_f, theta_g, xif_filt, phi_g, et1, v, par
 
 
 def step_projection(theta_f, theta_g, eps_indices, par: dict):
-    """Spec §6 "step projection": retract θ onto its constraint sets after a step.
+    """docs/equations.md §6 "step projection": retract θ onto its constraint sets after a step.
 
     θ_f: ``θ_f·M_f/|θ_f|`` when ``|θ_f| > M_f``.  θ_g: ``max(θ_g,i, ε)`` on
     ``eps_indices``; then, when ``|θ_g| > M_g``, ``b + r w`` with ``b`` = ε on
@@ -377,7 +377,7 @@ def _floor(theta, eps):
 
 def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Yd: list, par: dict,
                         v_held=None, plant=None) -> dict:
-    """The controller part of the loop (spec §2–§6) wired once: its law and its states' derivative.
+    """The controller part of the loop (docs/equations.md §2–§6) wired once: its law and its states' derivative.
 
     Parameters
     ----------
@@ -396,7 +396,7 @@ def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Y
         systems' centres and widths ...).
     v_held : SX, optional
         The v the states are integrated with; default the law's own v (the
-        continuous loop).  A sampled-data controller (spec §14) holds the v of
+        continuous loop).  A sampled-data controller (docs/equations.md §14) holds the v of
         the last sample.
     plant : Plant, optional
         The loop's plant (not read: the fuzzy controllers know nothing of it;
@@ -437,7 +437,7 @@ def controller_dynamics(design: Design | ControllerStructure, block: dict, ym, Y
 
 
 def _approximators(theta_f, theta_g, xi_f, xi_g) -> tuple:
-    """Spec §3: ``f̂ = θ_fᵀξ_f``, ``ĝ = θ_gᵀξ_g`` (one reduction over the rules when the sizes agree)."""
+    """docs/equations.md §3: ``f̂ = θ_fᵀξ_f``, ``ĝ = θ_gᵀξ_g`` (one reduction over the rules when the sizes agree)."""
     if theta_f.numel() == theta_g.numel():
         fhat, ghat = rule_dots([(theta_f, xi_f), (theta_g, xi_g)])
         return fhat, ghat
@@ -453,7 +453,7 @@ class ControllerKind:
     blocks : callable
         ``blocks(cs) -> ((name, size), ...)``: the controller's state, in order,
         between the plant's ``x`` and the ``sampled`` block.  It has a block
-        ``ubar``, the input chain ``(u, ..., u^(m−1))`` of spec §1 that the
+        ``ubar``, the input chain ``(u, ..., u^(m−1))`` of docs/equations.md §1 that the
         plant side reads (length 0 for m = 0).
     parameter_names : callable
         ``parameter_names(cs) -> tuple of str``: its entries of ``q`` (the first
@@ -476,7 +476,7 @@ class ControllerKind:
         controller's adaptation flag, retracted by ``projection``.
     projection : callable or None
         ``projection(cs, block, par) -> dict`` block -> the ``adaptive``
-        blocks after a step (spec §6 step projection), or None when the
+        blocks after a step (docs/equations.md §6 step projection), or None when the
         design has none.
     initial_state_paths : tuple of str
         Design paths other than the initial-state fields whose values enter
@@ -517,23 +517,23 @@ def _fuzzy_projection(cs, block: dict, par: dict):
     return {"theta_f": thf, "theta_g": thg}
 
 
-#: The observer-based adaptive fuzzy controllers: the proposed OH∞IAZTSFC (``"ohinf"``, spec §2–§6)
-#: and the first-order TS competitor (``"oiaftsfc"``, spec §11), one set of equations.
+#: The observer-based adaptive fuzzy controllers: the proposed OH∞IAZTSFC (``"ohinf"``, docs/equations.md §2–§6)
+#: and the first-order TS competitor (``"oiaftsfc"``, docs/equations.md §11), one set of equations.
 ADAPTIVE_FUZZY = ControllerKind(blocks=_fuzzy_blocks, parameter_names=controller_parameter_names,
                                 parameter_values=controller_parameter_values, initial_state=_fuzzy_initial_state,
                                 equations=controller_dynamics, adaptive=("theta_f", "theta_g"),
                                 projection=_fuzzy_projection)
 
-#: The filtered PID of spec §15.1 (``"pid"``): states ``x_I``, ``x_D`` and the roll-off chain ū.
+#: The filtered PID of docs/equations.md §15.1 (``"pid"``): states ``x_I``, ``x_D`` and the roll-off chain ū.
 PID = ControllerKind(blocks=baselines.kind_blocks, parameter_names=baselines.baseline_parameter_names,
                      parameter_values=baselines.baseline_parameter_values,
                      initial_state=baselines.baseline_initial_state, equations=baselines.pid_equations,
                      initial_state_paths=("simulation.x0", "simulation.reference"))
-#: Sliding mode with the model-form observer on the nominal model, spec §15.2 (``"smc"``): states x̂, ū.
+#: Sliding mode with the model-form observer on the nominal model, docs/equations.md §15.2 (``"smc"``): states x̂, ū.
 SMC = ControllerKind(blocks=baselines.kind_blocks, parameter_names=baselines.baseline_parameter_names,
                      parameter_values=baselines.baseline_parameter_values,
                      initial_state=baselines.baseline_initial_state, equations=baselines.smc_equations)
-#: Feedback linearisation with the exact model and the true state, spec §15.3 (``"fl"``; the bound, not
+#: Feedback linearisation with the exact model and the true state, docs/equations.md §15.3 (``"fl"``; the bound, not
 #: realisable): state ū only.
 FL = ControllerKind(blocks=baselines.kind_blocks, parameter_names=baselines.baseline_parameter_names,
                     parameter_values=baselines.baseline_parameter_values, initial_state=baselines.baseline_initial_state,

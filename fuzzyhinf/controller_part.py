@@ -1,7 +1,7 @@
-"""The controller of a design on its own (spec §14): what a deployed controller computes.
+"""The controller of a design on its own (docs/equations.md §14): what a deployed controller computes.
 
 The controller's state is ``x_c = (x̂, ū, θ_f, θ_g, z_f, z_g)`` (a baseline's:
-pid ``(x_I, x_D, ū)``, smc ``(x̂, ū)``, spec §15), the blocks of the
+pid ``(x_I, x_D, ū)``, smc ``(x̂, ū)``, docs/equations.md §15), the blocks of the
 closed-loop state column after the plant's ``x`` (same order, same names;
 :func:`fuzzyhinf.closedloop.state_layout`).  fl, which feeds back the true
 state, has no controller part (refused: it is the bound, not realisable).  Its inputs are the
@@ -14,7 +14,7 @@ projection, :func:`fuzzyhinf.controller.step_projection`), the one the
 simulator's closed loop is wired from, so the exported C code, the FMU, the
 python-control systems and the simulator compute one controller.
 
-The sampled-data controller of spec §14 reads ``y_k`` and ``r_k`` at the
+The sampled-data controller of docs/equations.md §14 reads ``y_k`` and ``r_k`` at the
 sample ``t_k``, computes ``v_k`` from its state at ``t_k``, and integrates its
 states over ``[t_k, t_k + T_s)`` with ``y_k``, ``r_k`` and ``v_k`` held, by
 ``substeps`` RK4 steps of ``T_s / substeps`` each, the step projection of §6
@@ -74,7 +74,7 @@ def substep_count(design: Design, sample_time: float, substeps: int | None = Non
 
 
 class ControllerPart:
-    """The controller of one design, continuous and sampled (spec §2–§6, §14).
+    """The controller of one design, continuous and sampled (:ref:`§2 <eq-s2>`–:ref:`§6 <eq-s6>`, :ref:`§14 <eq-s14>`).
 
     Parameters
     ----------
@@ -131,7 +131,7 @@ class ControllerPart:
         self.design = design
         self.n, self.m = design.n, design.m
         self.kind = controller_kind(design.kind)
-        if self.kind.needs_plant_state:  # fl (spec §15.3): the bound, not a controller of y alone
+        if self.kind.needs_plant_state:  # fl (docs/equations.md §15.3): the bound, not a controller of y alone
             from .design import DesignError
             raise DesignError("controller.kind", design.kind, "a realisable controller (ohinf, oiaftsfc, pid, smc): "
                               f"{design.kind!r} feeds back the true state x and the exact model, which a deployed "

@@ -3,7 +3,7 @@
 A design is a plain JSON document validated against the JSON Schema shipped
 in ``fuzzyhinf/schema/design-1.json``.  :func:`load_design` reads it, checks
 the schema and the dimensions, converts a paper-convention observer gain to
-the realisable one (spec §5) and returns a :class:`Design`.  Every number is
+the realisable one (docs/equations.md §5) and returns a :class:`Design`.  Every number is
 read from its decimal text (``0.01`` stays ``1/100``), so the exact checks of
 :mod:`fuzzyhinf.checks` see the gains as written, not their binary floats.
 
@@ -16,7 +16,7 @@ This module is the public face of the design; the parts live beside it:
 :mod:`fuzzyhinf.design_fields` (each section's fields read and checked),
 :mod:`fuzzyhinf.design_sizes` (the sizes of θ and of the closed loop, from
 the fields alone) and :mod:`fuzzyhinf.projection_sets` (the rules of the
-projection sets of spec §6).
+projection sets of docs/equations.md §6).
 """
 from __future__ import annotations
 
@@ -87,7 +87,7 @@ _show = short_repr  # the value as an error message shows it (placement, repair 
 
 @dataclass(frozen=True, eq=False)
 class Design:
-    """A validated design (spec §4–§10).  Build it with :func:`load_design`.
+    """A validated design (:ref:`§4 <eq-s4>`–:ref:`§10 <eq-s10>`).  Build it with :func:`load_design`.
 
     Exact gains are Fractions read from the decimal text of the file;
     the ``*_array`` properties give float64 arrays for simulation.
@@ -105,8 +105,8 @@ class Design:
     n, m : int
         Plant order and order of the highest input derivative.
     kind : {"ohinf", "oiaftsfc", "pid", "smc", "fl"}
-        The proposed controller, the first-order TS competitor (spec §11) or
-        a baseline of spec §15 (:mod:`fuzzyhinf.kinds`).  A baseline design
+        The proposed controller, the first-order TS competitor (:ref:`§11 <eq-s11>`) or
+        a baseline of :ref:`§15 <eq-s15>` (:mod:`fuzzyhinf.kinds`).  A baseline design
         has no fuzzy systems and no adaptation: its fuzzy and adaptation
         fields are neutral (no inputs, empty θ, α, λ and the projection
         bounds None, γ empty), ``K`` is fl's gain (empty for pid and smc),
@@ -117,7 +117,7 @@ class Design:
     K0_written : tuple of Fraction
         Observer gain as written in the file.
     observer_convention : {"paper", "realizable"}
-        How ``K0_written`` is to be read (spec §5).
+        How ``K0_written`` is to be read (:ref:`§5 <eq-s5>`).
     observer_gain : tuple of Fraction
         Realisable observer gain (``A2 = A0 - K0 Cᵀ``); equals ``K0_written``
         in the realisable convention, its conversion in the paper convention.
@@ -137,10 +137,10 @@ class Design:
     g_inputs : tuple of FuzzyInput or None
         A separate partition for ĝ, when the design gives one.
     fuzzy_type : {"type1", "interval_type2"}
-        ``fuzzy.type`` (spec §3.1): with ``"interval_type2"`` every input has
+        ``fuzzy.type`` (:ref:`§3.1 <eq-s3-1>`): with ``"interval_type2"`` every input has
         a footprint of uncertainty (:attr:`FuzzyInput.fou`).
     type_reduction : {"nie_tan", "bmm"}
-        ``fuzzy.type_reduction`` of an interval type-2 system (spec §3.1).
+        ``fuzzy.type_reduction`` of an interval type-2 system (:ref:`§3.1 <eq-s3-1>`).
     bmm_weight : float
         ``fuzzy.bmm_weight`` η ∈ [0, 1] of the BMM type reducer (default 0.5).
     theta_f0, theta_g0 : float or ndarray
@@ -148,11 +148,11 @@ class Design:
     M_f, M_g, epsilon : float
         Projection bounds ``|θ_f| ≤ M_f``, ``|θ_g| ≤ M_g``, ``θ_g,i ≥ ε``.
     g_regressor : {"filtered_product", "spec"}
-        Regressor of the θ_g law (spec §6): ``φ_g = L⁻¹(s)(ξ_g v)``, the v2
+        Regressor of the θ_g law (:ref:`§6 <eq-s6>`): ``φ_g = L⁻¹(s)(ξ_g v)``, the v2
         default, or ``(L⁻¹(s) ξ_g)·v``, the v1 law (``"spec"``).
     step_projection : bool
         Retract θ_f and θ_g onto the projection sets after every RK4 step
-        (spec §6, v2 default True; False is the v1 behaviour).
+        (:ref:`§6 <eq-s6>`, v2 default True; False is the v1 behaviour).
     dt, T : float
         RK4 step and horizon, s.
     x0, xhat0 : ndarray, shape (n,)
@@ -163,15 +163,15 @@ class Design:
     divergence_bound : float
         A state component beyond this magnitude stops a simulation.
     cases : dict
-        Scenario parameters (spec §8) as written.
+        Scenario parameters (:ref:`§8 <eq-s8>`) as written.
     document : dict
         The validated JSON document this design was built from.
     source : str or None
         File it was loaded from.
     pid : PIDGains or None
-        ``controller.pid`` of a ``"pid"`` design (spec §15.1).
+        ``controller.pid`` of a ``"pid"`` design (:ref:`§15.1 <eq-s15-1>`).
     smc : SlidingMode or None
-        ``controller.smc`` of an ``"smc"`` design (spec §15.2; its nominal
+        ``controller.smc`` of an ``"smc"`` design (:ref:`§15.2 <eq-s15-2>`; its nominal
         model's parameters in ``smc.nominal``).
     """
 
@@ -256,7 +256,7 @@ class Design:
 
     @property
     def is_baseline(self) -> bool:
-        """Whether the controller is a baseline of spec §15 (``"pid"``, ``"smc"``, ``"fl"``: no fuzzy systems)."""
+        """Whether the controller is a baseline of :ref:`§15 <eq-s15>` (``"pid"``, ``"smc"``, ``"fl"``)."""
         return is_baseline(self.kind)
 
     @property
@@ -272,13 +272,13 @@ class Design:
 
     @property
     def interval_type2(self) -> bool:
-        """Whether the antecedents are interval type-2 (``fuzzy.type = "interval_type2"``, spec §3.1)."""
+        """Whether the antecedents are interval type-2 (``fuzzy.type = "interval_type2"``, :ref:`§3.1 <eq-s3-1>`)."""
         return self.fuzzy_type == "interval_type2"
 
     @property
     def regressor_size(self) -> int:
         """Length of θ_f (and of ξ_f): ``M`` for the proposed controller, ``M (n+m+1)``
-        for the first-order competitor (spec §11; :func:`fuzzyhinf.design_sizes.theta_sizes`)."""
+        for the first-order competitor (:ref:`§11 <eq-s11>`; :func:`fuzzyhinf.design_sizes.theta_sizes`)."""
         return theta_sizes(self.kind, self.n, self.m, self.fuzzy_inputs, self.g_inputs)[0]
 
     @property
@@ -316,7 +316,7 @@ class Design:
 
         A list is taken as it is; a scalar fills every component (for the
         first-order competitor, every constant-term entry; the affine entries
-        start at 0, spec §11).
+        start at 0, :ref:`§11 <eq-s11>`).
         """
         return self._initial(self.theta_f0, self.regressor_size)
 
@@ -325,8 +325,8 @@ class Design:
         return self._initial(self.theta_g0, self.theta_g_size)
 
     def epsilon_indices(self) -> np.ndarray:
-        """Entries of θ_g held at or above ε by the projection (spec §6; constant terms only for
-        the competitor, spec §11)."""
+        """Entries of θ_g held at or above ε by the projection (:ref:`§6 <eq-s6>`; constant terms only for
+        the competitor, :ref:`§11 <eq-s11>`)."""
         return self._constant_entries(self.theta_g_size)
 
     @property
@@ -336,7 +336,7 @@ class Design:
 
     @property
     def sample_steps(self) -> int:
-        """RK4 steps per sample period of the sampled-data controller (spec §14); 0: continuous.
+        """RK4 steps per sample period of the sampled-data controller (:ref:`§14 <eq-s14>`); 0: continuous.
 
         ``simulation.sampling.period / dt`` (an integer, checked when the design was parsed).
         """
@@ -460,7 +460,7 @@ def parse_design(document: Mapping, source: str | None = None, *, _valid_section
 
 
 def _baseline_design(doc: dict, source: str | None) -> Design:
-    """The :class:`Design` of a baseline (spec §15; :mod:`fuzzyhinf.baseline_fields`): its controller's
+    """The :class:`Design` of a baseline (docs/equations.md §15; :mod:`fuzzyhinf.baseline_fields`): its controller's
     fields, neutral fuzzy and adaptation fields, the simulation and the cases as for any design.  smc's
     nominal model is kept in the document (:func:`~fuzzyhinf.baseline_fields.keep_nominal`)."""
     keep_nominal(doc)
@@ -555,9 +555,9 @@ def design_text(design: Design | Mapping) -> str:
 
 
 def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:
-    """Case G of spec §8: every component of K, K0, γ, and α, λ times ``factor``.
+    """Case G of docs/equations.md §8: every component of K, K0, γ, and α, λ times ``factor``.
 
-    For a baseline (spec §15) the gains it names
+    For a baseline (docs/equations.md §15) the gains it names
     (:data:`fuzzyhinf.baseline_fields.SENSITIVITY_ENTRIES`: pid K_P, K_I, K_D;
     smc K0, the surface's coefficients, k_l, k_s; fl K), time constants and φ
     unchanged.
@@ -579,7 +579,7 @@ def sensitivity_variant(design: Design, factor: Any = "0.9") -> Design:
         raise OptionError("factor", factor, exc.expected) from None
     if f <= 0:
         raise OptionError("factor", factor, "a number > 0")
-    if design.is_baseline:  # the gains spec §15 names (baseline_fields.SENSITIVITY_ENTRIES)
+    if design.is_baseline:  # the gains docs/equations.md §15 names (baseline_fields.SENSITIVITY_ENTRIES)
         from .baseline_fields import sensitivity_document
         return parse_design(sensitivity_document(design, f), source=design.source)
     ctl = design.document["controller"]

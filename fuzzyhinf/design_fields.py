@@ -33,7 +33,7 @@ __all__ = ["G_REGRESSOR_DEFAULT", "MAX_STEPS", "Footprint", "FuzzyInput", "exact
            "fuzzy_fields", "partitions", "adaptation_fields", "simulation_fields", "checked_cases", "plant_model",
            "check_plant_order", "EXPRESSION_PLANTS_KEPT"]
 
-#: ``adaptation.g_regressor`` when the file does not say (spec v2 §6: the filtered product L⁻¹(s)(ξ_g v)).
+#: ``adaptation.g_regressor`` when the file does not say (docs/equations.md §6: the filtered product L⁻¹(s)(ξ_g v)).
 G_REGRESSOR_DEFAULT = "filtered_product"
 
 
@@ -102,7 +102,7 @@ def to_json_number(value: Any):
 
 @dataclass(frozen=True)
 class Footprint:
-    """The footprint of uncertainty of one input's sets (spec §3.1, ``fuzzy.inputs[j].fou``).
+    """The footprint of uncertainty of one input's sets (docs/equations.md §3.1, ``fuzzy.inputs[j].fou``).
 
     Attributes
     ----------
@@ -136,7 +136,7 @@ class Footprint:
 
 @dataclass(frozen=True)
 class FuzzyInput:
-    """One input of the zero-order TS grid (spec §3).
+    """One input of the zero-order TS grid (docs/equations.md §3).
 
     Attributes
     ----------
@@ -151,9 +151,9 @@ class FuzzyInput:
         Gaussian width ``δ_j`` (same unit as the input): the type-1 sets'
         width; under ``fuzzy.type = "interval_type2"`` the width of a
         footprint of kind ``"mean"`` and, for kind ``"width"``, the nominal
-        width the type-1 twin (the competitor, spec §11) uses.
+        width the type-1 twin (the competitor, docs/equations.md §11) uses.
     fou : Footprint or None
-        The footprint of uncertainty (interval type-2 systems only, spec §3.1).
+        The footprint of uncertainty (interval type-2 systems only, docs/equations.md §3.1).
     """
 
     name: str
@@ -246,7 +246,7 @@ def _fuzzy_inputs(items: list, base: str, fuzzy_type: str = "type1") -> tuple:
 
 
 def _footprint(fou: Mapping | None, name: str, fuzzy_type: str) -> Footprint | None:
-    """The :class:`Footprint` of one input (spec §3.1): required under ``interval_type2``, refused under
+    """The :class:`Footprint` of one input (docs/equations.md §3.1): required under ``interval_type2``, refused under
     ``type1``; widths > 0 with ``lower <= upper``, a spread >= 0, and only the fields of its kind."""
     if fuzzy_type == "type1":
         if fou is not None:
@@ -277,7 +277,7 @@ def _footprint(fou: Mapping | None, name: str, fuzzy_type: str) -> Footprint | N
 
 
 def fuzzy_fields(doc: dict, kind: str) -> dict:
-    """``fuzzy_type``, ``type_reduction`` and ``bmm_weight`` of the :class:`Design` (spec §3.1), checked."""
+    """``fuzzy_type``, ``type_reduction``, ``bmm_weight`` of the :class:`Design` (docs/equations.md §3.1), checked."""
     fz = doc["fuzzy"]
     fuzzy_type = fz.get("type", "type1")
     if fuzzy_type == "type1":
@@ -343,7 +343,7 @@ def _q0_matrix(Q0: Any, n: int) -> np.ndarray:
 
 
 def controller_fields(doc: dict) -> dict:
-    """The :class:`Design` fields read from ``controller`` (gains exact; K0 made realisable, spec §5)."""
+    """The :class:`Design` fields read from ``controller`` (gains exact; K0 made realisable, docs/equations.md §5)."""
     from .linear import paper_to_realizable_gain
 
     n, ctl = int(doc["n"]), doc["controller"]
@@ -367,7 +367,7 @@ def _shown(values) -> tuple:
 
 
 def adaptation_fields(ad: dict, size_f: int, size_g: int) -> dict:
-    """The :class:`Design` fields read from ``adaptation`` (spec §6; v2 defaults)."""
+    """The :class:`Design` fields read from ``adaptation`` (docs/equations.md §6; v2 defaults)."""
     return dict(
         theta_f0=_theta0(ad["theta_f0"], size_f, "adaptation.theta_f0"),
         theta_g0=_theta0(ad["theta_g0"], size_g, "adaptation.theta_g0"),
@@ -415,8 +415,8 @@ def simulation_fields(doc: dict) -> dict:
 
 
 def _initial_estimate(doc: dict, n: int) -> np.ndarray:
-    """``simulation.xhat0``, shape (n,); shape (0,) for the controllers without an observer (pid, fl, spec §15),
-    which refuse the field."""
+    """``simulation.xhat0``, shape (n,); shape (0,) for the controllers without an observer (pid, fl,
+    docs/equations.md §15), which refuse the field."""
     kind = doc["controller"].get("kind", "ohinf")
     if kind in ("pid", "fl"):
         if "xhat0" in doc["simulation"]:
@@ -474,14 +474,14 @@ def period_within_horizon(value: Any, T: float, field: str) -> float:
 
 
 def sample_steps(sampling: Any, dt: float) -> int:
-    """RK4 steps per sample period of ``simulation.sampling`` (spec §14); 0 when absent (continuous)."""
+    """RK4 steps per sample period of ``simulation.sampling`` (docs/equations.md §14); 0 when absent (continuous)."""
     if not sampling or "period" not in sampling:
         return 0
     return whole_steps(sampling["period"], dt, "simulation.sampling.period", "a sample period")
 
 
 def checked_cases(doc: dict) -> dict:
-    """A copy of ``cases`` (spec §8) after checking every number in it."""
+    """A copy of ``cases`` (docs/equations.md §8) after checking every number in it."""
     cases = doc.get("cases", {})
     for cname, params in cases.items():
         for key, value in params.items():

@@ -6,7 +6,7 @@ design loader can apply them before a :class:`~fuzzyhinf.design.Design`
 exists, and the design's own properties are these functions of its fields:
 
 - :func:`entries_per_rule`: 1 for the zero-order consequents of the proposed
-  controller, ``n + m + 1`` for the competitor's affine ones (spec §11);
+  controller, ``n + m + 1`` for the competitor's affine ones (docs/equations.md §11);
 - :func:`theta_sizes`: the lengths of θ_f and θ_g, rules × entries per rule
   (θ_g over ``fuzzy.g_inputs`` when given);
 - :func:`own_g_bank`: whether θ_g's regressor has a filter bank of its own;
@@ -38,7 +38,7 @@ MAX_STATES = 15_000
 
 def entries_per_rule(kind: str, n: int, m: int) -> int:
     """Entries of θ per rule: 1 for the proposed controller; ``n + m + 1`` for the competitor's affine
-    consequents (``controller.kind = "oiaftsfc"``, spec §11)."""
+    consequents (``controller.kind = "oiaftsfc"``, docs/equations.md §11)."""
     return (n + m + 1) if kind == "oiaftsfc" else 1
 
 
@@ -48,14 +48,14 @@ def theta_sizes(kind: str, n: int, m: int, fuzzy_inputs, g_inputs=None) -> tuple
     Parameters
     ----------
     kind : {"ohinf", "oiaftsfc", "pid", "smc", "fl"}
-        (0, 0) for a baseline (spec §15).
+        (0, 0) for a baseline (docs/equations.md §15).
     n, m : int
     fuzzy_inputs : sequence of FuzzyInput
         f̂'s partition (and ĝ's when ``g_inputs`` is None).
     g_inputs : sequence of FuzzyInput, optional
         ĝ's own partition.
     """
-    if kind in BASELINE_KINDS:  # spec §15: no fuzzy systems, no θ
+    if kind in BASELINE_KINDS:  # docs/equations.md §15: no fuzzy systems, no θ
         return 0, 0
     per_rule = entries_per_rule(kind, n, m)
     rules_f = rule_count(fuzzy_inputs)
@@ -65,13 +65,13 @@ def theta_sizes(kind: str, n: int, m: int, fuzzy_inputs, g_inputs=None) -> tuple
 
 def own_g_bank(g_inputs, g_regressor: str) -> bool:
     """Whether θ_g's regressor has a filter bank of its own: a separate ``fuzzy.g_inputs``, or
-    ``g_regressor = "filtered_product"`` (its regressor ``L⁻¹(s)(ξ_g v)``, spec §6)."""
+    ``g_regressor = "filtered_product"`` (its regressor ``L⁻¹(s)(ξ_g v)``, docs/equations.md §6)."""
     return g_inputs is not None or g_regressor == "filtered_product"
 
 
 def constant_entries(kind: str, n: int, m: int, size: int) -> np.ndarray:
     """Indices of the constant-term entries of a θ of length ``size``: every entry for the proposed
-    controller, one per rule for the competitor (spec §11)."""
+    controller, one per rule for the competitor (docs/equations.md §11)."""
     per_rule = entries_per_rule(kind, n, m)
     return first_order_constant_indices(size // per_rule, n, m) if per_rule > 1 else np.arange(size)
 

@@ -1,4 +1,4 @@
-"""The HTML report of an ensemble (``fuzzyhinf montecarlo``, spec §13).
+"""The HTML report of an ensemble (``fuzzyhinf montecarlo``, docs/equations.md §13).
 
 :func:`write_ensemble_report` writes one self-contained page (figures
 embedded as PNG data URIs, the style of :mod:`fuzzyhinf.report`): the
@@ -22,7 +22,7 @@ __all__ = ["HISTOGRAM_METRICS", "RESULT_COLUMNS", "metric_histograms", "output_e
            "input_columns", "write_ensemble_report"]
 
 HISTOGRAM_METRICS = ("MSE", "MSEhat", "J1", "J2", "Ts")
-"""Metrics shown as histograms (spec §9)."""
+"""Metrics shown as histograms (docs/equations.md §9)."""
 
 RESULT_COLUMNS = ("run", "case", "MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "max_abs_u", "max_abs_v", "settled",
                   "diverged", "t_diverged", "diverged_state", "wall_time")

@@ -1,4 +1,4 @@
-"""Ensembles of runs of one design structure (spec §13): :func:`ensemble`.
+"""Ensembles of runs of one design structure (docs/equations.md §13): :func:`ensemble`.
 
 An ensemble is a runs table — one row per run, one column per dotted design
 path (``"controller.lambda"``, ``"plant.params.m"``, ``"simulation.x0"``,
@@ -60,7 +60,7 @@ from .sampling import apply_run, resolve_path, split_path
 __all__ = ["ensemble", "run_chunk", "Ensemble", "METRICS", "METRIC_SIGNALS", "max_ensemble_memory",
            "ensemble_memory", "check_ensemble_size"]
 
-#: The §9 metrics of every run and the largest |u| and |u^(m)| on the grid (the limits of spec §12),
+#: The §9 metrics of every run and the largest |u| and |u^(m)| on the grid (the limits of docs/equations.md §12),
 #: columns of :attr:`Ensemble.table`.
 METRICS = ("MSE", "MSEhat", "MSEtilde", "J1", "J2", "Ts", "max_abs_u", "max_abs_v")
 #: Where each of :data:`METRICS` is in the batch's metrics (:data:`fuzzyhinf.metrics.GRID_METRICS`).
@@ -177,7 +177,7 @@ class Ensemble:
         return self._arrays[name]
 
     def summary(self) -> dict:
-        """Robustness statistics of spec §13, JSON-ready.
+        """Robustness statistics of :ref:`§13 <eq-s13>`, JSON-ready.
 
         ``runs``, ``diverged``, ``settled``, ``success_rate`` (fraction of
         runs neither diverged nor unsettled), ``quantiles`` (metric ->
@@ -399,7 +399,7 @@ def _fast_inputs(ctx: _Context, columns: list, rows, row_ids) -> tuple:
 
 
 def _check_projection_sets(ctx: _Context, columns: list, Q: np.ndarray, row_ids) -> None:
-    """Every row's M_f, M_g, ε (θ(0) as designed) against the rules of spec §6
+    """Every row's M_f, M_g, ε (θ(0) as designed) against the rules of docs/equations.md §6
     (:func:`fuzzyhinf.design.projection_set_violation`, the loader's own rules)."""
     from .design import projection_set_violation
 

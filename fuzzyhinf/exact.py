@@ -7,7 +7,7 @@ loading a design needs no computer algebra); the design loader, the SPR proof
 and the linear objects all read numbers through it (the proof converts them
 to sympy, :func:`to_sympy`).  :func:`filter_polynomial_coefficients`
 is the one definition of ``B_c``, the coefficients of ``L(s) = (s + α)^(n-1)``
-(spec §6).
+(docs/equations.md §6).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Zero-order and first-order TS fuzzy basis functions (spec §3, §11).
+"""Zero-order and first-order TS fuzzy basis functions (docs/equations.md §3, §11).
 
 The zero-order TS system of the paper has Gaussian sets on each input,
 centres equally spaced on the input's universe (both endpoints included),
@@ -25,7 +25,7 @@ a_{j,k}`` from every rule).  Each per-input sum is then ≥ 1, so ξ is always
 finite, non-negative and sums to 1.  This is mathematically identical to
 the formula above and costs ``Σ q_j`` exponentials instead of ``M``.
 
-Interval type-2 antecedents (spec §3.1)
+Interval type-2 antecedents (docs/equations.md §3.1)
 ---------------------------------------
 An input with a footprint of uncertainty (``fi.fou``, kind ``"width"`` or
 ``"mean"``) has per set a lower and an upper membership, ``μ̲ ≤ μ̄``; rule l
@@ -143,7 +143,7 @@ def basis_sx(z, inputs: Sequence, values: Sequence | None = None, type_reduction
         The partition: number of sets ``q_j`` of each input (structure), its
         universe ``[lo, hi]`` and Gaussian width ``δ_j`` (used when ``values``
         is not given) and, for an interval type-2 system, its footprint of
-        uncertainty ``fou`` (its kind is structure; spec §3.1).
+        uncertainty ``fou`` (its kind is structure; docs/equations.md §3.1).
     values : sequence, length d, optional
         Per input ``(centres, width)`` — its ``q_j`` set centres ``c_{j,k}``
         and its width ``δ_j`` — and for an interval type-2 system
@@ -222,7 +222,7 @@ def _grid_row(prefix, weights):
 
 
 def membership_bounds_sx(zj, centres: Sequence, width, fou_kind: str, footprint: Sequence) -> tuple:
-    """Exponents ``(a̲, ā)`` of one input's lower and upper memberships, ``μ = exp(a)`` (spec §3.1).
+    """Exponents ``(a̲, ā)`` of one input's lower and upper memberships, ``μ = exp(a)`` (docs/equations.md §3.1).
 
     Parameters
     ----------
@@ -291,7 +291,7 @@ def _interval_mix(lo, hi, weight):
 def set_parameters(inputs: Sequence) -> list:
     """The run-time values of a partition as numbers: what :func:`basis_sx` evaluates.
 
-    The run-time values of the fuzzy system (spec §13: the universes, the
+    The run-time values of the fuzzy system (docs/equations.md §13: the universes, the
     widths and the footprints are not structure): per input ``(centres,
     width)``, its :func:`set_centres` (floats) and its width ``δ_j``, and
     for an input with a footprint of uncertainty ``(centres, width,
@@ -380,12 +380,12 @@ def evaluate_basis(inputs: Sequence, z, type_reduction: str | None = None, bmm_w
 
 
 def first_order_regressor_sx(xhat, ubar, inputs: Sequence, values: Sequence | None = None) -> ca.SX:
-    """Regressor of the first-order TS competitor (spec §11), shape (3^n (n+m+1), 1).
+    """Regressor of the first-order TS competitor (docs/equations.md §11), shape (3^n (n+m+1), 1).
 
     Antecedents over ``x̂`` only; each rule's consequent is affine in
     ``(1, x̂1..x̂n, ū)``, so the regressor is ``ξ_l(x̂) · (1, x̂, ū)`` stacked
     rule by rule: entry ``l·(n+m+1)`` is the constant term of rule ``l``,
-    followed by its ``n + m`` affine entries.  For m = 0 (ū empty, spec v3
+    followed by its ``n + m`` affine entries.  For m = 0 (ū empty, docs/equations.md
     §1) the regressor is ``ξ_l(x̂)·(1, x̂)``, of size ``3^n (n+1)``.
 
     Parameters

@@ -1,4 +1,4 @@
-"""A design's controller, plant and closed loop as python-control systems (spec §14).
+"""A design's controller, plant and closed loop as python-control systems (docs/equations.md §14).
 
 :func:`to_iosystem` returns a :class:`control.NonlinearIOSystem` with named
 inputs, outputs and states, so the controller can be closed around a plant
@@ -13,8 +13,8 @@ controller
     m > 1) and ``v = u^(m)``, or for m = 0 the one output ``u`` (= the law's
     v, no input chain); states :attr:`ControllerPart.state_names`
     (``xhat[0]``, ``ubar[0]``, ``theta_f[3]`` ...; pid ``x_I[0]``,
-    ``x_D[0]``, ``ubar[0]``; smc ``xhat[i]``, ``ubar[0]``, spec §15).  fl
-    (spec §15.3, not realisable) is a state feedback: inputs ``x[0] ..
+    ``x_D[0]``, ``ubar[0]``; smc ``xhat[i]``, ``ubar[0]``, docs/equations.md §15).  fl
+    (docs/equations.md §15.3, not realisable) is a state feedback: inputs ``x[0] ..
     x[n-1]`` in place of ``y`` (:func:`state_feedback_system`), and its
     plant system outputs them.
 plant
@@ -36,7 +36,7 @@ Without a sample time the systems are continuous (``dt = 0``): the
 controller's right-hand side is :attr:`ControllerPart.rhs` with v the law's
 own (the simulator's continuous controller).  With ``sample_time = T_s``
 they are discrete with ``dt = T_s``: the controller's update is
-:attr:`ControllerPart.period_step` (spec §14), its outputs ``u(t_k)`` and
+:attr:`ControllerPart.period_step` (docs/equations.md §14), its outputs ``u(t_k)`` and
 ``v_k``; the plant's update integrates ``(x, ū)`` over one period with the
 same RK4 (``q`` substeps, ū starting from the controller's ``ū(t_k)``,
 ``u^(m) = v_k`` held, ``d(t)`` at the stage times), which is what the
@@ -49,7 +49,7 @@ NumPy arrays.
 
 Limitations
 -----------
-The simulator's step projection (spec §6, ``adaptation.step_projection``)
+The simulator's step projection (docs/equations.md §6, ``adaptation.step_projection``)
 retracts θ onto its bounds after every RK4 step; a continuous ODE has no
 steps, so the continuous systems have the Wang projection of the adaptive
 laws only.  A continuous run matches :func:`fuzzyhinf.simulate` while θ
@@ -81,7 +81,7 @@ _SUPPORTED_COMPONENTS = ("SineDisturbance", "PulseDisturbance", "DeadZone", "Sat
 def input_chain_names(m: int) -> list:
     """Names of the controller's outputs and the plant's inputs: ``u``, ``du``, ``d2u`` ... (m of them), ``v``.
 
-    For m = 0 the one signal ``u``: there is no input chain and the law's v is u itself (spec §1).
+    For m = 0 the one signal ``u``: there is no input chain and the law's v is u itself (docs/equations.md §1).
     """
     if m == 0:
         return ["u"]
@@ -104,14 +104,14 @@ def to_iosystem(design, part: str = "controller", *, sample_time: float | None =
     part : {"controller", "plant", "closed_loop"}
     sample_time : float, optional
         ``T_s`` in s: a discrete-time system with ``dt = T_s`` (the
-        sampled-data controller of spec §14).  Default: the design's
+        sampled-data controller of :ref:`§14 <eq-s14>`).  Default: the design's
         ``simulation.sampling.period`` when it has one, else continuous;
         ``0`` asks for the continuous system (python-control's convention).
     substeps : int, optional
         RK4 steps per period (default ``T_s / dt``, which must then be an
         integer; :func:`fuzzyhinf.controller_part.substep_count`).
     case : str or sequence of str, default "A"
-        A case of spec §8 without random inputs or extra states: A, B, C
+        A case of :ref:`§8 <eq-s8>` without random inputs or extra states: A, B, C
         (d(t) inside the plant), F, H (dead-zone, saturation: the actuator
         inside the plant), G (the lowered gains of the controller), combined
         as :func:`fuzzyhinf.simulate` takes them.
@@ -224,7 +224,7 @@ def controller_system(design: Design, sample_time: float = 0.0, substeps: int | 
 
 def state_feedback_system(design: Design, sample_time: float = 0.0, substeps: int | None = None,
                           name: str = "controller"):
-    """fl (spec §15.3) as a python-control system: a state feedback, not a controller of y alone.
+    """fl (docs/equations.md §15.3) as a python-control system: a state feedback, not a controller of y alone.
 
     Inputs ``x[0] .. x[n-1]`` (the plant's true state, which the plant system
     of an fl design outputs) and ``r[0] .. r[n]``; states its input chain
@@ -309,7 +309,7 @@ def plant_system(design: Design, scenario, sample_time: float = 0.0, substeps: i
     step = _plant_update(design, scenario, sample_time, substeps)
     t, x, w = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("w", m + 1)
     update = ca.Function("plant_update", [t, x, w], [step(t, x, w[:m], w[m])])
-    state_out = design.kind == "fl"  # fl feeds back the true state: the plant gives it (spec §15.3)
+    state_out = design.kind == "fl"  # fl feeds back the true state: the plant gives it (docs/equations.md §15.3)
     output = ca.Function("plant_output", [t, x, w], [ca.vertcat(x[0], x) if state_out else x[0]])
     outputs = ["y"] + ([f"x[{i}]" for i in range(n)] if state_out else [])
     return control.nlsys(_numpy(update), _numpy(output), inputs=input_chain_names(m), outputs=outputs,

@@ -1,4 +1,4 @@
-"""Several Clopper–Pearson bounds at once (spec §13.1): the union bound, and the tuning seed.
+"""Several Clopper–Pearson bounds at once (docs/equations.md §13.1): the union bound, and the tuning seed.
 
 ``robustness`` gives, per case, ``p_U = Beta⁻¹(c; k + 1, N − k)``: the
 probability of violating the requirement in that case is below p_U with

@@ -1,8 +1,8 @@
-"""The controller kinds a design can select and what each one is (spec §11, §15).
+"""The controller kinds a design can select and what each one is (docs/equations.md §11, §15).
 
 ``controller.kind`` names one of five controllers: the two observer-based
 adaptive fuzzy controllers (the proposed OH∞IAZTSFC, ``"ohinf"``, and the
-first-order TS competitor, ``"oiaftsfc"``) and the three baselines of spec
+first-order TS competitor, ``"oiaftsfc"``) and the three baselines of docs/equations.md
 §15 an engineer would use instead: a filtered PID (``"pid"``), a sliding-mode
 controller on the nominal model (``"smc"``) and feedback linearisation with
 the exact model and the true state (``"fl"``, the bound of model-based
@@ -24,7 +24,7 @@ from .errors import DesignError
 __all__ = ["KindFacts", "KIND_FACTS", "FUZZY_KINDS", "BASELINE_KINDS", "CONTROLLER_KIND_NAMES", "kind_facts",
            "KNOWS"]
 
-#: What a controller knows of the plant (spec §15.4: the benchmark's ``knows`` field).
+#: What a controller knows of the plant (docs/equations.md §15.4: the benchmark's ``knows`` field).
 KNOWS = ("nothing", "the nominal model", "the exact model and state")
 
 
@@ -49,7 +49,7 @@ class KindFacts:
         alone (False for fl, which feeds back the true state x): the C and FMU
         exports refuse it, and a benchmark never names it a winner.
     observer : bool
-        Whether it has an observer x̂ (so MSÊ and MSẼ of spec §9 exist).
+        Whether it has an observer x̂ (so MSÊ and MSẼ of :ref:`§9 <eq-s9>` exist).
     adaptive : bool
         Whether it adapts parameters (θ_f, θ_g).
     """

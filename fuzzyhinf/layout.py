@@ -12,7 +12,7 @@ when θ_g has a filter bank of its own (its own partition, or the v2 regressor
 y_d^(n)(t_k))``) only for a sampled-data controller · ``w`` (1) the play
 operator's output, only with backlash (case I), last so that no other block moves.
 
-The baselines of spec §15 have their own controller blocks (:func:`baseline_blocks`):
+The baselines of docs/equations.md §15 have their own controller blocks (:func:`baseline_blocks`):
 ``pid``: ``x_I`` (1) the integral, ``x_D`` (1) the derivative's filter state, ``ubar`` (m) the roll-off
 chain; ``smc``: ``xhat`` (n) its observer, ``ubar`` (m); ``fl``: ``ubar`` (m) only.
 """
@@ -23,14 +23,14 @@ __all__ = ["controller_blocks", "baseline_blocks", "loop_blocks", "state_blocks"
 
 
 def controller_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool) -> tuple:
-    """``((name, size), ...)`` of the adaptive fuzzy controller's state (spec §2–§6), in order:
+    """``((name, size), ...)`` of the adaptive fuzzy controller's state (docs/equations.md §2–§6), in order:
     ``xhat``, ``ubar``, ``theta_f``, ``theta_g``, ``zf``, ``zg`` (see the module docstring)."""
     return (("xhat", n), ("ubar", m), ("theta_f", size_f), ("theta_g", size_g),
             ("zf", (n - 1) * size_f), ("zg", (n - 1) * size_g if own_g_bank else 0))
 
 
 def baseline_blocks(kind: str, n: int, m: int) -> tuple:
-    """``((name, size), ...)`` of a baseline controller's state (spec §15), in order (see the module docstring)."""
+    """``((name, size), ...)`` of a baseline controller's state (docs/equations.md §15), in order (module docstring)."""
     return {"pid": (("x_I", 1), ("x_D", 1), ("ubar", m)), "smc": (("xhat", n), ("ubar", m)),
             "fl": (("ubar", m),)}[kind]
 
@@ -53,7 +53,7 @@ def state_blocks(n: int, m: int, size_f: int, size_g: int, own_g_bank: bool, sam
     own_g_bank : bool
         θ_g's regressor has a filter bank of its own.
     sampled : bool
-        A sampled-data controller (spec §14).
+        A sampled-data controller (docs/equations.md §14).
     backlash : bool
         Case I's play operator.
     """

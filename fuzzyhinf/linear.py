@@ -1,4 +1,4 @@
-"""Linear objects of the controller (spec §1, §4, §5, §7).
+"""Linear objects of the controller (docs/equations.md §1, §4, §5, §7).
 
 Everything the stability argument of the paper rests on is linear: the
 shift matrix ``A0``, the state-feedback matrix ``A1 = A0 - B Kᵀ``, the
@@ -8,8 +8,8 @@ floating point (plain NumPy arrays and python-control objects) and, where a
 proof needs it, exactly (rationals: :class:`fractions.Fraction` entries, a
 sympy Matrix on request).
 
-Conventions (spec notation)
----------------------------
+Conventions (the notation of docs/equations.md)
+-----------------------------------------------
 * ``n`` plant order; ``A0`` the n×n shift matrix (ones on the superdiagonal),
   ``B = e_n`` and ``C = e_1`` as (n, 1) columns.
 * ``K = (k_n, ..., k_1)`` so that ``A1 = A0 - B Kᵀ`` has the characteristic
@@ -107,7 +107,7 @@ def state_feedback_matrix(K: Sequence, exact: bool = False):
 
 
 def observer_matrix(K0: Sequence, exact: bool = False):
-    """Observer-error matrix ``A2 = A0 - K0 Cᵀ`` for a realisable gain (spec §5).
+    """Observer-error matrix ``A2 = A0 - K0 Cᵀ`` for a realisable gain (docs/equations.md §5).
 
     The one definition of ``A2`` in the package (the SPR proof, the KYP
     certificate and the design checks all take it from here).
@@ -141,7 +141,7 @@ def _paper_entries(K: Sequence, K0_printed: Sequence) -> list:
 
 
 def paper_observer_matrix(K: Sequence, K0_printed: Sequence, exact: bool = False):
-    """The matrix printed in the paper, ``A1 - K0 Cᵀ`` (not realisable, spec §5), shape (n, n)."""
+    """The matrix printed in the paper, ``A1 - K0 Cᵀ`` (not realisable, docs/equations.md §5), shape (n, n)."""
     return _matrix(_paper_entries(K, K0_printed), exact)
 
 
@@ -163,7 +163,7 @@ def characteristic_coefficients(entries: list) -> tuple:
 
 
 def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
-    """Convert a paper-convention observer gain to the realisable one (spec §5).
+    """Convert a paper-convention observer gain to the realisable one (docs/equations.md §5).
 
     The paper prints ``A2 = A1 - K0 Cᵀ``.  Since ``H(s) = 1/det(sI - A2)``
     depends only on the characteristic polynomial, the realisable gain with
@@ -194,7 +194,7 @@ def paper_to_realizable_gain(K: Sequence, K0_printed: Sequence) -> tuple:
 
 
 def filter_vector(alpha, n: int) -> np.ndarray:
-    """``B_c`` of spec §6 as float64, shape (n, 1).
+    """``B_c`` of docs/equations.md §6 as float64, shape (n, 1).
 
     The coefficients of ``L(s) = (s + α)^(n-1)`` in descending powers, each
     the float64 nearest to the exact value of
@@ -228,7 +228,7 @@ def compensation_matrix(A1: np.ndarray, Q0: np.ndarray | None = None) -> np.ndar
 
 
 def compensation_gain(K: Sequence, K0: Sequence, Q0: np.ndarray | None = None) -> np.ndarray:
-    """The gain ``P0 K0`` of the compensation term ``u_s = −(P0 K0)ᵀ ê`` (spec §4), shape (n,).
+    """The gain ``P0 K0`` of the compensation term ``u_s = −(P0 K0)ᵀ ê`` (docs/equations.md §4), shape (n,).
 
     Parameters
     ----------
@@ -250,7 +250,7 @@ def compensation_gain(K: Sequence, K0: Sequence, Q0: np.ndarray | None = None) -
 
 def effective_feedback_matrix(K: Sequence, K0: Sequence, Q0: np.ndarray | None = None,
                               compensation: bool = True) -> np.ndarray:
-    """``A0 − B (K + P0K0)ᵀ``: what the tracking error follows with compensation on (spec §4).
+    """``A0 − B (K + P0K0)ᵀ``: what the tracking error follows with compensation on (docs/equations.md §4).
 
     u_s is linear in ê, so the law feeds back ``(K + P0K0)ᵀ ê``; with
     ``compensation=False`` the matrix is ``A1``.
@@ -276,7 +276,7 @@ def effective_feedback_matrix(K: Sequence, K0: Sequence, Q0: np.ndarray | None =
 
 
 def error_loop_matrix(A1, A2, K0, P0, lam, form: str, compensation: bool = True) -> np.ndarray:
-    """Linearised error loop of spec §7 for the state ``(ê, ẽ)``, shape (2n, 2n).
+    """Linearised error loop of docs/equations.md §7 for the state ``(ê, ẽ)``, shape (2n, 2n).
 
     With exact fuzzy approximation and no disturbance (r = 0):
 

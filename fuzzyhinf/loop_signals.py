@@ -1,4 +1,4 @@
-"""What enters and leaves the closed loop: the reference (spec §2), the measurement (spec §8 D–E), the signals.
+"""What enters and leaves the closed loop: the reference (docs/equations.md §2), the measurement (§8 D–E), the signals.
 
 :func:`reference_sx` is ``(y_d, ..., y_d^(n))`` as SX expressions of t,
 :func:`measured_output` what the controller sees of ``y = x1`` (noise, data
@@ -63,11 +63,11 @@ def reference_sx(reference: dict, t, n: int, values: dict | None = None) -> list
 
 
 # ---------------------------------------------------------------------------
-# One function per spec section; ClosedLoop._build wires them together.
+# One function per section of docs/equations.md; ClosedLoop._build wires them together.
 
 
 def measured_output(x1, p, on_loss: str):
-    """What the controller sees (spec §1, §8 D–E) and the held value after the step.
+    """What the controller sees (docs/equations.md §1, §8 D–E) and the held value after the step.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""What fixes a closed loop's symbolic equations, and what enters it only as numbers (spec §13).
+"""What fixes a closed loop's symbolic equations, and what enters it only as numbers (docs/equations.md §13).
 
 A design's *structure* is its document without :data:`VALUE_FIELDS`:
 two designs of one structure have the same SX expressions, differ only in
@@ -49,7 +49,7 @@ VALUE_FIELDS = {
     "": ("name", "description", "notes", "tuning"),
     "plant": ("params",),
     "controller": ("K", "K0", "observer_convention", "lambda", "gamma", "Q0", "alpha",
-                   # the baselines' numbers (spec §15): entries pid.*, smc.*, nominal.* of q
+                   # the baselines' numbers (docs/equations.md §15): entries pid.*, smc.*, nominal.* of q
                    "pid.kp", "pid.ki", "pid.kd", "pid.tf", "pid.tr", "pid.anti_windup.u_min",
                    "pid.anti_windup.u_max", "pid.anti_windup.tracking_time", "smc.poles", "smc.coefficients",
                    "smc.k_linear", "smc.k_switch", "smc.boundary", "smc.nominal"),
@@ -183,7 +183,7 @@ class LoopStructure:
     reference : dict
         ``simulation.reference``.
     sample_steps : int
-        RK4 steps per sample period (spec §14), 0 for continuous control.
+        RK4 steps per sample period (docs/equations.md §14), 0 for continuous control.
     blocks : tuple of (str, int)
         The state column's blocks, in order (:func:`fuzzyhinf.layout.loop_blocks`).
     parameter_names : tuple of str
@@ -262,7 +262,8 @@ class LoopStructure:
 
     def initial_state(self, design: Design) -> np.ndarray:
         """The state column at t = 0 for a design of this structure: ``x(0)``, the controller kind's
-        initial blocks (the others 0), with backlash ``w(0) = u(0)`` (the play starts centred, spec §8 I)."""
+        initial blocks (the others 0), with backlash ``w(0) = u(0)`` (the play starts centred,
+        docs/equations.md §8 I)."""
         s0 = np.zeros(self.state_size)
         s0[self.slices["x"]] = design.x0
         for key, value in self.kind.initial_state(design).items():

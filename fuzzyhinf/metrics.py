@@ -1,4 +1,4 @@
-"""Performance metrics of spec §9 (the paper's Tables 1–2).
+"""Performance metrics of docs/equations.md §9 (the paper's Tables 1–2).
 
 All metrics run over the N + 1 grid points ``t_i = i·dt, i = 0..N``, each
 signal taken at the start of its step.
@@ -158,7 +158,7 @@ def grid_metrics(t, signals, dt: float) -> dict:
         ``MSE``, ``MSEhat``, ``MSEtilde``, ``J1``, ``J2``, ``Ts`` (NaN when
         not settled), each equal, bit for bit, to the single-run function
         applied to that row, and ``max_u``, ``max_v``, the largest ``|u|``
-        and ``|v|`` on the grid (the limits of spec §12).
+        and ``|v|`` on the grid (the limits of docs/equations.md §12).
 
     Notes
     -----

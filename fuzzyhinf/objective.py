@@ -1,4 +1,4 @@
-"""Tuning objectives (spec §12): ``w*METRIC + ...`` parsed by a strict grammar.
+"""Tuning objectives (docs/equations.md §12): ``w*METRIC + ...`` parsed by a strict grammar.
 
 Grammar (whitespace between tokens is ignored)::
 

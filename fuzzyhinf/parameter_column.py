@@ -1,4 +1,4 @@
-"""The closed loop's parameter column ``q``: its entries, their names and their numbers (spec §13).
+"""The closed loop's parameter column ``q``: its entries, their names and their numbers (docs/equations.md §13).
 
 Everything of a run that is not structure (:mod:`fuzzyhinf.loop_structure`)
 is an entry of ``q``: the controller's gains, λ, γ, the projection bounds, α,
@@ -39,7 +39,7 @@ def reference_values(design: Design) -> np.ndarray:
     return np.array([float(design.reference.get(k, REFERENCE_DEFAULTS.get(k))) for k in keys])
 
 
-#: The controller's scalar entries of ``q`` after ``K``, ``K0`` and ``P0K0`` (spec §4–§6).
+#: The controller's scalar entries of ``q`` after ``K``, ``K0`` and ``P0K0`` (docs/equations.md §4–§6).
 CONTROLLER_SCALARS = ("lambda", "gamma[0]", "gamma[1]", "M_f", "M_g", "epsilon", "alpha")
 
 
@@ -52,14 +52,14 @@ def _partitions(design: Design) -> tuple:
 
 
 def fuzzy_parameter_names(design: Design) -> tuple:
-    """The fuzzy systems' entries of ``q``: per input its set centres and its width (spec §3, §13).
+    """The fuzzy systems' entries of ``q``: per input its set centres and its width (docs/equations.md §3, §13).
 
     ``fuzzy.inputs[j].centre[k]`` (k < q_j) and ``fuzzy.inputs[j].width`` for
     every input j of f̂'s partition — for an interval type-2 system followed
     by its footprint, ``fuzzy.inputs[j].fou.lower`` and ``.fou.upper`` (kind
     ``"width"``) or ``fuzzy.inputs[j].fou.spread`` (kind ``"mean"``) — then
     the same for ``fuzzy.g_inputs`` when ĝ has its own partition, and last
-    ``fuzzy.bmm_weight`` for the BMM type reducer (spec §3.1).  The
+    ``fuzzy.bmm_weight`` for the BMM type reducer (docs/equations.md §3.1).  The
     universes, widths, footprints and η are run-time values: the number of
     sets per input, the footprint's kind and the type reducer are structure.
     """
@@ -76,7 +76,7 @@ def fuzzy_parameter_names(design: Design) -> tuple:
 
 
 def controller_parameter_names(design: Design) -> tuple:
-    """The controller's entries of ``q`` (spec §2–§6), in order (:func:`controller_parameter_values`).
+    """The controller's entries of ``q`` (docs/equations.md §2–§6), in order (:func:`controller_parameter_values`).
 
     ``K[i]``, ``K0[i]``, ``P0K0[i]`` (i < n), :data:`CONTROLLER_SCALARS`
     (``lambda``, ``gamma[0]``, ``gamma[1]``, ``M_f``, ``M_g``, ``epsilon``,
@@ -167,7 +167,7 @@ def unpack_parameters(q, names) -> dict:
         ``M_g``, ``epsilon``, ``alpha`` (where the column has them);
         ``pid``, ``smc`` and ``nominal`` (dicts key -> SX: the baselines'
         entries ``pid.<key>``, ``smc.<key>`` with ``smc["c"]`` the list of
-        ``smc.c[i]``, and the nominal model's ``nominal.<key>``, spec §15);
+        ``smc.c[i]``, and the nominal model's ``nominal.<key>``, docs/equations.md §15);
         ``fuzzy`` (partition key -> per input ``(centres, width)``, or
         ``(centres, width, footprint)`` for an interval type-2 system, what
         :func:`fuzzyhinf.fuzzy.basis_sx` takes; key ``"bmm_weight"`` -> η

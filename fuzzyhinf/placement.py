@@ -1,4 +1,4 @@
-"""Pole placement for K and K0 with python-control (spec §4, §5).
+"""Pole placement for K and K0 with python-control (docs/equations.md §4, §5).
 
 ``K`` places the eigenvalues of ``A1 = A0 - B Kᵀ`` (the ideal tracking-error
 dynamics), ``K0`` those of the observer-error matrix ``A2 = A0 - K0 Cᵀ``.
@@ -17,7 +17,7 @@ refused with :class:`PlacementError`, a ``ValueError``.
 strictly positive real by construction.
 
 :func:`effective_feedback_gain` solves the nonlinear problem of placing the
-*effective* tracking poles, those of ``A0 − B(K + P0(K)K0)ᵀ`` (spec §4).
+*effective* tracking poles, those of ``A0 − B(K + P0(K)K0)ᵀ`` (docs/equations.md §4).
 
 :func:`place_design` builds the whole placed design (the document that
 ``fuzzyhinf design place`` writes and the studio's "Save design" downloads).
@@ -145,7 +145,7 @@ def observer_gain(poles: Sequence, digits: int | None = 12) -> np.ndarray:
     """Realisable observer gain ``K0`` placing the eigenvalues of ``A2 = A0 - K0 Cᵀ``.
 
     Placed by duality on ``(A0ᵀ, C)``.  The result is in the *realisable*
-    convention (spec §5): ``det(sI - A2) = s^n + K0[0] s^(n-1) + ... + K0[n-1]``.
+    convention (:ref:`§5 <eq-s5>`): ``det(sI - A2) = s^n + K0[0] s^(n-1) + ... + K0[n-1]``.
 
     Parameters
     ----------
@@ -206,7 +206,7 @@ def _effective_roots(target_gain: np.ndarray, K0: np.ndarray, Q0) -> list:
 
 def effective_feedback_gain(poles: Sequence, K0: Sequence, Q0: np.ndarray | None = None,
                             digits: int | None = 12) -> np.ndarray:
-    """K whose *effective* tracking poles, the eigenvalues of ``A0 − B(K + P0K0)ᵀ``, are ``poles`` (spec §4).
+    """K whose *effective* tracking poles, ``eig(A0 − B(K + P0K0)ᵀ)`` (docs/equations.md §4), are ``poles``.
 
     With compensation on the law feeds back ``(K + P0K0)ᵀê``, ``A1ᵀP0 + P0A1 = −Q0``
     and ``A1 = A0 − BKᵀ``: P0 depends on K, so this is a nonlinear problem

@@ -1,4 +1,4 @@
-"""The plant side of the closed loop (spec §1, §8), described once.
+"""The plant side of the closed loop (docs/equations.md §1, §8), described once.
 
 :func:`plant_stage` is the one builder of the plant side at one RK4 stage:
 the plant's dynamics behind the actuator blocks of the scenario (play
@@ -13,9 +13,9 @@ plant's own state :func:`plant_state_rhs` and its sample period
 :func:`plant_period`.
 
 The plant's own state is ``xp = (x, ū, w)``: the plant's n states, its copy
-of the input chain ``ū = (u, ..., u^(m−1))`` (spec §1, :func:`input_chain_rhs`)
+of the input chain ``ū = (u, ..., u^(m−1))`` (docs/equations.md §1, :func:`input_chain_rhs`)
 and the play operator's output w (case I; derivative 0 in the other cases).
-Over a sample period (spec §14) ``ū(t_k)`` is the controller's, ``v_k`` is
+Over a sample period (docs/equations.md §14) ``ū(t_k)`` is the controller's, ``v_k`` is
 held, and the RK4 steps are :func:`fuzzyhinf.engine.step.rk4_period`'s, so
 that the plant sees what the simulator's sampled-data loop integrates.
 """
@@ -31,7 +31,7 @@ __all__ = ["input_chain_rhs", "control_input", "PlantStage", "plant_stage", "hel
 
 
 def input_chain_rhs(ubar, v):
-    """Spec §1: the controller's integrator chain ``ū' = (u', ..., u^(m−1), v)``.
+    """docs/equations.md §1: the controller's integrator chain ``ū' = (u', ..., u^(m−1), v)``.
 
     Empty (an SX column of length 0) for m = 0: there is no chain, v = u.
     """
@@ -42,7 +42,7 @@ def input_chain_rhs(ubar, v):
 
 
 def control_input(ubar, v):
-    """The controller's input u: ``ū_1``, or v itself for m = 0 (spec v3 §1, no input chain)."""
+    """The controller's input u: ``ū_1``, or v itself for m = 0 (docs/equations.md §1, no input chain)."""
     return ubar[0] if ubar.numel() else v
 
 
@@ -78,7 +78,7 @@ class PlantStage:
 
 
 def plant_stage(plant, scenario, t, x, ubar, v, w=None, delayed=None) -> PlantStage:
-    """Spec §8: the plant behind the actuator blocks, with its disturbance and case J's delay.
+    """docs/equations.md §8: the plant behind the actuator blocks, with its disturbance and case J's delay.
 
     Parameters
     ----------
@@ -88,7 +88,7 @@ def plant_stage(plant, scenario, t, x, ubar, v, w=None, delayed=None) -> PlantSt
         Time of the stage, s.
     x : SX, shape (n,)
     ubar, v : SX
-        The controller's ``(u, ..., u^(m−1))`` and ``u^(m)`` (spec §1).
+        The controller's ``(u, ..., u^(m−1))`` and ``u^(m)`` (docs/equations.md §1).
     w : SX, optional
         The play operator's output (required with backlash, case I).
     delayed : SX, shape (m + 1,), optional
@@ -142,7 +142,7 @@ def plant_state_function(plant, scenario, pp=None, delay: bool = False, name: st
 
 
 def plant_period(stage_fn, times, xp, ubar, v, h, n: int, m: int, ring=None, bound=None, pp=None):
-    """One sample period of the plant (spec §14): ``ū(t_k)`` the controller's, ``v_k`` held.
+    """One sample period of the plant (docs/equations.md §14): ``ū(t_k)`` the controller's, ``v_k`` held.
 
     Parameters
     ----------
@@ -193,13 +193,13 @@ def plant_period(stage_fn, times, xp, ubar, v, h, n: int, m: int, ring=None, bou
 
 
 def initial_plant_state(design) -> np.ndarray:
-    """``xp(0) = (x(0), ū(0), w(0) = u(0))`` (w as the simulator starts the play operator, spec §8 I)."""
+    """``xp(0) = (x(0), ū(0), w(0) = u(0))`` (w as the simulator starts the play operator, docs/equations.md §8 I)."""
     w0 = design.u0[:1] if design.m else np.zeros(1)
     return np.concatenate([design.x0, design.u0, w0]).astype(float)
 
 
 def parametric_case(plant_model: str, plant, plant_symbols: dict, scenario, scenario_symbols) -> tuple:
-    """``(plant, scenario)`` with run-time symbols in place of their numbers (spec §13).
+    """``(plant, scenario)`` with run-time symbols in place of their numbers (docs/equations.md §13).
 
     The plant rebuilt from ``plant_symbols`` (name -> symbol, empty: ``plant``
     itself, a plant whose numbers are constants) and the scenario with

@@ -1,10 +1,10 @@
-"""Plant models of the class of spec §1, as symbolic CasADi objects.
+"""Plant models of the class of docs/equations.md §1, as symbolic CasADi objects.
 
 A plant of order ``n`` whose dynamics contain the ``m``-th input derivative:
 
     x_i' = x_{i+1}  (i = 1..n−1),   x_n' = f(x, ū) + g(x, ū) u^(m) + d(t),   y = x_1,
 
-with ``ū = (u, u', ..., u^(m−1))``.  ``m = 0`` (spec v3 §1) is the classic
+with ``ū = (u, u', ..., u^(m−1))``.  ``m = 0`` (docs/equations.md §1) is the classic
 affine plant ``x_n' = f(x) + g(x) u + d``: ū is empty (f and g receive an SX
 column of length 0) and the control is u itself (:func:`pendulum`).  A :class:`Plant` holds ``f`` and ``g`` as
 Python functions of CasADi SX symbols, so the closed loop
@@ -32,7 +32,7 @@ a design then selects it with ``"plant": {"model": NAME, "params": {...}}``::
 ``f(x, ubar)`` and ``g(x, ubar)`` receive SX columns of length n and m and
 must return scalar SX expressions built from CasADi operations (``ca.sin``,
 ``ca.cos``, ``ca.exp``, ``**``, ``ca.if_else``, ...); ``g`` must be positive on
-the operating set (spec §1).
+the operating set (docs/equations.md §1).
 
 Plants written in the design file
 ---------------------------------
@@ -76,7 +76,7 @@ __all__ = ["Plant", "register_plant", "get_plant", "known_plants", "plant_defaul
 
 @dataclass(frozen=True)
 class Plant:
-    """A plant of the class of spec §1.
+    """A plant of the class of :ref:`§1 <eq-s1>`.
 
     Attributes
     ----------
@@ -376,13 +376,13 @@ def _require_positive(params: Mapping, names, why: str) -> None:
             raise DesignError(f"plant.params.{key}", value, f"a positive number ({why})")
 
 
-# --- the paper's examples (spec §10) ----------------------------------------
+# --- the paper's examples (docs/equations.md §10) ----------------------------------------
 
 TROLLEY_DEFAULTS = {"m": 1.0, "k": 10.0, "f": 200.0}
 
 
 def trolley(params: Mapping | None = None) -> Plant:
-    """Ogata's spring–mass–damper on a cart (spec §10), n = 2, m = 1.
+    """Ogata's spring–mass–damper on a cart (docs/equations.md §10), n = 2, m = 1.
 
     ``x2' = −(k/m) x1 − (f/m) x2 + (k/m) u + (f/m) u' + d``, so
     ``f(x, u) = −(k/m) x1 − (f/m) x2 + (k/m) u`` and ``g = f/m``.
@@ -405,7 +405,7 @@ THIRD_ORDER_DEFAULTS = {"a1": 1.0, "a2": 2.0, "a3": 3.0, "s": 0.5, "c": 0.2, "h"
 
 
 def third_order(params: Mapping | None = None) -> Plant:
-    """The project's third-order stand-in (spec §10), n = 3, m = 1.
+    """The project's third-order stand-in (docs/equations.md §10), n = 3, m = 1.
 
     ``x3' = −a1 x1 − a2 x2 − a3 x3 + s sin(x1 x2) + (1 + c cos x1) u
     + (1 + h / (1 + x1² + u²)) u' + d``.
@@ -428,7 +428,7 @@ RATE_ACTUATOR_DEFAULTS = {"a1": 4.0, "a2": 1.2, "s": 0.5, "b0": 2.0, "b1": 0.5, 
 
 
 def rate_actuator(params: Mapping | None = None) -> Plant:
-    """The rate-dependent actuator stage of spec §10.3, n = 2, m = 2.
+    """The rate-dependent actuator stage of docs/equations.md §10.3, n = 2, m = 2.
 
     ``x2' = −a1 x1 − a2 x2 + s sin(x1) + (b0 + b1 tanh(u')) u + c u'
     + (g0 + g1 / (1 + u²)) u'' + d``: f is nonaffine in u and u' (through
@@ -440,7 +440,7 @@ def rate_actuator(params: Mapping | None = None) -> Plant:
     ``b1 = 0.5`` its rate-dependent part (``tanh(u')``), ``c = 0.4`` weight of
     ``u'``, ``g0 = 0.8`` and ``g1 = 0.4`` in ``g(u) = g0 + g1/(1 + u²)``, which
     lies between ``g0`` and ``g0 + g1`` (both must be > 0: g > 0 for every u,
-    spec §1).
+    docs/equations.md §1).
     """
     p = dict(RATE_ACTUATOR_DEFAULTS)
     p.update(params or {})
@@ -461,19 +461,19 @@ PENDULUM_DEFAULTS = {"a": 9.81, "b": 0.5, "c0": 2.0, "c1": 0.5}
 
 
 def pendulum(params: Mapping | None = None) -> Plant:
-    """The torque-driven pendulum of spec §10.4, n = 2, m = 0.
+    """The torque-driven pendulum of docs/equations.md §10.4, n = 2, m = 0.
 
     ``x2' = −a sin(x1) − b x2 + (c0 + c1 cos x1) u + d``, ``y = x1`` the angle
     from the hanging position (rad), ``x2`` the angular velocity (rad/s), ``u``
     the torque (N·m).  So ``f(x) = −a sin(x1) − b x2`` and
     ``g(x) = c0 + c1 cos(x1)``, with no input derivative: the control is u
-    itself (spec v3 §1, m = 0).
+    itself (docs/equations.md §1, m = 0).
 
     Parameters (defaults): ``a = 9.81`` 1/s² gravity term (g/l of a pendulum
     of length 1 m), ``b = 0.5`` 1/s viscous damping, ``c0 = 2`` and
     ``c1 = 0.5`` rad/(N·m·s²) in the input gain ``g = c0 + c1 cos x1``, which
     lies in ``[c0 − |c1|, c0 + |c1|] = [1.5, 2.5]``; ``c0 > |c1|`` is required
-    (g > 0 for every angle, spec §1).
+    (g > 0 for every angle, docs/equations.md §1).
     """
     p = dict(PENDULUM_DEFAULTS)
     p.update(params or {})
@@ -560,7 +560,7 @@ def _expression_factory(name: str, f: str, g: str, n: int, m: int, trees) -> Cal
 
 
 # The trolley is Ogata's spring–mass–damper: y is the mass position and u the cart position, both in
-# metres; the third-order stand-in of spec §10 and the rate_actuator of §10.3 are dimensionless; the
+# metres; the third-order stand-in of docs/equations.md §10 and the rate_actuator of §10.3 are dimensionless; the
 # pendulum of §10.4 has its angle y in radians and its torque u in newton metres.
 register_plant("trolley", trolley, TROLLEY_DEFAULTS, units=("m", "m"))
 register_plant("third_order", third_order, THIRD_ORDER_DEFAULTS, units=("", ""))

@@ -317,7 +317,7 @@ def input_plot(result, units: dict | None = None, title: str | None = None):
     m = result.u.shape[1]
     fig, axes = _grid(1 + m, 1, 2.2, sharex=True)
     u_plant = result.signals.get("u_plant")
-    u = result.u[:, 0] if m else result.v  # m = 0: no input chain, the law's v is u (spec §1)
+    u = result.u[:, 0] if m else result.v  # m = 0: no input chain, the law's v is u (docs/equations.md §1)
     axes[0, 0].plot(result.t, u, label=r"$u = v$ (controller)" if m == 0 else r"$u$ (controller)")
     if u_plant is not None and not np.allclose(u_plant, u):
         label = f"${actuator_name(getattr(result, 'case', None), math=True)}$ (actuator output)"
@@ -347,13 +347,14 @@ def estimate_plot(result, units: dict | None = None, title: str | None = None):
         ax.legend(fontsize=8)
         ax.set_ylabel(rf"${name}$, $\hat{{{name}}}$ ({units[name]})")
     axes[1, 0].set_xlabel(f"t ({units['t']})")
-    nominal = getattr(result, "controller", "ohinf") == "smc"  # smc's f̂, ĝ are the nominal f0, g0 (spec §15.2)
+    # smc's f̂, ĝ are the nominal f0, g0 (docs/equations.md §15.2)
+    nominal = getattr(result, "controller", "ohinf") == "smc"
     fig.suptitle(f"{title or _default_title(result)}: " + ("the nominal model f0, g0 (dashed)" if nominal
                                                            else "fuzzy estimates"))
     return fig
 
 
-#: The run figures of each controller kind: pid and fl have no observer and no estimates (spec §15).
+#: The run figures of each controller kind: pid and fl have no observer and no estimates (docs/equations.md §15).
 RUN_FIGURES = {"pid": ("tracking", "inputs"), "fl": ("tracking", "inputs")}
 
 #: What the run figures read of a Result: :func:`fuzzyhinf.simulate`'s ``outputs`` of a run made to be drawn.
@@ -379,7 +380,7 @@ def _input_units(design, units: dict) -> list:
 def membership_plot(design, title: str | None = None, points: int = 401):
     """The fuzzy sets of a design, one panel per input of f̂'s partition (and of ĝ's own).
 
-    A type-1 set is its Gaussian; an interval type-2 set (spec §3.1) is drawn
+    A type-1 set is its Gaussian; an interval type-2 set (docs/equations.md §3.1) is drawn
     as its upper membership (solid), its lower membership (dashed) and the
     footprint of uncertainty between them (shaded).  Each panel spans the
     input's universe widened by three widths on either side.  The curves are

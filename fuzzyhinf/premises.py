@@ -1,6 +1,6 @@
-"""The premises of the paper's theorem (spec §16 (a)–(h)) and what a design check can say of each.
+"""The premises of the paper's theorem (docs/equations.md §16 (a)–(h)) and what a design check can say of each.
 
-The theorem (bounded signals and the H∞ tracking bound of spec §16) holds
+The theorem (bounded signals and the H∞ tracking bound of docs/equations.md §16) holds
 for the continuous-time closed loop of §4–§6 **under premises**.
 :func:`design_premises` lists them for a checked design, each with how it is
 established and whether it holds:
@@ -18,7 +18,7 @@ status                    meaning
 
 ``holds`` is True, False, or None (unknown).  A premise that is estimated to
 fail is a warning, never a failed check: the verdict of ``check-spr`` is
-spec §7's (and the sampled-data check's when a sample time is given).
+docs/equations.md §7's (and the sampled-data check's when a sample time is given).
 """
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ class Premise:
     Attributes
     ----------
     key : str
-        ``"a"`` … ``"h"`` (spec §16), ``"a-kyp"`` for (a)'s numeric KYP
+        ``"a"`` … ``"h"`` (docs/equations.md §16), ``"a-kyp"`` for (a)'s numeric KYP
         certificate, ``"loop"`` for §7's frozen-θ linearised loop (a
         necessary condition, not a premise of the theorem).
     premise : str
@@ -72,7 +72,7 @@ class Premise:
 
 
 def _rule_centres(inputs) -> np.ndarray:
-    """Rule centres of a partition, shape (M, len(inputs)), first input slowest (spec §3)."""
+    """Rule centres of a partition, shape (M, len(inputs)), first input slowest (docs/equations.md §3)."""
     return np.array(list(itertools.product(*[fi.centres for fi in inputs])), dtype=float)
 
 
@@ -82,7 +82,7 @@ def ideal_consequents(design: Design) -> tuple:
     For sets that are narrow against their spacing the fuzzy system
     interpolates its consequents, so the best constant of rule l is close to
     f (g) at the rule's centre ``c_l = (x̂-centres, ū-centres)``; that is the
-    estimate (spec §16 (d)), not the ideal parameters themselves.
+    estimate (docs/equations.md §16 (d)), not the ideal parameters themselves.
 
     Parameters
     ----------
@@ -201,7 +201,7 @@ def _structure_premises(design: Design, sampled=None) -> list:
 
 
 def design_premises(check, sampled=None) -> list:
-    """Every premise of spec §16 for a checked design, in the order (a), KYP, (b), §7's loop, (c)–(h).
+    """Every premise of docs/equations.md §16 for a checked design, in the order (a), KYP, (b), §7's loop, (c)–(h).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The projection sets of spec §6: the rules a design's bounds and initial parameters must keep.
+"""The projection sets of docs/equations.md §6: the rules a design's bounds and initial parameters must keep.
 
 :func:`projection_set_violation` is the one definition of the rules (the
 design loader checks a design with it, an ensemble every row of its runs
@@ -19,7 +19,7 @@ __all__ = ["projection_set_violation", "check_projection_sets"]
 
 
 def projection_set_violation(epsilon, M_f, M_g, theta_f0, theta_g0, eps_indices) -> tuple | None:
-    """The first rule of the projection sets of spec §6 that the values break, or None.
+    """The first rule of the projection sets of docs/equations.md §6 that the values break, or None.
 
     The one definition of the rules (the design loader checks a design with
     it, an ensemble every row of its runs table):

@@ -1,4 +1,4 @@
-"""Design repair (spec §12 "Repair"): the nearest design that passes the checks of §7.
+"""Design repair (docs/equations.md §12 "Repair"): the nearest design that passes the checks of §7.
 
 For a design that fails :func:`fuzzyhinf.checks.check_design`,
 :func:`repair_design` looks for the passing design nearest to it that
@@ -76,7 +76,7 @@ class Repair:
     design : Design
         The design as checked (after any convention override).
     check : DesignCheck
-        Its checks (spec §7).
+        Its checks (:ref:`§7 <eq-s7>`).
     fixed : Design or None
         The repaired design (realisable K0), None unless ``status == "repaired"``.
     fixed_check : DesignCheck or None
@@ -402,7 +402,7 @@ def _refusal(check, poles0) -> str:
 
 def repair_design(design: Design, *, convention: str | None = None, alpha: bool | None = None,
                   margin: float = MARGIN, digits: int = DIGITS, kyp: bool = True) -> Repair:
-    """The nearest design that passes the checks of spec §7 (spec §12 "Repair").
+    """The nearest design that passes the checks of :ref:`§7 <eq-s7>` (:ref:`§12 <eq-s12>` "Repair").
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Design reports: one self-contained HTML page and the same content as Markdown.
 
-:func:`write_report` checks a design (spec §7), simulates it over the
+:func:`write_report` checks a design (docs/equations.md §7), simulates it over the
 chosen cases and writes into a folder:
 
 * ``report.html`` — self-contained (the PNG figures are embedded as data
@@ -47,7 +47,7 @@ class ReportFiles:
     html: Path
     markdown: Path
     figures: list = field(default_factory=list)
-    #: Whether every design check of spec §7 passed.
+    #: Whether every design check of docs/equations.md §7 passed.
     check_passed: bool = True
     #: Cases whose run diverged.
     diverged: list = field(default_factory=list)
@@ -175,7 +175,7 @@ def _fuzzy_partition(inputs) -> str:
 
 
 def _fuzzy_system(d: Design) -> str:
-    """The antecedents' type and the type reducer (spec §3.1)."""
+    """The antecedents' type and the type reducer (docs/equations.md §3.1)."""
     if not d.interval_type2:
         return "type-1"
     if d.type_reduction == "nie_tan":
@@ -220,7 +220,7 @@ def _plant_rows(d: Design) -> list:
 
 
 def _baseline_rows(d: Design) -> list:
-    """The controller's rows of a baseline's design table (spec §15)."""
+    """The controller's rows of a baseline's design table (docs/equations.md §15)."""
     ctl = d.document["controller"]
     if d.kind == "pid":
         p = ctl["pid"]
@@ -478,7 +478,7 @@ def _universe_rows(universes: dict) -> list:
     return rows
 
 
-#: Sample periods of the report's sweep (spec §14), as multiples of the design's dt.
+#: Sample periods of the report's sweep (docs/equations.md §14), as multiples of the design's dt.
 SWEEP_MULTIPLES = (1, 2, 5, 10, 20, 50)
 #: Relative MSE increase against continuous control beyond which tracking counts as degraded.
 DEGRADATION = 0.10
@@ -486,7 +486,7 @@ DEGRADATION = 0.10
 
 def sample_time_sweep(design: Design, case: str = "A", seed: int = 0, multiples=SWEEP_MULTIPLES,
                       **simulate_options) -> list:
-    """Simulate continuous control and the sampled-data controller at several sample times (spec §14).
+    """Simulate continuous control and the sampled-data controller at several sample times (docs/equations.md §14).
 
     Parameters
     ----------
@@ -603,7 +603,7 @@ def _sweep_figure(rows: list, design: Design, case: str):
 
 
 def _sweep_section(figures: _Figures, design: Design, case: str, seed: int, options: dict) -> None:
-    """The sample-time sweep (spec §14): a table and a figure; where tracking degrades by > 10 %."""
+    """The sample-time sweep (docs/equations.md §14): a table and a figure; where tracking degrades by > 10 %."""
     options = {k: v for k, v in options.items() if k != "sample_time"}
     # every period is a structure of its own: the virtual machine (same numbers) spares a compile per period
     options.setdefault("compile", False)
@@ -673,7 +673,7 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     verdict_at = len(doc.parts)  # the verdict goes here once the checks and the runs are known
     doc.h(2, "Design")
     doc.table(["field", "value"], _design_rows(design))
-    if design.is_baseline:  # spec §15: no fuzzy sets, its own checks
+    if design.is_baseline:  # docs/equations.md §15: no fuzzy sets, its own checks
         from .baseline_checks import baseline_checks
         check = baseline_checks(design)
         _baseline_checks_section(figures, design, check)

@@ -1,4 +1,4 @@
-"""Requirements on the metrics of a run (spec §13.1): ``METRIC<=X, ...`` parsed by a strict grammar.
+"""Requirements on the metrics of a run (docs/equations.md §13.1): ``METRIC<=X, ...`` parsed by a strict grammar.
 
 Grammar (whitespace between tokens is ignored)::
 
@@ -9,7 +9,7 @@ Grammar (whitespace between tokens is ignored)::
     METRIC      := MSE | MSEhat | MSEtilde | J1 | J2 | Ts | max_abs_u | max_abs_v
 
 ``max_abs_u`` is the largest |u| on the grid, ``max_abs_v`` the largest
-|u^(m)| (the limits of spec §12); the others are the §9 metrics (``Ts`` in s).
+|u^(m)| (the limits of docs/equations.md §12); the others are the §9 metrics (``Ts`` in s).
 A requirement without a case prefix holds in every case.  As for objectives
 (:mod:`fuzzyhinf.objective`) nothing is evaluated: one regular expression
 splits the text into tokens and a small parser reads them; anything else (an
@@ -106,7 +106,7 @@ class Requirement:
                 raise RequirementError(field, self.text, f"at least one bound that holds in case {case}")
 
     def check_metrics(self, kind: str, field: str = "--require") -> None:
-        """Refuse a bound on MSÊ or MSẼ for a controller without an observer (pid, fl: spec §15), which has
+        """Refuse a bound on MSÊ or MSẼ for a controller without an observer (pid, fl: docs/equations.md §15), which has
         neither."""
         from .kinds import kind_facts
         absent = [b.metric for b in self.bounds if b.metric in ("MSEhat", "MSEtilde")]

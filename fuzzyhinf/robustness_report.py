@@ -1,4 +1,4 @@
-"""The HTML report of ``fuzzyhinf robustness`` (spec §13.1): :func:`write_robustness_report`.
+"""The HTML report of ``fuzzyhinf robustness`` (docs/equations.md §13.1): :func:`write_robustness_report`.
 
 One self-contained page (figures embedded, the style of :mod:`fuzzyhinf.report`): the verdict,
 the warnings (the certifying runs include the tuning seed), the inputs, over several cases their

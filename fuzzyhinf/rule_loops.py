@@ -1,7 +1,7 @@
 """Per-rule CasADi Functions: what a fuzzy system and its adaptive laws do for every rule, written once.
 
 Much of the closed loop does the same arithmetic for every rule of a fuzzy
-system (spec §3, §6): the products of the rule-weight grid, the filter
+system (docs/equations.md §3, §6): the products of the rule-weight grid, the filter
 states' derivatives, the adaptive laws, the ε rule, the sums θᵀξ.  Written
 out, the stage holds 27 (81) copies of each.  Here such a piece is one
 *per-rule Function* (a CasADi ``Function`` of one rule with

@@ -10,7 +10,7 @@ solve inside it, its structure key — is reused):
 * ``T``, ``dt`` and ``divergence_bound`` are numbers of the run: its steps
   ``N = round(T/dt)``, the step the integrator is given, the bound it checks;
 * ``alpha``, ``lam`` and ``gamma`` are entries of the parameter column ``q``
-  (spec §13; :func:`fuzzyhinf.parameter_column.parameter_entries` of
+  (docs/equations.md §13; :func:`fuzzyhinf.parameter_column.parameter_entries` of
   ``controller.alpha``, ``controller.lambda``, ``controller.gamma``) put over
   the design's ``q``: α enters the filters L(s), λ and γ the laws, and
   nothing else of the run depends on them (K0 and P0 K0 depend on K and Q0

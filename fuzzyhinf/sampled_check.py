@@ -1,11 +1,11 @@
-"""The sampled-data check (spec §7 with the hold of §14, §16 (h)): the loop over one period.
+"""The sampled-data check (docs/equations.md §7 with the hold of §14, §16 (h)): the loop over one period.
 
 A deployed controller samples: at ``t_k = k·T_s`` it reads ``y_m(t_k)``,
 computes ``v_k`` and holds ``y_m``, the reference and ``v_k`` over the
 period while its own states (x̂, ū, θ, filters) run ``q`` RK4 substeps of
-``T_s/q`` (spec §14).  The paper's argument is in continuous time; this
+``T_s/q`` (docs/equations.md §14).  The paper's argument is in continuous time; this
 module gives the linear check of the sampled loop: the exact map over one
-period of the frozen-θ linearised loop of spec §7 with that hold, its
+period of the frozen-θ linearised loop of docs/equations.md §7 with that hold, its
 spectral radius and a verdict.
 
 The linear model (docs/guarantees.md, "Sampled data"):

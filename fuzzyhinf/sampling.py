@@ -1,4 +1,4 @@
-"""Runs tables for ensembles (spec §13): dotted design paths and their distributions.
+"""Runs tables for ensembles (docs/equations.md §13): dotted design paths and their distributions.
 
 An ensemble varies design values given by *dotted paths* into the design
 document — ``"controller.lambda"``, ``"plant.params.m"``, ``"simulation.x0"``,

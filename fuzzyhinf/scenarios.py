@@ -1,4 +1,4 @@
-"""Uncertainty scenarios: the paper's cases A–G (spec §8) as composable objects.
+"""Uncertainty scenarios: the paper's cases A–G (docs/equations.md §8) as composable objects.
 
 A :class:`Scenario` is a tuple of components, each one of
 
@@ -74,7 +74,7 @@ __all__ = [
 ]
 
 #: Case letter -> (design ``cases`` section it reads, description).
-#: The paper's seven cases (spec §8 A–G), the default scenario set of comparisons and tuning.
+#: The paper's seven cases (docs/equations.md §8 A–G), the default scenario set of comparisons and tuning.
 PAPER_CASES = ("A", "B", "C", "D", "E", "F", "G")
 
 CASE_LETTERS = {
@@ -90,20 +90,20 @@ CASE_LETTERS = {
     "J": ("delay", "input delay: the plant sees the actuator output of tau seconds ago"),
 }
 
-#: Default input delay of case J in RK4 steps when the design has no ``cases.delay`` section (spec §8 J).
+#: Default input delay of case J in RK4 steps when the design has no ``cases.delay`` section (docs/equations.md §8 J).
 DELAY_STEPS_DEFAULT = 10
 #: Default length in steps of case J's ring (the largest delay a compiled loop serves) when the design
 #: declares no ``cases.delay.max_tau``: runs of one build may have any delay up to it.
 DELAY_MAX_STEPS_DEFAULT = 100
 
-#: Default backlash half-width h as a fraction of the u universe's half-width (spec §8 I).
+#: Default backlash half-width h as a fraction of the u universe's half-width (docs/equations.md §8 I).
 BACKLASH_FRACTION = 0.05
 
-#: Defaults of spec §8 that hold for every plant: case B ``d(t) = 3 sin(20 t)``, case G factor 0.9
+#: Defaults of docs/equations.md §8 that hold for every plant: case B ``d(t) = 3 sin(20 t)``, case G factor 0.9
 #: (numbers as the design file would write them; docs/simulation.md, "Case parameters a design leaves out").
 COMMON_CASE_DEFAULTS = {"sine_disturbance": {"amplitude": 3, "omega": 20}, "sensitivity": {"factor": "0.9"}}
 
-#: Defaults of spec §8 for the paper's two plants (cases C–F), by ``plant.model``.
+#: Defaults of docs/equations.md §8 for the paper's two plants (cases C–F), by ``plant.model``.
 PLANT_CASE_DEFAULTS = {
     "trolley": {"pulse_disturbance": {"amplitude": 1, "start": 0.3, "end": 0.6}, "noise": {"snr_db": 40},
                 "data_loss": {"arrival_probability": 0.65, "on_loss": "hold"},
@@ -112,7 +112,7 @@ PLANT_CASE_DEFAULTS = {
                     "data_loss": {"arrival_probability": 0.98, "on_loss": "hold"},
                     "dead_zone": {"m_r": 0.3, "m_l": 0.3, "b_r": 0.5, "b_l": -0.8}},
 }
-#: Why case I is refused for a plant with m = 0 (spec v3 §1).
+#: Why case I is refused for a plant with m = 0 (docs/equations.md §1).
 BACKLASH_NEEDS_RATE = ("a case other than I for a design with m = 0: the backlash play operator of case I "
                        "moves with the input rate u' (w' = u' when the play is taken up), and with m = 0 the "
                        "controller has no input chain, so u' is not a signal of the loop (docs/equations.md §1); "
@@ -129,7 +129,7 @@ class SineDisturbance:
         Same unit as ``x_n'``.
     omega : float
         Angular frequency, rad/s (design field ``cases.sine_disturbance.omega``;
-        spec §8 writes ``3 sin(20 t)``).
+        case B's default is ``3 sin(20 t)``, docs/simulation.md).
     """
 
     amplitude: float
@@ -319,7 +319,7 @@ class Sensitivity:
 SECTIONS = {SineDisturbance: "sine_disturbance", PulseDisturbance: "pulse_disturbance", DeadZone: "dead_zone",
             Saturation: "saturation", Backlash: "backlash", Delay: "delay"}
 
-#: Component fields that are entries of the closed loop's parameter column ``q`` (spec §13: run-time
+#: Component fields that are entries of the closed loop's parameter column ``q`` (docs/equations.md §13: run-time
 #: values, named ``<section>.<field>``, :meth:`Scenario.value_names`).
 PARAMETER_FIELDS = {SineDisturbance: ("amplitude", "omega"), PulseDisturbance: ("amplitude", "start", "end"),
                     DeadZone: ("m_r", "m_l", "b_r", "b_l"), Saturation: ("u_min", "u_max"), Backlash: ("h",),
@@ -351,7 +351,7 @@ def noise_standard_deviation(snr_db: float, yd) -> float:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A composition of scenario components (spec §8).
+    """A composition of scenario components (docs/equations.md §8).
 
     Attributes
     ----------
@@ -470,7 +470,7 @@ class Scenario:
             ``(D(u), D'(u) u', ..., D'(u) u^(m−1))`` for case F.
         v_plant : SX scalar
             Its m-th derivative, e.g. ``D'(u) v``; for m = 0 the actuator
-            output itself, ``D(u)`` or ``sat(u)`` (spec v3 §1).
+            output itself, ``D(u)`` or ``sat(u)`` (docs/equations.md §1).
         """
         if not self.has_actuator:
             return ubar, v
@@ -662,7 +662,7 @@ def _u_half_width(design: Design) -> float | None:
 
 
 def default_case_section(design: Design, name: str) -> dict | None:
-    """The ``cases.<name>`` section a design gets when it leaves it out (spec §8), or None.
+    """The ``cases.<name>`` section a design gets when it leaves it out (docs/equations.md §8), or None.
 
     Cases B (``3 sin(20 t)``) and G (factor 0.9) have one default for every
     plant; C–F take the paper's values of the trolley and the third-order
@@ -740,7 +740,7 @@ def _ratio(text: str) -> float:
 
 def backlash_half_width(design: Design) -> float:
     """Case I's h: ``cases.backlash.h``, by default :data:`BACKLASH_FRACTION` × the half-width of
-    the u universe (``fuzzy.inputs[n]``, spec §8 I), in the unit of u.
+    the u universe (``fuzzy.inputs[n]``, docs/equations.md §8 I), in the unit of u.
 
     Raises
     ------

@@ -1,4 +1,4 @@
-"""Closed-loop simulation of a design under a case of spec §8: :func:`simulate`.
+"""Closed-loop simulation of a design under a case of docs/equations.md §8: :func:`simulate`.
 
 The run builds the symbolic closed loop (:mod:`fuzzyhinf.closedloop`),
 integrates it with the chunked, compiled RK4 of
@@ -83,8 +83,8 @@ class Result:
         read-only arrays shared by the Results of the same horizon (copy them
         to modify them).
     MSE, MSEhat, MSEtilde, J1, J2 : float
-        Metrics of spec §9; ``MSEhat`` and ``MSEtilde`` are None for a
-        controller without an observer (pid, fl: spec §15), absent, not 0.
+        Metrics of :ref:`§9 <eq-s9>`; ``MSEhat`` and ``MSEtilde`` are None for a
+        controller without an observer (pid, fl: :ref:`§15 <eq-s15>`), absent, not 0.
     Ts : float or None
         2 % settling time, s; ``None`` when not settled.
     design, case : str
@@ -94,7 +94,7 @@ class Result:
     observer_form : str
     dt : float
     sample_time : float or None
-        The sampled-data controller's period T_s (spec §14), s; None for
+        The sampled-data controller's period T_s (:ref:`§14 <eq-s14>`), s; None for
         continuous control.
     plant_model : str or None
         The design's ``plant_model`` (where :mod:`fuzzyhinf.plotting` finds
@@ -102,7 +102,7 @@ class Result:
     universes : dict of str to dict
         Per fuzzy input, the fraction of the run outside its universe and
         the largest excursion (:func:`fuzzyhinf.universes.universe_excursions`;
-        spec §16 (c)); empty for a baseline, which has no fuzzy inputs.
+        :ref:`§16 <eq-s16>` (c)); empty for a baseline, which has no fuzzy inputs.
     controller : str
         The design's ``controller.kind`` (:mod:`fuzzyhinf.kinds`: what it
         knows, whether it is realisable).
@@ -162,7 +162,7 @@ class Result:
 
     def summary(self) -> dict:
         """JSON-ready dict: metrics (None where absent), design, case, seed, the controller's kind, what it
-        knows and whether it is realisable (spec §15), backend, horizon."""
+        knows and whether it is realisable (:ref:`§15 <eq-s15>`), backend, horizon."""
         facts = kind_facts(self.controller)
         out = {"design": self.design, "case": self.case, "seed": int(self.seed), "diverged": False,
                "controller": self.controller, "knows": facts.knows, "realisable": facts.realisable}
@@ -188,11 +188,11 @@ class Result:
         cols = {k: getattr(self, k) for k in ("y", "y_m", "yd", "v", "fhat", "ghat", "f", "g")}
         for i in range(self.x.shape[1]):
             cols[f"x{i + 1}"] = self.x[:, i]
-            if i < self.xhat.shape[1]:  # pid and fl have no observer (spec §15)
+            if i < self.xhat.shape[1]:  # pid and fl have no observer (docs/equations.md §15)
                 cols[f"xhat{i + 1}"] = self.xhat[:, i]
         for k in range(self.u.shape[1]):
             cols["u" if k == 0 else f"u{k}"] = self.u[:, k]
-        if self.u.shape[1] == 0:  # m = 0: no input chain, u is the control v (spec §1)
+        if self.u.shape[1] == 0:  # m = 0: no input chain, u is the control v (docs/equations.md §1)
             cols["u"] = self.v
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
 
@@ -234,7 +234,7 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
              divergence_bound: float | None = None, compile: bool | None = None,
              chunk: int = 1000, cache=None, sample_time: float | None = None, alpha=None, lam=None, gamma=None,
              parameters: Mapping[str, float] | None = None, outputs=None) -> Result:
-    """Simulate a design under a case of spec §8 with fixed-step RK4.
+    """Simulate a design under a case of :ref:`§8 <eq-s8>` with fixed-step RK4.
 
     The cases (docs/simulation.md; their parameters come from the design's
     ``cases`` section, or the defaults of
@@ -289,7 +289,7 @@ def simulate(design: Design | str | os.PathLike, case: Any = "A", seed: int = 0,
         Folder of compiled libraries (default
         :func:`fuzzyhinf.engine.libcache.cache_dir`).
     sample_time : float, optional
-        Run the sampled-data controller of spec §14 with this period T_s (s;
+        Run the sampled-data controller of :ref:`§14 <eq-s14>` with this period T_s (s;
         an integer multiple of dt), in place of the design's
         ``simulation.sampling.period`` (default: the design's; absent =
         continuous control).
@@ -449,7 +449,7 @@ def _kept(cl, outputs) -> tuple:
                               + "), the signals (" + ", ".join(cl.signal_names) + ") and 'held'")
     signals = [_SIGNAL_ARRAYS.get(n, n) for n in names if n in _SIGNAL_ARRAYS or n in cl.signal_names]
     index, columns = [], {}
-    # x̂ and ū are always kept: the universes metric (spec §16 (c)) is computed from them
+    # x̂ and ū are always kept: the universes metric (docs/equations.md §16 (c)) is computed from them
     for name in dict.fromkeys([n for n in names if n in _STATE_ARRAYS] + ["xhat", "u"]):
         entries = range(cl.state_size)[cl.slices.get(_STATE_ARRAYS[name], slice(0))]  # a baseline's xhat: none
         columns[name] = slice(len(index), len(index) + len(entries))
@@ -516,7 +516,7 @@ def _with_structure(design: Design, options, *, observer_form, compensation, sam
 
 
 def with_sample_time(design: Design, sample_time: float) -> Design:
-    """``design`` with ``simulation.sampling.period = sample_time`` (spec §14).
+    """``design`` with ``simulation.sampling.period = sample_time`` (docs/equations.md §14).
 
     Raises
     ------
@@ -541,7 +541,7 @@ def _sample_time(value, dt: float, T: float) -> float:
 
 
 def _result(run: Run, seed: int, traj, columns=None) -> Result:
-    """A :class:`Result` with the metrics of spec §9 from a trajectory and its signals (``columns``: the
+    """A :class:`Result` with the metrics of docs/equations.md §9 from a trajectory and its signals (``columns``: the
     state blocks kept and their columns in ``traj.states``, None for the whole state; arrays not kept None)."""
     cl, design, sig = run.loop, run.design, traj.signals
     arrays = {k: sig.get(name) for k, name in _SIGNAL_ARRAYS.items()}
@@ -556,7 +556,7 @@ def _result(run: Run, seed: int, traj, columns=None) -> Result:
         universes = fuzzy_input_excursions(design, traj.states[:, columns["_xhat"]], traj.states[:, columns["_u"]])
     # the §9 metrics (ê1 = y_d − x̂1 and ẽ1 = x̂1 − y are signals): metrics.grid_metrics bit for bit
     mse, msehat, msetilde, j1, j2, ts = traj.metrics[:6].tolist()
-    if not kind_facts(design.kind).observer:  # pid, fl (spec §15): no x̂, so no MSÊ, MSẼ (absent, not 0)
+    if not kind_facts(design.kind).observer:  # pid, fl (docs/equations.md §15): no x̂, so no MSÊ, MSẼ (absent, not 0)
         msehat = msetilde = None
     return Result(
         t=_grid(run.steps, run.dt), **arrays,

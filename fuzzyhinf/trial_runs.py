@@ -70,7 +70,7 @@ class CaseRunner:
             return {"diverged": f"the case {self.case} run diverged at t = {float(batch.time[r]):.6g} s "
                                 f"({batch.state_name[r]})"}
         out = dict(zip(GRID_METRICS, batch.metrics[r].tolist()))  # computed in the batch call
-        if not self.observer:  # pid, fl (spec §15): no x̂, so MSÊ and MSẼ are absent
+        if not self.observer:  # pid, fl (docs/equations.md §15): no x̂, so MSÊ and MSẼ are absent
             out.update(MSEhat=None, MSEtilde=None)
         settled = not math.isnan(out["Ts"])
         out.update(Ts=out["Ts"] if settled else self.T, settled=settled)

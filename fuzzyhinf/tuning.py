@@ -1,4 +1,4 @@
-"""Constrained tuning of a design with Optuna (spec §12): :func:`tune`, :class:`Tuning`.
+"""Constrained tuning of a design with Optuna (docs/equations.md §12): :func:`tune`, :class:`Tuning`.
 
 Design space (:func:`design_space`)
 -----------------------------------
@@ -27,13 +27,13 @@ derived from the starting design:
   ``fuzzy.inputs[j].width``, for an interval type-2 design the footprints
   ``fuzzy.inputs[j].fou.lower`` / ``.fou.upper`` (kind ``"width"``) or
   ``fuzzy.inputs[j].fou.spread`` (kind ``"mean"``), the same under
-  ``fuzzy.g_inputs``, and ``fuzzy.bmm_weight`` (BMM type reduction, spec
+  ``fuzzy.g_inputs``, and ``fuzzy.bmm_weight`` (BMM type reduction, docs/equations.md
   §3.1).  They are entries of the closed loop's parameter column: every
   candidate runs in the same compiled library.  A candidate whose lower width
   exceeds its upper one is infeasible ("not placeable"), so give the two
   ranges that do not overlap (e.g. lower in [0.3, 0.5], upper in [0.5, 0.8]).
 
-A baseline design (``controller.kind`` pid, smc or fl, spec §15.4) has its own
+A baseline design (``controller.kind`` pid, smc or fl, docs/equations.md §15.4) has its own
 space (:mod:`fuzzyhinf.baseline_space`: pid's gains and time constants on log
 scales, smc's sliding and observer poles and k_l, k_s, φ, fl's poles of A1)
 and its own checks in place of §7's (:mod:`fuzzyhinf.baseline_checks`).
@@ -138,7 +138,7 @@ class Tuning:
     start_value : float or tuple of float
         The starting design's value (``len(cases)·Σw`` by the normalisation).
     start, best : dict
-        Case -> §9 metrics of the starting and the best design (``Ts = T`` when not settled).
+        Case -> :ref:`§9 <eq-s9>` metrics of the starting and the best design (``Ts = T`` when not settled).
     objectives : tuple of Objective
         One, or two for a Pareto study.
     cases : tuple of str
@@ -251,7 +251,7 @@ def _tuned_design(run: TuneRun, trial, start_value, trials: int) -> Design:
     from .checks import check_design
 
     d = _trial_design(run, trial)
-    if d.is_baseline:  # its own checks (spec §15.4), exact
+    if d.is_baseline:  # its own checks (docs/equations.md §15.4), exact
         from .baseline_checks import baseline_checks
         check = baseline_checks(d)
         proven = check.passed
@@ -355,7 +355,7 @@ def tune(design, *, cases=None, objective: str = DEFAULT_OBJECTIVE, pareto: str 
          seed: int = 0, sampler: str | None = None, study=None, workers: int = 1, space: Mapping | None = None,
          bounds: Mapping | None = None, out=None, batch: int = BATCH, progress=False, scheduler=None,
          dask_workers: int | None = None, reference: Mapping | None = None) -> Tuning:
-    """Tune a design under the hard constraints of spec §12 with Optuna.
+    """Tune a design under the hard constraints of :ref:`§12 <eq-s12>` with Optuna.
 
     Parameters
     ----------

@@ -33,7 +33,7 @@ def _metric_lines(result) -> list:
 def summary_lines(result) -> list:
     """What ``fuzzyhinf tune`` prints: objective, counts, start and best value, where the time went.
 
-    The value optimised is normalised (spec §12: each metric divided by the starting design's, summed
+    The value optimised is normalised (docs/equations.md §12: each metric divided by the starting design's, summed
     over the cases, so the start scores ``len(cases)·Σw``); the metrics themselves follow, start -> best.
     """
     objective = ", ".join(o.text for o in result.objectives)

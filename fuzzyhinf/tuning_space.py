@@ -54,7 +54,7 @@ def design_space(design: Design, space: Mapping | None = None) -> dict:
     OptionError
         An unknown name or a bad value, naming ``space.<name>``.
 
-    A baseline design (spec §15) has its own space
+    A baseline design (docs/equations.md §15) has its own space
     (:func:`fuzzyhinf.baseline_space.baseline_space`).
     """
     if design.is_baseline:
@@ -202,7 +202,7 @@ def candidate_design(start: Design, params: Mapping, space: dict) -> Design:
         changes["adaptation"] = {"theta_g0": params["theta_g0"]}
     from .sampling import set_path
     for name in params:
-        if name.startswith("fuzzy."):  # the sets' widths, footprints and η: entries of q (spec §13)
+        if name.startswith("fuzzy."):  # the sets' widths, footprints and η: entries of q (docs/equations.md §13)
             set_path(changes, start.document, name, params[name])
     return start.with_changes(changes)
 

@@ -27,13 +27,13 @@ STUDY_NAME = "fuzzyhinf-tune"
 
 
 def screen(design: Design) -> str | None:
-    """The first hard constraint of spec §12 a design violates before any run, or None.
+    """The first hard constraint of docs/equations.md §12 a design violates before any run, or None.
 
-    :func:`fuzzyhinf.checks.verdict` — the one definition of spec §7's verdict
+    :func:`fuzzyhinf.checks.verdict` — the one definition of docs/equations.md §7's verdict
     (A1 Hurwitz, A2 Hurwitz, H(s)L(s) SPR by the exact proof, the linearised
     error loop of the design's observer form stable; for the competitor the
     loop without u_h and u_s) — and its first failure's message; for a
-    baseline (spec §15.4) its own checks
+    baseline (docs/equations.md §15.4) its own checks
     (:func:`fuzzyhinf.baseline_checks.baseline_checks`: A2 Hurwitz and the
     sliding polynomial Hurwitz for smc, A1 Hurwitz for fl, none for pid).
     """

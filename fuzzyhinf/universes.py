@@ -1,4 +1,4 @@
-"""How far a run's fuzzy inputs leave their universes (spec §16 (c)).
+"""How far a run's fuzzy inputs leave their universes (docs/equations.md §16 (c)).
 
 The theorem needs ``z = (x̂1..x̂n, u, …, u^(m−1))`` (``z = x̂`` for m = 0)
 inside the universes ``[lo_j, hi_j]``, where the approximation error is

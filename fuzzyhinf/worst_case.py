@@ -55,7 +55,7 @@ def worst_run(table, score: dict, paths: Sequence[str]) -> dict:
     """The run with the largest score (the first of equals): ``run``, ``value``, ``metric``, ``metric_value``,
     ``inputs``.
 
-    ``value`` is the score of spec §13.1 (the largest normalised bound excess ``metric / bound``, or the
+    ``value`` is the score of docs/equations.md §13.1 (the largest normalised bound excess ``metric / bound``, or the
     chosen metric); ``metric_value`` is that metric's own value in the run (``None`` for a run without one:
     diverged, or Ts not settled).
     """

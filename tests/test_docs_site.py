@@ -118,6 +118,53 @@ def test_every_public_function_is_referenced_outside_the_api_page():
     assert not unmentioned, f"public names no page of docs/ or notebook mentions: {unmentioned}"
 
 
+#: A section label of docs/equations.md (``(eq-s13-1)=`` for §13.1) and the heading it labels.
+LABELLED = re.compile(r"^\((eq-s(\d+)(?:-(\d+))?)\)=\n(#+ .*)$", re.M)
+#: How the package cites a section (docs/engine.md, "Layout"): ``:ref:`§5 <eq-s5>``` in a docstring the site
+#: renders, ``docs/equations.md §5`` (``§2–§6, §14``; ``section 14`` in ASCII C) everywhere else.
+LINKED = re.compile(r":ref:`§(\d+(?:\.\d+)?) <([^>]*)>`")
+PLAIN = re.compile(r"docs/equations\.md\s+((?:§|section )\d+(?:\.\d+)?"
+                   r"(?:(?:[ \t]*[,–/][ \t]*|[ \t]+(?:and|or)[ \t]+)§\d+(?:\.\d+)?)*)")
+
+
+def section_label(number: str) -> str:
+    """``eq-s13-1`` for ``"13.1"``."""
+    return "eq-s" + number.replace(".", "-")
+
+
+def test_every_section_the_package_cites_has_its_label_on_the_equations_page():
+    labels = set()
+    for m in LABELLED.finditer((DOCS / "equations.md").read_text(encoding="utf-8")):
+        number = m.group(2) + (f".{m.group(3)}" if m.group(3) else "")
+        assert re.search(rf"§{re.escape(number)}(?!\d|\.\d)", m.group(4)), (m.group(1), m.group(4))
+        labels.add(m.group(1))
+    cited, stale = {}, []
+    for path in sorted((ROOT / "fuzzyhinf").rglob("*")):
+        if path.suffix not in (".py", ".json", ".in", ".c", ".h"):
+            continue
+        where, text = str(path.relative_to(ROOT)), path.read_text(encoding="utf-8")
+        stale += [f"{where}: {m.group(0)!r}" for m in re.finditer(r"\b[Ss]pec(?:\s+v\d)?\s+(?:§|section )\d", text)]
+        for m in LINKED.finditer(text):
+            assert m.group(2) == section_label(m.group(1)), (where, m.group(0))
+            cited.setdefault(m.group(2), where)
+        for m in PLAIN.finditer(text):
+            for number in re.findall(r"\d+(?:\.\d+)?", m.group(1)):
+                cited.setdefault(section_label(number), where)
+    assert not stale, f"the spec is not the users': cite docs/equations.md instead: {stale}"
+    assert {"eq-s5", "eq-s13-1", "eq-s15-4"} <= set(cited)  # both forms were found
+    missing = {label: where for label, where in cited.items() if label not in labels}
+    assert not missing, f"sections cited but not labelled in docs/equations.md: {missing}"
+
+
+def test_rendered_docstrings_link_the_equations_page():
+    # the API reference renders these: a section there is a link, not the path
+    # (a module: fuzzyhinf.baseline_checks once its submodule is imported, whose docstring the site does not show)
+    plain = [q for q, obj in PUBLIC if not inspect.ismodule(obj) and PLAIN.search(inspect.getdoc(obj) or "")]
+    assert not plain, plain
+    linked = [q for q, obj in PUBLIC if LINKED.search(inspect.getdoc(obj) or "")]
+    assert "fuzzyhinf.simulate" in linked and "fuzzyhinf.Design" in linked
+
+
 @pytest.mark.parametrize("qualname,obj", PUBLIC, ids=[q for q, _ in PUBLIC])
 def test_numpydoc_finds_no_undocumented_parameter(qualname, obj):
     assert numpydoc_problems(qualname, obj) == []

@@ -10,9 +10,10 @@ import fuzzyhinf
 from fuzzyhinf.cli import build_parser, main
 
 #: "spec §7", "spec v2", "issue 9", "#11", the spec file: what the user does not have.  "docs/equations.md §7"
-#: is fine (the section is there); CSS colours such as "#222" are not issue numbers.
-NOT_THEIRS = re.compile(r"\bspec\b|(?<!\.md )§|\bissues?\b|(?<![:\w#])#\d+(?![0-9a-fA-F])|controller\.md|\.\./seed",
-                        re.I)
+#: is fine (the section is there); CSS colours such as "#222" are not issue numbers.  A Sphinx role
+#: (":ref:`§7 <eq-s7>`", which only the docstrings of the site use) is markup the user would see as such.
+NOT_THEIRS = re.compile(r"\bspec\b|(?<!\.md )§|\bissues?\b|(?<![:\w#])#\d+(?![0-9a-fA-F])|controller\.md|\.\./seed"
+                        r"|:(?:ref|func|class|mod|meth|attr|data):`", re.I)
 
 
 def _docstrings(tree) -> set:

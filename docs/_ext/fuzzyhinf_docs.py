@@ -42,9 +42,23 @@ def md_escape(text) -> str:
 
 
 def md_text(text) -> str:
-    """Help text as Markdown: its RST literals (````x````) as code spans, the rest escaped."""
+    """Help text as Markdown: its RST literals (````x````) as code spans, the rest escaped, each
+    "docs/equations.md §N" a link to that section of the equations page (:func:`md_section_links`)."""
     parts = re.split(r"``(.+?)``", " ".join(str(text).split()))
-    return "".join(md_code(part) if i % 2 else md_escape(part) for i, part in enumerate(parts))
+    return "".join(md_code(part) if i % 2 else md_section_links(md_escape(part)) for i, part in enumerate(parts))
+
+
+#: "docs/equations.md §13.1" in a message, help text or schema description (the convention of docs/engine.md, "Layout").
+EQUATIONS_SECTION = re.compile(r"docs/equations\.md (§(\d+)(?:\.(\d+))?)")
+
+
+def md_section_links(escaped: str) -> str:
+    """Escaped Markdown with each "docs/equations.md §N" (or §N.M) a ``{ref}`` to the label ``eq-sN``
+    (``eq-sN-M``) of ``docs/equations.md``; the build's nitpicky mode fails on a section that has no label."""
+    def link(m):
+        label = "eq-s" + m.group(2) + (f"-{m.group(3)}" if m.group(3) else "")
+        return f"{{ref}}`docs/equations.md {m.group(1)} <{label}>`"
+    return EQUATIONS_SECTION.sub(link, escaped)
 
 
 def md_code(text) -> str:

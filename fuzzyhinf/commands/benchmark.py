@@ -1,6 +1,6 @@
 """``fuzzyhinf benchmark DESIGN.json [--controllers K,...] [--cases ..] [--trials N] ... -o DIR [--resume]``.
 
-Every controller tuned alike on one plant, then run over the cases (spec §15.4,
+Every controller tuned alike on one plant, then run over the cases (docs/equations.md §15.4,
 :func:`fuzzyhinf.benchmark`).  The output folder holds, in the order they are written:
 
 ``plan.json``

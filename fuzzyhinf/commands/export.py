@@ -1,4 +1,7 @@
-"""``fuzzyhinf export c DESIGN.json -o DIR ...`` and ``fuzzyhinf export fmu DESIGN.json -o NAME.fmu ...`` (spec §14)."""
+"""``fuzzyhinf export c DESIGN.json -o DIR ...`` and ``fuzzyhinf export fmu DESIGN.json -o NAME.fmu ...``.
+
+The controller export of docs/equations.md §14.
+"""
 from __future__ import annotations
 
 import os

@@ -1,4 +1,6 @@
-"""``fuzzyhinf montecarlo DESIGN.json --vary PATH=DIST ... --runs N -o DIR [--resume]``: an ensemble (spec §13).
+"""``fuzzyhinf montecarlo DESIGN.json --vary PATH=DIST ... --runs N -o DIR [--resume]``: an ensemble.
+
+The ensembles of docs/equations.md §13.
 
 The runs table is drawn once (:func:`fuzzyhinf.study_folder.draw_runs`) and run
 chunk by chunk with :func:`fuzzyhinf.ensembles.ensemble`

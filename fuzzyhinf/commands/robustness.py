@@ -1,6 +1,6 @@
 """``fuzzyhinf robustness DESIGN.json --vary PATH=DIST ... --runs N --require 'METRIC<=X' ... -o DIR``.
 
-Robustness certificates of spec §13.1 (:func:`fuzzyhinf.certificates.robustness`): the probability
+Robustness certificates of docs/equations.md §13.1 (:func:`fuzzyhinf.certificates.robustness`): the probability
 of violating a requirement with its exact Clopper–Pearson bound, the worst case by CMA-ES from
 the Monte Carlo worst, the degradation scale s* and Sobol indices.  The output folder holds, in
 the order they are written:
@@ -232,7 +232,7 @@ def _write_results(folder: OutputFolder, result, statements: dict) -> None:
 def worst_text(entry: dict, normalised: bool = True) -> str:
     """A worst case in words: ``MSE 0.1302 = 1.008 × the bound`` (the metric's value, then the score).
 
-    ``normalised``: the score is spec §13.1's largest ``metric / bound`` (False: ``--worst-case-metric``,
+    ``normalised``: the score is docs/equations.md §13.1's largest ``metric / bound`` (False: ``--worst-case-metric``,
     the score is the metric itself).
     """
     metric, own = entry["metric"], entry.get("metric_value")

@@ -96,7 +96,7 @@ def _inputs(args) -> tuple:
     if args.competitor:
         from ..comparison import competitor_of
         design = competitor_of(design)
-    design = options.with_sample_time(design, args)  # tune the sampled-data controller (spec §14)
+    design = options.with_sample_time(design, args)  # tune the sampled-data controller (docs/equations.md §14)
     cases = parse_cases(args.cases, design)
     if args.pareto:
         parse_pareto(args.pareto, "--pareto")

@@ -205,7 +205,7 @@ class COps:
                       pieces=((0, lo, self.part(base, 0, lo)), (lo, hi, middle), (hi, base.size, self.part(base, hi, base.size))))
 
     def sample(self, model: StepModel, k, t, s, p, q):
-        """Spec §14: at ``k % sample_steps == 0`` the state and the held measurement are replaced."""
+        """docs/equations.md §14: at ``k % sample_steps == 0`` the state and the held measurement are replaced."""
         lines, self.lines = self.lines, []
         new_s, new_held = self.call(model.sample, [t, s, p, q])
         self.store(new_s, s.buffer, model.state_size)

@@ -3,7 +3,7 @@
  * Compiled once (not per closed loop) and loaded next to the model libraries; a model library
  * (fuzzyhinf/engine/cstep.py) holds all the arithmetic of a step, this file none: it loops over the
  * steps, calls the model's step and point functions (abi.h), keeps the trajectory or the requested
- * signals, checks for divergence, computes the metrics of spec §9 (the one hand mirror of NumPy
+ * signals, checks for divergence, computes the metrics of docs/equations.md §9 (the one hand mirror of NumPy
  * here: its pairwise summation, pinned by tests/test_metrics_kernel.py), draws a run's noise and
  * arrivals with NumPy's own C distributions when asked (pinned by tests/test_batch.py), and runs
  * batches of runs on POSIX threads, blocks of FZH_LANES runs at a time in the model's lane functions.
@@ -37,7 +37,7 @@ extern void random_standard_uniform_fill(struct bitgen* state, intptr_t cnt, dou
 #define L FZH_LANES
 
 /* @ABI@ */
-/* ---- the metrics of spec §9 on the grid ------------------------------------------------------ */
+/* ---- the metrics of docs/equations.md §9 on the grid ------------------------------------------------------ */
 
 /* Σ w_i², i < n, with NumPy's pairwise summation (pairwise_sum_DOUBLE in numpy/_core/src/umath/
  * loops_utils.h.src: blocks of at most 128 terms summed in 8 interleaved partial sums, halves split at

@@ -53,7 +53,7 @@ class Trajectory:
     Attributes
     ----------
     states : ndarray, shape (N+1, state_size) or (N+1, K), or None
-        ``s(t_i)``, i = 0..N (at a sample of a sampled-data controller, spec
+        ``s(t_i)``, i = 0..N (at a sample of a sampled-data controller, docs/equations.md
         §14, the state after the sample: what step i starts from); with
         ``run(..., states=index)`` only the K columns ``index``; None with
         ``states=False``.

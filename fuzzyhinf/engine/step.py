@@ -6,16 +6,16 @@ over an abstract backend ``ops``:
 * :func:`rk4_step` — the classical fourth-order Runge–Kutta step, the one
   RK4 of the package (the closed loop, the exported controller's substeps and
   the exported plant use it);
-* :func:`rk4_period` — one sample period of spec §14: RK4 steps with the
+* :func:`rk4_period` — one sample period of docs/equations.md §14: RK4 steps with the
   inputs held, the step projection after each, case J's ring moved on after
   each (:class:`DelayRing`): the one period of the controller on its own, the
   exported controller and plant, and the python-control systems;
-* :func:`closed_loop_step` — one step of a closed loop (spec §6, §8, §14): the
+* :func:`closed_loop_step` — one step of a closed loop (docs/equations.md §6, §8, §14): the
   sample of a sampled-data controller at ``k % sample_steps == 0``, the stage
   inputs ``p = (ν, arrival, held, delayed actuator values)``, the four RK4
   stages of the closed loop's stage Function (the signals of the grid point
   from the first), the held measurement after the step, the step projection
-  of spec §6, and the delay ring of case J (this step's actuator values in,
+  of docs/equations.md §6, and the delay ring of case J (this step's actuator values in,
   those of ``delay`` steps ago out).
 
 The backends interpret the same description:
@@ -64,14 +64,14 @@ def rk4_step(stage, t, x, h, fmin=None):
 
 
 def rk4_period(stage, times, x, h, project=None, ring=None, trace=None):
-    """One sample period (spec §14): an RK4 step of ``h`` from each time of ``times``, the inputs held.
+    """One sample period (docs/equations.md §14): an RK4 step of ``h`` from each time of ``times``, the inputs held.
 
     The inputs a sampled-data period holds (v_k, y_k, r_k) are what ``stage``
     closes over; ``stage(j, t_j, x_j)`` returns ``(k_j, None)`` as for
     :func:`rk4_step`, and may read case J's delayed actuator values from
     ``ring`` (:meth:`DelayRing.delayed`) and record its own
     (:meth:`DelayRing.record`).  After each step: ``ring.advance()``, then
-    ``x = project(x)`` (the step projection of spec §6), then the state is
+    ``x = project(x)`` (the step projection of docs/equations.md §6), then the state is
     appended to ``trace`` (a list, when given).
 
     Parameters
@@ -158,10 +158,10 @@ class StepModel:
     held : casadi.Function
         ``(s, p) -> held'``: the held measurement after a step starting at s.
     project : casadi.Function or None
-        ``(θ, q) -> θ'``, the step projection of spec §6 on the block
+        ``(θ, q) -> θ'``, the step projection of docs/equations.md §6 on the block
         ``project_block`` of the state (the adaptive parameters).
     sample : casadi.Function or None
-        ``(t, s, p, q) -> (s', held')``, the sample of a sampled-data controller (spec §14).
+        ``(t, s, p, q) -> (s', held')``, the sample of a sampled-data controller (docs/equations.md §14).
     sample_steps : int
         RK4 steps per sample period (0: continuous).
     reference : casadi.Function or None
@@ -233,7 +233,7 @@ def closed_loop_step(ops, model: StepModel, t, h, k, s, held, nu, arrival, q) ->
     s, held, nu, arrival, q : backend values
         State, held measurement, noise and arrival flag of the step, parameter column.
     """
-    if model.sample is not None:  # spec §14: read y_m and y_d, compute v_k, hold them over the period
+    if model.sample is not None:  # docs/equations.md §14: read y_m and y_d, compute v_k, hold them over the period
         s, held = ops.sample(model, k, t, s, ops.vector([nu, arrival, held, *ops.delayed(0)]), q)
     p = [ops.vector([nu, arrival, held, *ops.delayed(j)]) for j in range(4)]
     signals, actuators = [], []
@@ -249,7 +249,7 @@ def closed_loop_step(ops, model: StepModel, t, h, k, s, held, nu, arrival, q) ->
     s_raw, guard = rk4_step(stage, t, s, h, ops.fmin)
     held_next = ops.call(model.held, [s, p[0]])[0]
     s_next = s_raw
-    if model.project is not None:  # spec §6: after the step, the parameters back onto their sets
+    if model.project is not None:  # docs/equations.md §6: after the step, the parameters back onto their sets
         lo, hi = model.project_block
         s_next = ops.splice(s_raw, lo, hi, ops.call(model.project, [ops.part(s_raw, lo, hi), q])[0])
     if model.delay_max:

@@ -1,4 +1,4 @@
-"""A design's controller outside Python (spec §14): standalone C99 and an FMI 2.0 Co-Simulation FMU.
+"""A design's controller outside Python (docs/equations.md §14): standalone C99 and an FMI 2.0 Co-Simulation FMU.
 
 :func:`export_c` writes ``PREFIX.h``, ``PREFIX.c``, ``example_main.c``, a
 ``Makefile`` and a ``README.md`` (with ``with_plant=True`` also the plant for

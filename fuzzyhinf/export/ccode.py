@@ -1,4 +1,4 @@
-"""Standalone C99 code of a design's sampled-data controller (spec §14, ``fuzzyhinf export c``).
+"""Standalone C99 code of a design's sampled-data controller (docs/equations.md §14, ``fuzzyhinf export c``).
 
 The arithmetic is CasADi's code generation of
 :class:`fuzzyhinf.controller_part.ControllerPart` — the one-period step with
@@ -94,7 +94,7 @@ def export_file_names(prefix: str, with_plant: bool = False) -> dict:
 def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_time: float | None = None,
              substeps: int | None = None, float32: bool = False, with_plant: bool = False,
              plant_cases=None) -> dict:
-    """Write the design's sampled-data controller as standalone C99 (spec §14).
+    """Write the design's sampled-data controller as standalone C99 (:ref:`§14 <eq-s14>`).
 
     Parameters
     ----------

@@ -141,7 +141,7 @@ def header_values(part, prefix: str, float32: bool) -> dict:
 
     from .. import __version__
     d, sl = part.design, part.slices
-    # a block the controller does not have (a baseline's, spec §15) has length 0 and offset 0
+    # a block the controller does not have (a baseline's, docs/equations.md §15) has length 0 and offset 0
     sizes = {k: sl[k].stop - sl[k].start if k in sl else 0 for k in FUZZY_BLOCKS}
     offsets = {f"OFF_{k.upper()}": sl[k].start if k in sl else 0 for k in FUZZY_BLOCKS}
     baseline = d.is_baseline

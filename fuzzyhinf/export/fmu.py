@@ -1,4 +1,4 @@
-"""FMI 2.0 Co-Simulation FMU of a design's sampled-data controller (spec §14, ``fuzzyhinf export fmu``).
+"""FMI 2.0 Co-Simulation FMU of a design's sampled-data controller (docs/equations.md §14, ``fuzzyhinf export fmu``).
 
 The FMU holds ``modelDescription.xml``, ``sources/`` (the C export of
 :func:`fuzzyhinf.export.export_c`, the FMI wrapper

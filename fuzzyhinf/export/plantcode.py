@@ -2,7 +2,7 @@
 
 ``PREFIX_plant.c`` holds CasADi's code generation of one sample period of
 the plant of a design, behind the actuator and disturbance blocks of each
-plant-side case of spec §8 (A, B, C, F, H, I, J, alone or combined; case A
+plant-side case of docs/equations.md §8 (A, B, C, F, H, I, J, alone or combined; case A
 alone without ``--with-plant``): the simulator's plant side
 (:func:`fuzzyhinf.plant_side.plant_stage`, through
 :func:`~fuzzyhinf.plant_side.plant_state_rhs`) over the toolbox's one
@@ -37,7 +37,7 @@ import numpy as np
 from ..design import DesignError
 from ..errors import OptionError
 
-#: The case letters whose blocks belong to the plant (spec §8): the disturbances B, C and the
+#: The case letters whose blocks belong to the plant (docs/equations.md §8): the disturbances B, C and the
 #: actuator blocks F, H, I, J.  A alone is the plant itself.
 PLANT_LETTERS = ("A", "B", "C", "F", "H", "I", "J")
 

@@ -1,4 +1,4 @@
-"""Strict positive realness of the filtered observer transfer function (spec §6).
+"""Strict positive realness of the filtered observer transfer function (docs/equations.md §6).
 
 The stability proof of the controller needs the filtered observer error
 transfer function
@@ -12,8 +12,8 @@ to be *strictly positive real* (SPR).  This package decides that question
 exactly (:mod:`~fuzzyhinf.spr.proof`) and cross-checks the answer numerically
 (:mod:`~fuzzyhinf.spr.sweep`, :mod:`~fuzzyhinf.spr.kyp`).
 
-Conventions (spec notation)
----------------------------
+Conventions (the notation of docs/equations.md)
+-----------------------------------------------
 * ``n`` plant order; ``A0`` the n×n shift matrix (ones on the superdiagonal),
   ``B = e_n``, ``C = e_1`` (columns).
 * ``K0`` the realisable observer gain, ``A2 = A0 - K0 Cᵀ`` (observer

@@ -1,4 +1,4 @@
-"""A numerical Kalman–Yakubovich–Popov certificate of ``G(s) = H(s)L(s)`` (spec §7), verified exactly.
+"""A numerical Kalman–Yakubovich–Popov certificate of ``G(s) = H(s)L(s)`` (docs/equations.md §7), verified exactly.
 
 ``P = Pᵀ > 0`` with ``A2ᵀP + P A2 < 0`` and ``P B_c = C`` (cvxpy + Clarabel),
 checked after the solve in exact rational arithmetic.

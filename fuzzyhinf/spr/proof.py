@@ -1,4 +1,4 @@
-"""The exact SPR proof of ``G(s) = H(s)L(s) = L(s)/det(sI − A2)`` (spec §7), and its realisation.
+"""The exact SPR proof of ``G(s) = H(s)L(s) = L(s)/det(sI − A2)`` (docs/equations.md §7), and its realisation.
 
 :func:`spr_proof` decides strict positive realness exactly (sympy, rationals
 only): (i) ``D(s) = det(sI − A2)`` Hurwitz (Routh array on rationals), (ii)

@@ -1,4 +1,4 @@
-"""A numerical (float64) frequency sweep of ``Re H(jω)L(jω)``: evidence beside the exact proof (spec §7)."""
+"""A float64 frequency sweep of ``Re H(jω)L(jω)``: numerical evidence beside the exact proof (docs/equations.md §7)."""
 from __future__ import annotations
 
 from collections.abc import Sequence

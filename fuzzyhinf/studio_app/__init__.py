@@ -3,10 +3,10 @@
 The page (Panel on a Bokeh server) takes the poles of A1 and of the observer
 (dragged on the pole map or typed), α, λ, γ1, γ2 (log sliders), the case A–J,
 the controller (proposed or competitor) and a sample time (empty: continuous),
-and shows the Hurwitz tests, the SPR verdict of spec §7 (the numeric sweep at
+and shows the Hurwitz tests, the SPR verdict of docs/equations.md §7 (the numeric sweep at
 once, then the exact proof with the Re G(jω) numerator and the KYP margin), the
-placed and the effective tracking poles (spec §4), the premise estimates that
-fail as warnings (spec §16), the sampled-data check when sampled, the pole map
+placed and the effective tracking poles (docs/equations.md §4), the premise estimates that
+fail as warnings (docs/equations.md §16), the sampled-data check when sampled, the pole map
 with the linearised error loop, Re H(jω)L(jω), and a simulation with its
 metrics and y, u, v.
 "Save design" downloads what ``fuzzyhinf design place`` writes for the same

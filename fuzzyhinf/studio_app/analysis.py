@@ -9,7 +9,7 @@ turn their results into the numbers and texts the page shows.
 The checks come in two passes.  :func:`quick_check` takes a few milliseconds
 (eigenvalues, the exact Routh test, the float64 frequency sweep, the error
 loop) and gives the *numeric* SPR verdict; :func:`exact_check` is
-:func:`~fuzzyhinf.checks.check_design` of spec §7 (the exact proof with the
+:func:`~fuzzyhinf.checks.check_design` of docs/equations.md §7 (the exact proof with the
 Re G(jω) numerator) and :func:`kyp_certificate` its KYP certificate, both run
 off the page's thread.
 """
@@ -28,7 +28,7 @@ from .state import StudioState
 __all__ = ["Placed", "place", "QuickCheck", "quick_check", "exact_check", "kyp_certificate", "run", "metric_text",
            "METRIC_ROWS", "decimate", "frequency_curve", "placement_message", "with_sampling", "sampled_check"]
 
-#: The metrics table's rows: (label, Result attribute), spec §9.
+#: The metrics table's rows: (label, Result attribute), docs/equations.md §9.
 METRIC_ROWS = (("MSE", "MSE"), ("MSÊ", "MSEhat"), ("MSẼ", "MSEtilde"), ("J1", "J1"), ("J2", "J2"),
                ("Ts", "Ts"))
 
@@ -150,7 +150,7 @@ class QuickCheck:
     error_loop_stable : bool
     observer_form : str
     effective_eigenvalues : ndarray of complex, shape (n,), or None
-        The effective tracking poles, eigenvalues of ``A0 − B(K + P0K0)ᵀ`` (spec §4); None
+        The effective tracking poles, eigenvalues of ``A0 − B(K + P0K0)ᵀ`` (docs/equations.md §4); None
         without the compensation term (:func:`fuzzyhinf.checks.effective_poles`).
     compensation_gain : ndarray, shape (n,), or None
         ``P0K0``.
@@ -175,7 +175,7 @@ class QuickCheck:
 
 
 def quick_check(design: Design) -> QuickCheck:
-    """The checks of spec §7 that take milliseconds: Hurwitz, the numeric SPR sweep, the error loop,
+    """The checks of docs/equations.md §7 that take milliseconds: Hurwitz, the numeric SPR sweep, the error loop,
     the effective tracking poles (a Lyapunov solve) and, for a sampled design, the sampled-data
     check (a matrix exponential)."""
     from .. import linear, spr

@@ -290,7 +290,7 @@ class StudioPage:
         self._show_title()
         self.controls.show_placed(self.placed, _file_name(self.placed.design.name))
         run_design = self.placed.run_design
-        # a baseline has none of spec §7's checks: the verdict stays the placed fuzzy design's
+        # a baseline has none of docs/equations.md §7's checks: the verdict stays the placed fuzzy design's
         checked = self.placed.design if run_design.is_baseline else run_design
         quick = analysis.quick_check(checked)
         self.verdict_panel.show_quick(quick, query)

@@ -286,7 +286,7 @@ class VerdictPanel:
 
     @staticmethod
     def tracking_html(placed, effective, gain) -> str:
-        """The tracking poles: placed (A1) and effective (``A0 − B(K + P0K0)ᵀ``, spec §4) with P0K0."""
+        """The tracking poles: placed (A1) and effective (``A0 − B(K + P0K0)ᵀ``, docs/equations.md §4) with P0K0."""
         text = f"Tracking poles: placed (A1) {eigenvalue_pairs_text(placed)}; "
         if effective is None:
             text += "effective: the placed ones (no compensation term u_s)"
@@ -352,7 +352,8 @@ class RunPanel:
         rows = "".join(f"<tr><th>{_esc(label)}</th><td class=\"fh-metric-{attr}\">{_esc(shown(attr))}</td></tr>"
                        for label, attr in analysis.METRIC_ROWS)
         from ..kinds import BASELINE_KINDS, kind_facts
-        baseline = kind in BASELINE_KINDS  # spec §15: what it knows; the checks shown are the placed design's
+        # docs/equations.md §15: what it knows; the checks shown are the placed design's
+        baseline = kind in BASELINE_KINDS
         who = (kind_facts(kind).sentence() + " (the verdict is the placed fuzzy design's; a baseline has its own "
                "checks, docs/baselines.md)") if baseline else \
             CONTROLLER_LABELS["competitor" if kind == "oiaftsfc" else "proposed"]

@@ -27,10 +27,10 @@ __all__ = ["StudioState", "QUERY_KEYS", "CASE_LETTERS", "CONTROLLERS", "StateErr
            "parse_number", "parse_pole", "parse_pole_list", "parse_number_list", "parse_sample_time", "initial_state",
            "format_number", "format_pole", "number_text", "MAX_QUERY_LENGTH"]
 
-#: The cases of spec §8 the page offers.
+#: The cases of docs/equations.md §8 the page offers.
 CASE_LETTERS = tuple("ABCDEFGHIJ")
-#: The controllers: the paper's OH∞IAZTSFC, the OIAFTSFC competitor of spec §11 and the baselines of
-#: spec §15 (``pid``, ``smc``, ``fl``: :func:`fuzzyhinf.baseline_design` of the placed design).
+#: The controllers: the paper's OH∞IAZTSFC, the OIAFTSFC competitor of docs/equations.md §11 and the baselines of
+#: docs/equations.md §15 (``pid``, ``smc``, ``fl``: :func:`fuzzyhinf.baseline_design` of the placed design).
 CONTROLLERS = ("proposed", "competitor", "pid", "smc", "fl")
 #: Keys of the URL query, in the order the page writes them.
 QUERY_KEYS = ("poles", "observer_poles", "alpha", "lambda", "gamma", "case", "controller", "sample_time")
@@ -90,7 +90,7 @@ class StudioState:
     controller : str
         One of :data:`CONTROLLERS`.
     sample_time : str
-        The sampled-data controller's period T_s, s (spec §14), for the run and the sampled-data
+        The sampled-data controller's period T_s, s (docs/equations.md §14), for the run and the sampled-data
         check; ``""`` for continuous control.
     """
 
