@@ -29,6 +29,8 @@ from .engine.libcache import cache_limit
 from .errors import MissingExtraError, OptionError
 from .files import OutputError
 
+__all__ = ["main", "build_parser", "load_plugin"]
+
 EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 

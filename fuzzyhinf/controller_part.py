@@ -32,6 +32,8 @@ from .engine.step import rk4_period
 from .errors import OptionError
 from .rule_loops import rules_written_out
 
+__all__ = ["ControllerPart", "substep_count"]
+
 #: Blocks of the adaptive fuzzy controllers' state, in order (:func:`fuzzyhinf.layout.controller_blocks`).
 CONTROLLER_BLOCKS = ("xhat", "ubar", "theta_f", "theta_g", "zf", "zg")
 

@@ -5,6 +5,7 @@ from the code (in the spirit of python-control's ``doc/test_*`` and ``docstrings
 The site itself is built by ``.ci/run`` (``python -m sphinx -W -n -b html docs docs/_build/html``,
 then ``python docs/check_site.py``); these tests need no Sphinx.
 """
+import ast
 import importlib.util
 import inspect
 import re
@@ -116,6 +117,40 @@ def test_every_public_function_is_referenced_outside_the_api_page():
     text += "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "notebooks").glob("*.ipynb"))
     unmentioned = [n for n in fuzzyhinf.__all__ if not re.search(rf"\b{n}\b", text)]
     assert not unmentioned, f"public names no page of docs/ or notebook mentions: {unmentioned}"
+
+
+def top_level_names(tree) -> set:
+    """The names a module binds at its top level (definitions, assignments, imports, also under if/try)."""
+    names = set()
+    for node in tree.body:
+        for sub in ([node] if not isinstance(node, (ast.If, ast.Try)) else list(ast.walk(node))):
+            if isinstance(sub, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                names.add(sub.name)
+            elif isinstance(sub, (ast.Assign, ast.AnnAssign)):
+                for target in (sub.targets if isinstance(sub, ast.Assign) else [sub.target]):
+                    names.update(n.id for n in ast.walk(target) if isinstance(n, ast.Name))
+            elif isinstance(sub, (ast.Import, ast.ImportFrom)):
+                names.update((a.asname or a.name).split(".")[0] for a in sub.names)
+    return names
+
+
+def test_every_module_lists_its_public_names():
+    # docs/engine.md, "Layout": __all__ in every module of the package, each name it lists bound by the
+    # module (the packages' __init__ re-export lazily; test_all_names_resolve_... checks fuzzyhinf's)
+    problems = []
+    for path in sorted((ROOT / "fuzzyhinf").rglob("*.py")):
+        if path.name == "__init__.py":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        found = [n.value for n in tree.body if isinstance(n, ast.Assign)
+                 and any(isinstance(t, ast.Name) and t.id == "__all__" for t in n.targets)]
+        if not found:
+            problems.append((str(path.relative_to(ROOT)), "no __all__"))
+            continue
+        unbound = [n for n in ast.literal_eval(found[0]) if n not in top_level_names(tree)]
+        if unbound:
+            problems.append((str(path.relative_to(ROOT)), unbound))
+    assert not problems, problems
 
 
 #: A section label of docs/equations.md (``(eq-s13-1)=`` for §13.1) and the heading it labels.

@@ -29,6 +29,8 @@ from ..design import design_text, load_design
 from ..files import OutputFolder
 from . import options
 
+__all__ = ["register", "handler"]
+
 PLAN_FORMAT = "fuzzyhinf.benchmark-plan/1"
 #: The keys of a benchmark's plan and what the user calls them (for ``--resume``).
 PLAN_LABELS = {"format": "the plan format", "design_sha256": "the design (its contents)", "T": "--T (the horizon)",

@@ -11,6 +11,8 @@ from ..errors import OptionError
 from ..files import check_output_file
 from . import options
 
+__all__ = ["register", "handler"]
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(

@@ -12,6 +12,8 @@ from ..files import OutputFolder, atomic_write_text
 from ..kinds import kind_facts
 from . import options
 
+__all__ = ["register", "handler", "parse_cases"]
+
 OUTPUT_NAMES = ("comparison.json", "comparison.md", "comparison.txt")
 """The files ``compare --out DIR`` writes into DIR."""
 

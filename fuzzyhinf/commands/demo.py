@@ -16,6 +16,8 @@ from ..examples import resolve_design
 from ..files import OutputFolder
 from . import options
 
+__all__ = ["register", "handler", "file_stem"]
+
 OUTPUT_NAMES = ("*_caseA_*.png",)
 """The files ``demo --out DIR`` writes into DIR (DESIGN_caseA_FIGURE.png)."""
 

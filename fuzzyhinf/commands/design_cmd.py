@@ -11,6 +11,8 @@ from ..files import check_output_file
 from ..formatting import number_text
 from . import options
 
+__all__ = ["register", "place_handler", "validate_handler"]
+
 _NUM = r"(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?"
 _ONE = rf"{_NUM}([+-]{_NUM}j)?"
 _POLE = re.compile(rf"^-{_ONE}(,[+-]?{_ONE})*,?$")

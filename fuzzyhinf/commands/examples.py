@@ -6,6 +6,8 @@ import json
 
 from . import options
 
+__all__ = ["register", "handler"]
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(

@@ -14,6 +14,8 @@ from ..errors import OptionError
 from ..files import OutputFolder, check_output_file
 from . import options
 
+__all__ = ["register", "handle_c", "handle_fmu"]
+
 
 def _common(p) -> None:
     p.add_argument("design", help="design file (JSON, format fuzzyhinf.design/1)")

@@ -53,6 +53,8 @@ from ..study_folder import (
 )
 from . import options
 
+__all__ = ["register", "handler"]
+
 OUTPUT_NAMES = ("plan.json", "runs.parquet", "summary.json", "report.html", "parts/*.parquet", "parts/*.npy")
 """The files ``montecarlo -o DIR`` writes into DIR."""
 

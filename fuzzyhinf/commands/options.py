@@ -14,6 +14,9 @@ from pathlib import Path
 from ..arguments import SEED_MAX
 from ..errors import OptionError
 
+__all__ = ["seed", "positive_number", "positive_int", "add_sample_time", "with_sample_time", "add_study_folder",
+           "study_design", "add_cluster", "require_extras", "add_force", "is_result_file"]
+
 
 def seed(text: str) -> int:
     """``--seed``: a decimal integer 0 <= seed <= :data:`SEED_MAX`."""

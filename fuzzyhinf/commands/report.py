@@ -8,6 +8,8 @@ from ..design import load_design
 from ..files import OutputFolder
 from . import options
 
+__all__ = ["register", "handler"]
+
 OUTPUT_NAMES = ("report.html", "report.md", "figures/*.png")
 """The files ``report -o DIR`` writes into DIR."""
 

@@ -35,6 +35,8 @@ from ..files import OutputFolder
 from ..formatting import short_text as _fmt
 from . import options
 
+__all__ = ["register", "handler"]
+
 OUTPUT_NAMES = ("plan.json", "runs.parquet", "robustness.json", "report.html", "parts/*.parquet")
 """The files ``robustness -o DIR`` writes into DIR."""
 

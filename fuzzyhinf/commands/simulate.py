@@ -10,6 +10,8 @@ from ..files import check_output_file
 from ..kinds import BASELINE_KINDS, kind_facts
 from . import options
 
+__all__ = ["register", "handler"]
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(

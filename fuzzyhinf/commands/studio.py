@@ -9,6 +9,8 @@ from ..design import load_design
 from ..errors import OptionError
 from . import options
 
+__all__ = ["register", "handler"]
+
 
 def _port(text: str) -> int:
     """``--port``: an integer 0..65535 (0: any free port)."""

@@ -13,6 +13,8 @@ from ..errors import OptionError
 from ..files import OutputFolder, check_output_file
 from . import options
 
+__all__ = ["register", "handler"]
+
 REPORT_NAMES = ("tuning.html", "tuning.md", "figures/*.png")
 """The files ``tune --report DIR`` writes into DIR."""
 

@@ -21,6 +21,8 @@ from ..design import Design, DesignError
 from ..errors import OptionError
 from .ctext import c_array, header_values, render, silence_unused_parameters, single_precision
 
+__all__ = ["export_c", "check_prefix", "export_file_names", "generated_code", "controller_texts"]
+
 #: A prefix CasADi accepts in its function names once ``_cg`` (and ``_plant_cg``) is appended
 #: (``casadi::Function::check_name``: a letter, then letters and digits with single '_' between
 #: them — no "__", no leading or trailing '_'), at most 63 characters.

@@ -30,6 +30,9 @@ import numpy as np
 from ..design import DesignError
 from ..errors import OptionError
 
+__all__ = ["SIL_FILES", "M4_ARCH", "sil_texts", "left_out_cases", "missing_tools", "run_tool", "make", "qemu_command",
+           "run_firmware", "run_host", "instructions", "worst_stack"]
+
 #: The files ``--with-plant`` adds or replaces: key -> name ("PREFIX" replaced by the prefix).
 SIL_FILES = {"plant_header": "PREFIX_plant.h", "plant_source": "PREFIX_plant.c", "example": "example_main.c",
              "sil_io_header": "sil_io.h", "sil_io_source": "sil_io.c", "startup": "startup_mps2_an386.c",

@@ -29,6 +29,8 @@ from ..extras import require
 from .ccode import check_prefix, controller_texts
 from .ctext import header_values, render
 
+__all__ = ["export_fmu"]
+
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 

@@ -18,6 +18,8 @@ import numpy as np
 
 from ..engine.compiler import COMPILE_TIMEOUT, CompilerTimeout, find_compiler, run_compiler
 
+__all__ = ["compile_c", "build_shared", "CController", "STRICT_FLAGS"]
+
 #: The flags every exported file is checked with (spec: C99, warning-free).
 STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
 

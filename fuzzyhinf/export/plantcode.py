@@ -37,6 +37,8 @@ import numpy as np
 from ..design import DesignError
 from ..errors import OptionError
 
+__all__ = ["ExportedPlant", "PlantCase", "plant_cases", "plant_texts", "case_list", "sample_count"]
+
 #: The case letters whose blocks belong to the plant (docs/equations.md §8): the disturbances B, C and the
 #: actuator blocks F, H, I, J.  A alone is the plant itself.
 PLANT_LETTERS = ("A", "B", "C", "F", "H", "I", "J")
