@@ -1,6 +1,6 @@
 """``fuzzyhinf benchmark DESIGN.json [--controllers K,...] [--cases ..] [--trials N] ... -o DIR [--resume]``.
 
-Every controller tuned alike on one plant, then run over the cases (spec §15.4,
+Every controller tuned alike on one plant, then run over the cases (docs/equations.md §15.4,
 :func:`fuzzyhinf.benchmark`).  The output folder holds, in the order they are written:
 
 ``plan.json``
@@ -28,6 +28,8 @@ import sys
 from ..design import design_text, load_design
 from ..files import OutputFolder
 from . import options
+
+__all__ = ["register", "handler"]
 
 PLAN_FORMAT = "fuzzyhinf.benchmark-plan/1"
 #: The keys of a benchmark's plan and what the user calls them (for ``--resume``).

@@ -1,4 +1,7 @@
-"""``fuzzyhinf export c DESIGN.json -o DIR ...`` and ``fuzzyhinf export fmu DESIGN.json -o NAME.fmu ...`` (spec §14)."""
+"""``fuzzyhinf export c DESIGN.json -o DIR ...`` and ``fuzzyhinf export fmu DESIGN.json -o NAME.fmu ...``.
+
+The controller export of docs/equations.md §14.
+"""
 from __future__ import annotations
 
 import os
@@ -10,6 +13,8 @@ from ..design import load_design
 from ..errors import OptionError
 from ..files import OutputFolder, check_output_file
 from . import options
+
+__all__ = ["register", "handle_c", "handle_fmu"]
 
 
 def _common(p) -> None:

@@ -13,6 +13,8 @@ from ..errors import OptionError
 from ..files import OutputFolder, check_output_file
 from . import options
 
+__all__ = ["register", "handler"]
+
 REPORT_NAMES = ("tuning.html", "tuning.md", "figures/*.png")
 """The files ``tune --report DIR`` writes into DIR."""
 
@@ -96,7 +98,7 @@ def _inputs(args) -> tuple:
     if args.competitor:
         from ..comparison import competitor_of
         design = competitor_of(design)
-    design = options.with_sample_time(design, args)  # tune the sampled-data controller (spec §14)
+    design = options.with_sample_time(design, args)  # tune the sampled-data controller (docs/equations.md §14)
     cases = parse_cases(args.cases, design)
     if args.pareto:
         parse_pareto(args.pareto, "--pareto")

@@ -1,4 +1,4 @@
-"""Standalone C99 code of a design's sampled-data controller (spec §14, ``fuzzyhinf export c``).
+"""Standalone C99 code of a design's sampled-data controller (docs/equations.md §14, ``fuzzyhinf export c``).
 
 The arithmetic is CasADi's code generation of
 :class:`fuzzyhinf.controller_part.ControllerPart` — the one-period step with
@@ -20,6 +20,8 @@ from pathlib import Path
 from ..design import Design, DesignError
 from ..errors import OptionError
 from .ctext import c_array, header_values, render, silence_unused_parameters, single_precision
+
+__all__ = ["export_c", "check_prefix", "export_file_names", "generated_code", "controller_texts"]
 
 #: A prefix CasADi accepts in its function names once ``_cg`` (and ``_plant_cg``) is appended
 #: (``casadi::Function::check_name``: a letter, then letters and digits with single '_' between
@@ -94,7 +96,7 @@ def export_file_names(prefix: str, with_plant: bool = False) -> dict:
 def export_c(design: Design, directory, prefix: str = "fuzzyhinf_ctrl", sample_time: float | None = None,
              substeps: int | None = None, float32: bool = False, with_plant: bool = False,
              plant_cases=None) -> dict:
-    """Write the design's sampled-data controller as standalone C99 (spec §14).
+    """Write the design's sampled-data controller as standalone C99 (:ref:`§14 <eq-s14>`).
 
     Parameters
     ----------

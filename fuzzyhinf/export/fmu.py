@@ -1,4 +1,4 @@
-"""FMI 2.0 Co-Simulation FMU of a design's sampled-data controller (spec §14, ``fuzzyhinf export fmu``).
+"""FMI 2.0 Co-Simulation FMU of a design's sampled-data controller (docs/equations.md §14, ``fuzzyhinf export fmu``).
 
 The FMU holds ``modelDescription.xml``, ``sources/`` (the C export of
 :func:`fuzzyhinf.export.export_c`, the FMI wrapper
@@ -28,6 +28,8 @@ from ..errors import OptionError
 from ..extras import require
 from .ccode import check_prefix, controller_texts
 from .ctext import header_values, render
+
+__all__ = ["export_fmu"]
 
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
