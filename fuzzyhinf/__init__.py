@@ -85,7 +85,7 @@ _LAZY = {
     "robustness": "certificates", "Robustness": "certificates",
     "studio": "studio_app",
     "example_names": "examples", "example_path": "examples", "copy_examples": "examples",
-    "baseline_design": "baseline_start", "baseline_checks": "baseline_checks", "BaselineChecks": "baseline_checks",
+    "baseline_design": "baseline_start", "baseline_checks": "baseline_verification", "BaselineChecks": "baseline_verification",
     "kind_facts": "kinds", "KindFacts": "kinds",
 }
 

@@ -18,7 +18,7 @@ design:
   ``K.pole``).
 
 Every pole parametrisation is Hurwitz by construction; the kind's own
-checks (:func:`fuzzyhinf.baseline_checks.baseline_checks`) screen every
+checks (:func:`fuzzyhinf.baseline_verification.baseline_checks`) screen every
 candidate all the same (docs/equations.md §15.4's hard constraints: A2 Hurwitz for smc,
 A1 Hurwitz for fl), then the runs (no divergence, the user bounds).
 """

@@ -249,7 +249,7 @@ def check_design(design: Design, convention: str | None = None, *, kyp: bool = T
     ------
     DesignError
         Field ``controller.kind`` for a baseline (:ref:`§15 <eq-s15>`), naming the
-        checks that apply to it (:func:`fuzzyhinf.baseline_checks.baseline_checks`).
+        checks that apply to it (:func:`fuzzyhinf.baseline_verification.baseline_checks`).
     """
     refuse_baseline(design, "the design checks of docs/equations.md §7 (H(s)L(s) SPR, the KYP certificate, the linearised "
                     "error loop of the adaptive law)")
@@ -345,9 +345,9 @@ class Verdict:
 
 def refuse_baseline(design: Design, what: str) -> None:
     """DesignError (field ``controller.kind``) for a baseline design: ``what`` applies to the fuzzy controllers
-    only; the message names the checks that apply to the baseline (:mod:`fuzzyhinf.baseline_checks`)."""
+    only; the message names the checks that apply to the baseline (:mod:`fuzzyhinf.baseline_verification`)."""
     if design.is_baseline:
-        from .baseline_checks import applicable_checks_text
+        from .baseline_verification import applicable_checks_text
         from .errors import DesignError
         raise DesignError("controller.kind", design.kind, f"a fuzzy controller (ohinf, oiaftsfc) for {what}; "
                           + applicable_checks_text(design.kind))

@@ -419,8 +419,8 @@ def _checks_section(figures: _Figures, design: Design, check) -> None:
 
 
 def _baseline_checks_section(figures: _Figures, design: Design, check) -> None:
-    """The checks of a baseline (:mod:`fuzzyhinf.baseline_checks`): those of its kind, or none for pid."""
-    from .baseline_checks import applicable_checks_text
+    """The checks of a baseline (:mod:`fuzzyhinf.baseline_verification`): those of its kind, or none for pid."""
+    from .baseline_verification import applicable_checks_text
     doc = figures.doc
     doc.h(2, "Checks (docs/baselines.md)")
     doc.p("The checks of docs/equations.md §7 (H(s)L(s) SPR, the KYP certificate, the adaptive law's error loop) belong to the fuzzy "
@@ -674,7 +674,7 @@ def write_report(design: Design, out_dir: str | Path, cases: Iterable[str] = ("A
     doc.h(2, "Design")
     doc.table(["field", "value"], _design_rows(design))
     if design.is_baseline:  # docs/equations.md §15: no fuzzy sets, its own checks
-        from .baseline_checks import baseline_checks
+        from .baseline_verification import baseline_checks
         check = baseline_checks(design)
         _baseline_checks_section(figures, design, check)
     else:

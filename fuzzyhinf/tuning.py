@@ -36,7 +36,7 @@ derived from the starting design:
 A baseline design (``controller.kind`` pid, smc or fl, docs/equations.md §15.4) has its own
 space (:mod:`fuzzyhinf.baseline_space`: pid's gains and time constants on log
 scales, smc's sliding and observer poles and k_l, k_s, φ, fl's poles of A1)
-and its own checks in place of §7's (:mod:`fuzzyhinf.baseline_checks`).
+and its own checks in place of §7's (:mod:`fuzzyhinf.baseline_verification`).
 
 Hard constraints (:func:`screen`, then the runs)
 ------------------------------------------------
@@ -252,7 +252,7 @@ def _tuned_design(run: TuneRun, trial, start_value, trials: int) -> Design:
 
     d = _trial_design(run, trial)
     if d.is_baseline:  # its own checks (docs/equations.md §15.4), exact
-        from .baseline_checks import baseline_checks
+        from .baseline_verification import baseline_checks
         check = baseline_checks(d)
         proven = check.passed
     else:

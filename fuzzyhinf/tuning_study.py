@@ -34,11 +34,11 @@ def screen(design: Design) -> str | None:
     error loop of the design's observer form stable; for the competitor the
     loop without u_h and u_s) — and its first failure's message; for a
     baseline (docs/equations.md §15.4) its own checks
-    (:func:`fuzzyhinf.baseline_checks.baseline_checks`: A2 Hurwitz and the
+    (:func:`fuzzyhinf.baseline_verification.baseline_checks`: A2 Hurwitz and the
     sliding polynomial Hurwitz for smc, A1 Hurwitz for fl, none for pid).
     """
     if design.is_baseline:
-        from .baseline_checks import baseline_checks
+        from .baseline_verification import baseline_checks
         failures = baseline_checks(design).failures()
         return failures[0] if failures else None
     from .checks import verdict

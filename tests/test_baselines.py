@@ -12,6 +12,7 @@ machine agree bit for bit, the design loader refuses bad fields naming them
 case G lowers the entries docs/baselines.md names.
 """
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -305,7 +306,7 @@ def test_check_spr_refuses_a_baseline_naming_the_checks_that_apply(capsys, name,
 
 
 def test_baseline_checks_are_exact_and_can_fail():
-    from fuzzyhinf.baseline_checks import baseline_checks
+    from fuzzyhinf.baseline_verification import baseline_checks
     assert baseline_checks(design("trolley_pid")).items == [] and baseline_checks(design("trolley_pid")).passed
     smc = baseline_checks(design("trolley_smc"))
     assert smc.passed and len(smc.items) == 3
@@ -338,7 +339,7 @@ def test_compare_with_a_rival_of_any_kind(capsys):
 
 @pytest.mark.parametrize("name", ["trolley_pid", "trolley_smc", "trolley_fl"])
 def test_tune_each_baseline_under_its_own_checks(tmp_path, name):
-    from fuzzyhinf.baseline_checks import baseline_checks
+    from fuzzyhinf.baseline_verification import baseline_checks
     from fuzzyhinf.loop_structure import structure_key
     start = design(name).with_changes({"simulation": {"T": 0.1}})
     result = fh.tune(start, cases=("A",), trials=8, seed=1, out=tmp_path / "tuned.json", bounds={"max_u": 5})
@@ -363,3 +364,12 @@ def test_pid_space_is_log_around_the_start():
 def test_robustness_refuses_a_bound_on_an_absent_metric():
     with pytest.raises(fh.OptionError, match="MSEhat is absent"):
         fh.robustness(design("trolley_pid"), {"plant.params.m": "uniform(0.9,1.1)"}, 4, "MSEhat<=0.1")
+
+
+def test_the_public_baseline_checks_stays_the_function_once_its_module_is_imported():
+    # a submodule named as the function it exports would replace fuzzyhinf.baseline_checks on import
+    import fuzzyhinf.baseline_verification  # noqa: F401
+
+    assert callable(fh.baseline_checks) and fh.baseline_checks.__module__ == "fuzzyhinf.baseline_verification"
+    package = Path(fh.__file__).parent  # and no other public function shares its name with a module
+    assert not [name for name in fh.__all__ if name.islower() and (package / f"{name}.py").exists()]

@@ -193,7 +193,6 @@ def test_every_section_the_package_cites_has_its_label_on_the_equations_page():
 
 def test_rendered_docstrings_link_the_equations_page():
     # the API reference renders these: a section there is a link, not the path
-    # (a module: fuzzyhinf.baseline_checks once its submodule is imported, whose docstring the site does not show)
     plain = [q for q, obj in PUBLIC if not inspect.ismodule(obj) and PLAIN.search(inspect.getdoc(obj) or "")]
     assert not plain, plain
     linked = [q for q, obj in PUBLIC if LINKED.search(inspect.getdoc(obj) or "")]
