@@ -388,7 +388,8 @@ def compare(revisions: list, processes: int, repeat: int, keywords: bool = False
         runs: dict = {rev: [] for rev in revisions}
         for _ in range(processes):
             for rev, tree in trees.items():
-                env = dict(os.environ, PYTHONPATH=str(tree), FUZZYHINF_CACHE=str(Path(tmp) / f"cache-{tree.name}"))
+                path = os.pathsep.join([str(tree)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else []))
+                env = dict(os.environ, PYTHONPATH=path, FUZZYHINF_CACHE=str(Path(tmp) / f"cache-{tree.name}"))
                 done = subprocess.run([sys.executable, str(HERE / "bench_engine_split.py"), "--probe", "--repeat",
                                        str(repeat)] + (["--keywords"] if keywords else []),
                                       check=True, capture_output=True, text=True, env=env, cwd=tree)
