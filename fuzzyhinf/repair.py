@@ -31,8 +31,8 @@ distance with SLSQP subject to the checks, written as two margins that must
 be ≥ ``margin``:
 
 * SPR: with ``p(w)`` the exact numerator of ``Re G(jω)`` in ``w = ω²``
-  (:func:`fuzzyhinf.spr.spr_proof`), ``min_{u∈[0,1]} (1−u)^(n−1) p(u/(1−u))``
-  divided by ``Σ|p_k|`` (positive exactly when ``p(w) > 0`` on ``[0, ∞)`` and
+  (:func:`fuzzyhinf.spr.hurwitz_and_re_numerator`, as in :func:`fuzzyhinf.spr.spr_proof`),
+  ``min_{u∈[0,1]} (1−u)^(n−1) p(u/(1−u))`` divided by ``Σ|p_k|`` (positive exactly when ``p(w) > 0`` on ``[0, ∞)`` and
   its leading coefficient is positive);
 * error loop: ``−max Re λ / max |λ|`` over the eigenvalues of the linearised
   error loop of the design's observer form (:func:`fuzzyhinf.linear.error_loop_matrix`).
@@ -259,18 +259,22 @@ class _Problem:
             K0 = observer_gain(poles, digits=None)
         except ValueError:
             return -1.0, -1.0
-        proof = spr.spr_proof([float(k) for k in K0], repr(float(alpha)))
-        return _spr_margin(proof), _loop_margin(linear, self.design, self.A1, self.P0, K0)
+        hurwitz, re_numerator = spr.hurwitz_and_re_numerator([float(k) for k in K0], repr(float(alpha)))
+        return _spr_margin(hurwitz, re_numerator), _loop_margin(linear, self.design, self.A1, self.P0, K0)
 
     def feasible(self, x, margin: float) -> bool:
         return min(self.margins(x)) >= margin
 
 
-def _spr_margin(proof) -> float:
-    """``min_{u∈[0,1]} (1−u)^(n−1) p(u/(1−u)) / Σ|p_k|`` (−1 when D is not Hurwitz)."""
-    if not proof.hurwitz:
+def _spr_margin(hurwitz: bool, re_numerator) -> float:
+    """``min_{u∈[0,1]} (1−u)^(n−1) p(u/(1−u)) / Σ|p_k|`` (−1 when D is not Hurwitz).
+
+    ``hurwitz`` and ``re_numerator`` (``p``, ascending in ``w``) as
+    :func:`fuzzyhinf.spr.hurwitz_and_re_numerator` gives them.
+    """
+    if not hurwitz:
         return -1.0
-    c = np.array([float(v) for v in proof.re_numerator])  # ascending in w
+    c = np.array([float(v) for v in re_numerator])  # ascending in w
     n1 = c.size - 1
     P = np.polynomial.Polynomial([0.0])
     for k, ck in enumerate(c):  # Σ c_k u^k (1-u)^(n-1-k)

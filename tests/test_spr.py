@@ -23,6 +23,7 @@ from fuzzyhinf.spr import (
     filter_polynomial_coefficients,
     filtered_realisation,
     filtered_transfer_function,
+    hurwitz_and_re_numerator,
     kyp_certificate,
     kyp_certificate_for,
     spr_frequency_sweep,
@@ -228,6 +229,15 @@ def test_references_spr_match_independent_derivation(K0, alpha):
     assert np.all(np.roots([1.0, *map(float, K0)]).real < -1.0)
     assert sp.Poly(sum(c * W**i for i, c in enumerate(p)), W).count_roots(0, None) == 0
     assert p[0] > 0 and limit > 0
+
+
+@pytest.mark.parametrize("K0, alpha", [*SPR_REFERENCES, ((1, 2), 20), ((-1, 2), 3), (("1/10", "29/4", "1/100"), "1/7")])
+def test_hurwitz_and_re_numerator_is_the_proofs_without_the_roots(K0, alpha):
+    hurwitz, p = hurwitz_and_re_numerator(K0, alpha)
+    assert p == independent_re_numerator(K0, alpha)[0]
+    assert hurwitz is bool(np.all(np.roots([1.0, *(float(_exact(k)) for k in K0)]).real < 0))
+    proof = spr_proof(K0, alpha)
+    assert (hurwitz, p) == (proof.hurwitz, proof.re_numerator)
 
 
 def test_reference_n3_values():

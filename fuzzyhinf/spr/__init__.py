@@ -54,6 +54,7 @@ from .proof import (
     exact_text,
     filtered_realisation,
     filtered_transfer_function,
+    hurwitz_and_re_numerator,
     is_hurwitz_exact,
     re_numerator_text,
     spr_proof,
@@ -61,5 +62,5 @@ from .proof import (
 from .sweep import SPRSweep, spr_frequency_sweep
 
 __all__ = ["as_rational", "filter_polynomial_coefficients", "is_hurwitz_exact", "filtered_realisation", "SPRProof",
-           "spr_proof", "SPRSweep", "spr_frequency_sweep", "KYPCertificate", "kyp_certificate", "kyp_certificate_for",
+           "spr_proof", "hurwitz_and_re_numerator", "SPRSweep", "spr_frequency_sweep", "KYPCertificate", "kyp_certificate", "kyp_certificate_for",
            "filtered_transfer_function", "exact_text", "re_numerator_text"]

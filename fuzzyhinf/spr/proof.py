@@ -25,7 +25,7 @@ from ..exact import as_rational, exact_gain_vector, filter_alpha, filter_polynom
 from ..formatting import expression_text, number_text
 from ..linear import observer_matrix
 
-__all__ = ["is_hurwitz_exact", "SPRProof", "spr_proof", "filtered_realisation", "filtered_transfer_function", "W",
+__all__ = ["is_hurwitz_exact", "SPRProof", "spr_proof", "hurwitz_and_re_numerator", "filtered_realisation", "filtered_transfer_function", "W",
            "exact_text", "re_numerator_text"]
 
 W = sympy.Symbol("w")
@@ -298,13 +298,7 @@ def spr_proof(observer_gain: Sequence, alpha: Any) -> SPRProof:
     >>> spr_proof([1, 2], 20).witnesses
     (40/19,)
     """
-    k0 = tuple(to_sympy(k) for k in exact_gain_vector(observer_gain))
-    a = to_sympy(filter_alpha(alpha))
-    num = tuple(to_sympy(c) for c in filter_polynomial_coefficients(a, len(k0)))
-    den = (sympy.Integer(1),) + k0
-    hurwitz, column = _routh_first_column(den)
-    p = _real_part_numerator(num, den)
-    re_numerator = _ascending_coefficients(p, len(k0))
+    k0, a, num, den, hurwitz, column, p, re_numerator = _hurwitz_and_real_part(observer_gain, alpha)
     witnesses = (sympy.Integer(0),) if p.is_zero else _nonnegative_real_roots(p)
     re_positive = bool(re_numerator[0] > 0) and not witnesses
     hf_positive = bool(re_numerator[-1] > 0)
@@ -317,6 +311,44 @@ def spr_proof(observer_gain: Sequence, alpha: Any) -> SPRProof:
         high_frequency_limit=re_numerator[-1], reasons=(),
     )
     return dataclasses.replace(proof, reasons=_failure_reasons(proof))
+
+
+def _hurwitz_and_real_part(observer_gain: Sequence, alpha: Any) -> tuple:
+    """``(K0, α, L, D, hurwitz, routh column, p, p's ascending coefficients)``: conditions (i) and the
+    polynomial of (ii) of :func:`spr_proof`, without its root isolation (exact, as in the proof)."""
+    k0 = tuple(to_sympy(k) for k in exact_gain_vector(observer_gain))
+    a = to_sympy(filter_alpha(alpha))
+    num = tuple(to_sympy(c) for c in filter_polynomial_coefficients(a, len(k0)))
+    den = (sympy.Integer(1),) + k0
+    hurwitz, column = _routh_first_column(den)
+    p = _real_part_numerator(num, den)
+    return k0, a, num, den, hurwitz, column, p, _ascending_coefficients(p, len(k0))
+
+
+def hurwitz_and_re_numerator(observer_gain: Sequence, alpha: Any) -> tuple:
+    """Condition (i) of :func:`spr_proof` and its ``p(w)``, without the proof's root isolation.
+
+    The same exact computation as :attr:`SPRProof.hurwitz` and
+    :attr:`SPRProof.re_numerator` of ``spr_proof(observer_gain, alpha)``, for a
+    caller that needs only these (the repair search of :mod:`fuzzyhinf.repair`
+    evaluates thousands of candidates).
+
+    Parameters
+    ----------
+    observer_gain : sequence of n exact numbers
+        ``K0`` (realisable convention), as for :func:`spr_proof`.
+    alpha : exact number
+        Filter parameter α > 0 (rad/s).
+
+    Returns
+    -------
+    hurwitz : bool
+        ``D(s) = det(sI − A2)`` Hurwitz (exact Routh test).
+    re_numerator : tuple of sympy.Rational, length n
+        Coefficients of ``p(w) = Re[L(jω) D(−jω)]`` in ascending powers of ``w = ω²``.
+    """
+    parts = _hurwitz_and_real_part(observer_gain, alpha)
+    return bool(parts[4]), parts[7]
 
 
 def _real_part_numerator(num: Sequence, den: Sequence) -> sympy.Poly:
