@@ -107,7 +107,7 @@ def _nonnegative_real_roots(poly: sympy.Poly) -> tuple:
     quadratic factors as radicals, the others as :class:`sympy.CRootOf`
     (an exact, isolated algebraic number).
     """
-    if poly.degree() <= 0:
+    if poly.degree() <= 0 or not poly.intervals(inf=0):  # isolating intervals on [0, ∞): cheap when none
         return ()
     roots = []
     for r, _mult in poly.real_roots(multiple=False):
