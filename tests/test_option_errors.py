@@ -43,14 +43,29 @@ class _Source:
     def __init__(self):
         self.modules = {p: ast.parse(p.read_text(), str(p)) for p in sorted(PACKAGE.rglob("*.py"))}
         self.parents = {}
+        self._calls = None
         for path, tree in self.modules.items():
             self.add(path, tree)
 
     def add(self, path, tree):
         self.modules[path] = tree
+        self._calls = None  # the index of calls by name, made again on the next calls_of
         for node in ast.walk(tree):
             for child in ast.iter_child_nodes(node):
                 self.parents[child] = node
+
+    def _calls_by_name(self) -> dict:
+        """``name -> [(path, call), ...]``: every call of a function or method of that name, in module order
+        and, within a module, in ``ast.walk`` order (made once, not per followed parameter)."""
+        if self._calls is None:
+            self._calls = {}
+            for p, tree in self.modules.items():
+                for node in ast.walk(tree):
+                    if isinstance(node, ast.Call):
+                        f = node.func
+                        name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
+                        self._calls.setdefault(name, []).append((p, node))
+        return self._calls
 
     def enclosing(self, node):
         node = self.parents.get(node)
@@ -60,15 +75,9 @@ class _Source:
 
     def calls_of(self, path, function):
         """``(path, call)`` of every call of ``function`` (a private one: in its own module only)."""
-        for p, tree in self.modules.items():
-            if function.name.startswith("_") and p != path:
-                continue
-            for node in ast.walk(tree):
-                if isinstance(node, ast.Call):
-                    f = node.func
-                    name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
-                    if name == function.name:
-                        yield p, node
+        for p, node in self._calls_by_name().get(function.name, ()):
+            if not (function.name.startswith("_") and p != path):
+                yield p, node
 
     def converted(self, call) -> bool:
         """Whether ``call`` sits in a ``try`` whose ``except DesignError`` raises another error instead."""
