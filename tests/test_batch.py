@@ -147,8 +147,8 @@ class LinearLoop:
 
 
 @pytest.mark.parametrize("compile", [pytest.param(True, marks=needs_cc), False])
-def test_a_loop_without_parameters_or_signals(compile, tmp_path):
-    integ = RK4Integrator(LinearLoop(), 0.01, chunk=16, compile=compile, cache=tmp_path)
+def test_a_loop_without_parameters_or_signals(compile):
+    integ = RK4Integrator(LinearLoop(), 0.01, chunk=16, compile=compile)
     s0 = np.array([[1.0, 0.0], [0.0, 1.0], [-2.0, 0.5]])
     batch = integ.run_batch(s0, 0.0, 50, np.zeros(50), np.ones(50), 0.0, bound=BOUND, signals=(), threads=3)
     assert batch.signals == {}

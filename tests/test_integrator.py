@@ -71,9 +71,9 @@ BACKENDS = [False] + ([True] if HAS_CC else [])
 
 
 @pytest.mark.parametrize("compile", BACKENDS)
-def test_divergence_is_located_at_the_first_offending_step(compile, tmp_path):
+def test_divergence_is_located_at_the_first_offending_step(compile):
     h = 0.01
-    integ = RK4Integrator(FakeLoop(1, lambda t, s: s), h, chunk=100, compile=compile, cache=tmp_path)
+    integ = RK4Integrator(FakeLoop(1, lambda t, s: s), h, chunk=100, compile=compile)
     r = 1 + h + h ** 2 / 2 + h ** 3 / 6 + h ** 4 / 24
     k = math.ceil(math.log(1000.0) / math.log(r))
     with pytest.raises(SimulationDiverged) as exc:
@@ -85,22 +85,22 @@ def test_divergence_is_located_at_the_first_offending_step(compile, tmp_path):
 
 
 @pytest.mark.parametrize("compile", BACKENDS)
-def test_non_finite_state_and_guard(compile, tmp_path):
+def test_non_finite_state_and_guard(compile):
     h = 0.01
     nan_loop = FakeLoop(2, lambda t, s: ca.if_else(t >= 0.5, ca.vertcat(np.nan, 0), ca.vertcat(0, 0)))
     with pytest.raises(SimulationDiverged) as exc:
-        run(RK4Integrator(nan_loop, h, chunk=30, compile=compile, cache=tmp_path), np.zeros(2), 100)
+        run(RK4Integrator(nan_loop, h, chunk=30, compile=compile), np.zeros(2), 100)
     # step 49 starts at t = 0.49; its last stage (t_k + h = 0.5) is the first to give NaN
     assert exc.value.state_name == "x[0]" and exc.value.step == 49
     assert math.isnan(exc.value.value)
     # an infinite bound still stops at a non-finite state
     with pytest.raises(SimulationDiverged) as exc:
-        run(RK4Integrator(nan_loop, h, chunk=30, compile=compile, cache=tmp_path), np.zeros(2), 100,
+        run(RK4Integrator(nan_loop, h, chunk=30, compile=compile), np.zeros(2), 100,
             bound=math.inf)
     assert exc.value.step == 49 and exc.value.reason == "non-finite"
     g_loop = FakeLoop(1, lambda t, s: 0 * s, guard=lambda t: 0.3 - t)
     with pytest.raises(SimulationDiverged) as exc:
-        run(RK4Integrator(g_loop, h, chunk=7, compile=compile, cache=tmp_path), np.zeros(1), 100)
+        run(RK4Integrator(g_loop, h, chunk=7, compile=compile), np.zeros(1), 100)
     assert exc.value.state_name == "ghat"
     assert exc.value.time == pytest.approx(0.29, abs=1e-12)  # stage t_k + h = 0.30 gives ĝ = 0
 
@@ -126,7 +126,7 @@ def test_compiled_equals_virtual_machine(path, case, T):
 
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")
-def test_compiled_run_is_the_virtual_machine_step_to_the_last_bit(tmp_path):
+def test_compiled_run_is_the_virtual_machine_step_to_the_last_bit():
     # the compiled model repeats engine.step.rk4_step operation for operation: a stiff-ish nonlinear loop
     # with a time-varying input must give bitwise the same states and guards
     def rhs(t, s):
@@ -134,7 +134,7 @@ def test_compiled_run_is_the_virtual_machine_step_to_the_last_bit(tmp_path):
 
     loop = FakeLoop(3, rhs, guard=lambda t: 2 + ca.sin(t))
     s0 = np.array([0.4, -1.0, 0.2])
-    c = run(RK4Integrator(loop, 1e-3, compile=True, cache=tmp_path), s0, 2500)
+    c = run(RK4Integrator(loop, 1e-3, compile=True), s0, 2500)
     v = run(RK4Integrator(loop, 1e-3, chunk=333, compile=False), s0, 2500)
     np.testing.assert_array_equal(c.states, v.states)
     np.testing.assert_array_equal(c.guard, v.guard)
@@ -142,13 +142,13 @@ def test_compiled_run_is_the_virtual_machine_step_to_the_last_bit(tmp_path):
 
 
 @pytest.mark.parametrize("compile", BACKENDS)
-def test_signals_of_a_run_are_the_signals_function_on_its_grid(compile, tmp_path):
+def test_signals_of_a_run_are_the_signals_function_on_its_grid(compile):
     from fuzzyhinf.closedloop import ClosedLoop
     from fuzzyhinf.design import load_design
 
     design = load_design("design/trolley.json")
     cl = ClosedLoop(design)
-    integ = RK4Integrator(cl, design.dt, chunk=64, compile=compile, cache=tmp_path)
+    integ = RK4Integrator(cl, design.dt, chunk=64, compile=compile)
     N = 300
     rng = np.random.default_rng(3)
     noise = 0.01 * rng.standard_normal(N + 1)
@@ -177,10 +177,10 @@ def test_run_refuses_short_inputs():
 
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")
-def test_refused_flags_fall_back_to_the_portable_ones(tmp_path):
+def test_refused_flags_fall_back_to_the_portable_ones():
     from fuzzyhinf.engine.compiler import PORTABLE_OPTIMIZATION_FLAGS
 
-    integ = RK4Integrator(linear_loop(), 0.01, compile=True, cache=tmp_path,
+    integ = RK4Integrator(linear_loop(), 0.01, compile=True,
                           optimization_flags=("-O2", "--no-such-flag-for-fuzzyhinf"))
     assert integ.compile_flags == PORTABLE_OPTIMIZATION_FLAGS
     s = run(integ, np.array([1.0, 0.0]), 20).states

@@ -82,13 +82,13 @@ def test_lane_blocks_equal_one_run_at_a_time(name, case, competitor, R):
 
 
 @needs_cc
-def test_lanes_are_off_by_default_and_serve_a_sampled_controller(tmp_path):
+def test_lanes_are_off_by_default_and_serve_a_sampled_controller():
     cl, design = loop("trolley", "A")
-    assert RK4Integrator(cl, design.dt, compile=True, cache=tmp_path).lanes == 0  # the default: off
+    assert RK4Integrator(cl, design.dt, compile=True).lanes == 0  # the default: off
     sampled = design.with_changes({"simulation": {"sampling": {"period": 4 * design.dt}}})
     scenario = build_scenario(sampled, "E")
     cl_s = ClosedLoop(sampled, scenario)
-    integ = RK4Integrator(cl_s, design.dt, compile=True, cache=tmp_path, lanes=True)
+    integ = RK4Integrator(cl_s, design.dt, compile=True, lanes=True)
     assert integ.lanes == LANES
     s0, noise, arrival, held0, q = inputs(cl_s, sampled, 4, seed=1)
     kwargs = dict(bound=1e6, parameters=q, signals=SIGNALS, metrics=True)
@@ -211,14 +211,14 @@ def test_draws_in_the_batch_threads_are_scenario_sample_s(case):
 
 
 @needs_cc
-def test_draws_are_refused_where_they_cannot_be_made(tmp_path):
+def test_draws_are_refused_where_they_cannot_be_made():
     cl, design = loop("trolley", "D", T=0.01)
     vm = RK4Integrator(cl, design.dt, compile=False)
     s0 = np.tile(cl.initial_state(design), (2, 1))
     generators = [np.random.default_rng(s).bit_generator for s in (1, 2)]
     with pytest.raises(ValueError, match="cannot draw"):
         vm.run_batch(s0, 0.0, design.steps, None, None, s0[:, 0], bound=1e6, draws=(generators, [0.1] * 2, [0.9] * 2))
-    integ = RK4Integrator(cl, design.dt, compile=True, cache=tmp_path)
+    integ = RK4Integrator(cl, design.dt, compile=True)
     if integ.batch_draws:
         with pytest.raises(ValueError, match="expected 2 bit generators"):
             integ.run_batch(s0, 0.0, design.steps, None, None, s0[:, 0], bound=1e6,
