@@ -7,14 +7,16 @@ teardown together, so that a module-scoped fixture counts in the test that build
 pytest-xdist worker sends its records to the controller (``workeroutput``), which writes one JSON file:
 
 ``tests``
-    ``{nodeid: {"cpu": s, "self": s, "children": s, "worker": id, "compiles": [[output, s], ...]}}``
-    (``compiles``: the compiler calls made in this process through
-    :func:`fuzzyhinf.engine.compiler.run_compiler`, each with its CPU seconds; not those of subprocesses)
+    ``{nodeid: {"cpu": s, "self": s, "children": s, "wall": s, "start": s, "worker": id,
+    "compiles": [[output, s], ...]}}`` (``compiles``: the compiler calls made in this process through
+    :func:`fuzzyhinf.engine.compiler.run_compiler`, each with its CPU seconds; not those of subprocesses;
+    ``wall``: its elapsed seconds, ``start``: when it started, seconds after its worker's plugin was made; a
+    test whose ``wall`` is well above its ``cpu`` waits: for a subprocess, a server, a timeout)
 ``modules``
     ``{file: total CPU seconds of its tests}``, largest first
 ``workers``
     ``{id: {"cpu": the whole process since it started, children included, "tests": sum over its tests,
-    "other": the rest}}`` (``other`` is start-up, collection and the session-scoped teardown; the
+    "other": the rest, "wall": seconds from the plugin's start to the worker's end}}`` (``other`` is start-up, collection and the session-scoped teardown; the
     controller's own CPU only, since its children are the workers)
 ``total``
     the CPU seconds of every worker and of the controller, children included
@@ -24,6 +26,7 @@ Without the variable the plugin is not registered and costs nothing (tests/conft
 import json
 import os
 import resource
+import time
 from pathlib import Path
 
 import pytest
@@ -54,6 +57,7 @@ class CpuRecord:
         self.tests = {}
         self.workers = {}
         self.compiles = []
+        self.started = time.perf_counter()
         self._count_compiles()
 
     def _count_compiles(self):
@@ -76,17 +80,20 @@ class CpuRecord:
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(self, item, nextitem):
         self.compiles = []
-        before = cpu_seconds()
+        before, start = cpu_seconds(), time.perf_counter()
         yield
-        after = cpu_seconds()
+        after, end = cpu_seconds(), time.perf_counter()
         own, kids = after[0] - before[0], after[1] - before[1]
         self.tests[item.nodeid] = {"cpu": round(own + kids, 3), "self": round(own, 3),
-                                   "children": round(kids, 3), "worker": self.worker, "compiles": self.compiles}
+                                   "children": round(kids, 3), "wall": round(end - start, 3),
+                                   "start": round(start - self.started, 3), "worker": self.worker,
+                                   "compiles": self.compiles}
 
     def _worker_summary(self):
         whole = sum(cpu_seconds())  # since the process started: start-up and collection included
         tests = sum(record["cpu"] for record in self.tests.values())
-        return {"cpu": round(whole, 3), "tests": round(tests, 3), "other": round(whole - tests, 3)}
+        return {"cpu": round(whole, 3), "tests": round(tests, 3), "other": round(whole - tests, 3),
+                "wall": round(time.perf_counter() - self.started, 3)}
 
     @pytest.hookimpl(trylast=True)
     def pytest_sessionfinish(self, session):
@@ -100,7 +107,8 @@ class CpuRecord:
             self.workers[self.worker] = self._worker_summary()
         else:  # the xdist controller: its own CPU only (its children are the workers, counted already)
             own = round(cpu_seconds()[0], 3)
-            self.workers["controller"] = {"cpu": own, "tests": 0.0, "other": own}
+            self.workers["controller"] = {"cpu": own, "tests": 0.0, "other": own,
+                                          "wall": round(time.perf_counter() - self.started, 3)}
         self.write()
 
     def pytest_testnodedown(self, node, error):
