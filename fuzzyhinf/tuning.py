@@ -16,9 +16,10 @@ derived from the starting design:
   at ``-K0.fast`` (×/÷ 4 of the starting design's ``K0[0] − (n−1)α``);
   ``H(s)L(s) = 1/(s + fast)``.  With ``observer = "free"`` the n − 1 poles
   are ``-α·K0.ratio[i]`` (ratio in [1/4, 4]) and the exact SPR proof decides.
-* ``alpha`` is a *structural* value (it fixes the filter realisation that is
-  compiled into the closed loop): a choice among α/2, α, 2α of the starting
-  design, each choice one build per case (compiled once, then cached on disk).
+* ``alpha``: a choice among α/2, α, 2α of the starting design.  α is a
+  run-time value of the closed loop (an entry of its parameter column,
+  :data:`fuzzyhinf.loop_structure.VALUE_FIELDS`), so every choice runs in the
+  same compiled library.
 * ``lambda`` (not for the competitor, which has no H∞ term), ``gamma[0]``,
   ``gamma[1]``: ×/÷ 10 of the starting design's, log scale.
 * ``theta_g0`` only when the ``space`` mapping gives a range.
@@ -51,7 +52,7 @@ is an Optuna trial in state FAIL with the reason in the user attribute
 Evaluation
 ----------
 Trials are asked in batches of ``batch`` (16); per case, the batch's
-feasible candidates of one structure (α) go through one compiled batch call
+feasible candidates of one structure (:func:`fuzzyhinf.loop_structure.structure_key`) go through one compiled batch call
 (:meth:`fuzzyhinf.engine.RK4Integrator.run_batch`, the rows as
 :func:`fuzzyhinf.simulate` computes them, to the bit), on ``workers``
 threads.  Every run uses the noise and arrival draws of ``seed`` (common
