@@ -142,8 +142,9 @@ def table_text(head, rows, markdown: bool = False) -> str:
 def format_tables(bench, markdown: bool = False) -> str:
     """The tunings, each case's table and the robustness runs as text (or Markdown), a title line each."""
     out = [f"Tunings ({bench.inputs['trials']} trials each, seed {bench.inputs['seed']}, objective "
-           f"{bench.inputs['objective']} over cases {' '.join(bench.cases)}):", table_text(*tuning_table(bench),
-                                                                                          markdown)]
+           f"{bench.inputs['objective']} over cases {' '.join(bench.cases)}, each metric normalised by "
+           f"{bench.inputs.get('normalisation', 'the design as given')}; lower is better):",
+           table_text(*tuning_table(bench), markdown)]
     for case in bench.cases:
         out += [f"Case {case} ({WINNER_MARK.strip()}: the lowest among the realisable controllers):",
                 table_text(*case_table(bench, case), markdown)]
