@@ -49,13 +49,9 @@ def output_names() -> tuple:
             "parts/*.npz", "parts/*.parquet")
 
 
-def _confidence(text: str) -> float:
-    from .robustness import _probability
-    return _probability(text)
-
-
 def register(subparsers) -> None:
     from ..benchmark_study import CONTROLLERS, TRIALS
+    from ..certificates import CONFIDENCE
 
     p = subparsers.add_parser(
         "benchmark", help="every controller (ohinf, oiaftsfc, pid, smc, fl) tuned alike on one plant, then run "
@@ -92,8 +88,8 @@ def register(subparsers) -> None:
                    help="plain Monte Carlo runs per case and controller (with --vary)")
     p.add_argument("--require", action="append", default=None, metavar="'METRIC<=X'",
                    help="bounds the robustness runs are judged by, as for fuzzyhinf robustness (with --vary)")
-    p.add_argument("--confidence", type=_confidence, default=0.99, metavar="C",
-                   help="confidence of the Clopper-Pearson bound (default 0.99)")
+    p.add_argument("--confidence", type=options.probability, default=CONFIDENCE, metavar="C",
+                   help=f"confidence of the Clopper-Pearson bound (default {CONFIDENCE:g})")
     p.add_argument("--T", type=options.positive_number, default=None, dest="T", metavar="SECONDS",
                    help="horizon of every run, s (default: the design's simulation.T)")
     p.add_argument("--threads", type=options.positive_int, default=None, metavar="T",

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..arguments import SEED_MAX
 from ..errors import OptionError
 
-__all__ = ["seed", "positive_number", "positive_int", "add_sample_time", "with_sample_time", "add_study_folder",
+__all__ = ["seed", "positive_number", "positive_int", "probability", "add_sample_time", "with_sample_time", "add_study_folder",
            "study_design", "add_cluster", "require_extras", "add_force", "is_result_file"]
 
 
@@ -43,6 +43,17 @@ def positive_int(text: str) -> int:
     if not value.isdigit() or int(value) < 1:
         raise argparse.ArgumentTypeError(f"got {text!r}; expected a positive integer (>= 1)")
     return int(value)
+
+
+def probability(text: str) -> float:
+    """A number 0 < p < 1 (``--confidence``, ``--target``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 < value < 1):
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a number between 0 and 1 (exclusive)")
+    return value
 
 
 def add_sample_time(parser: argparse.ArgumentParser) -> None:

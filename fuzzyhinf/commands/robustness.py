@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -40,17 +39,6 @@ __all__ = ["register", "handler"]
 OUTPUT_NAMES = ("plan.json", "runs.parquet", "robustness.json", "report.html", "parts/*.parquet")
 """The files ``robustness -o DIR`` writes into DIR."""
 
-
-
-def _probability(text: str) -> float:
-    """A number 0 < p < 1 (``--confidence``, ``--target``)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and 0 < value < 1):
-        raise argparse.ArgumentTypeError(f"got {text!r}; expected a number between 0 and 1 (exclusive)")
-    return value
 
 
 def _trials(text: str) -> int:
@@ -98,9 +86,9 @@ def register(subparsers) -> None:
                    help="bounds METRIC<=X (METRIC one of " + ", ".join(METRICS) + "), comma-separated, "
                         "optionally for one case: 'D: MSE<=0.3'; repeatable")
     p.add_argument("--cases", nargs="+", default=["A"], metavar="C", help="cases to run (default: A)")
-    p.add_argument("--confidence", type=_probability, default=CONFIDENCE, metavar="C",
+    p.add_argument("--confidence", type=options.probability, default=CONFIDENCE, metavar="C",
                    help=f"confidence of the Clopper-Pearson bound (default {CONFIDENCE:g})")
-    p.add_argument("--target", type=_probability, default=TARGET, metavar="P",
+    p.add_argument("--target", type=options.probability, default=TARGET, metavar="P",
                    help=f"the bound whose runs needed without a violation are reported (default {TARGET:g})")
     p.add_argument("--worst-case-trials", type=_trials, default=WORST_CASE_TRIALS, metavar="T",
                    help=f"evaluations of the CMA-ES worst-case search, also per degradation step (default "
